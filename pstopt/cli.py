@@ -1,0 +1,77 @@
+"""The ``pstopt`` command: one command, a subcommand per layer.
+
+Each layer keeps its subcommands in its own ``commands`` module with a ``register(subparsers)``
+function; handlers return an exit code. Bad input is reported as one line per problem
+(``file:line: column: what is wrong (found X)``) and exit code 1; tracebacks only with ``--debug``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from pstopt import __version__
+from pstopt.errors import InputError
+
+# Modules that contribute subcommands, in the order they appear in --help.
+COMMAND_MODULES = (
+    "pstopt.sizing.commands",
+    "pstopt.simulate.commands",
+    "pstopt.studies.commands",
+    "pstopt.reports.commands",
+    "pstopt.catalog.commands",
+    "pstopt.studies.bench",
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="pstopt",
+        description=(
+            "Size, simulate and optimise hydrostatic (HST) and power-split (PST) transmissions "
+            "for wheel loaders. Units in option names and outputs: speeds in km/h (vehicle) or "
+            "rpm (shafts), pressures in bar, displacements in cc/rev, energies in kJ."
+        ),
+    )
+    parser.add_argument("--version", action="version", version=f"pstopt {__version__}")
+    parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMAND_MODULES:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as exc:  # a layer not built yet
+            if exc.name != name:
+                raise
+            continue
+        module.register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "handler", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.handler(args) or 0)
+    except InputError as exc:
+        if args.debug:
+            raise
+        for problem in exc.problems:
+            print(f"error: {problem}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # a bug: say so in one line unless debugging
+        if args.debug:
+            raise
+        print(f"internal error: {type(exc).__name__}: {exc} (rerun with --debug for a traceback)",
+              file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
