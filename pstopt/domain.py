@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from pstopt.units import BAR_TO_PA, KMH_TO_MPS, KW_TO_W, RPM_TO_RADPS
 
 
@@ -137,3 +139,36 @@ class LossModelSpec:
     form: str  # "wilson" or "polynomial" (the paper's Eq. 19)
     params: dict
     source: str = ""
+
+
+@dataclass(frozen=True)
+class DesignBatch:
+    """A batch of designs as a structure of arrays, one entry per design (shape ``(n,)``).
+
+    SI units throughout. ``gear_ratios`` has shape ``(n, G)`` (low gear first; unused gears of
+    designs with fewer gears repeat the last ratio). ``loss1``/``loss2`` hold each unit's
+    Wilson loss coefficients, shape ``(n, 7)`` in the order of :data:`WILSON_KEYS`.
+    ``is_pst`` is True for a power split, False for an HST (whose PST fields are ignored).
+    """
+
+    names: tuple[str, ...]
+    is_pst: np.ndarray
+    displacement1_m3rad: np.ndarray
+    displacement2_m3rad: np.ndarray
+    max_speed1_radps: np.ndarray
+    max_speed2_radps: np.ndarray
+    loss1: np.ndarray
+    loss2: np.ndarray
+    gear_ratios: np.ndarray
+    axle_ratio: np.ndarray
+    planetary_ratio: np.ndarray
+    split_ratio_1: np.ndarray
+    split_ratio_2: np.ndarray
+    engine_speed_radps: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.is_pst)
+
+
+#: Order of the Wilson loss coefficients in :attr:`DesignBatch.loss1` / ``loss2``.
+WILSON_KEYS = ("Cs", "Cv", "Cf", "Ch", "viscosity_pas", "bulk_modulus_pa", "density_kgm3")

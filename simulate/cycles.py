@@ -1,0 +1,136 @@
+"""Drive cycles: sampling breakpoint tables, and the road load each cycle demands (Eq. 24).
+
+A cycle is a table sampled in time with columns ``time_s, speed_kmh, gear, rolling_resistance,
+slope, pull_n, cargo_kg``. The quasi-static model works on the intervals between samples: each
+interval has the mean speed and the constant acceleration of its ends, so kinetic energy
+integrates exactly (a cycle that starts and ends at rest demands no net inertial energy).
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from pstopt.domain import Vehicle
+from pstopt.units import KMH_TO_MPS
+
+CYCLE_COLUMNS = ("time_s", "speed_kmh", "gear", "rolling_resistance", "slope", "pull_n", "cargo_kg")
+
+
+def _sample_column(points: list, time_s: np.ndarray) -> np.ndarray:
+    """Linear between ``[time, value]`` points; a repeated time is a step (right-continuous)."""
+    pts = np.asarray(points, dtype=float)
+    t, v = pts[:, 0], pts[:, 1]
+    # Split at steps so each piece is strictly increasing in time, then interpolate piecewise.
+    out = np.empty_like(time_s)
+    piece_starts = np.flatnonzero(np.r_[True, np.diff(t) == 0.0])
+    piece_ends = np.r_[piece_starts[1:], len(t)]
+    for start, end in zip(piece_starts, piece_ends):  # a handful of pieces, not time steps
+        lo = t[start]
+        hi = t[end - 1] if end < len(t) else np.inf
+        sel = (time_s >= lo) & (time_s < hi) if end < len(t) else time_s >= lo
+        out[sel] = np.interp(time_s[sel], t[start:end], v[start:end])
+    return out
+
+
+def sample_segments(path: str | Path) -> pd.DataFrame:
+    """Sample a ``*.segments.toml`` breakpoint table at its ``dt_s`` into a cycle table."""
+    with open(path, "rb") as fh:
+        spec = tomllib.load(fh)
+    n = int(round(spec["end_s"] / spec["dt_s"])) + 1
+    time_s = np.round(np.arange(n) * spec["dt_s"], 10)
+    table = {"time_s": time_s}
+    for column in CYCLE_COLUMNS[1:]:
+        table[column] = _sample_column(spec[column], time_s)
+    df = pd.DataFrame(table)
+    df["gear"] = df["gear"].round().astype(int)
+    return df
+
+
+def write_cycle_csv(df: pd.DataFrame, path: str | Path, header_comment: str = "") -> None:
+    """Write a cycle table as CSV (units in the column names), rounding to sensible digits."""
+    out = df.copy()
+    for col, digits in (("time_s", 3), ("speed_kmh", 4), ("rolling_resistance", 4),
+                        ("slope", 4), ("pull_n", 1), ("cargo_kg", 1)):
+        out[col] = out[col].round(digits)
+    with open(path, "w", newline="") as fh:
+        if header_comment:
+            fh.write("".join(f"# {line}\n" for line in header_comment.splitlines()))
+        out.to_csv(fh, index=False)
+
+
+@dataclass(frozen=True)
+class RoadLoad:
+    """Wheel demand of a cycle on the intervals between its samples, shape ``(T,)`` each.
+
+    ``wheel_torque_nm`` is the torque the wheels must receive (negative: braking needed),
+    ``wheel_speed_radps`` the wheel speed (magnitude; reverse driving mirrors forward),
+    ``gear_index`` the 0-based gear, ``moving`` False where the vehicle stands still
+    (brakes hold it, the transmission idles).
+    """
+
+    time_s: np.ndarray
+    dt_s: np.ndarray
+    speed_cmd_kmh: np.ndarray
+    wheel_speed_radps: np.ndarray
+    wheel_torque_nm: np.ndarray
+    gear_index: np.ndarray
+    moving: np.ndarray
+
+    @property
+    def steps(self) -> int:
+        return len(self.dt_s)
+
+
+def road_load(cycle: pd.DataFrame, vehicle: Vehicle) -> RoadLoad:
+    """Wheel torque and speed demanded by a cycle, Eq. (24) without its dynamics.
+
+    m_total dv/dt = T_W/r - R m_total g cos(theta) - m_total g sin(theta) - F_pull, solved for
+    T_W with the interval's acceleration, mean speed and its left sample's conditions.
+    Rolling resistance and pull act against the motion; at standstill the brakes hold the
+    vehicle and the transmission carries no torque.
+
+    Returns
+    -------
+    RoadLoad
+        per-interval wheel torque [N m] and wheel speed [rad/s].
+    """
+    t = cycle["time_s"].to_numpy(float)
+    v_signed = cycle["speed_kmh"].to_numpy(float) * KMH_TO_MPS
+    dt = np.diff(t)
+    v_mid_signed = 0.5 * (v_signed[1:] + v_signed[:-1])
+    accel_signed = np.diff(v_signed) / dt
+    direction = np.where(v_mid_signed != 0.0, np.sign(v_mid_signed), np.sign(accel_signed))
+    speed = np.abs(v_mid_signed)
+    accel = accel_signed * direction  # along the direction of travel [m/s2]
+    left = {c: cycle[c].to_numpy()[:-1] for c in CYCLE_COLUMNS[2:]}
+    mass = vehicle.mass_kg + left["cargo_kg"].astype(float)
+    theta = np.arctan(left["slope"].astype(float))
+    g = vehicle.gravity_mps2
+    moving = (speed > 0.0) | (accel > 0.0)
+    # Slope is given for forward travel; reversing climbs down what forward climbs up.
+    grade_force = mass * g * np.sin(theta) * direction
+    resistance = mass * g * left["rolling_resistance"] * np.cos(theta) + left["pull_n"]
+    force = mass * accel + resistance + grade_force
+    r = vehicle.rolling_radius_m
+    return RoadLoad(
+        time_s=t[:-1] + 0.5 * dt,
+        dt_s=dt,
+        speed_cmd_kmh=0.5 * (cycle["speed_kmh"].to_numpy(float)[1:] + cycle["speed_kmh"].to_numpy(float)[:-1]),
+        wheel_speed_radps=speed / r,
+        wheel_torque_nm=np.where(moving, force * r, 0.0),
+        gear_index=left["gear"].astype(np.int64) - 1,
+        moving=moving,
+    )
+
+
+def wheel_energy_kj(load: RoadLoad) -> float:
+    """Net energy the cycle demands at the wheels (E_CW of Eq. 26). [kJ]"""
+    return float(np.sum(load.wheel_torque_nm * load.wheel_speed_radps * load.dt_s) / 1e3)
+
+
+
