@@ -90,7 +90,8 @@ def road_load(cycle: pd.DataFrame, vehicle: Vehicle) -> RoadLoad:
     """Wheel torque and speed demanded by a cycle, Eq. (24) without its dynamics.
 
     m_total dv/dt = T_W/r - R m_total g cos(theta) - m_total g sin(theta) - F_pull, solved for
-    T_W with the interval's acceleration, mean speed and its left sample's conditions.
+    T_W with the interval's acceleration, mean speed and its first sample's conditions (gear:
+    its end sample's).
     Rolling resistance and pull act against the motion; at standstill the brakes hold the
     vehicle and the transmission carries no torque.
 
@@ -108,6 +109,9 @@ def road_load(cycle: pd.DataFrame, vehicle: Vehicle) -> RoadLoad:
     speed = np.abs(v_mid_signed)
     accel = accel_signed * direction  # along the direction of travel [m/s2]
     left = {c: cycle[c].to_numpy()[:-1] for c in CYCLE_COLUMNS[2:]}
+    # An interval runs in the gear of its end sample: a shift at v_shift then happens when the
+    # speed reaches it, not one sample later.
+    left["gear"] = cycle["gear"].to_numpy()[1:]
     mass = vehicle.mass_kg + left["cargo_kg"].astype(float)
     theta = np.arctan(left["slope"].astype(float))
     g = vehicle.gravity_mps2

@@ -1,0 +1,95 @@
+"""The compiled quasi-static kernel: :mod:`pointsolve`'s physics compiled by numba, parallel
+over designs and sequential over steps, accumulating the same sums as the numpy reference
+(:func:`pstopt.simulate.quasistatic.reduce_points`), which tests check it against.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from pstopt.simulate.pointsolve import LOSS_NAMES, make_point_solver
+
+
+@numba.njit(inline="always")
+def _where(cond, a, b):
+    return a if cond else b
+
+
+_solve_point = make_point_solver(
+    _where, math.sqrt, jit=numba.njit(error_model="numpy", inline="always"))
+_N_SUMS = 6 + len(LOSS_NAMES)
+_N_FLAGS = 6
+
+
+@numba.njit(parallel=True, error_model="numpy")  # no cache: it would miss edits to pointsolve
+def _kernel(is_pst, d1, d2, terms1, terms2, gear_ratios, axle, i_o, i1, i2, w_e, max1, max2,
+            max_torque, friction, eta, max_dp, fuel_per_joule, peak_min_power,
+            wheel_torque, wheel_speed, dt, gear, moving):
+    n = is_pst.shape[0]
+    steps = dt.shape[0]
+    sums = np.zeros((n, _N_SUMS))
+    first = np.full((n, _N_FLAGS), -1, np.int64)
+    maxima = np.zeros((n, 5))
+    for j in numba.prange(n):
+        t1 = (terms1[j, 0], terms1[j, 1], terms1[j, 2], terms1[j, 3], terms1[j, 4])
+        t2 = (terms2[j, 0], terms2[j, 1], terms2[j, 2], terms2[j, 3], terms2[j, 4])
+        for k in range(steps):
+            demand = wheel_torque[k]
+            out = _solve_point(is_pst[j], max(demand, 0.0), wheel_speed[k],
+                               gear_ratios[j, gear[k]] * axle[j], w_e[j], d1[j], d2[j], t1, t2,
+                               i_o[j], i1[j], i2[j], eta[0], eta[1], eta[2], eta[3], eta[4])
+            p, x1, x2, w1, w2 = out[0], out[1], out[2], out[3], out[4]
+            engine_torque, delivered = out[7], out[8]
+            valid, ring_reversed = out[18], out[19]
+            h = dt[k]
+            pe = engine_torque * w_e[j]
+            pw = delivered * wheel_speed[k]
+            pb = (delivered - demand) * wheel_speed[k]
+            net = pw - pb
+            sums[j, 0] += max(pe, 0.0) * h
+            sums[j, 1] += min(pe, 0.0) * h
+            sums[j, 2] += max(net, 0.0) * h
+            sums[j, 3] += min(net, 0.0) * h
+            sums[j, 4] += pb * h
+            sums[j, 5] += max(pe + friction[j] * w_e[j], 0.0) * fuel_per_joule * h
+            # Loss powers out[9:18] (a heterogeneous tuple: literal indices only).
+            sums[j, 6] += out[9] * h
+            sums[j, 7] += out[10] * h
+            sums[j, 8] += out[11] * h
+            sums[j, 9] += out[12] * h
+            sums[j, 10] += out[13] * h
+            sums[j, 11] += out[14] * h
+            sums[j, 12] += out[15] * h
+            sums[j, 13] += out[16] * h
+            sums[j, 14] += out[17] * h
+            flags = (p > max_dp, w1 > max1[j], w2 > max2[j], engine_torque > max_torque[j],
+                     (not valid) and moving[k], ring_reversed and moving[k])
+            for f in range(_N_FLAGS):
+                if flags[f] and first[j, f] < 0:
+                    first[j, f] = k
+            maxima[j, 0] = max(maxima[j, 0], p)
+            maxima[j, 1] = max(maxima[j, 1], w1)
+            maxima[j, 2] = max(maxima[j, 2], w2)
+            if pe > peak_min_power:
+                maxima[j, 3] = max(maxima[j, 3], pw / pe)
+            maxima[j, 4] = max(maxima[j, 4], engine_torque / max_torque[j])
+    return sums, first, maxima
+
+
+def run_kernel(arrays: dict, scenario, peak_min_power: float):
+    """Run the compiled kernel on the per-design arrays of ``quasistatic.design_arrays``."""
+    load = scenario.load
+    f = lambda v: np.ascontiguousarray(v, dtype=np.float64)  # noqa: E731
+    engine = scenario.engine
+    return _kernel(
+        np.ascontiguousarray(arrays["is_pst"], dtype=np.bool_), f(arrays["d1"]), f(arrays["d2"]),
+        f(arrays["terms1"]), f(arrays["terms2"]), f(arrays["gear_ratios"]), f(arrays["axle"]),
+        f(arrays["i_o"]), f(arrays["i1"]), f(arrays["i2"]), f(arrays["w_e"]), f(arrays["max1"]),
+        f(arrays["max2"]), f(arrays["max_torque"]), f(arrays["friction"]),
+        f(scenario.driveline.as_tuple()), float(scenario.max_dp_pa),
+        1.0 / (engine.willans_efficiency * engine.fuel_lhv_mj_per_kg * 1e6), float(peak_min_power),
+        f(load.wheel_torque_nm), f(load.wheel_speed_radps), f(load.dt_s),
+        np.ascontiguousarray(load.gear_index, dtype=np.int64), np.ascontiguousarray(load.moving))

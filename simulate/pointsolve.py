@@ -1,0 +1,182 @@
+"""The quasi-static operating point of an HST or PST at one instant, in closed form.
+
+Written once, with the element-wise ``where`` and ``sqrt`` injected, so the same source runs as
+vectorised numpy over ``(designs, steps)`` arrays (the reference) and, compiled by numba, as a
+scalar kernel (:mod:`pstopt.simulate.kernel`). Only arithmetic, ``where`` and ``sqrt`` appear.
+
+Sign conventions: all speeds, torques and dp are magnitudes for forward power flow (engine to
+wheels): Unit 1 pumps, Unit 2 motors. Control (paper Section 4.4): Unit 2 stays at full motoring
+displacement while Unit 1 strokes up (mode A); with Unit 1 at full stroke, Unit 2 de-strokes
+(mode B). With Wilson losses bilinear in (dp, x), each mode is one quadratic in dp.
+"""
+
+from __future__ import annotations
+
+
+def make_point_solver(where, sqrt, jit=lambda f: f):
+    """Build ``solve_point`` from element-wise ``where(cond, a, b)`` and ``sqrt``.
+
+    ``jit`` compiles each inner function (numba's ``njit`` for the kernel, identity for numpy).
+    """
+
+    @jit
+    def quadratic_mode(n0, n1, m0, m1, g0, g1, f0, f1, sign):
+        """Solve x = N/M with x G = F for dp, N, M, G, F affine in dp: (N G = F M).
+
+        Returns the smallest dp >= 0 with 0 <= sign * x <= 1, the x there, and whether such a
+        root exists. ``sign`` is +1 for a unit in its normal role, -1 over centre.
+        """
+        a = n1 * g1 - f1 * m1
+        b = n0 * g1 + n1 * g0 - f0 * m1 - f1 * m0
+        c = n0 * g0 - f0 * m0
+        disc = b * b - 4.0 * a * c
+        real = disc >= 0.0
+        root = sqrt(where(real, disc, 0.0))
+        q = -0.5 * (b + where(b >= 0.0, root, -root))
+        q = where(q == 0.0, -1e-300, q)
+        a_safe = where(a == 0.0, 1e-300, a)
+        r1 = q / a_safe
+        r2 = c / q
+        lo = where(r1 < r2, r1, r2)
+        hi = where(r1 < r2, r2, r1)
+        m_lo = m0 + m1 * lo
+        m_hi = m0 + m1 * hi
+        x_lo = (n0 + n1 * lo) / where(m_lo == 0.0, 1e-300, m_lo)
+        x_hi = (n0 + n1 * hi) / where(m_hi == 0.0, 1e-300, m_hi)
+        ok_lo = real & (lo >= 0.0) & (m_lo != 0.0) & (sign * x_lo >= 0.0) & (sign * x_lo <= 1.0)
+        ok_hi = real & (hi >= 0.0) & (m_hi != 0.0) & (sign * x_hi >= 0.0) & (sign * x_hi <= 1.0)
+        p = where(ok_lo, lo, hi)
+        x = where(ok_lo, x_lo, x_hi)
+        return p, x, ok_lo | ok_hi
+
+    @jit
+    def solve_point(is_pst, wheel_torque, wheel_speed, total_ratio, engine_speed,
+                    d1, d2, w1_terms, w2_terms, i_o, i1, i2,
+                    eta_gear, eta_axle, eta_planet, eta_split1, eta_split2):
+        """Operating point for a wheel demand (HST Eqs. 20-21, PST Eqs. 6, 22-23).
+
+        Parameters
+        ----------
+        wheel_torque, wheel_speed : torque the transmission delivers to the wheels [N m] (>= 0)
+            and wheel speed [rad/s].
+        total_ratio : gearbox ratio times axle ratio, i_g i_axle. [-]
+        engine_speed : engine (PST: carrier) speed. [rad/s]
+        d1, d2 : unit displacements per radian. [m^3/rad]
+        w1_terms, w2_terms : tuples of the Wilson factors of :func:`losses.wilson_terms`.
+        i_o, i1, i2 : planetary ratio (Willis form, Eq. 6) and split gear ratios. [-]
+        eta_* : mesh efficiencies of gearbox, axle, planetary, split gears 1 and 2. [-]
+
+        Returns
+        -------
+        tuple
+            dp [Pa], x1, x2 [-], unit speeds w1, w2 [rad/s], unit shaft torques T1 (into Unit 1)
+            and T2 (out of Unit 2) [N m], engine load torque [N m], the wheel torque delivered
+            (the demand, or the PST's least output torque if that is larger) [N m], the losses as powers [W]
+            (unit 1 torque, unit 1 flow, unit 2 torque, unit 2 flow, gearbox, axle, split gear 1,
+            split gear 2, planetary), a validity flag (a displacement setting follows the demand)
+            and a flag that the PST ring runs backwards (beyond the full mechanical point).
+        """
+        cv1, cf1, ch1, cs1, cb1 = w1_terms
+        cv2, cf2, ch2, cs2, cb2 = w2_terms
+        shaft_speed = total_ratio * wheel_speed  # gearbox input: Unit 2 (HST) or sun (PST)
+        demand_shaft_torque = wheel_torque / (total_ratio * eta_gear * eta_axle)
+
+        # Kinematics: HST Eq. (21); PST Eq. (23) with the Willis equation (6).
+        ring_speed = ((1.0 + i_o) * engine_speed - shaft_speed) / i_o
+        w1 = where(is_pst, ring_speed / i1, engine_speed)
+        w2 = where(is_pst, i2 * shaft_speed, shaft_speed)
+        ring_reversed = is_pst & (ring_speed < 0.0)
+        w1 = where(w1 > 0.0, w1, 0.0)
+
+        # Local bilinear loss coefficients (Wilson): T_L = t0 + tp p + tx x, Q_L = qp p + qxp x p.
+        t01, tp1, tx1, qp1, qxp1 = cv1 * w1, cf1, ch1 * w1 * w1, cs1, cb1 * w1
+        t02, tp2, tx2, qp2, qxp2 = cv2 * w2, cf2, ch2 * w2 * w2, cs2, cb2 * w2
+
+        k1 = i_o * i1 * eta_split1  # Unit 1 torque per unit sun torque (T_R = i_o T_S, Eq. 22)
+        k2 = i2 * eta_split2        # sun torque per unit Unit 2 torque
+
+        # Least output torque of a PST: the drag of Unit 1 reacts on the sun even at dp = 0
+        # (x from the flow ratio at dp = 0). A smaller demand is made up by the brakes.
+        flow_ratio = d2 * w2 / where(d1 * w1 > 0.0, d1 * w1, 1e-300)
+        x1_idle = where(flow_ratio < 1.0, flow_ratio, 1.0)
+        x2_idle = where(flow_ratio < 1.0, 1.0, 1.0 / where(flow_ratio > 0.0, flow_ratio, 1e-300))
+        k2_reverse = i2 / eta_split2  # split gear 2 driven from the sun side
+        min_shaft_torque = (t01 + tx1 * x1_idle) / k1 - k2_reverse * (t02 + tx2 * x2_idle)
+        idle = is_pst & (demand_shaft_torque <= min_shaft_torque)
+        shaft_torque = where(idle, min_shaft_torque, demand_shaft_torque)
+
+        # Mode A: x2 = 1. Unit 2 torque T2 = a2 + b2 p.
+        a2 = -t02 - tx2
+        b2 = d2 - tp2
+        # HST: T2 is the shaft torque, so dp is linear; then x1 from flow continuity.
+        p_hst = (shaft_torque - a2) / b2
+        x1_hst = (d2 * w2 + qxp2 * p_hst + (qp2 + qp1) * p_hst) / where(
+            d1 * w1 - qxp1 * p_hst > 0.0, d1 * w1 - qxp1 * p_hst, 1e-300)
+        # PST: T1 = k1 (T_out - k2 T2) and the pump torque gives x1 = N/M; flow x1 G = F.
+        c0 = k1 * (shaft_torque - k2 * a2)
+        c1 = -k1 * k2 * b2
+        p_pa, x1_pa, ok_pa = quadratic_mode(c0 - t01, c1 - tp1, tx1, d1, d1 * w1, -qxp1,
+                                            d2 * w2, qp2 + qxp2 + qp1, 1.0)
+        p_a = where(is_pst, p_pa, p_hst)
+        x1_a = where(is_pst, x1_pa, x1_hst)
+        ok_a = where(is_pst, ok_pa, (p_hst >= 0.0) & (x1_a <= 1.0))
+
+        # Mode B: x1 = 1. Unit 1 torque T1 = e0 + e1 p; Unit 2 torque T2 = d0 + dd p.
+        e0 = t01 + tx1
+        e1 = d1 + tp1
+        d0 = where(is_pst, (shaft_torque - e0 / k1) / k2, shaft_torque)
+        dd = where(is_pst, -e1 / (k1 * k2), 0.0)
+        f0b = d1 * w1
+        f1b = -(qp1 + qxp1 + qp2)
+        p_b, x2_b, ok_b = quadratic_mode(d0 + t02, dd + tp2, -tx2, d2, d2 * w2, qxp2, f0b, f1b, 1.0)
+        # Mode C (PST near the full mechanical point): Unit 1 at full stroke turns too slowly to
+        # feed the leakage, so Unit 2 goes over centre (x2 < 0) and pumps a little, driven by
+        # the sun shaft through its gear (efficiency now divides); its x-losses use |x2|.
+        d0c = (shaft_torque - e0 / k1) / k2_reverse
+        ddc = -e1 / (k1 * k2_reverse)
+        p_c, x2_c, ok_c = quadratic_mode(d0c + t02, ddc + tp2, tx2, d2, d2 * w2, -qxp2, f0b, f1b,
+                                         -1.0)
+        ok_c = is_pst & ok_c
+
+        use_a = ok_a
+        use_b = where(ok_a, False, ok_b)
+        use_c = where(ok_a | ok_b, False, ok_c)
+        p = where(idle, 0.0, where(use_a, p_a, where(use_c, p_c, p_b)))
+        x1 = where(idle, x1_idle, where(use_a, x1_a, 1.0))
+        x2 = where(idle, x2_idle, where(use_a, 1.0, where(use_c, x2_c, x2_b)))
+        valid = idle | ok_a | ok_b | ok_c
+
+        # Torques and losses at the solution.
+        torque_loss1 = t01 + tp1 * p + tx1 * x1
+        x2_abs = where(x2 < 0.0, -x2, x2)
+        torque_loss2 = t02 + tp2 * p + tx2 * x2_abs
+        flow_loss1 = qp1 * p + qxp1 * x1 * p
+        flow_loss2 = qp2 * p + qxp2 * x2_abs * p
+        t1 = x1 * d1 * p + torque_loss1
+        t2 = x2 * d2 * p - torque_loss2
+        # Split gear 2 efficiency in the direction of its power flow: reversed (Unit 2 driven
+        # by the sun) in mode C and at idle; modes A and B assume Unit 2 drives, which holds
+        # except at a few near-zero-torque points where it errs by (1 - eta) of a tiny torque.
+        k2_actual = where(idle | use_c, k2_reverse, k2)
+        out_power = shaft_torque * shaft_speed
+        loss_gearbox = out_power * (1.0 - eta_gear)
+        loss_axle = out_power * eta_gear * (1.0 - eta_axle)
+        sun_torque = shaft_torque - k2_actual * t2
+        carrier_torque = sun_torque * (1.0 + i_o) / eta_planet  # T_C = (T_S + T_R)/eta_o, Eq. (22)
+        loss_split1 = where(is_pst, t1 * w1 * (1.0 / eta_split1 - 1.0), 0.0)
+        loss_split2 = where(is_pst, t2 * w2 * (1.0 - k2_actual / i2), 0.0)
+        loss_planet = where(is_pst, carrier_torque * engine_speed * (1.0 - eta_planet), 0.0)
+        engine_torque = where(is_pst, carrier_torque, t1)
+        delivered_wheel_torque = shaft_torque * total_ratio * eta_gear * eta_axle
+        return (p, x1, x2, w1, w2, t1, t2, engine_torque, delivered_wheel_torque,
+                torque_loss1 * w1, flow_loss1 * p, torque_loss2 * w2, flow_loss2 * p,
+                loss_gearbox, loss_axle, loss_split1, loss_split2, loss_planet,
+                valid, ring_reversed)
+
+    return solve_point
+
+
+#: Names of the loss powers returned by ``solve_point``, in order. [W]
+LOSS_NAMES = ("unit1_torque", "unit1_flow", "unit2_torque", "unit2_flow",
+              "gearbox", "axle", "split_gear_1", "split_gear_2", "planetary")
+

@@ -1,0 +1,224 @@
+"""The scoring engine: quasi-static (backward) drive-cycle simulation of a batch of designs.
+
+For each design and each interval of the cycle, the wheel demand (Eq. 24) is carried back
+through the gears (Eqs. 20-23, mesh efficiency in the direction of power flow) and the
+hydrostatic circuit (flow continuity with leakage, dp from the torque balance, Eqs. 15-16 in
+steady state) to the engine at the design's constant speed. The operating point has a closed
+form (:mod:`pstopt.simulate.pointsolve`); this module runs it over ``(designs, steps)`` arrays,
+chunked over designs (the numpy reference), or through the compiled kernel
+(:mod:`pstopt.simulate.kernel`), and sums energies, losses and feasibility per design.
+
+Braking: where the cycle needs negative wheel torque, the service brakes take it all and the
+transmission idles at zero torque (reported as ``brake_energy_kj``); feeding it back into engine
+drag is not modelled yet.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from pstopt.domain import DesignBatch, Engine, Vehicle
+from pstopt.simulate.cycles import RoadLoad, road_load
+from pstopt.simulate.losses import wilson_terms
+from pstopt.simulate.pointsolve import LOSS_NAMES, make_point_solver
+from pstopt.units import BAR_TO_PA, RPM_TO_RADPS
+
+solve_point_numpy = make_point_solver(np.where, np.sqrt)
+
+#: Feasibility reasons, in the order of the kernel's flag columns.
+REASONS = ("dp_above_max", "unit1_overspeed", "unit2_overspeed", "engine_torque_above_curve",
+           "displacement_saturated", "ring_reversed")
+REASON_TEXT = {
+    "dp_above_max": "dp above max_dp_bar",
+    "unit1_overspeed": "Unit 1 over its max_speed_rpm",
+    "unit2_overspeed": "Unit 2 over its max_speed_rpm",
+    "engine_torque_above_curve": "engine torque above its full-load curve",
+    "displacement_saturated": "displacement saturated: the cycle cannot be followed",
+    "ring_reversed": "ring gear reverses (beyond the full mechanical point; recirculation not modelled)",
+}
+#: Per-design energy sums, in the order of the kernel's sum columns. [J] (fuel: [kg])
+#: Instants with less engine power are left out of the peak efficiency (idling noise). [W]
+PEAK_EFFICIENCY_MIN_POWER_W = 1.0e3
+SUMS = ("engine_pos", "engine_neg", "wheel_pos", "wheel_neg", "brake", "fuel_kg") + LOSS_NAMES
+
+
+@dataclass(frozen=True)
+class Driveline:
+    """Mesh efficiencies used by the simulation (the paper's Table 1 values). [-]"""
+
+    gearbox: float
+    axle: float
+    planetary: float
+    split_gear_1: float
+    split_gear_2: float
+
+    @classmethod
+    def of(cls, vehicle: Vehicle) -> "Driveline":
+        e = vehicle.efficiency
+        return cls(e.gearbox, e.axle, e.planetary, e.split_gear_1, e.split_gear_2)
+
+    def as_tuple(self) -> tuple[float, ...]:
+        return (self.gearbox, self.axle, self.planetary, self.split_gear_1, self.split_gear_2)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """What a batch is simulated on: the cycle's wheel demand, vehicle limits and the engine."""
+
+    load: RoadLoad
+    max_dp_pa: float
+    driveline: Driveline
+    engine: Engine
+
+    @classmethod
+    def build(cls, cycle: pd.DataFrame, vehicle: Vehicle, engine: Engine) -> "Scenario":
+        return cls(road_load(cycle, vehicle), vehicle.max_dp_pa, Driveline.of(vehicle), engine)
+
+    def max_engine_torque(self, engine_speed_radps: np.ndarray) -> np.ndarray:
+        """Full-load torque T_E,100% at the given speeds (Eq. 13 at full throttle). [N m]"""
+        e = self.engine
+        return np.interp(engine_speed_radps / RPM_TO_RADPS, e.curve_speed_rpm, e.curve_torque_nm)
+
+    def friction_torque(self, engine_speed_radps: np.ndarray) -> np.ndarray:
+        """Engine friction torque T_f = k_f n_E, Eq. (14). [N m]"""
+        return self.engine.friction_torque_per_rpm * engine_speed_radps / RPM_TO_RADPS
+
+
+def design_arrays(batch: DesignBatch, scenario: Scenario) -> dict:
+    """Per-design arrays the solver needs, derived once per batch."""
+    return dict(
+        is_pst=np.asarray(batch.is_pst, bool),
+        d1=batch.displacement1_m3rad, d2=batch.displacement2_m3rad,
+        terms1=wilson_terms(batch.displacement1_m3rad, batch.loss1),
+        terms2=wilson_terms(batch.displacement2_m3rad, batch.loss2),
+        gear_ratios=batch.gear_ratios, axle=batch.axle_ratio,
+        i_o=batch.planetary_ratio, i1=batch.split_ratio_1, i2=batch.split_ratio_2,
+        w_e=batch.engine_speed_radps,
+        max1=batch.max_speed1_radps, max2=batch.max_speed2_radps,
+        max_torque=scenario.max_engine_torque(batch.engine_speed_radps),
+        friction=scenario.friction_torque(batch.engine_speed_radps),
+    )
+
+
+def evaluate_points(arrays: dict, scenario: Scenario, rows: slice) -> dict:
+    """Operating points of designs ``rows`` at every step, as ``(n, T)`` arrays (numpy path)."""
+    a = {k: (v[rows] if np.ndim(v) else v) for k, v in arrays.items()}
+    col = lambda v: np.asarray(v)[:, None]  # noqa: E731  (designs down, steps across)
+    load = scenario.load
+    demand = load.wheel_torque_nm[None, :]
+    trans_torque = np.maximum(demand, 0.0)
+    ratio = a["gear_ratios"][:, load.gear_index] * col(a["axle"])
+    eta = scenario.driveline.as_tuple()
+    out = solve_point_numpy(
+        col(a["is_pst"]), trans_torque, load.wheel_speed_radps[None, :], ratio, col(a["w_e"]),
+        col(a["d1"]), col(a["d2"]),
+        tuple(col(a["terms1"][:, k]) for k in range(5)),
+        tuple(col(a["terms2"][:, k]) for k in range(5)),
+        col(a["i_o"]), col(a["i1"]), col(a["i2"]), *eta)
+    (p, x1, x2, w1, w2, t1, t2, engine_torque, delivered, *losses, valid, ring_reversed) = out
+    engine_power = engine_torque * col(a["w_e"])
+    fuel_rate = np.maximum(engine_power + col(a["friction"] * a["w_e"]), 0.0) / (
+        scenario.engine.willans_efficiency * scenario.engine.fuel_lhv_mj_per_kg * 1e6)
+    moving = load.moving[None, :]
+    flags = np.stack(np.broadcast_arrays(
+        p > scenario.max_dp_pa, w1 > col(a["max1"]), w2 > col(a["max2"]),
+        engine_torque > col(a["max_torque"]), ~valid & moving, ring_reversed & moving), axis=-1)
+    return dict(dp_pa=p, beta1=x1, beta2=-x2, speed1_radps=w1, speed2_radps=w2,
+                unit1_torque_nm=t1, unit2_torque_nm=t2, engine_torque_nm=engine_torque,
+                engine_power_w=engine_power, wheel_power_w=delivered * load.wheel_speed_radps,
+                brake_power_w=(delivered - demand) * load.wheel_speed_radps,
+                fuel_rate_kgps=fuel_rate,
+                engine_load_fraction=engine_torque / col(a["max_torque"]), losses_w=np.stack(losses, axis=-1), flags=flags)
+
+
+def reduce_points(points: dict, dt: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-design sums (:data:`SUMS`), first flagged step per reason (-1: never), and maxima."""
+    pe, pw, pb = points["engine_power_w"], points["wheel_power_w"], points["brake_power_w"]
+    sums = np.column_stack([
+        (np.maximum(pe, 0.0) * dt).sum(1), (np.minimum(pe, 0.0) * dt).sum(1),
+        (np.maximum(pw - pb, 0.0) * dt).sum(1), (np.minimum(pw - pb, 0.0) * dt).sum(1),
+        (pb * dt).sum(1),
+        (points["fuel_rate_kgps"] * dt).sum(1),
+        *(points["losses_w"] * dt[None, :, None]).sum(1).T,
+    ])
+    flags = points["flags"]
+    first = np.where(flags.any(1), flags.argmax(1), -1)
+    driving = pe > PEAK_EFFICIENCY_MIN_POWER_W
+    efficiency = np.where(driving, pw / np.where(driving, pe, 1.0), 0.0)
+    maxima = np.column_stack([points["dp_pa"].max(1), points["speed1_radps"].max(1),
+                              points["speed2_radps"].max(1), efficiency.max(1),
+                              points["engine_load_fraction"].max(1)])
+    return sums, first, maxima
+
+
+def simulate_batch(batch: DesignBatch, scenario: Scenario, *, backend: str = "numba",
+                   chunk: int = 256, names: list[str] | None = None) -> pd.DataFrame:
+    """Score a batch of designs on one cycle; one result row per design.
+
+    Parameters
+    ----------
+    batch : DesignBatch
+        The designs, as arrays.
+    scenario : Scenario
+        Cycle demand, vehicle limits and engine (:meth:`Scenario.build`).
+    backend : {"numba", "numpy"}
+        The compiled kernel (parallel over designs) or the chunked numpy reference.
+    chunk : int
+        Designs per numpy chunk (memory: about 200 bytes x steps x chunk).
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``engine_energy_kj`` (E_CE, positive part of engine brake energy), ``wheel_energy_kj``
+        (E_CW, net), ``wheel_energy_pos_kj``, ``wheel_energy_neg_kj``, ``efficiency`` (Eq. 26,
+        fraction), ``brake_energy_kj``, ``fuel_kg``, ``loss_<part>_kj``, ``max_dp_bar``,
+        ``max_speed1_rpm``, ``max_speed2_rpm``, ``feasible``, ``reasons`` (list of text).
+    """
+    arrays = design_arrays(batch, scenario)
+    dt = scenario.load.dt_s
+    if backend == "numba":
+        from pstopt.simulate.kernel import run_kernel
+        sums, first, maxima = run_kernel(arrays, scenario, PEAK_EFFICIENCY_MIN_POWER_W)
+    elif backend == "numpy":
+        parts = [reduce_points(evaluate_points(arrays, scenario, slice(s, s + chunk)), dt)
+                 for s in range(0, len(batch), chunk)]
+        sums, first, maxima = (np.concatenate(x) for x in zip(*parts))
+    else:
+        raise ValueError(f"unknown backend {backend!r}; use 'numba' or 'numpy'")
+    return results_frame(batch, scenario, sums, first, maxima)
+
+
+def results_frame(batch, scenario, sums, first, maxima) -> pd.DataFrame:
+    """Assemble the per-design results table from the reduced sums."""
+    s = {name: sums[:, k] for k, name in enumerate(SUMS)}
+    kj = 1e-3
+    df = pd.DataFrame({
+        "name": list(batch.names),
+        "architecture": np.where(batch.is_pst, "pst", "hst"),
+        "engine_energy_kj": s["engine_pos"] * kj,
+        "wheel_energy_kj": (s["wheel_pos"] + s["wheel_neg"]) * kj,
+        "wheel_energy_pos_kj": s["wheel_pos"] * kj,
+        "wheel_energy_neg_kj": s["wheel_neg"] * kj,
+        "brake_energy_kj": s["brake"] * kj,
+        "engine_absorbed_kj": -s["engine_neg"] * kj,
+        "fuel_kg": s["fuel_kg"],
+    })
+    df["efficiency"] = df["wheel_energy_kj"] / df["engine_energy_kj"]
+    for name in LOSS_NAMES:
+        df[f"loss_{name}_kj"] = s[name] * kj
+    df["max_dp_bar"] = maxima[:, 0] / BAR_TO_PA
+    df["max_speed1_rpm"] = maxima[:, 1] / RPM_TO_RADPS
+    df["max_speed2_rpm"] = maxima[:, 2] / RPM_TO_RADPS
+    df["peak_efficiency"] = maxima[:, 3]
+    df["max_engine_load"] = maxima[:, 4]
+    times = scenario.load.time_s
+    reasons = []
+    for row in first:  # one short list per design: building result text, not simulating
+        reasons.append([f"{REASON_TEXT[r]} (first at t = {times[k]:.1f} s)"
+                        for r, k in zip(REASONS, row) if k >= 0])
+    df["feasible"] = [not r for r in reasons]
+    df["reasons"] = reasons
+    return df

@@ -1,0 +1,197 @@
+"""Tests of the quasi-static scoring engine: physics identities, hand calculations, the paper."""
+
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from numpy.testing import assert_allclose
+
+from pstopt.catalog import load_catalog
+from pstopt.simulate.batch import batch_from_designs
+from pstopt.simulate.cycles import road_load, sample_segments, wheel_energy_kj
+from pstopt.simulate.losses import unit_efficiency, wilson_losses
+from pstopt.simulate.quasistatic import (LOSS_NAMES, Scenario, design_arrays, evaluate_points,
+                                         simulate_batch)
+
+CAT = load_catalog()
+VEHICLE = CAT.vehicle("paper-10t")
+ENGINE = CAT.engine("jd-4045-90kw")
+CYCLES = ("paper-120s", "short-loading-40s")
+
+
+@pytest.fixture(scope="module")
+def scenarios():
+    return {c: Scenario.build(CAT.cycle(c), VEHICLE, ENGINE) for c in CYCLES}
+
+
+@pytest.fixture(scope="module")
+def paper_results(scenarios):
+    batch = batch_from_designs([CAT.design("paper-hst"), CAT.design("paper-pst")], CAT)
+    return simulate_batch(batch, scenarios["paper-120s"]).set_index("name")
+
+
+def random_designs(n, seed=1):
+    """Random HST and PST designs around the paper's, including some infeasible ones."""
+    rng = np.random.default_rng(seed)
+    base = {"hst": CAT.design("paper-hst"), "pst": CAT.design("paper-pst")}
+    ids = list(CAT.units.index)
+    out = []
+    for k in range(n):
+        arch = "pst" if k % 2 else "hst"
+        d = base[arch]
+        low, high = rng.uniform(14, 26), rng.uniform(3, 6)
+        kw = dict(name=f"r{k}", unit1=str(rng.choice(ids)), unit2=str(rng.choice(ids)),
+                  gearbox_ratios=(low, high), engine_speed_rpm=float(rng.uniform(1800, 2400)))
+        if arch == "pst":
+            kw.update(planetary_ratio=float(rng.uniform(0.6, 1.5)), split_ratio_1=float(rng.uniform(1.0, 2.0)),
+                      split_ratio_2=float(rng.uniform(0.6, 1.6)))
+        out.append(replace(d, **kw))
+    return out
+
+
+# --- loss model --------------------------------------------------------------------------------
+
+def test_wilson_model_matches_published_efficiencies():
+    """REFERENCES.md: 100 cc pump, 2200 rpm, 300 bar, full stroke: volumetric 0.96, mechanical 0.92."""
+    lm = CAT.loss_model("pourmovahed-1992")
+    c = np.array([lm.params[k] for k in ("Cs", "Cv", "Cf", "Ch", "viscosity_pas", "bulk_modulus_pa", "density_kgm3")])
+    d = 100e-6 / (2 * math.pi)
+    w = 2200 * math.pi / 30
+    torque_loss, flow_loss = wilson_losses(d, c, w, 300e5, 1.0)
+    assert_allclose(1 - flow_loss / (d * w), 0.96, atol=0.005)
+    assert_allclose(d * 300e5 / (d * 300e5 + torque_loss), 0.92, atol=0.005)
+    # total efficiency bands at full, half and 20 % displacement (1000-2200 rpm, 100-380 bar)
+    grid = np.meshgrid([1000, 2200], [100, 380])
+    for x, lo, hi in ((1.0, 0.86, 0.91), (0.5, 0.77, 0.85), (0.2, 0.54, 0.70)):
+        eff = unit_efficiency(d, c, grid[0] * math.pi / 30, grid[1] * 1e5, x)
+        assert eff.min() >= lo and eff.max() <= hi + 0.001
+
+
+# --- cycles and road load ---------------------------------------------------------------------
+
+@pytest.mark.parametrize("name", CYCLES)
+def test_shipped_cycle_is_its_segment_table_sampled(name):
+    folder = Path(CAT.root) / "cycles"
+    sampled = sample_segments(folder / f"{name}.segments.toml")
+    shipped = CAT.cycle(name)
+    assert list(shipped.columns) == list(sampled.columns)
+    assert_allclose(shipped.to_numpy(float), sampled.to_numpy(float), atol=1e-3)
+
+
+def test_paper_cycle_wheel_energy_by_hand(scenarios):
+    """Net wheel energy = work against rolling resistance, pull and grade (kinetic energy nets out)."""
+    g, m, m2 = VEHICLE.gravity_mps2, VEHICLE.mass_kg, VEHICLE.mass_kg + 3000
+    accel_dist = lambda v_kmh, t: 0.5 * v_kmh / 3.6 * t  # noqa: E731
+    phase1 = (m * g * 0.015 * (accel_dist(40, 25) + 40 / 3.6 * 10) + m * g * 0.08 * accel_dist(40, 25))
+    d2 = accel_dist(5, 10) + 5 / 3.6 * 10 + accel_dist(5, 5)
+    theta = math.atan(0.3)
+    phase2 = (m2 * g * 0.08 + 25000) * d2 + m2 * g * (0.08 * math.cos(theta) + math.sin(theta)) * d2
+    assert_allclose(wheel_energy_kj(scenarios["paper-120s"].load), (phase1 + phase2) / 1e3, rtol=1e-6)
+
+
+def test_road_load_cruise_and_slope_by_hand(scenarios):
+    load = scenarios["paper-120s"].load
+    r = VEHICLE.rolling_radius_m
+    cruise = (load.time_s > 26) & (load.time_s < 34)
+    assert_allclose(load.wheel_torque_nm[cruise], VEHICLE.mass_kg * 9.81 * 0.015 * r)
+    climb = (load.time_s > 106) & (load.time_s < 114)
+    theta = math.atan(0.3)
+    assert_allclose(load.wheel_torque_nm[climb], 13000 * 9.81 * (0.08 * math.cos(theta) + math.sin(theta)) * r)
+    # Table 2 scenario III reappears as the peak demand (with a = 5 km/h in 10 s)
+    assert_allclose(load.wheel_torque_nm.max(), 13000 * (9.81 * (0.08 * math.cos(theta) + math.sin(theta)) + 5 / 36) * r)
+
+
+# --- solver identities ------------------------------------------------------------------------
+
+@pytest.mark.parametrize("cycle", CYCLES)
+def test_energy_balance_closes_for_random_designs(scenarios, cycle):
+    """Engine energy = net wheel energy + losses + brake energy, to 0.1 % for every design."""
+    r = simulate_batch(batch_from_designs(random_designs(40), CAT), scenarios[cycle])
+    losses = r[[f"loss_{n}_kj" for n in LOSS_NAMES]].sum(axis=1)
+    supplied = r["engine_energy_kj"] - r["engine_absorbed_kj"]
+    consumed = r["wheel_energy_kj"] + losses + r["brake_energy_kj"]
+    ok = r["reasons"].map(lambda rs: not any("saturated" in s or "ring" in s for s in rs))
+    assert ok.sum() >= 10
+    assert_allclose(supplied[ok], consumed[ok], rtol=1e-3)
+
+
+@pytest.mark.parametrize("cycle", CYCLES)
+def test_operating_points_satisfy_flow_torque_and_willis(scenarios, cycle):
+    """Re-check every solved point with the loss model evaluated directly (not the solver's terms)."""
+    sc = scenarios[cycle]
+    designs = random_designs(12, seed=3) + [CAT.design("paper-hst"), CAT.design("paper-pst")]
+    batch = batch_from_designs(designs, CAT)
+    arrays = design_arrays(batch, sc)
+    pts = evaluate_points(arrays, sc, slice(0, len(designs)))
+    valid = ~pts["flags"][..., 4] & ~pts["flags"][..., 5]
+    col = lambda v: np.asarray(v)[:, None]  # noqa: E731
+    p, x1, x2 = pts["dp_pa"], pts["beta1"], -pts["beta2"]
+    w1, w2 = pts["speed1_radps"], pts["speed2_radps"]
+    d1, d2 = col(batch.displacement1_m3rad), col(batch.displacement2_m3rad)
+    tl1, ql1 = wilson_losses(d1, batch.loss1[:, None, :], w1, p, x1)
+    tl2, ql2 = wilson_losses(d2, batch.loss2[:, None, :], w2, p, x2)
+    flow_out = x1 * d1 * w1 - ql1
+    flow_in = x2 * d2 * w2 + ql2
+    scale = np.maximum(np.abs(flow_in), 1e-6)
+    assert np.all(np.abs(flow_out - flow_in)[valid] / scale[valid] < 1e-6)
+    assert_allclose(pts["unit1_torque_nm"][valid], (x1 * d1 * p + tl1)[valid], rtol=1e-9, atol=1e-9)
+    assert_allclose(pts["unit2_torque_nm"][valid], (x2 * d2 * p - tl2)[valid], rtol=1e-9, atol=1e-9)
+    # Willis equation (6) for the PSTs: n_S + i_o n_R - (1 + i_o) n_C = 0
+    pst = batch.is_pst
+    load = sc.load
+    ratio = batch.gear_ratios[:, load.gear_index] * col(batch.axle_ratio)
+    n_s = ratio * load.wheel_speed_radps[None, :]
+    n_r = w1 * col(batch.split_ratio_1)
+    resid = n_s + col(batch.planetary_ratio) * n_r - (1 + col(batch.planetary_ratio)) * col(batch.engine_speed_radps)
+    ok = valid & pst[:, None]
+    assert np.abs(resid[ok]).max() < 1e-9 * col(batch.engine_speed_radps).max()
+
+
+def test_numba_kernel_matches_numpy_reference(scenarios):
+    batch = batch_from_designs(random_designs(64, seed=7), CAT)
+    for cycle in CYCLES:
+        fast = simulate_batch(batch, scenarios[cycle], backend="numba")
+        ref = simulate_batch(batch, scenarios[cycle], backend="numpy", chunk=16)
+        num = fast.select_dtypes("number").columns
+        assert_allclose(fast[num].to_numpy(), ref[num].to_numpy(), rtol=1e-9, atol=1e-9)
+        assert (fast["reasons"] == ref["reasons"]).all()
+        assert (fast["feasible"] == ref["feasible"]).all()
+
+
+def test_infeasible_design_is_a_result_with_reasons(scenarios):
+    tiny = replace(CAT.design("paper-hst"), name="tiny", unit1="S90-042", unit2="S90-042")
+    r = simulate_batch(batch_from_designs([tiny], CAT), scenarios["paper-120s"]).iloc[0]
+    assert not r["feasible"]
+    assert any("dp above max_dp_bar" in s and "first at t =" in s for s in r["reasons"])
+
+
+# --- agreement with the paper (Table 8 and Section 5.2), default loss model, no tuning ----------
+
+def test_table8_efficiencies_and_saving(paper_results):
+    hst, pst = paper_results.loc["paper-hst"], paper_results.loc["paper-pst"]
+    assert abs(hst["efficiency"] - 0.709) <= 0.03
+    assert abs(pst["efficiency"] - 0.766) <= 0.03
+    saving = 1 - pst["engine_energy_kj"] / hst["engine_energy_kj"]
+    assert abs(saving - 0.098) <= 0.03
+    assert pst["feasible"]
+
+
+def test_displacements_as_section_5_2(scenarios):
+    sc = scenarios["paper-120s"]
+    batch = batch_from_designs([CAT.design("paper-hst"), CAT.design("paper-pst")], CAT)
+    pts = evaluate_points(design_arrays(batch, sc), sc, slice(0, 2))
+    t = sc.load.time_s
+    cruise = (t > 26) & (t < 34)
+    assert np.all((pts["beta2"][1, cruise] <= -0.05) & (pts["beta2"][1, cruise] >= -0.30))
+    phase2_steady = ((t > 76) & (t < 84)) | ((t > 106) & (t < 114))
+    assert_allclose(pts["beta1"][1, phase2_steady], 1.0)
+    assert np.all((pts["beta2"][1, phase2_steady] <= -0.45) & (pts["beta2"][1, phase2_steady] >= -0.85))
+    assert_allclose(pts["beta2"][0, phase2_steady], -1.0)
+    # sequential control: Unit 1 strokes first (Unit 2 at full), then Unit 2 de-strokes
+    start = (t > 0) & (t < 6)
+    b1, b2 = pts["beta1"][1, start], pts["beta2"][1, start]
+    stroking = b1 < 1.0
+    assert np.all(b2[stroking] == -1.0) and np.all(np.diff(b1[stroking]) >= -1e-9)
