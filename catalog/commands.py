@@ -1,0 +1,185 @@
+"""``pstopt catalog``: check a catalogue folder and list what it holds.
+
+Each subcommand is an ``add_*`` function in :data:`SUBCOMMANDS`; to add one, write a function
+that adds its parser to the ``catalog`` subparsers (with ``set_defaults(handler=...)``, the
+handler returning an exit code) and append it there.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from pathlib import Path
+
+LIST_KINDS = ("units", "engines", "vehicles", "cycles", "designs", "loss-models")
+
+
+def _root(path: str | None) -> Path:
+    from pstopt.catalog.loader import DEFAULT_CATALOG_DIR
+    return DEFAULT_CATALOG_DIR if path is None else Path(path)
+
+
+def _plural(count: int, word: str) -> str:
+    return f"{count} {word}" if count == 1 else f"{count} {word}s"
+
+
+def _relative(problem, root: Path):
+    """The problem with its file named relative to the catalogue folder, where it is inside."""
+    path = Path(problem.file)
+    if root not in path.parents:
+        return problem
+    return dataclasses.replace(problem, file=str(path.relative_to(root)))
+
+
+# --- check -----------------------------------------------------------------------------------
+
+def check(args: argparse.Namespace) -> int:
+    """Validate a catalogue folder: every problem one per line and exit code 1, or a summary."""
+    from pstopt.catalog.validate import read_catalog
+    root = _root(args.dir)
+    contents = read_catalog(root)
+    if contents.problems:
+        for problem in contents.problems:
+            print(_relative(problem, root))
+        print(f"{_plural(len(contents.problems), 'problem')} in catalog {root}", file=sys.stderr)
+        return 1
+    counts = [_plural(contents.count(kind), word) for kind, word in [
+        ("units", "unit"), ("engines", "engine"), ("loss_models", "loss model"),
+        ("vehicles", "vehicle"), ("designs", "design"), ("cycles", "cycle")]]
+    print(f"catalog OK: {', '.join(counts)} ({root})")
+    return 0
+
+
+def add_check(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "check", help="validate a catalogue folder and report every problem",
+        description="Validate every file of a catalogue folder. Prints each problem as "
+                    "'file:line: column: what is wrong (found X)' and exits 1, "
+                    "or a summary and exits 0.")
+    parser.add_argument("dir", nargs="?", metavar="DIR",
+                        help="catalogue folder (default: the embedded one)")
+    parser.set_defaults(handler=check)
+
+
+# --- list ------------------------------------------------------------------------------------
+
+def _rows(catalog, kind: str) -> list[dict]:
+    """One plain dict per item of a kind, for the table and for --json."""
+    if kind == "units":
+        return catalog.units.reset_index(drop=True).to_dict(orient="records")
+    if kind == "cycles":
+        rows = []
+        for name in catalog.names("cycles"):
+            cycle = catalog.cycle(name)
+            rows.append({"name": name, "samples": len(cycle),
+                         "duration_s": float(cycle["time_s"].iloc[-1]),
+                         "max_speed_kmh": float(cycle["speed_kmh"].abs().max()),
+                         "gears": sorted(int(g) for g in cycle["gear"].unique())})
+        return rows
+    load = {"engines": catalog.engine, "vehicles": catalog.vehicle, "designs": catalog.design,
+            "loss-models": catalog.loss_model}[kind]
+    return [dataclasses.asdict(load(name)) for name in catalog.names(kind)]
+
+
+# Columns shown in the table per kind, as (field, header); --json gives every field.
+TABLE_COLUMNS = {
+    "units": [("id", "id"), ("displacement_cc", "displ. [cc]"),
+              ("max_speed_rpm", "max speed [rpm]"), ("rated_speed_rpm", "rated speed [rpm]"),
+              ("max_pressure_bar", "max p [bar]"),
+              ("torque_nm_per_bar", "torque [N m/bar]"), ("inertia_kgm2", "inertia [kg m2]"),
+              ("mass_kg", "mass [kg]"), ("cost", "rel. cost [-]"), ("loss_model", "loss model")],
+    "engines": [("name", "name"), ("rated_power_kw", "rated power [kW]"),
+                ("rated_speed_rpm", "rated speed [rpm]"), ("low_idle_rpm", "low idle [rpm]"),
+                ("high_idle_rpm", "high idle [rpm]"), ("description", "description")],
+    "vehicles": [("name", "name"), ("mass_kg", "mass [kg]"), ("max_cargo_kg", "max cargo [kg]"),
+                 ("max_speed_kmh", "max speed [km/h]"), ("rated_power_kw", "rated power [kW]"),
+                 ("description", "description")],
+    "cycles": [("name", "name"), ("samples", "samples"), ("duration_s", "duration [s]"),
+               ("max_speed_kmh", "max speed [km/h]"), ("gears", "gears")],
+    "designs": [("name", "name"), ("architecture", "arch."), ("unit1", "unit 1"),
+                ("unit2", "unit 2"), ("gearbox_ratios", "gearbox [-]"), ("axle_ratio", "axle [-]"),
+                ("planetary_ratio", "i_o [-]"), ("split_ratio_1", "i1 [-]"),
+                ("split_ratio_2", "i2 [-]"),
+                ("engine", "engine"), ("engine_speed_rpm", "engine speed [rpm]")],
+    "loss-models": [("name", "name"), ("form", "form"), ("params", "parameters"),
+                    ("source", "source")],
+}
+
+
+def _cell(value) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, float):
+        return f"{value:g}"
+    if isinstance(value, (list, tuple)):
+        return ", ".join(_cell(v) for v in value)
+    if isinstance(value, dict):
+        return ", ".join(f"{k}={_cell(v)}" for k, v in value.items())
+    return str(value)
+
+
+def list_items(args: argparse.Namespace) -> int:
+    """Print the items of one kind as a table (or JSON); without a kind, the names of everything."""
+    from rich.console import Console
+    from rich.markup import escape
+    from rich.table import Table
+
+    from pstopt.catalog.loader import load_catalog
+    catalog = load_catalog(_root(args.catalog))
+    if args.kind is None:
+        names = {kind: catalog.names(kind) for kind in LIST_KINDS}
+        if args.json:
+            print(json.dumps(names, indent=2))
+            return 0
+        table = Table(title=escape(f"catalog {catalog.root}"))
+        for column in ("kind", "count", "names"):
+            table.add_column(column)
+        for kind, found in names.items():
+            table.add_row(kind, str(len(found)), escape(", ".join(found) or "-"))
+    else:
+        rows = _rows(catalog, args.kind)
+        if args.json:
+            print(json.dumps(rows, indent=2, default=str))
+            return 0
+        table = Table(title=escape(f"{args.kind} in {catalog.root}"))
+        columns = TABLE_COLUMNS[args.kind]
+        for name, header in columns:
+            table.add_column(escape(header), overflow="fold", no_wrap=name in ("id", "name"))
+        for row in rows:
+            table.add_row(*(escape(_cell(row.get(name))) for name, _ in columns))
+    Console().print(table)
+    return 0
+
+
+def add_list(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "list", help="list the units, engines, vehicles, ... of a catalogue",
+        description="List the items of a catalogue (of every kind when none is given).")
+    parser.add_argument("kind", nargs="?", choices=LIST_KINDS, help="what to list")
+    parser.add_argument("--catalog", metavar="DIR",
+                        help="catalogue folder (default: the embedded one)")
+    parser.add_argument("--json", action="store_true",
+                        help="machine-readable JSON instead of a table")
+    parser.set_defaults(handler=list_items)
+
+
+# --- registration ----------------------------------------------------------------------------
+
+SUBCOMMANDS = [add_check, add_list]
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "catalog", help="check and list the catalogue: units, engines, vehicles, cycles, designs",
+        description="Check a catalogue folder and list what it holds.")
+
+    def usage(args: argparse.Namespace) -> int:
+        parser.print_help()
+        return 2
+
+    parser.set_defaults(handler=usage)
+    sub = parser.add_subparsers(dest="catalog_command", metavar="SUBCOMMAND")
+    for add in SUBCOMMANDS:
+        add(sub)
