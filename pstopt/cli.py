@@ -17,7 +17,7 @@ from pstopt.errors import InputError
 # Modules that contribute subcommands, in the order they appear in --help.
 COMMAND_MODULES = (
     "pstopt.sizing.commands",
-    "pstopt.simulate.commands",
+    "pstopt.studies.simulate_cmd",
     "pstopt.studies.commands",
     "pstopt.reports.commands",
     "pstopt.catalog.commands",

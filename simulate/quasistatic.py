@@ -154,7 +154,11 @@ def reduce_points(points: dict, dt: np.ndarray) -> tuple[np.ndarray, np.ndarray,
     return sums, first, maxima
 
 
-def simulate_batch(batch: DesignBatch, scenario: Scenario, *, backend: str = "numba",
+#: Below this many design-steps the numpy path beats the kernel's one-off compile time.
+AUTO_NUMBA_MIN_DESIGN_STEPS = 2_000_000
+
+
+def simulate_batch(batch: DesignBatch, scenario: Scenario, *, backend: str = "auto",
                    chunk: int = 256, names: list[str] | None = None) -> pd.DataFrame:
     """Score a batch of designs on one cycle; one result row per design.
 
@@ -164,8 +168,9 @@ def simulate_batch(batch: DesignBatch, scenario: Scenario, *, backend: str = "nu
         The designs, as arrays.
     scenario : Scenario
         Cycle demand, vehicle limits and engine (:meth:`Scenario.build`).
-    backend : {"numba", "numpy"}
-        The compiled kernel (parallel over designs) or the chunked numpy reference.
+    backend : {"auto", "numba", "numpy"}
+        The compiled kernel (parallel over designs), the chunked numpy reference, or "auto":
+        the kernel for batches above :data:`AUTO_NUMBA_MIN_DESIGN_STEPS`.
     chunk : int
         Designs per numpy chunk (memory: about 200 bytes x steps x chunk).
 
@@ -179,6 +184,9 @@ def simulate_batch(batch: DesignBatch, scenario: Scenario, *, backend: str = "nu
     """
     arrays = design_arrays(batch, scenario)
     dt = scenario.load.dt_s
+    if backend == "auto":
+        big = len(batch) * scenario.load.steps >= AUTO_NUMBA_MIN_DESIGN_STEPS
+        backend = "numba" if big else "numpy"
     if backend == "numba":
         from pstopt.simulate.kernel import run_kernel
         sums, first, maxima = run_kernel(arrays, scenario, PEAK_EFFICIENCY_MIN_POWER_W)
@@ -187,7 +195,7 @@ def simulate_batch(batch: DesignBatch, scenario: Scenario, *, backend: str = "nu
                  for s in range(0, len(batch), chunk)]
         sums, first, maxima = (np.concatenate(x) for x in zip(*parts))
     else:
-        raise ValueError(f"unknown backend {backend!r}; use 'numba' or 'numpy'")
+        raise ValueError(f"unknown backend {backend!r}; use 'auto', 'numba' or 'numpy'")
     return results_frame(batch, scenario, sums, first, maxima)
 
 
@@ -222,3 +230,31 @@ def results_frame(batch, scenario, sums, first, maxima) -> pd.DataFrame:
     df["feasible"] = [not r for r in reasons]
     df["reasons"] = reasons
     return df
+
+
+def trace(batch: DesignBatch, scenario: Scenario, index: int = 0) -> pd.DataFrame:
+    """Per-step time trace of one design of a batch (the quasi-static speed equals the command).
+
+    Columns: ``time_s, speed_cmd_kmh, speed_kmh, gear, beta1, beta2, dp_bar, engine_speed_rpm,
+    engine_power_kw, wheel_power_kw, unit2_torque_nm, efficiency`` (instantaneous, Eq. 25).
+    """
+    arrays = design_arrays(batch, scenario)
+    pts = {k: v[0] for k, v in evaluate_points(arrays, scenario, slice(index, index + 1)).items()}
+    load = scenario.load
+    pe = pts["engine_power_w"]
+    pw = pts["wheel_power_w"] - pts["brake_power_w"]
+    driving = pe > PEAK_EFFICIENCY_MIN_POWER_W
+    return pd.DataFrame({
+        "time_s": load.time_s,
+        "speed_cmd_kmh": load.speed_cmd_kmh,
+        "speed_kmh": load.speed_cmd_kmh,
+        "gear": load.gear_index + 1,
+        "beta1": pts["beta1"],
+        "beta2": pts["beta2"],
+        "dp_bar": pts["dp_pa"] / BAR_TO_PA,
+        "engine_speed_rpm": np.full(load.steps, batch.engine_speed_radps[index] / RPM_TO_RADPS),
+        "engine_power_kw": pe / 1e3,
+        "wheel_power_kw": pw / 1e3,
+        "unit2_torque_nm": pts["unit2_torque_nm"],
+        "efficiency": np.where(driving, pw / np.where(driving, pe, 1.0), np.nan),
+    })

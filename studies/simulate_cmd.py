@@ -1,0 +1,77 @@
+"""``pstopt simulate``: score reference or user designs on a drive cycle."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "simulate", help="simulate designs over a drive cycle (engine energy, efficiency, losses)",
+        description="Quasi-static drive-cycle simulation of one or more designs. Energies in kJ, "
+                    "dp in bar, speeds in rpm; efficiency is Eq. (26) as a fraction.")
+    p.add_argument("--design", action="append", required=True, metavar="NAME|PATH",
+                   help="design file or catalogue name (repeat for several)")
+    p.add_argument("--cycle", default="paper-120s", metavar="NAME|PATH", help="drive cycle (default paper-120s)")
+    p.add_argument("--vehicle", metavar="NAME|PATH", help="vehicle (default: the design's own, else paper-10t)")
+    p.add_argument("--catalog", metavar="DIR", help="catalogue folder (default: the embedded one)")
+    p.add_argument("--model", choices=["quasistatic"], default="quasistatic", help="simulation model")
+    p.add_argument("--json", action="store_true", help="print the results as JSON")
+    p.add_argument("--trace", metavar="OUT.csv", help="write the per-step trace of the (first) design")
+    p.add_argument("--plot", metavar="OUT.png", help="draw the paper's Figs. 10-14 for the designs")
+    p.set_defaults(handler=run)
+
+
+def run(args) -> int:
+    from pstopt.catalog import load_catalog
+    from pstopt.simulate.batch import batch_from_designs
+    from pstopt.simulate.quasistatic import Scenario, simulate_batch, trace
+
+    catalog = load_catalog(args.catalog)
+    designs = [catalog.design(d) for d in args.design]
+    vehicle = catalog.vehicle(args.vehicle or designs[0].vehicle or "paper-10t")
+    engine = catalog.engine(designs[0].engine)
+    scenario = Scenario.build(catalog.cycle(args.cycle), vehicle, engine)
+    batch = batch_from_designs(designs, catalog)
+    results = simulate_batch(batch, scenario)
+    traces = {d.name: trace(batch, scenario, k) for k, d in enumerate(designs)} if (args.trace or args.plot) else {}
+    if args.trace:
+        traces[designs[0].name].to_csv(args.trace, index=False, float_format="%.6g")
+    if args.plot:
+        from pstopt.reports.figures import plot_traces
+        plot_traces(traces, args.plot, title=f"{', '.join(traces)} on {args.cycle} (quasi-static)")
+    if args.json:
+        records = results.to_dict(orient="records")
+        out = records[0] if len(records) == 1 else records
+        json.dump(out, sys.stdout, indent=2, default=float)
+        print()
+        return 0
+    print_results(results, args.cycle)
+    for path in (args.trace, args.plot):
+        if path:
+            print(f"wrote {path}")
+    return 0
+
+
+def print_results(results, cycle_name: str) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title=f"Quasi-static results on {cycle_name}")
+    table.add_column("quantity")
+    for name in results["name"]:
+        table.add_column(str(name), justify="right")
+    skip = {"name", "reasons"}
+    for col in results.columns:
+        if col in skip:
+            continue
+        cells = []
+        for v in results[col]:
+            cells.append(f"{v:.4g}" if isinstance(v, float) else str(v))
+        table.add_row(col, *cells)
+    console = Console()
+    console.print(table)
+    for _, row in results.iterrows():
+        if row["reasons"]:
+            console.print(f"[bold]{row['name']}[/bold] infeasible: " + "; ".join(row["reasons"]))
