@@ -156,8 +156,8 @@ def read_table(path: Path, model: type[pa.DataFrameModel],
         problems.append(Problem(where, header_line, name, "column appears more than once"))
     if duplicated:
         return None, problems
-    if not rows:
-        return None, problems + [Problem(where, header_line, None, "no data rows")]
+    if not rows:  # (rows with the wrong number of fields are reported already)
+        return None, problems or [Problem(where, header_line, None, "no data rows")]
 
     raw = pd.DataFrame([cells for _, cells in rows], columns=header, dtype="str",
                        index=pd.Index([line for line, _ in rows], name="line"))
@@ -333,19 +333,23 @@ def read_item(kind: str, path: Path, references: References | None = None,
     else:
         data, problems = read_toml(path, schemas.TOML_SPECS[kind], references, expect_name)
         if kind == "engines" and data is not None and "full_load_curve" in data:
-            curve, more = read_table(path.parent / data["full_load_curve"], EngineCurveTable)
+            curve, more = _engine_curve(path, data)
             problems += more
-            if curve is not None and not more:
-                problems += _curve_covers_idle(path, data, curve)
-                data["full_load_curve"] = curve
+            data["full_load_curve"] = curve
     return (None if problems else data), problems
 
 
-def _curve_covers_idle(path: Path, engine: dict, curve: pd.DataFrame) -> list[Problem]:
-    """The full-load curve must span the engine's speed range, low idle to high idle."""
-    low, high = curve["speed_rpm"].min(), curve["speed_rpm"].max()
+def _engine_curve(path: Path, engine: dict) -> tuple[pd.DataFrame | None, list[Problem]]:
+    """The engine's full-load curve, which must span its speeds from low idle to high idle."""
     lines = key_lines(path.read_text(encoding="utf-8-sig"))
-    where, problems = str(path), []
+    where, name = str(path), engine["full_load_curve"]
+    if not (path.parent / name).is_file():
+        return None, [Problem(where, lines.get("full_load_curve"), "full_load_curve",
+                              "file not found beside this file", name)]
+    curve, problems = read_table(path.parent / name, EngineCurveTable)
+    if curve is None or problems:
+        return None, problems
+    low, high = curve["speed_rpm"].min(), curve["speed_rpm"].max()
     if "low_idle_rpm" in engine and engine["low_idle_rpm"] < low:
         problems.append(Problem(where, lines.get("low_idle_rpm"), "low_idle_rpm",
                                 f"below the full-load curve, which starts at {low:g} rpm",
@@ -354,7 +358,7 @@ def _curve_covers_idle(path: Path, engine: dict, curve: pd.DataFrame) -> list[Pr
         problems.append(Problem(where, lines.get("high_idle_rpm"), "high_idle_rpm",
                                 f"above the full-load curve, which ends at {high:g} rpm",
                                 engine["high_idle_rpm"]))
-    return problems
+    return curve, problems
 
 
 def item_paths(root: Path, kind: str) -> dict[str, Path]:

@@ -279,6 +279,18 @@ def test_design_rules(catalog_copy, capsys):
         in lines
 
 
+def test_engine_curve_must_exist_and_span_idle_speeds(catalog_copy, capsys):
+    engine = catalog_copy / "engines" / "jd-4045-90kw.toml"
+    edit(engine, "low_idle_rpm = 850.0", "low_idle_rpm = 750.0")
+    code, lines = check(catalog_copy, capsys)
+    assert lines == ["engines/jd-4045-90kw.toml:9: low_idle_rpm: below the full-load curve, "
+                     "which starts at 800 rpm (found 750.0)"]
+    edit(engine, '"jd-4045-90kw.csv"', '"jd-4045.csv"')
+    code, lines = check(catalog_copy, capsys)
+    assert lines == ["engines/jd-4045-90kw.toml:6: full_load_curve: file not found beside this "
+                     "file (found 'jd-4045.csv')"]
+
+
 def test_cycle_is_validated(catalog_copy, capsys):
     (catalog_copy / "cycles" / "mine.csv").write_text(GOOD_CYCLE)
     cycle = load_catalog(catalog_copy).cycle("mine")
