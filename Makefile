@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test setup clean
+.PHONY: demo test bench setup clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -14,11 +14,18 @@ $(STAMP): pyproject.toml
 
 setup: $(STAMP)
 
+# Until the optimisation study exists: the paper's sizing, then both paper designs on its cycle.
 demo: $(STAMP)
 	$(BIN)/pstopt size --vehicle paper-10t
+	mkdir -p results
+	$(BIN)/pstopt simulate --design paper-hst --design paper-pst --cycle paper-120s \
+		--plot results/paper-designs.png --trace results/paper-pst-trace.csv
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
+
+bench: $(STAMP)
+	$(BIN)/pstopt bench
 
 clean:
 	rm -rf $(VENV) results build *.egg-info
