@@ -165,9 +165,30 @@ def add_list(subparsers) -> None:
     parser.set_defaults(handler=list_items)
 
 
+def plot_unit(args: argparse.Namespace) -> int:
+    from pstopt.catalog import load_catalog
+    from pstopt.reports.unit_map import plot_unit_map  # the figure belongs to the reports layer
+
+    plot_unit_map(load_catalog(args.catalog), args.id, args.out, pump=not args.motor)
+    print(f"wrote {args.out}")
+    return 0
+
+
+def add_plot_unit(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "plot-unit", help="draw the efficiency map of a unit from its loss model",
+        description="Total efficiency of a catalogue unit over speed [rpm] x dp [bar] at several "
+                    "displacements, from the unit's loss model.")
+    parser.add_argument("id", help="unit id, e.g. S90-075")
+    parser.add_argument("--out", required=True, metavar="MAP.png", help="where to write the figure")
+    parser.add_argument("--motor", action="store_true", help="motor efficiency instead of pump")
+    parser.add_argument("--catalog", metavar="DIR", help="catalogue folder (default: the embedded one)")
+    parser.set_defaults(handler=plot_unit)
+
+
 # --- registration ----------------------------------------------------------------------------
 
-SUBCOMMANDS = [add_check, add_list]
+SUBCOMMANDS = [add_check, add_list, add_plot_unit]
 
 
 def register(subparsers) -> None:

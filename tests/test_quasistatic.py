@@ -195,3 +195,35 @@ def test_displacements_as_section_5_2(scenarios):
     b1, b2 = pts["beta1"][1, start], pts["beta2"][1, start]
     stroking = b1 < 1.0
     assert np.all(b2[stroking] == -1.0) and np.all(np.diff(b1[stroking]) >= -1e-9)
+
+
+# --- command line -----------------------------------------------------------------------------
+
+def test_simulate_cli_json_trace_and_plot(tmp_path, capsys):
+    import json
+
+    from pstopt.cli import main
+
+    trace_csv, plot_png = tmp_path / "t.csv", tmp_path / "f.png"
+    assert main(["simulate", "--design", "paper-pst", "--json", "--trace", str(trace_csv),
+                 "--plot", str(plot_png)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    for key in ("engine_energy_kj", "wheel_energy_kj", "efficiency", "feasible", "reasons", "max_dp_bar"):
+        assert key in out
+    tr = pd.read_csv(trace_csv)
+    assert list(tr.columns) == ["time_s", "speed_cmd_kmh", "speed_kmh", "gear", "beta1", "beta2", "dp_bar",
+                                "engine_speed_rpm", "engine_power_kw", "wheel_power_kw", "unit2_torque_nm",
+                                "efficiency"]
+    assert len(tr) == 1200 and plot_png.stat().st_size > 10_000
+    # the trace integrates to the reported energies
+    assert_allclose((tr["engine_power_kw"] * 0.1).sum(), out["engine_energy_kj"], rtol=1e-6)
+
+
+def test_plot_unit_cli_and_unknown_id(tmp_path, capsys):
+    from pstopt.cli import main
+
+    assert main(["catalog", "plot-unit", "S90-075", "--out", str(tmp_path / "m.png")]) == 0
+    assert (tmp_path / "m.png").stat().st_size > 10_000
+    assert main(["catalog", "plot-unit", "S90-999", "--out", str(tmp_path / "x.png")]) == 1
+    err = capsys.readouterr().err
+    assert "S90-999" in err and "known ids" in err and "Traceback" not in err
