@@ -19,7 +19,7 @@ demo: $(STAMP)
 	$(BIN)/pstopt size --vehicle paper-10t
 	mkdir -p results
 	$(BIN)/pstopt simulate --design paper-hst --design paper-pst --cycle paper-120s \
-		--plot results/paper-designs.png --trace results/paper-pst-trace.csv
+		--plot results/paper-designs.png --trace results/paper-hst-trace.csv
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
