@@ -1,1 +1,14 @@
-"""sizing layer."""
+"""Sizing layer: the paper's Section 3 (Eqs. 1-11) over a whole catalogue, and unit selection.
+
+Modules, in the order of the procedure:
+
+- :mod:`~pstopt.sizing.loads`: load scenarios of Table 2, wheel torque of Eq. (1).
+- :mod:`~pstopt.sizing.norms`: the sizing norms, Eqs. (2)-(11), as pure vectorised functions (SI).
+- :mod:`~pstopt.sizing.tables`: the norms over catalogue units (Tables 3, 5, 6), feasibility and
+  the reason a unit is ruled out.
+- :mod:`~pstopt.sizing.planetary`: whether a planetary ratio i_o can be built (tooth counts).
+- :mod:`~pstopt.sizing.select`: the MILP choosing Unit 1 and Unit 2 (cvxpy, HiGHS).
+- :mod:`~pstopt.sizing.procedure`: HST then PST, end to end.
+- :mod:`~pstopt.sizing.paper_check`: the paper's printed values against the equations.
+- :mod:`~pstopt.sizing.commands`: ``pstopt size``.
+"""

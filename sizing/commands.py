@@ -136,12 +136,18 @@ def _num(value, digits=2) -> str:
 
 
 def _new_table(title: str | None, *columns: str) -> Table:
-    table = Table(title=title, box=box.SIMPLE_HEAD, title_justify="left", title_style="bold",
-                  header_style="bold cyan", pad_edge=False)
+    table = Table(title=None if title is None else Text(title), box=box.SIMPLE_HEAD,
+                  title_justify="left", title_style="bold", header_style="bold cyan",
+                  pad_edge=False)
     for col in columns:
-        table.add_column(col, justify="left" if col in ("Unit", "Item", "Ref", "Condition", "")
+        table.add_column(Text(col), justify="left" if col in ("Unit", "Item", "Ref", "Condition", "")
                          else "right")
     return table
+
+
+def _add_row(table: Table, *cells, **options) -> None:
+    """A row whose plain strings are text, not rich markup (units like "[cc]" stay)."""
+    table.add_row(*(Text(c) if isinstance(c, str) else c for c in cells), **options)
 
 
 def _lines(console, rows, indent: int = 2) -> None:
@@ -159,7 +165,7 @@ def _render_scenarios(console, summary):
                    "a [m/s2]", "T_W [N m]")
     low = summary["gear_torques_nm"]["low"]
     for s in summary["load_scenarios"]:
-        t.add_row(s["scenario"], s["description"], _num(s["acceleration_mps2"], 3),
+        _add_row(t, s["scenario"], s["description"], _num(s["acceleration_mps2"], 3),
                   Text(_num(s["wheel_torque_nm"], 0),
                        "bold" if s["wheel_torque_nm"] == low else ""))
     console.print(t)
@@ -197,7 +203,7 @@ def _render_units(console, title, rows, ratios, chosen):
         else:
             cells.append(Text("chosen", "bold green") if row["unit"] == chosen
                          else Text("yes", "green"))
-        t.add_row(*cells)
+        _add_row(t, *cells)
     console.print(t)
 
 
@@ -230,7 +236,7 @@ def _render_planetary(console, title, planetary):
     if best:
         t = _new_table(None, "z_S", "z_P", "z_R", "planets N", "i_o", "error")
         for s in best["nearest_tooth_sets"]:
-            t.add_row(str(s["sun_teeth"]), str(s["planet_teeth"]), str(s["ring_teeth"]),
+            _add_row(t, str(s["sun_teeth"]), str(s["planet_teeth"]), str(s["ring_teeth"]),
                       ", ".join(map(str, s["planets"])), f"{s['planetary_ratio']:.4f}",
                       f"{s['relative_error']:+.2%}")
         console.print(Padding(t, (0, 0, 0, 6)))
@@ -250,7 +256,7 @@ def _render_paper_check(console, summary):
                 .replace(":", "").replace("wheel torque ", ""))
         ref = e["reference"].replace("Section ", "Sec. ").removesuffix(" text")
         decimals = max(0, -Decimal(e["printed_text"]).as_tuple().exponent) + 2
-        t.add_row(ref if first else "", item, e["printed_text"],
+        _add_row(t, ref if first else "", item, e["printed_text"],
                   f"{e['computed']:.{min(decimals, 4)}f}", f"{diff:+.1%}",
                   Text(AGREES.get(e["match"], "yes"), "green") if e["agrees"]
                   else Text("NO", "bold red"), end_section=last)

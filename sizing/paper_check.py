@@ -29,8 +29,7 @@ from pstopt.domain import Vehicle
 from pstopt.sizing import norms
 from pstopt.sizing.loads import GearTorques, Scenario, load_scenarios
 from pstopt.sizing.planetary import PlanetaryCheck, check_planetary_ratio
-from pstopt.sizing.tables import (display_value, hst_unit1_table, hst_unit2_table, pst_unit1_table,
-                                  pst_unit2_table)
+from pstopt.sizing.tables import display_value, hst_unit2_table, pst_unit1_table, pst_unit2_table
 
 PRINTED_FILE = Path(__file__).resolve().parent / "paper_printed.toml"
 
@@ -91,8 +90,10 @@ def _table3(section, r: Reading) -> dict:
 
 
 def _eq5(section, r: Reading) -> dict:
-    d_min = hst_unit1_table(r.vehicle, _units({"displacement_cc": [1.0], "max_speed_rpm": [1.0]}))
-    return {(): float(display_value("displacement", d_min.limit("displacement").lower[0]))}
+    v = r.vehicle
+    d_min = norms.unit1_min_displacement(v.rated_power_w, v.rated_speed_radps, max_dp=v.max_dp_pa,
+                                         torque_efficiency=v.efficiency.unit1_torque)
+    return {(): float(display_value("displacement", d_min))}
 
 
 def _eq7(section, r: Reading) -> dict:

@@ -18,7 +18,6 @@ import os
 import sys
 from dataclasses import dataclass, field
 
-import cvxpy as cp
 import numpy as np
 import pandas as pd
 
@@ -62,7 +61,8 @@ def _quiet_stdout():
             try:
                 yield
             finally:
-                ctypes.CDLL(None).fflush(None)
+                with contextlib.suppress(OSError, AttributeError):  # C stdio of this process
+                    ctypes.CDLL(None).fflush(None)
                 os.dup2(saved, 1)
     finally:
         os.close(saved)
@@ -76,6 +76,7 @@ def objective_weights(units: pd.DataFrame, unit_ids, objective: str) -> np.ndarr
 
 
 def _role_constraints(z, table: UnitTable):
+    import cvxpy as cp
     constraints, variables = [], {}
     for lim in table.limits:
         if lim.is_ratio:
@@ -84,7 +85,8 @@ def _role_constraints(z, table: UnitTable):
             constraints += [x >= lim.lower @ z, x <= lim.upper @ z]
         else:  # scaled per unit so that the margin is relative (SI displacements are ~1e-5)
             scale = np.maximum(np.abs(lim.lower), np.abs(lim.upper))
-            constraints.append(((lim.lower - lim.upper) / scale) @ z <= 0)
+            margin = (lim.lower - lim.upper) / np.where(scale > 0, scale, 1.0)
+            constraints.append(margin @ z <= 0)
     return constraints, variables
 
 
@@ -107,15 +109,18 @@ def select_units(unit1: UnitTable, unit2: UnitTable, units: pd.DataFrame, *,
         The chosen units, the feasible interval of each ratio given the choice, and the units
         ruled out with their reasons.
     """
+    import cvxpy as cp  # here, not at module level: it takes a second to import (pstopt --help)
+
     ruled_out = {t.role: {u: r for u, r, ok in zip(t.unit_ids, t.reasons, t.feasible) if not ok}
                  for t in (unit1, unit2)}
     z1 = cp.Variable(len(unit1.unit_ids), boolean=True, name="z1")
     z2 = cp.Variable(len(unit2.unit_ids), boolean=True, name="z2")
     c1, x1 = _role_constraints(z1, unit1)
     c2, x2 = _role_constraints(z2, unit2)
-    cost = (objective_weights(units, unit1.unit_ids, objective) @ z1
-            + objective_weights(units, unit2.unit_ids, objective) @ z2)
-    problem = cp.Problem(cp.Minimize(cost), [cp.sum(z1) == 1, cp.sum(z2) == 1, *c1, *c2])
+    w1 = objective_weights(units, unit1.unit_ids, objective)
+    w2 = objective_weights(units, unit2.unit_ids, objective)
+    problem = cp.Problem(cp.Minimize(w1 @ z1 + w2 @ z2),
+                         [cp.sum(z1) == 1, cp.sum(z2) == 1, *c1, *c2])
     with _quiet_stdout():
         problem.solve(solver=cp.HIGHS, verbose=False)
     arch = unit2.architecture
@@ -129,12 +134,12 @@ def select_units(unit1: UnitTable, unit2: UnitTable, units: pd.DataFrame, *,
         raise RuntimeError(f"HiGHS returned status {problem.status!r} for the {arch} selection")
     k1 = int(np.argmax(np.rint(z1.value)))
     k2 = int(np.argmax(np.rint(z2.value)))
-    chosen = {unit1.role: (unit1, unit1.unit_ids[k1]), unit2.role: (unit2, unit2.unit_ids[k2])}
+    chosen = ((unit1, unit1.unit_ids[k1]), (unit2, unit2.unit_ids[k2]))
     intervals = {lim.quantity: table.interval(lim.quantity, uid)
-                 for table, uid in chosen.values() for lim in table.limits if lim.is_ratio}
+                 for table, uid in chosen for lim in table.limits if lim.is_ratio}
     ratios = {name: float(x.value) for name, x in {**x1, **x2}.items()}
     return Selection(arch, objective, problem.status, True, unit1.unit_ids[k1], unit2.unit_ids[k2],
-                     float(problem.value), intervals, ratios, ruled_out)
+                     float(w1[k1] + w2[k2]), intervals, ratios, ruled_out)
 
 
 def propose_gear_ratios(low_interval, high_interval, *, axle_ratio: float) -> tuple[int, int]:
