@@ -54,7 +54,8 @@ def measure(n_designs: int = 10_000, seed: int = 0) -> dict:
     steps = scenario.load.steps
 
     t0 = time.perf_counter()
-    simulate_batch(batch_from_designs(random_pst_designs(catalog, 2, seed), catalog), scenario)
+    simulate_batch(batch_from_designs(random_pst_designs(catalog, 2, seed), catalog), scenario,
+                   backend="numba")
     compile_s = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -64,7 +65,7 @@ def measure(n_designs: int = 10_000, seed: int = 0) -> dict:
     n_ref = max(1, n_designs // 10)
     ref_batch = batch_from_designs(random_pst_designs(catalog, n_ref, seed), catalog)
     t0 = time.perf_counter()
-    simulate_batch(ref_batch, scenario, backend="numpy")
+    simulate_batch(ref_batch, scenario, backend="numpy")  # the reference, chunked
     ref_seconds = time.perf_counter() - t0
 
     return {
