@@ -128,7 +128,7 @@ def size_summary(vehicle, catalog, *, objective: str = "displacement") -> dict:
 # --- rendering --------------------------------------------------------------------------------------
 REQUIRED_LABELS = {"required_displacement_cc": "needs cc", "required_speed_rpm": "needs rpm"}
 AGREES = {"rounded": "yes", "truncated": "yes (trunc.)", "last digit": "yes (1 digit)",
-          "tolerance": "yes (0.5 %)"}
+          "tolerance": "yes (tolerance)"}
 
 
 def _num(value, digits=2) -> str:
