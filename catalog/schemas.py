@@ -360,6 +360,7 @@ PLANETARY = TomlSpec(
         "max_ratio": _number("largest ring/sun teeth ratio z_R/z_S [-]", positive),
         "tip_clearance_teeth": Key("integer", "clearance between adjacent planets [teeth]",
                                    checks=(non_negative,)),
+        "ratio_tolerance": _number("relative error of i_o accepted as buildable [-]", positive),
     },
     rules=(below("min_ratio", "max_ratio"), below("min_teeth", "max_ring_teeth")),
 )
