@@ -13,6 +13,9 @@ import json
 import sys
 from pathlib import Path
 
+from pstopt.errors import InputError, Problem
+from pstopt.units import BAR_TO_PA, RPM_TO_RADPS
+
 LIST_KINDS = ("units", "engines", "vehicles", "cycles", "designs", "loss-models")
 
 
@@ -186,9 +189,56 @@ def add_plot_unit(subparsers) -> None:
     parser.set_defaults(handler=plot_unit)
 
 
+def fit_loss(args: argparse.Namespace) -> int:
+    import pandas as pd
+
+    from pstopt.simulate import polynomial  # the model belongs to the simulation layer
+
+    source = Path(args.measurements)
+    try:
+        measured = pd.read_csv(source, comment="#")
+    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
+        raise InputError(Problem(str(source), None, None, f"cannot read measurements: {exc}")) from None
+    table = polynomial.fit(measured, args.degree, where=str(source))
+    fitted = polynomial.si_coefficients(table, args.degree)
+    w, p = measured["speed_rpm"].abs() * RPM_TO_RADPS, measured["dp_bar"].abs() * BAR_TO_PA
+    torque, flow = polynomial.evaluate(fitted, args.degree, w, p, measured["beta"])
+    rms_t = float(((torque - measured["torque_loss_nm"]) ** 2).mean() ** 0.5)
+    rms_q = float(((flow / polynomial.LPM_TO_M3PS - measured["flow_loss_lpm"]) ** 2).mean() ** 0.5)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    table.to_csv(out / f"{args.name}.csv", index=False, float_format="%.10g")
+    (out / f"{args.name}.toml").write_text(
+        f'# Eq. (19) polynomial loss model fitted by `pstopt catalog fit-loss` to {source.name}\n'
+        f'# ({len(measured)} points; rms residual {rms_t:.3g} N m torque, {rms_q:.3g} L/min flow).\n'
+        f'name = "{args.name}"\nform = "polynomial"\n'
+        f'source = "least-squares fit to {source.name}; losses scaled in proportion to displacement (assumed)"\n'
+        f'coefficients = "{args.name}.csv"\ndegree = {args.degree}\n'
+        f'reference_displacement_cc = {args.displacement_cc:g}\n')
+    print(f"fitted {len(table)} terms to {len(measured)} points: rms residual {rms_t:.3g} N m, "
+          f"{rms_q:.3g} L/min; wrote {out / (args.name + '.toml')} and {args.name}.csv")
+    return 0
+
+
+def add_fit_loss(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "fit-loss", help="fit the paper's Eq. (19) polynomial loss model to measured losses",
+        description="Least-squares fit of T_s and Q_s as polynomials in speed [rpm], dp [bar] and "
+                    "displacement fraction [-] (Eq. 19) to a CSV with columns speed_rpm, dp_bar, "
+                    "beta, torque_loss_nm, flow_loss_lpm. Writes NAME.toml and NAME.csv into --out "
+                    "(e.g. a catalogue's loss_models/ folder); point a unit's loss_model at NAME.")
+    parser.add_argument("measurements", help="CSV of measured losses")
+    parser.add_argument("--name", required=True, help="name of the loss model to write")
+    parser.add_argument("--displacement-cc", type=float, required=True,
+                        help="displacement of the tested unit [cc/rev]")
+    parser.add_argument("--degree", type=int, default=5, help="total degree (default 5, as Eq. 19)")
+    parser.add_argument("--out", default=".", metavar="DIR", help="folder to write into")
+    parser.set_defaults(handler=fit_loss)
+
+
 # --- registration ----------------------------------------------------------------------------
 
-SUBCOMMANDS = [add_check, add_list, add_plot_unit]
+SUBCOMMANDS = [add_check, add_list, add_plot_unit, add_fit_loss]
 
 
 def register(subparsers) -> None:

@@ -334,7 +334,7 @@ LOSS_MODEL = TomlSpec(keys={
                 checks=(one_of("wilson", "polynomial"),)),
 })
 
-# Parameters per loss-model form; None: not defined yet, any numbers (or lists of numbers) accepted.
+# Parameters per loss-model form.
 LOSS_MODEL_PARAMS: dict[str, dict[str, Key] | None] = {
     "wilson": {
         "Cs": _number("laminar leakage coefficient [-]", non_negative),
@@ -345,7 +345,13 @@ LOSS_MODEL_PARAMS: dict[str, dict[str, Key] | None] = {
         "bulk_modulus_pa": _number("oil bulk modulus [Pa]", positive),
         "density_kgm3": _number("oil density [kg/m^3]", positive),
     },
-    "polynomial": None,
+    "polynomial": {  # the paper's Eq. (19); see pstopt.simulate.polynomial
+        "coefficients": Key("string", "CSV of the terms i, j, k, torque_loss, flow_loss (n [rpm], "
+                                      "dp [bar], x [-] -> [N m], [L/min]), relative to this file"),
+        "reference_displacement_cc": _number("displacement the coefficients were fitted for; "
+                                             "losses scale in proportion [cc/rev]", positive),
+        "degree": Key("integer", "total degree i + j + k of the polynomial [-]", checks=(positive,)),
+    },
 }
 
 PLANETARY = TomlSpec(

@@ -165,6 +165,12 @@ class DesignBatch:
     split_ratio_1: np.ndarray
     split_ratio_2: np.ndarray
     engine_speed_radps: np.ndarray
+    #: Eq. (19) polynomial loss coefficients in SI, shape (n, K, 2) (torque, flow), zero for
+    #: units on the Wilson model (whose ``loss`` rows are then zero for polynomial units);
+    #: None when no unit of the batch uses the polynomial.
+    poly1: np.ndarray | None = None
+    poly2: np.ndarray | None = None
+    poly_degree: int = 5
 
     def __len__(self) -> int:
         return len(self.is_pst)

@@ -2,27 +2,52 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from pstopt.domain import WILSON_KEYS, Design, DesignBatch
+from pstopt.simulate import polynomial
 from pstopt.errors import InputError, Problem
 from pstopt.units import RPM_TO_RADPS, cc_per_rev_to_m3_per_rad
 
 
+#: Wilson coefficients that give no loss: the Wilson part of a unit on the polynomial model.
+NO_WILSON_LOSS = np.array([0.0, 0.0, 0.0, 0.0, 1.0, np.inf, 1.0])
+
+
 def unit_table(catalog) -> dict:
-    """Per-unit arrays keyed by unit id: displacement [m^3/rad], max speed [rad/s], Wilson coefficients."""
+    """Per-unit data keyed by unit id: displacement [m^3/rad], max speed [rad/s], Wilson
+    coefficients and Eq. (19) polynomial coefficients in SI (None for a Wilson unit)."""
     units = catalog.units
     models = {name: catalog.loss_model(name) for name in units["loss_model"].unique()}
+    tables = {}
     for name, spec in models.items():
-        if spec.form != "wilson":
-            raise InputError(Problem(name, None, "form", "the quasi-static kernel needs the 'wilson' form",
-                                     spec.form))
-    return {
-        uid: (cc_per_rev_to_m3_per_rad(float(row["displacement_cc"])),
-              float(row["max_speed_rpm"]) * RPM_TO_RADPS,
-              np.array([models[row["loss_model"]].params[k] for k in WILSON_KEYS], float))
-        for uid, row in units.iterrows()
-    }
+        if spec.form == "polynomial":
+            path = Path(catalog.root) / "loss_models" / spec.params["coefficients"]
+            tables[name] = polynomial.read_coefficients(path, int(spec.params["degree"]))
+    out = {}
+    for uid, row in units.iterrows():
+        spec = models[row["loss_model"]]
+        d_cc = float(row["displacement_cc"])
+        if spec.form == "polynomial":
+            wilson = NO_WILSON_LOSS
+            poly = polynomial.si_coefficients(tables[row["loss_model"]],
+                                              int(spec.params["degree"]),
+                                              displacement_ratio=d_cc / spec.params["reference_displacement_cc"])
+        else:
+            wilson, poly = np.array([spec.params[k] for k in WILSON_KEYS], float), None
+        out[uid] = (cc_per_rev_to_m3_per_rad(d_cc), float(row["max_speed_rpm"]) * RPM_TO_RADPS, wilson,
+                    poly, int(spec.params.get("degree", 0)))
+    return out
+
+
+def _poly_array(rows, degree):
+    """Stack per-design polynomial coefficients (zeros for Wilson units), or None if there are none."""
+    if all(r[3] is None for r in rows):
+        return None
+    shape = (len(polynomial.exponents(degree)), 2)
+    return np.array([r[3] if r[3] is not None else np.zeros(shape) for r in rows])
 
 
 def batch_from_designs(designs: list[Design], catalog) -> DesignBatch:
@@ -36,6 +61,11 @@ def batch_from_designs(designs: list[Design], catalog) -> DesignBatch:
     u1 = [units[d.unit1] for d in designs]
     u2 = [units[d.unit2] for d in designs]
     pst = [d.architecture == "pst" for d in designs]
+    degrees = {u[4] for u in u1 + u2 if u[3] is not None}
+    if len(degrees) > 1:
+        raise InputError(Problem("loss_models", None, "degree", "one polynomial degree per batch",
+                                 sorted(degrees)))
+    degree = degrees.pop() if degrees else 5
     return DesignBatch(
         names=tuple(d.name for d in designs),
         is_pst=np.array(pst),
@@ -52,4 +82,5 @@ def batch_from_designs(designs: list[Design], catalog) -> DesignBatch:
         split_ratio_1=np.array([d.split_ratio_1 if p else 1.0 for d, p in zip(designs, pst)], float),
         split_ratio_2=np.array([d.split_ratio_2 if p else 1.0 for d, p in zip(designs, pst)], float),
         engine_speed_radps=np.array([d.engine_speed_rpm * RPM_TO_RADPS for d in designs], float),
+        poly1=_poly_array(u1, degree), poly2=_poly_array(u2, degree), poly_degree=degree,
     )

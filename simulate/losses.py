@@ -84,3 +84,15 @@ def unit_efficiency(displacement_m3rad, coefficients, speed_radps, dp_pa, fracti
     if pump:
         return dp_pa * (ideal_flow - flow_loss) / ((ideal_torque + torque_loss) * speed_radps)
     return (ideal_torque - torque_loss) * speed_radps / (dp_pa * (ideal_flow + flow_loss))
+
+
+def wilson_local(terms, speed_radps, dp_guess=0.0, x_guess=0.0):
+    """The Wilson losses in the solver's local bilinear form (exact; the guesses are unused).
+
+    ``terms`` are the five factors of :func:`wilson_terms`. Returns
+    ``(t0, tp, tx, txp, q0, qp, qx, qxp)`` with T_L = t0 + tp dp + tx x + txp x dp [N m] and
+    Q_L = q0 + qp dp + qx x + qxp x dp [m^3/s].
+    """
+    cv_mu_d, cf_d, ch_term, cs_d_mu, d_b = terms
+    w = speed_radps
+    return (cv_mu_d * w, cf_d, ch_term * w * w, 0.0 * w, 0.0 * w, cs_d_mu, 0.0 * w, d_b * w)

@@ -4,6 +4,9 @@ Written once, with the element-wise ``where`` and ``sqrt`` injected, so the same
 vectorised numpy over ``(designs, steps)`` arrays (the reference) and, compiled by numba, as a
 scalar kernel (:mod:`pstopt.simulate.kernel`). Only arithmetic, ``where`` and ``sqrt`` appear.
 
+The losses enter as the local bilinear form of :func:`make_point_solver`; all the algebra below
+is written for it.
+
 Sign conventions: all speeds, torques and dp are magnitudes for forward power flow (engine to
 wheels): Unit 1 pumps, Unit 2 motors. Control (paper Section 4.4): Unit 2 stays at full motoring
 displacement while Unit 1 strokes up (mode A); with Unit 1 at full stroke, Unit 2 de-strokes
@@ -13,10 +16,14 @@ displacement while Unit 1 strokes up (mode A); with Unit 1 at full stroke, Unit 
 from __future__ import annotations
 
 
-def make_point_solver(where, sqrt, jit=lambda f: f):
+def make_point_solver(where, sqrt, local_losses, jit=lambda f: f):
     """Build ``solve_point`` from element-wise ``where(cond, a, b)`` and ``sqrt``.
 
-    ``jit`` compiles each inner function (numba's ``njit`` for the kernel, identity for numpy).
+    ``local_losses(params, speed, dp_guess, x_guess)`` gives a unit's bilinear loss coefficients
+    ``(t0, tp, tx, txp, q0, qp, qx, qxp)`` at a shaft speed: exact for the Wilson model (the
+    guesses are ignored), a linearisation about the guess for the paper's Eq. (19) polynomial
+    (solve again from the new point until dp settles). ``jit`` compiles each inner function
+    (numba's ``njit`` for the kernel, identity for numpy).
     """
 
     @jit
@@ -51,8 +58,9 @@ def make_point_solver(where, sqrt, jit=lambda f: f):
 
     @jit
     def solve_point(is_pst, wheel_torque, wheel_speed, total_ratio, engine_speed,
-                    d1, d2, w1_terms, w2_terms, i_o, i1, i2,
-                    eta_gear, eta_axle, eta_planet, eta_split1, eta_split2):
+                    d1, d2, loss1, loss2, i_o, i1, i2,
+                    eta_gear, eta_axle, eta_planet, eta_split1, eta_split2,
+                    dp_guess, x1_guess, x2_guess):
         """Operating point for a wheel demand (HST Eqs. 20-21, PST Eqs. 6, 22-23).
 
         Parameters
@@ -62,9 +70,11 @@ def make_point_solver(where, sqrt, jit=lambda f: f):
         total_ratio : gearbox ratio times axle ratio, i_g i_axle. [-]
         engine_speed : engine (PST: carrier) speed. [rad/s]
         d1, d2 : unit displacements per radian. [m^3/rad]
-        w1_terms, w2_terms : tuples of the Wilson factors of :func:`losses.wilson_terms`.
+        loss1, loss2 : each unit's loss-model parameters, as ``local_losses`` takes them.
         i_o, i1, i2 : planetary ratio (Willis form, Eq. 6) and split gear ratios. [-]
         eta_* : mesh efficiencies of gearbox, axle, planetary, split gears 1 and 2. [-]
+        dp_guess, x1_guess, x2_guess : the point the losses are linearised about (polynomial
+            model only). [Pa], [-], [-]
 
         Returns
         -------
@@ -76,8 +86,6 @@ def make_point_solver(where, sqrt, jit=lambda f: f):
             split gear 2, planetary), a validity flag (a displacement setting follows the demand)
             and a flag that the PST ring runs backwards (beyond the full mechanical point).
         """
-        cv1, cf1, ch1, cs1, cb1 = w1_terms
-        cv2, cf2, ch2, cs2, cb2 = w2_terms
         shaft_speed = total_ratio * wheel_speed  # gearbox input: Unit 2 (HST) or sun (PST)
         demand_shaft_torque = wheel_torque / (total_ratio * eta_gear * eta_axle)
 
@@ -88,18 +96,21 @@ def make_point_solver(where, sqrt, jit=lambda f: f):
         ring_reversed = is_pst & (ring_speed < 0.0)
         w1 = where(w1 > 0.0, w1, 0.0)
 
-        # Local bilinear loss coefficients (Wilson): T_L = t0 + tp p + tx x, Q_L = qp p + qxp x p.
-        t01, tp1, tx1, qp1, qxp1 = cv1 * w1, cf1, ch1 * w1 * w1, cs1, cb1 * w1
-        t02, tp2, tx2, qp2, qxp2 = cv2 * w2, cf2, ch2 * w2 * w2, cs2, cb2 * w2
+        # Local bilinear losses: T_L = t0 + tp p + tx x + txp x p, Q_L = q0 + qp p + qx x + qxp x p.
+        t01, tp1, tx1, txp1, q01, qp1, qx1, qxp1 = local_losses(loss1, w1, dp_guess, x1_guess)
+        t02, tp2, tx2, txp2, q02, qp2, qx2, qxp2 = local_losses(loss2, w2, dp_guess, x2_guess)
 
         k1 = i_o * i1 * eta_split1  # Unit 1 torque per unit sun torque (T_R = i_o T_S, Eq. 22)
         k2 = i2 * eta_split2        # sun torque per unit Unit 2 torque
 
         # Least output torque of a PST: the drag of Unit 1 reacts on the sun even at dp = 0
         # (x from the flow ratio at dp = 0). A smaller demand is made up by the brakes.
-        flow_ratio = d2 * w2 / where(d1 * w1 > 0.0, d1 * w1, 1e-300)
-        x1_idle = where(flow_ratio < 1.0, flow_ratio, 1.0)
-        x2_idle = where(flow_ratio < 1.0, 1.0, 1.0 / where(flow_ratio > 0.0, flow_ratio, 1e-300))
+        pump_net = d1 * w1 - qx1
+        x1_full2 = (d2 * w2 + q02 + qx2 + q01) / where(pump_net > 0.0, pump_net, 1e-300)
+        motor_net = d2 * w2 + qx2
+        x2_full1 = (d1 * w1 - q01 - qx1 - q02) / where(motor_net > 0.0, motor_net, 1e-300)
+        x1_idle = where(x1_full2 < 1.0, x1_full2, 1.0)
+        x2_idle = where(x1_full2 < 1.0, 1.0, where(x2_full1 > 0.0, x2_full1, 0.0))
         k2_reverse = i2 / eta_split2  # split gear 2 driven from the sun side
         min_shaft_torque = (t01 + tx1 * x1_idle) / k1 - k2_reverse * (t02 + tx2 * x2_idle)
         idle = is_pst & (demand_shaft_torque <= min_shaft_torque)
@@ -107,35 +118,40 @@ def make_point_solver(where, sqrt, jit=lambda f: f):
 
         # Mode A: x2 = 1. Unit 2 torque T2 = a2 + b2 p.
         a2 = -t02 - tx2
-        b2 = d2 - tp2
+        b2 = d2 - tp2 - txp2
+        # Flow continuity with x2 = 1: x1 G = F, G and F affine in p.
+        g0a, g1a = d1 * w1 - qx1, -qxp1
+        f0a, f1a = d2 * w2 + q02 + qx2 + q01, qp2 + qxp2 + qp1
         # HST: T2 is the shaft torque, so dp is linear; then x1 from flow continuity.
         p_hst = (shaft_torque - a2) / b2
-        x1_hst = (d2 * w2 + qxp2 * p_hst + (qp2 + qp1) * p_hst) / where(
-            d1 * w1 - qxp1 * p_hst > 0.0, d1 * w1 - qxp1 * p_hst, 1e-300)
-        # PST: T1 = k1 (T_out - k2 T2) and the pump torque gives x1 = N/M; flow x1 G = F.
+        p_hst = where(p_hst > 0.0, p_hst, 0.0)  # dp >= 0 in forward power (rounding in fits)
+        g_hst = g0a + g1a * p_hst
+        x1_hst = (f0a + f1a * p_hst) / where(g_hst > 0.0, g_hst, 1e-300)
+        # PST: T1 = k1 (T_out - k2 T2) and the pump torque gives x1 = N/M.
         c0 = k1 * (shaft_torque - k2 * a2)
         c1 = -k1 * k2 * b2
-        p_pa, x1_pa, ok_pa = quadratic_mode(c0 - t01, c1 - tp1, tx1, d1, d1 * w1, -qxp1,
-                                            d2 * w2, qp2 + qxp2 + qp1, 1.0)
+        p_pa, x1_pa, ok_pa = quadratic_mode(c0 - t01, c1 - tp1, tx1, d1 + txp1, g0a, g1a,
+                                            f0a, f1a, 1.0)
         p_a = where(is_pst, p_pa, p_hst)
         x1_a = where(is_pst, x1_pa, x1_hst)
-        ok_a = where(is_pst, ok_pa, (p_hst >= 0.0) & (x1_a <= 1.0))
+        ok_a = where(is_pst, ok_pa, x1_a <= 1.0)
 
         # Mode B: x1 = 1. Unit 1 torque T1 = e0 + e1 p; Unit 2 torque T2 = d0 + dd p.
         e0 = t01 + tx1
-        e1 = d1 + tp1
+        e1 = d1 + tp1 + txp1
         d0 = where(is_pst, (shaft_torque - e0 / k1) / k2, shaft_torque)
         dd = where(is_pst, -e1 / (k1 * k2), 0.0)
-        f0b = d1 * w1
+        f0b = d1 * w1 - q01 - qx1 - q02
         f1b = -(qp1 + qxp1 + qp2)
-        p_b, x2_b, ok_b = quadratic_mode(d0 + t02, dd + tp2, -tx2, d2, d2 * w2, qxp2, f0b, f1b, 1.0)
+        p_b, x2_b, ok_b = quadratic_mode(d0 + t02, dd + tp2, -tx2, d2 - txp2, d2 * w2 + qx2, qxp2,
+                                         f0b, f1b, 1.0)
         # Mode C (PST near the full mechanical point): Unit 1 at full stroke turns too slowly to
         # feed the leakage, so Unit 2 goes over centre (x2 < 0) and pumps a little, driven by
         # the sun shaft through its gear (efficiency now divides); its x-losses use |x2|.
         d0c = (shaft_torque - e0 / k1) / k2_reverse
         ddc = -e1 / (k1 * k2_reverse)
-        p_c, x2_c, ok_c = quadratic_mode(d0c + t02, ddc + tp2, tx2, d2, d2 * w2, -qxp2, f0b, f1b,
-                                         -1.0)
+        p_c, x2_c, ok_c = quadratic_mode(d0c + t02, ddc + tp2, tx2, d2 + txp2, d2 * w2 - qx2, -qxp2,
+                                         f0b, f1b, -1.0)
         ok_c = is_pst & ok_c
 
         use_a = ok_a
@@ -147,11 +163,11 @@ def make_point_solver(where, sqrt, jit=lambda f: f):
         valid = idle | ok_a | ok_b | ok_c
 
         # Torques and losses at the solution.
-        torque_loss1 = t01 + tp1 * p + tx1 * x1
+        torque_loss1 = t01 + tp1 * p + tx1 * x1 + txp1 * x1 * p
         x2_abs = where(x2 < 0.0, -x2, x2)
-        torque_loss2 = t02 + tp2 * p + tx2 * x2_abs
-        flow_loss1 = qp1 * p + qxp1 * x1 * p
-        flow_loss2 = qp2 * p + qxp2 * x2_abs * p
+        torque_loss2 = t02 + tp2 * p + tx2 * x2_abs + txp2 * x2_abs * p
+        flow_loss1 = q01 + qp1 * p + qx1 * x1 + qxp1 * x1 * p
+        flow_loss2 = q02 + qp2 * p + qx2 * x2_abs + qxp2 * x2_abs * p
         t1 = x1 * d1 * p + torque_loss1
         t2 = x2 * d2 * p - torque_loss2
         # Split gear 2 efficiency in the direction of its power flow: reversed (Unit 2 driven

@@ -22,11 +22,29 @@ import pandas as pd
 
 from pstopt.domain import DesignBatch, Engine, Vehicle
 from pstopt.simulate.cycles import RoadLoad, road_load
-from pstopt.simulate.losses import wilson_terms
+from pstopt.simulate import polynomial
+from pstopt.simulate.losses import wilson_local, wilson_terms
 from pstopt.simulate.pointsolve import LOSS_NAMES, make_point_solver
 from pstopt.units import BAR_TO_PA, RPM_TO_RADPS
 
-solve_point_numpy = make_point_solver(np.where, np.sqrt)
+
+
+def _numpy_local_losses(params, speed, dp_guess, x_guess):
+    """Wilson part (exact) plus, for polynomial units, the Eq. (19) part linearised at the guess."""
+    terms, poly, degree = params
+    base = wilson_local(terms, speed)
+    if poly is None:
+        return base
+    extra = polynomial.local_coefficients(poly, degree, speed, dp_guess, x_guess)
+    return tuple(a + b for a, b in zip(base, extra))
+
+
+solve_point_numpy = make_point_solver(np.where, np.sqrt, _numpy_local_losses)
+
+#: Fixed-point iteration of the polynomial loss model: stop when dp moves less than this. [Pa]
+POLY_DP_TOLERANCE_PA = 1.0
+#: ... or after this many linearisations (points still moving are flagged saturated).
+POLY_MAX_ITERATIONS = 40
 
 #: Feasibility reasons, in the order of the kernel's flag columns.
 REASONS = ("dp_above_max", "unit1_overspeed", "unit2_overspeed", "engine_torque_above_curve",
@@ -98,6 +116,7 @@ def design_arrays(batch: DesignBatch, scenario: Scenario) -> dict:
         i_o=batch.planetary_ratio, i1=batch.split_ratio_1, i2=batch.split_ratio_2,
         w_e=batch.engine_speed_radps,
         max1=batch.max_speed1_radps, max2=batch.max_speed2_radps,
+        poly1=batch.poly1, poly2=batch.poly2, poly_degree=batch.poly_degree,
         max_torque=scenario.max_engine_torque(batch.engine_speed_radps),
         friction=scenario.friction_torque(batch.engine_speed_radps),
     )
@@ -105,20 +124,33 @@ def design_arrays(batch: DesignBatch, scenario: Scenario) -> dict:
 
 def evaluate_points(arrays: dict, scenario: Scenario, rows: slice) -> dict:
     """Operating points of designs ``rows`` at every step, as ``(n, T)`` arrays (numpy path)."""
-    a = {k: (v[rows] if np.ndim(v) else v) for k, v in arrays.items()}
+    a = {k: (v[rows] if np.ndim(v) else v) for k, v in arrays.items() if v is not None}
     col = lambda v: np.asarray(v)[:, None]  # noqa: E731  (designs down, steps across)
     load = scenario.load
     demand = load.wheel_torque_nm[None, :]
     trans_torque = np.maximum(demand, 0.0)
     ratio = a["gear_ratios"][:, load.gear_index] * col(a["axle"])
     eta = scenario.driveline.as_tuple()
-    out = solve_point_numpy(
-        col(a["is_pst"]), trans_torque, load.wheel_speed_radps[None, :], ratio, col(a["w_e"]),
-        col(a["d1"]), col(a["d2"]),
-        tuple(col(a["terms1"][:, k]) for k in range(5)),
-        tuple(col(a["terms2"][:, k]) for k in range(5)),
-        col(a["i_o"]), col(a["i1"]), col(a["i2"]), *eta)
+    degree = arrays["poly_degree"]
+    poly = [a[k][:, None] if k in a else None for k in ("poly1", "poly2")]
+    loss1 = (tuple(col(a["terms1"][:, k]) for k in range(5)), poly[0], degree)
+    loss2 = (tuple(col(a["terms2"][:, k]) for k in range(5)), poly[1], degree)
+    iterate = poly[0] is not None or poly[1] is not None
+    guess = (0.0, 0.0, 0.0)
+    settled = True
+    for _ in range(POLY_MAX_ITERATIONS if iterate else 1):
+        out = solve_point_numpy(
+            col(a["is_pst"]), trans_torque, load.wheel_speed_radps[None, :], ratio, col(a["w_e"]),
+            col(a["d1"]), col(a["d2"]), loss1, loss2, col(a["i_o"]), col(a["i1"]), col(a["i2"]),
+            *eta, *guess)
+        if not iterate:  # Wilson: the local form is exact, one solve is the answer
+            break
+        settled = np.abs(out[0] - guess[0]) <= POLY_DP_TOLERANCE_PA
+        guess = (out[0], out[1], np.abs(out[2]))
+        if settled.all():
+            break
     (p, x1, x2, w1, w2, t1, t2, engine_torque, delivered, *losses, valid, ring_reversed) = out
+    valid = valid & settled
     engine_power = engine_torque * col(a["w_e"])
     fuel_rate = np.maximum(engine_power + col(a["friction"] * a["w_e"]), 0.0) / (
         scenario.engine.willans_efficiency * scenario.engine.fuel_lhv_mj_per_kg * 1e6)
@@ -184,9 +216,13 @@ def simulate_batch(batch: DesignBatch, scenario: Scenario, *, backend: str = "au
     """
     arrays = design_arrays(batch, scenario)
     dt = scenario.load.dt_s
+    polynomial_units = batch.poly1 is not None or batch.poly2 is not None
     if backend == "auto":
         big = len(batch) * scenario.load.steps >= AUTO_NUMBA_MIN_DESIGN_STEPS
-        backend = "numba" if big else "numpy"
+        backend = "numba" if big and not polynomial_units else "numpy"
+    if backend == "numba" and polynomial_units:
+        raise ValueError("the compiled kernel has the Wilson loss model only; use backend='numpy' "
+                         "for units on the Eq. (19) polynomial")
     if backend == "numba":
         from pstopt.simulate.kernel import run_kernel
         sums, first, maxima = run_kernel(arrays, scenario, PEAK_EFFICIENCY_MIN_POWER_W)

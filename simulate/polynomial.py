@@ -1,0 +1,151 @@
+"""The paper's Eq. (19) loss model: polynomials in speed, dp and displacement, fitted to tests.
+
+    T_s = sum a_ijk n^i dp^j x^k,   Q_s = sum b_ijk n^i dp^j x^k,   i + j + k <= degree
+
+read as a full polynomial of total degree <= 5 (the printed index form ``beta^(5-i-j)`` is
+ill-posed for i + j > 5). In the files: n [rpm], dp [bar], x = |beta| [-], T_s [N m],
+Q_s [L/min]; coefficients are fitted for one displacement and scaled in proportion to
+displacement for other sizes (an assumption stated in each file). Inside, coefficients are
+converted to SI (omega [rad/s], dp [Pa], [N m], [m^3/s]).
+
+The quasi-static solver needs the losses in the local bilinear form of
+:func:`pstopt.simulate.pointsolve.make_point_solver`; :func:`local_coefficients` gives it by a
+first-order expansion about the current point, and the solver iterates to a fixed point.
+"""
+
+from __future__ import annotations
+
+from itertools import product
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import scipy.linalg
+
+from pstopt.errors import InputError, Problem
+from pstopt.units import BAR_TO_PA, RPM_TO_RADPS
+
+LPM_TO_M3PS = 1.0e-3 / 60.0
+COLUMNS = ("i", "j", "k", "torque_loss", "flow_loss")
+MEASUREMENT_COLUMNS = ("speed_rpm", "dp_bar", "beta", "torque_loss_nm", "flow_loss_lpm")
+
+
+def exponents(degree: int) -> np.ndarray:
+    """All (i, j, k) with i + j + k <= degree, shape (K, 3), in a fixed order."""
+    return np.array([e for e in product(range(degree + 1), repeat=3) if sum(e) <= degree], int)
+
+
+def read_coefficients(path: Path, degree: int) -> pd.DataFrame:
+    """Read and check a coefficient CSV; every problem named by file, line and column."""
+    where = str(path)
+    try:
+        df = pd.read_csv(path, comment="#")
+    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
+        raise InputError(Problem(where, None, None, f"cannot read coefficients: {exc}")) from None
+    problems = [Problem(where, 1, c, "missing column") for c in COLUMNS if c not in df.columns]
+    if problems:
+        raise InputError(problems)
+    for col in COLUMNS:
+        bad = pd.to_numeric(df[col], errors="coerce").isna()
+        problems += [Problem(where, int(r) + 2, col, "must be a number", df[col][r]) for r in np.flatnonzero(bad)]
+    if problems:
+        raise InputError(problems)
+    exps = df[["i", "j", "k"]].to_numpy()
+    for r in np.flatnonzero((exps < 0).any(1) | (exps.sum(1) > degree)):
+        problems.append(Problem(where, int(r) + 2, "i", f"exponents must be >= 0 with i + j + k <= {degree}",
+                                tuple(int(v) for v in exps[r])))
+    if problems:
+        raise InputError(problems)
+    return df
+
+
+def si_coefficients(table: pd.DataFrame, degree: int, *, displacement_ratio: float = 1.0) -> np.ndarray:
+    """Coefficients in SI aligned with :func:`exponents`, shape (K, 2): torque [N m], flow [m^3/s]."""
+    exps = exponents(degree)
+    index = {tuple(e): n for n, e in enumerate(exps)}
+    out = np.zeros((len(exps), 2))
+    for (i, j, k), tq, fl in zip(table[["i", "j", "k"]].to_numpy(int), table["torque_loss"], table["flow_loss"]):
+        scale = displacement_ratio / (RPM_TO_RADPS ** i * BAR_TO_PA ** j)
+        out[index[(i, j, k)]] += (tq * scale, fl * scale * LPM_TO_M3PS)
+    return out
+
+
+def _powers(v, degree):
+    out = [np.ones_like(v)]
+    for _ in range(degree):
+        out.append(out[-1] * v)
+    return out
+
+
+def evaluate(coefficients, degree, speed_radps, dp_pa, fraction):
+    """Torque loss [N m] and flow loss [m^3/s]; ``coefficients`` (..., K, 2) from :func:`si_coefficients`."""
+    w, p, x = (np.abs(np.asarray(v, float)) for v in (speed_radps, dp_pa, fraction))
+    return _expand(np.asarray(coefficients), degree, w, p, x)[0]
+
+
+def _expand(coefficients, degree, w, p, x):
+    """Value, d/dp, d/dx and d2/dxdp of both losses at (w, p, x)."""
+    pw, pp, px = _powers(w, degree), _powers(p, degree), _powers(x, degree)
+    shape = np.broadcast(w, p, x).shape
+    val = [np.zeros(shape), np.zeros(shape)]
+    dp_, dx_, dxp = ([np.zeros(shape), np.zeros(shape)] for _ in range(3))
+    for n, (i, j, k) in enumerate(exponents(degree)):  # a few dozen terms, each on whole arrays
+        for q in (0, 1):
+            c = coefficients[..., n, q]
+            if not np.any(c):
+                continue
+            base = c * pw[i]
+            val[q] = val[q] + base * pp[j] * px[k]
+            if j:
+                dp_[q] = dp_[q] + base * j * pp[j - 1] * px[k]
+            if k:
+                dx_[q] = dx_[q] + base * k * pp[j] * px[k - 1]
+            if j and k:
+                dxp[q] = dxp[q] + base * j * k * pp[j - 1] * px[k - 1]
+    return (val[0], val[1]), (dp_[0], dp_[1]), (dx_[0], dx_[1]), (dxp[0], dxp[1])
+
+
+def local_coefficients(coefficients, degree, speed_radps, dp_pa, fraction):
+    """Bilinear form ``(t0, tp, tx, txp, q0, qp, qx, qxp)`` of the losses about (dp, x).
+
+    f(p, x) ~ f* + f_p (p - p*) + f_x (x - x*) + f_xp (x - x*)(p - p*), regrouped in powers of
+    p and x, so that it is exact at (p*, x*) and in its first derivatives there.
+    """
+    w = np.abs(speed_radps)
+    p = np.maximum(np.asarray(dp_pa, float), 0.0)
+    x = np.abs(fraction)
+    (tv, qv), (tp, qp), (tx, qx), (txp, qxp) = _expand(np.asarray(coefficients), degree, w, p, x)
+    out = []
+    for f, fp, fx, fxp in ((tv, tp, tx, txp), (qv, qp, qx, qxp)):
+        out += [f - fp * p - fx * x + fxp * x * p, fp - fxp * x, fx - fxp * p, fxp]
+    return tuple(out)
+
+
+def fit(measurements: pd.DataFrame, degree: int = 5, *, where: str = "measurements") -> pd.DataFrame:
+    """Least-squares fit of Eq. (19) to measured losses (columns :data:`MEASUREMENT_COLUMNS`).
+
+    Variables are scaled to [0, 1] for conditioning and the coefficients scaled back. Returns a
+    coefficient table with columns :data:`COLUMNS` in file units (rpm, bar, [-] -> N m, L/min).
+    """
+    missing = [c for c in MEASUREMENT_COLUMNS if c not in measurements.columns]
+    if missing:
+        raise InputError([Problem(where, 1, c, "missing column") for c in missing])
+    data = {c: pd.to_numeric(measurements[c], errors="coerce") for c in MEASUREMENT_COLUMNS}
+    problems = [Problem(where, int(r) + 2, c, "must be a number", measurements[c].iloc[r])
+                for c in MEASUREMENT_COLUMNS for r in np.flatnonzero(data[c].isna())]
+    if problems:
+        raise InputError(problems)
+    exps = exponents(degree)
+    if len(measurements) < len(exps):
+        raise InputError(Problem(where, None, None, f"{len(exps)} terms need at least that many "
+                                 "measurements", len(measurements)))
+    n, p, x = (np.abs(data[c].to_numpy(float)) for c in MEASUREMENT_COLUMNS[:3])
+    scales = np.array([max(n.max(), 1e-9), max(p.max(), 1e-9), max(x.max(), 1e-9)])
+    basis = np.column_stack([(n / scales[0]) ** i * (p / scales[1]) ** j * (x / scales[2]) ** k
+                             for i, j, k in exps])
+    targets = np.column_stack([data["torque_loss_nm"], data["flow_loss_lpm"]])
+    solution, *_ = scipy.linalg.lstsq(basis, targets)
+    unscale = 1.0 / np.prod(scales[None, :] ** exps, axis=1)
+    coef = solution * unscale[:, None]
+    return pd.DataFrame({"i": exps[:, 0], "j": exps[:, 1], "k": exps[:, 2],
+                         "torque_loss": coef[:, 0], "flow_loss": coef[:, 1]})
