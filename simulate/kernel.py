@@ -20,7 +20,7 @@ def _where(cond, a, b):
 
 
 _jit = numba.njit(error_model="numpy", inline="always")
-_solve_point = make_point_solver(_where, math.sqrt, _jit(wilson_local), jit=_jit)
+_solve_point = make_point_solver(_where, math.sqrt, _jit(wilson_local), jit=_jit, branching=True)
 _N_SUMS = 6 + len(LOSS_NAMES)
 _N_FLAGS = 6
 

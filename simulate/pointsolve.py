@@ -16,23 +16,28 @@ displacement while Unit 1 strokes up (mode A); with Unit 1 at full stroke, Unit 
 from __future__ import annotations
 
 
-def make_point_solver(where, sqrt, local_losses, jit=lambda f: f):
+def make_point_solver(where, sqrt, local_losses, jit=lambda f: f, branching=False):
     """Build ``solve_point`` from element-wise ``where(cond, a, b)`` and ``sqrt``.
 
     ``local_losses(params, speed, dp_guess, x_guess)`` gives a unit's bilinear loss coefficients
     ``(t0, tp, tx, txp, q0, qp, qx, qxp)`` at a shaft speed: exact for the Wilson model (the
     guesses are ignored), a linearisation about the guess for the paper's Eq. (19) polynomial
     (solve again from the new point until dp settles). ``jit`` compiles each inner function
-    (numba's ``njit`` for the kernel, identity for numpy).
+    (numba's ``njit`` for the kernel, identity for numpy). ``branching`` (scalar use only)
+    solves the control modes one after another, stopping at the first that holds, instead of
+    solving all and selecting element-wise; the two give the same answer.
     """
 
     @jit
-    def quadratic_mode(n0, n1, m0, m1, g0, g1, f0, f1, sign):
+    def quadratic_mode(coefficients):
         """Solve x = N/M with x G = F for dp, N, M, G, F affine in dp: (N G = F M).
+
+        ``coefficients`` = (n0, n1, m0, m1, g0, g1, f0, f1, sign) with N = n0 + n1 p etc.
 
         Returns the smallest dp >= 0 with 0 <= sign * x <= 1, the x there, and whether such a
         root exists. ``sign`` is +1 for a unit in its normal role, -1 over centre.
         """
+        n0, n1, m0, m1, g0, g1, f0, f1, sign = coefficients
         a = n1 * g1 - f1 * m1
         b = n0 * g1 + n1 * g0 - f0 * m1 - f1 * m0
         c = n0 * g0 - f0 * m0
@@ -130,11 +135,7 @@ def make_point_solver(where, sqrt, local_losses, jit=lambda f: f):
         # PST: T1 = k1 (T_out - k2 T2) and the pump torque gives x1 = N/M.
         c0 = k1 * (shaft_torque - k2 * a2)
         c1 = -k1 * k2 * b2
-        p_pa, x1_pa, ok_pa = quadratic_mode(c0 - t01, c1 - tp1, tx1, d1 + txp1, g0a, g1a,
-                                            f0a, f1a, 1.0)
-        p_a = where(is_pst, p_pa, p_hst)
-        x1_a = where(is_pst, x1_pa, x1_hst)
-        ok_a = where(is_pst, ok_pa, x1_a <= 1.0)
+        mode_a = (c0 - t01, c1 - tp1, tx1, d1 + txp1, g0a, g1a, f0a, f1a, 1.0)
 
         # Mode B: x1 = 1. Unit 1 torque T1 = e0 + e1 p; Unit 2 torque T2 = d0 + dd p.
         e0 = t01 + tx1
@@ -143,24 +144,47 @@ def make_point_solver(where, sqrt, local_losses, jit=lambda f: f):
         dd = where(is_pst, -e1 / (k1 * k2), 0.0)
         f0b = d1 * w1 - q01 - qx1 - q02
         f1b = -(qp1 + qxp1 + qp2)
-        p_b, x2_b, ok_b = quadratic_mode(d0 + t02, dd + tp2, -tx2, d2 - txp2, d2 * w2 + qx2, qxp2,
-                                         f0b, f1b, 1.0)
+        mode_b = (d0 + t02, dd + tp2, -tx2, d2 - txp2, d2 * w2 + qx2, qxp2, f0b, f1b, 1.0)
         # Mode C (PST near the full mechanical point): Unit 1 at full stroke turns too slowly to
         # feed the leakage, so Unit 2 goes over centre (x2 < 0) and pumps a little, driven by
         # the sun shaft through its gear (efficiency now divides); its x-losses use |x2|.
         d0c = (shaft_torque - e0 / k1) / k2_reverse
         ddc = -e1 / (k1 * k2_reverse)
-        p_c, x2_c, ok_c = quadratic_mode(d0c + t02, ddc + tp2, tx2, d2 + txp2, d2 * w2 - qx2, -qxp2,
-                                         f0b, f1b, -1.0)
-        ok_c = is_pst & ok_c
+        mode_c = (d0c + t02, ddc + tp2, tx2, d2 + txp2, d2 * w2 - qx2, -qxp2, f0b, f1b, -1.0)
 
-        use_a = ok_a
-        use_b = where(ok_a, False, ok_b)
-        use_c = where(ok_a | ok_b, False, ok_c)
-        p = where(idle, 0.0, where(use_a, p_a, where(use_c, p_c, p_b)))
-        x1 = where(idle, x1_idle, where(use_a, x1_a, 1.0))
-        x2 = where(idle, x2_idle, where(use_a, 1.0, where(use_c, x2_c, x2_b)))
-        valid = idle | ok_a | ok_b | ok_c
+        if branching:  # scalar kernel: solve only the modes needed, in the order of Section 4.4
+            use_c = False
+            x1 = 1.0
+            x2 = 1.0
+            if idle:
+                p, x1, x2, valid = 0.0, x1_idle, x2_idle, True
+            else:
+                if is_pst:
+                    p, x1, valid = quadratic_mode(mode_a)
+                else:
+                    p, x1 = p_hst, x1_hst
+                    valid = x1_hst <= 1.0
+                if not valid:
+                    x1 = 1.0
+                    p, x2, valid = quadratic_mode(mode_b)
+                    if not valid and is_pst:
+                        p_c, x2_c, ok_c = quadratic_mode(mode_c)
+                        if ok_c:
+                            p, x2, valid, use_c = p_c, x2_c, True, True
+        else:  # vectorised: every mode everywhere, then select
+            p_pa, x1_pa, ok_pa = quadratic_mode(mode_a)
+            p_a = where(is_pst, p_pa, p_hst)
+            x1_a = where(is_pst, x1_pa, x1_hst)
+            ok_a = where(is_pst, ok_pa, x1_a <= 1.0)
+            p_b, x2_b, ok_b = quadratic_mode(mode_b)
+            p_c, x2_c, ok_c = quadratic_mode(mode_c)
+            ok_c = is_pst & ok_c
+            use_a = ok_a
+            use_c = where(ok_a | ok_b, False, ok_c)
+            p = where(idle, 0.0, where(use_a, p_a, where(use_c, p_c, p_b)))
+            x1 = where(idle, x1_idle, where(use_a, x1_a, 1.0))
+            x2 = where(idle, x2_idle, where(use_a, 1.0, where(use_c, x2_c, x2_b)))
+            valid = idle | ok_a | ok_b | ok_c
 
         # Torques and losses at the solution.
         torque_loss1 = t01 + tp1 * p + tx1 * x1 + txp1 * x1 * p
