@@ -19,7 +19,7 @@ def _where(cond, a, b):
     return a if cond else b
 
 
-_jit = numba.njit(error_model="numpy", inline="always")
+_jit = numba.njit(error_model="numpy")
 _solve_point = make_point_solver(_where, math.sqrt, _jit(wilson_local), jit=_jit, branching=True)
 _N_SUMS = 6 + len(LOSS_NAMES)
 _N_FLAGS = 6
@@ -39,10 +39,10 @@ def _kernel(is_pst, d1, d2, terms1, terms2, gear_ratios, axle, i_o, i1, i2, w_e,
         t2 = (terms2[j, 0], terms2[j, 1], terms2[j, 2], terms2[j, 3], terms2[j, 4])
         for k in range(steps):
             demand = wheel_torque[k]
-            out = _solve_point(is_pst[j], max(demand, 0.0), wheel_speed[k],
+            out = _solve_point(is_pst[j], demand, wheel_speed[k],
                                gear_ratios[j, gear[k]] * axle[j], w_e[j], d1[j], d2[j], t1, t2,
                                i_o[j], i1[j], i2[j], eta[0], eta[1], eta[2], eta[3], eta[4],
-                               0.0, 0.0, 0.0)
+                               friction[j], 0.0, 0.0, 0.0)
             p, x1, x2, w1, w2 = out[0], out[1], out[2], out[3], out[4]
             engine_torque, delivered = out[7], out[8]
             valid, ring_reversed = out[18], out[19]

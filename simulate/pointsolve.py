@@ -62,37 +62,126 @@ def make_point_solver(where, sqrt, local_losses, jit=lambda f: f, branching=Fals
         return p, x, ok_lo | ok_hi
 
     @jit
+    def solve_reverse(is_pst, brake_shaft_torque, shaft_speed, engine_speed, engine_drag, w1, w2,
+                      d1, d2, c1, c2, i_o, i1, i2, eta_gear, eta_axle, eta_planet, eta_split1,
+                      eta_split2):
+        """Braking through the transmission: the wheels drive Unit 2 as a pump, Unit 1 motors
+        into the engine, which absorbs up to its drag torque (Eq. 14); the PST's sun also feeds
+        the carrier mechanically. Sequential control as forward (Unit 2 full, then Unit 1 full).
+
+        ``brake_shaft_torque`` is the braking torque the wheels apply at the gearbox input.
+        [N m] Where the engine cannot absorb it all, the transmission brakes as hard as the
+        drag allows and the service brakes take the rest. Returns dp, beta1, beta2 (signed:
+        + pump, - motor), T1 (into Unit 1), T2 (out of Unit 2), engine torque (negative:
+        absorbed), the shaft torque actually braked [N m], the nine loss powers [W] and validity.
+        """
+        t01, tp1, tx1, txp1, q01, qp1, qx1, qxp1 = c1
+        t02, tp2, tx2, txp2, q02, qp2, qx2, qxp2 = c2
+        k1r = i_o * i1 / eta_split1      # Unit 1 motor torque per unit sun torque
+        k2r = i2 / eta_split2            # sun torque per unit Unit 2 pump torque
+        absorb = (1.0 + i_o) * eta_planet  # carrier torque per unit sun torque
+        # Unit 2 pump torque at x2 = 1: T2p = u0 + u1 p; Unit 1 motor torque at x1 = 1: T1m = v0 + v1 p.
+        u0, u1 = t02 + tx2, d2 + tp2 + txp2
+        v0, v1 = -(t01 + tx1), d1 - tp1 - txp1
+        # Flow with x2 = 1 (x1 G = F) and with x1 = 1 (x2 H = E), all affine in p.
+        g0, g1 = d1 * w1 + qx1, qxp1
+        f0, f1 = d2 * w2 - q02 - qx2 - q01, -(qp2 + qxp2 + qp1)
+        h0, h1 = d2 * w2 - qx2, -qxp2
+        e0, e1 = d1 * w1 + qx1 + q01 + q02, qxp1 + qp1 + qp2
+
+        # (1) The whole braking demand. Mode A (x2 = 1), then mode B (x1 = 1).
+        p_hst = (brake_shaft_torque - u0) / u1
+        x1_hst = (f0 + f1 * p_hst) / where(g0 + g1 * p_hst > 0.0, g0 + g1 * p_hst, 1e-300)
+        c0 = k1r * (brake_shaft_torque - k2r * u0)
+        cc = -k1r * k2r * u1
+        p_pa, x1_pa, ok_pa = quadratic_mode((c0 + t01, cc + tp1, -tx1, d1 - txp1, g0, g1, f0, f1, 1.0))
+        p_a = where(is_pst, p_pa, p_hst)
+        x1_a = where(is_pst, x1_pa, x1_hst)
+        ok_a = where(is_pst, ok_pa, (p_hst >= 0.0) & (x1_hst >= 0.0) & (x1_hst <= 1.0))
+        b0 = where(is_pst, (brake_shaft_torque - v0 / k1r) / k2r, brake_shaft_torque)
+        b1 = where(is_pst, -v1 / (k1r * k2r), 0.0)
+        p_b, x2_b, ok_b = quadratic_mode((b0 - t02, b1 - tp2, tx2, d2 + txp2, h0, h1, e0, e1, 1.0))
+        p_full = where(ok_a, p_a, p_b)
+        x1_full = where(ok_a, x1_a, 1.0)
+        x2_full = where(ok_a, 1.0, x2_b)
+        motor_full = x1_full * (d1 * p_full - tx1 - txp1 * p_full) - t01 - tp1 * p_full
+        pump_full = x2_full * (d2 * p_full + tx2 + txp2 * p_full) + t02 + tp2 * p_full
+        sun_full = where(is_pst, motor_full / k1r, 0.0)
+        engine_full = where(is_pst, sun_full * absorb, motor_full)
+        ok_full = (ok_a | ok_b) & (engine_full <= engine_drag)
+
+        # (2) As much as the engine's drag absorbs: the motor torque is known.
+        motor_known = where(is_pst, k1r * engine_drag / absorb, engine_drag)
+        p_la, x1_la, ok_la = quadratic_mode((motor_known + t01, tp1, -tx1, d1 - txp1, g0, g1, f0, f1, 1.0))
+        p_lb = (motor_known - v0) / v1
+        x2_lb = (e0 + e1 * p_lb) / where(h0 + h1 * p_lb > 0.0, h0 + h1 * p_lb, 1e-300)
+        ok_lb = (p_lb >= 0.0) & (x2_lb >= 0.0) & (x2_lb <= 1.0)
+        p_lim = where(ok_la, p_la, p_lb)
+        x1_lim = where(ok_la, x1_la, 1.0)
+        x2_lim = where(ok_la, 1.0, x2_lb)
+        ok_lim = ok_la | ok_lb
+
+        p = where(ok_full, p_full, p_lim)
+        x1 = where(ok_full, x1_full, x1_lim)
+        x2 = where(ok_full, x2_full, x2_lim)
+        torque_loss1 = t01 + tp1 * p + tx1 * x1 + txp1 * x1 * p
+        torque_loss2 = t02 + tp2 * p + tx2 * x2 + txp2 * x2 * p
+        flow_loss1 = q01 + qp1 * p + qx1 * x1 + qxp1 * x1 * p
+        flow_loss2 = q02 + qp2 * p + qx2 * x2 + qxp2 * x2 * p
+        motor = x1 * d1 * p - torque_loss1
+        pump = x2 * d2 * p + torque_loss2
+        sun = where(is_pst, motor / k1r, 0.0)
+        braked = where(is_pst, sun + k2r * pump, pump)
+        valid = (ok_full | ok_lim) & (braked <= brake_shaft_torque * (1.0 + 1e-12))
+        shaft_power = braked * shaft_speed
+        loss_gearbox = shaft_power * (1.0 / eta_gear - 1.0)
+        loss_axle = shaft_power / eta_gear * (1.0 / eta_axle - 1.0)
+        loss_split1 = where(is_pst, motor * w1 * (1.0 - eta_split1), 0.0)
+        loss_split2 = where(is_pst, pump * w2 * (1.0 / eta_split2 - 1.0), 0.0)
+        loss_planet = where(is_pst, sun * (1.0 + i_o) * engine_speed * (1.0 - eta_planet), 0.0)
+        engine_torque = -where(is_pst, sun * absorb, motor)
+        return (p, -x1, x2, -motor, -pump, engine_torque, braked,
+                torque_loss1 * w1, flow_loss1 * p, torque_loss2 * w2, flow_loss2 * p,
+                loss_gearbox, loss_axle, loss_split1, loss_split2, loss_planet, valid)
+
+    @jit
     def solve_point(is_pst, wheel_torque, wheel_speed, total_ratio, engine_speed,
                     d1, d2, loss1, loss2, i_o, i1, i2,
-                    eta_gear, eta_axle, eta_planet, eta_split1, eta_split2,
+                    eta_gear, eta_axle, eta_planet, eta_split1, eta_split2, engine_drag,
                     dp_guess, x1_guess, x2_guess):
         """Operating point for a wheel demand (HST Eqs. 20-21, PST Eqs. 6, 22-23).
 
         Parameters
         ----------
-        wheel_torque, wheel_speed : torque the transmission delivers to the wheels [N m] (>= 0)
-            and wheel speed [rad/s].
+        wheel_torque, wheel_speed : torque the wheels demand [N m] (negative: braking) and wheel
+            speed [rad/s].
         total_ratio : gearbox ratio times axle ratio, i_g i_axle. [-]
         engine_speed : engine (PST: carrier) speed. [rad/s]
         d1, d2 : unit displacements per radian. [m^3/rad]
         loss1, loss2 : each unit's loss-model parameters, as ``local_losses`` takes them.
         i_o, i1, i2 : planetary ratio (Willis form, Eq. 6) and split gear ratios. [-]
         eta_* : mesh efficiencies of gearbox, axle, planetary, split gears 1 and 2. [-]
+        engine_drag : the torque the engine absorbs when driven, T_f of Eq. (14). [N m]
         dp_guess, x1_guess, x2_guess : the point the losses are linearised about (polynomial
             model only). [Pa], [-], [-]
 
         Returns
         -------
         tuple
-            dp [Pa], x1, x2 [-], unit speeds w1, w2 [rad/s], unit shaft torques T1 (into Unit 1)
-            and T2 (out of Unit 2) [N m], engine load torque [N m], the wheel torque delivered
-            (the demand, or the PST's least output torque if that is larger) [N m], the losses as powers [W]
+            dp [Pa], beta1, beta2 (signed, + pump, - motor) [-], unit speeds w1, w2 [rad/s], unit
+            shaft torques T1 (into Unit 1) and T2 (out of Unit 2) [N m], engine load torque [N m]
+            (negative: the engine absorbs), the wheel torque delivered (the demand; in braking
+            what the engine's drag allows; a PST's least output torque where that is larger)
+            [N m], the losses as powers [W]
             (unit 1 torque, unit 1 flow, unit 2 torque, unit 2 flow, gearbox, axle, split gear 1,
             split gear 2, planetary), a validity flag (a displacement setting follows the demand)
             and a flag that the PST ring runs backwards (beyond the full mechanical point).
         """
         shaft_speed = total_ratio * wheel_speed  # gearbox input: Unit 2 (HST) or sun (PST)
-        demand_shaft_torque = wheel_torque / (total_ratio * eta_gear * eta_axle)
+        forward_torque = where(wheel_torque > 0.0, wheel_torque, 0.0)
+        demand_shaft_torque = forward_torque / (total_ratio * eta_gear * eta_axle)
+        braking = wheel_torque < 0.0
+        brake_shaft_torque = where(braking, -wheel_torque, 0.0) * eta_gear * eta_axle / total_ratio
 
         # Kinematics: HST Eq. (21); PST Eq. (23) with the Willis equation (6).
         ring_speed = ((1.0 + i_o) * engine_speed - shaft_speed) / i_o
@@ -102,8 +191,10 @@ def make_point_solver(where, sqrt, local_losses, jit=lambda f: f, branching=Fals
         w1 = where(w1 > 0.0, w1, 0.0)
 
         # Local bilinear losses: T_L = t0 + tp p + tx x + txp x p, Q_L = q0 + qp p + qx x + qxp x p.
-        t01, tp1, tx1, txp1, q01, qp1, qx1, qxp1 = local_losses(loss1, w1, dp_guess, x1_guess)
-        t02, tp2, tx2, txp2, q02, qp2, qx2, qxp2 = local_losses(loss2, w2, dp_guess, x2_guess)
+        local1 = local_losses(loss1, w1, dp_guess, x1_guess)
+        local2 = local_losses(loss2, w2, dp_guess, x2_guess)
+        t01, tp1, tx1, txp1, q01, qp1, qx1, qxp1 = local1
+        t02, tp2, tx2, txp2, q02, qp2, qx2, qxp2 = local2
 
         k1 = i_o * i1 * eta_split1  # Unit 1 torque per unit sun torque (T_R = i_o T_S, Eq. 22)
         k2 = i2 * eta_split2        # sun torque per unit Unit 2 torque
@@ -208,10 +299,27 @@ def make_point_solver(where, sqrt, local_losses, jit=lambda f: f, branching=Fals
         loss_planet = where(is_pst, carrier_torque * engine_speed * (1.0 - eta_planet), 0.0)
         engine_torque = where(is_pst, carrier_torque, t1)
         delivered_wheel_torque = shaft_torque * total_ratio * eta_gear * eta_axle
-        return (p, x1, x2, w1, w2, t1, t2, engine_torque, delivered_wheel_torque,
-                torque_loss1 * w1, flow_loss1 * p, torque_loss2 * w2, flow_loss2 * p,
-                loss_gearbox, loss_axle, loss_split1, loss_split2, loss_planet,
-                valid, ring_reversed)
+        forward = (p, x1, -x2, w1, w2, t1, t2, engine_torque, delivered_wheel_torque,
+                   torque_loss1 * w1, flow_loss1 * p, torque_loss2 * w2, flow_loss2 * p,
+                   loss_gearbox, loss_axle, loss_split1, loss_split2, loss_planet,
+                   valid, ring_reversed)
+        if branching:
+            if not braking:
+                return forward
+        rv = solve_reverse(is_pst, brake_shaft_torque, shaft_speed, engine_speed, engine_drag,
+                           w1, w2, d1, d2, local1, local2, i_o, i1, i2, eta_gear, eta_axle, eta_planet,
+                           eta_split1, eta_split2)
+        # Braking that the transmission cannot carry falls back to the forward (idle) point.
+        rev = braking & rv[16] & where(ring_reversed, False, True)
+        delivered_reverse = -rv[6] * total_ratio / (eta_gear * eta_axle)
+        return (where(rev, rv[0], p), where(rev, rv[1], x1), where(rev, rv[2], -x2), w1, w2,
+                where(rev, rv[3], t1), where(rev, rv[4], t2), where(rev, rv[5], engine_torque),
+                where(rev, delivered_reverse, delivered_wheel_torque),
+                where(rev, rv[7], forward[9]), where(rev, rv[8], forward[10]),
+                where(rev, rv[9], forward[11]), where(rev, rv[10], forward[12]),
+                where(rev, rv[11], loss_gearbox), where(rev, rv[12], loss_axle),
+                where(rev, rv[13], loss_split1), where(rev, rv[14], loss_split2),
+                where(rev, rv[15], loss_planet), where(rev, True, valid), ring_reversed)
 
     return solve_point
 

@@ -128,7 +128,6 @@ def evaluate_points(arrays: dict, scenario: Scenario, rows: slice) -> dict:
     col = lambda v: np.asarray(v)[:, None]  # noqa: E731  (designs down, steps across)
     load = scenario.load
     demand = load.wheel_torque_nm[None, :]
-    trans_torque = np.maximum(demand, 0.0)
     ratio = a["gear_ratios"][:, load.gear_index] * col(a["axle"])
     eta = scenario.driveline.as_tuple()
     degree = arrays["poly_degree"]
@@ -140,16 +139,16 @@ def evaluate_points(arrays: dict, scenario: Scenario, rows: slice) -> dict:
     settled = True
     for _ in range(POLY_MAX_ITERATIONS if iterate else 1):
         out = solve_point_numpy(
-            col(a["is_pst"]), trans_torque, load.wheel_speed_radps[None, :], ratio, col(a["w_e"]),
+            col(a["is_pst"]), demand, load.wheel_speed_radps[None, :], ratio, col(a["w_e"]),
             col(a["d1"]), col(a["d2"]), loss1, loss2, col(a["i_o"]), col(a["i1"]), col(a["i2"]),
-            *eta, *guess)
+            *eta, col(a["friction"]), *guess)
         if not iterate:  # Wilson: the local form is exact, one solve is the answer
             break
         settled = np.abs(out[0] - guess[0]) <= POLY_DP_TOLERANCE_PA
-        guess = (out[0], out[1], np.abs(out[2]))
+        guess = (out[0], np.abs(out[1]), np.abs(out[2]))
         if settled.all():
             break
-    (p, x1, x2, w1, w2, t1, t2, engine_torque, delivered, *losses, valid, ring_reversed) = out
+    (p, beta1, beta2, w1, w2, t1, t2, engine_torque, delivered, *losses, valid, ring_reversed) = out
     valid = valid & settled
     engine_power = engine_torque * col(a["w_e"])
     fuel_rate = np.maximum(engine_power + col(a["friction"] * a["w_e"]), 0.0) / (
@@ -158,7 +157,7 @@ def evaluate_points(arrays: dict, scenario: Scenario, rows: slice) -> dict:
     flags = np.stack(np.broadcast_arrays(
         p > scenario.max_dp_pa, w1 > col(a["max1"]), w2 > col(a["max2"]),
         engine_torque > col(a["max_torque"]), ~valid & moving, ring_reversed & moving), axis=-1)
-    return dict(dp_pa=p, beta1=x1, beta2=-x2, speed1_radps=w1, speed2_radps=w2,
+    return dict(dp_pa=p, beta1=beta1, beta2=beta2, speed1_radps=w1, speed2_radps=w2,
                 unit1_torque_nm=t1, unit2_torque_nm=t2, engine_torque_nm=engine_torque,
                 engine_power_w=engine_power, wheel_power_w=delivered * load.wheel_speed_radps,
                 brake_power_w=(delivered - demand) * load.wheel_speed_radps,
