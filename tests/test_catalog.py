@@ -70,7 +70,7 @@ def test_default_catalog_loads():
     assert cat.loss_model("pourmovahed-1992").params["Cs"] == 4.26e-9
     assert cat.planetary_rules["min_teeth"] == 17
     assert cat.names("designs") == ["paper-hst", "paper-pst"]
-    assert cat.names("loss-models") == ["pourmovahed-1992"]
+    assert cat.names("loss-models") == ["poly-s90-075-synthetic", "pourmovahed-1992"]
 
 
 def test_default_catalog_loads_fast():
@@ -84,7 +84,7 @@ def test_default_catalog_checks_clean(capsys):
     code, lines = check(DEFAULT_CATALOG_DIR, capsys)
     assert code == 0
     assert len(lines) == 1
-    assert lines[0].startswith("catalog OK: 7 units, 1 engine, 1 loss model, 1 vehicle, ")
+    assert lines[0].startswith("catalog OK: 7 units, 1 engine, 2 loss models, 1 vehicle, ")
     assert main(["catalog", "check"]) == 0  # default folder
 
 
@@ -179,7 +179,7 @@ BREAKS = {  # case -> how to break a copy, a problem line `pstopt catalog check`
     "unknown unit": (break_unknown_unit, "designs/paper-pst.toml:7: unit1: unknown unit; "
                                          f"known: {ALL_UNITS} (found 'S90-999')"),
     "unknown loss model": (break_unknown_loss_model,
-                           "units.csv:6: loss_model: unknown loss model; known: pourmovahed-1992 "
+                           "units.csv:6: loss_model: unknown loss model; known: poly-s90-075-synthetic, pourmovahed-1992 "
                            "(found 'wilson-2000')"),
     "empty file": (break_empty_file, "units.csv: file is empty"),
     "header only": (break_header_only, "units.csv:1: no data rows"),
