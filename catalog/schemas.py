@@ -83,6 +83,25 @@ class EngineCurveTable(pa.DataFrameModel):
         return _strictly_increasing(series)
 
 
+class PolynomialLossTable(pa.DataFrameModel):
+    """Terms of the paper's Eq. (19) loss polynomial (the CSV named by ``coefficients``):
+    T_s = sum torque_loss n^i dp^j x^k, Q_s = sum flow_loss n^i dp^j x^k."""
+
+    i: Series[float] = pa.Field(ge=0, description="power of the speed n [rpm]")
+    j: Series[float] = pa.Field(ge=0, description="power of the differential pressure dp [bar]")
+    k: Series[float] = pa.Field(ge=0, description="power of the displacement fraction x [-]")
+    torque_loss: Series[float] = pa.Field(description="coefficient of the torque loss [N m]")
+    flow_loss: Series[float] = pa.Field(description="coefficient of the flow loss [L/min]")
+
+    class Config:
+        name = "loss polynomial"
+        strict = True
+
+    @pa.check("i", "j", "k", error="must be a whole number")
+    def whole(cls, series: pd.Series) -> pd.Series:
+        return series == series.round()
+
+
 class CycleTable(pa.DataFrameModel):
     """A drive cycle (cycles/*.csv): target vehicle speed and load over time, a sample per row."""
 

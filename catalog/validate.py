@@ -336,7 +336,31 @@ def read_item(kind: str, path: Path, references: References | None = None,
             curve, more = _engine_curve(path, data)
             problems += more
             data["full_load_curve"] = curve
+        if kind == "loss_models" and data is not None and data.get("form") == "polynomial":
+            table, more = _loss_polynomial(path, data)
+            problems += more
+            data["coefficients_table"] = table
     return (None if problems else data), problems
+
+
+def _loss_polynomial(path: Path, model: dict) -> tuple[pd.DataFrame | None, list[Problem]]:
+    """The coefficient table of an Eq. (19) loss model, with exponents within its degree."""
+    lines = key_lines(path.read_text(encoding="utf-8-sig"))
+    where, name = str(path), model.get("coefficients")
+    if name is None:
+        return None, []
+    if not (path.parent / name).is_file():
+        return None, [Problem(where, lines.get("coefficients"), "coefficients",
+                              "file not found beside this file", name)]
+    table, problems = read_table(path.parent / name, schemas.PolynomialLossTable)
+    if table is None or problems or "degree" not in model:
+        return None, problems
+    too_high = table[["i", "j", "k"]].sum(axis=1) > model["degree"]
+    for row in np.flatnonzero(too_high.to_numpy()):
+        problems.append(Problem(str(path.parent / name), int(row) + 2, "i",
+                                f"i + j + k above the model's degree {model['degree']}",
+                                tuple(int(v) for v in table[["i", "j", "k"]].iloc[row])))
+    return table, problems
 
 
 def _engine_curve(path: Path, engine: dict) -> tuple[pd.DataFrame | None, list[Problem]]:

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 
 from pstopt.domain import WILSON_KEYS, Design, DesignBatch
@@ -21,18 +19,13 @@ def unit_table(catalog) -> dict:
     coefficients and Eq. (19) polynomial coefficients in SI (None for a Wilson unit)."""
     units = catalog.units
     models = {name: catalog.loss_model(name) for name in units["loss_model"].unique()}
-    tables = {}
-    for name, spec in models.items():
-        if spec.form == "polynomial":
-            path = Path(catalog.root) / "loss_models" / spec.params["coefficients"]
-            tables[name] = polynomial.read_coefficients(path, int(spec.params["degree"]))
     out = {}
     for uid, row in units.iterrows():
         spec = models[row["loss_model"]]
         d_cc = float(row["displacement_cc"])
         if spec.form == "polynomial":
             wilson = NO_WILSON_LOSS
-            poly = polynomial.si_coefficients(tables[row["loss_model"]],
+            poly = polynomial.si_coefficients(spec.params["coefficients_table"],
                                               int(spec.params["degree"]),
                                               displacement_ratio=d_cc / spec.params["reference_displacement_cc"])
         else:

@@ -43,7 +43,7 @@ def _kernel(is_pst, d1, d2, terms1, terms2, gear_ratios, axle, i_o, i1, i2, w_e,
                                gear_ratios[j, gear[k]] * axle[j], w_e[j], d1[j], d2[j], t1, t2,
                                i_o[j], i1[j], i2[j], eta[0], eta[1], eta[2], eta[3], eta[4],
                                friction[j], 0.0, 0.0, 0.0)
-            p, x1, x2, w1, w2 = out[0], out[1], out[2], out[3], out[4]
+            p, w1, w2 = out[0], out[3], out[4]
             engine_torque, delivered = out[7], out[8]
             valid, ring_reversed = out[18], out[19]
             h = dt[k]

@@ -105,7 +105,6 @@ def make_point_solver(where, sqrt, local_losses, jit=lambda f: f, branching=Fals
         x1_full = where(ok_a, x1_a, 1.0)
         x2_full = where(ok_a, 1.0, x2_b)
         motor_full = x1_full * (d1 * p_full - tx1 - txp1 * p_full) - t01 - tp1 * p_full
-        pump_full = x2_full * (d2 * p_full + tx2 + txp2 * p_full) + t02 + tp2 * p_full
         sun_full = where(is_pst, motor_full / k1r, 0.0)
         engine_full = where(is_pst, sun_full * absorb, motor_full)
         ok_full = (ok_a | ok_b) & (engine_full <= engine_drag)

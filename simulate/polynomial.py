@@ -16,8 +16,6 @@ first-order expansion about the current point, and the solver iterates to a fixe
 from __future__ import annotations
 
 from itertools import product
-from pathlib import Path
-
 import numpy as np
 import pandas as pd
 import scipy.linalg
@@ -26,37 +24,13 @@ from pstopt.errors import InputError, Problem
 from pstopt.units import BAR_TO_PA, RPM_TO_RADPS
 
 LPM_TO_M3PS = 1.0e-3 / 60.0
-COLUMNS = ("i", "j", "k", "torque_loss", "flow_loss")
+COLUMNS = ("i", "j", "k", "torque_loss", "flow_loss")  # the coefficient CSV (catalog validates it)
 MEASUREMENT_COLUMNS = ("speed_rpm", "dp_bar", "beta", "torque_loss_nm", "flow_loss_lpm")
 
 
 def exponents(degree: int) -> np.ndarray:
     """All (i, j, k) with i + j + k <= degree, shape (K, 3), in a fixed order."""
     return np.array([e for e in product(range(degree + 1), repeat=3) if sum(e) <= degree], int)
-
-
-def read_coefficients(path: Path, degree: int) -> pd.DataFrame:
-    """Read and check a coefficient CSV; every problem named by file, line and column."""
-    where = str(path)
-    try:
-        df = pd.read_csv(path, comment="#")
-    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
-        raise InputError(Problem(where, None, None, f"cannot read coefficients: {exc}")) from None
-    problems = [Problem(where, 1, c, "missing column") for c in COLUMNS if c not in df.columns]
-    if problems:
-        raise InputError(problems)
-    for col in COLUMNS:
-        bad = pd.to_numeric(df[col], errors="coerce").isna()
-        problems += [Problem(where, int(r) + 2, col, "must be a number", df[col][r]) for r in np.flatnonzero(bad)]
-    if problems:
-        raise InputError(problems)
-    exps = df[["i", "j", "k"]].to_numpy()
-    for r in np.flatnonzero((exps < 0).any(1) | (exps.sum(1) > degree)):
-        problems.append(Problem(where, int(r) + 2, "i", f"exponents must be >= 0 with i + j + k <= {degree}",
-                                tuple(int(v) for v in exps[r])))
-    if problems:
-        raise InputError(problems)
-    return df
 
 
 def si_coefficients(table: pd.DataFrame, degree: int, *, displacement_ratio: float = 1.0) -> np.ndarray:

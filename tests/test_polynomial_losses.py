@@ -92,3 +92,17 @@ def test_iterative_solver_with_polynomial_matches_closed_form_wilson(poly_catalo
     assert poly["reasons"] == wilson["reasons"]
     with pytest.raises(ValueError, match="polynomial"):
         simulate_batch(batch, scenario, backend="numba")
+
+
+def test_catalog_check_names_a_bad_coefficient_table(tmp_path, capsys):
+    root = tmp_path / "catalog"
+    shutil.copytree(CAT.root, root, ignore=shutil.ignore_patterns("*.py", "__pycache__"))
+    table = root / "loss_models" / "poly-s90-075-synthetic.csv"
+    text = table.read_text().splitlines()
+    text[3] = "6,0,0,1.0,0.0"  # i + j + k = 6 > degree 5, on line 4
+    table.write_text("\n".join(text) + "\n")
+    before = table.read_bytes()
+    assert main(["catalog", "check", str(root)]) == 1
+    out = capsys.readouterr().out
+    assert "loss_models/poly-s90-075-synthetic.csv:4: i: i + j + k above the model's degree 5" in out
+    assert table.read_bytes() == before
