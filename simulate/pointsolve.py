@@ -7,10 +7,12 @@ scalar kernel (:mod:`pstopt.simulate.kernel`). Only arithmetic, ``where`` and ``
 The losses enter as the local bilinear form of :func:`make_point_solver`; all the algebra below
 is written for it.
 
-Sign conventions: all speeds, torques and dp are magnitudes for forward power flow (engine to
-wheels): Unit 1 pumps, Unit 2 motors. Control (paper Section 4.4): Unit 2 stays at full motoring
-displacement while Unit 1 strokes up (mode A); with Unit 1 at full stroke, Unit 2 de-strokes
-(mode B). With Wilson losses bilinear in (dp, x), each mode is one quadratic in dp.
+Sign conventions: speeds, torques and dp are magnitudes inside; x = |beta|. Forward power
+(engine to wheels): Unit 1 pumps, Unit 2 motors. Control (paper Section 4.4): Unit 2 stays at
+full motoring displacement while Unit 1 strokes up (mode A); with Unit 1 at full stroke, Unit 2
+de-strokes (mode B); near a PST's full mechanical point Unit 2 goes over centre (mode C).
+Braking (:func:`solve_reverse`): Unit 2 pumps, Unit 1 motors into the engine, same sequence.
+Each mode is one quadratic in dp. The outputs give beta signed: + pump, - motor.
 """
 
 from __future__ import annotations
