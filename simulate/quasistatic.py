@@ -21,6 +21,7 @@ import numpy as np
 import pandas as pd
 
 from pstopt.domain import DesignBatch, Engine, Vehicle
+from pstopt.errors import InputError, Problem
 from pstopt.simulate.cycles import RoadLoad, road_load
 from pstopt.simulate import polynomial
 from pstopt.simulate.losses import wilson_local, wilson_terms
@@ -90,10 +91,13 @@ class Scenario:
     max_dp_pa: float
     driveline: Driveline
     engine: Engine
+    cycle_name: str = "cycle"
 
     @classmethod
-    def build(cls, cycle: pd.DataFrame, vehicle: Vehicle, engine: Engine) -> "Scenario":
-        return cls(road_load(cycle, vehicle), vehicle.max_dp_pa, Driveline.of(vehicle), engine)
+    def build(cls, cycle: pd.DataFrame, vehicle: Vehicle, engine: Engine,
+              cycle_name: str = "cycle") -> "Scenario":
+        return cls(road_load(cycle, vehicle), vehicle.max_dp_pa, Driveline.of(vehicle), engine,
+                   cycle_name)
 
     def max_engine_torque(self, engine_speed_radps: np.ndarray) -> np.ndarray:
         """Full-load torque T_E,100% at the given speeds (Eq. 13 at full throttle). [N m]"""
@@ -213,6 +217,11 @@ def simulate_batch(batch: DesignBatch, scenario: Scenario, *, backend: str = "au
         fraction), ``brake_energy_kj``, ``fuel_kg``, ``loss_<part>_kj``, ``max_dp_bar``,
         ``max_speed1_rpm``, ``max_speed2_rpm``, ``feasible``, ``reasons`` (list of text).
     """
+    gears_used = int(scenario.load.gear_index.max()) + 1
+    if gears_used > batch.gear_ratios.shape[1] or scenario.load.gear_index.min() < 0:
+        raise InputError(Problem(scenario.cycle_name, None, "gear",
+                                 f"the cycle uses gears 1..{gears_used} but the designs have "
+                                 f"{batch.gear_ratios.shape[1]}", gears_used))
     arrays = design_arrays(batch, scenario)
     dt = scenario.load.dt_s
     polynomial_units = batch.poly1 is not None or batch.poly2 is not None

@@ -32,7 +32,7 @@ def run(args) -> int:
     designs = [catalog.design(d) for d in args.design]
     vehicle = catalog.vehicle(args.vehicle or designs[0].vehicle or "paper-10t")
     engine = catalog.engine(designs[0].engine)
-    scenario = Scenario.build(catalog.cycle(args.cycle), vehicle, engine)
+    scenario = Scenario.build(catalog.cycle(args.cycle), vehicle, engine, cycle_name=str(args.cycle))
     batch = batch_from_designs(designs, catalog)
     results = simulate_batch(batch, scenario)
     traces = {d.name: trace(batch, scenario, k) for k, d in enumerate(designs)} if (args.trace or args.plot) else {}

@@ -227,3 +227,15 @@ def test_plot_unit_cli_and_unknown_id(tmp_path, capsys):
     assert main(["catalog", "plot-unit", "S90-999", "--out", str(tmp_path / "x.png")]) == 1
     err = capsys.readouterr().err
     assert "S90-999" in err and "known ids" in err and "Traceback" not in err
+
+
+def test_cycle_with_more_gears_than_the_design_is_bad_input(tmp_path, capsys):
+    from pstopt.cli import main
+
+    cycle = CAT.cycle("paper-120s")
+    cycle.loc[cycle["time_s"] > 100, "gear"] = 3
+    path = tmp_path / "three-gears.csv"
+    cycle.to_csv(path, index=False)
+    assert main(["simulate", "--design", "paper-hst", "--cycle", str(path)]) == 1
+    err = capsys.readouterr().err
+    assert "three-gears.csv: gear: the cycle uses gears 1..3 but the designs have 2" in err
