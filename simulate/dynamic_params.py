@@ -50,7 +50,9 @@ SPEC = TomlSpec(keys={
         "unit1_time_constant_s": _n("t_1, Unit 1 swash plate lag [s]", positive),
         "unit2_time_constant_s": _n("t_2, Unit 2 swash plate lag [s]", positive),
         "max_unit2_pumping": _n("largest over-centre displacement of Unit 2 [-]", unit_interval),
-        "leakage_feedforward": _n("share of modelled leakage fed forward [-]", unit_interval),
+    }),
+    "gearbox": _table("two-stage gearbox", {
+        "shift_time_s": _n("torque interruption of a gear shift [s]", non_negative),
     }),
     "brakes": _table("service brakes", {
         "hold_fraction_of_weight": _n("holding force at standstill / (m g) [-]", non_negative),
@@ -108,7 +110,8 @@ class DynamicParams:
     unit1_time_constant_s: float  # t_1
     unit2_time_constant_s: float  # t_2
     max_unit2_pumping: float      # [-]
-    leakage_feedforward: float    # [-]
+    # gearbox
+    shift_time_s: float
     # brakes
     brake_hold_fraction: float
     brake_max_fraction: float
@@ -151,7 +154,7 @@ def _from_data(data: dict) -> DynamicParams:
         speed_kp=s["kp"], speed_ki=s["ki_per_s"], speed_lead_s=s["lead_s"],
         unit1_time_constant_s=s["unit1_time_constant_s"],
         unit2_time_constant_s=s["unit2_time_constant_s"],
-        max_unit2_pumping=s["max_unit2_pumping"], leakage_feedforward=s["leakage_feedforward"],
+        max_unit2_pumping=s["max_unit2_pumping"], shift_time_s=data["gearbox"]["shift_time_s"],
         brake_hold_fraction=b["hold_fraction_of_weight"], brake_max_fraction=b["max_fraction_of_weight"],
         brake_feedback_per_s=b["feedback_per_s"], brake_deadband_mps=b["deadband_kmh"] * KMH_TO_MPS,
         standstill_speed_mps=b["standstill_speed_kmh"] * KMH_TO_MPS,

@@ -1,0 +1,308 @@
+"""Tests of the dynamic (time-domain) model: the paper designs on paper-120s against the
+quasi-static scores, the energy balance, step-size convergence, the paper's Section 5.2
+displacement sequence, numpy against numba, infeasible designs, the parameter file, the CLI.
+
+Measured with the default parameter set (dt = 1 ms), for the record:
+paper-hst tracking RMS 0.21 km/h, engine energy 4771 kJ (quasi-static 4780, -0.2 %);
+paper-pst 0.16 km/h, 4396 kJ (quasi-static 4381, +0.4 %); balance residual about 1e-5;
+halving the step changes the engine energy by about 0.01 %.
+"""
+
+import json
+import shutil
+from dataclasses import replace
+
+import numpy as np
+import pandas as pd
+import pytest
+from numpy.testing import assert_allclose
+
+from pstopt.catalog import load_catalog
+from pstopt.errors import InputError
+from pstopt.simulate.batch import batch_from_designs
+from pstopt.simulate.dynamic import (REASONS, DynamicScenario, load_dynamic_params, run_dynamic,
+                                     simulate_dynamic, trace_dynamic, unit_inertias)
+from pstopt.simulate.dynamic_params import PARAM_FIELDS, check_dynamic_folder
+from pstopt.simulate.pointsolve import LOSS_NAMES
+from pstopt.simulate.quasistatic import simulate_batch
+from pstopt.simulate.quasistatic import trace as qs_trace
+
+CAT = load_catalog()
+VEHICLE = CAT.vehicle("paper-10t")
+ENGINE = CAT.engine("jd-4045-90kw")
+PAPER = [CAT.design("paper-hst"), CAT.design("paper-pst")]
+PARAMS = load_dynamic_params()
+
+
+def cycle_until(t_end):
+    cycle = CAT.cycle("paper-120s")
+    return cycle[cycle["time_s"] <= t_end + 1e-9].reset_index(drop=True)
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return DynamicScenario.build(CAT.cycle("paper-120s"), VEHICLE, ENGINE, name="paper-120s")
+
+
+@pytest.fixture(scope="module")
+def paper_batch():
+    return batch_from_designs(PAPER, CAT), unit_inertias(PAPER, CAT)
+
+
+@pytest.fixture(scope="module")
+def paper_run(scenario, paper_batch):
+    batch, inertias = paper_batch
+    return run_dynamic(batch, scenario, PARAMS, inertias=inertias, trace=(0, 1))
+
+
+@pytest.fixture(scope="module")
+def results(paper_run):
+    return paper_run.results.set_index("name")
+
+
+@pytest.fixture(scope="module")
+def quasistatic(scenario, paper_batch):
+    return simulate_batch(paper_batch[0], scenario.quasistatic).set_index("name")
+
+
+# --- the checks of the brief, on the paper designs ------------------------------------------
+
+def test_paper_designs_follow_the_cycle(results):
+    """Speed-tracking RMS error below 0.5 km/h (measured: 0.21 HST, 0.16 PST)."""
+    for name in ("paper-hst", "paper-pst"):
+        row = results.loc[name]
+        assert row["completed"] and row["end_time_s"] == pytest.approx(120.0)
+        assert row["tracking_rms_kmh"] < 0.5
+        assert row["tracking_max_kmh"] < 2.0
+    # The quasi-static HST exceeds the full-load curve by 1 % at 24.8 s; the dynamic engine
+    # droops instead (a few rpm), less than the 5 % counted as overload.
+    assert results.loc["paper-pst", "feasible"] and results.loc["paper-hst", "feasible"]
+
+
+def test_engine_energy_within_3_percent_of_quasistatic(results, quasistatic):
+    """E_CE (positive part of T_L omega_E) against simulate_batch (measured: -0.2 %, +0.4 %)."""
+    for name in ("paper-hst", "paper-pst"):
+        ratio = results.loc[name, "engine_energy_kj"] / quasistatic.loc[name, "engine_energy_kj"]
+        assert abs(ratio - 1.0) < 0.03, (name, ratio)
+    # The PST's saving survives the dynamics (quasi-static 8.4 %).
+    saving = 1 - results.loc["paper-pst", "engine_energy_kj"] / results.loc["paper-hst", "engine_energy_kj"]
+    assert 0.05 < saving < 0.12
+    # Net wheel energy: the same road work (the cycle ends at rest) within the tracking error.
+    assert_allclose(results["wheel_energy_kj"], quasistatic["wheel_energy_kj"], rtol=0.01)
+
+
+def test_energy_balance_closes(results):
+    """Engine = road work + brakes + losses + valve losses - charge supply + shift + stored."""
+    r = results
+    losses = r[[f"loss_{n}_kj" for n in LOSS_NAMES]].sum(axis=1)
+    spent = (r["road_energy_kj"] + r["brake_energy_kj"] + losses + r["loss_relief_kj"]
+             + r["loss_charge_kj"] - r["charge_supply_kj"] + r["loss_shift_kj"]
+             + r["stored_energy_change_kj"])
+    engine_net = r["engine_energy_kj"] - r["engine_absorbed_kj"]
+    assert_allclose(engine_net, spent, rtol=0.005)        # the brief's 0.5 %
+    assert_allclose(engine_net, spent, rtol=1e-4)         # what the scheme achieves (about 1e-5)
+    assert_allclose(r["balance_residual"], (engine_net - spent) / r["engine_energy_kj"], atol=1e-9)
+    # The wheel energy is the road work plus the vehicle's kinetic energy (zero at both ends).
+    assert_allclose(r["wheel_energy_kj"], r["road_energy_kj"], rtol=2e-3)
+    assert (r[[f"loss_{n}_kj" for n in LOSS_NAMES] + ["loss_relief_kj", "loss_charge_kj"]] >= 0).all().all()
+
+
+def test_halving_the_step_changes_engine_energy_by_less_than_0_2_percent(scenario, paper_batch, results):
+    batch, inertias = paper_batch
+    fine = simulate_dynamic(batch, scenario, PARAMS, inertias=inertias,
+                            dt=PARAMS.time_step_s / 2).set_index("name")
+    change = fine["engine_energy_kj"] / results["engine_energy_kj"] - 1.0
+    assert (change.abs() < 0.002).all(), change
+    assert (change.abs() < 0.0005).all(), change  # measured about 1e-4
+
+
+def test_displacements_follow_section_5_2(paper_run):
+    """Unit 1 strokes first with Unit 2 at full motoring; then Unit 2 de-strokes; the shift at
+    10 km/h sends Unit 2 back to -100 % and Unit 1 de-strokes; cruise PST Unit 2 near -16 %;
+    slowing down, Unit 2 returns to -100 % before Unit 1 de-strokes to zero; phase II PST Unit 1
+    at full stroke with Unit 2 part-stroked, HST Unit 2 at full."""
+    for name in ("paper-hst", "paper-pst"):
+        tr = paper_run.traces[name]
+        t, b1, b2 = tr["time_s"].to_numpy(), tr["beta1"].to_numpy(), tr["beta2"].to_numpy()
+        before = t < 6.2
+        stroking = before & (b1 < 0.9)       # (lags blur the hand-over near full stroke)
+        assert np.all(b2[stroking] < -0.97)                          # Unit 2 at full while Unit 1 strokes
+        assert np.all(np.diff(b1[stroking]) > -1e-3)
+        destroking = before & (b1 > 0.999)
+        assert destroking.sum() >= 10 and np.all(np.diff(b2[destroking]) > -1e-3)
+        # the shift: gear 2 from the interval where the simulated speed reaches 10 km/h
+        first_high = np.argmax(tr["gear"].to_numpy() == 2)
+        assert tr["speed_kmh"].iloc[first_high - 1] == pytest.approx(10.0, abs=0.5)
+        after = (t > 7.0) & (t < 9.0)
+        assert np.all(b2[after] < -0.97) and np.all(b1[after] < 0.8)
+        # slowing down from 40 km/h: Unit 2 to -100 % first, then Unit 1 to zero
+        slowing = (t > 36) & (t < 60)
+        full_motor = slowing & (b2 < -0.99)   # (the swash lags blur the hand-over by ~0.3 s)
+        destroke1 = slowing & (b1 < 0.98)
+        assert full_motor.any() and destroke1.any()
+        assert t[full_motor].min() <= t[destroke1].min()
+        assert b1[(t > 59.5) & (t < 60)].max() < 0.1
+        steady = ((t > 76) & (t < 84)) | ((t > 106) & (t < 114))
+        if name == "paper-pst":
+            cruise = (t > 30) & (t < 34)
+            assert np.all((b2[cruise] < -0.05) & (b2[cruise] > -0.30))   # paper: -16 %
+            assert_allclose(b1[steady], 1.0, atol=1e-3)
+            assert np.all((b2[steady] < -0.45) & (b2[steady] > -0.85))  # paper: -66 % to -67 %
+        else:
+            assert_allclose(b2[steady], -1.0, atol=1e-3)
+
+
+def test_steady_states_agree_with_the_quasistatic_closed_form(scenario, paper_batch, paper_run):
+    """At constant speed the forward model settles on the backward model's operating point."""
+    batch = paper_batch[0]
+    for k, name in enumerate(("paper-hst", "paper-pst")):
+        dyn = paper_run.traces[name]
+        qs = qs_trace(batch, scenario.quasistatic, k)
+        for lo, hi in ((80, 84), (110, 114)):
+            sel = (qs["time_s"] > lo) & (qs["time_s"] < hi)
+            for col in ("beta1", "beta2", "dp_bar", "engine_power_kw", "wheel_power_kw", "unit2_torque_nm"):
+                assert_allclose(dyn[col][sel].mean(), qs[col][sel].mean(), rtol=5e-3, atol=2e-3,
+                                err_msg=f"{name} {col} {lo}-{hi} s")
+
+
+def test_results_and_traces_have_the_quasistatic_columns(scenario, paper_batch, paper_run, quasistatic):
+    assert list(paper_run.results.columns[:len(quasistatic.columns) + 1]) == ["name", *quasistatic.columns]
+    for key in ("tracking_rms_kmh", "balance_residual", "loss_relief_kj", "end_time_s", "completed"):
+        assert key in paper_run.results
+    qs = qs_trace(paper_batch[0], scenario.quasistatic, 1)
+    tr = paper_run.traces["paper-pst"]
+    assert list(tr.columns[:len(qs.columns)]) == list(qs.columns)
+    assert len(tr) == len(qs) and np.allclose(tr["time_s"], qs["time_s"])
+    assert not np.allclose(tr["speed_kmh"], tr["speed_cmd_kmh"])   # simulated, not the command
+    assert np.abs(tr["speed_kmh"] - tr["speed_cmd_kmh"]).max() < 2.0
+    # the trace integrates to the reported energy (interval means)
+    energy = (tr["engine_power_kw"].clip(lower=0) * 0.1).sum()
+    assert energy == pytest.approx(paper_run.results.loc[1, "engine_energy_kj"], rel=0.01)
+    single = trace_dynamic(paper_batch[0], scenario, PARAMS, inertias=paper_batch[1], index=1)
+    assert_allclose(single.to_numpy(float), tr.to_numpy(float))
+
+
+# --- numerics: numpy reference against the compiled kernel ---------------------------------
+
+def test_numba_kernel_matches_numpy_reference():
+    from pstopt.studies.bench import random_pst_designs
+
+    designs = PAPER + random_pst_designs(CAT, 2, seed=3)
+    batch, inertias = batch_from_designs(designs, CAT), unit_inertias(designs, CAT)
+    short = DynamicScenario.build(cycle_until(7.0), VEHICLE, ENGINE)   # through the shift
+    ref = run_dynamic(batch, short, PARAMS, inertias=inertias, backend="numpy", trace=(1,))
+    fast = run_dynamic(batch, short, PARAMS, inertias=inertias, backend="numba", trace=(1,))
+    num = ref.results.select_dtypes("number").columns
+    assert_allclose(fast.results[num].to_numpy(), ref.results[num].to_numpy(), rtol=1e-9, atol=1e-9)
+    assert (fast.results["reasons"] == ref.results["reasons"]).all()
+    assert_allclose(fast.traces["paper-pst"].to_numpy(float), ref.traces["paper-pst"].to_numpy(float),
+                    rtol=1e-9, atol=1e-9)
+
+
+def test_time_step_must_divide_the_cycle(scenario, paper_batch):
+    with pytest.raises(ValueError, match="must divide"):
+        simulate_dynamic(*paper_batch[:1], scenario, PARAMS, inertias=paper_batch[1], dt=0.003)
+
+
+# --- infeasible designs are results ----------------------------------------------------------
+
+def test_infeasible_designs_end_with_reason_and_time(scenario):
+    designs = [replace(PAPER[0], name="tiny", unit1="S90-042", unit2="S90-042"),
+               replace(PAPER[0], name="slow-engine", engine_speed_rpm=1200.0)]
+    r = simulate_dynamic(batch_from_designs(designs, CAT), scenario, PARAMS,
+                         inertias=unit_inertias(designs, CAT)).set_index("name")
+    tiny, slow = r.loc["tiny"], r.loc["slow-engine"]
+    assert not tiny["feasible"] and not tiny["completed"] and tiny["end_time_s"] < 120
+    assert any(s.startswith("relief valve open for more than") and "first at t =" in s
+               for s in tiny["reasons"])
+    assert not slow["feasible"] and slow["end_time_s"] < 20
+    assert any(s.startswith("engine stalled") for s in slow["reasons"])
+    assert slow["min_engine_speed_rpm"] < ENGINE.low_idle_rpm
+
+
+def test_tracking_limit_ends_a_design(scenario, paper_batch):
+    strict = replace(PARAMS, tracking_error_mps=0.01, tracking_time_s=0.5)
+    r = simulate_dynamic(*paper_batch[:1], scenario, strict, inertias=paper_batch[1])
+    assert not r["completed"].any()
+    assert all(any(s.startswith("cannot follow the cycle") for s in rs) for rs in r["reasons"])
+    assert len(REASONS) == 6
+
+
+def test_polynomial_loss_model_is_refused(scenario, paper_batch):
+    batch, inertias = paper_batch
+    fake = replace(batch, poly1=np.zeros((2, 3, 2)))
+    with pytest.raises(InputError, match="Wilson"):
+        simulate_dynamic(fake, scenario, PARAMS, inertias=inertias)
+
+
+# --- the parameter file ----------------------------------------------------------------------
+
+def test_default_parameter_file_is_valid_and_complete():
+    assert check_dynamic_folder(CAT.root) == []
+    assert PARAMS.name == "default"
+    assert PARAMS.relief_pressure_pa == 400e5 and PARAMS.charge_pressure_pa == 20e5  # paper Section 4.2
+    assert PARAMS.bulk_modulus_pa == 1.0e9 and PARAMS.volume_a_m3 == 1.5e-3          # REFERENCES.md
+    assert 0.15 <= PARAMS.unit1_time_constant_s <= 0.7 and 0.15 <= PARAMS.unit2_time_constant_s <= 0.7
+    text = (CAT.root / "dynamic" / "default.toml").read_text()
+    for line in text.splitlines():   # every value says where it comes from
+        if "=" in line and not line.lstrip().startswith("#") and line.split("=")[0].strip() not in (
+                "name", "description", "source"):
+            assert "#" in line, line
+    assert set(PARAM_FIELDS) >= {"engine_kp", "shift_time_s", "time_step_s"}
+
+
+def test_broken_parameter_file_reports_every_problem(tmp_path):
+    src = CAT.root / "dynamic" / "default.toml"
+    bad = tmp_path / "bad.toml"
+    text = src.read_text().replace("bulk_modulus_pa = 1.0e9", "bulk_modulus_pa = -1.0e9")
+    text = text.replace("kd_s_per_rad = 0.002", "kd_s_per_radian = 0.002")
+    bad.write_text(text)
+    with pytest.raises(InputError) as err:
+        load_dynamic_params(bad)
+    messages = [str(p) for p in err.value.problems]
+    assert any("circuit.bulk_modulus_pa" in m and "must be > 0" in m for m in messages)
+    assert any("kd_s_per_radian" in m and "did you mean kd_s_per_rad" in m for m in messages)
+    assert any("missing required key" in m and "kd_s_per_rad" in m for m in messages)
+    assert all(f"{bad}:" in m for m in messages)   # located by line
+    with pytest.raises(InputError, match="known: default"):
+        load_dynamic_params("no-such-set")
+
+
+def test_parameter_set_by_path_is_used(tmp_path, scenario, paper_batch):
+    folder = tmp_path / "dynamic"
+    folder.mkdir()
+    text = (CAT.root / "dynamic" / "default.toml").read_text()
+    (folder / "slow.toml").write_text(text.replace('name = "default"', 'name = "slow"')
+                                      .replace("unit1_time_constant_s = 0.2", "unit1_time_constant_s = 0.7"))
+    slow = load_dynamic_params("slow", tmp_path)
+    assert slow.unit1_time_constant_s == 0.7 and slow.name == "slow"
+    shutil.rmtree(folder)
+
+
+# --- command line ----------------------------------------------------------------------------
+
+def test_simulate_cli_dynamic_json_trace_and_plot(tmp_path, capsys):
+    from pstopt.cli import main
+
+    trace_csv, plot_png = tmp_path / "t.csv", tmp_path / "f.png"
+    assert main(["simulate", "--model", "dynamic", "--design", "paper-hst", "--design", "paper-pst",
+                 "--json", "--trace", str(trace_csv), "--plot", str(plot_png)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert [r["name"] for r in out] == ["paper-hst", "paper-pst"]
+    for key in ("engine_energy_kj", "tracking_rms_kmh", "balance_residual", "feasible", "reasons"):
+        assert key in out[0]
+    tr = pd.read_csv(trace_csv)
+    assert list(tr.columns[:12]) == ["time_s", "speed_cmd_kmh", "speed_kmh", "gear", "beta1", "beta2",
+                                     "dp_bar", "engine_speed_rpm", "engine_power_kw", "wheel_power_kw",
+                                     "unit2_torque_nm", "efficiency"]
+    assert len(tr) == 1200 and plot_png.stat().st_size > 10_000
+    assert main(["simulate", "--model", "dynamic", "--design", "paper-pst", "--params", "nope"]) == 1
+    assert "known: default" in capsys.readouterr().err
+
+
+def test_bench_dynamic_figures():
+    from pstopt.studies.bench import measure_dynamic
+
+    figures = measure_dynamic(batch_designs=2, reference_seconds=0.2)
+    assert figures["realtime_factor"] > 0 and figures["batch"]["designs"] == 2
+    assert figures["cycle_seconds"] == 120.0
