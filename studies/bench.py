@@ -1,4 +1,5 @@
-"""``pstopt bench``: speed of the quasi-static scoring engine, measured (never asserted in tests)."""
+"""``pstopt bench``: speed of the quasi-static scoring engine and of the dynamic model, measured
+(never asserted in tests)."""
 
 from __future__ import annotations
 
@@ -68,6 +69,7 @@ def measure(n_designs: int = 10_000, seed: int = 0) -> dict:
     simulate_batch(ref_batch, scenario, backend="numpy")  # the reference, chunked
     ref_seconds = time.perf_counter() - t0
 
+    dynamic = measure_dynamic(seed=seed)
     return {
         "quasistatic": {
             "designs": n_designs,
@@ -82,9 +84,57 @@ def measure(n_designs: int = 10_000, seed: int = 0) -> dict:
             "designs": n_ref, "steps": steps, "seconds": round(ref_seconds, 4),
             "design_steps_per_s": n_ref * steps / ref_seconds,
         },
+        "dynamic": dynamic,
         "peak_memory_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         "machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
                     "python": platform.python_version()},
+    }
+
+
+def measure_dynamic(batch_designs: int = 64, seed: int = 0, reference_seconds: float = 2.0) -> dict:
+    """Wall time of the dynamic model: one design (paper-pst) and a batch of random PST designs
+    over paper-120s at the default step, as real-time factors; the numpy reference on the first
+    ``reference_seconds`` of the cycle. Compile (or cache load) time apart."""
+    import numba
+
+    from pstopt.catalog import load_catalog
+    from pstopt.simulate.batch import batch_from_designs
+    from pstopt.simulate.dynamic import DynamicScenario, load_dynamic_params, run_dynamic, unit_inertias
+
+    catalog = load_catalog()
+    vehicle, engine = catalog.vehicle("paper-10t"), catalog.engine("jd-4045-90kw")
+    cycle = catalog.cycle("paper-120s")
+    scenario = DynamicScenario.build(cycle, vehicle, engine, name="paper-120s")
+    params = load_dynamic_params()
+    one = [catalog.design("paper-pst")]
+    many = random_pst_designs(catalog, batch_designs, seed)
+
+    def timed(designs, sc, backend="numba"):
+        batch, inertias = batch_from_designs(designs, catalog), unit_inertias(designs, catalog)
+        t0 = time.perf_counter()
+        run = run_dynamic(batch, sc, params, inertias=inertias, backend=backend)
+        return time.perf_counter() - t0, run.results
+
+    compile_s, _ = timed(one, DynamicScenario.build(cycle.iloc[:3], vehicle, engine))
+    one_s, one_r = timed(one, scenario)
+    batch_s, batch_r = timed(many, scenario)
+    short = cycle[cycle["time_s"] <= reference_seconds + 1e-9].reset_index(drop=True)
+    ref_s, _ = timed(many, DynamicScenario.build(short, vehicle, engine), backend="numpy")
+    duration = scenario.duration_s
+    return {
+        "cycle": "paper-120s", "cycle_seconds": duration, "dt_s": params.time_step_s,
+        "steps": int(round(duration / params.time_step_s)),
+        "compile_seconds": round(compile_s, 3),
+        "one_design": {"design": "paper-pst", "seconds": round(one_s, 4),
+                       "tracking_rms_kmh": float(one_r["tracking_rms_kmh"].iloc[0])},
+        "realtime_factor": duration / one_s,
+        "batch": {"designs": batch_designs, "seconds": round(batch_s, 4),
+                  "realtime_factor": duration / batch_s,
+                  "design_realtime_factor": batch_designs * duration / batch_s,
+                  "completed_share": float(batch_r["completed"].mean())},
+        "numpy_reference": {"designs": batch_designs, "simulated_seconds": reference_seconds,
+                            "seconds": round(ref_s, 4), "realtime_factor": reference_seconds / ref_s},
+        "threads": numba.get_num_threads(),
     }
 
 
@@ -100,6 +150,15 @@ def run(args) -> int:
           f"(compile {q['compile_seconds']:.1f} s, {100 * q['feasible_share']:.0f} % feasible)")
     print(f"numpy reference:     {r['designs']} designs x {r['steps']} steps in {r['seconds']:.3f} s "
           f"= {r['design_steps_per_s']:.3g} design-steps/s")
+    d = figures["dynamic"]
+    print(f"dynamic model:       one design x {d['cycle_seconds']:g} s at dt = {1e3 * d['dt_s']:g} ms in "
+          f"{d['one_design']['seconds']:.3f} s = {d['realtime_factor']:.0f}x real time; "
+          f"{d['batch']['designs']} designs in {d['batch']['seconds']:.2f} s = "
+          f"{d['batch']['realtime_factor']:.0f}x real time ({d['batch']['design_realtime_factor']:.3g} "
+          f"design-seconds/s; compile or cache load {d['compile_seconds']:.1f} s)")
+    print(f"dynamic numpy ref.:  {d['numpy_reference']['designs']} designs x "
+          f"{d['numpy_reference']['simulated_seconds']:g} s in {d['numpy_reference']['seconds']:.2f} s = "
+          f"{d['numpy_reference']['realtime_factor']:.2f}x real time")
     print(f"peak memory: {figures['peak_memory_mib']:.0f} MiB; machine: {figures['machine']['cpus']} CPUs, "
           f"{figures['machine']['platform']}")
     return 0

@@ -9,14 +9,19 @@ import sys
 def register(sub) -> None:
     p = sub.add_parser(
         "simulate", help="simulate designs over a drive cycle (engine energy, efficiency, losses)",
-        description="Quasi-static drive-cycle simulation of one or more designs. Energies in kJ, "
-                    "dp in bar, speeds in rpm; efficiency is Eq. (26) as a fraction.")
+        description="Drive-cycle simulation of one or more designs: the quasi-static scoring engine, or "
+                    "with --model dynamic the time-domain model of the paper's Section 4 (adds speed "
+                    "tracking, valve and shift losses, the energy balance). Energies in kJ, dp in bar, "
+                    "speeds in rpm; efficiency is Eq. (26) as a fraction.")
     p.add_argument("--design", action="append", required=True, metavar="NAME|PATH",
                    help="design file or catalogue name (repeat for several)")
     p.add_argument("--cycle", default="paper-120s", metavar="NAME|PATH", help="drive cycle (default paper-120s)")
     p.add_argument("--vehicle", metavar="NAME|PATH", help="vehicle (default: the design's own, else paper-10t)")
     p.add_argument("--catalog", metavar="DIR", help="catalogue folder (default: the embedded one)")
-    p.add_argument("--model", choices=["quasistatic"], default="quasistatic", help="simulation model")
+    p.add_argument("--model", choices=["quasistatic", "dynamic"], default="quasistatic", help="simulation model")
+    p.add_argument("--params", default="default", metavar="NAME|PATH",
+                   help="dynamic model: parameter set (catalog/dynamic/NAME.toml or a file; default 'default')")
+    p.add_argument("--dt", type=float, metavar="S", help="dynamic model: time step [s] (default: the parameter set's)")
     p.add_argument("--json", action="store_true", help="print the results as JSON")
     p.add_argument("--trace", metavar="OUT.csv", help="write the per-step trace of the (first) design")
     p.add_argument("--plot", metavar="OUT.png", help="draw the paper's Figs. 10-14 for the designs")
@@ -32,33 +37,44 @@ def run(args) -> int:
     designs = [catalog.design(d) for d in args.design]
     vehicle = catalog.vehicle(args.vehicle or designs[0].vehicle or "paper-10t")
     engine = catalog.engine(designs[0].engine)
-    scenario = Scenario.build(catalog.cycle(args.cycle), vehicle, engine, cycle_name=str(args.cycle))
     batch = batch_from_designs(designs, catalog)
-    results = simulate_batch(batch, scenario)
-    traces = {d.name: trace(batch, scenario, k) for k, d in enumerate(designs)} if (args.trace or args.plot) else {}
+    if args.model == "dynamic":
+        from pstopt.simulate.dynamic import (DynamicScenario, load_dynamic_params, run_dynamic,
+                                             unit_inertias)
+        params = load_dynamic_params(args.params, catalog.root)
+        scenario = DynamicScenario.build(catalog.cycle(args.cycle), vehicle, engine, name=str(args.cycle))
+        wanted = range(len(designs)) if (args.trace or args.plot) else ()
+        run_ = run_dynamic(batch, scenario, params, inertias=unit_inertias(designs, catalog), dt=args.dt,
+                           trace=wanted)
+        results, traces = run_.results, run_.traces
+    else:
+        scenario = Scenario.build(catalog.cycle(args.cycle), vehicle, engine, cycle_name=str(args.cycle))
+        results = simulate_batch(batch, scenario)
+        traces = {d.name: trace(batch, scenario, k) for k, d in enumerate(designs)} if (args.trace or args.plot) else {}
+    label = "dynamic" if args.model == "dynamic" else "quasi-static"
     if args.trace:
         traces[designs[0].name].to_csv(args.trace, index=False, float_format="%.6g")
     if args.plot:
         from pstopt.reports.figures import plot_traces
-        plot_traces(traces, args.plot, title=f"{', '.join(traces)} on {args.cycle} (quasi-static)")
+        plot_traces(traces, args.plot, title=f"{', '.join(traces)} on {args.cycle} ({label})")
     if args.json:
         records = results.to_dict(orient="records")
         out = records[0] if len(records) == 1 else records
         json.dump(out, sys.stdout, indent=2, default=float)
         print()
         return 0
-    print_results(results, args.cycle)
+    print_results(results, args.cycle, label)
     for path in (args.trace, args.plot):
         if path:
             print(f"wrote {path}")
     return 0
 
 
-def print_results(results, cycle_name: str) -> None:
+def print_results(results, cycle_name: str, label: str = "quasi-static") -> None:
     from rich.console import Console
     from rich.table import Table
 
-    table = Table(title=f"Quasi-static results on {cycle_name}")
+    table = Table(title=f"{label.capitalize()} results on {cycle_name}")
     table.add_column("quantity")
     for name in results["name"]:
         table.add_column(str(name), justify="right")
