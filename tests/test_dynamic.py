@@ -3,9 +3,9 @@ quasi-static scores, the energy balance, step-size convergence, the paper's Sect
 displacement sequence, numpy against numba, infeasible designs, the parameter file, the CLI.
 
 Measured with the default parameter set (dt = 1 ms), for the record:
-paper-hst tracking RMS 0.21 km/h, engine energy 4771 kJ (quasi-static 4780, -0.2 %);
-paper-pst 0.16 km/h, 4396 kJ (quasi-static 4381, +0.4 %); balance residual about 1e-5;
-halving the step changes the engine energy by about 0.01 %.
+paper-hst tracking RMS 0.23 km/h, engine energy 4772 kJ (quasi-static 4780, -0.2 %);
+paper-pst 0.16 km/h, 4392 kJ (quasi-static 4381, +0.3 %); balance residual about 1e-5;
+halving the step changes the engine energy by less than 0.01 %.
 """
 
 import json
@@ -68,7 +68,7 @@ def quasistatic(scenario, paper_batch):
 # --- the checks of the brief, on the paper designs ------------------------------------------
 
 def test_paper_designs_follow_the_cycle(results):
-    """Speed-tracking RMS error below 0.5 km/h (measured: 0.21 HST, 0.16 PST)."""
+    """Speed-tracking RMS error below 0.5 km/h (measured: 0.23 HST, 0.16 PST)."""
     for name in ("paper-hst", "paper-pst"):
         row = results.loc[name]
         assert row["completed"] and row["end_time_s"] == pytest.approx(120.0)
@@ -80,7 +80,7 @@ def test_paper_designs_follow_the_cycle(results):
 
 
 def test_engine_energy_within_3_percent_of_quasistatic(results, quasistatic):
-    """E_CE (positive part of T_L omega_E) against simulate_batch (measured: -0.2 %, +0.4 %)."""
+    """E_CE (positive part of T_L omega_E) against simulate_batch (measured: -0.2 %, +0.3 %)."""
     for name in ("paper-hst", "paper-pst"):
         ratio = results.loc[name, "engine_energy_kj"] / quasistatic.loc[name, "engine_energy_kj"]
         assert abs(ratio - 1.0) < 0.03, (name, ratio)
