@@ -1,0 +1,218 @@
+"""``pstopt study``: run, grid and check optimisation studies from study files.
+
+    pstopt study run STUDY [--trials N] [--workers K] [--storage URL] [--out DIR]
+                           [--backend loky|dask] [--scheduler ADDRESS]
+    pstopt study grid STUDY [--out DIR]
+    pstopt study check STUDY
+
+STUDY is a study file (TOML) or the name of a bundled one (``paper-wheel-loader``). ``run``
+searches with optuna until the study holds N finished trials (counting those of earlier runs:
+a killed run resumes where it stopped), then writes ``trials.csv``, ``pareto.csv``, a copy of
+the study file and ``run.json`` into DIR (default ``results/<study name>/``), with the trials
+in ``DIR/study.journal`` unless ``--storage`` names another optuna storage. ``grid`` evaluates
+the exhaustive grid of the same space into DIR (default ``results/<study name>-grid/``).
+Energies in kJ, fuel in kg, displacement in cc, cost relative to the 42 cc unit.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import re
+import sys
+from pathlib import Path
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "study", help="optimisation studies: search (optuna) and exhaustive grid",
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="study_command", metavar="ACTION", required=True)
+
+    run = sub.add_parser("run", help="search the design space with optuna (resumable)",
+                         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    run.add_argument("study", metavar="STUDY", help="study file or bundled study name")
+    run.add_argument("--trials", type=int, metavar="N",
+                     help="total finished trials to reach, earlier runs included")
+    run.add_argument("--workers", type=int, metavar="K", help="worker processes")
+    run.add_argument("--storage", metavar="URL",
+                     help="optuna storage: a *.journal file, sqlite:///FILE or "
+                          "postgresql://USER:PASSWORD@HOST/DB (default: DIR/study.journal)")
+    run.add_argument("--out", metavar="DIR", help="results folder (default results/<study name>/)")
+    run.add_argument("--backend", choices=["loky", "dask"],
+                     help="where the workers run: local processes (loky) or a Dask cluster")
+    run.add_argument("--scheduler", metavar="ADDRESS",
+                     help="Dask scheduler address, e.g. tcp://10.0.0.5:8786 (with --backend dask)")
+    run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    run.set_defaults(handler=run_cmd)
+
+    grid = sub.add_parser("grid", help="evaluate the exhaustive grid of the same space",
+                          description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    grid.add_argument("study", metavar="STUDY", help="study file or bundled study name")
+    grid.add_argument("--out", metavar="DIR", help="results folder (default results/<name>-grid/)")
+    grid.add_argument("--no-progress", action="store_true", help="no progress bar")
+    grid.set_defaults(handler=grid_cmd)
+
+    check = sub.add_parser("check", help="validate a study file and describe its design space")
+    check.add_argument("study", metavar="STUDY", help="study file or bundled study name")
+    check.set_defaults(handler=check_cmd)
+
+
+def _redact(url: str) -> str:
+    """A storage URL without its password."""
+    return re.sub(r"(://[^:/@]+:)[^@]+@", r"\1***@", url)
+
+
+def _versions() -> dict:
+    import numpy
+    import optuna
+
+    import pstopt
+    return {"pstopt": pstopt.__version__, "optuna": optuna.__version__, "numpy": numpy.__version__,
+            "python": platform.python_version()}
+
+
+def run_cmd(args) -> int:
+    from rich.console import Console
+
+    from pstopt.errors import InputError, Problem
+    from pstopt.studies import results, search
+    from pstopt.studies.study import load_study
+
+    spec = load_study(args.study)
+    if args.trials is not None and args.trials < 1:
+        raise InputError(Problem("--trials", None, None, "must be >= 1", args.trials))
+    if args.workers is not None and args.workers < 1:
+        raise InputError(Problem("--workers", None, None, "must be >= 1", args.workers))
+    backend = args.backend or spec.search.backend
+    if args.scheduler and backend != "dask":
+        raise InputError(Problem("--scheduler", None, None, "needs --backend dask"))
+    out = Path(args.out) if args.out else Path("results") / spec.name
+    storage = args.storage or spec.search.storage or str(out / "study.journal")
+    console = Console(stderr=True)
+    total = spec.search.trials if args.trials is None else args.trials
+    show = not args.no_progress
+
+    with _progress_bar(console, show, f"{spec.name}", total) as update:
+        summary = search.run_search(spec, storage, trials=args.trials, workers=args.workers,
+                                    backend=backend, scheduler=args.scheduler, progress=update)
+    frame = search.trials_frame(spec, storage)
+    s = spec.search
+    meta = {"mode": "search", "sampler": s.sampler, "seed": s.seed, "batch": s.batch,
+            "storage": _redact(storage), **summary,
+            "evaluations": int(frame["simulated"].sum()) if len(frame) else 0,
+            "versions": _versions()}
+    paths = results.write_results(out, spec, frame, meta)
+    _summarise(console, spec, frame, paths, summary)
+    return 0
+
+
+def grid_cmd(args) -> int:
+    from rich.console import Console
+
+    from pstopt.studies import results
+    from pstopt.studies.grid import grid_size, run_grid
+    from pstopt.studies.search import STORED_COLUMNS
+    from pstopt.studies.space import Space
+    from pstopt.studies.study import load_study
+
+    spec = load_study(args.study)
+    out = Path(args.out) if args.out else Path("results") / f"{spec.name}-grid"
+    space = Space.build(spec)
+    console = Console(stderr=True)
+    total = sum(grid_size(space).values())
+    with _progress_bar(console, not args.no_progress, f"{spec.name} grid", total,
+                       grid=True) as update:
+        frame, counts = run_grid(space, progress=lambda done, _: update(done))
+    frame = frame[["grid_point", *STORED_COLUMNS]] if len(frame) else frame
+    meta = {"mode": "grid", **counts, "versions": _versions()}
+    paths = results.write_results(out, spec, frame, meta)
+    _summarise(console, spec, frame, paths, {"seconds": counts["seconds"]})
+    return 0
+
+
+def check_cmd(args) -> int:
+    from rich.console import Console
+    from rich.markup import escape
+
+    from pstopt.studies.grid import grid_size
+    from pstopt.studies.space import Space
+    from pstopt.studies.study import OBJECTIVES, load_study
+
+    spec = load_study(args.study)
+    space = Space.build(spec)
+    console = Console(highlight=False)
+    esc = escape
+    console.print(f"[bold]{esc(spec.name)}[/bold]: {esc(spec.description)}")
+    console.print(esc("objectives (minimised): "
+                      + ", ".join(OBJECTIVES[o][1] for o in spec.objectives)))
+    console.print(esc("cycles: " + ", ".join(f"{c} (weight {w:g})" for c, w in spec.cycles)))
+    sizes = grid_size(space)
+    for arch in spec.architectures:
+        console.print(f"\n[bold]{arch.upper()}[/bold]")
+        for p in space.params(arch):
+            if p.kind == "choice":
+                console.print(esc(f"  {p.name}: {', '.join(p.choices)}"))
+            else:
+                v = space.variable(p.name[2:])
+                step = f" step {v.step:g}" if v.step else ""
+                console.print(esc(f"  {p.name[2:]}: [{v.low:g}, {v.high:g}]{step} within the norms"))
+        for role, out in space.ruled_out[arch].items():
+            for unit, why in out.items():
+                console.print(esc(f"  ruled out as {role}: {unit} ({why})"))
+        console.print(f"  grid points: {sizes[arch]}")
+    return 0
+
+
+class _progress_bar:
+    """A rich progress bar (on stderr) fed with :class:`search.Progress` or counts."""
+
+    def __init__(self, console, show: bool, label: str, total: int, grid: bool = False):
+        self.console, self.show, self.label, self.total, self.grid = console, show, label, total, grid
+
+    def __enter__(self):
+        if not self.show:
+            return lambda *_: None
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, \
+            TimeElapsedColumn
+
+        self.bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                            TextColumn("{task.fields[info]}"), TimeElapsedColumn(),
+                            console=self.console, transient=False)
+        self.bar.start()
+        self.task = self.bar.add_task(self.label, total=self.total, info="")
+
+        def update(p):
+            if isinstance(p, int):
+                self.bar.update(self.task, completed=p)
+                return
+            best = "-" if p.best is None else f"{p.best:.6g}"
+            share = p.feasible / p.done if p.done else 0.0
+            self.bar.update(self.task, completed=min(p.done, p.total), total=p.total,
+                            info=f"feasible {share:.0%}  best {best}  "
+                                 f"{p.evaluations_per_s:.0f} eval/s")
+        return update
+
+    def __exit__(self, *exc):
+        if self.show:
+            self.bar.stop()
+        return False
+
+
+def _summarise(console, spec, frame, paths, summary) -> None:
+    from pstopt.studies.results import pareto_front
+    from pstopt.studies.study import OBJECTIVES
+
+    if len(frame):
+        feasible = frame[frame["feasible"].astype(bool)]
+        first = OBJECTIVES[spec.objectives[0]][0]
+        for arch, group in feasible.groupby("architecture"):
+            best = group.sort_values(first).iloc[0]
+            console.print(f"best feasible {arch.upper()}: {first} = {best[first]:.6g} "
+                          f"({best['unit1']} / {best['unit2']})")
+        front = pareto_front(frame, spec.objective_columns)
+        console.print(f"{len(frame)} designs, {len(feasible)} feasible, {len(front)} on the "
+                      f"Pareto front, {summary['seconds']:.1f} s")
+    for path in paths.values():
+        print(f"wrote {path}")
+    sys.stdout.flush()

@@ -1,0 +1,369 @@
+"""The optuna search: populations of trials asked, scored in one vectorised batch, told.
+
+Each architecture is its own optuna study (fixed search space: categorical units and topology,
+positions in [0, 1] inside the norm intervals, see :mod:`pstopt.studies.space`). A worker loops:
+ask ``batch`` trials, decode their coordinates into designs, simulate them all in one
+:func:`pstopt.simulate.quasistatic.simulate_batch` call per cycle, set the constraints
+(``trial.set_constraint``: ``norms`` and ``simulation``, <= 0 met) and tell the objective
+values. Designs the norms rule out are told PRUNED without simulation.
+
+Seeds: before each batch the worker builds its sampler afresh, seeded from the study seed, the
+architecture, the worker number and the number of trials already in the storage. The sampler's
+random state is thus a function of what the storage holds, so a killed and resumed study goes on
+exactly where a sequential run would (optuna does not store a sampler's state; this makes that
+unnecessary). Samplers whose other state lives in the storage (NSGA-II generations, QMC sample
+ids) are rebuilt the same way.
+
+Workers are processes (joblib's ``loky``) or tasks on a Dask cluster (joblib's ``dask``
+backend); the parent creates the studies, finishes trials a killed run left open, and watches
+the storage for progress. Library code never prints: progress goes to a callback.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import threading
+import time
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from pstopt.studies import storage as st
+from pstopt.studies.space import Space, decode, evaluate
+from pstopt.studies.study import StudySpec, parse_study
+
+#: Results stored on each trial (``user_attrs["design"]``) and written to ``trials.csv``.
+STORED_COLUMNS = (
+    "architecture", "unit1", "unit2", "gear_ratio_1", "gear_ratio_2", "axle_ratio",
+    "engine_speed_rpm", "topology", "sun_teeth", "planet_teeth", "ring_teeth",
+    "planetary_ratio", "split_ratio_1", "split_ratio_2", "engine_energy_kj", "efficiency",
+    "fuel_kg", "cost", "displacement_cc", "mass_kg", "wheel_energy_kj", "brake_energy_kj",
+    "max_dp_bar", "max_speed1_rpm", "max_speed2_rpm", "max_engine_load", "c_norms",
+    "c_simulation", "simulated", "feasible", "reason", "binds")
+
+
+def _quiet():
+    import optuna
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
+    warnings.filterwarnings("ignore", category=FutureWarning, module="optuna")
+
+
+def derived_seed(seed: int, *parts) -> int:
+    """A 32-bit seed from the study seed and any labels (architecture, worker, count)."""
+    text = ":".join(str(p) for p in (seed, *parts))
+    return int.from_bytes(hashlib.sha256(text.encode()).digest()[:4], "little")
+
+
+def make_sampler(name: str, seed: int | None, *, batch: int, n_objectives: int):
+    """An optuna sampler by name: ``tpe`` (multivariate, constant liar), ``nsga2`` (population
+    = batch), ``random``, ``qmc`` (scrambled Sobol) or ``gp``."""
+    import optuna
+
+    s = optuna.samplers
+    if name == "tpe":
+        return s.TPESampler(seed=seed, multivariate=True, constant_liar=True,
+                            n_startup_trials=max(10, batch))
+    if name == "nsga2":
+        return s.NSGAIISampler(seed=seed, population_size=max(batch, 2))
+    if name == "random":
+        return s.RandomSampler(seed=seed)
+    if name == "qmc":
+        return s.QMCSampler(seed=seed, qmc_type="sobol", scramble=True, warn_independent_sampling=False)
+    if name == "gp":
+        return s.GPSampler(seed=seed, n_startup_trials=max(10, batch))
+    raise ValueError(f"unknown sampler {name!r}")
+
+
+def distributions(space: Space, arch: str) -> dict:
+    """optuna distributions of an architecture's coordinates."""
+    from optuna.distributions import CategoricalDistribution, FloatDistribution
+
+    return {p.name: (CategoricalDistribution(list(p.choices)) if p.kind == "choice"
+                     else FloatDistribution(-POSITION_MARGIN, 1.0 + POSITION_MARGIN))
+            for p in space.params(arch)}
+
+
+#: Positions are sampled on [-m, 1 + m] and clipped to [0, 1]: a share of the sampler's range
+#: lands exactly on each end of the interval, where the norm-bound optima lie.
+POSITION_MARGIN = 0.1
+
+
+def suggest(trial, space: Space, arch: str) -> None:
+    """Suggest every coordinate of an architecture on an optuna trial."""
+    for p in space.params(arch):
+        if p.kind == "choice":
+            trial.suggest_categorical(p.name, list(p.choices))
+        else:
+            trial.suggest_float(p.name, -POSITION_MARGIN, 1.0 + POSITION_MARGIN)
+
+
+def coords_from_params(space: Space, arch: str, params: list[dict]) -> dict:
+    """Coordinate arrays (choice indices, positions) from the trials' parameter dicts."""
+    coords = {}
+    for p in space.params(arch):
+        if p.kind == "choice":
+            index = {c: k for k, c in enumerate(p.choices)}
+            coords[p.name] = np.array([index[q[p.name]] for q in params], int)
+        else:
+            coords[p.name] = np.clip(np.array([q[p.name] for q in params], float), 0.0, 1.0)
+    return coords
+
+
+def score(space: Space, arch: str, params: list[dict]) -> pd.DataFrame:
+    """Decode and evaluate designs from parameter dicts (one vectorised batch)."""
+    return evaluate(space, decode(space, arch, coords_from_params(space, arch, params)))
+
+
+def _stored(row: pd.Series) -> dict:
+    out = {}
+    for col in STORED_COLUMNS:
+        v = row[col]
+        if isinstance(v, (np.bool_, bool)):
+            out[col] = bool(v)
+        elif isinstance(v, (np.integer, np.floating, float, int)):
+            out[col] = None if not np.isfinite(v) else float(v)
+        else:
+            out[col] = "" if v is None else str(v)
+    return out
+
+
+def tell_results(study, space: Space, trials: list, results: pd.DataFrame) -> None:
+    """Store each design's results on its trial, set its constraints and tell it."""
+    from optuna.trial import TrialState
+
+    columns = space.spec.objective_columns
+    for trial, (_, row) in zip(trials, results.iterrows()):
+        trial.set_user_attr("design", _stored(row))
+        if "norms" in space.spec.constraints:
+            trial.set_constraint("norms", float(row["c_norms"]))
+        if "simulation" in space.spec.constraints:
+            trial.set_constraint("simulation", float(row["c_simulation"]))
+        if row["simulated"]:
+            study.tell(trial, [float(row[c]) for c in columns])
+        else:
+            study.tell(trial, state=TrialState.PRUNED)
+
+
+@dataclass(frozen=True)
+class WorkerTask:
+    """What one worker process does: its quota of trials per architecture."""
+
+    study_text: str
+    study_path: str
+    storage: str
+    quotas: tuple[tuple[str, int], ...]
+    worker: int
+
+
+def _load(task: WorkerTask) -> tuple[StudySpec, Space]:
+    from pathlib import Path
+
+    path = Path(task.study_path)
+    spec = parse_study(task.study_text, task.study_path, base=path.parent, path=path)
+    return spec, Space.build(spec)
+
+
+def run_worker(task: WorkerTask) -> int:
+    """Ask-evaluate-tell batches until this worker's quotas are done; the trials it finished."""
+    import optuna
+
+    _quiet()
+    spec, space = _load(task)
+    storage = st.open_storage(task.storage)
+    mark = st.worker_mark()
+    finished = 0
+    for arch, quota in task.quotas:
+        study = optuna.load_study(study_name=st.study_name(spec, arch), storage=storage)
+        done = 0
+        while done < quota:
+            n = min(spec.search.batch, quota - done)
+            count = len(study.get_trials(deepcopy=False))
+            seed = (spec.search.seed if spec.search.sampler == "qmc"
+                    else derived_seed(spec.search.seed, arch, task.worker, count))
+            study.sampler = make_sampler(spec.search.sampler, seed, batch=spec.search.batch,
+                                         n_objectives=len(spec.objectives))
+            trials = []
+            for _ in range(n):
+                trial = study.ask()
+                trial.set_user_attr("worker", mark)
+                suggest(trial, space, arch)
+                trials.append(trial)
+            results = score(space, arch, [t.params for t in trials])
+            tell_results(study, space, trials, results)
+            done += n
+        finished += done
+    return finished
+
+
+def finish_stale(spec: StudySpec, space: Space, studies: dict) -> int:
+    """Evaluate and tell the trials a killed run left RUNNING; those with missing parameters
+    (killed while being asked) are told FAIL. Returns how many were finished."""
+    from optuna.trial import TrialState
+
+    count = 0
+    for arch, study in studies.items():
+        stale = st.stale_trials(study)
+        dists = distributions(space, arch)
+        complete = [t for t in stale if set(dists) <= set(t.params)]
+        for t in stale:
+            if t not in complete:
+                study.tell(t.number, state=TrialState.FAIL, skip_if_finished=True)
+        if complete:
+            import optuna
+
+            trials = [optuna.Trial(study, t._trial_id) for t in complete]
+            tell_results(study, space, trials, score(space, arch, [t.params for t in complete]))
+            count += len(complete)
+    return count
+
+
+def split_trials(space: Space, total: int) -> dict[str, int]:
+    """Trials per architecture, in proportion to its number of search coordinates."""
+    weights = {a: max(len(space.params(a)), 1) for a in space.spec.architectures}
+    whole = sum(weights.values())
+    shares = {a: int(total * w // whole) for a, w in weights.items()}
+    for a in list(weights)[: total - sum(shares.values())]:
+        shares[a] += 1
+    return shares
+
+
+def finished_counts(studies: dict) -> dict[str, int]:
+    from optuna.trial import TrialState
+
+    return {a: len(s.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.PRUNED)))
+            for a, s in studies.items()}
+
+
+@dataclass(frozen=True)
+class Progress:
+    """A snapshot of a running search, for a progress display."""
+
+    done: int                 # finished trials (all architectures)
+    total: int
+    feasible: int             # of them, feasible
+    best: float | None        # best first objective among the feasible
+    evaluations_per_s: float  # trials finished by this run per second of wall time
+
+
+def snapshot(studies: dict, total: int, start_done: int, elapsed: float) -> Progress:
+    """Progress from the storage: counts, feasible share and best first objective."""
+    from optuna.trial import TrialState
+
+    done = feasible = 0
+    best = None
+    for study in studies.values():
+        for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.PRUNED)):
+            done += 1
+            if t.state == TrialState.COMPLETE and all(v <= 0 for v in t.constraints.values()):
+                feasible += 1
+                if best is None or t.values[0] < best:
+                    best = t.values[0]
+    rate = (done - start_done) / elapsed if elapsed > 0 else 0.0
+    return Progress(done, total, feasible, best, rate)
+
+
+def run_search(spec: StudySpec, storage_url: str, *, trials: int | None = None,
+               workers: int | None = None, backend: str | None = None,
+               scheduler: str | None = None, progress=None, poll_s: float = 0.5) -> dict:
+    """Run (or resume) a study until it holds ``trials`` finished trials.
+
+    Parameters
+    ----------
+    spec : StudySpec
+    storage_url : str
+        A journal file path (``*.journal``) or an optuna RDB URL.
+    trials, workers, backend, scheduler
+        Override the study file's ``[search]`` values; ``trials`` counts trials finished by
+        earlier runs of the same study.
+    progress : callable, optional
+        Called with a :class:`Progress` about every ``poll_s`` seconds and once at the end.
+
+    Returns
+    -------
+    dict
+        ``trials`` finished in total, ``finished_now`` by this run (stale ones included),
+        ``stale_finished``, ``seconds`` of wall time, ``workers``, ``backend``.
+    """
+    import joblib
+
+    _quiet()
+    total = spec.search.trials if trials is None else trials
+    workers = spec.search.workers if workers is None else workers
+    backend = backend or spec.search.backend
+    scheduler = scheduler or spec.search.scheduler
+    space = Space.build(spec)
+    storage = st.open_storage(storage_url)
+    studies = st.create_studies(spec, storage)
+    t0 = time.perf_counter()
+    start = sum(finished_counts(studies).values())
+    stale = finish_stale(spec, space, studies)
+    done = finished_counts(studies)
+    remaining = {a: max(q - done.get(a, 0), 0) for a, q in split_trials(space, total).items()}
+    tasks = []
+    for w in range(workers):
+        quotas = tuple((a, r // workers + (1 if w < r % workers else 0))
+                       for a, r in remaining.items())
+        if any(q for _, q in quotas):
+            tasks.append(WorkerTask(spec.text, str(spec.path), storage_url, quotas, w))
+
+    errors: list[BaseException] = []
+
+    def work():
+        try:
+            if backend == "dask":
+                from distributed import Client
+
+                with Client(scheduler) if scheduler else Client(processes=False) as _client, \
+                        joblib.parallel_config(backend="dask"):
+                    joblib.Parallel(n_jobs=len(tasks))(joblib.delayed(run_worker)(t) for t in tasks)
+            elif len(tasks) <= 1:
+                for t in tasks:
+                    run_worker(t)
+            else:
+                joblib.Parallel(n_jobs=len(tasks), backend="loky")(
+                    joblib.delayed(run_worker)(t) for t in tasks)
+        except BaseException as exc:  # reported in the calling thread
+            errors.append(exc)
+
+    thread = threading.Thread(target=work, daemon=True)
+    thread.start()
+    while thread.is_alive():
+        thread.join(poll_s)
+        if progress is not None:
+            progress(snapshot(studies, total, start, time.perf_counter() - t0))
+    seconds = time.perf_counter() - t0
+    final = snapshot(studies, total, start, seconds)
+    if progress is not None:
+        progress(final)
+    if errors:
+        raise errors[0]
+    return {"trials": final.done, "finished_now": final.done - start, "stale_finished": stale,
+            "seconds": seconds, "workers": len(tasks), "backend": backend,
+            "evaluations_per_s": final.evaluations_per_s}
+
+
+def trials_frame(spec: StudySpec, storage_url: str) -> pd.DataFrame:
+    """Every finished trial of a study (all architectures) as a table, by trial number."""
+    import optuna
+    from optuna.trial import TrialState
+
+    _quiet()
+    storage = st.open_storage(storage_url)
+    rows = []
+    for arch in spec.architectures:
+        study = optuna.load_study(study_name=st.study_name(spec, arch), storage=storage)
+        for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.PRUNED)):
+            design = t.user_attrs.get("design")
+            if design is None:
+                continue
+            rows.append({"trial": t.number, "study": study.study_name,
+                         "finished_s": t.datetime_complete.timestamp() if t.datetime_complete
+                         else np.nan, **design})
+    frame = pd.DataFrame(rows)
+    if len(frame):
+        frame = frame.sort_values(["finished_s", "study", "trial"]).reset_index(drop=True)
+    return frame
