@@ -31,7 +31,8 @@ the two swash plates, the throttle and the controller states. Everything else is
   engine of a PST whose Unit 1 is at full stroke near the full mechanical point.)
 * Vehicle, Eq. (24) (with T_W / r; the printed equation omits r), rolling resistance, pull and
   grade from the cycle; rolling resistance, pull and the service brakes act as Coulomb friction
-  treated implicitly (they hold the vehicle at rest exactly). Forward driving only.
+  treated implicitly (they hold the vehicle at rest exactly). Reverse mirrors forward, as in
+  the quasi-static model (a forward/reverse shuttle in the gearbox, changed over at rest).
 * Speed control, Fig. 6: a PI on the speed error corrects a feed-forward of the commanded speed
   (``lead_s`` ahead, which offsets the swash lag); the ideal displacement ratio at that
   corrected speed gives the displacement commands with the sequential selection S_beta: Unit 2
@@ -40,9 +41,11 @@ the two swash plates, the throttle and the controller states. Everything else is
   t_1, t_2; conditional-integration anti-windup. (Feeding the loss model's leakage forward from
   the measured dp cancels the damping the leakage gives the hydraulic spring-vehicle mass
   resonance, about 0.4 Hz in high gear, and made the loop oscillate: it is not done.)
-* Brakes: the cycle's negative wheel demand (as the quasi-static model), feedback when the
-  vehicle is too fast and the displacement command is already zero, and a holding brake at rest
-  (also on a slope until the transmission's force holds the grade).
+* Brakes, as the quasi-static model: the transmission brakes first (Unit 2 pumping, Unit 1
+  motoring the engine against its drag at zero throttle); when the engine is driven above its
+  set speed the service brakes take the rest; they also act when the vehicle is too fast with
+  the displacement command at zero, and hold the vehicle at rest (on a slope until the
+  transmission's force holds the grade).
 
 Lumped inertias (parameter file ``[inertias]``): the engine's own (engine file) is before the
 engine's output torque T_L; the input shaft (PST: carrier and planets) turns with the engine;
@@ -95,12 +98,12 @@ ND = 21
 # Shared parameters P[NP]
 (P_JE, P_JIN, P_JR, P_JS, P_JW, P_R, P_G, P_KF, P_CURVE_BRAKE, P_EKP, P_EKI, P_EKD, P_ETD, P_ETE,
  P_EAW, P_SKP, P_SKI, P_T1, P_T2, P_B2MAX, P_HOLD, P_BMAX, P_BFB, P_BDB, P_VSTOP,
- P_CA, P_CB, P_PR, P_KR, P_PC, P_KC, P_WEPS, P_RELMAX, P_TRKERR, P_TRKTIME, P_DROOP,
+ P_CA, P_CB, P_PR, P_KR, P_PC, P_KC, P_WEPS, P_EOS0, P_EOS1, P_RELMAX, P_TRKERR, P_TRKTIME, P_DROOP,
  P_ETA_G, P_ETA_A, P_ETA_O, P_ETA_1, P_ETA_2, P_IDLE, P_DT, P_FUEL,
- P_F1, P_F2, P_FTD, P_FTE) = range(48)
-NP = 48
+ P_F1, P_F2, P_FTD, P_FTE) = range(50)
+NP = 50
 # Inputs per time step U[T, NU] (the same for every design)
-(U_VC, U_AC, U_VLEAD, U_SIN, U_COS, U_R, U_PULL, U_MASS, U_BFF, U_STILL, U_FREE) = range(11)
+(U_VC, U_AC, U_VLEAD, U_SIN, U_COS, U_R, U_PULL, U_MASS, U_STILL, U_FREE, U_DIR) = range(11)
 NU = 11
 # States S[n, NS]
 (S_WE, S_V, S_PA, S_PB, S_B1, S_B2, S_THR, S_IE, S_WF, S_XI, S_E1, S_E2, S_EO, S_EG, S_TREL,
@@ -169,8 +172,12 @@ def _make_model(where, interp=np.interp, jit=lambda f: f):
                       + d[D_J2] * w2 * w2 + (mass + p[P_JW] / (r * r)) * v * v)
 
     @jit
-    def jump(s, d, p, a, G_old, G_new, m_old, m_new, engage):
+    def jump(s, d, p, a, G_old, G_new, m_old, m_new, engage, flip):
         """Events between steps (shift loss: the kinetic energy they remove).
+
+        ``flip``: the gearbox's forward/reverse shuttle changes the direction of travel (the
+        state is the speed along the direction of travel, so it changes sign; the cycle holds
+        the vehicle at rest when this happens).
 
         A gear change opens the gearbox: its input keeps its speed, the slip takes the jump of
         the ratio. ``engage`` closes it: an impulse in the clutch brings the input to the
@@ -185,6 +192,8 @@ def _make_model(where, interp=np.interp, jit=lambda f: f):
         io, i1, i2 = d[D_IO], d[D_I1], d[D_I2]
         wE, v, slip = s[S_WE], s[S_V], s[S_SLIP]
         before = kinetic(d, p, wE, v, G_old, m_old, slip)
+        v = where(flip, -v, v)
+        slip = where(flip, slip + 2.0 * G_old * (-v) / r, slip)   # the gearbox input keeps its speed
         slip = slip + (G_old - G_new) * v / r
         c = (1.0 + io) / io
         jrr = p[P_JR] + d[D_J1] / (i1 * i1)
@@ -261,10 +270,15 @@ def _make_model(where, interp=np.interp, jit=lambda f: f):
         reset = hold & still
         vsync = v - p[P_SKP] * slip * r / G
         vstar = where(reset, 0.0, where(free, vsync, u[U_VLEAD] + p[P_SKP] * err + s[S_XI]))
-        # Brakes: the cycle's negative demand, plus feedback when the vehicle is too fast and the
-        # displacement command is already at zero (the transmission cannot slow it further).
+        # Brakes (as the quasi-static model): the transmission brakes first, Unit 2 pumping into
+        # Unit 1 motoring the engine, which absorbs its drag (throttle at zero). When that is not
+        # enough the engine speeds up: the service brakes take over as it passes
+        # engine_overspeed_start above its set speed, fully at engine_overspeed_full; and they
+        # help when the vehicle is too fast with the displacement command already at zero.
         excess = where(vstar <= 0.0, mx(v - vc - p[P_BDB], 0.0), 0.0)
-        Fb = mn(u[U_BFF] + p[P_BFB] * mass * excess, p[P_BMAX] * mass * g)
+        over = (wE / d[D_WREF] - 1.0 - p[P_EOS0]) / (p[P_EOS1] - p[P_EOS0])
+        overspeed = where(s[S_FDRIVE] < 0.0, mx(mn(over, 1.0), 0.0), 0.0)
+        Fb = mn(p[P_BFB] * mass * excess + overspeed * p[P_BMAX] * mass * g, p[P_BMAX] * mass * g)
         Fb = where(hold, mx(Fb, p[P_HOLD] * mass * g), Fb)
         Ffmax = Froll + Fb
 
@@ -456,7 +470,7 @@ def _make_model(where, interp=np.interp, jit=lambda f: f):
         for k in range(len(conds)):
             a[A_FIRST + k] = where(on & conds[k] & (a[A_FIRST + k] < 0.0), t_end, a[A_FIRST + k])
 
-        o[O_V] = v1
+        o[O_V] = v1 * u[U_DIR]          # signed, as the cycle's speed
         o[O_B1] = b1
         o[O_B2] = b2
         o[O_DP] = dpn
@@ -544,9 +558,11 @@ def _kernel(S, A, D, GR, P, xp, fp, U, gear, step_interval, interval_len, t0, tr
             if s[S_ALIVE] > 0.5:
                 G = GR[j, gear[k]]
                 if k > 0 and (gear[k] != gear[k - 1] or U[k, U_MASS] != U[k - 1, U_MASS]
-                              or U[k, U_FREE] != U[k - 1, U_FREE]):
+                              or U[k, U_FREE] != U[k - 1, U_FREE] or U[k, U_DIR] != U[k - 1, U_DIR]):
                     engage = U[k, U_FREE] < 0.5
-                    _jump_nb(s, d, P, a, GR[j, gear[k - 1]], G, U[k - 1, U_MASS], U[k, U_MASS], engage)
+                    flip = U[k, U_DIR] != U[k - 1, U_DIR]
+                    _jump_nb(s, d, P, a, GR[j, gear[k - 1]], G, U[k - 1, U_MASS], U[k, U_MASS], engage,
+                             flip)
                 _step_nb(s, d, P, xp, fp, G, U[k], a, o, t0[k])
                 ipe += o[O_PE] * dt
                 ipw += o[O_PW] * dt
@@ -578,9 +594,10 @@ def _run_numpy(S, A, D, GR, P, xp, fp, U, gear, step_interval, interval_len, t0,
             alive = S[:, S_ALIVE] > 0.5
             G = GR[:, gear[k]]
             if k > 0 and (gear[k] != gear[k - 1] or U[k, U_MASS] != U[k - 1, U_MASS]
-                          or U[k, U_FREE] != U[k - 1, U_FREE]):
+                          or U[k, U_FREE] != U[k - 1, U_FREE] or U[k, U_DIR] != U[k - 1, U_DIR]):
                 engage = U[k, U_FREE] < 0.5
-                _jump_np(s, d, P, a, GR[:, gear[k - 1]], G, U[k - 1, U_MASS], U[k, U_MASS], engage)
+                flip = U[k, U_DIR] != U[k - 1, U_DIR]
+                _jump_np(s, d, P, a, GR[:, gear[k - 1]], G, U[k - 1, U_MASS], U[k, U_MASS], engage, flip)
             _step_np(s, d, P, xp, fp, G, U[k], a, o, t0[k])
             ipe += np.where(alive, o[O_PE] * dt, 0.0)
             ipw += np.where(alive, o[O_PW] * dt, 0.0)
@@ -627,10 +644,6 @@ class DynamicScenario:
     def build(cls, cycle: pd.DataFrame, vehicle: Vehicle, engine: Engine,
               name: str = "cycle") -> "DynamicScenario":
         speed = cycle["speed_kmh"].to_numpy(float) * KMH_TO_MPS
-        if np.any(speed < 0.0):
-            raise InputError(Problem(name, None, "speed_kmh",
-                                     "the dynamic model drives forward only (no negative speeds)",
-                                     float(speed.min() / KMH_TO_MPS)))
         return cls(time_s=cycle["time_s"].to_numpy(float), speed_mps=speed,
                    gear_index=cycle["gear"].to_numpy().astype(np.int64) - 1,
                    rolling_resistance=cycle["rolling_resistance"].to_numpy(float),
@@ -699,26 +712,38 @@ def _step_inputs(scenario: DynamicScenario, dt: float, lead_s: float, shift_time
     k = np.repeat(np.arange(len(lengths)), sub)
     first = np.repeat(np.cumsum(sub) - sub, sub)
     t0 = t[k] + (np.arange(len(k)) - first) * dt
-    v = scenario.speed_mps
+    # Reverse mirrors forward (as in the quasi-static model): the gearbox's shuttle reverses the
+    # wheels, the model runs on the speed along the direction of travel and the grade along it.
+    # An interval at rest keeps the direction of the one before, so the shuttle changes over
+    # when the next motion starts, from rest.
+    v_signed = scenario.speed_mps
+    mid = 0.5 * (v_signed[1:] + v_signed[:-1])
+    direction = np.where(mid != 0.0, np.sign(mid), np.sign(np.diff(v_signed)))
+    for i in range(len(direction)):  # intervals, not time steps
+        if direction[i] == 0.0:
+            direction[i] = direction[i - 1] if i > 0 else 1.0
+    if direction[0] == 0.0:
+        direction[0] = 1.0
+    dirk = direction[k]
+    v = v_signed
     slope_v = np.diff(v) / lengths
-    vc = v[k] + slope_v[k] * (t0 - t[k])
-    vlead = np.interp(t0 + lead_s, t, v)
+    vc = dirk * (v[k] + slope_v[k] * (t0 - t[k]))
+    accel = dirk * slope_v[k]
+    vlead = np.maximum(dirk * np.interp(t0 + lead_s, t, v), 0.0)
     theta = np.arctan(scenario.slope[k])
     mass = scenario.vehicle_mass_kg + scenario.cargo_kg[k]
     g = scenario.gravity_mps2
-    resist = scenario.rolling_resistance[k] * mass * g * np.cos(theta) + scenario.pull_n[k]
-    demand = mass * slope_v[k] + resist + mass * g * np.sin(theta)
-    still = (vc <= 0.0) & (slope_v[k] <= 0.0)
+    grade = dirk * np.sin(theta)
+    still = (vc <= 0.0) & (accel <= 0.0)
     U = np.zeros((len(k), NU))
     U[:, U_VC] = vc
-    U[:, U_AC] = slope_v[k]
+    U[:, U_AC] = accel
     U[:, U_VLEAD] = vlead
-    U[:, U_SIN] = np.sin(theta)
+    U[:, U_SIN] = grade
     U[:, U_COS] = np.cos(theta)
     U[:, U_R] = scenario.rolling_resistance[k]
     U[:, U_PULL] = scenario.pull_n[k]
     U[:, U_MASS] = mass
-    U[:, U_BFF] = np.where(still, 0.0, np.maximum(-demand, 0.0))  # brakes take negative demand
     U[:, U_STILL] = still
     gear = scenario.gear_index[1:][k].copy()
     changes = t0[1:][gear[1:] != gear[:-1]]
@@ -726,6 +751,7 @@ def _step_inputs(scenario: DynamicScenario, dt: float, lead_s: float, shift_time
     for tc in changes:  # a few shifts per cycle, not time steps
         free |= (t0 >= tc - 1e-9) & (t0 < tc + shift_time_s - 1e-9)
     U[:, U_FREE] = free
+    U[:, U_DIR] = dirk
     for array in (U, gear, k, lengths, t0):
         array.flags.writeable = False
     return StepInputs(U=U, gear=gear, step_interval=k, interval_len=lengths, t0=t0, dt=dt)
@@ -783,6 +809,7 @@ def _param_vector(params: DynamicParams, scenario: DynamicScenario, dt: float) -
     P[P_PR], P[P_KR] = params.relief_pressure_pa, params.relief_coefficient
     P[P_PC], P[P_KC] = params.charge_pressure_pa, params.charge_coefficient
     P[P_WEPS] = params.friction_sign_speed_radps
+    P[P_EOS0], P[P_EOS1] = params.engine_overspeed_start, params.engine_overspeed_full
     P[P_RELMAX] = params.relief_max_time_s
     P[P_TRKERR], P[P_TRKTIME] = params.tracking_error_mps, params.tracking_time_s
     P[P_DROOP] = params.engine_droop

@@ -60,6 +60,8 @@ SPEC = TomlSpec(keys={
         "feedback_per_s": _n("deceleration per speed excess [1/s]", non_negative),
         "deadband_kmh": _n("speed excess before braking [km/h]", non_negative),
         "standstill_speed_kmh": _n("speed below which a zero command holds [km/h]", positive),
+        "engine_overspeed_start": _n("engine overspeed where the brakes start [-]", non_negative),
+        "engine_overspeed_full": _n("engine overspeed where they are full [-]", positive),
     }),
     "circuit": _table("hydraulic circuit (Eqs. 16-18)", {
         "line_volume_a_l": _n("oil volume of line A [l]", positive),
@@ -118,6 +120,8 @@ class DynamicParams:
     brake_feedback_per_s: float
     brake_deadband_mps: float
     standstill_speed_mps: float
+    engine_overspeed_start: float
+    engine_overspeed_full: float
     # circuit
     volume_a_m3: float
     volume_b_m3: float
@@ -158,6 +162,7 @@ def _from_data(data: dict) -> DynamicParams:
         brake_hold_fraction=b["hold_fraction_of_weight"], brake_max_fraction=b["max_fraction_of_weight"],
         brake_feedback_per_s=b["feedback_per_s"], brake_deadband_mps=b["deadband_kmh"] * KMH_TO_MPS,
         standstill_speed_mps=b["standstill_speed_kmh"] * KMH_TO_MPS,
+        engine_overspeed_start=b["engine_overspeed_start"], engine_overspeed_full=b["engine_overspeed_full"],
         volume_a_m3=c["line_volume_a_l"] * 1e-3, volume_b_m3=c["line_volume_b_l"] * 1e-3,
         bulk_modulus_pa=c["bulk_modulus_pa"],
         relief_pressure_pa=c["relief_pressure_bar"] * BAR_TO_PA,
@@ -175,11 +180,15 @@ def _from_data(data: dict) -> DynamicParams:
 
 
 def _rules(data: dict):
-    """Rules between keys: the relief setting above the charge pressure."""
+    """Rules between keys: the relief setting above the charge pressure; the overspeed band."""
     c = data.get("circuit", {})
     if c.get("relief_pressure_bar", 1e9) <= c.get("charge_pressure_bar", 0.0):
         yield "circuit.relief_pressure_bar", "must be above circuit.charge_pressure_bar", \
             c.get("relief_pressure_bar")
+    b = data.get("brakes", {})
+    if b.get("engine_overspeed_full", 1e9) <= b.get("engine_overspeed_start", 0.0):
+        yield "brakes.engine_overspeed_full", "must be above brakes.engine_overspeed_start", \
+            b.get("engine_overspeed_full")
 
 
 SPEC = TomlSpec(keys=SPEC.keys, rules=(_rules,))

@@ -182,6 +182,27 @@ def test_results_and_traces_have_the_quasistatic_columns(scenario, paper_batch, 
     assert_allclose(single.to_numpy(float), tr.to_numpy(float))
 
 
+def test_loading_cycle_with_reverse_and_braking():
+    """short-loading-40s: reverse, hard stops (braking through the transmission), 50 kN pull.
+    Measured: PST +2.1 % engine energy against quasi-static; the HST lifts its relief valve
+    pushing into the pile (quasi-static: 377 bar, 3 bar under the 380 bar the valve allows)."""
+    sc = DynamicScenario.build(CAT.cycle("short-loading-40s"), VEHICLE, ENGINE, name="short-loading-40s")
+    batch, inertias = batch_from_designs(PAPER, CAT), unit_inertias(PAPER, CAT)
+    run = run_dynamic(batch, sc, PARAMS, inertias=inertias, trace=(1,))
+    r = run.results.set_index("name")
+    qs = simulate_batch(batch, sc.quasistatic).set_index("name")
+    pst = r.loc["paper-pst"]
+    assert pst["completed"] and pst["feasible"] and pst["tracking_rms_kmh"] < 0.5
+    assert abs(pst["engine_energy_kj"] / qs.loc["paper-pst", "engine_energy_kj"] - 1) < 0.05
+    assert abs(pst["balance_residual"]) < 1e-3
+    assert pst["engine_absorbed_kj"] > 5.0          # the engine's drag takes braking energy
+    tr = run.traces["paper-pst"]
+    assert tr["speed_kmh"].min() < -7.5            # reversing, signed as the cycle
+    hst = r.loc["paper-hst"]
+    assert not hst["feasible"] and any("relief valve" in s for s in hst["reasons"])
+    assert qs.loc["paper-hst", "max_dp_bar"] > 370
+
+
 # --- numerics: numpy reference against the compiled kernel ---------------------------------
 
 def test_numba_kernel_matches_numpy_reference():
