@@ -124,7 +124,7 @@ def measure_dynamic(batch_designs: int = 64, seed: int = 0, reference_seconds: f
     return {
         "cycle": "paper-120s", "cycle_seconds": duration, "dt_s": params.time_step_s,
         "steps": int(round(duration / params.time_step_s)),
-        "compile_seconds": round(compile_s, 3),
+        "compile_or_load_seconds": round(compile_s, 3),
         "one_design": {"design": "paper-pst", "seconds": round(one_s, 4),
                        "tracking_rms_kmh": float(one_r["tracking_rms_kmh"].iloc[0])},
         "realtime_factor": duration / one_s,
@@ -155,7 +155,7 @@ def run(args) -> int:
           f"{d['one_design']['seconds']:.3f} s = {d['realtime_factor']:.0f}x real time; "
           f"{d['batch']['designs']} designs in {d['batch']['seconds']:.2f} s = "
           f"{d['batch']['realtime_factor']:.0f}x real time ({d['batch']['design_realtime_factor']:.3g} "
-          f"design-seconds/s; compile or cache load {d['compile_seconds']:.1f} s)")
+          f"design-seconds/s; compile or cache load {d['compile_or_load_seconds']:.1f} s)")
     print(f"dynamic numpy ref.:  {d['numpy_reference']['designs']} designs x "
           f"{d['numpy_reference']['simulated_seconds']:g} s in {d['numpy_reference']['seconds']:.2f} s = "
           f"{d['numpy_reference']['realtime_factor']:.2f}x real time")
