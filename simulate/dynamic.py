@@ -123,8 +123,7 @@ NO = 13
 #: Reasons a design is infeasible, in the order of the accumulators' first-time columns.
 REASONS = ("engine_stalled", "relief_valve_open", "cannot_follow_cycle", "unit1_overspeed",
            "unit2_overspeed", "engine_overloaded")
-#: Reasons that end a design's simulation.
-ENDING = ("engine_stalled", "relief_valve_open", "cannot_follow_cycle")
+#: The first three end a design's simulation (its state freezes; ``completed`` is False).
 
 #: Intervals with less mean engine power are left out of ``peak_efficiency``: below it the
 #: kinetic energy of the rotating parts (a PST's ring spins fastest at rest) can exceed the
@@ -173,17 +172,15 @@ def _make_model(where, interp=np.interp, jit=lambda f: f):
 
     @jit
     def jump(s, d, p, a, G_old, G_new, m_old, m_new, engage, flip):
-        """Events between steps (shift loss: the kinetic energy they remove).
-
-        ``flip``: the gearbox's forward/reverse shuttle changes the direction of travel (the
-        state is the speed along the direction of travel, so it changes sign; the cycle holds
-        the vehicle at rest when this happens).
+        """Events between steps; the kinetic energy they remove is the shift loss.
 
         A gear change opens the gearbox: its input keeps its speed, the slip takes the jump of
         the ratio. ``engage`` closes it: an impulse in the clutch brings the input to the
         vehicle's speed, conserving momentum (inertias at unit efficiency), which changes the
         vehicle and (PST) engine speeds a little; the work of the engine's flywheel in the
-        impulse counts as engine energy. A load change happens at constant speed.
+        impulse counts as engine energy. ``flip``: the forward/reverse shuttle changes the
+        direction of travel (the state is the speed along it, so it changes sign; the cycle
+        holds the vehicle at rest when this happens). A load change happens at constant speed.
         """
         live = s[S_ALIVE]
         on = live > 0.5
@@ -901,8 +898,9 @@ def run_dynamic(batch: DesignBatch, scenario: DynamicScenario, params: DynamicPa
         ``efficiency`` Eq. (26), losses, maxima, ``feasible``, ``reasons``) plus
         ``tracking_rms_kmh``, ``tracking_max_kmh``, ``loss_relief_kj``, ``loss_charge_kj``,
         ``charge_supply_kj``, ``loss_shift_kj``, ``road_energy_kj``, ``stored_energy_change_kj``,
-        ``balance_residual`` (fraction of the engine energy), ``relief_open_s``,
-        ``min_engine_speed_rpm``, ``end_time_s``, ``completed``, ``dt_s``.
+        ``balance_residual`` (fraction of the engine energy), ``numerical_mismatch_kj``,
+        ``relief_open_s``, ``min_engine_speed_rpm``, ``min_line_pressure_bar``, ``end_time_s``,
+        ``completed``, ``dt_s``.
         ``traces``: design name -> per-interval table (:func:`trace_dynamic`).
     """
     params = params or load_dynamic_params()
@@ -1019,6 +1017,8 @@ def _results_frame(batch, scenario, params, A, peak, stored, dt) -> pd.DataFrame
     spent = (A[:, A_ROAD] + A[:, A_BRAKE] + sum(loss_cols.values()) + A[:, A_L_REL] + A[:, A_L_CHG]
              - A[:, A_CHSUP] + A[:, A_SHIFT] + stored)
     df["balance_residual"] = (engine_net - spent) / np.maximum(A[:, A_EPOS], 1.0)
+    # most of the residual: the explicit unit torque against the implicit flow (its sign opposite)
+    df["numerical_mismatch_kj"] = A[:, A_MISMATCH] * kj
     df["relief_open_s"] = A[:, A_RELT]
     df["min_engine_speed_rpm"] = A[:, A_MINWE] / RPM_TO_RADPS
     df["min_line_pressure_bar"] = A[:, A_MINP] / BAR_TO_PA

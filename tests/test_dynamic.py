@@ -4,8 +4,9 @@ displacement sequence, numpy against numba, infeasible designs, the parameter fi
 
 Measured with the default parameter set (dt = 1 ms), for the record:
 paper-hst tracking RMS 0.23 km/h, engine energy 4772 kJ (quasi-static 4780, -0.2 %);
-paper-pst 0.16 km/h, 4392 kJ (quasi-static 4381, +0.3 %); balance residual about 1e-5;
-halving the step changes the engine energy by less than 0.01 %.
+paper-pst 0.17 km/h, 4396 kJ (quasi-static 4381, +0.4 %); balance residual about 1e-5 (most of
+it the explicit-torque/implicit-flow mismatch); halving the step changes the engine energy by
+less than 0.01 %.
 """
 
 import json
@@ -68,7 +69,7 @@ def quasistatic(scenario, paper_batch):
 # --- the checks of the brief, on the paper designs ------------------------------------------
 
 def test_paper_designs_follow_the_cycle(results):
-    """Speed-tracking RMS error below 0.5 km/h (measured: 0.23 HST, 0.16 PST)."""
+    """Speed-tracking RMS error below 0.5 km/h (measured: 0.23 HST, 0.17 PST)."""
     for name in ("paper-hst", "paper-pst"):
         row = results.loc[name]
         assert row["completed"] and row["end_time_s"] == pytest.approx(120.0)
@@ -80,7 +81,7 @@ def test_paper_designs_follow_the_cycle(results):
 
 
 def test_engine_energy_within_3_percent_of_quasistatic(results, quasistatic):
-    """E_CE (positive part of T_L omega_E) against simulate_batch (measured: -0.2 %, +0.3 %)."""
+    """E_CE (positive part of T_L omega_E) against simulate_batch (measured: -0.2 %, +0.4 %)."""
     for name in ("paper-hst", "paper-pst"):
         ratio = results.loc[name, "engine_energy_kj"] / quasistatic.loc[name, "engine_energy_kj"]
         assert abs(ratio - 1.0) < 0.03, (name, ratio)
@@ -102,6 +103,8 @@ def test_energy_balance_closes(results):
     assert_allclose(engine_net, spent, rtol=0.005)        # the brief's 0.5 %
     assert_allclose(engine_net, spent, rtol=1e-4)         # what the scheme achieves (about 1e-5)
     assert_allclose(r["balance_residual"], (engine_net - spent) / r["engine_energy_kj"], atol=1e-9)
+    # what is left is mostly the scheme's known O(dt) mismatch, of opposite sign
+    assert_allclose(engine_net - spent, -r["numerical_mismatch_kj"], rtol=0.3)
     # The wheel energy is the road work plus the vehicle's kinetic energy (zero at both ends).
     assert_allclose(r["wheel_energy_kj"], r["road_energy_kj"], rtol=2e-3)
     assert (r[[f"loss_{n}_kj" for n in LOSS_NAMES] + ["loss_relief_kj", "loss_charge_kj"]] >= 0).all().all()
