@@ -136,7 +136,7 @@ def read_results(folder: Path):
     trials = pd.read_csv(folder / TRIALS_CSV, keep_default_na=True)
     for col in ("reason", "binds", "topology", "norm_reason"):
         if col in trials:
-            trials[col] = trials[col].fillna("")
+            trials[col] = trials[col].astype(object).where(trials[col].notna(), "")
     pareto = pareto_front(trials, spec.objective_columns)
     return spec, trials, pareto, meta
 

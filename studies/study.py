@@ -25,6 +25,7 @@ from __future__ import annotations
 import difflib
 import hashlib
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -243,9 +244,13 @@ def parse_study(text: str, where: str = "<study>", base: Path | None = None,
     check = _Checker(where, text)
     try:
         data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        line = getattr(exc, "lineno", None)
-        raise InputError(Problem(where, line, None, f"not valid TOML: {exc}")) from None
+    except tomllib.TOMLDecodeError as exc:   # located as the catalogue's readers do
+        message, line = str(exc), getattr(exc, "lineno", None)
+        if match := re.search(r"\s*\(at line (\d+), column (\d+)\)$", message):
+            line, message = int(match.group(1)), f"{message[:match.start()]} at character {match.group(2)}"
+        elif match := re.search(r"\s*\(at end of document\)$", message):
+            line, message = text.count("\n") + 1, f"{message[:match.start()]} at the end of the file"
+        raise InputError(Problem(where, line, None, f"not valid TOML: {message}")) from None
 
     top = ("name", "description", "catalog", "vehicle", "engine", "architectures", "units",
            "cycles", "objectives", "constraints", "variables", "planetary", "search", "grid")

@@ -1,0 +1,358 @@
+"""Studies: study-file validation, the design space inside the sizing norms, the search against
+the exhaustive grid, determinism, resumption counts, storages and the CLI."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import optuna
+import pandas as pd
+import pytest
+from numpy.testing import assert_allclose
+
+from pstopt.catalog import load_catalog
+from pstopt.errors import InputError
+from pstopt.sizing import norms
+from pstopt.sizing.loads import gear_torques, load_scenarios
+from pstopt.sizing.planetary import tooth_sets
+from pstopt.sizing.tables import hst_unit1_table, hst_unit2_table
+from pstopt.simulate.batch import batch_from_designs
+from pstopt.simulate.quasistatic import Scenario, simulate_batch
+from pstopt.studies import results, search
+from pstopt.studies.grid import grid_size, run_grid
+from pstopt.studies.space import Space, decode, evaluate
+from pstopt.studies.study import STUDIES_DIR, load_study, parse_study
+
+SMALL = STUDIES_DIR / "small-pst.toml"
+DEFAULT = STUDIES_DIR / "paper-wheel-loader.toml"
+
+
+def problems_of(text, tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(InputError) as info:
+        load_study(path)
+    return [str(p) for p in info.value.problems]
+
+
+# --- study files ---------------------------------------------------------------------------------
+
+def test_bundled_studies_load():
+    spec = load_study("paper-wheel-loader")
+    assert spec.architectures == ("hst", "pst")
+    assert spec.objectives == ("engine_energy", "cost")
+    assert spec.cycles == (("paper-120s", 1.0),)
+    assert spec.variables["axle_ratio"].fixed and spec.variables["axle_ratio"].low == 4.25
+    assert load_study(SMALL).search.trials == 400
+
+
+def test_errors_name_file_line_and_key(tmp_path):
+    text = SMALL.read_text()
+    text = text.replace('objectives = ["engine_energy", "cost"]',
+                        'objectives = ["engine_energy", "price"]')
+    text = text.replace("gear_ratio_2 = [3.0, 6.0]", "gear_ratio_2 = [6.0, 3.0]")
+    text = text.replace('sampler = "tpe"', 'sampler = "tpee"\nworkrs = 2')
+    found = problems_of(text, tmp_path)
+    lines = text.splitlines()
+    where = {key: next(i + 1 for i, line in enumerate(lines) if line.startswith(key))
+             for key in ("objectives", "gear_ratio_2", "sampler", "workrs")}
+    assert any(p.startswith(f"{tmp_path / 'bad.toml'}:{where['objectives']}: objectives: every item "
+                            "must be one of") and "'price'" in p for p in found), found
+    assert any(f":{where['gear_ratio_2']}: variables.gear_ratio_2: needs 0 < min <= max" in p
+               for p in found), found
+    assert any(f":{where['sampler']}: search.sampler: must be one of" in p for p in found)
+    assert any(f":{where['workrs']}: search.workrs: unknown key; did you mean workers?" in p
+               for p in found), found
+    assert all("\n" not in p for p in found)          # one line each
+
+
+def test_missing_cycles_and_bad_toml(tmp_path):
+    assert any("cycles: missing required table" in p
+               for p in problems_of('name = "x"\n', tmp_path))
+    assert any(":3:" in p and "not valid TOML" in p
+               for p in problems_of('name = "x"\nunits = [\n', tmp_path))
+
+
+def test_unknown_unit_and_unknown_study(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text(SMALL.read_text().replace('"S90-042", ', '"S90-999", '))
+    with pytest.raises(InputError, match="units: unknown unit id"):
+        Space.build(load_study(path))
+    with pytest.raises(InputError, match="bundled studies: .*paper-wheel-loader"):
+        load_study("no-such-study")
+
+
+# --- the design space ----------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def default_space():
+    return Space.build(load_study(DEFAULT))
+
+
+def random_designs(space, arch, n, seed=0):
+    rng = np.random.default_rng(seed)
+    coords = {p.name: rng.integers(0, len(p.choices), n) if p.kind == "choice" else rng.random(n)
+              for p in space.params(arch)}
+    return decode(space, arch, coords)
+
+
+def test_choices_follow_the_paper_tables(default_space):
+    # Paper Table 3 / Eq. (5): 42 and 55 cc cannot be HST units; Table 5: nor PST Unit 2.
+    assert default_space.choices["hst"]["unit1"][0] == "S90-075"
+    assert default_space.choices["hst"]["unit2"][0] == "S90-075"
+    assert default_space.choices["pst"]["unit2"][0] == "S90-075"
+    assert default_space.choices["pst"]["unit1"][0] == "S90-042"
+    assert "Eq. (5)" in default_space.ruled_out["hst"]["unit1"]["S90-042"]
+    assert "Eq. (9)" in default_space.ruled_out["pst"]["unit2"]["S90-055"]
+
+
+def test_hst_designs_meet_the_sizing_tables(default_space):
+    d = random_designs(default_space, "hst", 3000)
+    assert (d["norm_violation"] == 0).all()
+    vehicle = default_space.vehicle
+    units = load_catalog().units
+    table = hst_unit2_table(vehicle, units, gear_torques(load_scenarios(vehicle)))
+    assert hst_unit1_table(vehicle, units).feasible[list(units.index).index("S90-075")]
+    for quantity, col in (("i_low", "gear_ratio_1"), ("i_high", "gear_ratio_2")):
+        bounds = np.array([table.interval(quantity, u) for u in d["unit2"]])
+        overall = d[col].to_numpy() * d["axle_ratio"].to_numpy()
+        assert np.all(overall >= bounds[:, 0] * (1 - 1e-12))
+        assert np.all(overall <= bounds[:, 1] * (1 + 1e-12))
+    assert (d["gear_ratio_2"] <= d["gear_ratio_1"]).all()
+
+
+def test_pst_designs_meet_the_norms_and_are_buildable(default_space):
+    d = random_designs(default_space, "pst", 5000, seed=1)
+    ok = d[d["norm_violation"] == 0]
+    assert len(ok) > 2500                      # only unbuildable topologies are rejected
+    assert set(d.loc[d["norm_violation"] > 0, "norm_reason"].str.split(":").str[0]) <= {
+        "planetary_ratio (buildable tooth set of the topology)", "split_ratio_1", "split_ratio_2"}
+    v, space = default_space.vehicle, default_space
+    eff = v.efficiency
+    unit = space.unit_data
+    d1 = ok["unit1"].map(dict(zip(space.unit_ids, space.displacement))).to_numpy()
+    d2 = ok["unit2"].map(dict(zip(space.unit_ids, space.displacement))).to_numpy()
+    w1 = ok["unit1"].map(dict(zip(space.unit_ids, space.max_speed))).to_numpy()
+    w2 = ok["unit2"].map(dict(zip(space.unit_ids, space.max_speed))).to_numpy()
+    low = ok["gear_ratio_1"].to_numpy() * ok["axle_ratio"].to_numpy()
+    high = ok["gear_ratio_2"].to_numpy() * ok["axle_ratio"].to_numpy()
+    torques = gear_torques(load_scenarios(v))
+    i2, i1, i_o = (ok[c].to_numpy() for c in ("split_ratio_2", "split_ratio_1", "planetary_ratio"))
+    tol = 1 + 1e-9
+    eta2 = eff.unit2_torque * eff.split_gear_2 * eff.gearbox * eff.axle
+    assert np.all(i2 * tol >= norms.split_ratio_2_min(
+        d2, low, high, low_gear_torque=torques.low, high_gear_torque=torques.high,
+        max_dp=v.max_dp_pa, efficiency=eta2))                                     # Eq. (9)
+    assert np.all(i2 <= tol * norms.split_ratio_2_max(
+        w2, low, high, shift_speed=v.shift_speed_mps, max_speed=v.max_speed_mps,
+        rolling_radius=v.rolling_radius_m))                                       # Eq. (8)
+    assert np.all(i1 * tol >= norms.split_ratio_1_min(w1, i_o, engine_speed=v.rated_speed_radps))
+    assert np.all(i1 <= tol * norms.split_ratio_1_max(
+        d1, i_o, engine_speed=v.rated_speed_radps, engine_power=v.rated_power_w,
+        max_dp=v.max_dp_pa, efficiency=eff.split_gear_1 * eff.planetary * eff.unit1_torque))
+    eq7 = norms.planetary_ratio(low, high, shift_speed=v.shift_speed_mps,
+                                max_speed=v.max_speed_mps, engine_speed=v.rated_speed_radps,
+                                rolling_radius=v.rolling_radius_m)
+    assert np.all(i_o >= eq7 * (1 - space.ratio_tolerance) - 1e-12)              # Eq. (7)
+    # Every tooth set is one the planetary rules allow, and gives the design's i_o exactly.
+    sets = tooth_sets(load_catalog().planetary_rules)
+    allowed = set(zip(sets.sun, sets.planet, sets.ring))
+    teeth = ok[["sun_teeth", "planet_teeth", "ring_teeth"]].to_numpy(int)
+    assert all(tuple(t) in allowed for t in teeth)
+    assert (teeth[:, 2] == teeth[:, 0] + 2 * teeth[:, 1]).all()
+    sun_s = ok["topology"].to_numpy() == "sun-on-s"
+    assert_allclose(i_o, np.where(sun_s, teeth[:, 2] / teeth[:, 0], teeth[:, 0] / teeth[:, 2]))
+    assert set(unit.index) >= set(ok["unit1"])
+
+
+def test_paper_designs_decode_to_the_same_scores(tmp_path):
+    """The space with every ratio fixed at the paper's values scores as `pstopt simulate`."""
+    text = (SMALL.read_text().replace('architectures = ["pst"]', 'architectures = ["hst", "pst"]')
+            .replace('units = ["S90-042", "S90-055", "S90-075", "S90-100"]',
+                     'units = ["S90-042", "S90-075"]')
+            .replace("gear_ratio_2 = [3.0, 6.0]", "gear_ratio_2 = 4.0")
+            .replace("planetary_ratio = [0.3, 0.8]", "planetary_ratio = 0.66")
+            .replace("split_ratio_1 = 1.6", "split_ratio_1 = 1.4")
+            .replace("split_ratio_2 = [0.5, 1.5]", "split_ratio_2 = 1.0"))
+    path = tmp_path / "paper.toml"
+    path.write_text(text)
+    space = Space.build(load_study(path))
+    assert [p.name for p in space.params("pst")] == ["unit1", "unit2", "topology"]
+    pst = evaluate(space, decode(space, "pst", {"unit1": np.array([0]), "unit2": np.array([0]),
+                                                "topology": np.array([0])}))
+    hst = evaluate(space, decode(space, "hst", {"unit1": np.array([0]), "unit2": np.array([0])}))
+    assert (pst["sun_teeth"].iloc[0], pst["ring_teeth"].iloc[0]) == (97, 147)  # i_o = 0.6599
+    cat = load_catalog()
+    ref = simulate_batch(batch_from_designs([cat.design("paper-hst"), cat.design("paper-pst")],
+                                            cat),
+                         Scenario.build(cat.cycle("paper-120s"), cat.vehicle("paper-10t"),
+                                        cat.engine("jd-4045-90kw")))
+    assert_allclose(hst["engine_energy_kj"].iloc[0], ref["engine_energy_kj"].iloc[0], rtol=1e-9)
+    assert_allclose(pst["engine_energy_kj"].iloc[0], ref["engine_energy_kj"].iloc[1], rtol=2e-4)
+    assert not hst["feasible"].iloc[0] and hst["c_simulation"].iloc[0] > 0   # engine curve, 1 %
+    assert pst["feasible"].iloc[0] and pst["c_simulation"].iloc[0] == 0
+    assert_allclose(pst["cost"].iloc[0], 1.00 + 1.44)
+
+
+# --- Pareto fronts and hypervolume ---------------------------------------------------------------
+
+def test_pareto_mask_and_hypervolume_by_hand():
+    pts = np.array([[1.0, 5.0], [2.0, 3.0], [3.0, 4.0], [4.0, 1.0], [2.0, 3.0], [np.nan, 0.0]])
+    assert results.pareto_mask(pts).tolist() == [True, True, False, True, False, False]
+    # Staircase up to (5, 6): 1*1 + 2*3 + 1*5 ... computed by columns: [1,2):1, [2,4):3*2, [4,5):5
+    assert results.hypervolume(pts[:4], np.array([5.0, 6.0])) == pytest.approx(1 + 6 + 5)
+    cube = np.array([[0.0, 0.0, 0.0]])
+    assert results.hypervolume(cube, np.ones(3)) == pytest.approx(1.0)
+    two = np.array([[0.0, 0.5, 0.5], [0.5, 0.0, 0.0]])
+    assert results.hypervolume(two, np.ones(3)) == pytest.approx(0.25 + 0.5 - 0.125)
+    assert results.hypervolume_ratio(pts[:4], pts[:4]) == pytest.approx(1.0)
+
+
+# --- search against the grid (the small study) ---------------------------------------------------
+
+@pytest.fixture(scope="module")
+def small():
+    spec = load_study(SMALL)
+    return spec, Space.build(spec)
+
+
+@pytest.fixture(scope="module")
+def small_grid(small):
+    spec, space = small
+    frame, counts = run_grid(space, backend="numpy")
+    return frame, counts
+
+
+@pytest.fixture(scope="module")
+def small_search(small, tmp_path_factory):
+    spec, _ = small
+    storage = str(tmp_path_factory.mktemp("search") / "study.journal")
+    summary = search.run_search(spec, storage)
+    return search.trials_frame(spec, storage), summary, storage
+
+
+def test_grid_counts(small, small_grid):
+    spec, space = small
+    frame, counts = small_grid
+    assert grid_size(space) == {"pst": 8 * 10 ** 3}
+    assert counts["points"] == 8000 and counts["evaluations"] + counts["rejected"] == 8000
+    assert counts["evaluations"] == len(frame) and frame["simulated"].all()
+
+
+def test_search_finds_the_grid_optimum_with_5_percent_of_its_evaluations(small, small_grid,
+                                                                          small_search):
+    spec, _ = small
+    grid, _ = small_grid
+    trials, summary, _ = small_search
+    assert summary["trials"] == len(trials) == spec.search.trials
+    comparison = results.compare_to_grid(trials, grid, spec.objective_columns)
+    assert comparison["evaluation_share"] <= 0.05
+    assert comparison["best_gap"] <= 0.005, comparison
+    assert comparison["hypervolume_ratio"] >= 0.99, comparison
+
+
+def test_trials_store_designs_constraints_and_values(small, small_search):
+    spec, space = small
+    trials, _, storage = small_search
+    study = optuna.load_study(study_name="small-pst:pst", storage=search.st.open_storage(storage))
+    done = [t for t in study.trials if t.state.is_finished()]
+    assert len(done) == 400 and {t.user_attrs["worker"] for t in done}
+    for t in done[:50]:
+        assert set(t.constraints) == {"norms", "simulation"}
+        d = t.user_attrs["design"]
+        if t.state == optuna.trial.TrialState.COMPLETE:
+            assert t.values == [d["engine_energy_kj"], d["cost"]]
+            assert d["feasible"] == all(v <= 0 for v in t.constraints.values())
+    best = study.best_trials                        # optuna's own feasible front
+    assert {round(t.values[0], 6) for t in best} == {
+        round(v, 6) for v in results.pareto_front(trials, spec.objective_columns)[
+            "engine_energy_kj"]}
+
+
+def test_a_seeded_study_repeats_exactly(small, tmp_path):
+    spec, _ = small
+    frames = []
+    for k in range(2):
+        storage = str(tmp_path / f"run{k}" / "study.journal")
+        search.run_search(spec, storage, trials=48)
+        frames.append(search.trials_frame(spec, storage).drop(columns=["finished_s"]))
+    pd.testing.assert_frame_equal(frames[0], frames[1])
+
+
+def test_trials_count_earlier_runs_and_a_changed_space_is_refused(small, tmp_path):
+    spec, _ = small
+    storage = str(tmp_path / "study.journal")
+    assert search.run_search(spec, storage, trials=40)["finished_now"] == 40
+    again = search.run_search(spec, storage, trials=72)
+    assert again["finished_now"] == 32 and again["trials"] == 72
+    assert search.run_search(spec, storage, trials=50)["finished_now"] == 0
+    changed = parse_study(spec.text.replace("[0.5, 1.5]", "[0.5, 1.4]"), str(spec.path),
+                          base=spec.path.parent, path=spec.path)
+    with pytest.raises(InputError, match="different design space"):
+        search.run_search(changed, storage, trials=80)
+
+
+def test_sqlite_storage_and_nsga2(small, tmp_path):
+    spec, _ = small
+    nsga = parse_study(spec.text.replace('sampler = "tpe"', 'sampler = "nsga2"'),
+                       str(spec.path), base=spec.path.parent, path=spec.path)
+    url = f"sqlite:///{tmp_path / 'study.db'}"
+    out = search.run_search(nsga, url, trials=32)
+    frame = search.trials_frame(nsga, url)
+    assert out["trials"] == len(frame) == 32 and frame["feasible"].any()
+
+
+def test_two_worker_processes(small, tmp_path):
+    spec, _ = small
+    storage = str(tmp_path / "study.journal")
+    out = search.run_search(spec, storage, trials=96, workers=2)
+    frame = search.trials_frame(spec, storage)
+    assert out["workers"] == 2 and len(frame) == 96 and frame["trial"].is_unique
+    study = optuna.load_study(study_name="small-pst:pst", storage=search.st.open_storage(storage))
+    assert len({t.user_attrs["worker"] for t in study.trials}) == 2
+
+
+# --- command line --------------------------------------------------------------------------------
+
+def cli(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "pstopt.cli", *args], capture_output=True,
+                          text=True, cwd=cwd, check=False)
+
+
+def test_cli_run_writes_the_results_folder(tmp_path):
+    out = tmp_path / "res"
+    r = cli("study", "run", str(SMALL), "--trials", "64", "--out", str(out), "--no-progress")
+    assert r.returncode == 0, r.stderr
+    assert f"wrote {out / 'trials.csv'}" in r.stdout
+    trials = pd.read_csv(out / "trials.csv")
+    pareto = pd.read_csv(out / "pareto.csv")
+    assert len(trials) == 64 and list(pareto.columns) == list(trials.columns)
+    for col in ("architecture", "unit1", "unit2", "gear_ratio_1", "gear_ratio_2", "axle_ratio",
+                "engine_speed_rpm", "topology", "sun_teeth", "planet_teeth", "ring_teeth",
+                "planetary_ratio", "split_ratio_1", "split_ratio_2", "engine_energy_kj",
+                "efficiency", "cost", "fuel_kg", "displacement_cc", "mass_kg", "feasible",
+                "reason", "binds"):
+        assert col in trials.columns, col
+    assert pareto["feasible"].all() and len(pareto) >= 1
+    assert (out / "study.toml").read_text() == SMALL.read_text()
+    meta = json.loads((out / "run.json").read_text())
+    assert meta["trials"] == 64 and meta["sampler"] == "tpe" and meta["evaluations"] <= 64
+    # optuna-dashboard reads the same file: it is a plain optuna journal storage.
+    from optuna.storages import JournalStorage
+    from optuna.storages.journal import JournalFileBackend
+    names = optuna.get_all_study_names(JournalStorage(JournalFileBackend(str(out / "study.journal"))))
+    assert names == ["small-pst:pst"]
+
+
+def test_cli_bad_input_is_one_line(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(SMALL.read_text().replace("trials = 400", "trials = 0"))
+    r = cli("study", "run", str(bad), "--out", str(tmp_path / "o"))
+    assert r.returncode == 1
+    assert r.stderr.strip().splitlines() == [
+        f"error: {bad}:{next(i + 1 for i, l in enumerate(bad.read_text().splitlines()) if l.startswith('trials'))}: "
+        "search.trials: must be >= 1 (found 0)"]
+    r = cli("study", "check", str(SMALL))
+    assert r.returncode == 0 and "ruled out as unit2: S90-042" in r.stdout
