@@ -41,12 +41,15 @@ def _relative(problem, root: Path):
 def check(args: argparse.Namespace) -> int:
     """Validate a catalogue folder: every problem one per line and exit code 1, or a summary."""
     from pstopt.catalog.validate import read_catalog
+    from pstopt.simulate.dynamic_params import check_dynamic_folder  # its spec lives with the model
+
     root = _root(args.dir)
     contents = read_catalog(root)
-    if contents.problems:
-        for problem in contents.problems:
+    problems = contents.problems + check_dynamic_folder(root)
+    if problems:
+        for problem in problems:
             print(_relative(problem, root))
-        print(f"{_plural(len(contents.problems), 'problem')} in catalog {root}", file=sys.stderr)
+        print(f"{_plural(len(problems), 'problem')} in catalog {root}", file=sys.stderr)
         return 1
     counts = [_plural(contents.count(kind), word) for kind, word in [
         ("units", "unit"), ("engines", "engine"), ("loss_models", "loss model"),

@@ -366,3 +366,10 @@ def test_list(kind, capsys):
         assert data[0]["id"] == "S90-042" and data[0]["displacement_cc"] == 42.0
     else:
         assert isinstance(data, list)
+
+
+def test_check_covers_the_dynamic_parameter_sets(catalog_copy, capsys):
+    path = catalog_copy / "dynamic" / "default.toml"
+    path.write_text(path.read_text().replace('name = "default"', 'name = "other"', 1))
+    assert main(["catalog", "check", str(catalog_copy)]) == 1
+    assert "dynamic/default.toml:" in capsys.readouterr().out
