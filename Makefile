@@ -14,12 +14,16 @@ $(STAMP): pyproject.toml
 
 setup: $(STAMP)
 
-# Until the optimisation study exists: the paper's sizing, then both paper designs on its cycle.
+# The main job: the paper's sizing and both paper designs on its cycle, then the default
+# optimisation study (HST and PST over the catalogue, engine energy vs cost; resumes if it was
+# run before) and its report. Prints where the report is.
 demo: $(STAMP)
 	$(BIN)/pstopt size --vehicle paper-10t
 	mkdir -p results
 	$(BIN)/pstopt simulate --design paper-hst --design paper-pst --cycle paper-120s \
 		--plot results/paper-designs.png --trace results/paper-hst-trace.csv
+	$(BIN)/pstopt study run paper-wheel-loader --out results/paper-wheel-loader
+	$(BIN)/pstopt report results/paper-wheel-loader
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

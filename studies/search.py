@@ -22,6 +22,7 @@ the storage for progress. Library code never prints: progress goes to a callback
 from __future__ import annotations
 
 import hashlib
+import socket
 import threading
 import time
 import warnings
@@ -150,13 +151,21 @@ def tell_results(study, space: Space, trials: list, results: pd.DataFrame) -> No
 
 @dataclass(frozen=True)
 class WorkerTask:
-    """What one worker process does: its quota of trials per architecture."""
+    """What one worker does: per architecture (name, target, quota), tell at most ``quota``
+    trials and stop once the study holds ``target`` (finished or being evaluated, by any worker
+    of any host). The parent splits what is missing into the quotas, so local workers never
+    overshoot; the target keeps several hosts from overshooting by more than a batch each.
+
+    ``salt`` goes into the seeds: empty for a journal file (one host), the host name for a
+    shared storage, so that workers of different hosts never draw the same numbers.
+    """
 
     study_text: str
     study_path: str
     storage: str
-    quotas: tuple[tuple[str, int], ...]
+    targets: tuple[tuple[str, int, int], ...]
     worker: int
+    salt: str = ""
 
 
 def _load(task: WorkerTask) -> tuple[StudySpec, Space]:
@@ -168,22 +177,28 @@ def _load(task: WorkerTask) -> tuple[StudySpec, Space]:
 
 
 def run_worker(task: WorkerTask) -> int:
-    """Ask-evaluate-tell batches until this worker's quotas are done; the trials it finished."""
+    """Ask-evaluate-tell batches until each study holds its target of trials (finished or
+    being evaluated, by any worker of any host); returns the trials this worker told."""
     import optuna
+    from optuna.trial import TrialState
 
     _quiet()
     spec, space = _load(task)
     storage = st.open_storage(task.storage)
     mark = st.worker_mark()
     finished = 0
-    for arch, quota in task.quotas:
+    for arch, target, quota in task.targets:
         study = optuna.load_study(study_name=st.study_name(spec, arch), storage=storage)
         done = 0
-        while done < quota:
-            n = min(spec.search.batch, quota - done)
-            count = len(study.get_trials(deepcopy=False))
+        while True:
+            trials_now = study.get_trials(deepcopy=False)
+            taken = sum(t.state != TrialState.FAIL for t in trials_now)
+            n = min(spec.search.batch, target - taken, quota - done)
+            if n <= 0:
+                break
             seed = (spec.search.seed if spec.search.sampler == "qmc"
-                    else derived_seed(spec.search.seed, arch, task.worker, count))
+                    else derived_seed(spec.search.seed, arch, task.worker, len(trials_now),
+                                      *([task.salt] if task.salt else [])))
             study.sampler = make_sampler(spec.search.sampler, seed, batch=spec.search.batch,
                                          n_objectives=len(spec.objectives))
             trials = []
@@ -302,13 +317,17 @@ def run_search(spec: StudySpec, storage_url: str, *, trials: int | None = None,
     start = sum(finished_counts(studies).values())
     stale = finish_stale(spec, space, studies)
     done = finished_counts(studies)
-    remaining = {a: max(q - done.get(a, 0), 0) for a, q in split_trials(space, total).items()}
+    targets = split_trials(space, total)
+    remaining = sum(max(q - done.get(a, 0), 0) for a, q in targets.items())
+    salt = "" if st.is_journal(storage_url) else socket.gethostname()
+    n_workers = max(min(workers, -(-remaining // spec.search.batch)), 0)
     tasks = []
-    for w in range(workers):
-        quotas = tuple((a, r // workers + (1 if w < r % workers else 0))
-                       for a, r in remaining.items())
-        if any(q for _, q in quotas):
-            tasks.append(WorkerTask(spec.text, str(spec.path), storage_url, quotas, w))
+    for w in range(n_workers):
+        plan = []
+        for a, target in targets.items():
+            missing = max(target - done.get(a, 0), 0)
+            plan.append((a, target, missing // n_workers + (1 if w < missing % n_workers else 0)))
+        tasks.append(WorkerTask(spec.text, str(spec.path), storage_url, tuple(plan), w, salt))
 
     errors: list[BaseException] = []
 
