@@ -141,12 +141,23 @@ def _png(fig) -> bytes:
 
 
 def front_figure(spec, trials, pareto, refs, grid_pareto=None) -> bytes:
-    """Objective 1 against objective 2 (or against the trial order for one objective)."""
+    """Objective 1 against objective 2: all feasible designs, and a close-up of the front."""
     cols = spec.objective_columns
-    fig, ax = plt.subplots(figsize=(8, 5.5), constrained_layout=True)
     feasible = trials[trials["feasible"].astype(bool)]
-    if len(cols) >= 2:
-        x, y = cols[1], cols[0]
+    if len(cols) < 2:
+        fig, ax = plt.subplots(figsize=(8, 5), constrained_layout=True)
+        y = cols[0]
+        ax.scatter(np.arange(len(feasible)), feasible[y], s=6, alpha=0.3, label="feasible designs")
+        for _, r in refs.iterrows():
+            ax.axhline(r[y], ls=":", label=r["name"])
+        ax.set_xlabel("design")
+        ax.set_ylabel(OBJECTIVES[spec.objectives[0]][1])
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+        return _png(fig)
+    x, y = cols[1], cols[0]
+    fig, axes = plt.subplots(1, 2, figsize=(12, 5.5), constrained_layout=True)
+    for k, ax in enumerate(axes):
         for arch, marker in (("hst", "s"), ("pst", "o")):
             group = feasible[feasible["architecture"] == arch]
             if len(group):
@@ -159,24 +170,22 @@ def front_figure(spec, trials, pareto, refs, grid_pareto=None) -> bytes:
         ax.step(p[x], p[y], where="post", color="k", lw=1.2)
         ax.scatter(p[x], p[y], s=40, color="k", zorder=3, label="Pareto front")
         for _, r in refs.iterrows():
-            ax.scatter(r[x], r[y], s=120, marker="*", zorder=4,
+            ax.scatter(r[x], r[y], s=140, marker="*", zorder=4,
                        label=f"{r['name']}" + ("" if r["feasible"] else " (infeasible)"))
         ax.set_xlabel(OBJECTIVES[spec.objectives[1]][1])
         ax.set_ylabel(OBJECTIVES[spec.objectives[0]][1])
-        lo = min(p[y].min(), refs[y].min() if len(refs) else np.inf)
-        hi = max(p[y].max(), refs[y].max() if len(refs) else -np.inf)
-        pad = 0.15 * (hi - lo if hi > lo else abs(hi) * 0.01 + 1)
-        ax.set_ylim(lo - pad, hi + 4 * pad)
-    else:
-        y = cols[0]
-        ax.scatter(np.arange(len(feasible)), feasible[y], s=6, alpha=0.3, label="feasible designs")
-        for _, r in refs.iterrows():
-            ax.axhline(r[y], ls=":", label=r["name"])
-        ax.set_xlabel("design")
-        ax.set_ylabel(OBJECTIVES[spec.objectives[0]][1])
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="upper right")
-    ax.set_title(f"{spec.name}: designs and Pareto front (all objectives minimised)")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8, loc="upper right")
+    axes[0].set_title("all feasible designs")
+    near = refs[refs["architecture"] == "pst"] if len(refs) else refs
+    ys = np.r_[p[y].to_numpy(), near[y].to_numpy() if len(near) else []]
+    xs = np.r_[p[x].to_numpy(), near[x].to_numpy() if len(near) else []]
+    pad_y = 0.2 * (np.ptp(ys) if np.ptp(ys) > 0 else abs(ys[0]) * 0.01 + 1)
+    pad_x = 0.1 * (np.ptp(xs) if np.ptp(xs) > 0 else abs(xs[0]) * 0.1 + 1)
+    axes[1].set_ylim(ys.min() - pad_y, ys.max() + pad_y)
+    axes[1].set_xlim(xs.min() - pad_x, xs.max() + pad_x)
+    axes[1].set_title("close-up of the front")
+    fig.suptitle(f"{spec.name}: designs and Pareto front (all objectives minimised)")
     return _png(fig)
 
 
