@@ -112,9 +112,9 @@ NS = 19
 # Accumulators A[n, NA]: energies [J], maxima, first times of the reasons [s] (-1: never)
 (A_EPOS, A_ENEG, A_WPOS, A_WNEG, A_BRAKE, A_FUEL, A_L_U1T, A_L_U1F, A_L_U2T, A_L_U2F, A_L_GB,
  A_L_AX, A_L_S1, A_L_S2, A_L_PL, A_L_REL, A_L_CHG, A_CHSUP, A_ROAD, A_SHIFT, A_MISMATCH, A_TRK2,
- A_TRKMAX, A_MAXDP, A_MAXW1, A_MAXW2, A_MAXLOAD, A_MINWE, A_RELT, A_TIME, A_MINP,
- A_F_STALL, A_F_RELIEF, A_F_TRACK, A_F_OVS1, A_F_OVS2, A_F_DROOP) = range(37)
-NA = 37
+ A_TRKMAX, A_MAXDP, A_MAXW1, A_MAXW2, A_MAXLOAD, A_MINWE, A_RELT, A_TIME, A_MINP, A_RINGREV,
+ A_F_STALL, A_F_RELIEF, A_F_TRACK, A_F_OVS1, A_F_OVS2, A_F_DROOP) = range(38)
+NA = 38
 A_FIRST = A_F_STALL
 # Instantaneous outputs O[NO] (traces, peak efficiency)
 (O_V, O_B1, O_B2, O_DP, O_WE, O_PE, O_PW, O_T2, O_THR, O_PBRAKE, O_PA, O_PB, O_T1) = range(13)
@@ -463,6 +463,7 @@ def _make_model(where, interp=np.interp, jit=lambda f: f):
         a[A_MINWE] = where(on, mn(a[A_MINWE], wE1), a[A_MINWE])
         a[A_MINP] = where(on, mn(a[A_MINP], mn(nA, nB)), a[A_MINP])
         a[A_RELT] += h * where(relief_open, 1.0, 0.0)
+        a[A_RINGREV] += h * where(pst & (wR < 0.0), 1.0, 0.0)  # beyond the full mechanical point
         a[A_TIME] += h
         for k in range(len(conds)):
             a[A_FIRST + k] = where(on & conds[k] & (a[A_FIRST + k] < 0.0), t_end, a[A_FIRST + k])
@@ -993,6 +994,7 @@ def _results_frame(batch, scenario, params, A, peak, stored, dt) -> pd.DataFrame
     df["efficiency"] = df["wheel_energy_kj"] / df["engine_energy_kj"]
     for name, values in loss_cols.items():
         df[f"loss_{name}_kj"] = values * kj
+    df["ring_reversed_s"] = A[:, A_RINGREV]
     df["max_dp_bar"] = A[:, A_MAXDP] / BAR_TO_PA
     df["max_speed1_rpm"] = A[:, A_MAXW1] / RPM_TO_RADPS
     df["max_speed2_rpm"] = A[:, A_MAXW2] / RPM_TO_RADPS

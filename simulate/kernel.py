@@ -21,8 +21,8 @@ def _where(cond, a, b):
 
 _jit = numba.njit(error_model="numpy")
 _solve_point = make_point_solver(_where, math.sqrt, _jit(wilson_local), jit=_jit, branching=True)
-_N_SUMS = 6 + len(LOSS_NAMES)
-_N_FLAGS = 6
+_N_SUMS = 6 + len(LOSS_NAMES) + 1  # ... and the time with the ring reversed
+_N_FLAGS = 5
 
 
 @numba.njit(parallel=True, error_model="numpy")  # no cache: it would miss edits to pointsolve
@@ -67,13 +67,15 @@ def _kernel(is_pst, d1, d2, terms1, terms2, gear_ratios, axle, i_o, i1, i2, w_e,
             sums[j, 12] += out[15] * h
             sums[j, 13] += out[16] * h
             sums[j, 14] += out[17] * h
-            flags = (p > max_dp, w1 > max1[j], w2 > max2[j], engine_torque > max_torque[j],
-                     (not valid) and moving[k], ring_reversed and moving[k])
+            if ring_reversed and moving[k]:
+                sums[j, 15] += h
+            flags = (p > max_dp, abs(w1) > max1[j], w2 > max2[j], engine_torque > max_torque[j],
+                     (not valid) and moving[k])
             for f in range(_N_FLAGS):
                 if flags[f] and first[j, f] < 0:
                     first[j, f] = k
             maxima[j, 0] = max(maxima[j, 0], p)
-            maxima[j, 1] = max(maxima[j, 1], w1)
+            maxima[j, 1] = max(maxima[j, 1], abs(w1))
             maxima[j, 2] = max(maxima[j, 2], w2)
             if pe > peak_min_power:
                 maxima[j, 3] = max(maxima[j, 3], pw / pe)

@@ -10,7 +10,9 @@ is written for it.
 Sign conventions: speeds, torques and dp are magnitudes inside; x = |beta|. Forward power
 (engine to wheels): Unit 1 pumps, Unit 2 motors. Control (paper Section 4.4): Unit 2 stays at
 full motoring displacement while Unit 1 strokes up (mode A); with Unit 1 at full stroke, Unit 2
-de-strokes (mode B); near a PST's full mechanical point Unit 2 goes over centre (mode C).
+de-strokes (mode B); near a PST's full mechanical point Unit 2 goes over centre (mode C), and
+beyond it (ring reversed, power recirculating) Unit 1 motors backwards while Unit 2 pumps (mode C
+with Unit 1's speed signed and its torque loss along its torque).
 Braking (:func:`solve_reverse`): Unit 2 pumps, Unit 1 motors into the engine, same sequence.
 Each mode is one quadratic in dp. The outputs give beta signed: + pump, - motor.
 """
@@ -186,18 +188,25 @@ def make_point_solver(where, sqrt, local_losses, jit=lambda f: f, branching=Fals
 
         # Kinematics: HST Eq. (21); PST Eq. (23) with the Willis equation (6).
         ring_speed = ((1.0 + i_o) * engine_speed - shaft_speed) / i_o
-        w1 = where(is_pst, ring_speed / i1, engine_speed)
+        w1 = where(is_pst, ring_speed / i1, engine_speed)  # signed: < 0 with the ring reversed
         w2 = where(is_pst, i2 * shaft_speed, shaft_speed)
+        # Beyond the full mechanical point the ring runs backwards (power recirculation): Unit 1,
+        # still holding the ring's torque at the same dp, motors (it takes flow, and its torque
+        # loss now helps the ring), split gear 1 carries power towards the ring, and Unit 2
+        # pumps over centre (mode C). The flow terms keep d1 w1 signed.
         ring_reversed = is_pst & (ring_speed < 0.0)
-        w1 = where(w1 > 0.0, w1, 0.0)
+        w1_abs = where(ring_reversed, -w1, w1)
 
         # Local bilinear losses: T_L = t0 + tp p + tx x + txp x p, Q_L = q0 + qp p + qx x + qxp x p.
-        local1 = local_losses(loss1, w1, dp_guess, x1_guess)
+        local1 = local_losses(loss1, w1_abs, dp_guess, x1_guess)
         local2 = local_losses(loss2, w2, dp_guess, x2_guess)
-        t01, tp1, tx1, txp1, q01, qp1, qx1, qxp1 = local1
+        t01_abs, tp1_abs, tx1_abs, txp1_abs, q01, qp1, qx1, qxp1 = local1
         t02, tp2, tx2, txp2, q02, qp2, qx2, qxp2 = local2
+        s1 = where(ring_reversed, -1.0, 1.0)  # Unit 1's torque loss along its shaft torque
+        t01, tp1, tx1, txp1 = s1 * t01_abs, s1 * tp1_abs, s1 * tx1_abs, s1 * txp1_abs
 
-        k1 = i_o * i1 * eta_split1  # Unit 1 torque per unit sun torque (T_R = i_o T_S, Eq. 22)
+        # Unit 1 torque per unit sun torque (T_R = i_o T_S, Eq. 22), mesh loss by power flow.
+        k1 = i_o * i1 * where(ring_reversed, 1.0 / eta_split1, eta_split1)
         k2 = i2 * eta_split2        # sun torque per unit Unit 2 torque
 
         # Least output torque of a PST: the drag of Unit 1 reacts on the sun even at dp = 0
@@ -278,7 +287,7 @@ def make_point_solver(where, sqrt, local_losses, jit=lambda f: f, branching=Fals
             x2 = where(idle, x2_idle, where(use_a, 1.0, where(use_c, x2_c, x2_b)))
             valid = idle | ok_a | ok_b | ok_c
 
-        # Torques and losses at the solution.
+        # Torques and losses at the solution (torque_loss1 signed along T1, as t01.. above).
         torque_loss1 = t01 + tp1 * p + tx1 * x1 + txp1 * x1 * p
         x2_abs = where(x2 < 0.0, -x2, x2)
         torque_loss2 = t02 + tp2 * p + tx2 * x2_abs + txp2 * x2_abs * p
@@ -295,7 +304,8 @@ def make_point_solver(where, sqrt, local_losses, jit=lambda f: f, branching=Fals
         loss_axle = out_power * eta_gear * (1.0 - eta_axle)
         sun_torque = shaft_torque - k2_actual * t2
         carrier_torque = sun_torque * (1.0 + i_o) / eta_planet  # T_C = (T_S + T_R)/eta_o, Eq. (22)
-        loss_split1 = where(is_pst, t1 * w1 * (1.0 / eta_split1 - 1.0), 0.0)
+        loss_split1 = where(is_pst, where(ring_reversed, t1 * w1_abs * (1.0 - eta_split1),
+                                          t1 * w1 * (1.0 / eta_split1 - 1.0)), 0.0)
         loss_split2 = where(is_pst, t2 * w2 * (1.0 - k2_actual / i2), 0.0)
         loss_planet = where(is_pst, carrier_torque * engine_speed * (1.0 - eta_planet), 0.0)
         engine_torque = where(is_pst, carrier_torque, t1)

@@ -49,19 +49,19 @@ POLY_MAX_ITERATIONS = 40
 
 #: Feasibility reasons, in the order of the kernel's flag columns.
 REASONS = ("dp_above_max", "unit1_overspeed", "unit2_overspeed", "engine_torque_above_curve",
-           "displacement_saturated", "ring_reversed")
+           "displacement_saturated")
 REASON_TEXT = {
     "dp_above_max": "dp above max_dp_bar",
     "unit1_overspeed": "Unit 1 over its max_speed_rpm",
     "unit2_overspeed": "Unit 2 over its max_speed_rpm",
     "engine_torque_above_curve": "engine torque above its full-load curve",
     "displacement_saturated": "displacement saturated: the cycle cannot be followed",
-    "ring_reversed": "ring gear reverses (beyond the full mechanical point; recirculation not modelled)",
 }
 #: Per-design energy sums, in the order of the kernel's sum columns. [J] (fuel: [kg])
 #: Instants with less engine power are left out of the peak efficiency (idling noise). [W]
 PEAK_EFFICIENCY_MIN_POWER_W = 1.0e3
-SUMS = ("engine_pos", "engine_neg", "wheel_pos", "wheel_neg", "brake", "fuel_kg") + LOSS_NAMES
+SUMS = ("engine_pos", "engine_neg", "wheel_pos", "wheel_neg", "brake", "fuel_kg") + LOSS_NAMES + (
+    "ring_reversed_s",)  # time a PST spends beyond its full mechanical point (recirculating)
 
 
 @dataclass(frozen=True)
@@ -159,14 +159,15 @@ def evaluate_points(arrays: dict, scenario: Scenario, rows: slice) -> dict:
         scenario.engine.willans_efficiency * scenario.engine.fuel_lhv_mj_per_kg * 1e6)
     moving = load.moving[None, :]
     flags = np.stack(np.broadcast_arrays(
-        p > scenario.max_dp_pa, w1 > col(a["max1"]), w2 > col(a["max2"]),
-        engine_torque > col(a["max_torque"]), ~valid & moving, ring_reversed & moving), axis=-1)
+        p > scenario.max_dp_pa, np.abs(w1) > col(a["max1"]), w2 > col(a["max2"]),
+        engine_torque > col(a["max_torque"]), ~valid & moving), axis=-1)
     return dict(dp_pa=p, beta1=beta1, beta2=beta2, speed1_radps=w1, speed2_radps=w2,
                 unit1_torque_nm=t1, unit2_torque_nm=t2, engine_torque_nm=engine_torque,
                 engine_power_w=engine_power, wheel_power_w=delivered * load.wheel_speed_radps,
                 brake_power_w=(delivered - demand) * load.wheel_speed_radps,
                 fuel_rate_kgps=fuel_rate,
-                engine_load_fraction=engine_torque / col(a["max_torque"]), losses_w=np.stack(losses, axis=-1), flags=flags)
+                engine_load_fraction=engine_torque / col(a["max_torque"]), losses_w=np.stack(losses, axis=-1),
+                ring_reversed=ring_reversed & moving, flags=flags)
 
 
 def reduce_points(points: dict, dt: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -178,12 +179,13 @@ def reduce_points(points: dict, dt: np.ndarray) -> tuple[np.ndarray, np.ndarray,
         (pb * dt).sum(1),
         (points["fuel_rate_kgps"] * dt).sum(1),
         *(points["losses_w"] * dt[None, :, None]).sum(1).T,
+        (points["ring_reversed"] * dt).sum(1),
     ])
     flags = points["flags"]
     first = np.where(flags.any(1), flags.argmax(1), -1)
     driving = pe > PEAK_EFFICIENCY_MIN_POWER_W
     efficiency = np.where(driving, pw / np.where(driving, pe, 1.0), 0.0)
-    maxima = np.column_stack([points["dp_pa"].max(1), points["speed1_radps"].max(1),
+    maxima = np.column_stack([points["dp_pa"].max(1), np.abs(points["speed1_radps"]).max(1),
                               points["speed2_radps"].max(1), efficiency.max(1),
                               points["engine_load_fraction"].max(1)])
     return sums, first, maxima
@@ -261,6 +263,7 @@ def results_frame(batch, scenario, sums, first, maxima) -> pd.DataFrame:
     df["efficiency"] = df["wheel_energy_kj"] / df["engine_energy_kj"]
     for name in LOSS_NAMES:
         df[f"loss_{name}_kj"] = s[name] * kj
+    df["ring_reversed_s"] = s["ring_reversed_s"]
     df["max_dp_bar"] = maxima[:, 0] / BAR_TO_PA
     df["max_speed1_rpm"] = maxima[:, 1] / RPM_TO_RADPS
     df["max_speed2_rpm"] = maxima[:, 2] / RPM_TO_RADPS

@@ -330,3 +330,19 @@ def test_bench_dynamic_figures():
     figures = measure_dynamic(batch_designs=2, reference_seconds=0.2)
     assert figures["realtime_factor"] > 0 and figures["batch"]["designs"] == 2
     assert figures["cycle_seconds"] == 120.0
+
+
+def test_recirculating_pst_agrees_with_the_quasi_static_engine(scenario):
+    """A PST driven past its full mechanical point (ring reversed about 15 s of the cycle, Unit 1
+    motoring, Unit 2 pumping over centre): the forward model, which has no special case for it,
+    follows the cycle and agrees with the quasi-static recirculation branch on engine energy
+    (measured 4373 vs 4352 kJ, +0.5 %)."""
+    beyond = replace(CAT.design("paper-pst"), name="beyond", planetary_ratio=0.5,
+                     gearbox_ratios=(20.0, 5.0), split_ratio_1=1.8)
+    batch = batch_from_designs([beyond], CAT)
+    quasi = simulate_batch(batch, scenario.quasistatic).iloc[0]
+    assert quasi["ring_reversed_s"] > 10.0
+    dyn = run_dynamic(batch, scenario, PARAMS, inertias=unit_inertias([beyond], CAT)).results.iloc[0]
+    assert dyn["feasible"] and dyn["tracking_rms_kmh"] < 0.5
+    assert dyn["engine_energy_kj"] == pytest.approx(quasi["engine_energy_kj"], rel=0.03)
+    assert dyn["ring_reversed_s"] == pytest.approx(quasi["ring_reversed_s"], abs=2.0)

@@ -113,8 +113,9 @@ def test_energy_balance_closes_for_random_designs(scenarios, cycle):
     losses = r[[f"loss_{n}_kj" for n in LOSS_NAMES]].sum(axis=1)
     supplied = r["engine_energy_kj"] - r["engine_absorbed_kj"]
     consumed = r["wheel_energy_kj"] + losses + r["brake_energy_kj"]
-    ok = r["reasons"].map(lambda rs: not any("saturated" in s or "ring" in s for s in rs))
+    ok = r["reasons"].map(lambda rs: not any("saturated" in s for s in rs))
     assert ok.sum() >= 10
+    assert (r["ring_reversed_s"][ok] > 0).any()  # recirculating PSTs balance too
     assert_allclose(supplied[ok], consumed[ok], rtol=1e-3)
 
 
@@ -122,16 +123,24 @@ def test_energy_balance_closes_for_random_designs(scenarios, cycle):
 def test_operating_points_satisfy_flow_torque_and_willis(scenarios, cycle):
     """Re-check every solved point with the loss model evaluated directly (not the solver's terms)."""
     sc = scenarios[cycle]
-    designs = random_designs(12, seed=3) + [CAT.design("paper-hst"), CAT.design("paper-pst")]
+    # ... and a PST whose full mechanical point lies below the top speed (its ring reverses)
+    recirculating = replace(CAT.design("paper-pst"), name="recirculating", planetary_ratio=0.5,
+                            gearbox_ratios=(20.0, 5.0), split_ratio_1=1.8)
+    designs = random_designs(12, seed=3) + [CAT.design("paper-hst"), CAT.design("paper-pst"), recirculating]
     batch = batch_from_designs(designs, CAT)
     arrays = design_arrays(batch, sc)
     pts = evaluate_points(arrays, sc, slice(0, len(designs)))
-    valid = ~pts["flags"][..., 4] & ~pts["flags"][..., 5]
+    valid = ~pts["flags"][..., 4]
     col = lambda v: np.asarray(v)[:, None]  # noqa: E731
     p, x1, x2 = pts["dp_pa"], pts["beta1"], -pts["beta2"]
     w1, w2 = pts["speed1_radps"], pts["speed2_radps"]
     d1, d2 = col(batch.displacement1_m3rad), col(batch.displacement2_m3rad)
-    tl1, ql1 = wilson_losses(d1, batch.loss1[:, None, :], w1, p, x1)
+    # Unit 1 turns backwards (and motors) where a PST's ring reverses: its torque loss then
+    # helps the ring's torque instead of adding to it.
+    tl1, ql1 = wilson_losses(d1, batch.loss1[:, None, :], np.abs(w1), p, x1)
+    tl1 = np.sign(w1) * tl1
+    if cycle == "paper-120s":
+        assert (valid & (w1 < 0)).sum() > 100
     tl2, ql2 = wilson_losses(d2, batch.loss2[:, None, :], w2, p, x2)
     flow_out = x1 * d1 * w1 - ql1
     flow_in = x2 * d2 * w2 + ql2
@@ -239,3 +248,25 @@ def test_cycle_with_more_gears_than_the_design_is_bad_input(tmp_path, capsys):
     assert main(["simulate", "--design", "paper-hst", "--cycle", str(path)]) == 1
     err = capsys.readouterr().err
     assert "three-gears.csv: gear: the cycle uses gears 1..3 but the designs have 2" in err
+
+
+def test_recirculation_beyond_the_full_mechanical_point(scenarios):
+    """A PST driven past its full mechanical point: the ring reverses, Unit 1 motors, Unit 2
+    pumps over centre (power recirculates), the cycle is still followed and costs more energy
+    than the same design with its mechanical point at the top speed."""
+    base = replace(CAT.design("paper-pst"), planetary_ratio=0.5, split_ratio_1=1.8)
+    at_top = replace(base, name="at-top", gearbox_ratios=(20.0, 4.5))     # ring just stops at 40 km/h
+    beyond = replace(base, name="beyond", gearbox_ratios=(20.0, 5.0))     # ring reverses from ~36 km/h
+    sc = scenarios["paper-120s"]
+    batch = batch_from_designs([at_top, beyond], CAT)
+    r = simulate_batch(batch, sc).set_index("name")
+    assert r.loc["beyond", "feasible"] and r.loc["beyond", "ring_reversed_s"] > 10.0
+    assert r.loc["at-top", "ring_reversed_s"] < 1.0
+    assert r.loc["beyond", "engine_energy_kj"] > r.loc["at-top", "engine_energy_kj"]
+    pts = evaluate_points(design_arrays(batch, sc), sc, slice(1, 2))
+    cruise = (sc.load.time_s > 26) & (sc.load.time_s < 34)
+    assert np.all(pts["speed1_radps"][0, cruise] < 0)          # Unit 1 runs backwards ...
+    assert np.all(pts["unit1_torque_nm"][0, cruise] > 0)       # ... still holding the ring: it motors
+    assert np.all(pts["beta2"][0, cruise] > 0)                 # Unit 2 over centre: it pumps (+)
+    # Unit 1's hydraulic power is negative (it takes flow), Unit 2's positive.
+    assert np.all(pts["speed1_radps"][0, cruise] * pts["unit1_torque_nm"][0, cruise] < 0)
