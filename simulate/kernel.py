@@ -19,13 +19,14 @@ def _where(cond, a, b):
     return a if cond else b
 
 
-_jit = numba.njit(error_model="numpy")
+_FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}  # not nnan/ninf: guards use inf
+_jit = numba.njit(error_model="numpy", fastmath=_FASTMATH)
 _solve_point = make_point_solver(_where, math.sqrt, _jit(wilson_local), jit=_jit, branching=True)
 _N_SUMS = 6 + len(LOSS_NAMES) + 1  # ... and the time with the ring reversed
 _N_FLAGS = 5
 
 
-@numba.njit(parallel=True, error_model="numpy")  # no cache: it would miss edits to pointsolve
+@numba.njit(parallel=True, error_model="numpy", fastmath=_FASTMATH)  # no cache: it would miss edits to pointsolve
 def _kernel(is_pst, d1, d2, terms1, terms2, gear_ratios, axle, i_o, i1, i2, w_e, max1, max2,
             max_torque, friction, eta, max_dp, fuel_per_joule, peak_min_power,
             wheel_torque, wheel_speed, dt, gear, moving):
@@ -83,17 +84,41 @@ def _kernel(is_pst, d1, d2, terms1, terms2, gear_ratios, axle, i_o, i1, i2, w_e,
     return sums, first, maxima
 
 
+def distinct_steps(load):
+    """The cycle's distinct operating points (wheel torque, wheel speed, gear, moving) in the
+    order they first occur, each with its total time, and the step where each first occurs.
+
+    Every sum the kernel keeps is a time integral and every maximum and first-flag time is a
+    function of the operating point alone, so solving each distinct point once, weighted by
+    its time, gives the same results as solving every step. (paper-120s: 1200 steps, 804
+    distinct points: the cruise, standstill and constant-pull intervals repeat.)
+    """
+    rows = np.column_stack([load.wheel_torque_nm, load.wheel_speed_radps,
+                            load.gear_index.astype(float), load.moving.astype(float)])
+    _, first, inverse = np.unique(rows, axis=0, return_index=True, return_inverse=True)
+    order = np.argsort(first)                 # distinct points in order of first occurrence
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    weight = np.bincount(rank[inverse.ravel()], weights=load.dt_s, minlength=len(order))
+    return first[order], weight
+
+
 def run_kernel(arrays: dict, scenario, peak_min_power: float):
-    """Run the compiled kernel on the per-design arrays of ``quasistatic.design_arrays``."""
+    """Run the compiled kernel on the per-design arrays of ``quasistatic.design_arrays``, over
+    the cycle's distinct operating points (:func:`distinct_steps`); first-flag indices are
+    returned as steps of the full cycle."""
     load = scenario.load
+    steps, weight = distinct_steps(load)
     f = lambda v: np.ascontiguousarray(v, dtype=np.float64)  # noqa: E731
     engine = scenario.engine
-    return _kernel(
+    sums, first, maxima = _kernel(
         np.ascontiguousarray(arrays["is_pst"], dtype=np.bool_), f(arrays["d1"]), f(arrays["d2"]),
         f(arrays["terms1"]), f(arrays["terms2"]), f(arrays["gear_ratios"]), f(arrays["axle"]),
         f(arrays["i_o"]), f(arrays["i1"]), f(arrays["i2"]), f(arrays["w_e"]), f(arrays["max1"]),
         f(arrays["max2"]), f(arrays["max_torque"]), f(arrays["friction"]),
         f(scenario.driveline.as_tuple()), float(scenario.max_dp_pa),
         1.0 / (engine.willans_efficiency * engine.fuel_lhv_mj_per_kg * 1e6), float(peak_min_power),
-        f(load.wheel_torque_nm), f(load.wheel_speed_radps), f(load.dt_s),
-        np.ascontiguousarray(load.gear_index, dtype=np.int64), np.ascontiguousarray(load.moving))
+        f(load.wheel_torque_nm[steps]), f(load.wheel_speed_radps[steps]), f(weight),
+        np.ascontiguousarray(load.gear_index[steps], dtype=np.int64),
+        np.ascontiguousarray(load.moving[steps]))
+    return sums, np.where(first >= 0, steps[np.maximum(first, 0)], -1), maxima

@@ -14,31 +14,49 @@ from dataclasses import replace
 
 def register(sub) -> None:
     p = sub.add_parser("bench", help="benchmark the simulation engine (design-steps per second)",
-                       description="Times the quasi-static batch for random PST designs on paper-120s "
+                       description="Times the quasi-static batch for random PST designs that meet the sizing norms "
+                                   "(drawn in the default study's space) on paper-120s "
                                    "at 0.1 s (1200 intervals), compiled kernel on all cores, and the numpy "
                                    "reference on a smaller batch. Compile time is reported apart.")
     p.add_argument("--designs", type=int, default=10_000, help="designs in the timed batch (default 10000)")
     p.add_argument("--seed", type=int, default=0, help="seed of the random designs")
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
+    p.add_argument("--study", metavar="STUDY",
+                   help="instead: the search against the exhaustive grid on a study (file or bundled "
+                        "name, e.g. paper-wheel-loader): best energy gap, share of the grid's "
+                        "evaluations, hypervolume ratio, wall times (minutes, not seconds)")
     p.set_defaults(handler=run)
 
 
-def random_pst_designs(catalog, n: int, seed: int):
-    """Random PST designs around the paper's (catalogue units, ratios spread about Table 7)."""
+def feasible_pst_designs(catalog, n: int, seed: int, study: str = "paper-wheel-loader"):
+    """``n`` random PST designs that meet the sizing norms: positions drawn uniformly in the
+    default study's design space (catalogue units, tooth-count planetaries, ratios inside the
+    norms' intervals) and decoded as the search decodes them."""
     import numpy as np
+    import pandas as pd
 
+    from pstopt.studies.space import Space, decode
+    from pstopt.studies.study import load_study
+
+    space = Space.build(load_study(study), catalog)
     rng = np.random.default_rng(seed)
+    params = space.params("pst")
+    kept, count = [], 0
+    while count < n:  # a share of the random positions meets every norm: a round or two
+        m = 2 * (n - count) + 16
+        coords = {p.name: rng.integers(len(p.choices), size=m) if p.kind == "choice" else rng.random(m)
+                  for p in params}
+        designs = decode(space, "pst", coords)
+        designs = designs[designs["norm_violation"] <= 0]
+        kept.append(designs)
+        count += len(designs)
+    rows = pd.concat(kept, ignore_index=True).iloc[:n]
     base = catalog.design("paper-pst")
-    ids = np.array(catalog.units.index)
-    u1, u2 = rng.choice(ids, n), rng.choice(ids, n)
-    scale = rng.uniform(0.9, 1.1, (n, 2))
-    i_o = rng.uniform(0.66, 1.2, n)
-    i1, i2 = rng.uniform(1.2, 2.0, n), rng.uniform(0.8, 1.2, n)
-    speed = rng.uniform(1900, 2300, n)
-    return [replace(base, name=f"bench-{k}", unit1=str(u1[k]), unit2=str(u2[k]),
-                    gearbox_ratios=(20.0 * scale[k, 0], 4.0 * scale[k, 1]), planetary_ratio=float(i_o[k]),
-                    split_ratio_1=float(i1[k]), split_ratio_2=float(i2[k]), engine_speed_rpm=float(speed[k]))
-            for k in range(n)]
+    return [replace(base, name=f"bench-{k}", unit1=r.unit1, unit2=r.unit2,
+                    gearbox_ratios=(r.gear_ratio_1, r.gear_ratio_2), axle_ratio=r.axle_ratio,
+                    planetary_ratio=r.planetary_ratio, split_ratio_1=r.split_ratio_1,
+                    split_ratio_2=r.split_ratio_2, engine_speed_rpm=r.engine_speed_rpm)
+            for k, r in enumerate(rows.itertuples())]  # building inputs, not simulating
 
 
 def measure(n_designs: int = 10_000, seed: int = 0) -> dict:
@@ -51,11 +69,11 @@ def measure(n_designs: int = 10_000, seed: int = 0) -> dict:
     catalog = load_catalog()
     vehicle = catalog.vehicle("paper-10t")
     scenario = Scenario.build(catalog.cycle("paper-120s"), vehicle, catalog.engine("jd-4045-90kw"))
-    batch = batch_from_designs(random_pst_designs(catalog, n_designs, seed), catalog)
+    batch = batch_from_designs(feasible_pst_designs(catalog, n_designs, seed), catalog)
     steps = scenario.load.steps
 
     t0 = time.perf_counter()
-    simulate_batch(batch_from_designs(random_pst_designs(catalog, 2, seed), catalog), scenario,
+    simulate_batch(batch_from_designs(feasible_pst_designs(catalog, 2, seed), catalog), scenario,
                    backend="numba")
     compile_s = time.perf_counter() - t0
 
@@ -64,7 +82,7 @@ def measure(n_designs: int = 10_000, seed: int = 0) -> dict:
     seconds = time.perf_counter() - t0
 
     n_ref = max(1, n_designs // 10)
-    ref_batch = batch_from_designs(random_pst_designs(catalog, n_ref, seed), catalog)
+    ref_batch = batch_from_designs(feasible_pst_designs(catalog, n_ref, seed), catalog)
     t0 = time.perf_counter()
     simulate_batch(ref_batch, scenario, backend="numpy")  # the reference, chunked
     ref_seconds = time.perf_counter() - t0
@@ -107,7 +125,7 @@ def measure_dynamic(batch_designs: int = 64, seed: int = 0, reference_seconds: f
     scenario = DynamicScenario.build(cycle, vehicle, engine, name="paper-120s")
     params = load_dynamic_params()
     one = [catalog.design("paper-pst")]
-    many = random_pst_designs(catalog, batch_designs, seed)
+    many = feasible_pst_designs(catalog, batch_designs, seed)
 
     def timed(designs, sc, backend="numba"):
         batch, inertias = batch_from_designs(designs, catalog), unit_inertias(designs, catalog)
@@ -138,7 +156,57 @@ def measure_dynamic(batch_designs: int = 64, seed: int = 0, reference_seconds: f
     }
 
 
+def measure_study(study: str) -> dict:
+    """The study's search (its own sampler, seed, trials, workers) into a fresh journal, and its
+    exhaustive grid, compared as ``studies.results.compare_to_grid`` does (per architecture
+    and over all designs)."""
+    import tempfile
+
+    from pstopt.studies import results, search
+    from pstopt.studies.grid import run_grid
+    from pstopt.studies.space import Space
+    from pstopt.studies.study import load_study
+
+    spec = load_study(study)
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        search.run_search(spec, f"{tmp}/study.journal")
+        trials = search.trials_frame(spec, f"{tmp}/study.journal")
+        search_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    grid, counts = run_grid(Space.build(spec))
+    grid_s = time.perf_counter() - t0
+    cols = spec.objective_columns
+    out = {"study": spec.name, "sampler": spec.search.sampler, "trials": len(trials),
+           "search_seconds": round(search_s, 2), "grid_seconds": round(grid_s, 2),
+           "grid_points": counts["points"], "all": results.compare_to_grid(trials, grid, cols)}
+    for arch in spec.architectures:
+        out[arch] = results.compare_to_grid(trials[trials["architecture"] == arch],
+                                            grid[grid["architecture"] == arch], cols)
+    return out
+
+
+def print_study(f: dict) -> None:
+    print(f"study {f['study']}: {f['sampler']} search, {f['trials']} trials in {f['search_seconds']:.1f} s; "
+          f"grid {f['all']['grid_evaluations']} designs simulated of {f['grid_points']} points "
+          f"in {f['grid_seconds']:.1f} s")
+    for key in [k for k in ("hst", "pst", "all") if k in f]:
+        c = f[key]
+        hv = f", hypervolume {100 * c['hypervolume_ratio']:.2f} % of the grid's" if "hypervolume_ratio" in c else ""
+        print(f"  {key:>3}: best {c['objective']} {c['search_best']:.2f} vs grid {c['grid_best']:.2f} "
+              f"({100 * c['best_gap']:+.3f} %) with {100 * c['evaluation_share']:.2f} % of the grid's "
+              f"evaluations{hv}")
+
+
 def run(args) -> int:
+    if args.study:
+        figures = measure_study(args.study)
+        if args.json:
+            json.dump(figures, sys.stdout, indent=2)
+            print()
+        else:
+            print_study(figures)
+        return 0
     figures = measure(args.designs, args.seed)
     if args.json:
         json.dump(figures, sys.stdout, indent=2)

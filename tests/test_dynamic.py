@@ -209,9 +209,9 @@ def test_loading_cycle_with_reverse_and_braking():
 # --- numerics: numpy reference against the compiled kernel ---------------------------------
 
 def test_numba_kernel_matches_numpy_reference():
-    from pstopt.studies.bench import random_pst_designs
+    from pstopt.studies.bench import feasible_pst_designs
 
-    designs = PAPER + random_pst_designs(CAT, 2, seed=3)
+    designs = PAPER + feasible_pst_designs(CAT, 2, seed=3)
     batch, inertias = batch_from_designs(designs, CAT), unit_inertias(designs, CAT)
     short = DynamicScenario.build(cycle_until(7.0), VEHICLE, ENGINE)   # through the shift
     ref = run_dynamic(batch, short, PARAMS, inertias=inertias, backend="numpy", trace=(1,))

@@ -270,3 +270,17 @@ def test_recirculation_beyond_the_full_mechanical_point(scenarios):
     assert np.all(pts["beta2"][0, cruise] > 0)                 # Unit 2 over centre: it pumps (+)
     # Unit 1's hydraulic power is negative (it takes flow), Unit 2's positive.
     assert np.all(pts["speed1_radps"][0, cruise] * pts["unit1_torque_nm"][0, cruise] < 0)
+
+
+def test_kernel_solves_each_distinct_operating_point_once(scenarios):
+    """The kernel's step compression: distinct points in order of first occurrence, their
+    times adding up to the cycle's, and each step mapped to a point with its own demand."""
+    from pstopt.simulate.kernel import distinct_steps
+
+    load = scenarios["paper-120s"].load
+    first, weight = distinct_steps(load)
+    assert len(first) == 804 and np.all(np.diff(first) > 0)
+    assert_allclose(weight.sum(), load.dt_s.sum())
+    cruise = (load.time_s > 26) & (load.time_s < 34)   # one point, repeated
+    assert len(np.unique(load.wheel_torque_nm[cruise])) == 1
+    assert weight.max() >= cruise.sum() * 0.1 - 1e-9
