@@ -356,3 +356,42 @@ def test_cli_bad_input_is_one_line(tmp_path):
         "search.trials: must be >= 1 (found 0)"]
     r = cli("study", "check", str(SMALL))
     assert r.returncode == 0 and "ruled out as unit2: S90-042" in r.stdout
+
+
+def test_optuna_dashboard_opens_the_study_store(small_search):
+    """The real optuna-dashboard server, pointed at a study's journal file, lists its study and
+    serves its trials with the decoded design in the user attributes."""
+    import shutil
+    import socket
+    import time
+    import urllib.request
+
+    exe = shutil.which("optuna-dashboard") or str(Path(sys.executable).parent / "optuna-dashboard")
+    if not Path(exe).exists():
+        pytest.skip("optuna-dashboard is not installed (pip install 'pstopt[dashboard]')")
+    _, _, storage = small_search
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    server = subprocess.Popen([exe, storage, "--host", "127.0.0.1", "--port", str(port)],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline, studies = time.monotonic() + 30.0, None
+        while studies is None and time.monotonic() < deadline:
+            try:
+                with urllib.request.urlopen(f"http://127.0.0.1:{port}/api/studies", timeout=2) as r:
+                    studies = json.load(r)["study_summaries"]
+            except OSError:
+                time.sleep(0.3)
+        assert studies is not None, "optuna-dashboard did not answer within 30 s"
+        assert [s["study_name"] for s in studies] == ["small-pst:pst"]
+        sid = studies[0]["study_id"]
+        with urllib.request.urlopen(f"http://127.0.0.1:{port}/api/studies/{sid}", timeout=10) as r:
+            detail = json.load(r)
+        trials = detail["trials"]
+        assert len(trials) == 400
+        keys = {a["key"] for a in trials[0]["user_attrs"]}
+        assert "design" in keys, keys
+    finally:
+        server.terminate()
+        server.wait(timeout=10)
