@@ -216,6 +216,41 @@ def split_ratio_1_min(max_shaft_speed, planetary_ratio, *, engine_speed):
     return engine_speed * (1.0 + i_o) / (np.asarray(max_shaft_speed) * i_o)
 
 
+def split_ratio_1_min_reversed(max_shaft_speed, planetary_ratio, low_ratio, high_ratio, *,
+                               shift_speed, max_speed, engine_speed, rolling_radius):
+    """Smallest i1 for Unit 1's speed where the ring runs backwards (our extension of Eq. 10).
+
+    With i_o below Eq. (7)'s value the full mechanical point lies below a gear's top speed and
+    the ring reverses beyond it (power recirculation): at the top speed of each gear,
+    ``|n_R| = (n_S - (1 + i_o) n_E) / i_o`` with ``n_S = v i / r``, and
+    ``i1 >= |n_R| / n_1max`` (0 where the ring does not reverse).
+
+    Parameters
+    ----------
+    max_shaft_speed : array_like
+        Unit 1 maximum speed n_1max. [rad/s]
+    planetary_ratio : array_like
+        i_o of Eq. (6). [-]
+    low_ratio, high_ratio : array_like
+        Overall ratios i_low and i_high of Eq. (2). [-]
+    shift_speed, max_speed : float
+        v_shift and v_max. [m/s]
+    engine_speed : array_like
+        Carrier speed n_E. [rad/s]
+    rolling_radius : float
+        r. [m]
+
+    Returns
+    -------
+    numpy.ndarray
+        Lower bound of i1. [-]
+    """
+    i_o = np.asarray(planetary_ratio, float)
+    sun_top = np.maximum(shift_speed * np.asarray(low_ratio), max_speed * np.asarray(high_ratio)) / rolling_radius
+    backwards = np.maximum(sun_top - (1.0 + i_o) * np.asarray(engine_speed), 0.0) / i_o
+    return backwards / np.asarray(max_shaft_speed)
+
+
 def split_ratio_1_max(displacement, planetary_ratio, *, engine_speed, engine_power, max_dp,
                       efficiency):
     """Largest PST Unit 1 gear ratio i1 by the torque norm, Eq. (11).

@@ -296,6 +296,7 @@ def decode(space: Space, arch: str, coords: dict, *, choices: dict | None = None
     eff = v.efficiency
     choices = choices or space.choices[arch]
     use_norms = "norms" in space.spec.constraints
+    use_eq7 = "mechanical_point" in space.spec.constraints
     index = {u: k for k, u in enumerate(space.unit_ids)}
     k1 = np.array([index[u] for u in choices["unit1"]], int)[np.asarray(coords["unit1"], int)]
     k2 = np.array([index[u] for u in choices["unit2"]], int)[np.asarray(coords["unit2"], int)]
@@ -378,7 +379,7 @@ def decode(space: Space, arch: str, coords: dict, *, choices: dict | None = None
     # Gearbox: i_II in [L2, U2] and in [step_lo i_I, step_hi i_I]; i_I keeps that non-empty.
     g1, g2 = interval("gear_ratio_1"), interval("gear_ratio_2")
     tol = space.ratio_tolerance
-    if pst:
+    if pst and use_eq7:
         io_var = space.variable("planetary_ratio")
         io_max = min(io_var.high * (1 + tol if io_var.fixed else 1),
                      max(float(t.planetary_ratio.max()) for t in space.teeth.values()))
@@ -386,7 +387,7 @@ def decode(space: Space, arch: str, coords: dict, *, choices: dict | None = None
         eq7 = "Eq. (7): i_o within its bounds"
         g1.high(reach / v_shift, eq7)
         g2.high(reach / v_max, eq7)
-    else:
+    elif not pst:
         g1.low(norms.torque_norm_min_ratio(m_low, d2, max_dp=dp, efficiency=eta) / axle,
                "torque norm Eq. (4)")
         g1.high(norms.speed_norm_max_ratio(v_shift, w2max, rolling_radius=r) / axle,
@@ -415,8 +416,9 @@ def decode(space: Space, arch: str, coords: dict, *, choices: dict | None = None
             np.full(n, "", dtype=object)
         eq7_min = norms.planetary_ratio(low_ratio, high_ratio, shift_speed=v_shift,
                                         max_speed=v_max, engine_speed=w_e, rolling_radius=r)
-        io_int = interval("planetary_ratio").low(
-            eq7_min * (1 - tol), "Eq. (7): full mechanical point at the top speed")
+        io_int = interval("planetary_ratio")
+        if use_eq7:
+            io_int.low(eq7_min * (1 - tol), "Eq. (7): full mechanical point at the top speed")
         teeth = {"sun_teeth": np.zeros(n), "planet_teeth": np.zeros(n), "ring_teeth": np.zeros(n)}
 
         def tooth_value(lo, hi):
@@ -455,6 +457,9 @@ def decode(space: Space, arch: str, coords: dict, *, choices: dict | None = None
         settle("split_ratio_1", interval("split_ratio_1")
                .low(norms.split_ratio_1_min(w1max, safe_io, engine_speed=w_e),
                     "speed norm Eq. (10)")
+               .low(norms.split_ratio_1_min_reversed(
+                    w1max, safe_io, low_ratio, high_ratio, shift_speed=v_shift, max_speed=v_max,
+                    engine_speed=w_e, rolling_radius=r), "speed norm Eq. (10), ring reversed")
                .high(norms.split_ratio_1_max(d1, safe_io, engine_speed=v.rated_speed_radps,
                                              engine_power=v.rated_power_w, max_dp=dp,
                                              efficiency=eta1), "torque norm Eq. (11)"))
@@ -496,7 +501,8 @@ def design_batch(space: Space, designs: pd.DataFrame) -> DesignBatch:
 
 
 #: Simulation results kept per design (weighted over the cycles where they are energies).
-ENERGY_COLUMNS = ("engine_energy_kj", "wheel_energy_kj", "fuel_kg", "brake_energy_kj")
+ENERGY_COLUMNS = ("engine_energy_kj", "wheel_energy_kj", "fuel_kg", "brake_energy_kj",
+                  "ring_reversed_s")
 MAX_COLUMNS = ("max_dp_bar", "max_speed1_rpm", "max_speed2_rpm", "max_engine_load")
 
 
@@ -524,7 +530,8 @@ def evaluate(space: Space, designs: pd.DataFrame, *, backend: str = "auto") -> p
     """Simulate the norm-feasible designs on every cycle and add objectives and constraints.
 
     Returns ``designs`` with, added: the weighted sums over cycles of ``engine_energy_kj``,
-    ``wheel_energy_kj``, ``fuel_kg``, ``brake_energy_kj``, the ``loss_<part>_kj``; their ratio
+    ``wheel_energy_kj``, ``fuel_kg``, ``brake_energy_kj``, ``ring_reversed_s`` (time beyond the full
+    mechanical point [s]), the ``loss_<part>_kj``; their ratio
     ``efficiency`` (Eq. 26); maxima over cycles of ``max_dp_bar``, ``max_speed1_rpm``,
     ``max_speed2_rpm``, ``max_engine_load``; ``cost``, ``displacement_cc``, ``mass_kg`` of the
     two units; with several cycles ``engine_energy_kj@<cycle>``; ``simulated``; the constraint

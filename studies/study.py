@@ -44,9 +44,11 @@ OBJECTIVES = {
     "mass": ("mass_kg", "mass of Unit 1 + Unit 2 [kg]"),
 }
 
-#: Constraint groups: the sizing norms (Eqs. 2-11, planetary realisability) and the
+#: Constraint groups: the sizing norms (Eqs. 2-6 and 8-11, planetary realisability), the
+#: paper's placement of the PST's full mechanical point at each gear's top speed (Eq. 7 as a
+#: lower bound on i_o: no power recirculation within a gear's speed range), and the
 #: simulation's feasibility (pressure, speeds, engine curve, following the cycle).
-CONSTRAINTS = ("norms", "simulation")
+CONSTRAINTS = ("norms", "mechanical_point", "simulation")
 
 #: Planetary arrangements: which shaft the sun and the ring drive (``sizing/planetary.py``).
 TOPOLOGIES = {

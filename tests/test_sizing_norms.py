@@ -179,3 +179,16 @@ def test_norm_scalar_and_array(name):
     scalars = [func(*args(float(v)), **kwargs) for v in values]
     assert all(np.shape(s) == () for s in scalars)
     assert_allclose(array, scalars)
+
+
+def test_split_ratio_1_for_a_reversed_ring_by_hand():
+    """Beyond the full mechanical point: |n_R| = (n_S - (1 + i_o) n_E) / i_o at the top speed."""
+    r, v_max, v_shift = 0.5, 10.0, 2.0
+    high, low = 400.0 * r / v_max, 100.0 * r / v_shift       # sun at 400 and 100 rad/s
+    got = norms.split_ratio_1_min_reversed(100.0, 0.5, low, high, shift_speed=v_shift,
+                                           max_speed=v_max, engine_speed=230.0, rolling_radius=r)
+    assert got == pytest.approx((400.0 - 1.5 * 230.0) / 0.5 / 100.0)   # 1.1
+    # No reversal below the mechanical point: no bound.
+    assert norms.split_ratio_1_min_reversed(100.0, 1.0, low, high, shift_speed=v_shift,
+                                            max_speed=v_max, engine_speed=230.0,
+                                            rolling_radius=r) == 0.0

@@ -2,6 +2,7 @@
 the exhaustive grid, determinism, resumption counts, storages and the CLI."""
 
 import json
+from dataclasses import replace
 import subprocess
 import sys
 from pathlib import Path
@@ -123,13 +124,24 @@ def test_hst_designs_meet_the_sizing_tables(default_space):
     assert (d["gear_ratio_2"] <= d["gear_ratio_1"]).all()
 
 
-def test_pst_designs_meet_the_norms_and_are_buildable(default_space):
-    d = random_designs(default_space, "pst", 5000, seed=1)
+@pytest.fixture(scope="module")
+def eq7_space():
+    """The default space with the paper's Eq. (7) placement of the full mechanical point."""
+    text = DEFAULT.read_text().replace('constraints = ["norms", "simulation"]',
+                                       'constraints = ["norms", "mechanical_point", "simulation"]')
+    assert "mechanical_point" in text
+    return Space.build(parse_study(text, str(DEFAULT), base=DEFAULT.parent, path=DEFAULT))
+
+
+@pytest.mark.parametrize("with_eq7", [False, True])
+def test_pst_designs_meet_the_norms_and_are_buildable(default_space, eq7_space, with_eq7):
+    space = eq7_space if with_eq7 else default_space
+    d = random_designs(space, "pst", 5000, seed=1)
     ok = d[d["norm_violation"] == 0]
     assert len(ok) > 2500                      # only unbuildable topologies are rejected
     assert set(d.loc[d["norm_violation"] > 0, "norm_reason"].str.split(":").str[0]) <= {
         "planetary_ratio (buildable tooth set of the topology)", "split_ratio_1", "split_ratio_2"}
-    v, space = default_space.vehicle, default_space
+    v = space.vehicle
     eff = v.efficiency
     unit = space.unit_data
     d1 = ok["unit1"].map(dict(zip(space.unit_ids, space.displacement))).to_numpy()
@@ -155,7 +167,13 @@ def test_pst_designs_meet_the_norms_and_are_buildable(default_space):
     eq7 = norms.planetary_ratio(low, high, shift_speed=v.shift_speed_mps,
                                 max_speed=v.max_speed_mps, engine_speed=v.rated_speed_radps,
                                 rolling_radius=v.rolling_radius_m)
-    assert np.all(i_o >= eq7 * (1 - space.ratio_tolerance) - 1e-12)              # Eq. (7)
+    if with_eq7:
+        assert np.all(i_o >= eq7 * (1 - space.ratio_tolerance) - 1e-12)          # Eq. (7)
+    else:   # i_o free: many designs recirculate, and Unit 1 stays within its speed backwards
+        assert (i_o < eq7 * (1 - space.ratio_tolerance)).mean() > 0.2
+        assert np.all(i1 * tol >= norms.split_ratio_1_min_reversed(
+            w1, i_o, low, high, shift_speed=v.shift_speed_mps, max_speed=v.max_speed_mps,
+            engine_speed=v.rated_speed_radps, rolling_radius=v.rolling_radius_m))
     # Every tooth set is one the planetary rules allow, and gives the design's i_o exactly.
     sets = tooth_sets(load_catalog().planetary_rules)
     allowed = set(zip(sets.sun, sets.planet, sets.ring))
@@ -395,3 +413,50 @@ def test_optuna_dashboard_opens_the_study_store(small_search):
     finally:
         server.terminate()
         server.wait(timeout=10)
+
+
+def test_a_recirculating_pst_with_the_papers_units_saves_over_5_percent(tmp_path):
+    """The default study's front design on the paper's own units (42/75 cc), ratios rounded and
+    i1 raised from the Eq. (10) edge (1.448) to 1.55, since the dynamic engine's speed swing
+    when the vehicle stops takes Unit 1 about 4 % above its standstill speed: it meets every
+    norm of the default study, is buildable (37/19/75 teeth, sun and ring swapped), drives past
+    its low gear's full mechanical point (about 6 km/h) so that phase II runs nearly
+    mechanically, and uses over 5 % less engine energy than paper-pst, in the quasi-static
+    engine (measured 4093 vs 4381 kJ, 6.6 %) and in the dynamic verifier (4144 vs 4396 kJ, 5.7 %)."""
+    from pstopt.simulate.dynamic import DynamicScenario, load_dynamic_params, run_dynamic, unit_inertias
+
+    text = DEFAULT.read_text()
+    for old, new in (('architectures = ["hst", "pst"]', 'architectures = ["pst"]'),
+                     ('# units = ["S90-042", "S90-075"]', 'units = ["S90-042", "S90-075"]'),
+                     ("gear_ratio_1 = [8.0, 60.0]", "gear_ratio_1 = 35.54"),
+                     ("gear_ratio_2 = [1.5, 15.0]", "gear_ratio_2 = 5.275"),
+                     ("planetary_ratio = [0.2, 4.0]", "planetary_ratio = 0.4933"),
+                     ("split_ratio_1 = [0.3, 5.0]", "split_ratio_1 = 1.55"),
+                     ("split_ratio_2 = [0.3, 3.0]", "split_ratio_2 = 0.551"),
+                     ('topologies = ["sun-on-s", "ring-on-s"]', 'topologies = ["ring-on-s"]')):
+        assert old in text, old
+        text = text.replace(old, new)
+    path = tmp_path / "front.toml"
+    path.write_text(text)
+    space = Space.build(load_study(path))
+    coords = {"unit1": np.array([0]), "unit2": np.array([0]), "topology": np.array([0])}
+    design = decode(space, "pst", coords)
+    assert design["norm_violation"].iloc[0] == 0, design["norm_reason"].iloc[0]
+    assert tuple(design[["sun_teeth", "planet_teeth", "ring_teeth"]].iloc[0]) == (37, 19, 75)
+    row = evaluate(space, design).iloc[0]
+    cat = load_catalog()
+    paper = cat.design("paper-pst")
+    scenario = Scenario.build(cat.cycle("paper-120s"), cat.vehicle("paper-10t"), cat.engine(paper.engine))
+    ref = simulate_batch(batch_from_designs([paper], cat), scenario).iloc[0]
+    assert row["feasible"], row["reason"]
+    assert 1 - row["engine_energy_kj"] / ref["engine_energy_kj"] > 0.05
+    front = replace(paper, name="front", gearbox_ratios=(35.54, 5.275), planetary_ratio=37 / 75,
+                    split_ratio_1=1.55, split_ratio_2=0.551)
+    dyn_scenario = DynamicScenario.build(cat.cycle("paper-120s"), cat.vehicle("paper-10t"),
+                                         cat.engine(paper.engine), name="paper-120s")
+    designs = [paper, front]
+    dyn = run_dynamic(batch_from_designs(designs, cat), dyn_scenario, load_dynamic_params(),
+                      inertias=unit_inertias(designs, cat)).results.set_index("name")
+    assert dyn.loc["front", "feasible"] and dyn.loc["front", "tracking_rms_kmh"] < 0.5
+    assert dyn.loc["front", "ring_reversed_s"] > 10.0
+    assert 1 - dyn.loc["front", "engine_energy_kj"] / dyn.loc["paper-pst", "engine_energy_kj"] > 0.05
