@@ -270,6 +270,10 @@ def design_table(rows: pd.DataFrame, refs: pd.DataFrame) -> pd.DataFrame:
         "E_CE [kJ]": rows["engine_energy_kj"].map(lambda v: f"{v:.1f}"),
         "efficiency": rows["efficiency"].map(lambda v: f"{100 * v:.2f} %"),
         "cost [-]": rows["cost"].map(lambda v: f"{v:.2f}"),
+        # time beyond the full mechanical point (ring reversed, power recirculating)
+        "recirculating [s]": (rows["ring_reversed_s"] if "ring_reversed_s" in rows
+                              else pd.Series(np.nan, index=rows.index)).map(
+            lambda v: f"{v:.1f}" if np.isfinite(v) else ""),
     })
     for _, r in refs.iterrows():
         out[f"saving vs {r['name']}"] = (1 - rows["engine_energy_kj"] / r["engine_energy_kj"]).map(
@@ -449,8 +453,11 @@ def build_report(results_dir, out_dir=None, *, grid_dir=None) -> dict:
             f"{gear[0]:.0f} kJ in gear meshes at the fixed efficiencies of Table 1 and "
             f"{total[0] - gear[0]:.0f} kJ in the hydraulic units. The "
             f"{100 * TARGET_SAVING:.0f} % target asks for {need:.0f} kJ less; the best PST "
-            f"saves {got:.0f} kJ (losses {total[1]:.0f} kJ). The wheel energy is fixed by the "
-            f"cycle and the mesh losses scale with it, so only the units' losses can move."))
+            f"saves {got:.0f} kJ (losses {total[1]:.0f} kJ: {total[1] - gear[1]:.0f} kJ in the "
+            f"units, {gear[1]:.0f} kJ in gear meshes). The wheel energy is fixed by the cycle; "
+            f"the gearbox and axle meshes carry all of it whatever the design, so the saving "
+            f"comes from the units and from the power the split gears and planetary carry "
+            f"(the share of power on the hydraulic path)."))
         rows = [f"{c[5:-3].replace('_', ' ')}: {losses[c].iloc[0]:.1f} -> {losses[c].iloc[1]:.1f}"
                 f" kJ" for c in loss_cols]
         _add(s, _bullets(rows))

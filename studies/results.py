@@ -104,8 +104,8 @@ def write_results(out: Path, spec: StudySpec, trials: pd.DataFrame, meta: dict) 
     pareto = pareto_front(trials, spec.objective_columns)
     paths = {"trials": out / TRIALS_CSV, "pareto": out / PARETO_CSV, "study": out / STUDY_COPY,
              "run": out / RUN_JSON}
-    trials.to_csv(paths["trials"], index=False, float_format="%.6g")
-    pareto.to_csv(paths["pareto"], index=False, float_format="%.6g")
+    trials.to_csv(paths["trials"], index=False, float_format="%.10g")
+    pareto.to_csv(paths["pareto"], index=False, float_format="%.10g")
     if spec.path.exists() and spec.path.resolve() != paths["study"].resolve():
         shutil.copyfile(spec.path, paths["study"])
     elif not paths["study"].exists():

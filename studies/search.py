@@ -41,7 +41,7 @@ STORED_COLUMNS = (
     "engine_speed_rpm", "topology", "sun_teeth", "planet_teeth", "ring_teeth",
     "planetary_ratio", "split_ratio_1", "split_ratio_2", "engine_energy_kj", "efficiency",
     "fuel_kg", "cost", "displacement_cc", "mass_kg", "wheel_energy_kj", "brake_energy_kj",
-    "max_dp_bar", "max_speed1_rpm", "max_speed2_rpm", "max_engine_load", "c_norms",
+    "ring_reversed_s", "max_dp_bar", "max_speed1_rpm", "max_speed2_rpm", "max_engine_load", "c_norms",
     "c_simulation", "simulated", "feasible", "reason", "binds")
 
 
@@ -192,7 +192,12 @@ def run_worker(task: WorkerTask) -> int:
         done = 0
         while True:
             trials_now = study.get_trials(deepcopy=False)
-            taken = sum(t.state != TrialState.FAIL for t in trials_now)
+            # Finished, or being evaluated by a worker (marked). A trial asked but not yet
+            # marked is left out: one whose run was killed in that instant stays RUNNING until
+            # it is stale and must not count towards the target.
+            taken = sum(t.state in (TrialState.COMPLETE, TrialState.PRUNED)
+                        or (t.state == TrialState.RUNNING and "worker" in t.user_attrs)
+                        for t in trials_now)
             n = min(spec.search.batch, target - taken, quota - done)
             if n <= 0:
                 break
