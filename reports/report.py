@@ -359,7 +359,7 @@ def build_report(results_dir, out_dir=None, *, grid_dir=None) -> dict:
         Paths written (``html``, ``markdown``, figures) and the headline numbers.
     """
     from pstopt.simulate.quasistatic import trace
-    from pstopt.studies.results import compare_to_grid, pareto_front, read_results
+    from pstopt.studies.results import compare_to_grid, read_results
     from pstopt.studies.space import Space
 
     results_dir = Path(results_dir)

@@ -730,7 +730,6 @@ def _step_inputs(scenario: DynamicScenario, dt: float, lead_s: float, shift_time
     vlead = np.maximum(dirk * np.interp(t0 + lead_s, t, v), 0.0)
     theta = np.arctan(scenario.slope[k])
     mass = scenario.vehicle_mass_kg + scenario.cargo_kg[k]
-    g = scenario.gravity_mps2
     grade = dirk * np.sin(theta)
     still = (vc <= 0.0) & (accel <= 0.0)
     U = np.zeros((len(k), NU))

@@ -14,7 +14,6 @@ import pytest
 from pstopt import domain
 from pstopt.catalog import DEFAULT_CATALOG_DIR, load_catalog
 from pstopt.catalog import schemas
-from pstopt.catalog.validate import read_catalog
 from pstopt.cli import main
 from pstopt.errors import InputError
 
