@@ -147,6 +147,9 @@ def check_cmd(args) -> int:
     console.print(esc("objectives (minimised): "
                       + ", ".join(OBJECTIVES[o][1] for o in spec.objectives)))
     console.print(esc("cycles: " + ", ".join(f"{c} (weight {w:g})" for c, w in spec.cycles)))
+    eq7 = ("on: i_o >= Eq. (7), no recirculation within a gear" if "mechanical_point" in spec.constraints
+           else "off: i_o free, recirculation beyond the full mechanical point is simulated")
+    console.print(esc(f"constraints: {', '.join(spec.constraints)} (mechanical_point {eq7})"))
     sizes = grid_size(space)
     for arch in spec.architectures:
         console.print(f"\n[bold]{arch.upper()}[/bold]")
