@@ -336,8 +336,12 @@ def sources(space) -> list[str]:
                  "of Eq. (24) carried back through gears (mesh efficiencies of Table 1), "
                  "planetary (Eqs. 6, 22-23) and the closed circuit with the loss model above; "
                  "control of Section 4.4")
-    items.append("sizing norms: paper Section 3, Eqs. (2)-(11), as intervals per catalogue "
-                 "choice (sizing/norms.py); Eq. (7) read as a lower bound on i_o")
+    eq7 = ("Eq. (7) applied as a lower bound on i_o (constraint mechanical_point: no power "
+           "recirculation within a gear)" if "mechanical_point" in space.spec.constraints else
+           "Eq. (7) not applied (i_o free; power recirculation beyond the full mechanical point "
+           "is simulated); Eq. (10) also with the ring reversed")
+    items.append("sizing norms: paper Section 3, Eqs. (2)-(6), (8)-(11), as intervals per "
+                 f"catalogue choice (sizing/norms.py); {eq7}")
     return items
 
 
