@@ -11,7 +11,8 @@ import numba
 import numpy as np
 
 from pstopt.simulate.losses import wilson_local
-from pstopt.simulate.pointsolve import LOSS_NAMES, make_point_solver
+from pstopt.simulate.pointsolve import make_point_solver
+from pstopt.simulate.quasistatic import REASONS, SUMS
 
 
 @numba.njit(inline="always")
@@ -22,8 +23,8 @@ def _where(cond, a, b):
 _FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}  # not nnan/ninf: guards use inf
 _jit = numba.njit(error_model="numpy", fastmath=_FASTMATH)
 _solve_point = make_point_solver(_where, math.sqrt, _jit(wilson_local), jit=_jit, branching=True)
-_N_SUMS = 6 + len(LOSS_NAMES) + 1  # ... and the time with the ring reversed
-_N_FLAGS = 5
+_N_SUMS = len(SUMS)
+_N_FLAGS = len(REASONS)
 
 
 @numba.njit(parallel=True, error_model="numpy", fastmath=_FASTMATH)  # no cache: it would miss edits to pointsolve

@@ -69,12 +69,12 @@ def measure(n_designs: int = 10_000, seed: int = 0) -> dict:
     catalog = load_catalog()
     vehicle = catalog.vehicle("paper-10t")
     scenario = Scenario.build(catalog.cycle("paper-120s"), vehicle, catalog.engine("jd-4045-90kw"))
-    batch = batch_from_designs(feasible_pst_designs(catalog, n_designs, seed), catalog)
+    designs = feasible_pst_designs(catalog, max(n_designs, 64), seed)  # the dynamic batch too
+    batch = batch_from_designs(designs[:n_designs], catalog)
     steps = scenario.load.steps
 
     t0 = time.perf_counter()
-    simulate_batch(batch_from_designs(feasible_pst_designs(catalog, 2, seed), catalog), scenario,
-                   backend="numba")
+    simulate_batch(batch_from_designs(designs[:2], catalog), scenario, backend="numba")
     compile_s = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -82,12 +82,12 @@ def measure(n_designs: int = 10_000, seed: int = 0) -> dict:
     seconds = time.perf_counter() - t0
 
     n_ref = max(1, n_designs // 10)
-    ref_batch = batch_from_designs(feasible_pst_designs(catalog, n_ref, seed), catalog)
+    ref_batch = batch_from_designs(designs[:n_ref], catalog)
     t0 = time.perf_counter()
     simulate_batch(ref_batch, scenario, backend="numpy")  # the reference, chunked
     ref_seconds = time.perf_counter() - t0
 
-    dynamic = measure_dynamic(seed=seed)
+    dynamic = measure_dynamic(designs[:64])
     return {
         "quasistatic": {
             "designs": n_designs,
@@ -109,7 +109,7 @@ def measure(n_designs: int = 10_000, seed: int = 0) -> dict:
     }
 
 
-def measure_dynamic(batch_designs: int = 64, seed: int = 0, reference_seconds: float = 2.0) -> dict:
+def measure_dynamic(many: list, reference_seconds: float = 2.0) -> dict:
     """Wall time of the dynamic model: one design (paper-pst) and a batch of random PST designs
     over paper-120s at the default step, as real-time factors; the numpy reference on the first
     ``reference_seconds`` of the cycle. Compile (or cache load) time apart."""
@@ -125,7 +125,7 @@ def measure_dynamic(batch_designs: int = 64, seed: int = 0, reference_seconds: f
     scenario = DynamicScenario.build(cycle, vehicle, engine, name="paper-120s")
     params = load_dynamic_params()
     one = [catalog.design("paper-pst")]
-    many = feasible_pst_designs(catalog, batch_designs, seed)
+    batch_designs = len(many)
 
     def timed(designs, sc, backend="numba"):
         batch, inertias = batch_from_designs(designs, catalog), unit_inertias(designs, catalog)

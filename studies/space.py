@@ -414,10 +414,10 @@ def decode(space: Space, arch: str, coords: dict, *, choices: dict | None = None
         topo = np.asarray(coords.get("topology", np.zeros(n)), int)
         out["topology"] = np.array(topo_names, dtype=object)[topo] if len(topo_names) else \
             np.full(n, "", dtype=object)
-        eq7_min = norms.planetary_ratio(low_ratio, high_ratio, shift_speed=v_shift,
-                                        max_speed=v_max, engine_speed=w_e, rolling_radius=r)
         io_int = interval("planetary_ratio")
         if use_eq7:
+            eq7_min = norms.planetary_ratio(low_ratio, high_ratio, shift_speed=v_shift,
+                                            max_speed=v_max, engine_speed=w_e, rolling_radius=r)
             io_int.low(eq7_min * (1 - tol), "Eq. (7): full mechanical point at the top speed")
         teeth = {"sun_teeth": np.zeros(n), "planet_teeth": np.zeros(n), "ring_teeth": np.zeros(n)}
 

@@ -325,9 +325,9 @@ def test_simulate_cli_dynamic_json_trace_and_plot(tmp_path, capsys):
 
 
 def test_bench_dynamic_figures():
-    from pstopt.studies.bench import measure_dynamic
+    from pstopt.studies.bench import feasible_pst_designs, measure_dynamic
 
-    figures = measure_dynamic(batch_designs=2, reference_seconds=0.2)
+    figures = measure_dynamic(feasible_pst_designs(CAT, 2, seed=0), reference_seconds=0.2)
     assert figures["realtime_factor"] > 0 and figures["batch"]["designs"] == 2
     assert figures["cycle_seconds"] == 120.0
 
