@@ -340,6 +340,12 @@ class DesignBatch:
     behind its split gear, ``planetaries`` ``(n, G, 2)`` how many planetaries its engine share
     passes. ``is_pst`` is True where the architecture has a planetary. Ratio variables an
     architecture does not use are NaN.
+
+    Rotating inertias [kg m^2]: ``inertia1_kgm2``/``inertia2_kgm2`` the units' rotating groups
+    (``units.csv``), ``member_inertia_kgm2`` each planetary member that carries a unit (with its
+    side of the split gear), ``output_shaft_inertia_kgm2`` the gearbox input with what is tied
+    to it; ``member_speed_coefficients`` ``(n, G, 4)`` and ``member_carries`` ``(n, G, 2)`` say
+    how fast each unit's member turns (:func:`pstopt.kinematics.batch_kinematics`).
     """
 
     names: tuple[str, ...]
@@ -361,6 +367,12 @@ class DesignBatch:
     speed_coefficients: np.ndarray
     link_gear: np.ndarray
     planetaries: np.ndarray
+    member_speed_coefficients: np.ndarray
+    member_carries: np.ndarray
+    inertia1_kgm2: np.ndarray
+    inertia2_kgm2: np.ndarray
+    member_inertia_kgm2: np.ndarray
+    output_shaft_inertia_kgm2: np.ndarray
     #: Eq. (19) polynomial loss coefficients in SI, shape (n, K, 2) (torque, flow), zero for
     #: units on the Wilson model (whose ``loss`` rows are then zero for polynomial units);
     #: None when no unit of the batch uses the polynomial.
@@ -370,6 +382,24 @@ class DesignBatch:
 
     def __len__(self) -> int:
         return len(self.is_pst)
+
+    def reflected_inertias(self) -> tuple[np.ndarray, np.ndarray]:
+        """The rotating inertia seen from the output shaft (gearbox input) at a constant engine
+        speed, per design and gearbox range, ``(n, G)`` each: ``J_OO = J_out + sum J b^2``, the
+        torque the output shaft needs per unit of its acceleration, and ``J_EO = sum J a b``,
+        the torque the engine shaft gives per unit of the output's acceleration, summed over
+        the units and the planetary members carrying them (n = a n_E + b n_O, so with n_E held
+        dn/dt = b dn_O/dt; the kinetic energy 1/2 J n^2 then changes at J_OO w_O + J_EO w_E per
+        unit of dw_O/dt). [kg m^2]"""
+        a1, b1, a2, b2 = (self.speed_coefficients[..., c] for c in range(4))
+        c1, e1, c2, e2 = (self.member_speed_coefficients[..., c] for c in range(4))
+        col = lambda v: np.asarray(v, float)[:, None]  # noqa: E731
+        j1, j2 = col(self.inertia1_kgm2), col(self.inertia2_kgm2)
+        m1 = col(self.member_inertia_kgm2) * self.member_carries[..., 0]
+        m2 = col(self.member_inertia_kgm2) * self.member_carries[..., 1]
+        oo = col(self.output_shaft_inertia_kgm2) + j1 * b1 ** 2 + j2 * b2 ** 2 + m1 * e1 ** 2 + m2 * e2 ** 2
+        eo = j1 * a1 * b1 + j2 * a2 * b2 + m1 * c1 * e1 + m2 * c2 * e2
+        return oo, eo
 
 
 #: Order of the Wilson loss coefficients in :attr:`DesignBatch.loss1` / ``loss2``.

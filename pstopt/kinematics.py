@@ -149,15 +149,20 @@ def batch_kinematics(architectures, ratios: dict, n_gears: int):
 
     Returns
     -------
-    (coefficients, link_gear, planetaries)
+    (coefficients, link_gear, planetaries, members, carries)
         ``(n, G, 4)`` speed coefficients a1, b1, a2, b2; ``(n, G, 2)`` whether each unit sits
         behind its split gear; ``(n, G, 2)`` how many planetaries each unit's engine share
-        passes (0: none).
+        passes (0: none); ``(n, G, 4)`` the speed coefficients (a, b) of the planetary member
+        each unit hangs on (Unit 1's, then Unit 2's; zero where none); ``(n, G, 2)`` whether
+        that member spins with its own inertia (a unit on a planetary position; Unit 2 not
+        when it shares Unit 1's member, which is counted once).
     """
     n = len(architectures)
     coefficients = np.zeros((n, n_gears, 4))
     link_gear = np.zeros((n, n_gears, 2), bool)
     planetaries = np.zeros((n, n_gears, 2), np.int64)
+    members = np.zeros((n, n_gears, 4))
+    carries = np.zeros((n, n_gears, 2), bool)
     groups: dict[str, list[int]] = {}
     by_name = {}
     for k, arch in enumerate(architectures):   # grouping designs by architecture, not solving
@@ -170,13 +175,21 @@ def batch_kinematics(architectures, ratios: dict, n_gears: int):
             used = {PLANETARY_RATIO[p] for p, _ in layout.planetaries}
             used |= {link.ratio for link in (layout.unit1, layout.unit2) if link.ratio}
             values = {v: np.asarray(ratios[v], float)[rows] for v in used}
-            a1, b1, a2, b2 = unit_speed_coefficients(layout, values)
+            speeds = shaft_speeds(layout, values)
+            a1, b1 = link_speed(layout.unit1, speeds[layout.unit1.shaft], values)
+            a2, b2 = link_speed(layout.unit2, speeds[layout.unit2.shaft], values)
             coefficients[rows, gear] = np.stack(np.broadcast_arrays(a1, b1, a2, b2), axis=-1)
             count = len(layout.planetaries)
             for u, link in enumerate((layout.unit1, layout.unit2)):
                 link_gear[rows, gear, u] = link.ratio is not None
                 planetaries[rows, gear, u] = count if on_planetary(link) else 0
-    return coefficients, link_gear, planetaries
+                shared = u == 1 and link.shaft == layout.unit1.shaft
+                if on_planetary(link) and not shared:
+                    am, bm = speeds[link.shaft]
+                    members[rows, gear, 2 * u] = am
+                    members[rows, gear, 2 * u + 1] = bm
+                    carries[rows, gear, u] = True
+    return coefficients, link_gear, planetaries, members, carries
 
 
 _SHORT = {"split_ratio_1": "i1", "split_ratio_2": "i2"}

@@ -196,7 +196,8 @@ _fuel_speed_cell, _fuel_rate_in_cell, _mapped_rate = make_fuel_rate(
 def _candidate_kernel(speeds, max_torque, d1, d2, terms1, terms2, gear_ratios, axle,
                       coefficients, eta_link, eta_planet, max1, max2, eta_gear, eta_axle, max_dp,
                       friction_per_radps, per_joule, has_map, fs, ft, fr, fa, fc, wheel_torque,
-                      wheel_speed, gear, moving, work_power):
+                      wheel_speed, gear, moving, work_power, inertia_shaft, inertia_engine,
+                      wheel_accel):
     n, K = speeds.shape
     steps = wheel_torque.shape[0]
     fuel = np.empty((n, K, steps))
@@ -212,13 +213,13 @@ def _candidate_kernel(speeds, max_torque, d1, d2, terms1, terms2, gear_ratios, a
         cell_i, cell_u, cell_s = _fuel_speed_cell(fs, w)
         for k in range(steps):
             g = gear[k]
-            work = work_power[k] / w
+            work = work_power[k] / w + inertia_engine[j, g] * wheel_accel[k]
             out = _solve_point(wheel_torque[k], wheel_speed[k], gear_ratios[j, g] * axle[j], w,
                                coefficients[j, g, 0], coefficients[j, g, 1],
                                coefficients[j, g, 2], coefficients[j, g, 3], d1[j], d2[j], t1, t2,
                                eta_link[j, g, 0], eta_link[j, g, 1], eta_planet[j, g, 0],
                                eta_planet[j, g, 1], eta_gear, eta_axle, friction + work,
-                               0.0, 0.0, 0.0)
+                               inertia_shaft[j, g] * wheel_accel[k], 0.0, 0.0, 0.0)
             p, w1, w2, te, valid = out[0], out[3], out[4], out[7] + work, out[18]
             if has_map:
                 rate = _fuel_rate_in_cell(ft, fr, fa, fc, cell_i, cell_u, cell_s, te)
@@ -234,12 +235,9 @@ def _candidate_kernel(speeds, max_torque, d1, d2, terms1, terms2, gear_ratios, a
 def _compiled_candidates(batch, scenario, speeds):
     """:func:`evaluate_candidates` by the compiled kernel (Wilson units only)."""
     load = scenario.load
-    # a point depends on (wheel torque, wheel speed, gear, moving, work power) only: solve each
-    # distinct one once, then spread them over the steps
-    rows = np.column_stack([load.wheel_torque_nm, load.wheel_speed_radps,
-                            load.gear_index.astype(float), load.moving.astype(float),
-                            load.work_power_w])
-    _, steps, spread = np.unique(rows, axis=0, return_index=True, return_inverse=True)
+    # solve each distinct operating point once, then spread them over the steps
+    _, steps, spread = np.unique(load.point_keys(), axis=0, return_index=True,
+                                 return_inverse=True)
     spread = spread.ravel()
     f = lambda v: np.ascontiguousarray(v, dtype=np.float64)  # noqa: E731
     arrays = design_arrays(batch, scenario)
@@ -255,7 +253,8 @@ def _compiled_candidates(batch, scenario, speeds):
         scenario.fuel_table is not None, *table_arrays(scenario.fuel_table),
         f(load.wheel_torque_nm[steps]), f(load.wheel_speed_radps[steps]),
         np.ascontiguousarray(load.gear_index[steps], dtype=np.int64),
-        np.ascontiguousarray(load.moving[steps]), f(load.work_power_w[steps]))
+        np.ascontiguousarray(load.moving[steps]), f(load.work_power_w[steps]),
+        f(arrays["inertia_shaft"]), f(arrays["inertia_engine"]), f(load.wheel_accel_radps2[steps]))
     T = load.steps
     return Candidates(speeds, fuel[:, :, spread], torque[:, :, spread],
                       np.broadcast_to(max_torque[:, :, None], fuel.shape[:2] + (T,)),

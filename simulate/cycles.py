@@ -38,7 +38,9 @@ class RoadLoad:
     ``gear_index`` the 0-based gear, ``moving`` False where the vehicle stands still
     (brakes hold it, the transmission idles), ``work_power_w`` the power the engine delivers
     to the work hydraulics over the interval (its first sample's, as the other loads) [W],
-    zeros when not given.
+    zeros when not given, ``wheel_accel_radps2`` the wheels' angular acceleration along the
+    direction of travel (zero at standstill) [rad/s^2], zeros when not given: with it each
+    design adds the torque that spins up its rotating parts (:mod:`.quasistatic`).
     """
 
     time_s: np.ndarray
@@ -49,14 +51,24 @@ class RoadLoad:
     gear_index: np.ndarray
     moving: np.ndarray
     work_power_w: np.ndarray | None = None
+    wheel_accel_radps2: np.ndarray | None = None
 
     def __post_init__(self):
-        if self.work_power_w is None:
-            object.__setattr__(self, "work_power_w", np.zeros(len(self.dt_s)))
+        for name in ("work_power_w", "wheel_accel_radps2"):
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, np.zeros(len(self.dt_s)))
 
     @property
     def steps(self) -> int:
         return len(self.dt_s)
+
+    def point_keys(self) -> np.ndarray:
+        """Per interval, what its operating point depends on: wheel torque, wheel speed, gear,
+        moving, work power and wheel acceleration, shape ``(T, 6)`` (equal rows: the same
+        point, solved once by the compiled paths)."""
+        return np.column_stack([self.wheel_torque_nm, self.wheel_speed_radps,
+                                self.gear_index.astype(float), self.moving.astype(float),
+                                self.work_power_w, self.wheel_accel_radps2])
 
 
 def shift_gears(speed_kmh, upshift_kmh, downshift_kmh) -> np.ndarray:
@@ -153,6 +165,7 @@ def road_load(cycle: pd.DataFrame, vehicle: Vehicle) -> RoadLoad:
         gear_index=gear - 1,
         moving=moving,
         work_power_w=sample_work_power_w(cycle)[:-1],
+        wheel_accel_radps2=np.where(moving, accel, 0.0) / r,
     )
 
 

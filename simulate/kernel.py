@@ -36,7 +36,8 @@ _N_FLAGS = len(REASONS)
 def _kernel(d1, d2, terms1, terms2, gear_ratios, axle, coefficients, eta_link, eta_planet, w_e,
             max1, max2, max_torque, friction, eta_gear, eta_axle, max_dp, fuel_per_joule, has_map,
             fuel_speeds, fuel_torques, fuel_rate, fuel_a, fuel_c, peak_min_power, wheel_torque,
-            wheel_speed, dt, gear, moving, work_power):
+            wheel_speed, dt, gear, moving, work_power, inertia_shaft, inertia_engine,
+            wheel_accel):
     # w_e, max_torque, friction: (n, 1) for a constant engine speed, (n, steps) for a schedule
     n = d1.shape[0]
     steps = dt.shape[0]
@@ -54,16 +55,21 @@ def _kernel(d1, d2, terms1, terms2, gear_ratios, axle, coefficients, eta_link, e
             w = w_e[j, c]
             if scheduled:
                 fuel_i, fuel_u, fuel_s = _fuel_speed_cell(fuel_speeds, w)
-            demand = wheel_torque[k]
             g = gear[k]
-            out = _solve_point(demand, wheel_speed[k], gear_ratios[j, g] * axle[j], w,
+            # torques that spin up the rotating parts, at the output and at the engine shaft
+            spin_shaft = inertia_shaft[j, g] * wheel_accel[k]
+            spin_engine = inertia_engine[j, g] * wheel_accel[k]
+            extra = work_power[k] / w + spin_engine
+            demand = wheel_torque[k]
+            total_ratio = gear_ratios[j, g] * axle[j]
+            out = _solve_point(demand, wheel_speed[k], total_ratio, w,
                                coefficients[j, g, 0], coefficients[j, g, 1],
                                coefficients[j, g, 2], coefficients[j, g, 3], d1[j], d2[j], t1, t2,
                                eta_link[j, g, 0], eta_link[j, g, 1], eta_planet[j, g, 0],
                                eta_planet[j, g, 1], eta_gear, eta_axle,
-                               friction[j, c] + work_power[k] / w, 0.0, 0.0, 0.0)
+                               friction[j, c] + extra, spin_shaft, 0.0, 0.0, 0.0)
             p, w1, w2 = out[0], out[3], out[4]
-            engine_torque, delivered = out[7] + work_power[k] / w, out[8]
+            engine_torque, delivered = out[7] + extra, out[8]
             if scheduled:
                 torque_out[j, k] = engine_torque
             valid, ring_reversed = out[18], out[19]
@@ -72,6 +78,7 @@ def _kernel(d1, d2, terms1, terms2, gear_ratios, axle, coefficients, eta_link, e
             pw = delivered * wheel_speed[k]
             pb = (delivered - demand) * wheel_speed[k]
             net = pw - pb
+            p_spin = spin_shaft * total_ratio * wheel_speed[k] + spin_engine * w
             sums[j, 0] += max(pe, 0.0) * h
             sums[j, 1] += min(pe, 0.0) * h
             sums[j, 2] += max(net, 0.0) * h
@@ -94,6 +101,7 @@ def _kernel(d1, d2, terms1, terms2, gear_ratios, axle, coefficients, eta_link, e
             sums[j, 14] += out[17] * h
             if ring_reversed and moving[k]:
                 sums[j, 15] += h
+            sums[j, 16] += p_spin * h
             flags = (p > max_dp, abs(w1) > max1[j], abs(w2) > max2[j], engine_torque > max_torque[j, c],
                      (not valid) and moving[k])
             for f in range(_N_FLAGS):
@@ -109,19 +117,16 @@ def _kernel(d1, d2, terms1, terms2, gear_ratios, axle, coefficients, eta_link, e
 
 
 def distinct_steps(load):
-    """The cycle's distinct operating points (wheel torque, wheel speed, gear, moving, work
-    power) in the
-    order they first occur, each with its total time, and the step where each first occurs.
+    """The cycle's distinct operating points (:meth:`RoadLoad.point_keys`) in the order they
+    first occur, each with its total time, and the step where each first occurs.
 
     Every sum the kernel keeps is a time integral and every maximum and first-flag time is a
     function of the operating point alone, so solving each distinct point once, weighted by
     its time, gives the same results as solving every step. (paper-120s: 1200 steps, 804
     distinct points: the cruise, standstill and constant-pull intervals repeat.)
     """
-    rows = np.column_stack([load.wheel_torque_nm, load.wheel_speed_radps,
-                            load.gear_index.astype(float), load.moving.astype(float),
-                            load.work_power_w])
-    _, first, inverse = np.unique(rows, axis=0, return_index=True, return_inverse=True)
+    _, first, inverse = np.unique(load.point_keys(), axis=0, return_index=True,
+                                  return_inverse=True)
     order = np.argsort(first)                 # distinct points in order of first occurrence
     rank = np.empty_like(order)
     rank[order] = np.arange(len(order))
@@ -157,6 +162,7 @@ def run_kernel(arrays: dict, scenario, peak_min_power: float):
         float(scenario.max_dp_pa), willans_per_joule(scenario.engine), has_map, *fuel,
         float(peak_min_power), f(load.wheel_torque_nm[steps]), f(load.wheel_speed_radps[steps]),
         f(weight), np.ascontiguousarray(load.gear_index[steps], dtype=np.int64),
-        np.ascontiguousarray(load.moving[steps]), f(load.work_power_w[steps]))
+        np.ascontiguousarray(load.moving[steps]), f(load.work_power_w[steps]),
+        f(arrays["inertia_shaft"]), f(arrays["inertia_engine"]), f(load.wheel_accel_radps2[steps]))
     return (sums, np.where(first >= 0, steps[np.maximum(first, 0)], -1), maxima,
             torque if scheduled else np.empty((len(sums), 0)))

@@ -307,7 +307,7 @@ def make_point_solver(where, sqrt, local_losses, jit=lambda f: f, branching=Fals
     @jit
     def solve_point(wheel_torque, wheel_speed, total_ratio, engine_speed, a1, b1, a2, b2,
                     d1, d2, loss1, loss2, eta_link1, eta_link2, eta_planet1, eta_planet2,
-                    eta_gear, eta_axle, engine_drag, dp_guess, x1_guess, x2_guess):
+                    eta_gear, eta_axle, engine_drag, shaft_spin, dp_guess, x1_guess, x2_guess):
         """Operating point for a wheel demand (HST Eqs. 20-21, PST Eqs. 6, 22-23, generalised).
 
         Parameters
@@ -324,6 +324,9 @@ def make_point_solver(where, sqrt, local_losses, jit=lambda f: f, branching=Fals
             (1: the unit is not on a planetary). [-]
         eta_gear, eta_axle : gearbox and axle efficiencies. [-]
         engine_drag : the torque the engine absorbs when driven, T_f of Eq. (14). [N m]
+        shaft_spin : torque the output shaft needs to change the speed of the rotating parts
+            (J_OO dw_O/dt, :meth:`pstopt.domain.DesignBatch.reflected_inertias`), on top of the
+            wheels' through the gearbox (it passes no gearbox or axle mesh). [N m]
         dp_guess, x1_guess, x2_guess : the point the losses are linearised about (polynomial
             model only). [Pa], [-], [-]
 
@@ -334,17 +337,21 @@ def make_point_solver(where, sqrt, local_losses, jit=lambda f: f, branching=Fals
             unit speeds w1, w2 (signed) [rad/s], unit shaft torques T1 (into Unit 1) and T2
             (out of Unit 2) [N m], engine load torque [N m] (negative: the engine absorbs), the
             wheel torque delivered (the demand; in braking what the engine's drag allows; the
-            least output torque where that is larger) [N m], the losses as powers [W] (unit 1
+            least output torque where that is larger; without ``shaft_spin``) [N m], the losses as powers [W] (unit 1
             torque, unit 1 flow, unit 2 torque, unit 2 flow, gearbox, axle, split gear 1, split
             gear 2, planetary), a validity flag (a displacement setting follows the demand) and
             a flag that a unit runs beyond a mechanical point (its speed reversed from its
             standstill direction: the paper PST's ring running backwards).
         """
         shaft_speed = total_ratio * wheel_speed  # gearbox input (output of the transmission)
-        forward_torque = where(wheel_torque > 0.0, wheel_torque, 0.0)
-        demand_shaft_torque = forward_torque / (total_ratio * eta_gear * eta_axle)
-        braking = wheel_torque < 0.0
-        brake_shaft_torque = where(braking, -wheel_torque, 0.0) * eta_gear * eta_axle / total_ratio
+        # The output shaft's torque: the wheels' through the gearbox and axle (mesh efficiency
+        # by power direction), plus what spins up the rotating parts.
+        eta_drive = eta_gear * eta_axle
+        road_shaft = wheel_torque / total_ratio * where(wheel_torque > 0.0, 1.0 / eta_drive, eta_drive)
+        total_shaft = road_shaft + shaft_spin
+        demand_shaft_torque = where(total_shaft > 0.0, total_shaft, 0.0)
+        braking = total_shaft < 0.0
+        brake_shaft_torque = where(braking, -total_shaft, 0.0)
 
         w1 = a1 * engine_speed + b1 * shaft_speed
         w2 = a2 * engine_speed + b2 * shaft_speed
@@ -443,14 +450,15 @@ def make_point_solver(where, sqrt, local_losses, jit=lambda f: f, branching=Fals
         # The planetary's loss at the engine shaft: the engine gives more, or receives less,
         # than the lossless share: T_E - sum(share) either way. [W]
         loss_planet = (engine_share1 - share1 + engine_share2 - share2) * engine_speed
-        shaft_power = delivered_shaft * shaft_speed
-        loss_gearbox = where(delivered_shaft >= 0.0, shaft_power * (1.0 - eta_gear),
+        gear_shaft = delivered_shaft - shaft_spin   # what enters the gearbox
+        shaft_power = gear_shaft * shaft_speed
+        loss_gearbox = where(gear_shaft >= 0.0, shaft_power * (1.0 - eta_gear),
                              -shaft_power * (1.0 / eta_gear - 1.0))
-        loss_axle = where(delivered_shaft >= 0.0, shaft_power * eta_gear * (1.0 - eta_axle),
+        loss_axle = where(gear_shaft >= 0.0, shaft_power * eta_gear * (1.0 - eta_axle),
                           -shaft_power / eta_gear * (1.0 / eta_axle - 1.0))
-        delivered_wheel_torque = where(delivered_shaft >= 0.0,
-                                       delivered_shaft * total_ratio * eta_gear * eta_axle,
-                                       delivered_shaft * total_ratio / (eta_gear * eta_axle))
+        delivered_wheel_torque = where(gear_shaft >= 0.0,
+                                       gear_shaft * total_ratio * eta_gear * eta_axle,
+                                       gear_shaft * total_ratio / (eta_gear * eta_axle))
         return (p, x1, x2, w1, w2, t1, -t2, engine_torque, delivered_wheel_torque,
                 torque_loss1 * s1 * w1, flow_loss1 * p, torque_loss2 * s2 * w2, flow_loss2 * p,
                 loss_gearbox, loss_axle, loss_split1, loss_split2, loss_planet,

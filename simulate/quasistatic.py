@@ -8,9 +8,16 @@ form (:mod:`pstopt.simulate.pointsolve`); this module runs it over ``(designs, s
 chunked over designs (the numpy reference), or through the compiled kernel
 (:mod:`pstopt.simulate.kernel`), and sums energies, losses and feasibility per design.
 
-Braking: where the cycle needs negative wheel torque, the service brakes take it all and the
-transmission idles at zero torque (reported as ``brake_energy_kj``); feeding it back into engine
-drag is not modelled yet.
+Rotating parts: the units' rotating groups, the planetary members carrying them and the
+gearbox input change speed with the vehicle. With the engine speed held, a part turning at
+n = a n_E + b n_O takes J b^2 dn_O/dt of torque from the output shaft and J a b dn_O/dt from
+the engine shaft (negative: it gives to it) (:meth:`pstopt.domain.DesignBatch.reflected_inertias`; the dynamic model's
+mass matrix). Both torques enter every point (the output shaft's past no gearbox mesh); their
+net energy is ``rotating_energy_kj`` (zero over a cycle in one gear from rest to rest; the
+speed steps at shifts leave a remainder, as the clutch's impulse does in the dynamic model).
+
+Braking: the transmission brakes first, into the engine's drag (and its work-hydraulics load);
+the service brakes take the rest (``brake_energy_kj``).
 """
 
 from __future__ import annotations
@@ -64,7 +71,8 @@ REASON_TEXT = {
 #: Instants with less engine power are left out of the peak efficiency (idling noise). [W]
 PEAK_EFFICIENCY_MIN_POWER_W = 1.0e3
 SUMS = ("engine_pos", "engine_neg", "wheel_pos", "wheel_neg", "brake", "fuel_kg") + LOSS_NAMES + (
-    "ring_reversed_s",)  # time a PST spends beyond its full mechanical point (recirculating)
+    "ring_reversed_s",  # time a PST spends beyond its full mechanical point (recirculating)
+    "rotating")         # energy into the transmission's rotating parts (net)
 
 
 @dataclass(frozen=True)
@@ -143,7 +151,18 @@ def design_arrays(batch: DesignBatch, scenario: Scenario,
         poly1=batch.poly1, poly2=batch.poly2, poly_degree=batch.poly_degree,
         max_torque=scenario.max_engine_torque(w_e),
         friction=scenario.friction_torque(w_e),
+        **spin_inertias(batch),
     )
+
+
+def spin_inertias(batch: DesignBatch) -> dict:
+    """The torques that spin the rotating parts up, per unit of wheel acceleration, ``(n, G)``:
+    at the output shaft ``inertia_shaft`` = J_OO i_g i_axle and at the engine shaft
+    ``inertia_engine`` = J_EO i_g i_axle (:meth:`~pstopt.domain.DesignBatch.reflected_inertias`).
+    [kg m^2]"""
+    total = batch.gear_ratios * batch.axle_ratio[:, None]
+    oo, eo = batch.reflected_inertias()
+    return dict(inertia_shaft=oo * total, inertia_engine=eo * total)
 
 
 def evaluate_points(arrays: dict, scenario: Scenario, rows: slice) -> dict:
@@ -155,8 +174,16 @@ def evaluate_points(arrays: dict, scenario: Scenario, rows: slice) -> dict:
     # designs down, steps across; (n, T) arrays (an engine-speed schedule) are taken as they are
     col = lambda v: np.asarray(v) if np.ndim(v) == 2 else np.asarray(v)[:, None]  # noqa: E731
     load = scenario.load
-    demand = load.wheel_torque_nm[None, :]
     gear = load.gear_index
+    # The rotating parts (units, planetary members, gearbox input) change speed with the
+    # output shaft: the torque that does it adds to the wheel demand and, where a part also
+    # turns with the engine (a b != 0), to the engine's load (negative: the part gives its
+    # energy to the engine shaft). Engine-speed schedules (:mod:`pstopt.simulate.control`)
+    # leave out the engine's own acceleration.
+    accel = load.wheel_accel_radps2[None, :]
+    spin_shaft = a["inertia_shaft"][:, gear] * accel
+    spin_engine = a["inertia_engine"][:, gear] * accel
+    demand = load.wheel_torque_nm[None, :]
     ratio = a["gear_ratios"][:, gear] * col(a["axle"])
     k = a["coefficients"][:, gear]          # (n, T, 4)
     link = a["eta_link"][:, gear]
@@ -168,7 +195,7 @@ def evaluate_points(arrays: dict, scenario: Scenario, rows: slice) -> dict:
     loss2 = (tuple(col(a["terms2"][:, k]) for k in range(5)), poly[1], degree)
     # The work hydraulics (the cycle's work_power_kw) load the engine on top of the drive; in
     # braking the engine absorbs up to its drag plus that load.
-    work_torque = load.work_power_w[None, :] / col(a["w_e"])
+    extra_torque = load.work_power_w[None, :] / col(a["w_e"]) + spin_engine
     iterate = poly[0] is not None or poly[1] is not None
     guess = (0.0, 0.0, 0.0)
     settled = True
@@ -177,7 +204,7 @@ def evaluate_points(arrays: dict, scenario: Scenario, rows: slice) -> dict:
             demand, load.wheel_speed_radps[None, :], ratio, col(a["w_e"]),
             k[..., 0], k[..., 1], k[..., 2], k[..., 3], col(a["d1"]), col(a["d2"]), loss1, loss2,
             link[..., 0], link[..., 1], planet[..., 0], planet[..., 1], eta.gearbox, eta.axle,
-            col(a["friction"]) + work_torque, *guess)
+            col(a["friction"]) + extra_torque, spin_shaft, *guess)
         if not iterate:  # Wilson: the local form is exact, one solve is the answer
             break
         settled = np.abs(out[0] - guess[0]) <= POLY_DP_TOLERANCE_PA
@@ -185,7 +212,7 @@ def evaluate_points(arrays: dict, scenario: Scenario, rows: slice) -> dict:
         if settled.all():
             break
     (p, beta1, beta2, w1, w2, t1, t2, engine_torque, delivered, *losses, valid, ring_reversed) = out
-    engine_torque = engine_torque + work_torque
+    engine_torque = engine_torque + extra_torque
     valid = valid & settled
     engine_power = engine_torque * col(a["w_e"])
     if scenario.fuel_table is not None:     # the engine's fuel map
@@ -200,6 +227,7 @@ def evaluate_points(arrays: dict, scenario: Scenario, rows: slice) -> dict:
                 unit1_torque_nm=t1, unit2_torque_nm=t2, engine_torque_nm=engine_torque,
                 engine_power_w=engine_power, wheel_power_w=delivered * load.wheel_speed_radps,
                 brake_power_w=(delivered - demand) * load.wheel_speed_radps,
+                spin_power_w=spin_shaft * ratio * load.wheel_speed_radps + spin_engine * col(a["w_e"]),
                 fuel_rate_kgps=rate,
                 engine_load_fraction=engine_torque / col(a["max_torque"]), losses_w=np.stack(losses, axis=-1),
                 ring_reversed=ring_reversed & moving, flags=flags)
@@ -208,13 +236,15 @@ def evaluate_points(arrays: dict, scenario: Scenario, rows: slice) -> dict:
 def reduce_points(points: dict, dt: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per-design sums (:data:`SUMS`), first flagged step per reason (-1: never), and maxima."""
     pe, pw, pb = points["engine_power_w"], points["wheel_power_w"], points["brake_power_w"]
+    road = pw - pb
     sums = np.column_stack([
         (np.maximum(pe, 0.0) * dt).sum(1), (np.minimum(pe, 0.0) * dt).sum(1),
-        (np.maximum(pw - pb, 0.0) * dt).sum(1), (np.minimum(pw - pb, 0.0) * dt).sum(1),
+        (np.maximum(road, 0.0) * dt).sum(1), (np.minimum(road, 0.0) * dt).sum(1),
         (pb * dt).sum(1),
         (points["fuel_rate_kgps"] * dt).sum(1),
         *(points["losses_w"] * dt[None, :, None]).sum(1).T,
         (points["ring_reversed"] * dt).sum(1),
+        (points["spin_power_w"] * dt).sum(1),
     ])
     flags = points["flags"]
     first = np.where(flags.any(1), flags.argmax(1), -1)
@@ -253,7 +283,8 @@ def simulate_batch(batch: DesignBatch, scenario: Scenario, *, backend: str = "au
         (E_CW, net), ``wheel_energy_pos_kj``, ``wheel_energy_neg_kj``, ``efficiency`` (Eq. 26,
         fraction), ``brake_energy_kj``, ``fuel_kg`` (from the engine's fuel map where it has
         one, else its Willans line: :mod:`pstopt.simulate.fuel`), ``fuel_l`` (by the engine's
-        fuel density), ``fuel_l_per_h`` (mean over the cycle), ``loss_<part>_kj``, ``max_dp_bar``,
+        fuel density), ``fuel_l_per_h`` (mean over the cycle), ``loss_<part>_kj``,
+        ``rotating_energy_kj`` (net energy into the rotating parts), ``max_dp_bar``,
         ``max_speed1_rpm``, ``max_speed2_rpm``, ``feasible``, ``reasons`` (list of text).
     """
     gears_used = int(scenario.load.gear_index.max()) + 1
@@ -306,6 +337,7 @@ def results_frame(batch, scenario, sums, first, maxima) -> pd.DataFrame:
     for name in LOSS_NAMES:
         df[f"loss_{name}_kj"] = s[name] * kj
     df["ring_reversed_s"] = s["ring_reversed_s"]
+    df["rotating_energy_kj"] = s["rotating"] * kj
     df["max_dp_bar"] = maxima[:, 0] / BAR_TO_PA
     df["max_speed1_rpm"] = maxima[:, 1] / RPM_TO_RADPS
     df["max_speed2_rpm"] = maxima[:, 2] / RPM_TO_RADPS

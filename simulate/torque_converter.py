@@ -296,6 +296,7 @@ def results_frame(batch: TcBatch, scenario, sums, first, maxima) -> pd.DataFrame
     df["loss_converter_kj"] = losses["converter"] * kj
     df["loss_lockup_kj"] = losses["lockup"] * kj
     df["ring_reversed_s"] = 0.0
+    df["rotating_energy_kj"] = 0.0   # the converter and gearbox inertias are not modelled
     df["max_dp_bar"] = np.nan
     df["max_speed1_rpm"] = np.nan
     df["max_speed2_rpm"] = np.nan

@@ -7,13 +7,19 @@ paper-120s, the best feasible one per architecture, rounded; the study space of 
 architectures is built elsewhere). Measured on paper-120s, dt = 1 ms (dynamic against
 quasi-static engine energy, tracking RMS):
 
-    hst                    4728.8 vs 4740.5 kJ  -0.25 %  0.25 km/h
-    pst-oc-paper           4115.3 vs 4115.0 kJ  +0.01 %  0.24 km/h
-    pst-oc-carrier-out     4112.1 vs 4126.1 kJ  -0.34 %  0.23 km/h
-    pst-ic-carrier-engine  4277.0 vs 4261.7 kJ  +0.36 %  0.25 km/h
-    pst-ic-carrier-out     4162.2 vs 4158.3 kJ  +0.10 %  0.31 km/h
-    mm-hst-oc              4493.6 vs 4499.4 kJ  -0.13 %  0.13 km/h
-    cpd-two-ring           4266.5 vs 4262.9 kJ  +0.08 %  0.22 km/h
+    hst                    4728.8 vs 4742.9 kJ  -0.30 %  0.25 km/h
+    pst-oc-paper           4136.7 vs 4134.0 kJ  +0.07 %  0.24 km/h
+    pst-oc-carrier-out     4112.1 vs 4138.2 kJ  -0.63 %  0.23 km/h
+    pst-ic-carrier-engine  4277.0 vs 4280.1 kJ  -0.07 %  0.25 km/h
+    pst-ic-carrier-out     4143.9 vs 4160.1 kJ  -0.39 %  0.24 km/h
+    mm-hst-oc              4493.6 vs 4504.3 kJ  -0.24 %  0.13 km/h
+    cpd-two-ring           4266.5 vs 4269.6 kJ  -0.07 %  0.22 km/h
+
+(the quasi-static side with the rotating parts' inertia, 2026-12-20; the paper's layout and the
+IC carrier-out design got a larger Unit 2 then: their dp passed max_dp_bar in accelerations.)
+On short-loading-40s the output-coupled, input-coupled carrier-engine and compound designs
+agree within -1.2 ... -0.3 %; good-hst and good-mm open their relief valve there (dynamic) and
+good-ic-carrier-out passes a limit quasi-statically.
 
 pst-oc-carrier-unit and pst-ic-carrier-unit had no quasi-statically feasible design in 12000
 random draws each; they enter the balance, kernel and identity tests.
@@ -54,14 +60,14 @@ def design(name, architecture, unit1, unit2, gears, rpm, **ratios):
 
 GOOD = [
     design("good-hst", "hst", "S90-075", "S90-100", (15.6, 2.59), 2230.0),
-    design("good-oc-paper", "pst-oc-paper", "S90-130", "S90-100", (30.0, 5.05), 1910.0,
+    design("good-oc-paper", "pst-oc-paper", "S90-130", "S90-130", (30.0, 5.05), 1910.0,
            planetary_ratio=0.505, split_ratio_1=3.7, split_ratio_2=0.343),
     design("good-oc-carrier-out", "pst-oc-carrier-out", "S90-250", "S90-100", (15.6, 2.65), 1920.0,
            planetary_ratio=0.416, split_ratio_1=3.63, split_ratio_2=0.689),
     design("good-ic-carrier-engine", "pst-ic-carrier-engine", "S90-130", "S90-100", (34.6, 4.49),
            2090.0, planetary_ratio=0.475, split_ratio_1=2.58, split_ratio_2=0.382),
-    design("good-ic-carrier-out", "pst-ic-carrier-out", "S90-100", "S90-100", (22.2, 3.27), 2290.0,
-           planetary_ratio=0.505, split_ratio_1=3.77, split_ratio_2=0.464),
+    design("good-ic-carrier-out", "pst-ic-carrier-out", "S90-130", "S90-130", (22.2, 3.27), 2290.0,
+           planetary_ratio=0.505, split_ratio_1=3.77, split_ratio_2=0.44),
     design("good-mm", "mm-hst-oc", "S90-075", "S90-075", (20.9, 7.93), 2100.0,
            planetary_ratio=1.43, split_ratio_1=1.22, split_ratio_2=0.595),
     design("good-cpd", "cpd-two-ring", "S90-100", "S90-130", (20.5, 3.68), 2060.0,
@@ -118,6 +124,31 @@ def test_a_good_design_of_each_family_agrees_with_the_quasi_static_engine(good):
     assert (r["tracking_rms_kmh"] < 0.5).all() and r["completed"].all() and r["feasible"].all()
     # the same road work (the cycle ends at rest)
     assert_allclose(r["wheel_energy_kj"], quasi["wheel_energy_kj"], rtol=0.01)
+
+
+STOP_AND_GO = ("good-oc-paper", "good-oc-carrier-out", "good-ic-carrier-engine", "good-cpd")
+
+
+def test_stop_and_go_agrees_once_the_rotating_parts_are_counted():
+    """short-loading-40s (eight starts and stops, reversing) spins the units and planetary
+    members up and down. The quasi-static engine counts their inertia (J_OO at the output
+    shaft, J_EO at the engine, :meth:`DesignBatch.reflected_inertias`) and agrees with the
+    dynamic model within 1.5 % (measured -1.2 ... -0.3 %); without it, it is 2.4-7.1 % low."""
+    designs = [d for d in GOOD if d.name in STOP_AND_GO]
+    sc = DynamicScenario.build(CAT.cycle("short-loading-40s"), VEHICLE, ENGINE,
+                               name="short-loading-40s")
+    batch = batch_from_designs(designs, CAT)
+    run = run_dynamic(batch, sc, PARAMS, inertias=unit_inertias(designs, CAT)).results
+    quasi = simulate_batch(batch, sc.quasistatic)
+    zero = np.zeros(len(designs))
+    bare = simulate_batch(replace(batch, inertia1_kgm2=zero, inertia2_kgm2=zero,
+                                  member_inertia_kgm2=zero, output_shaft_inertia_kgm2=zero),
+                          sc.quasistatic)
+    assert run["feasible"].all() and quasi["feasible"].all()
+    ratio = run["engine_energy_kj"].to_numpy() / quasi["engine_energy_kj"].to_numpy()
+    assert np.all(np.abs(ratio - 1.0) < 0.015), dict(zip(run["name"], ratio))
+    without = run["engine_energy_kj"].to_numpy() / bare["engine_energy_kj"].to_numpy()
+    assert np.all(without > 1.02), dict(zip(run["name"], without))
 
 
 def test_steady_states_settle_on_the_quasi_static_operating_point(scenario, good):

@@ -187,7 +187,9 @@ def test_willans_fallback_by_hand_and_unchanged():
     for backend in ("numpy", "numba"):
         res = simulate_batch(batch, scenario, backend=backend)
         assert_allclose(res["fuel_kg"], hand, rtol=1e-9)
-        assert_allclose(res["fuel_kg"], [0.358064, 0.337339], rtol=2e-6)   # as before the map
+        # as before the map (0.358064, 0.337339 kg), with the rotating parts' inertia since
+        # 2026-12-20 (the HST's 3.4 kJ more engine energy at the shifts)
+        assert_allclose(res["fuel_kg"], [0.358239, 0.337331], rtol=2e-6)
 
 
 def random_designs(n, seed):

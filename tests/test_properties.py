@@ -330,16 +330,17 @@ def test_delivered_wheel_torque_and_brakes(design_list, points):
 def test_energy_balance_over_a_short_cycle(design_list, scenario):
     """Engine energy (net of what the engine absorbs in braking) = the cycle's wheel demand
     (from the road load alone) + every loss + the service brakes + the work hydraulics' energy
-    (the cycle's work_power_kw), for every design that
+    (the cycle's work_power_kw) + the net energy into the rotating parts, for every design that
     follows the cycle. Each point balances to rounding, so the cycle does to 1e-9."""
     res = simulate_batch(batch_from_designs(design_list, CAT), scenario, backend="numpy")
     follows = ~res["reasons"].map(lambda rs: any("saturated" in r for r in rs))
     supplied = res["engine_energy_kj"] - res["engine_absorbed_kj"]
     losses = res[[f"loss_{n}_kj" for n in LOSS_NAMES]].sum(axis=1)
     demanded = wheel_energy_kj(scenario.load)
-    consumed = demanded + losses + res["brake_energy_kj"] + res["work_energy_kj"]
+    consumed = (demanded + losses + res["brake_energy_kj"] + res["work_energy_kj"]
+                + res["rotating_energy_kj"])
     scale = (res["engine_energy_kj"] + res["engine_absorbed_kj"] + losses + res["brake_energy_kj"]
-             + abs(demanded) + res["work_energy_kj"])
+             + abs(demanded) + res["work_energy_kj"] + res["rotating_energy_kj"].abs())
     assert np.all((np.abs(supplied - consumed) <= 1e-9 * scale + 1e-9)[follows])
     assert np.all((res["brake_energy_kj"] >= -1e-9)[follows])
 
@@ -440,3 +441,31 @@ def test_every_decoded_design_meets_every_sizing_norm(spaces, study, data):
     assert all(decoded.loc[~ok, "norm_reason"].str.len() > 0)    # a rejection says why
     if ok.any():
         check_norms(space, decoded[ok])
+
+
+@settings(max_examples=30, deadline=None)
+@given(any_designs(6))
+def test_reflected_inertias_are_the_kinetic_energy_rate(design_list):
+    """For every architecture: with the engine speed held, the kinetic energy of the units and
+    the planetary members carrying them, sum 1/2 J n^2 with n = a n_E + b n_O, changes with
+    n_O at J_OO n_O + J_EO n_E (DesignBatch.reflected_inertias): a central difference of the
+    energy from the speeds, member by member."""
+    batch = batch_from_designs(design_list, CAT)
+    oo, eo = batch.reflected_inertias()
+    w_e, w_o, h = 220.0, 37.0, 1e-3
+    a1, b1, a2, b2 = (batch.speed_coefficients[..., c] for c in range(4))
+    c1, e1, c2, e2 = (batch.member_speed_coefficients[..., c] for c in range(4))
+    col = lambda v: np.asarray(v)[:, None]  # noqa: E731
+    carried = batch.member_carries
+
+    def energy(wo):
+        return 0.5 * (col(batch.inertia1_kgm2) * (a1 * w_e + b1 * wo) ** 2
+                      + col(batch.inertia2_kgm2) * (a2 * w_e + b2 * wo) ** 2
+                      + col(batch.member_inertia_kgm2) * carried[..., 0] * (c1 * w_e + e1 * wo) ** 2
+                      + col(batch.member_inertia_kgm2) * carried[..., 1] * (c2 * w_e + e2 * wo) ** 2
+                      + col(batch.output_shaft_inertia_kgm2) * wo ** 2)
+
+    rate = (energy(w_o + h) - energy(w_o - h)) / (2 * h)
+    assert_allclose(rate, oo * w_o + eo * w_e, rtol=1e-7, atol=1e-9)
+    # the planetary members that carry a unit spin at the member's own speed
+    assert np.all(carried.any(-1) == (batch.planetaries > 0).any(-1))

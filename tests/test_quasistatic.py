@@ -107,15 +107,39 @@ def test_road_load_cruise_and_slope_by_hand(scenarios):
 
 # --- solver identities ------------------------------------------------------------------------
 
+def test_rotating_parts_spin_up_by_hand():
+    """paper-hst from rest to 10 km/h in 5 s in gear 1, then 2 s at speed. Unit 1 turns with the
+    engine, Unit 2 with the output shaft (b_2 = 1): the rotating parts take 1/2 (J_out + J_2)
+    n_O^2 with n_O = i_g i_axle v / r (units.csv, catalog/dynamic/default.toml), and the engine
+    gives that on top of the road's energy, less what the losses on it take."""
+    hst = CAT.design("paper-hst")
+    t = np.round(np.arange(0.0, 7.01, 0.1), 10)
+    cycle = pd.DataFrame({"time_s": t, "speed_kmh": np.minimum(t / 5.0, 1.0) * 10.0, "gear": 1,
+                          "rolling_resistance": 0.015, "slope": 0.0, "pull_n": 0.0, "cargo_kg": 0.0})
+    scenario = Scenario.build(cycle, VEHICLE, ENGINE)
+    batch = batch_from_designs([hst], CAT)
+    res = simulate_batch(batch, scenario, backend="numpy")
+    j_out = CAT.dynamic("default").sun_inertia
+    j_2 = float(CAT.units.loc[hst.unit2, "inertia_kgm2"])
+    n_o = hst.gearbox_ratios[0] * hst.axle_ratio * (10.0 / 3.6) / VEHICLE.rolling_radius_m
+    assert_allclose(res["rotating_energy_kj"], 0.5 * (j_out + j_2) * n_o ** 2 / 1e3, rtol=1e-9)
+    bare = simulate_batch(replace(batch, inertia2_kgm2=np.zeros(1), output_shaft_inertia_kgm2=np.zeros(1)),
+                          scenario, backend="numpy")
+    extra = float(res["engine_energy_kj"].iloc[0] - bare["engine_energy_kj"].iloc[0])
+    spun = float(res["rotating_energy_kj"].iloc[0])
+    assert spun < extra < spun / 0.7      # through the units at a part-load efficiency
+    assert_allclose(res["wheel_energy_kj"], bare["wheel_energy_kj"], rtol=1e-12)
+
+
 @pytest.mark.parametrize("cycle", CYCLES)
 def test_energy_balance_closes_for_random_designs(scenarios, cycle):
-    """Engine energy = net wheel energy + losses + brake energy for every design that follows
-    the cycle, to rounding (each point balances exactly; tests/test_properties.py checks it on
+    """Engine energy = net wheel energy + losses + brake energy + the net energy into the
+    rotating parts for every design that follows the cycle, to rounding (each point balances exactly; tests/test_properties.py checks it on
     random cycles with the cycle's own demand)."""
     r = simulate_batch(batch_from_designs(random_designs(40), CAT), scenarios[cycle])
     losses = r[[f"loss_{n}_kj" for n in LOSS_NAMES]].sum(axis=1)
     supplied = r["engine_energy_kj"] - r["engine_absorbed_kj"]
-    consumed = r["wheel_energy_kj"] + losses + r["brake_energy_kj"]
+    consumed = r["wheel_energy_kj"] + losses + r["brake_energy_kj"] + r["rotating_energy_kj"]
     ok = r["reasons"].map(lambda rs: not any("saturated" in s for s in rs))
     assert ok.sum() >= 10
     assert (r["ring_reversed_s"][ok] > 0).any()  # recirculating PSTs balance too
@@ -198,8 +222,8 @@ ETA_CAUSE = ("the unit losses: the paper's are a fifth-order polynomial (Eq. 19)
              "is within 0.4 % of the quasi-static engine energy)")
 TABLE8_GAPS = (  # (architecture, quantity, computed today, its gap to the paper, cause)
     ("hst", "wheel_energy_kj", 3441.7, +0.110, E_CW_CAUSE),
-    ("hst", "engine_energy_kj", 4779.7, +0.095, E_CE_CAUSE),
-    ("hst", "efficiency", 0.7201, +0.016, ETA_CAUSE),            # 72.0 against 70.9 %
+    ("hst", "engine_energy_kj", 4783.1, +0.095, E_CE_CAUSE),
+    ("hst", "efficiency", 0.7196, +0.015, ETA_CAUSE),            # 72.0 against 70.9 %
     ("pst", "wheel_energy_kj", 3441.7, +0.140, E_CW_CAUSE),
     ("pst", "engine_energy_kj", 4380.6, +0.112, E_CE_CAUSE),
     ("pst", "efficiency", 0.7857, +0.026, ETA_CAUSE),            # 78.6 against 76.6 %
@@ -279,8 +303,10 @@ def test_simulate_cli_json_trace_and_plot(tmp_path, capsys):
                                 "engine_speed_rpm", "engine_power_kw", "wheel_power_kw", "unit2_torque_nm",
                                 "efficiency", "engine_torque_nm", "fuel_rate_g_per_h"]
     assert len(tr) == 1200 and plot_png.stat().st_size > 10_000
-    # the trace integrates to the reported energies and fuel
-    assert_allclose((tr["engine_power_kw"] * 0.1).sum(), out["engine_energy_kj"], rtol=1e-6)
+    # the trace integrates to the reported energies and fuel (the engine energy is the
+    # positive part: where the braking transmission drives the engine it does not count)
+    assert_allclose((tr["engine_power_kw"].clip(lower=0.0) * 0.1).sum(), out["engine_energy_kj"],
+                    rtol=1e-6)
     assert_allclose((tr["fuel_rate_g_per_h"] * 0.1 / 3.6e6).sum(), out["fuel_kg"], rtol=1e-6)
 
 

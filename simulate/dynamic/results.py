@@ -42,12 +42,15 @@ def _reason_text(params: DynamicParams) -> dict:
 
 
 def results_frame(batch: DesignBatch, scenario: DynamicScenario, params: DynamicParams,
-                  acc: np.ndarray, peak: np.ndarray, stored: np.ndarray, dt: float) -> pd.DataFrame:
+                  acc: np.ndarray, peak: np.ndarray, stored: np.ndarray, dt: float,
+                  rotating: np.ndarray) -> pd.DataFrame:
     """One row per design from the accumulators (:data:`.layout.A`), the peak interval
     efficiency and the change of stored (kinetic and pressure) energy [J]: the columns of
     :func:`.run.run_dynamic`. ``balance_residual`` is what the engine's net work leaves after
     road work, brakes, losses, valve losses less the charge supply, shift losses, the work
     hydraulics' energy and stored energy, as a fraction of the engine energy.
+    ``rotating_energy_kj``: the change of the transmission's kinetic energy without the
+    vehicle's (``rotating`` [J]; the engine shaft's own included), as the quasi-static column.
     ``engine_energy_kj`` counts what the engine delivers to the transmission and to the work
     hydraulics (``work_energy_kj``); ``efficiency`` is the transmission's, Eq. (26) with the
     engine energy less the work hydraulics'."""
@@ -71,6 +74,7 @@ def results_frame(batch: DesignBatch, scenario: DynamicScenario, params: Dynamic
     for name, values in loss_cols.items():
         df[f"loss_{name}_kj"] = values * kj
     df["ring_reversed_s"] = acc[:, A.RINGREV]
+    df["rotating_energy_kj"] = rotating * kj
     df["max_dp_bar"] = acc[:, A.MAXDP] / BAR_TO_PA
     df["max_speed1_rpm"] = acc[:, A.MAXW1] / RPM_TO_RADPS
     df["max_speed2_rpm"] = acc[:, A.MAXW2] / RPM_TO_RADPS

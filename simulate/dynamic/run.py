@@ -86,6 +86,7 @@ def run_dynamic(batch: DesignBatch, scenario: DynamicScenario, params: DynamicPa
     state, acc = initial_state(design, KIN[:, inp.gear[0]], shared, xp, fp)
     kin0, pres0 = _stored_energies(design, KIN[:, inp.gear[0]], shared, state, GR[:, inp.gear[0]],
                                    inp.U[0, U.MASS])
+    state0 = state.copy()
     trace = [int(i) for i in trace]
     trace_row = np.full(n, -1, np.int64)
     for row, i in enumerate(trace):
@@ -101,7 +102,12 @@ def run_dynamic(batch: DesignBatch, scenario: DynamicScenario, params: DynamicPa
     rows = np.arange(n)
     kin1, pres1 = _stored_energies(design, KIN[rows, inp.gear[last]], shared, state,
                                    GR[rows, inp.gear[last]], inp.U[last, U.MASS])
-    results = results_frame(batch, scenario, params, acc, peak, kin1 - kin0 + pres1 - pres0, dt)
+    # the transmission's rotating parts alone (no vehicle mass): the quasi-static column
+    spin0, _ = _stored_energies(design, KIN[:, inp.gear[0]], shared, state0, GR[:, inp.gear[0]], 0.0)
+    spin1, _ = _stored_energies(design, KIN[rows, inp.gear[last]], shared, state,
+                                GR[rows, inp.gear[last]], 0.0)
+    results = results_frame(batch, scenario, params, acc, peak, kin1 - kin0 + pres1 - pres0, dt,
+                            rotating=spin1 - spin0)
     traces = {batch.names[i]: trace_frame(scenario, inp, TR[row], acc[i, A.TIME])
               for row, i in enumerate(trace)}
     return DynamicRun(results, traces)
