@@ -223,6 +223,79 @@ def _step_inputs(scenario: DynamicScenario, dt: float, lead_s: float, shift_time
                       interval_len=lengths, t0=t0, dt=dt)
 
 
+#: How an engine-speed schedule given per cycle interval becomes a set speed per time step.
+SCHEDULE_MAPPINGS = ("hold", "linear")
+
+
+@dataclass(frozen=True)
+class ScheduleSteps:
+    """The engine set speed per design and time step, from a schedule per design and cycle
+    interval ``speed_radps`` (n, intervals) [rad/s]: at step k, ``speed[:, lo[k]] + frac[k]
+    (speed[:, hi[k]] - speed[:, lo[k]])``. The constant speed of the paper's control is a
+    schedule whose rows are constant (every step then gets exactly that speed)."""
+
+    speed_radps: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    frac: np.ndarray
+    mapping: str
+
+
+def schedule_per_interval(batch: DesignBatch, scenario: DynamicScenario,
+                          schedule=None) -> np.ndarray:
+    """The engine-speed schedule per design and cycle interval, (n, intervals) [rad/s]:
+    ``schedule`` as given (a quasi-static control strategy's,
+    :attr:`pstopt.simulate.control.ControlRun.engine_speed_radps`), one speed per design (n,)
+    held over the cycle, or None: each design's constant ``engine_speed_rpm``."""
+    n, intervals = len(batch), len(scenario.time_s) - 1
+    if schedule is None:
+        schedule = batch.engine_speed_radps
+    w = np.asarray(schedule, float)
+    if w.ndim == 1 and len(w) == n:
+        w = w[:, None]
+    if w.ndim != 2 or w.shape[0] != n or w.shape[1] not in (1, intervals):
+        raise InputError(Problem("engine_speed_schedule", None, None,
+                                 f"must have shape ({n}, {intervals}): a speed per design and "
+                                 f"interval of {scenario.name} [rad/s], or ({n},)",
+                                 str(w.shape)))
+    if not np.all(np.isfinite(w)) or np.any(w <= 0.0):
+        bad = np.flatnonzero(~(np.isfinite(w) & (w > 0.0)).all(1))[0]
+        raise InputError(Problem("engine_speed_schedule", None, batch.names[bad],
+                                 "must be finite speeds > 0 [rad/s]", None))
+    return np.ascontiguousarray(np.broadcast_to(w, (n, intervals)))
+
+
+def schedule_steps(speed_radps: np.ndarray, inp: "StepInputs", time_s: np.ndarray,
+                   mapping: str = "hold") -> ScheduleSteps:
+    """Map a schedule per design and cycle interval (n, intervals) [rad/s] to the time steps.
+
+    ``hold``: each step of interval i gets the interval's speed w_i, as the quasi-static
+    scorer assumes it all through the interval (the set speed steps at the interval's start;
+    the PID follows with the engine's inertia). ``linear``: linear between the intervals' mid
+    times (at the step's mid time; before the first and after the last mid time, the end
+    intervals' speeds), a ramp with the same mean that the PID follows more smoothly.
+    """
+    if mapping not in SCHEDULE_MAPPINGS:
+        raise ValueError(f"unknown schedule mapping {mapping!r}; use one of "
+                         f"{', '.join(SCHEDULE_MAPPINGS)}")
+    k = inp.step_interval
+    if mapping == "hold":
+        lo = hi = np.ascontiguousarray(k, np.int64)
+        frac = np.zeros(len(k))
+    else:
+        t = np.asarray(time_s, float)
+        centre = 0.5 * (t[1:] + t[:-1])
+        mid = inp.t0 + 0.5 * inp.dt
+        last = len(centre) - 1
+        i = np.searchsorted(centre, mid, side="right") - 1
+        lo = np.clip(i, 0, last).astype(np.int64)
+        hi = np.clip(i + 1, 0, last).astype(np.int64)
+        span = centre[hi] - centre[lo]
+        frac = np.where(hi > lo, (mid - centre[lo]) / np.where(hi > lo, span, 1.0), 0.0)
+        frac = np.clip(frac, 0.0, 1.0)
+    return ScheduleSteps(np.ascontiguousarray(speed_radps, float), lo, hi, frac, mapping)
+
+
 def design_constants(batch: DesignBatch, inertias: UnitInertias, params: DynamicParams,
                      driveline: Driveline) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per-design constants (columns :data:`.layout.D`), total gear ratios i_g i_axle, shape
@@ -241,7 +314,6 @@ def design_constants(batch: DesignBatch, inertias: UnitInertias, params: Dynamic
     design = pack(D, {
         "D1": batch.displacement1_m3rad, "D2": batch.displacement2_m3rad, **terms,
         "J1": inertias.unit1, "J2": inertias.unit2,
-        "WREF": batch.engine_speed_radps,
         "MAX1": batch.max_speed1_radps, "MAX2": batch.max_speed2_radps,
     }, rows=len(batch))
     GR = np.ascontiguousarray(batch.gear_ratios * np.asarray(batch.axle_ratio)[:, None])
@@ -370,17 +442,18 @@ def engine_curve(engine: Engine) -> tuple[np.ndarray, np.ndarray]:
             np.asarray(engine.curve_torque_nm, float))
 
 
-def initial_state(design: np.ndarray, kin0: np.ndarray, shared: np.ndarray, xp, fp
-                  ) -> tuple[np.ndarray, np.ndarray]:
+def initial_state(design: np.ndarray, kin0: np.ndarray, shared: np.ndarray, xp, fp,
+                  w_start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """States (:data:`.layout.S`) and accumulators (:data:`.layout.A`) at the start: the
-    vehicle at rest, the engine at its set speed with the throttle that holds it there unloaded
+    vehicle at rest, the engine at its set speed of the first step ``w_start`` (n,) [rad/s]
+    with the throttle that holds it there unloaded
     (its friction, Eq. 14), both lines at the charge pressure, the displacements the controller
     commands at standstill in the first gear's layout ``kin0`` (:data:`.layout.K`, ``(n,
     len(K))``; the HST and the paper's PST: Unit 2 at full motoring displacement, Unit 1 at zero,
     the sequential control's start), power directions of a drive (Unit 1 absorbing, Unit 2
     delivering, the engine supplying), the reasons' first times at -1 (never)."""
     n = design.shape[0]
-    w = design[:, D.WREF]
+    w = np.asarray(w_start, float)
     friction = shared[P.KF] * w
     full = np.interp(w, xp, fp) + (friction if shared[P.CURVE_BRAKE] > 0.5 else 0.0)
     thr = np.clip(friction / np.maximum(full, 1.0), 0.0, 1.0)

@@ -11,7 +11,9 @@ The arrays, with the designs as rows (the numpy reference works on their transpo
 
 * ``D`` design constants, ``(n, len(D))``; ``K`` each design's kinematics per gearbox range,
   ``(n, gears, len(K))``; ``P`` shared parameters, ``(len(P),)``;
-* ``U`` inputs per time step, the same for every design, ``(steps, len(U))``;
+* ``U`` inputs per time step, the same for every design, ``(steps, len(U))``; the engine set
+  speed, which may differ between designs, is a schedule per design and cycle interval
+  ``(n, intervals)`` read at each step through :class:`.inputs.ScheduleSteps`;
 * ``S`` states, ``(n, len(S))``; ``A`` accumulators (energies, maxima, first times of the
   reasons), ``(n, len(A))``; ``O`` one step's outputs (traces), ``(len(O),)`` per design.
 """
@@ -73,7 +75,6 @@ D = columns("Design", """
     CV2, CF2, CH2, CS2, CB2  Unit 2's Wilson terms
     J1     Unit 1 rotating-group inertia [kg m^2]
     J2     Unit 2 rotating-group inertia [kg m^2]
-    WREF   engine set speed [rad/s]
     MAX1   Unit 1 maximum speed [rad/s]
     MAX2   Unit 2 maximum speed [rad/s]
 """)
@@ -243,4 +244,5 @@ O = columns("Outputs", """
     TE     engine brake torque, combustion less friction [N m]
     FUEL   fuel rate [kg/s]
     PWORK  power to the work hydraulics [W]
+    WSET   engine set speed (the PID's setpoint) [rad/s]
 """)

@@ -61,8 +61,11 @@ def _compile_kernel(sources: str):
 
     @numba.njit(parallel=True, error_model="numpy", cache=True)
     def kernel(state, acc, design, GR, KIN, shared, xp, fp, fuel, inputs, gear, event, flip,
-               step_interval, interval_len, t0, trace_row, TR, peak):
+               step_interval, interval_len, t0, trace_row, TR, peak, wset, lo, hi, frac):
         """Parallel over designs, sequential over steps (the same physics as :func:`run_numpy`).
+
+        The engine set speed of design j at step k is ``wset[j, lo[k]] + frac[k] (wset[j, hi[k]]
+        - wset[j, lo[k]])`` (:class:`.inputs.ScheduleSteps`; a constant row gives the constant).
 
         ``trace_row[j]`` is the row of ``TR`` (per-interval integrals of the outputs) of design
         j, or -1; ``peak[j]`` receives the largest interval-mean efficiency.
@@ -89,7 +92,9 @@ def _compile_kernel(sources: str):
                         _jump_nb(s, d, KIN[j, gear[k - 1]], kin, shared, a, GR[j, gear[k - 1]], G,
                                  inputs[k - 1, U.MASS], inputs[k, U.MASS], inputs[k, U.FREE] < 0.5,
                                  flip[k])
-                    _step_nb(s, d, kin, shared, xp, fp, fuel, G, inputs[k], a, o, t0[k])
+                    w0 = wset[j, lo[k]]
+                    _step_nb(s, d, kin, shared, xp, fp, fuel, G, inputs[k], a, o, t0[k],
+                             w0 + frac[k] * (wset[j, hi[k]] - w0))
                     ipe += o[O.PE] * dt
                     ipw += o[O.PW] * dt
                     if tr >= 0:
@@ -111,7 +116,7 @@ kernel = _compile_kernel(hashlib.sha256(b"".join(
 
 
 def run_numpy(state, acc, design, GR, KIN, shared, xp, fp, fuel, inputs, gear, event, flip,
-              step_interval, interval_len, t0, trace_row, TR, peak):
+              step_interval, interval_len, t0, trace_row, TR, peak, wset, lo, hi, frac):
     """The numpy reference: vectorised over designs, a Python loop over time steps (the
     arguments of :func:`kernel`)."""
     s, a, d = state.T, acc.T, design.T
@@ -132,7 +137,9 @@ def run_numpy(state, acc, design, GR, KIN, shared, xp, fp, fuel, inputs, gear, e
             if event[k]:
                 jump_np(s, d, kins[gear[k - 1]], kin, shared, a, GR[:, gear[k - 1]], G,
                         inputs[k - 1, U.MASS], inputs[k, U.MASS], inputs[k, U.FREE] < 0.5, flip[k])
-            step_np(s, d, kin, shared, xp, fp, fuel, G, inputs[k], a, o, t0[k])
+            w0 = wset[:, lo[k]]
+            step_np(s, d, kin, shared, xp, fp, fuel, G, inputs[k], a, o, t0[k],
+                    w0 + frac[k] * (wset[:, hi[k]] - w0))
             ipe += np.where(alive, o[O.PE] * dt, 0.0)
             ipw += np.where(alive, o[O.PW] * dt, 0.0)
             if len(traced):

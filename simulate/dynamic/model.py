@@ -5,8 +5,10 @@ Per design, the states are the engine speed, the vehicle speed, the pressures of
 the two swash plates, the throttle and the controller states. Everything else is kinematics:
 
 * Engine, Eq. (12) with Eq. (13) (torque = throttle x full-load torque) and friction Eq. (14);
-  a PID holds the design's ``engine_speed_rpm`` through a first-order throttle lag t_E
-  (Fig. 5), throttle limited to [0, 1], back-calculation anti-windup. The cycle's work
+  a PID holds the engine set speed through a first-order throttle lag t_E (Fig. 5): the
+  design's constant ``engine_speed_rpm`` (the paper's control), or per step an engine-speed
+  schedule (a quasi-static control strategy's, :mod:`pstopt.simulate.control`, mapped to the
+  steps by :func:`.inputs.schedule_steps`); throttle limited to [0, 1], back-calculation anti-windup. The cycle's work
   hydraulics power P (``work_power_kw``) loads the engine shaft with P / omega_E besides the
   transmission; the engine energy counts both. The engine file's curve
   is read as brake torque (as the quasi-static model does), so the combustion torque at full
@@ -47,7 +49,8 @@ the two swash plates, the throttle and the controller states. Everything else is
 * Speed control, Fig. 6: a PI on the speed error corrects a feed-forward of the commanded speed
   (``lead_s`` ahead, which offsets the swash lag); the ideal displacement ratio at that
   corrected speed gives the displacement commands with the sequential selection S_beta,
-  generalised (:func:`command`): the unit whose full-displacement flow |d n| is the smaller at
+  generalised (:func:`command`) at the measured engine speed (so the ratio follows a
+  scheduled engine speed as the engine does): the unit whose full-displacement flow |d n| is the smaller at
   full displacement, the other setting the ratio by flow continuity (the only lossless setting,
   so the quasi-static engine's choice), signed so that line A drives. HST and the paper's PST:
   Unit 2 at full motoring displacement while Unit 1 strokes, then Unit 1 at full stroke while
@@ -229,11 +232,14 @@ def make_model(where, interp=np.interp, jit=lambda f: f, search=search_right):
         s[S.SLIP] = where(on, slip1, s[S.SLIP])
 
     @jit
-    def step(s, d, k, p, xp, fp, fuel, G, u, a, o, t):
+    def step(s, d, k, p, xp, fp, fuel, G, u, a, o, t, wref):
         """Advance one time step ``p[P.DT]`` from time ``t``; accumulate energies and flags.
 
         ``fuel`` holds the engine's fuel map (:func:`pstopt.simulate.fuel.table_arrays`), used
-        where ``p[P.MAP]`` says so."""
+        where ``p[P.MAP]`` says so. ``wref`` is the engine set speed of this step [rad/s] (the
+        design's constant speed, or its engine-speed schedule at this step,
+        :func:`.inputs.schedule_steps`): the PID's setpoint, and the reference of the engine
+        overspeed that calls the service brakes and of the droop that flags an overload."""
         dt = p[P.DT]
         r = p[P.R]
         live = s[S.ALIVE]
@@ -301,7 +307,7 @@ def make_model(where, interp=np.interp, jit=lambda f: f, search=search_right):
         # engine_overspeed_start above its set speed, fully at engine_overspeed_full; and they
         # help when the vehicle is too fast with the displacement command already at zero.
         excess = where(vstar <= 0.0, mx(v - vc - p[P.BDB], 0.0), 0.0)
-        over = (wE / d[D.WREF] - 1.0 - p[P.EOS0]) / (p[P.EOS1] - p[P.EOS0])
+        over = (wE / wref - 1.0 - p[P.EOS0]) / (p[P.EOS1] - p[P.EOS0])
         overspeed = where(s[S.FDRIVE] < 0.0, mx(mn(over, 1.0), 0.0), 0.0)
         Fb = mn(p[P.BFB] * mass * excess + overspeed * p[P.BMAX] * mass * g, p[P.BMAX] * mass * g)
         Fb = where(hold, mx(Fb, p[P.HOLD] * mass * g), Fb)
@@ -430,7 +436,7 @@ def make_model(where, interp=np.interp, jit=lambda f: f, search=search_right):
         b2n = b2c + (b2 - b2c) * lag2
 
         # Engine speed controller, Fig. 5: PID (derivative on the filtered measured speed).
-        ee = d[D.WREF] - wE
+        ee = wref - wE
         td = p[P.ETD]
         deriv = (wE - s[S.WF]) / td
         ucmd = p[P.EKP] * ee + s[S.IE] - p[P.EKD] * deriv
@@ -447,7 +453,7 @@ def make_model(where, interp=np.interp, jit=lambda f: f, search=search_right):
         ended = stall | (trel > p[P.RELMAX]) | (ttrk > p[P.TRKTIME])
         tcurve_brake = where(brake_curve, Tcurve, Tcurve - Tf)
         load = (Tcomb - Tf) / mx(tcurve_brake, 1.0)
-        droop = (thr >= 0.999) & (wE < (1.0 - p[P.DROOP]) * d[D.WREF])
+        droop = (thr >= 0.999) & (wE < (1.0 - p[P.DROOP]) * wref)
         on = live > 0.5
         conds = (stall, trel > p[P.RELMAX], ttrk > p[P.TRKTIME], aw1 > d[D.MAX1], aw2 > d[D.MAX2],
                  droop)  # in the order of layout.REASONS
@@ -509,6 +515,7 @@ def make_model(where, interp=np.interp, jit=lambda f: f, search=search_right):
         o[O.TE] = Tcomb - Tf
         o[O.FUEL] = fuel_rate
         o[O.PWORK] = Pwork
+        o[O.WSET] = wref
 
         # New state (a design that has ended keeps its last state).
         s[S.WE] = where(on, wE1, wE)

@@ -124,6 +124,7 @@ def trace_frame(scenario: DynamicScenario, inp: StepInputs, tr: np.ndarray, ran_
         "beta2": mean[:, O.B2],
         "dp_bar": mean[:, O.DP] / BAR_TO_PA,
         "engine_speed_rpm": mean[:, O.WE] / RPM_TO_RADPS,
+        "engine_speed_set_rpm": mean[:, O.WSET] / RPM_TO_RADPS,
         "engine_power_kw": (pe + pwork) / 1e3,
         "wheel_power_kw": pw / 1e3,
         "unit2_torque_nm": mean[:, O.T2],

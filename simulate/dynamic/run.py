@@ -9,8 +9,9 @@ import pandas as pd
 from pstopt.domain import DesignBatch, DynamicParams
 from pstopt.errors import InputError, Problem
 from pstopt.simulate.dynamic.inputs import (DynamicScenario, UnitInertias, design_constants,
-                                            engine_curve, initial_state, shared_parameters,
-                                            step_inputs, time_step_problem)
+                                            engine_curve, initial_state, schedule_per_interval,
+                                            schedule_steps, shared_parameters, step_inputs,
+                                            time_step_problem)
 from pstopt.simulate.dynamic.layout import A, O, P, S, U
 from pstopt.simulate.dynamic.loops import kernel, kinetic_np, run_numpy
 from pstopt.simulate.dynamic.results import DynamicRun, results_frame, trace_frame
@@ -31,7 +32,8 @@ def _stored_energies(design, kinematics, shared, state, G, mass):
 
 def run_dynamic(batch: DesignBatch, scenario: DynamicScenario, params: DynamicParams | None = None, *,
                 inertias: UnitInertias, dt: float | None = None, backend: str = "numba",
-                trace: tuple[int, ...] | list[int] = ()) -> DynamicRun:
+                trace: tuple[int, ...] | list[int] = (), engine_speed_schedule=None,
+                schedule_mapping: str = "hold") -> DynamicRun:
     """Simulate a batch of designs over a cycle in the time domain (paper Section 4).
 
     Parameters
@@ -51,6 +53,14 @@ def run_dynamic(batch: DesignBatch, scenario: DynamicScenario, params: DynamicPa
         The compiled loop (parallel over designs) or the numpy reference.
     trace : sequence of int
         Indices of the designs whose per-interval traces to return.
+    engine_speed_schedule : array, optional
+        The engine set speed per design and cycle interval, (n, intervals) [rad/s], e.g. a
+        quasi-static control strategy's (:attr:`pstopt.simulate.control.ControlRun.
+        engine_speed_radps`), or one per design (n,). Default: each design's constant
+        ``engine_speed_rpm`` (the paper's control; the same path with a constant schedule).
+    schedule_mapping : {"hold", "linear"}
+        How the schedule becomes a set speed per step (:func:`.inputs.schedule_steps`): held
+        over each interval (default), or linear between the intervals' mid times.
 
     Returns
     -------
@@ -83,7 +93,11 @@ def run_dynamic(batch: DesignBatch, scenario: DynamicScenario, params: DynamicPa
     shared = shared_parameters(params, scenario, dt)
     xp, fp = engine_curve(scenario.engine)
     n = len(batch)
-    state, acc = initial_state(design, KIN[:, inp.gear[0]], shared, xp, fp)
+    wset = schedule_steps(schedule_per_interval(batch, scenario, engine_speed_schedule), inp,
+                          scenario.time_s, schedule_mapping)
+    w_start = wset.speed_radps[:, wset.lo[0]] + wset.frac[0] * (
+        wset.speed_radps[:, wset.hi[0]] - wset.speed_radps[:, wset.lo[0]])
+    state, acc = initial_state(design, KIN[:, inp.gear[0]], shared, xp, fp, w_start)
     kin0, pres0 = _stored_energies(design, KIN[:, inp.gear[0]], shared, state, GR[:, inp.gear[0]],
                                    inp.U[0, U.MASS])
     trace = [int(i) for i in trace]
@@ -94,7 +108,8 @@ def run_dynamic(batch: DesignBatch, scenario: DynamicScenario, params: DynamicPa
     peak = np.zeros(n)
     fuel = table_arrays(engine_fuel_table(scenario.engine))
     _LOOPS[backend](state, acc, design, GR, KIN, shared, xp, fp, fuel, inp.U, inp.gear, inp.event, inp.flip,
-                    inp.step_interval, inp.interval_len, inp.t0, trace_row, TR, peak)
+                    inp.step_interval, inp.interval_len, inp.t0, trace_row, TR, peak,
+                    wset.speed_radps, wset.lo, wset.hi, wset.frac)
     # State energies at the end (in the gear and with the load of the last step each design ran).
     steps_run = np.rint(acc[:, A.TIME] / dt).astype(np.int64)
     last = np.clip(steps_run - 1, 0, len(inp.t0) - 1)
@@ -108,18 +123,22 @@ def run_dynamic(batch: DesignBatch, scenario: DynamicScenario, params: DynamicPa
 
 
 def simulate_dynamic(batch: DesignBatch, scenario: DynamicScenario, params: DynamicParams | None = None,
-                     *, inertias: UnitInertias, dt: float | None = None, backend: str = "numba"
-                     ) -> pd.DataFrame:
+                     *, inertias: UnitInertias, dt: float | None = None, backend: str = "numba",
+                     engine_speed_schedule=None, schedule_mapping: str = "hold") -> pd.DataFrame:
     """Per-design results of the dynamic model (see :func:`run_dynamic`)."""
-    return run_dynamic(batch, scenario, params, inertias=inertias, dt=dt, backend=backend).results
+    return run_dynamic(batch, scenario, params, inertias=inertias, dt=dt, backend=backend,
+                       engine_speed_schedule=engine_speed_schedule,
+                       schedule_mapping=schedule_mapping).results
 
 
 def trace_dynamic(batch: DesignBatch, scenario: DynamicScenario, params: DynamicParams | None = None,
                   *, inertias: UnitInertias, index: int = 0, dt: float | None = None,
-                  backend: str = "numba") -> pd.DataFrame:
+                  backend: str = "numba", engine_speed_schedule=None,
+                  schedule_mapping: str = "hold") -> pd.DataFrame:
     """Per-interval trace of one design: the columns of :func:`quasistatic.trace` (``speed_kmh``
-    now the simulated speed; interval means) and ``throttle, brake_power_kw, p_a_bar, p_b_bar,
-    unit1_torque_nm, work_power_kw`` (``engine_power_kw`` includes the work hydraulics'). Rows
-    after a design has ended are NaN."""
+    now the simulated speed; interval means) and ``engine_speed_set_rpm`` (the PID's setpoint),
+    ``throttle, brake_power_kw, p_a_bar, p_b_bar, unit1_torque_nm, work_power_kw``
+    (``engine_power_kw`` includes the work hydraulics'). Rows after a design has ended are NaN."""
     return run_dynamic(batch, scenario, params, inertias=inertias, dt=dt, backend=backend,
-                       trace=(index,)).traces[batch.names[index]]
+                       trace=(index,), engine_speed_schedule=engine_speed_schedule,
+                       schedule_mapping=schedule_mapping).traces[batch.names[index]]
