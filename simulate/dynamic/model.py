@@ -448,7 +448,9 @@ def make_model(where, interp=np.interp, jit=lambda f: f, search=search_right):
         # Monitoring: what makes a design infeasible, and what ends it.
         trel = where(relief_open, s[S.TREL] + dt, 0.0)
         ttrk = where(ab(err) > p[P.TRKERR], s[S.TTRK] + dt, 0.0)
-        stall = wE1 < p[P.IDLE]
+        # Stalled: more than the droop below low idle (a governor held at low idle, as a
+        # schedule may hold it, sags a little under load without stalling).
+        stall = wE1 < (1.0 - p[P.DROOP]) * p[P.IDLE]
         t_end = t + dt
         ended = stall | (trel > p[P.RELMAX]) | (ttrk > p[P.TRKTIME])
         tcurve_brake = where(brake_curve, Tcurve, Tcurve - Tf)

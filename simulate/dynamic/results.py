@@ -29,7 +29,8 @@ class DynamicRun:
 
 def _reason_text(params: DynamicParams) -> dict:
     return {
-        "engine_stalled": "engine stalled (speed below its low idle)",
+        "engine_stalled": (f"engine stalled (speed more than {100 * params.engine_droop:g} % "
+                           f"below its low idle)"),
         "relief_valve_open": f"relief valve open for more than {params.relief_max_time_s:g} s",
         "cannot_follow_cycle": (f"cannot follow the cycle: speed error above "
                                 f"{params.tracking_error_mps / KMH_TO_MPS:g} km/h for "
