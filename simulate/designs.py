@@ -35,7 +35,8 @@ def design_groups(designs: list[Design], vehicle: str | None = None) -> dict[tup
 
 def simulate_designs(designs: list[Design], catalog, cycle: str, *, vehicle: str | None = None,
                      model: str = "quasistatic", params=None, dt: float | None = None,
-                     traces: bool = False) -> tuple[pd.DataFrame, dict[str, pd.DataFrame]]:
+                     traces: bool = False, control: str | None = None
+                     ) -> tuple[pd.DataFrame, dict[str, pd.DataFrame]]:
     """Score designs on a cycle, each group of (vehicle, engine) on its own scenario.
 
     Parameters
@@ -56,6 +57,14 @@ def simulate_designs(designs: list[Design], catalog, cycle: str, *, vehicle: str
         The dynamic model's step [s] (default: the parameter set's).
     traces : bool
         Also return every design's per-interval trace.
+    control : {"paper", "best-speed", "dp"}, optional
+        Dynamic model only: the engine-speed control whose quasi-static schedule
+        (:func:`pstopt.simulate.control.run_control`) the dynamic model takes as its engine
+        set speed (held over each interval); the results then gain ``control``,
+        ``fuel_kg_quasistatic`` (the quasi-static fuel under the same control) and
+        ``fuel_vs_quasistatic`` (dynamic over quasi-static fuel, minus 1; NaN where the dynamic
+        run ended early). None: each design's
+        constant ``engine_speed_rpm``, as before.
 
     Returns
     -------
@@ -88,12 +97,8 @@ def simulate_designs(designs: list[Design], catalog, cycle: str, *, vehicle: str
         group = [designs[k] for k in rows]
         batch = batch_from_designs(group, catalog)
         if model == "dynamic":
-            from pstopt.simulate.dynamic import DynamicScenario, run_dynamic, unit_inertias
-            scenario = DynamicScenario.build(table, v, e, name=str(cycle))
-            run = run_dynamic(batch, scenario, params,
-                              inertias=unit_inertias(group, catalog), dt=dt,
-                              trace=range(len(group)) if traces else ())
-            results, group_traces = run.results, run.traces
+            results, group_traces = _simulate_dynamic(group, batch, catalog, table, v, e,
+                                                      str(cycle), params, dt, traces, control)
         else:
             from pstopt.simulate.quasistatic import Scenario, simulate_batch, trace
             scenario = Scenario.build(table, v, e, cycle_name=str(cycle))
@@ -112,6 +117,30 @@ def simulate_designs(designs: list[Design], catalog, cycle: str, *, vehicle: str
     results = results.iloc[np.argsort(order, kind="stable")].reset_index(drop=True)
     names = [d.name for d in designs]
     return results, {n: out_traces[n] for n in names if n in out_traces}
+
+
+def _simulate_dynamic(group, batch, catalog, table, v, e, cycle_name, params, dt, traces, control):
+    """One (vehicle, engine) group on the dynamic model, at the designs' constant speed or, with
+    ``control``, at that control's quasi-static engine-speed schedule."""
+    from pstopt.simulate.dynamic import DynamicScenario, run_dynamic, unit_inertias
+
+    scenario = DynamicScenario.build(table, v, e, name=cycle_name)
+    schedule = quasistatic = None
+    if control is not None:
+        from pstopt.simulate.control import ControlSettings, run_control
+        qs = run_control(batch, scenario.quasistatic, control,
+                         settings=ControlSettings.of(catalog))
+        schedule, quasistatic = qs.engine_speed_radps, qs.results["fuel_kg"].to_numpy()
+    run = run_dynamic(batch, scenario, params, inertias=unit_inertias(group, catalog), dt=dt,
+                      trace=range(len(group)) if traces else (), engine_speed_schedule=schedule)
+    results = run.results
+    if control is not None:
+        results.insert(2, "control", control)
+        results["fuel_kg_quasistatic"] = quasistatic
+        # NaN where the dynamic run ended early (its fuel is then only up to the end)
+        results["fuel_vs_quasistatic"] = np.where(results["completed"],
+                                                  results["fuel_kg"] / quasistatic - 1.0, np.nan)
+    return results, run.traces
 
 
 def _simulate_tc(group: list[Design], catalog, table, v, e, cycle_name: str, model: str,

@@ -275,8 +275,7 @@ def test_cli_control_and_design_key(tmp_path, capsys, catalog_copy):
     assert main(["simulate", "--catalog", str(catalog_copy), "--design", "paper-pst"]) == 1
     err = capsys.readouterr().err
     assert "control" in err and "must be one of paper, best-speed, dp" in err
-    assert main(["simulate", "--design", "paper-pst", "--model", "dynamic", "--control", "dp"]) == 1
-    assert "applies to --model quasistatic only" in capsys.readouterr().err
+    # (--model dynamic --control: tests/test_dynamic_schedule.py)
 
 
 def test_control_settings_are_validated(catalog_copy):

@@ -22,10 +22,13 @@ def register(sub) -> None:
     p.add_argument("--catalog", metavar="DIR", help="catalogue folder (default: the embedded one)")
     p.add_argument("--model", choices=["quasistatic", "dynamic"], default="quasistatic", help="simulation model")
     p.add_argument("--control", choices=["paper", "best-speed", "dp"],
-                   help="quasi-static: engine-speed control for every design (default: each design's "
+                   help="engine-speed control for every design (quasi-static default: each design's "
                         "own 'control', else paper): paper = constant engine_speed_rpm (Section 4.4); "
                         "best-speed = least-fuel speed per interval; dp = dynamic programming with "
-                        "the engine's inertia and a speed-rate limit (catalog/control.toml)")
+                        "the engine's inertia and a speed-rate limit (catalog/control.toml). With "
+                        "--model dynamic: the dynamic model takes that control's quasi-static "
+                        "engine-speed schedule as its engine set speed and reports the quasi-static "
+                        "fuel beside its own (fuel_kg_quasistatic, fuel_vs_quasistatic)")
     p.add_argument("--params", metavar="NAME|PATH",
                    help="dynamic model: parameter set (catalog/dynamic/NAME.toml or a file; default 'default')")
     # A string, checked in the handler: a bad step is bad input (one line, exit 1), not a usage error.
@@ -59,9 +62,6 @@ def run(args) -> int:
             if problem:
                 raise InputError(problem)
             dt = float(args.dt)
-        if args.control is not None:
-            raise InputError(Problem("--control", None, None, "applies to --model quasistatic only",
-                                     args.control))
     else:
         for option, value in (("--dt", args.dt), ("--params", args.params)):
             if value is not None:
@@ -76,7 +76,8 @@ def run(args) -> int:
     else:
         results, traces = simulate_designs(designs, catalog, args.cycle, vehicle=args.vehicle,
                                            model=args.model, params=params, dt=dt,
-                                           traces=want_traces)
+                                           traces=want_traces,
+                                           control=args.control if args.model == "dynamic" else None)
     label = "dynamic" if args.model == "dynamic" else "quasi-static"
     if args.trace:
         traces[designs[0].name].to_csv(args.trace, index=False, float_format="%.6g")

@@ -1,0 +1,152 @@
+"""The dynamic model's engine set speed as a schedule per design and cycle interval (issue 10:
+the dynamic verifier takes the quasi-static engine-speed schedule as its engine speed command).
+
+The constant speed of the paper's control is the constant schedule: the same results to the
+last bit. Under a quasi-static ``dp`` schedule the engine follows the schedule and the fuel moves
+with it (the test would fail if the schedule were ignored). The measured agreement over whole
+cycles (and why it is not within 3 % yet: the dynamic model stalls at load steps the schedule
+leaves no torque reserve for) is in the README's dynamic-verifier section.
+
+Short slices (paper-120s, 0-6 s, before the first gear shift) and the compiled loop keep this
+file at a few seconds once the kernel is compiled.
+"""
+
+import json
+
+import numpy as np
+import pytest
+
+from pstopt.catalog import load_catalog
+from pstopt.errors import InputError
+from pstopt.simulate.batch import batch_from_designs
+from pstopt.simulate.control import run_control
+from pstopt.simulate.dynamic import DynamicScenario, run_dynamic, unit_inertias
+from pstopt.simulate.dynamic.inputs import schedule_steps, step_inputs
+from pstopt.units import RPM_TO_RADPS
+
+CAT = load_catalog()
+PARAMS = CAT.dynamic("default")
+DESIGNS = [CAT.design("paper-hst"), CAT.design("paper-pst")]
+
+
+def _scenario(cycle="paper-120s", end_s=6.0):
+    table = CAT.cycle(cycle)
+    table = table[table["time_s"] <= end_s + 1e-9].reset_index(drop=True)
+    return DynamicScenario.build(table, CAT.vehicle("paper-10t"), CAT.engine(DESIGNS[0].engine),
+                                 name=f"{cycle}[0-{end_s:g} s]")
+
+
+@pytest.fixture(scope="module")
+def slice_runs():
+    """paper-hst on paper-120s 0-6 s: quasi-static paper and dp, dynamic at the constant speed
+    and at the dp schedule (held per interval)."""
+    designs = DESIGNS[:1]
+    batch = batch_from_designs(designs, CAT)
+    sc = _scenario()
+    inertias = unit_inertias(designs, CAT)
+    qs = {c: run_control(batch, sc.quasistatic, c) for c in ("paper", "dp")}
+    dyn = {"paper": run_dynamic(batch, sc, PARAMS, inertias=inertias, trace=(0,)),
+           "dp": run_dynamic(batch, sc, PARAMS, inertias=inertias, trace=(0,),
+                             engine_speed_schedule=qs["dp"].engine_speed_radps)}
+    return batch, sc, qs, dyn
+
+
+def test_a_constant_schedule_is_the_constant_speed():
+    """The paper's control through the schedule path: a (n, intervals) schedule of each design's
+    own speed, and one speed per design (n,), give the default run's results exactly."""
+    batch = batch_from_designs(DESIGNS, CAT)
+    sc = _scenario("v-loading-27s", 27.0)
+    inertias = unit_inertias(DESIGNS, CAT)
+    base = run_dynamic(batch, sc, PARAMS, inertias=inertias, trace=(0, 1))
+    full = np.repeat(batch.engine_speed_radps[:, None], len(sc.time_s) - 1, 1)
+    for schedule, mapping in ((full, "hold"), (full, "linear"), (batch.engine_speed_radps, "hold")):
+        run = run_dynamic(batch, sc, PARAMS, inertias=inertias, trace=(0, 1),
+                          engine_speed_schedule=schedule, schedule_mapping=mapping)
+        numeric = [c for c in base.results.columns if base.results[c].dtype.kind in "fi"]
+        np.testing.assert_allclose(run.results[numeric].to_numpy(float),
+                                   base.results[numeric].to_numpy(float), rtol=1e-12, atol=0.0)
+        assert list(run.results["reasons"]) == list(base.results["reasons"])
+        for name, tr in base.traces.items():
+            np.testing.assert_allclose(run.traces[name].to_numpy(float), tr.to_numpy(float),
+                                       rtol=1e-12, atol=0.0)
+    # the set speed in the trace is the design's speed
+    assert np.allclose(base.traces["paper-pst"]["engine_speed_set_rpm"], DESIGNS[1].engine_speed_rpm)
+
+
+def test_the_engine_follows_the_dp_schedule(slice_runs):
+    """Held per interval, the set speed in the trace is the dp schedule itself, and the engine's
+    interval-mean speed follows it: measured 13 rpm RMS, 43 rpm at most (at the load steps of the
+    start), where the constant-speed run is 1300 rpm away."""
+    _, _, qs, dyn = slice_runs
+    schedule = qs["dp"].engine_speed_radps[0] / RPM_TO_RADPS
+    tr = dyn["dp"].traces["paper-hst"]
+    assert dyn["dp"].results["completed"].iloc[0]
+    np.testing.assert_allclose(tr["engine_speed_set_rpm"], schedule, rtol=1e-12)
+    assert schedule.max() - schedule.min() > 20.0          # a schedule that moves
+    assert schedule.mean() < 1000.0                        # far below the paper's 2200 rpm
+    err = tr["engine_speed_rpm"].to_numpy() - schedule
+    assert np.sqrt(np.mean(err ** 2)) < 30.0
+    assert np.abs(err).max() < 100.0
+    const = dyn["paper"].traces["paper-hst"]["engine_speed_rpm"].to_numpy() - schedule
+    assert np.abs(const).min() > 1000.0
+
+
+def test_the_fuel_moves_with_the_schedule(slice_runs):
+    """Dynamic fuel at the dp schedule against the quasi-static dp and paper fuel on the slice:
+    measured 4.93 g against 5.21 g (dp, -5 %: the start's transients weigh on 6 s) and 7.10 g
+    (paper); the dynamic run at the constant speed burns 7.21 g. Ignoring the schedule would
+    give the constant-speed fuel."""
+    _, _, qs, dyn = slice_runs
+    fuel = {k: float(v.results["fuel_kg"].iloc[0]) for k, v in dyn.items()}
+    q = {k: float(v.results["fuel_kg"].iloc[0]) for k, v in qs.items()}
+    assert q["dp"] < 0.8 * q["paper"]                      # the schedule saves fuel ...
+    assert abs(fuel["dp"] / q["dp"] - 1.0) < 0.10          # ... and the dynamic model sees it
+    assert abs(fuel["dp"] - q["dp"]) < 0.25 * abs(fuel["dp"] - q["paper"])
+    assert abs(fuel["paper"] / q["paper"] - 1.0) < 0.03
+
+
+def test_schedule_steps_hold_and_linear():
+    """Hold: each step of interval i reads w_i. Linear: the interval mid times are the knots
+    (a step at a mid time reads w_i; half-way between two, the mean); ends held."""
+    sc = _scenario("paper-120s", 1.0)
+    inp = step_inputs(sc, 0.001)
+    intervals = len(sc.time_s) - 1
+    w = np.arange(intervals, dtype=float)[None, :] * 10.0 + 100.0
+    hold = schedule_steps(w, inp, sc.time_s, "hold")
+    set_hold = w[0, hold.lo] + hold.frac * (w[0, hold.hi] - w[0, hold.lo])
+    np.testing.assert_array_equal(set_hold, w[0, inp.step_interval])
+    lin = schedule_steps(w, inp, sc.time_s, "linear")
+    set_lin = w[0, lin.lo] + lin.frac * (w[0, lin.hi] - w[0, lin.lo])
+    mid = inp.t0 + 0.5 * inp.dt
+    centre = 0.5 * (sc.time_s[1:] + sc.time_s[:-1])
+    np.testing.assert_allclose(set_lin, np.interp(mid, centre, w[0]), rtol=1e-12)
+    with pytest.raises(ValueError):
+        schedule_steps(w, inp, sc.time_s, "cubic")
+
+
+def test_a_bad_schedule_is_bad_input():
+    batch = batch_from_designs(DESIGNS, CAT)
+    sc = _scenario("paper-120s", 1.0)
+    inertias = unit_inertias(DESIGNS, CAT)
+    for bad in (np.full((2, 3), 200.0), np.full((2, len(sc.time_s) - 1), np.nan),
+                np.full((2, len(sc.time_s) - 1), -1.0)):
+        with pytest.raises(InputError, match="engine_speed_schedule"):
+            run_dynamic(batch, sc, PARAMS, inertias=inertias, engine_speed_schedule=bad)
+
+
+def test_cli_dynamic_with_a_control(capsys):
+    """``pstopt simulate --model dynamic --control dp``: the dynamic results at the dp schedule
+    with the quasi-static fuel under dp beside them."""
+    from pstopt.cli import main
+
+    assert main(["simulate", "--design", "paper-pst", "--cycle", "v-loading-27s", "--model",
+                 "dynamic", "--control", "dp", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["control"] == "dp"
+    qs = run_control(batch_from_designs([DESIGNS[1]], CAT),
+                     _scenario("v-loading-27s", 27.0).quasistatic, "dp")
+    assert out["fuel_kg_quasistatic"] == pytest.approx(float(qs.results["fuel_kg"].iloc[0]))
+    if out["completed"]:
+        assert out["fuel_vs_quasistatic"] == pytest.approx(out["fuel_kg"] / out["fuel_kg_quasistatic"] - 1)
+    else:                                     # ended early: no comparison
+        assert out["fuel_vs_quasistatic"] is None or out["fuel_vs_quasistatic"] != out["fuel_vs_quasistatic"]
