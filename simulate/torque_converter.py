@@ -38,6 +38,22 @@ Per design and interval of the cycle, vectorised over ``(designs, steps)``:
 
 Energy balance per point: P_E = P_W + P_brake + L_converter + L_lockup + L_gearbox + L_axle
 + P_work, with L_gearbox = (1 - eta_g) P_T and L_axle = eta_g (1 - eta_a) P_T.
+
+Why ``paper-tc`` is infeasible on two field cycles (measured 2026-12-20):
+
+* ``v-loading-27s`` (first at 9.4 s, engine load 1.012): physics. Reversing to 8 km/h needs
+  range 2 (range 1 ends at 6.5 km/h); accelerating there at 1.1 m/s2 with the 3 t payload asks
+  53 kW at the wheels while the work hydraulics take 15 kW; the open converter at speed ratio
+  0.63 (about 70 % efficient) holds the engine at 2071 rpm and asks 407.5 N m of its 403 N m:
+  88 kW of a 90 kW engine that cannot give more at any speed. A real machine accelerates a
+  little slower there.
+* ``load-carry-90m`` (first at 45.7 s, engine load 1.24): a limit of this model, not of the
+  machine. Slowing to the dump with 26 kW of lifting, the converter needs less than low idle,
+  so the engine is held at 850 rpm (295 N m there, 26 kW) and asked for the lift and the
+  converter's creep torque together (301-365 N m). The engine speed is the converter's alone;
+  an operator raises it for the hydraulics (throttle and brake). To do: the engine at the
+  lowest speed where it carries the converter's torque at that speed plus the hydraulics'
+  (the excess turbine torque to the service brakes, as at low idle).
 """
 
 from __future__ import annotations

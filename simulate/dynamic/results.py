@@ -125,7 +125,6 @@ def trace_frame(scenario: DynamicScenario, inp: StepInputs, tr: np.ndarray, ran_
         "beta2": mean[:, O.B2],
         "dp_bar": mean[:, O.DP] / BAR_TO_PA,
         "engine_speed_rpm": mean[:, O.WE] / RPM_TO_RADPS,
-        "engine_speed_set_rpm": mean[:, O.WSET] / RPM_TO_RADPS,
         "engine_power_kw": (pe + pwork) / 1e3,
         "wheel_power_kw": pw / 1e3,
         "unit2_torque_nm": mean[:, O.T2],
@@ -138,6 +137,7 @@ def trace_frame(scenario: DynamicScenario, inp: StepInputs, tr: np.ndarray, ran_
         "p_b_bar": mean[:, O.PB] / BAR_TO_PA,
         "unit1_torque_nm": mean[:, O.T1],
         "work_power_kw": pwork / 1e3,
+        "engine_speed_set_rpm": mean[:, O.WSET] / RPM_TO_RADPS,
     })
     after = t[1:] > t[0] + ran_s + 1e-9
     df.loc[after, [c for c in df.columns if c not in ("time_s", "speed_cmd_kmh", "gear")]] = np.nan
