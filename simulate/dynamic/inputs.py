@@ -314,6 +314,7 @@ def design_constants(batch: DesignBatch, inertias: UnitInertias, params: Dynamic
     design = pack(D, {
         "D1": batch.displacement1_m3rad, "D2": batch.displacement2_m3rad, **terms,
         "J1": inertias.unit1, "J2": inertias.unit2,
+        "WDES": batch.engine_speed_radps,
         "MAX1": batch.max_speed1_radps, "MAX2": batch.max_speed2_radps,
     }, rows=len(batch))
     GR = np.ascontiguousarray(batch.gear_ratios * np.asarray(batch.axle_ratio)[:, None])

@@ -75,6 +75,7 @@ D = columns("Design", """
     CV2, CF2, CH2, CS2, CB2  Unit 2's Wilson terms
     J1     Unit 1 rotating-group inertia [kg m^2]
     J2     Unit 2 rotating-group inertia [kg m^2]
+    WDES   the design's own (constant) engine speed engine_speed_rpm [rad/s]
     MAX1   Unit 1 maximum speed [rad/s]
     MAX2   Unit 2 maximum speed [rad/s]
 """)

@@ -238,8 +238,9 @@ def make_model(where, interp=np.interp, jit=lambda f: f, search=search_right):
         ``fuel`` holds the engine's fuel map (:func:`pstopt.simulate.fuel.table_arrays`), used
         where ``p[P.MAP]`` says so. ``wref`` is the engine set speed of this step [rad/s] (the
         design's constant speed, or its engine-speed schedule at this step,
-        :func:`.inputs.schedule_steps`): the PID's setpoint, and the reference of the engine
-        overspeed that calls the service brakes and of the droop that flags an overload."""
+        :func:`.inputs.schedule_steps`): the PID's setpoint and the reference of the droop that
+        flags an overload; the engine overspeed that calls the service brakes is counted from
+        the larger of it and the design's own speed."""
         dt = p[P.DT]
         r = p[P.R]
         live = s[S.ALIVE]
@@ -307,7 +308,10 @@ def make_model(where, interp=np.interp, jit=lambda f: f, search=search_right):
         # engine_overspeed_start above its set speed, fully at engine_overspeed_full; and they
         # help when the vehicle is too fast with the displacement command already at zero.
         excess = where(vstar <= 0.0, mx(v - vc - p[P.BDB], 0.0), 0.0)
-        over = (wE / wref - 1.0 - p[P.EOS0]) / (p[P.EOS1] - p[P.EOS0])
+        # Under a schedule below the design's own speed the engine may be driven up to that
+        # speed before the service brakes take over: an engine above a falling set speed is
+        # slowing down (by friction alone at most k_f omega / J), not being overrun.
+        over = (wE / mx(wref, d[D.WDES]) - 1.0 - p[P.EOS0]) / (p[P.EOS1] - p[P.EOS0])
         overspeed = where(s[S.FDRIVE] < 0.0, mx(mn(over, 1.0), 0.0), 0.0)
         Fb = mn(p[P.BFB] * mass * excess + overspeed * p[P.BMAX] * mass * g, p[P.BMAX] * mass * g)
         Fb = where(hold, mx(Fb, p[P.HOLD] * mass * g), Fb)
