@@ -22,6 +22,10 @@ Per design and interval of the cycle, vectorised over ``(designs, steps)``:
   speed (light load, standstill, braking) the engine runs at low idle and the converter delivers
   the creep torque of the characteristic at nu = w_T / w_idle, more than the demand: the service
   brakes take the excess (``brake_energy_kj``; at standstill in gear the converter stalls at idle);
+* **work hydraulics**: where the engine at that speed cannot carry the pump torque and the
+  work hydraulics' P_work / w_E (at low idle while lifting, say), it runs at the lowest faster
+  speed that can (:func:`_raised_for_work`: the operator's throttle); the open converter then
+  gives more turbine torque than the demand and the service brakes take the excess;
 * **lock-up** (converters with a ``[lockup]`` table): in ranges from its ``min_gear``, where the
   open converter would run at nu >= the lock-up speed ratio and the turbine turns at least at low
   idle, the clutch closes: w_E = w_T, T_E = T_T / eta_lockup;
@@ -47,13 +51,12 @@ Why ``paper-tc`` is infeasible on two field cycles (measured 2026-12-20):
   0.63 (about 70 % efficient) holds the engine at 2071 rpm and asks 407.5 N m of its 403 N m:
   88 kW of a 90 kW engine that cannot give more at any speed. A real machine accelerates a
   little slower there.
-* ``load-carry-90m`` (first at 45.7 s, engine load 1.24): a limit of this model, not of the
-  machine. Slowing to the dump with 26 kW of lifting, the converter needs less than low idle,
-  so the engine is held at 850 rpm (295 N m there, 26 kW) and asked for the lift and the
-  converter's creep torque together (301-365 N m). The engine speed is the converter's alone;
-  an operator raises it for the hydraulics (throttle and brake). To do: the engine at the
-  lowest speed where it carries the converter's torque at that speed plus the hydraulics'
-  (the excess turbine torque to the service brakes, as at low idle).
+* ``load-carry-90m`` (first at 45.7 s, engine load 1.24, before the governor was raised for
+  the work hydraulics): a limit of the model, not of the machine. Slowing to the dump with
+  26 kW of lifting, the converter needs less than low idle, so the engine was held at 850 rpm
+  (295 N m there, 26 kW) and asked for the lift and the converter's creep torque together
+  (301-365 N m). Now the engine runs faster there (the bullet *work hydraulics* above): feasible,
+  fuel 0.09470 -> 0.09497 kg, brakes 163.8 -> 165.7 kJ, engine load at most 0.9998.
 """
 
 from __future__ import annotations
@@ -73,6 +76,9 @@ TC_ARCHITECTURE = "tc-powershift"
 GRID_POINTS = 4001
 #: Designs per numpy chunk.
 CHUNK = 256
+#: Engine speeds tried, converter speed to high idle, where the governor is raised for the work
+#: hydraulics (:func:`_raised_for_work`; 401: under 5 rpm apart on the paper engine).
+GOVERNOR_GRID_POINTS = 401
 #: Instants with less engine power are left out of the peak efficiency, as in quasistatic. [W]
 PEAK_EFFICIENCY_MIN_POWER_W = 1.0e3
 #: Losses of a tc-powershift design, in the order of :func:`evaluate_points`' ``losses_w``.
@@ -224,6 +230,9 @@ def evaluate_points(batch: TcBatch, scenario, rows) -> dict:
     nu = np.where(locked, 1.0, nu)
     work = np.asarray(getattr(load, "work_power_w", 0.0), float)
     work = np.broadcast_to(work[None, :] if work.ndim else work, w_e.shape)
+    # The governor raised for the work hydraulics: where the engine at the converter's speed
+    # cannot carry the converter's and the hydraulics' torque, the lowest faster speed that can.
+    w_e, t_p, t_t, nu = _raised_for_work(tc, scenario, w_e, t_p, t_t, nu, locked, w_t, work)
     t_e = t_p + work / w_e
     p_e, p_pump, p_t = t_e * w_e, t_p * w_e, t_t * w_t
     delivered = t_t * ratio * eta_g * eta_a
@@ -244,6 +253,40 @@ def evaluate_points(batch: TcBatch, scenario, rows) -> dict:
                 wheel_power_w=delivered * w_w, brake_power_w=(delivered - demand) * w_w,
                 fuel_rate_kgps=rate, engine_load_fraction=load_fraction, losses_w=losses,
                 flags=flags)
+
+
+def _raised_for_work(tc: ConverterCurves, scenario, w_e, t_p, t_t, nu, locked, w_t, work):
+    """Engine speed, pump and turbine torque and speed ratio where the engine is raised for the
+    work hydraulics (``evaluate_points``): at each open-converter point whose engine torque
+    T_P + P_work / w_E exceeds the full-load curve, the lowest speed of a grid from the
+    converter's speed to high idle (:data:`GOVERNOR_GRID_POINTS`) at which the engine carries
+    the converter at that speed, T_P = s MP(nu) (w / w_ref)^2 with nu = w_T / w (at most nu_0),
+    plus the hydraulics; the turbine then gives mu(nu) T_P, more than the demand, and the
+    service brakes take the excess (the operator's throttle and brake). Points no grid speed
+    helps keep the converter's speed (and stay infeasible)."""
+    over = ~locked & (t_p + work / w_e > scenario.max_engine_torque(w_e))
+    if not over.any():
+        return w_e, t_p, t_t, nu
+    e = scenario.engine
+    rows = np.nonzero(over)
+    w0, wt, pw = w_e[rows], w_t[rows], work[rows]
+    high = e.high_idle_rpm * RPM_TO_RADPS
+    frac = np.linspace(0.0, 1.0, GOVERNOR_GRID_POINTS)
+    w = w0[:, None] + (high - w0[:, None]) * frac[None, :]          # (points, grid)
+    nu_w = np.minimum(wt[:, None] / w, tc.nu_0)
+    pump = tc.pump_torque(nu_w, w)
+    ok = pump + pw[:, None] / w <= scenario.max_engine_torque(w)
+    found = ok.any(1)
+    pick = ok.argmax(1)
+    take = lambda a: np.take_along_axis(a, pick[:, None], 1)[:, 0]  # noqa: E731
+    w_e, t_p, t_t, nu = (np.array(a, float) for a in (w_e, t_p, t_t, nu))
+    sel = tuple(r[found] for r in rows)
+    nu_new = take(nu_w)[found]
+    w_e[sel] = take(w)[found]
+    t_p[sel] = take(pump)[found]
+    t_t[sel] = tc.torque_ratio(nu_new) * t_p[sel]
+    nu[sel] = nu_new
+    return w_e, t_p, t_t, nu
 
 
 def reduce_points(points: dict, dt: np.ndarray):

@@ -200,9 +200,37 @@ def test_lockup_saves_energy_on_the_paper_cycle(catalog):
 
 # --- energy balance, work hydraulics, results ------------------------------------------------
 
+def test_engine_is_raised_for_the_work_hydraulics(catalog):
+    """load-carry-90m at 45.7-47 s: slowing to the dump while lifting at 26 kW. At low idle the
+    engine gives 295 N m (26 kW) and cannot carry the lift and the converter's creep torque
+    (measured before: load 1.24); the governor is raised to the lowest speed where it can, by
+    hand: the pump torque there from the capacity relation at nu = w_T / w_E, plus 26 kW / w_E,
+    on the full-load curve. The excess turbine torque goes to the brakes."""
+    scenario = scenario_on(catalog, "load-carry-90m")
+    batch = tc_batch([catalog.design("paper-tc")], catalog)
+    pts = {k: v[0] for k, v in evaluate_points(batch, scenario, slice(0, 1)).items()}
+    t = scenario.load.time_s
+    at = (t > 45.6) & (t < 47.0)
+    w = pts["engine_speed_radps"][at]
+    assert (w > 850 * RPM + 1.0).all()
+    assert (pts["engine_load_fraction"][at] <= 1.0 + 1e-12).all()
+    tc = batch.converters[0]
+    nu = np.minimum(pts["turbine_speed_radps"][at] / w, tc.nu_0)
+    hand = tc.pump_torque(nu, w) + scenario.load.work_power_w[at] / w
+    np.testing.assert_allclose(pts["engine_torque_nm"][at], hand, rtol=1e-12)
+    # the lowest such speed, to the grid's spacing: 1 % slower is over the curve
+    slower = 0.99 * w
+    nu_s = np.minimum(pts["turbine_speed_radps"][at] / slower, tc.nu_0)
+    over = (tc.pump_torque(nu_s, slower) + scenario.load.work_power_w[at] / slower
+            > scenario.max_engine_torque(slower))
+    assert over.all()
+    assert (pts["brake_power_w"][at] > 0.0).all()
+    r = simulate_tc(batch, scenario)
+    assert bool(r["feasible"][0]) and r["max_engine_load"][0] <= 1.0
+
 @pytest.mark.parametrize("cycle", ["paper-120s", "short-loading-40s"])
 @pytest.mark.parametrize("tc_name", ["vecto-serial-90kw", "vecto-serial-90kw-lockup"])
-@pytest.mark.parametrize("work_kw", [0.0, 15.0])
+@pytest.mark.parametrize("work_kw", [0.0, 15.0, 40.0])
 def test_energy_balance_per_point(catalog, cycle, tc_name, work_kw):
     """P_E = P_wheel delivered + L_converter + L_lockup + L_gearbox + L_axle + P_work at every
     point; delivered = demanded + braked; the engine never below low idle."""
