@@ -29,7 +29,8 @@ class DynamicRun:
 
 def _reason_text(params: DynamicParams) -> dict:
     return {
-        "engine_stalled": "engine stalled (speed below its low idle)",
+        "engine_stalled": (f"engine stalled (speed more than {100 * params.engine_droop:g} % "
+                           f"below its low idle)"),
         "relief_valve_open": f"relief valve open for more than {params.relief_max_time_s:g} s",
         "cannot_follow_cycle": (f"cannot follow the cycle: speed error above "
                                 f"{params.tracking_error_mps / KMH_TO_MPS:g} km/h for "
@@ -140,6 +141,7 @@ def trace_frame(scenario: DynamicScenario, inp: StepInputs, tr: np.ndarray, ran_
         "p_b_bar": mean[:, O.PB] / BAR_TO_PA,
         "unit1_torque_nm": mean[:, O.T1],
         "work_power_kw": pwork / 1e3,
+        "engine_speed_set_rpm": mean[:, O.WSET] / RPM_TO_RADPS,
     })
     after = t[1:] > t[0] + ran_s + 1e-9
     df.loc[after, [c for c in df.columns if c not in ("time_s", "speed_cmd_kmh", "gear")]] = np.nan
