@@ -676,7 +676,8 @@ def fuel_section(data: ReportData) -> tuple[Section, pd.DataFrame]:
            "today's machine, a torque converter and a four-range powershift gearbox: its "
            "engine speed follows the converter ('converter'). An infeasible design's fuel is "
            "what it burns where it runs; it does not follow the cycle within its limits.")
-    s.table(wide)
+    s.table(wide.map(lambda v: "-" if isinstance(v, float) and not math.isfinite(v)
+                     else _fmt(v)))   # 4 significant digits, "-" where not computed
     return s, table
 
 
