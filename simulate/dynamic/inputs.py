@@ -13,7 +13,6 @@ import pandas as pd
 
 from pstopt.domain import DesignBatch, DynamicParams, Engine, Vehicle
 from pstopt.errors import InputError, Problem
-from pstopt.kinematics import on_planetary, shaft_speeds
 from pstopt.simulate.dynamic.layout import A, A_FIRST, D, K, P, S, U, WILSON_TERMS, pack
 from pstopt.simulate.dynamic.model import make_model
 from pstopt.simulate.losses import wilson_terms
@@ -338,39 +337,25 @@ def design_kinematics(batch: DesignBatch, inertias: UnitInertias, params: Dynami
     The units' speed coefficients and the efficiency placement are the batch's (as the
     quasi-static engine's: split gear efficiency where a unit sits behind its gear, the
     planetary's to the power of the planetaries its engine share passes); the planetary member
-    a unit hangs on (its speed from :func:`pstopt.kinematics.shaft_speeds`) spins with the
-    member inertia ``ring_kgm2``; members tied to the engine or output shaft are in those
+    a unit hangs on (its speed coefficients the batch's, :func:`pstopt.kinematics.batch_kinematics`)
+    spins with the member inertia ``ring_kgm2``; members tied to the engine or output shaft are in those
     shafts' inertias.
     """
     n, G = batch.speed_coefficients.shape[:2]
     coef = batch.speed_coefficients
     link = np.asarray(batch.link_gear, bool)
     eta_split = np.array([driveline.split_gear_1, driveline.split_gear_2])
-    member = np.zeros((n, G, 4))            # MA1, MB1, MA2, MB2
-    has = np.zeros((n, G, 2))
+    member = batch.member_speed_coefficients          # MA1, MB1, MA2, MB2 (batch_kinematics)
+    has = batch.member_carries.astype(float)
     mode = np.zeros((n, G))
     arch = _architectures(batch, inertias)
-    ratio_arrays = {"planetary_ratio": batch.planetary_ratio, "planetary_ratio_2": batch.planetary_ratio_2,
-                    "split_ratio_1": batch.split_ratio_1, "split_ratio_2": batch.split_ratio_2}
     groups: dict[str, list[int]] = {}
     for j, name in enumerate(batch.architecture):   # grouping designs, not simulating
         groups.setdefault(name, []).append(j)
     for name, rows in groups.items():
-        a, rows = arch[name], np.asarray(rows)
-        layouts = [a.layout(g) for g in range(G)]
+        layouts = [arch[name].layout(g) for g in range(G)]
         for g, lay in enumerate(layouts):
-            mode[rows, g] = next(i for i, other in enumerate(layouts) if other == lay)
-            shafts = [link_.shaft for link_ in (lay.unit1, lay.unit2)]
-            if not any(on_planetary(link_) for link_ in (lay.unit1, lay.unit2)):
-                continue
-            values = {k: np.asarray(v, float)[rows] for k, v in ratio_arrays.items()}
-            speeds = shaft_speeds(lay, values)
-            for u, link_ in enumerate((lay.unit1, lay.unit2)):
-                if on_planetary(link_) and not (u == 1 and shafts[0] == shafts[1]):
-                    am, bm = speeds[link_.shaft]
-                    member[rows, g, 2 * u] = am
-                    member[rows, g, 2 * u + 1] = bm
-                    has[rows, g, u] = 1.0
+            mode[np.asarray(rows), g] = next(i for i, other in enumerate(layouts) if other == lay)
     ka1, kb1, ka2, kb2 = (coef[..., c] for c in range(4))
     return _pack_kinematics(ka1, kb1, ka2, kb2, member, has, params, link, eta_split, driveline,
                             batch, mode)
