@@ -100,10 +100,11 @@ def test_paper_designs_keep_their_recorded_dynamic_energies(results):
     """The paper's designs through the general description of every architecture (mass matrix
     from the kinematic coefficients, the torque map, the generalised command) give what the
     paper-only model gave: 4771.508 kJ (HST) and 4396.541 kJ (PST), equal to 1e-13 when the
-    general path replaced it."""
-    assert results.loc["paper-hst", "engine_energy_kj"] == pytest.approx(4771.50814, rel=1e-8)
-    assert results.loc["paper-pst", "engine_energy_kj"] == pytest.approx(4396.54127, rel=1e-8)
-    assert results.loc["paper-pst", "loss_planetary_kj"] == pytest.approx(88.1024752, rel=1e-7)
+    general path replaced it. With the stiffer engine governor of 2026-12-20 (kp 0.16, ki 1.0
+    against 0.04, 0.3) they are 4771.404 and 4393.006 kJ."""
+    assert results.loc["paper-hst", "engine_energy_kj"] == pytest.approx(4771.40404, rel=1e-8)
+    assert results.loc["paper-pst", "engine_energy_kj"] == pytest.approx(4393.00630, rel=1e-8)
+    assert results.loc["paper-pst", "loss_planetary_kj"] == pytest.approx(87.9743290, rel=1e-7)
 
 
 def test_fuel_from_the_map_within_1_percent_of_quasistatic(results, quasistatic):

@@ -471,7 +471,7 @@ def test_a_small_seeded_study_finds_a_pst_saving_over_5_percent_in_both_models(s
     search (seed 3, 96 trials, three batches) finds designs that drive past the low gear's full
     mechanical point: the best feasible one uses over 5 % less engine energy than paper-pst in
     the quasi-static scorer and, re-run, saves in the dynamic model too, which it follows within
-    every limit (there by less: see below). (Seeds 1-5 gave 6.2-6.9 % after 96 trials.)"""
+    every limit. (Seeds 1-5 gave 6.2-6.9 % after 96 trials before 2026-12-20.)"""
     from pstopt.simulate.dynamic import DynamicScenario, run_dynamic, unit_inertias
 
     cat = load_catalog()
@@ -513,13 +513,11 @@ def test_a_small_seeded_study_finds_a_pst_saving_over_5_percent_in_both_models(s
     dyn = run_dynamic(batch, dyn_scenario, cat.dynamic("default"),
                       inertias=unit_inertias(designs, cat)).results.set_index("name")
     saving = 1 - dyn["engine_energy_kj"] / dyn.loc["paper-pst", "engine_energy_kj"]
-    # Since the quasi-static scorer counts the rotating parts (2026-12-20) seed 3 lands on
-    # designs that the dynamic model brakes differently: in the 40 -> 0 km/h deceleration in
-    # gear 2 its service brakes take 60-110 kJ (quasi-static: none) while the engine still
-    # drives, 3.7-4.7 % more engine energy; measured savings there 2.1-3.7 %. Known and open
-    # (closing note of 2026-12-20); the dynamic saving asked here is therefore 2.5 %.
+    # (Seed 3's best designs keep Unit 2 near centre cruising in gear 2; with the engine
+    # governor of before 2026-12-20, kp 0.04, the dynamic model rang there at +-55 rpm and
+    # spent 3.7-4.7 % more than quasi-static; now 0.1-0.5 %.)
     good = [d.name for d, (_, row) in zip(found, top.iterrows())
-            if dyn.loc[d.name, "feasible"] and saving[d.name] > 0.025
+            if dyn.loc[d.name, "feasible"] and saving[d.name] > 0.05
             and 1 - row["engine_energy_kj"] / paper_kj > 0.05 and row["ring_reversed_s"] > 10.0]
     assert good, (dyn[["feasible", "reasons", "engine_energy_kj"]].to_string(),
                   top[["engine_energy_kj", "ring_reversed_s"]].to_string())
