@@ -243,6 +243,10 @@ def fraction(value) -> str | None:
     return None if 0 < value <= 1 else "must be in (0, 1]"
 
 
+def at_most_below_one(value) -> str | None:
+    return None if 0 <= value < 1 else "must be in [0, 1)"
+
+
 def unit_interval(value) -> str | None:
     return None if 0 <= value <= 1 else "must be in [0, 1]"
 
@@ -607,6 +611,9 @@ CONTROL = TomlSpec(
                                        positive),
         "max_speed_rate_rpm_per_s": _number("fastest engine speed change dp control allows "
                                             "[rpm/s]", positive),
+        "full_load_reserve": Key("number", "torque reserve best-speed and dp keep below the "
+                                 "full-load curve where the cycle allows [-]", required=False,
+                                 checks=(at_most_below_one,)),
     },
     rules=(below("fine_speed_step_rpm", "speed_step_rpm"),),
 )
@@ -640,6 +647,13 @@ DYNAMIC = TomlSpec(
             "unit2_time_constant_s": _number("t_2, Unit 2 swash plate lag [s]", positive),
             "max_unit2_pumping": _number("largest over-centre displacement of Unit 2 [-]",
                                          unit_interval),
+            "anti_stall_droop_start": _number("engine speed droop below its set speed where the "
+                                              "anti-stall limiter starts to cut the output speed "
+                                              "command [-]", unit_interval),
+            "anti_stall_droop_full": _number("droop where the command is cut to its floor [-]",
+                                             unit_interval),
+            "anti_stall_floor": _number("the cut command's floor, this fraction below the "
+                                        "vehicle's speed [-]", unit_interval),
         }),
         "gearbox": _table("two-stage gearbox", {
             "shift_time_s": _number("torque interruption of a gear shift [s]", non_negative),
@@ -689,7 +703,8 @@ DYNAMIC = TomlSpec(
         }),
     },
     rules=(below("circuit.charge_pressure_bar", "circuit.relief_pressure_bar"),
-           below("brakes.engine_overspeed_start", "brakes.engine_overspeed_full")),
+           below("brakes.engine_overspeed_start", "brakes.engine_overspeed_full"),
+           below("speed_controller.anti_stall_droop_start", "speed_controller.anti_stall_droop_full")),
 )
 
 

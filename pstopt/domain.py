@@ -292,6 +292,9 @@ class DynamicParams:
     unit1_time_constant_s: float  # t_1
     unit2_time_constant_s: float  # t_2
     max_unit2_pumping: float      # [-]
+    anti_stall_start: float       # engine droop below its set speed where the speed command starts to fall [-]
+    anti_stall_full: float        # droop where it has fallen to its floor [-]
+    anti_stall_floor: float       # the floor: this fraction below the vehicle's speed [-]
     # gearbox
     shift_time_s: float
     # brakes

@@ -75,11 +75,13 @@ RATE_SLACK = 1e-9
 @dataclass(frozen=True)
 class ControlSettings:
     """``catalog/control.toml``: candidate-speed spacing [rpm], the finer spacing it is checked
-    against [rpm], and dp's speed-rate limit [rpm/s]."""
+    against [rpm], dp's speed-rate limit [rpm/s], and the torque reserve best-speed and dp keep
+    below the full-load curve where they can (:func:`with_reserve`) [-]."""
 
     speed_step_rpm: float
     fine_speed_step_rpm: float
     max_speed_rate_rpm_per_s: float
+    full_load_reserve: float = 0.0
     source: str = ""
 
     @classmethod
@@ -259,6 +261,22 @@ def _compiled_candidates(batch, scenario, speeds):
     return Candidates(speeds, fuel[:, :, spread], torque[:, :, spread],
                       np.broadcast_to(max_torque[:, :, None], fuel.shape[:2] + (T,)),
                       admissible[:, :, spread])
+
+
+def with_reserve(c: Candidates, reserve: float) -> Candidates:
+    """The candidates with a torque reserve: at each interval only the speeds where the engine
+    torque is within ``(1 - reserve)`` of the full-load curve T_E,100%(w) (Eq. 13) count as
+    admissible, with the speed-up torque of dp held within that curve too; where no candidate
+    of an interval has the reserve, the ones within the curve itself stay admissible (so a
+    design feasible without the reserve stays feasible, and where the cycle needs the engine's
+    full torque, it gets it). ``reserve = 0``: ``c`` itself."""
+    if reserve <= 0.0:
+        return c
+    derated = c.max_torque_nm * (1.0 - reserve)
+    kept = c.admissible & (c.engine_torque_nm <= derated)
+    some = kept.any(1, keepdims=True)
+    return Candidates(c.speeds, c.fuel_rate_kgps, c.engine_torque_nm,
+                      np.where(some, derated, c.max_torque_nm), np.where(some, kept, c.admissible))
 
 
 def best_speed_choice(c: Candidates) -> np.ndarray:
@@ -516,11 +534,12 @@ def run_control(batch: DesignBatch, scenario: Scenario, control: str = "best-spe
         res["mean_engine_speed_rpm"] = batch.engine_speed_radps / RPM_TO_RADPS
         return ControlRun(res, schedule, control)
     grid = speed_grid(scenario.engine, settings.speed_step_rpm) if speeds is None else speeds
-    cand = evaluate_candidates(batch, scenario, candidate_speeds(batch, grid), chunk, backend)
+    raw = evaluate_candidates(batch, scenario, candidate_speeds(batch, grid), chunk, backend)
+    cand = with_reserve(raw, settings.full_load_reserve)
     dt = load.dt_s
     own = np.full((n, T), cand.speeds.shape[1] - 1)
     best = best_speed_choice(cand)
-    fuel = {"paper": chosen_fuel_kg(cand, own, dt), "best-speed": chosen_fuel_kg(cand, best, dt)}
+    fuel = {"paper": chosen_fuel_kg(raw, own, dt), "best-speed": chosen_fuel_kg(cand, best, dt)}
     choice = best
     if control == "dp":
         choice, _ = dp_choice(cand, scenario, settings.max_speed_rate_rpm_per_s * RPM_TO_RADPS)

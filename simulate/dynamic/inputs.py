@@ -397,6 +397,8 @@ def shared_parameters(params: DynamicParams, scenario: DynamicScenario, dt: floa
         "EKP": params.engine_kp, "EKI": params.engine_ki, "EKD": params.engine_kd,
         "ETD": params.engine_derivative_filter_s, "EAW": params.engine_anti_windup_s,
         "SKP": params.speed_kp, "SKI": params.speed_ki, "B2MAX": params.max_unit2_pumping,
+        "AS0": params.anti_stall_start, "AS1": params.anti_stall_full,
+        "AS2": params.anti_stall_floor,
         "HOLD": params.brake_hold_fraction, "BMAX": params.brake_max_fraction,
         "BFB": params.brake_feedback_per_s, "BDB": params.brake_deadband_mps,
         "VSTOP": params.standstill_speed_mps,
@@ -452,5 +454,5 @@ def initial_state(design: np.ndarray, kin0: np.ndarray, shared: np.ndarray, xp, 
         "TREL": 0.0, "TTRK": 0.0, "ALIVE": 1.0, "FDRIVE": 0.0, "SLIP": 0.0,
     }, rows=n)
     first_times = {name: -1.0 for name in A._fields[A_FIRST:]}
-    acc = pack(A, {"MINWE": np.inf, "MINP": np.inf, **first_times}, rows=n, fill=0.0)
+    acc = pack(A, {"MINWE": np.inf, "MINP": np.inf, "ASMIN": 1.0, **first_times}, rows=n, fill=0.0)
     return state, acc

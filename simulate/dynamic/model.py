@@ -429,9 +429,18 @@ def make_model(where, interp=np.interp, jit=lambda f: f, search=search_right):
         relief_open = (QrA > 0.0) | (QrB > 0.0)
 
         # Speed controller, Fig. 6, with the sequential selection S_beta (generalised: :func:`command`).
-        vpos = mx(vstar, 0.0)
+        # Anti-stall (engine-speed droop) limiter: with the engine more than AS0 below its set
+        # speed, the output speed command falls in proportion, to zero at AS1, so the
+        # displacements unload the engine (a machine controller's underspeed / load-limiting
+        # control); the speed integrator holds meanwhile. Not during a shift (the gearbox open).
+        w_cut0 = mx(wref * (1.0 - p[P.AS1]), (1.0 - p[P.DROOP]) * p[P.IDLE])
+        w_cut1 = mx(wref * (1.0 - p[P.AS0]), p[P.IDLE])
+        fas = mx(mn((wE - w_cut0) / (w_cut1 - w_cut0), 1.0), 0.0)
+        vfloor = v * (1.0 - p[P.AS2])
+        cut = (fas < 1.0) & (vstar > vfloor) & lnot(free)
+        vpos = where(cut, mx(vfloor + fas * (vstar - vfloor), 0.0), mx(vstar, 0.0))
         b1c, b2c, limited = command(k, d, p, wE, G * vpos / r)
-        sat_hi = limited
+        sat_hi = limited | cut
         sat_lo = vstar < 0.0
         block = (sat_hi & (err > 0.0)) | (sat_lo & (err < 0.0)) | free
         xi1 = where(reset, 0.0, s[S.XI] + where(block, 0.0, p[P.SKI] * err * dt))
@@ -499,6 +508,8 @@ def make_model(where, interp=np.interp, jit=lambda f: f, search=search_right):
         a[A.MINWE] = where(on, mn(a[A.MINWE], wE1), a[A.MINWE])
         a[A.MINP] = where(on, mn(a[A.MINP], mn(nA, nB)), a[A.MINP])
         a[A.RELT] += h * where(relief_open, 1.0, 0.0)
+        a[A.ASTIME] += h * where(cut, 1.0, 0.0)
+        a[A.ASMIN] = where(on & cut, mn(a[A.ASMIN], fas), a[A.ASMIN])
         beyond = ((ka1 * w1 < 0.0) & (kb1 != 0.0)) | ((ka2 * w2 < 0.0) & (kb2 != 0.0))
         a[A.RINGREV] += h * where(beyond, 1.0, 0.0)  # beyond a mechanical point
         a[A.TIME] += h

@@ -104,6 +104,8 @@ def results_frame(batch: DesignBatch, scenario: DynamicScenario, params: Dynamic
     # most of the residual: the explicit unit torque against the implicit flow (its sign opposite)
     df["numerical_mismatch_kj"] = acc[:, A.MISMATCH] * kj
     df["relief_open_s"] = acc[:, A.RELT]
+    df["anti_stall_s"] = acc[:, A.ASTIME]
+    df["anti_stall_min"] = acc[:, A.ASMIN]
     df["min_engine_speed_rpm"] = acc[:, A.MINWE] / RPM_TO_RADPS
     df["min_line_pressure_bar"] = acc[:, A.MINP] / BAR_TO_PA
     df["end_time_s"] = scenario.time_s[0] + acc[:, A.TIME]
