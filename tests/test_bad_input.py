@@ -221,6 +221,12 @@ EDITS = {
                          "engine_controller.ki_per_rad: must be a number (found nan)"),
     ("dynamic", "out of range"): (DYNAMIC, "bulk_modulus_pa = 1.0e9", "bulk_modulus_pa = 0",
                                   "circuit.bulk_modulus_pa: must be > 0 (found 0)"),
+    ("dynamic", "anti-stall out of order"): (DYNAMIC, "anti_stall_droop_start = 0.035",
+                                             "anti_stall_droop_start = 0.2",
+                                             "speed_controller.anti_stall_droop_start: must be < "
+                                             "speed_controller.anti_stall_droop_full (0.08) (found 0.2)"),
+    ("dynamic", "anti-stall out of range"): (DYNAMIC, "anti_stall_floor = 0.1 ", "anti_stall_floor = 1.5 ",
+                                             "speed_controller.anti_stall_floor: must be in [0, 1] (found 1.5)"),
     ("dynamic", "duplicate"): (DYNAMIC, "ki_per_rad = 0.3 ", "kp_per_radps = 0.3 ",
                                "not valid TOML: Cannot overwrite a value"),
     ("study", "wrong type"): (STUDY, "trials = 400", 'trials = "many"',

@@ -289,6 +289,32 @@ def test_control_settings_are_validated(catalog_copy):
     assert C.ControlSettings.of(load_catalog(catalog_copy)) == SETTINGS
 
 
+def test_the_torque_reserve_is_validated(catalog_copy):
+    from pstopt.errors import InputError
+
+    path = catalog_copy / "control.toml"
+    text = path.read_text()
+    assert "full_load_reserve = 0.15" in text
+    path.write_text(text.replace("full_load_reserve = 0.15", "full_load_reserve = 1.0"))
+    with pytest.raises(InputError, match="control.toml.*full_load_reserve.*must be in \\[0, 1\\)"):
+        load_catalog(catalog_copy)
+
+
+def test_the_reserve_keeps_the_speeds_with_one_and_falls_back_where_none_has():
+    """By hand, two intervals of three candidate speeds (full-load torque 100 N m): with a 15 %
+    reserve, interval 0 (torques 80, 90, 95) keeps only the 80 N m speed; in interval 1 (90, 95,
+    120) none has the reserve, so the two within the curve stay admissible, the limit the curve."""
+    sp = np.array([[100.0, 150.0, 200.0]])
+    torque = np.array([[[80.0, 90.0], [90.0, 95.0], [95.0, 120.0]]])      # (n, K, T)
+    full = np.full_like(torque, 100.0)
+    cand = C.Candidates(sp, np.ones_like(torque), torque, full, torque <= full)
+    out = C.with_reserve(cand, 0.15)
+    np.testing.assert_array_equal(out.admissible[0], [[True, True], [False, True], [False, False]])
+    np.testing.assert_allclose(out.max_torque_nm[0, :, 0], 85.0)
+    np.testing.assert_allclose(out.max_torque_nm[0, :, 1], 100.0)
+    assert C.with_reserve(cand, 0.0) is cand
+
+
 def test_the_kernel_scores_a_schedule_as_the_numpy_reference():
     """An engine-speed schedule (random speeds per interval between idle and rated) scored by
     the compiled kernel and by the numpy path: the same results and engine torques."""

@@ -358,9 +358,11 @@ def _run_one(design, t_end=120.0, params=PARAMS, **limits):
 
 
 def _stalling_engine():
-    """The HST with its engine set to 1200 rpm cannot drive the acceleration: it stalls, having
-    drooped at full throttle first (measured 7.21 s, stalled at 7.27 s)."""
-    row, _, _ = _run_one(replace(PAPER[0], engine_speed_rpm=1200.0))
+    """The HST with its engine set to 1200 rpm cannot drive the acceleration: without the
+    anti-stall limiter (it only acts below low idle here) it stalls, having drooped at full
+    throttle first (measured 7.21 s, stalled at 7.27 s; the limiter keeps it running)."""
+    no_limiter = replace(PARAMS, anti_stall_start=0.98, anti_stall_full=0.99)
+    row, _, _ = _run_one(replace(PAPER[0], engine_speed_rpm=1200.0), params=no_limiter)
     assert row["min_engine_speed_rpm"] < ENGINE.low_idle_rpm
     assert first_times(row)["engine_overloaded"] <= first_times(row)["engine_stalled"] < 20.0
     return row
@@ -403,8 +405,11 @@ def _unit2_limit_below_shift_speed():
 def _low_engine_speed():
     """The HST with its engine at 1850 rpm: in the quasi-static engine its torque demand passes
     the full-load curve near the end of the 0-40 km/h acceleration; in the dynamic model the
-    engine then droops at full throttle soon after (measured 22.2 s and 24.8 s)."""
-    row, sc, batch = _run_one(replace(PAPER[0], engine_speed_rpm=1850.0), t_end=30.0)
+    engine then droops at full throttle soon after (measured 22.2 s and 24.8 s), without the
+    anti-stall limiter (which holds the droop under the flag's 5 % here)."""
+    no_limiter = replace(PARAMS, anti_stall_start=0.98, anti_stall_full=0.99)
+    row, sc, batch = _run_one(replace(PAPER[0], engine_speed_rpm=1850.0), t_end=30.0,
+                              params=no_limiter)
     quasi = first_times_quasistatic(simulate_batch(batch, sc.quasistatic).iloc[0])
     assert quasi <= first_times(row)["engine_overloaded"] <= quasi + 4.0
     return row

@@ -3,15 +3,18 @@ the dynamic verifier takes the quasi-static engine-speed schedule as its engine 
 
 The constant speed of the paper's control is the constant schedule: the same results to the
 last bit. Under a quasi-static ``dp`` schedule the engine follows the schedule and the fuel moves
-with it (the test would fail if the schedule were ignored). The measured agreement over whole
-cycles (and why it is not within 3 % yet: the dynamic model stalls at load steps the schedule
-leaves no torque reserve for) is in the README's dynamic-verifier section.
+with it (the test would fail if the schedule were ignored). Over the whole of paper-120s, with
+the speed controller's anti-stall limiter and the dp's 15 % torque reserve, paper-pst's dynamic
+fuel is within 3 % of the quasi-static dp fuel; without the limiter the same schedule stalls the
+engine after the first shift. The table over cycles and designs is in the README's
+dynamic-verifier section.
 
-Short slices (paper-120s, 0-6 s, before the first gear shift) and the compiled loop keep this
-file at a few seconds once the kernel is compiled.
+Short slices (paper-120s, 0-6 s, before the first gear shift), two whole runs of paper-120s and
+the compiled loop keep this file at about 20 s once the kernel is compiled.
 """
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -150,3 +153,71 @@ def test_cli_dynamic_with_a_control(capsys):
         assert out["fuel_vs_quasistatic"] == pytest.approx(out["fuel_kg"] / out["fuel_kg_quasistatic"] - 1)
     else:                                     # ended early: no comparison
         assert out["fuel_vs_quasistatic"] is None or out["fuel_vs_quasistatic"] != out["fuel_vs_quasistatic"]
+
+
+#: The limiter out of the way: it would only act below low idle (not reached in these runs).
+NO_LIMITER = replace(PARAMS, anti_stall_start=0.98, anti_stall_full=0.99)
+
+
+@pytest.fixture(scope="module")
+def whole_cycle():
+    """paper-hst and paper-pst on the whole of paper-120s: the paper's constant speed (default
+    parameters and the limiter out of the way), and paper-pst at its dp schedule."""
+    batch = batch_from_designs(DESIGNS, CAT)
+    sc = DynamicScenario.build(CAT.cycle("paper-120s"), CAT.vehicle("paper-10t"),
+                               CAT.engine(DESIGNS[0].engine), name="paper-120s")
+    inertias = unit_inertias(DESIGNS, CAT)
+    const = {"limiter": run_dynamic(batch, sc, PARAMS, inertias=inertias),
+             "none": run_dynamic(batch, sc, NO_LIMITER, inertias=inertias)}
+    pst = batch_from_designs(DESIGNS[1:], CAT)
+    qs = run_control(pst, sc.quasistatic, "dp")
+    dp = {name: run_dynamic(pst, sc, params, inertias=unit_inertias(DESIGNS[1:], CAT), trace=(0,),
+                            engine_speed_schedule=qs.engine_speed_radps)
+          for name, params in (("limiter", PARAMS), ("none", NO_LIMITER))}
+    return const, qs, dp
+
+
+def test_the_limiter_never_acts_at_the_paper_speed(whole_cycle):
+    """At the paper's 2200 rpm the PID droops at most 3.3 % on paper-120s (2128 rpm, paper-pst),
+    under the limiter's 3.5 %: the results are those without it, to 1e-12."""
+    const = whole_cycle[0]
+    a, b = const["limiter"].results, const["none"].results
+    assert (a["anti_stall_s"] == 0.0).all() and (a["anti_stall_min"] == 1.0).all()
+    assert (a["min_engine_speed_rpm"] > (1 - PARAMS.anti_stall_start) * 2200.0).all()
+    numeric = [c for c in a.columns if a[c].dtype.kind in "fi"]
+    np.testing.assert_allclose(a[numeric].to_numpy(float), b[numeric].to_numpy(float),
+                               rtol=1e-12, atol=0.0)
+    assert a["completed"].all() and a["feasible"].all()
+
+
+def test_the_dp_schedule_over_a_whole_cycle_agrees_within_3_percent(whole_cycle):
+    """paper-pst at its dp schedule (15 % torque reserve) over all of paper-120s: the engine
+    follows the schedule (measured 21 rpm RMS of the interval means), the run completes and the
+    dynamic fuel is within 3 % of the quasi-static dp fuel (measured 279.7 g against 282.7 g,
+    -1.05 %). It is flagged for the engine's droop at full throttle after the first shift
+    (7.7 s), which the limiter holds near its threshold."""
+    _, qs, dp = whole_cycle
+    run = dp["limiter"]
+    r = run.results.iloc[0]
+    assert r["completed"] and r["end_time_s"] == pytest.approx(120.0)
+    q = float(qs.results["fuel_kg"].iloc[0])
+    assert abs(r["fuel_kg"] / q - 1.0) < 0.03
+    schedule = qs.engine_speed_radps[0] / RPM_TO_RADPS
+    err = run.traces["paper-pst"]["engine_speed_rpm"].to_numpy() - schedule
+    assert np.sqrt(np.mean(err ** 2)) < 40.0
+    assert r["anti_stall_s"] > 1.0                    # the limiter did act
+    assert not any("stalled" in reason for reason in r["reasons"])
+
+
+def test_without_the_limiter_the_schedule_stalls_the_engine(whole_cycle):
+    """The same schedule without the limiter: the 0.4 s shift at 6.2 s leaves a speed error the
+    speed controller closes at full throttle, the engine sags below the falling part of its
+    full-load curve and stalls (measured at about 7.3 s); with the limiter, the command is cut
+    while the engine is more than 3.5 % below its set speed and the engine recovers."""
+    _, _, dp = whole_cycle
+    none, lim = dp["none"].results.iloc[0], dp["limiter"].results.iloc[0]
+    assert not none["completed"] and none["end_time_s"] < 20.0
+    assert any("stalled" in reason for reason in none["reasons"])
+    assert none["anti_stall_s"] < 0.1                 # only below low idle, as it stalls
+    assert lim["completed"]
+    assert lim["min_engine_speed_rpm"] > (1 - PARAMS.engine_droop) * CAT.engine(DESIGNS[1].engine).low_idle_rpm
