@@ -75,8 +75,8 @@ RATE_SLACK = 1e-9
 @dataclass(frozen=True)
 class ControlSettings:
     """``catalog/control.toml``: candidate-speed spacing [rpm], the finer spacing it is checked
-    against [rpm], dp's speed-rate limit [rpm/s], and the torque reserve best-speed and dp keep
-    below the full-load curve where they can (:func:`with_reserve`) [-]."""
+    against [rpm], dp's speed-rate limit [rpm/s], and the torque reserve dp keeps below the
+    full-load curve where it can (:func:`with_reserve`; best-speed, the bound, keeps none) [-]."""
 
     speed_step_rpm: float
     fine_speed_step_rpm: float
@@ -264,17 +264,20 @@ def _compiled_candidates(batch, scenario, speeds):
 
 
 def with_reserve(c: Candidates, reserve: float) -> Candidates:
-    """The candidates with a torque reserve: at each interval only the speeds where the engine
-    torque is within ``(1 - reserve)`` of the full-load curve T_E,100%(w) (Eq. 13) count as
-    admissible, with the speed-up torque of dp held within that curve too; where no candidate
-    of an interval has the reserve, the ones within the curve itself stay admissible (so a
-    design feasible without the reserve stays feasible, and where the cycle needs the engine's
-    full torque, it gets it). ``reserve = 0``: ``c`` itself."""
+    """The candidates dp plans with, keeping a torque reserve: at each interval only the speeds
+    where the engine torque is within ``(1 - reserve)`` of the full-load curve T_E,100%(w)
+    (Eq. 13) count as admissible, with the speed-up torque of dp held within that curve too;
+    where no candidate of an interval has the reserve, the ones within the curve itself stay
+    admissible (so a design feasible without the reserve stays feasible, and where the cycle
+    needs the engine's full torque, it gets it). The design's own speed (the last candidate)
+    keeps the curve itself: the constant speed stays a path dp may take, so dp <= paper.
+    ``reserve = 0``: ``c`` itself."""
     if reserve <= 0.0:
         return c
     derated = c.max_torque_nm * (1.0 - reserve)
+    derated[:, -1] = c.max_torque_nm[:, -1]
     kept = c.admissible & (c.engine_torque_nm <= derated)
-    some = kept.any(1, keepdims=True)
+    some = kept[:, :-1].any(1, keepdims=True)
     return Candidates(c.speeds, c.fuel_rate_kgps, c.engine_torque_nm,
                       np.where(some, derated, c.max_torque_nm), np.where(some, kept, c.admissible))
 
@@ -535,15 +538,15 @@ def run_control(batch: DesignBatch, scenario: Scenario, control: str = "best-spe
         return ControlRun(res, schedule, control)
     grid = speed_grid(scenario.engine, settings.speed_step_rpm) if speeds is None else speeds
     raw = evaluate_candidates(batch, scenario, candidate_speeds(batch, grid), chunk, backend)
-    cand = with_reserve(raw, settings.full_load_reserve)
     dt = load.dt_s
-    own = np.full((n, T), cand.speeds.shape[1] - 1)
-    best = best_speed_choice(cand)
-    fuel = {"paper": chosen_fuel_kg(raw, own, dt), "best-speed": chosen_fuel_kg(cand, best, dt)}
+    own = np.full((n, T), raw.speeds.shape[1] - 1)
+    best = best_speed_choice(raw)           # the bound: every admissible speed, no reserve
+    fuel = {"paper": chosen_fuel_kg(raw, own, dt), "best-speed": chosen_fuel_kg(raw, best, dt)}
     choice = best
-    if control == "dp":
-        choice, _ = dp_choice(cand, scenario, settings.max_speed_rate_rpm_per_s * RPM_TO_RADPS)
-    schedule = np.take_along_axis(cand.speeds, choice, 1)
+    if control == "dp":                     # a controller's plan: with the torque reserve
+        choice, _ = dp_choice(with_reserve(raw, settings.full_load_reserve), scenario,
+                              settings.max_speed_rate_rpm_per_s * RPM_TO_RADPS)
+    schedule = np.take_along_axis(raw.speeds, choice, 1)
     res, torque = _scored(batch, scenario, schedule, chunk, backend)
     if control == "dp":
         extra, _ = inertia_fuel_kg(schedule, torque, scenario)

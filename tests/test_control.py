@@ -301,16 +301,18 @@ def test_the_torque_reserve_is_validated(catalog_copy):
 
 
 def test_the_reserve_keeps_the_speeds_with_one_and_falls_back_where_none_has():
-    """By hand, two intervals of three candidate speeds (full-load torque 100 N m): with a 15 %
-    reserve, interval 0 (torques 80, 90, 95) keeps only the 80 N m speed; in interval 1 (90, 95,
-    120) none has the reserve, so the two within the curve stay admissible, the limit the curve."""
+    """By hand, two intervals of three candidate speeds (full-load torque 100 N m), the last
+    the design's own: with a 15 % reserve, interval 0 (torques 80, 90, 95) keeps the 80 N m speed
+    and the design's own (it keeps the curve: the constant speed stays a dp path); in interval
+    1 (90, 95, 120) no other speed has the reserve, so the two within the curve stay admissible,
+    the limit the curve."""
     sp = np.array([[100.0, 150.0, 200.0]])
     torque = np.array([[[80.0, 90.0], [90.0, 95.0], [95.0, 120.0]]])      # (n, K, T)
     full = np.full_like(torque, 100.0)
     cand = C.Candidates(sp, np.ones_like(torque), torque, full, torque <= full)
     out = C.with_reserve(cand, 0.15)
-    np.testing.assert_array_equal(out.admissible[0], [[True, True], [False, True], [False, False]])
-    np.testing.assert_allclose(out.max_torque_nm[0, :, 0], 85.0)
+    np.testing.assert_array_equal(out.admissible[0], [[True, True], [False, True], [True, False]])
+    np.testing.assert_allclose(out.max_torque_nm[0, :, 0], [85.0, 85.0, 100.0])
     np.testing.assert_allclose(out.max_torque_nm[0, :, 1], 100.0)
     assert C.with_reserve(cand, 0.0) is cand
 
