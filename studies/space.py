@@ -694,7 +694,7 @@ LOOKAHEAD_TEETH = (48, 6)
 #: Tooth sets of the second planetary sampled when the first one's i_o is placed.
 LOOKAHEAD_TEETH_2 = 8
 #: Designs the general decoder takes at once (its look-ahead arrays grow with the candidates).
-GENERAL_CHUNK = 64
+GENERAL_CHUNK = 256
 
 
 @dataclass(frozen=True)
@@ -713,6 +713,12 @@ class _General:
         pad = lambda a: np.asarray(a).reshape(np.shape(a) + (1,) * extra)  # noqa: E731
         return replace(self, displacement=tuple(map(pad, self.displacement)),
                        max_speed=tuple(map(pad, self.max_speed)), w_e=pad(self.w_e))
+
+    def rows(self, idx) -> "_General":
+        """The same for the designs ``idx`` only (arrays of shape (n,))."""
+        take = lambda a: np.asarray(a)[idx]  # noqa: E731
+        return replace(self, displacement=tuple(map(take, self.displacement)),
+                       max_speed=tuple(map(take, self.max_speed)), w_e=take(self.w_e))
 
     def split_bounds(self, planetary: dict, gears) -> dict:
         """Each split ratio's norm bounds (:func:`pstopt.sizing.general.split_ratio_bounds`)."""
@@ -791,6 +797,30 @@ def _place_lookahead(u, lo, hi, var: Variable, feasible_at):
     near = np.argmin(np.where(good, np.abs(grid - value[:, None]), np.inf), 1)
     value = np.where(bad, grid[np.arange(n), near], value)
     return value, any_point
+
+
+def _by_topology(groups, fn, values, shape=None, keys=()):
+    """``fn(values[rows], rows, t)`` per topology group ``(t, rows)``, assembled over all
+    designs (result of shape ``shape``, default ``values.shape``, bool).
+
+    The tooth-set candidates and tables are the same for every design of one topology, so
+    each group passes them once (shape (1, ...)) instead of once per design: the shaft
+    coefficients are then solved and deduplicated per distinct ratio, not per design and ratio
+    (:func:`pstopt.sizing.general.unit_shaft_coefficients`). With ``keys`` (arrays of shape
+    (n,) that, with the row of ``values``, fix ``fn``'s result), designs with equal keys are
+    evaluated once: the gear look-ahead of the designs of one cell at one axle ratio and
+    engine speed. Elementwise, so the results are those of one call over every design."""
+    out = np.zeros(values.shape if shape is None else shape, bool)
+    for t, rows in groups:
+        v = values[rows]
+        if keys:
+            key = np.column_stack([v.reshape(len(rows), -1)]
+                                  + [np.asarray(k, float)[rows][:, None] for k in keys])
+            _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
+            out[rows] = fn(v[first], rows[first], t)[inverse.ravel()]
+        else:
+            out[rows] = fn(v, rows, t)
+    return out
 
 
 def _candidates(space: Space, topologies, topology, count: int):
@@ -881,21 +911,31 @@ def _decode_general(space: Space, arch, units: _Units, coords: dict, topologies)
     valid = lambda a: np.where(np.isfinite(a), a, 1.0)  # noqa: E731
     finite = {k: np.isfinite(c) for k, c in look.items()}
 
-    def feasible_g1(g1):      # (n, m) -> any g2 in its grid and any i_o candidate
-        t = np.linspace(0.0, 1.0, LOOKAHEAD_GEAR_POINTS)
-        top = np.minimum(hi2[:, None], g1)                                # low gear first
-        g2 = lo2[:, None, None] + t * np.maximum(top - lo2[:, None], 0.0)[..., None]
-        inside = (lo2[:, None] <= top * (1 + 1e-12))[..., None] & np.ones(g2.shape, bool)
+    # designs by topology (the candidates of one topology are the same for all its designs)
+    groups = [(t, np.flatnonzero(topology == t)) for t in np.unique(topology)]
+    first_of = {t: rows[:1] for t, rows in groups}
+
+    def feasible_g1_rows(g1, rows, t):      # (r, m) -> any g2 in its grid and any i_o candidate
+        ax, lo, hi = axle.value[rows], lo2[rows], hi2[rows]
+        t_ = np.linspace(0.0, 1.0, LOOKAHEAD_GEAR_POINTS)
+        top = np.minimum(hi[:, None], g1)                                 # low gear first
+        g2 = lo[:, None, None] + t_ * np.maximum(top - lo[:, None], 0.0)[..., None]
+        inside = (lo[:, None] <= top * (1 + 1e-12))[..., None] & np.ones(g2.shape, bool)
         if not use_norms:
             return inside.any(-1)
-        gears = ((g1[..., None] * axle.value[:, None, None])[..., None],
-                 (g2 * axle.value[:, None, None])[..., None])
-        planetary = {k: valid(c)[:, None, None, :] for k, c in look.items()}
-        ok = ctx.at(3).feasible(planetary, gears) if look else ctx.at(2).feasible({}, (
+        gears = ((g1[..., None] * ax[:, None, None])[..., None],
+                 (g2 * ax[:, None, None])[..., None])
+        c = ctx.rows(rows)
+        planetary = {k: valid(v[first_of[t]])[:, None, None, :] for k, v in look.items()}
+        ok = c.at(3).feasible(planetary, gears) if look else c.at(2).feasible({}, (
             gears[0][..., 0], gears[1][..., 0]))[..., None]
         if look:
-            ok = ok & np.logical_and.reduce([f[:, None, None, :] for f in finite.values()])
+            ok = ok & np.logical_and.reduce([f[first_of[t]][:, None, None, :]
+                                             for f in finite.values()])
         return (ok.any(-1) & inside).any(-1)
+
+    g1_keys = (lo2, hi2, axle.value, w_e, *disp, *nmax)
+    feasible_g1 = lambda g1: _by_topology(groups, feasible_g1_rows, g1, keys=g1_keys)  # noqa: E731
 
     value1, ok1 = _place_lookahead(_position(coords, "gear_ratio_1", n), b1[0], b1[2],
                                    space.variable("gear_ratio_1"), feasible_g1)
@@ -905,15 +945,19 @@ def _decode_general(space: Space, arch, units: _Units, coords: dict, topologies)
     g2i = g2i.high(gear1.value, "low gear first", norm=False)
     b2 = g2i.bounds()
 
-    def feasible_g2(g2):      # (n, m) -> any i_o candidate
+    def feasible_g2_rows(g2, rows, t):      # (r, m) -> any i_o candidate
         if not use_norms:
             return np.ones(g2.shape, bool)
-        gears = ((gear1.value * axle.value)[:, None, None], (g2 * axle.value[:, None])[..., None])
+        ax, c = axle.value[rows], ctx.rows(rows)
+        gears = ((gear1.value[rows] * ax)[:, None, None], (g2 * ax[:, None])[..., None])
         if not look:
-            return ctx.at(1).feasible({}, (gears[0][..., 0], gears[1][..., 0]))
-        planetary = {k: valid(c)[:, None, :] for k, c in look.items()}
-        ok = ctx.at(2).feasible(planetary, gears)
-        return (ok & np.logical_and.reduce([f[:, None, :] for f in finite.values()])).any(-1)
+            return c.at(1).feasible({}, (gears[0][..., 0], gears[1][..., 0]))
+        planetary = {k: valid(v[first_of[t]])[:, None, :] for k, v in look.items()}
+        ok = c.at(2).feasible(planetary, gears)
+        return (ok & np.logical_and.reduce([f[first_of[t]][:, None, :]
+                                            for f in finite.values()])).any(-1)
+
+    feasible_g2 = lambda g2: _by_topology(groups, feasible_g2_rows, g2)  # noqa: E731
 
     value2, ok2 = _place_lookahead(_position(coords, "gear_ratio_2", n), b2[0], b2[2],
                                    space.variable("gear_ratio_2"), feasible_g2)
@@ -930,14 +974,21 @@ def _decode_general(space: Space, arch, units: _Units, coords: dict, topologies)
     planetary = {}
     for p in planetaries:
         values, inside = _teeth_of(space, topologies, topology, p)
-        g = tuple(x[:, None] for x in gears)
-        trial = {**{k: val[:, None] for k, val in planetary.items()}, p: valid(values)}
-        if p == "planetary_ratio" and len(planetaries) == 2:    # some second i_o must fit
-            c2 = valid(_candidates(space, topologies, topology, LOOKAHEAD_TEETH_2))
-            trial = {p: trial[p][..., None], "planetary_ratio_2": c2[:, None, :]}
-            good = ctx.at(2).feasible(trial, tuple(x[..., None] for x in g)).any(-1)
-        else:
-            good = ctx.at(1).feasible(trial, g)
+        c2 = (valid(_candidates(space, topologies, topology, LOOKAHEAD_TEETH_2))
+              if p == "planetary_ratio" and len(planetaries) == 2 else None)
+
+        def good_rows(_, rows, t, p=p, values=values, c2=c2, chosen=dict(planetary)):
+            g = tuple(x[rows][:, None] for x in gears)
+            trial = {**{k: val[rows][:, None] for k, val in chosen.items()},
+                     p: valid(values[first_of[t]])}
+            c = ctx.rows(rows)
+            if c2 is not None:                             # some second i_o must fit
+                trial = {p: trial[p][..., None], "planetary_ratio_2": c2[first_of[t]][:, None, :]}
+                return c.at(2).feasible(trial, tuple(x[..., None] for x in g)).any(-1)
+            return c.at(1).feasible(trial, g)
+
+        good = _by_topology(groups, good_rows, values, shape=values.shape) if use_norms \
+            else np.zeros(values.shape, bool)
         good &= inside & np.isfinite(values)
         k, ok = _pick(_position(coords, p, n), good if use_norms else inside)
         k_any, _ = _pick(_position(coords, p, n), inside)
