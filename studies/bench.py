@@ -272,12 +272,25 @@ def measure_budget(study: str, factor: int = 10) -> dict:
             runs[name] = (time.perf_counter() - t0, summary, trials)
     (s_t, s_sum, s_trials), (r_t, r_sum, r_trials) = runs["search"], runs["reference"]
     cols = spec.objective_columns
-    return {"study": spec.name, "factor": factor, "compile_seconds": round(compile_s, 2),
-            "search_seconds": round(s_t, 2), "reference_seconds": round(r_t, 2),
-            "designs": int(s_sum["designs"]), "reference_designs": int(r_sum["designs"]),
-            "designs_per_s": round(s_sum["designs"] / s_t, 1),
-            "all": _compared(s_trials, r_trials, cols, int(r_sum["designs"]),
-                             int(s_sum["designs"]))}
+    out = {"study": spec.name, "sampler": spec.search.sampler, "inner": spec.search.inner,
+           "inner_generations": spec.search.inner_generations,
+           "reference_inner_generations": big.search.inner_generations,
+           "trials": len(s_trials), "reference_trials": len(r_trials),
+           "factor": factor, "compile_seconds": round(compile_s, 2),
+           "search_seconds": round(s_t, 2), "reference_seconds": round(r_t, 2),
+           "designs": int(s_sum["designs"]), "reference_designs": int(r_sum["designs"]),
+           "designs_per_s": round(s_sum["designs"] / s_t, 1),
+           "reference_designs_per_s": round(r_sum["designs"] / r_t, 1),
+           "all": _compared(s_trials, r_trials, cols, int(r_sum["designs"]),
+                            int(s_sum["designs"]))}
+    # the same per family and per architecture (each against the larger run's best of it)
+    for key in ("family", "architecture"):
+        out[f"by_{key}"] = {
+            name: _compared(s_trials[s_trials[key] == name], r_trials[r_trials[key] == name],
+                            cols, int((r_trials[key] == name).sum()),
+                            int((s_trials[key] == name).sum()))
+            for name in dict.fromkeys(r_trials[key]) if (s_trials[key] == name).any()}
+    return out
 
 
 def scaled_budget(spec, factor: int):

@@ -823,6 +823,45 @@ def _by_topology(groups, fn, values, shape=None, keys=()):
     return out
 
 
+#: Candidates :func:`_any_candidate` tries at once, in turn (None: the rest).
+CANDIDATE_BLOCKS = (1, 4, 16, None)
+
+
+def _any_candidate(ctx: "_General", rows, gears, candidates: dict, need=None, fixed=None):
+    """For each element of the broadcast shape of the gears and ``fixed`` (planetary ratios
+    per element; designs ``rows`` first), whether some candidate ``l`` (``candidates``:
+    planetary ratio name to values, shape (L,)) leaves every split ratio inside its norms
+    (``ctx.feasible``); False where ``need`` is False.
+
+    The broadcast over (elements, candidates) gives the same, but this tries the candidates in
+    blocks (:data:`CANDIDATE_BLOCKS`) on the elements none has fitted yet: most fit with the
+    first few candidates."""
+    fixed = fixed or {}
+    shape = np.broadcast_shapes(*(np.shape(g) for g in (*gears, *fixed.values())))
+    flat = [np.broadcast_to(g, shape).ravel() for g in gears]
+    per = {k: np.broadcast_to(v, shape).ravel() for k, v in fixed.items()}
+    owner = np.broadcast_to(np.arange(shape[0]).reshape((-1,) + (1,) * (len(shape) - 1)),
+                            shape).ravel()
+    found = np.zeros(owner.shape, bool)
+    todo_mask = np.ones(owner.shape, bool) if need is None else \
+        np.broadcast_to(need, shape).ravel().copy()
+    n_cand = len(next(iter(candidates.values()))) if candidates else 0
+    start = 0
+    for size in CANDIDATE_BLOCKS:
+        todo = np.flatnonzero(todo_mask)
+        if not len(todo) or start >= n_cand:
+            break
+        block = slice(start, n_cand if size is None else min(start + size, n_cand))
+        start = block.stop
+        ok = ctx.rows(rows[owner[todo]]).at(1).feasible(
+            {**{k: v[todo][:, None] for k, v in per.items()},
+             **{k: c[block][None, :] for k, c in candidates.items()}},
+            tuple(g[todo][:, None] for g in flat)).any(-1)
+        found[todo[ok]] = True
+        todo_mask[todo[ok]] = False
+    return found.reshape(shape)
+
+
 def _candidates(space: Space, topologies, topology, count: int):
     """Per design, ``count`` buildable i_o of its topology spread over the study's bounds of
     ``planetary_ratio`` (shape (n, count)); NaN past a short table."""
@@ -915,6 +954,10 @@ def _decode_general(space: Space, arch, units: _Units, coords: dict, topologies)
     groups = [(t, np.flatnonzero(topology == t)) for t in np.unique(topology)]
     first_of = {t: rows[:1] for t, rows in groups}
 
+    def candidates_of(t):     # the look-ahead candidates of topology t, the buildable ones
+        keep = np.logical_and.reduce([f[first_of[t]][0] for f in finite.values()])
+        return {k: v[first_of[t]][0][keep] for k, v in look.items()}
+
     def feasible_g1_rows(g1, rows, t):      # (r, m) -> any g2 in its grid and any i_o candidate
         ax, lo, hi = axle.value[rows], lo2[rows], hi2[rows]
         t_ = np.linspace(0.0, 1.0, LOOKAHEAD_GEAR_POINTS)
@@ -925,14 +968,12 @@ def _decode_general(space: Space, arch, units: _Units, coords: dict, topologies)
             return inside.any(-1)
         gears = ((g1[..., None] * ax[:, None, None])[..., None],
                  (g2 * ax[:, None, None])[..., None])
-        c = ctx.rows(rows)
-        planetary = {k: valid(v[first_of[t]])[:, None, None, :] for k, v in look.items()}
-        ok = c.at(3).feasible(planetary, gears) if look else c.at(2).feasible({}, (
-            gears[0][..., 0], gears[1][..., 0]))[..., None]
-        if look:
-            ok = ok & np.logical_and.reduce([f[first_of[t]][:, None, None, :]
-                                             for f in finite.values()])
-        return (ok.any(-1) & inside).any(-1)
+        if not look:
+            ok = ctx.rows(rows).at(2).feasible({}, (gears[0][..., 0], gears[1][..., 0]))
+            return (ok & inside).any(-1)
+        ok = _any_candidate(ctx, rows, (gears[0][..., 0], gears[1][..., 0]),
+                            candidates_of(t), need=inside)
+        return ok.any(-1)
 
     g1_keys = (lo2, hi2, axle.value, w_e, *disp, *nmax)
     feasible_g1 = lambda g1: _by_topology(groups, feasible_g1_rows, g1, keys=g1_keys)  # noqa: E731
@@ -952,10 +993,8 @@ def _decode_general(space: Space, arch, units: _Units, coords: dict, topologies)
         gears = ((gear1.value[rows] * ax)[:, None, None], (g2 * ax[:, None])[..., None])
         if not look:
             return c.at(1).feasible({}, (gears[0][..., 0], gears[1][..., 0]))
-        planetary = {k: valid(v[first_of[t]])[:, None, :] for k, v in look.items()}
-        ok = c.at(2).feasible(planetary, gears)
-        return (ok & np.logical_and.reduce([f[first_of[t]][:, None, :]
-                                            for f in finite.values()])).any(-1)
+        return _any_candidate(ctx, rows, (gears[0][..., 0], gears[1][..., 0]),
+                              candidates_of(t))
 
     feasible_g2 = lambda g2: _by_topology(groups, feasible_g2_rows, g2)  # noqa: E731
 
@@ -977,15 +1016,33 @@ def _decode_general(space: Space, arch, units: _Units, coords: dict, topologies)
         c2 = (valid(_candidates(space, topologies, topology, LOOKAHEAD_TEETH_2))
               if p == "planetary_ratio" and len(planetaries) == 2 else None)
 
-        def good_rows(_, rows, t, p=p, values=values, c2=c2, chosen=dict(planetary)):
+        def good_rows(_, rows, t, p=p, values=values, inside=inside, c2=c2,
+                      chosen=dict(planetary)):
+            row = values[first_of[t]][0]
+            cols = np.flatnonzero(inside[first_of[t]][0] & np.isfinite(row))  # the rest: False
+            out = np.zeros((len(rows), len(row)), bool)
             g = tuple(x[rows][:, None] for x in gears)
-            trial = {**{k: val[rows][:, None] for k, val in chosen.items()},
-                     p: valid(values[first_of[t]])}
-            c = ctx.rows(rows)
             if c2 is not None:                             # some second i_o must fit
-                trial = {p: trial[p][..., None], "planetary_ratio_2": c2[first_of[t]][:, None, :]}
-                return c.at(2).feasible(trial, tuple(x[..., None] for x in g)).any(-1)
-            return c.at(1).feasible(trial, g)
+                # as _any_candidate, by blocks of candidates, on the tooth sets some design
+                # has no fit for yet (the sets broadcast: solved once per distinct pair)
+                cand, vals, c = c2[first_of[t]][0], row[cols], ctx.rows(rows).at(2)
+                found, start = np.zeros((len(rows), len(cols)), bool), 0
+                for size in CANDIDATE_BLOCKS:
+                    todo = np.flatnonzero(~found.all(0))
+                    if not len(todo) or start >= len(cand):
+                        break
+                    block = slice(start, len(cand) if size is None else min(start + size,
+                                                                            len(cand)))
+                    start = block.stop
+                    found[:, todo] |= c.feasible(
+                        {p: vals[todo][None, :, None],
+                         "planetary_ratio_2": cand[block][None, None, :]},
+                        tuple(x[..., None] for x in g)).any(-1)
+                out[:, cols] = found
+                return out
+            trial = {**{k: val[rows][:, None] for k, val in chosen.items()}, p: row[cols][None, :]}
+            out[:, cols] = ctx.rows(rows).at(1).feasible(trial, g)
+            return out
 
         good = _by_topology(groups, good_rows, values, shape=values.shape) if use_norms \
             else np.zeros(values.shape, bool)

@@ -45,6 +45,26 @@ def print_study(f: dict) -> None:
     print(f"peak memory: {m['search']} MiB after the search, {m['search_and_grid']} MiB with the grid")
 
 
+def print_budget(f: dict) -> None:
+    how = (f"two-level ({f['sampler']} over the cells, inner DE of {f['inner_generations']} "
+           f"generations; the reference {f['reference_inner_generations']})"
+           if f.get("inner", "none") != "none" else f"{f.get('sampler', '')}")
+    c = f["all"]
+    hv = f", hypervolume {100 * c['hypervolume_ratio']:.2f} % of its front" if "hypervolume_ratio" in c else ""
+    print(f"study {f['study']}: {how} search, {f.get('trials', '?')} trials, {f['designs']} designs "
+          f"in {f['search_seconds']:.1f} s ({f['designs_per_s']:.0f} designs/s) against "
+          f"{f['factor']}x the budget ({f.get('reference_trials', '?')} trials, "
+          f"{f['reference_designs']} designs in {f['reference_seconds']:.1f} s): best "
+          f"{c['objective']} {c['search_best']:.2f} vs {c['grid_best']:.2f} "
+          f"({100 * c['best_gap']:+.3f} %){hv}")
+    for key in ("by_family", "by_architecture"):
+        for name, c in f.get(key, {}).items():
+            hv = (f", hypervolume {100 * c['hypervolume_ratio']:.2f} %"
+                  if "hypervolume_ratio" in c else "")
+            print(f"  {name:>22}: best {c['search_best']:.2f} vs {c['grid_best']:.2f} "
+                  f"({100 * c['best_gap']:+.3f} %){hv}")
+
+
 def run(args) -> int:
     from pstopt.studies.bench import measure, measure_study
 
@@ -56,13 +76,7 @@ def run(args) -> int:
             json.dump(f, sys.stdout, indent=2)
             print()
             return 0
-        c = f["all"]
-        hv = f", hypervolume {100 * c['hypervolume_ratio']:.2f} % of its front" if "hypervolume_ratio" in c else ""
-        print(f"study {f['study']}: {f['designs']} designs in {f['search_seconds']:.1f} s "
-              f"({f['designs_per_s']:.0f} designs/s) against {f['factor']}x the budget "
-              f"({f['reference_designs']} designs in {f['reference_seconds']:.1f} s): best "
-              f"{c['objective']} {c['search_best']:.2f} vs {c['grid_best']:.2f} "
-              f"({100 * c['best_gap']:+.3f} %){hv}")
+        print_budget(f)
         return 0
     if args.study:
         figures = measure_study(args.study)
