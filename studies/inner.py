@@ -50,6 +50,8 @@ MISSING_EXCESS = 1e3
 _INFEASIBLE = 1e30
 #: Sobol points probed per cell to find the cells in which some design meets the norms.
 PROBE_POINTS = 32
+#: Blocks the probes are tried in (each on the cells not yet filled).
+PROBE_BLOCKS = 4
 
 
 @dataclass(frozen=True)
@@ -91,10 +93,17 @@ def cells(space: Space, arch: str) -> list[Cell]:
         probe = np.vstack([probe, np.zeros(d), np.ones(d)])
     else:
         probe = np.zeros((1, 0))
-    coords = _coords(space, arch, np.repeat(np.arange(len(every)), len(probe)),
-                     every, np.tile(probe, (len(every), 1)))
-    ok = decode(space, arch, coords)["norm_violation"].to_numpy() <= 0
-    ok = ok.reshape(len(every), len(probe)).any(1)
+    # the probes in blocks, each on the cells no earlier probe filled (same cells as probing
+    # them all: a cell is kept if any probe fills it; most are filled by the first block)
+    ok = np.zeros(len(every), bool)
+    for block in np.array_split(np.arange(len(probe)), PROBE_BLOCKS):
+        todo = np.flatnonzero(~ok)
+        if not len(todo) or not len(block):
+            continue
+        coords = _coords(space, arch, np.repeat(todo, len(block)), every,
+                         np.tile(probe[block], (len(todo), 1)))
+        filled = decode(space, arch, coords)["norm_violation"].to_numpy() <= 0
+        ok[todo] = filled.reshape(len(todo), len(block)).any(1)
     return [c for c, keep in zip(every, ok) if keep]
 
 
