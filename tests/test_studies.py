@@ -729,3 +729,64 @@ def test_a_seeded_two_level_study_repeats_and_resumes_with_revisits(two_level, t
     frame = search.trials_frame(spec, other)
     assert len(frame) == 12 and frame["trial"].is_unique
     assert len(search.designs_frame(spec, other)) == again["designs"]
+
+
+# --- the general decoder's look-ahead and the cell screening: the short cuts against brute force --
+
+@pytest.fixture(scope="module")
+def architectures_space():
+    return Space.build(load_study("architectures"))
+
+
+@pytest.mark.parametrize("arch", ["pst-ic-carrier-out", "cpd-two-ring"])
+def test_any_candidate_is_the_full_broadcast(architectures_space, arch):
+    """The decoder tries tooth-set candidates in blocks on what has no fit yet
+    (``space._any_candidate``): the same answer as judging every (design, candidate) pair in
+    one broadcast, on decoded designs' gears, for candidates that fit some and not others."""
+    from pstopt.studies import space as sp
+
+    space = architectures_space
+    rng = np.random.default_rng(3)
+    m = 40
+    coords = {p.name: rng.integers(len(p.choices), size=m) if p.kind == "choice" else rng.random(m)
+              for p in space.params(arch)}
+    d = decode(space, arch, coords)
+    units = sp._chosen_units(space, space.choices[arch], coords)
+    ctx = sp._General(space, space.architecture(arch), (units.displacement1, units.displacement2),
+                      (units.max_speed1, units.max_speed2),
+                      d["engine_speed_rpm"].to_numpy() * np.pi / 30)
+    # gears spread around the decoded ones (some fit no candidate), 12 buildable ratios each
+    g1 = (d["gear_ratio_1"] * d["axle_ratio"]).to_numpy()[:, None] * rng.uniform(0.5, 1.5, (m, 3))
+    g2 = (d["gear_ratio_2"] * d["axle_ratio"]).to_numpy()[:, None] * rng.uniform(0.5, 1.5, (m, 3))
+    table = space.teeth["sun-on-s"].planetary_ratio
+    cands = {"planetary_ratio": rng.choice(table, 12)}
+    if arch == "cpd-two-ring":
+        cands["planetary_ratio_2"] = rng.choice(table, 12)
+    rows = np.arange(m)
+    fast = sp._any_candidate(ctx, rows, (g1, g2), cands)
+    brute = ctx.at(2).feasible({k: v[None, None, :] for k, v in cands.items()},
+                               (g1[..., None], g2[..., None])).any(-1)
+    assert fast.shape == brute.shape == (m, 3)
+    assert 0 < brute.sum() < brute.size          # both answers occur
+    assert (fast == brute).all()
+
+
+def test_cells_screened_in_blocks_are_those_of_every_probe(architectures_space):
+    """``inner.cells`` probes in blocks, each on the cells not yet filled: the same cells as
+    decoding every probe of every cell (a cell is kept if any probe meets the norms)."""
+    from scipy.stats import qmc
+
+    from pstopt.studies import inner
+
+    space, arch = architectures_space, "pst-oc-carrier-unit"
+    every = inner.all_cells(space, arch)
+    d = len(inner.position_params(space, arch))
+    probe = np.vstack([qmc.Sobol(d, scramble=False).random(inner.PROBE_POINTS), np.zeros(d),
+                       np.ones(d)])
+    coords = inner._coords(space, arch, np.repeat(np.arange(len(every)), len(probe)), every,
+                           np.tile(probe, (len(every), 1)))
+    ok = (decode(space, arch, coords)["norm_violation"].to_numpy() <= 0).reshape(
+        len(every), len(probe)).any(1)
+    kept = [c.label for c in inner.cells(space, arch)]
+    assert kept == [c.label for c, k in zip(every, ok) if k]
+    assert 0 < len(kept) < len(every)             # some cells are empty
