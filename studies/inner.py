@@ -153,6 +153,15 @@ POPULATION_RESULTS = ("engine_energy_kj", "fuel_kg", "fuel_l", "c_norms", "c_sim
                       "feasible", "simulated")
 
 
+#: The numeric design columns kept of every design (prefixed :data:`DESIGN_PREFIX`), as
+#: decoded when it was scored: the designs table needs no second decoding (the general
+#: decoder costs more than the simulation).
+POPULATION_DESIGN = ("gear_ratio_1", "gear_ratio_2", "axle_ratio", "engine_speed_rpm",
+                     "sun_teeth", "planet_teeth", "ring_teeth", "planetary_ratio",
+                     "planetary_ratio_2", "split_ratio_1", "split_ratio_2")
+DESIGN_PREFIX = "d_"
+
+
 @dataclass
 class CellResult:
     """One cell visit: its best design (a row with every evaluated column) and, per column of
@@ -206,6 +215,7 @@ def run_cells(space: Space, arch: str, cell_list: list[Cell], seeds: list[int],
         fit = fitness(space, res)
         cols = {name: flat[:, j] for j, name in enumerate(names)}
         cols.update({c: res[c].to_numpy() for c in POPULATION_RESULTS})
+        cols.update({DESIGN_PREFIX + c: res[c].to_numpy(float) for c in POPULATION_DESIGN})
         cols["generation"] = np.full(len(fit), generation, np.int32)
         cols["fitness"] = fit
         per = fit.reshape(len(active), p)

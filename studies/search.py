@@ -789,7 +789,8 @@ def trials_frame(spec: StudySpec, storage_url: str, *, repairs: list | None = No
 def designs_frame(spec: StudySpec, storage_url: str) -> pd.DataFrame:
     """Every design the inner searches of a two-level study evaluated (each finished trial's
     population, :data:`POPULATION_ATTR`), by study and trial: ``study``, ``trial``, the design
-    columns (decoded again from the positions, exactly as scored), the positions ``x_*``,
+    columns (as decoded when scored; a store from before 2026-12-20: decoded again from the
+    positions, the same designs), the positions ``x_*``,
     ``generation``, ``fitness`` and :data:`inner.POPULATION_RESULTS`. Empty for a one-level
     study (its trials are its designs)."""
     import optuna
@@ -815,12 +816,21 @@ def designs_frame(spec: StudySpec, storage_url: str) -> pd.DataFrame:
             pop = decode_population(text)
             n = len(pop["fitness"])
             positions = np.column_stack([pop[k] for k in names]) if names else np.zeros((n, 0))
-            coords = inner._coords(space, arch, np.zeros(n, int), [by_label[t.params[CELL_PARAM]]],
-                                   positions)
+            stored = [inner.DESIGN_PREFIX + c for c in inner.POPULATION_DESIGN]
+            # the design columns as decoded when scored (kept since 2026-12-20); the cell's
+            # labels from one design decoded again; an older store: every design decoded again
+            m = 1 if all(k in pop for k in stored) and n else n
+            coords = inner._coords(space, arch, np.zeros(m, int), [by_label[t.params[CELL_PARAM]]],
+                                   positions[:m])
             frame = decode(space, arch, coords)[list(DESIGN_COLUMNS)]
+            if m < n:
+                frame = frame.iloc[np.zeros(n, int)].reset_index(drop=True)
+                for c in inner.POPULATION_DESIGN:
+                    frame[c] = pop[inner.DESIGN_PREFIX + c]
             frame.insert(0, "trial", t.number)
             frame.insert(0, "study", study.study_name)
             for k, v in pop.items():
-                frame[k] = v
+                if k not in stored:
+                    frame[k] = v
             parts.append(frame)
     return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()

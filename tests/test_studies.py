@@ -790,3 +790,23 @@ def test_cells_screened_in_blocks_are_those_of_every_probe(architectures_space):
     kept = [c.label for c in inner.cells(space, arch)]
     assert kept == [c.label for c, k in zip(every, ok) if k]
     assert 0 < len(kept) < len(every)             # some cells are empty
+
+
+def test_two_level_designs_table_is_its_positions_decoded(two_level):
+    """The designs table keeps the design columns as decoded when scored: decoding its
+    positions again gives every column, bit for bit."""
+    from pstopt.studies import inner
+    from pstopt.studies.space import DESIGN_COLUMNS
+
+    spec, space, _, _, _, designs = two_level
+    arch = "pst-oc-paper"
+    by_label = {c.label: c for c in search.space_cells(space, arch)}
+    labels = (designs["unit1"] + "/" + designs["unit2"] + "/" + designs["topology"]).to_numpy()
+    order = list(dict.fromkeys(labels))
+    which = np.array([order.index(label) for label in labels])
+    names = [p.name for p in inner.position_params(space, arch)]
+    again = decode(space, arch, inner._coords(space, arch, which, [by_label[c] for c in order],
+                                              designs[names].to_numpy()))
+    pd.testing.assert_frame_equal(again[list(DESIGN_COLUMNS)],
+                                  designs[list(DESIGN_COLUMNS)].reset_index(drop=True),
+                                  check_exact=True, check_dtype=False)
