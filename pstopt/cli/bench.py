@@ -57,10 +57,15 @@ def print_budget(f: dict) -> None:
           f"{f['reference_designs']} designs in {f['reference_seconds']:.1f} s): best "
           f"{c['objective']} {c['search_best']:.2f} vs {c['grid_best']:.2f} "
           f"({100 * c['best_gap']:+.3f} %){hv}")
-    for key in ("by_family", "by_architecture"):
+    for key, title in (("by_family", "per family"), ("by_architecture", "per architecture")):
+        if f.get(key):
+            print(f"{title}:")
         for name, c in f.get(key, {}).items():
             hv = (f", hypervolume {100 * c['hypervolume_ratio']:.2f} %"
                   if "hypervolume_ratio" in c else "")
+            if c["grid_best"] != c["grid_best"]:                  # NaN: nothing feasible
+                print(f"  {name:>22}: no feasible design in either run")
+                continue
             print(f"  {name:>22}: best {c['search_best']:.2f} vs {c['grid_best']:.2f} "
                   f"({100 * c['best_gap']:+.3f} %){hv}")
 
