@@ -810,3 +810,24 @@ def test_two_level_designs_table_is_its_positions_decoded(two_level):
     pd.testing.assert_frame_equal(again[list(DESIGN_COLUMNS)],
                                   designs[list(DESIGN_COLUMNS)].reset_index(drop=True),
                                   check_exact=True, check_dtype=False)
+
+
+def test_bench_against_ten_times_the_budget(tmp_path):
+    """``pstopt bench --against budget`` on a small two-level study: the reference scores each
+    visit for ten times the generations (1 -> 19); the same cells with the same seeds, its first
+    generations are the base's, so no best of the base (overall, per family, per architecture)
+    can beat the reference's, and the reference scores more designs."""
+    from pstopt.studies import bench
+
+    path = tmp_path / "small-de.toml"
+    path.write_text(_two_level_text(trials=8, generations=1))
+    spec = load_study(path)
+    assert bench.scaled_budget(spec, 10).search.inner_generations == 19
+    one_level = parse_study(SMALL.read_text(), str(SMALL), base=SMALL.parent, path=SMALL)
+    assert bench.scaled_budget(one_level, 10).search.trials == 4000
+    f = bench.measure_budget(str(path))
+    assert f["trials"] == f["reference_trials"] == 8
+    assert f["reference_designs"] > f["designs"] == 8 * search.inner.population_size(3) * 2
+    for c in [f["all"], *f["by_family"].values(), *f["by_architecture"].values()]:
+        assert c["best_gap"] >= 0.0
+    assert set(f["by_architecture"]) == {"pst-oc-paper"}
