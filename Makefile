@@ -26,7 +26,7 @@ demo: $(STAMP)
 	$(BIN)/pstopt report results/paper-wheel-loader
 
 # The second demo: every shipped architecture (catalog/architectures) in one study on the paper's
-# cycle and the short loading cycle, and its report (about a minute on 2 cores).
+# cycle and the short loading cycle, and its report (about two minutes on 2 cores).
 demo-architectures: $(STAMP)
 	mkdir -p results
 	$(BIN)/pstopt study run architectures --out results/architectures
