@@ -56,6 +56,9 @@ from pstopt.catalog.schemas import CONTROLS
 from pstopt.domain import DesignBatch
 from pstopt.simulate.fuel import (fuel_volume, make_fuel_rate, search_right_scalar, table_arrays,
                                   willans_per_joule)
+from pstopt.simulate import fuel as fuel_module
+from pstopt.simulate import losses, pointsolve
+from pstopt.simulate.compiled import source_hash
 from pstopt.simulate.losses import wilson_local
 from pstopt.simulate.pointsolve import make_point_solver
 from pstopt.simulate.quasistatic import (AUTO_NUMBA_MIN_DESIGN_STEPS, PEAK_EFFICIENCY_MIN_POWER_W,
@@ -194,44 +197,53 @@ _fuel_speed_cell, _fuel_rate_in_cell, _mapped_rate = make_fuel_rate(
     _where, _jit(search_right_scalar), jit=_jit)
 
 
-@numba.njit(parallel=True, error_model="numpy", fastmath=_FASTMATH)
-def _candidate_kernel(speeds, max_torque, d1, d2, terms1, terms2, gear_ratios, axle,
-                      coefficients, eta_link, eta_planet, max1, max2, eta_gear, eta_axle, max_dp,
-                      friction_per_radps, per_joule, has_map, fs, ft, fr, fa, fc, wheel_torque,
-                      wheel_speed, gear, moving, work_power, inertia_shaft, inertia_engine,
-                      wheel_accel):
-    n, K = speeds.shape
-    steps = wheel_torque.shape[0]
-    fuel = np.empty((n, K, steps))
-    torque = np.empty((n, K, steps))
-    admissible = np.empty((n, K, steps), np.bool_)
-    for job in numba.prange(n * K):
-        j = job // K
-        c = job % K
-        w = speeds[j, c]
-        t1 = (terms1[j, 0], terms1[j, 1], terms1[j, 2], terms1[j, 3], terms1[j, 4])
-        t2 = (terms2[j, 0], terms2[j, 1], terms2[j, 2], terms2[j, 3], terms2[j, 4])
-        friction = friction_per_radps * w
-        cell_i, cell_u, cell_s = _fuel_speed_cell(fs, w)
-        for k in range(steps):
-            g = gear[k]
-            work = work_power[k] / w + inertia_engine[j, g] * wheel_accel[k]
-            out = _solve_point(wheel_torque[k], wheel_speed[k], gear_ratios[j, g] * axle[j], w,
-                               coefficients[j, g, 0], coefficients[j, g, 1],
-                               coefficients[j, g, 2], coefficients[j, g, 3], d1[j], d2[j], t1, t2,
-                               eta_link[j, g, 0], eta_link[j, g, 1], eta_planet[j, g, 0],
-                               eta_planet[j, g, 1], eta_gear, eta_axle, friction + work,
-                               inertia_shaft[j, g] * wheel_accel[k], 0.0, 0.0, 0.0)
-            p, w1, w2, te, valid = out[0], out[3], out[4], out[7] + work, out[18]
-            if has_map:
-                rate = _fuel_rate_in_cell(ft, fr, fa, fc, cell_i, cell_u, cell_s, te)
-            else:
-                rate = max((te + friction) * w, 0.0) * per_joule
-            fuel[j, c, k] = rate
-            torque[j, c, k] = te
-            admissible[j, c, k] = not (p > max_dp or abs(w1) > max1[j] or abs(w2) > max2[j]
-                                       or te > max_torque[j, c] or ((not valid) and moving[k]))
-    return fuel, torque, admissible
+def _compile_candidate_kernel(sources: str):
+    """``_candidate_kernel``, cached on disk, keyed by ``sources`` (:mod:`.compiled`)."""
+
+    @numba.njit(parallel=True, error_model="numpy", fastmath=_FASTMATH, cache=True)
+    def _candidate_kernel(speeds, max_torque, d1, d2, terms1, terms2, gear_ratios, axle,
+                          coefficients, eta_link, eta_planet, max1, max2, eta_gear, eta_axle, max_dp,
+                          friction_per_radps, per_joule, has_map, fs, ft, fr, fa, fc, wheel_torque,
+                          wheel_speed, gear, moving, work_power, inertia_shaft, inertia_engine,
+                          wheel_accel):
+        sources  # noqa: B018 -- in the closure: keys the on-disk cache (simulate/compiled.py)
+        n, K = speeds.shape
+        steps = wheel_torque.shape[0]
+        fuel = np.empty((n, K, steps))
+        torque = np.empty((n, K, steps))
+        admissible = np.empty((n, K, steps), np.bool_)
+        for job in numba.prange(n * K):
+            j = job // K
+            c = job % K
+            w = speeds[j, c]
+            t1 = (terms1[j, 0], terms1[j, 1], terms1[j, 2], terms1[j, 3], terms1[j, 4])
+            t2 = (terms2[j, 0], terms2[j, 1], terms2[j, 2], terms2[j, 3], terms2[j, 4])
+            friction = friction_per_radps * w
+            cell_i, cell_u, cell_s = _fuel_speed_cell(fs, w)
+            for k in range(steps):
+                g = gear[k]
+                work = work_power[k] / w + inertia_engine[j, g] * wheel_accel[k]
+                out = _solve_point(wheel_torque[k], wheel_speed[k], gear_ratios[j, g] * axle[j], w,
+                                   coefficients[j, g, 0], coefficients[j, g, 1],
+                                   coefficients[j, g, 2], coefficients[j, g, 3], d1[j], d2[j], t1, t2,
+                                   eta_link[j, g, 0], eta_link[j, g, 1], eta_planet[j, g, 0],
+                                   eta_planet[j, g, 1], eta_gear, eta_axle, friction + work,
+                                   inertia_shaft[j, g] * wheel_accel[k], 0.0, 0.0, 0.0)
+                p, w1, w2, te, valid = out[0], out[3], out[4], out[7] + work, out[18]
+                if has_map:
+                    rate = _fuel_rate_in_cell(ft, fr, fa, fc, cell_i, cell_u, cell_s, te)
+                else:
+                    rate = max((te + friction) * w, 0.0) * per_joule
+                fuel[j, c, k] = rate
+                torque[j, c, k] = te
+                admissible[j, c, k] = not (p > max_dp or abs(w1) > max1[j] or abs(w2) > max2[j]
+                                           or te > max_torque[j, c] or ((not valid) and moving[k]))
+        return fuel, torque, admissible
+
+    return _candidate_kernel
+
+
+_candidate_kernel = _compile_candidate_kernel(source_hash(pointsolve, losses, fuel_module))
 
 
 def _compiled_candidates(batch, scenario, speeds):
@@ -326,54 +338,63 @@ def _engine_rate(has_map, fs, ft, fr, fa, fc, per_joule, friction_per_radps, w, 
     return max((torque + friction_per_radps * w) * w, 0.0) * per_joule
 
 
-@numba.njit(parallel=True, error_model="numpy")
-def _dp_kernel(cost, speeds, torque, max_torque, dt, inertia, max_rate, has_map, fs, ft, fr, fa,
-               fc, per_joule, friction_per_radps):
-    n, steps, K = cost.shape
-    choice = np.empty((n, steps), np.int64)
-    total = np.empty(n)
-    for d in numba.prange(n):
-        value = cost[d, 0].copy()
-        new = np.empty(K)
-        back = np.zeros((steps, K), np.int64)
-        for k in range(1, steps):
-            h = dt[k]
-            for j in range(K):
-                wj = speeds[d, j]
-                base = _engine_rate(has_map, fs, ft, fr, fa, fc, per_joule, friction_per_radps,
-                                    wj, torque[d, k, j])
-                best = np.inf
-                arg = j
-                for i in range(K):
-                    wi = speeds[d, i]
-                    if abs(wj - wi) > max_rate * h * (1.0 + RATE_SLACK):
-                        continue
-                    extra = inertia * (wj * wj - wi * wi) / (2.0 * h * wj)
-                    c = 0.0
-                    if extra > 0.0:
-                        t = torque[d, k, j] + extra
-                        if t > max_torque[d, k, j]:
+def _compile_dp_kernel(sources: str):
+    """``_dp_kernel``, cached on disk, keyed by ``sources`` (:mod:`.compiled`)."""
+
+    @numba.njit(parallel=True, error_model="numpy", cache=True)
+    def _dp_kernel(cost, speeds, torque, max_torque, dt, inertia, max_rate, has_map, fs, ft, fr, fa,
+                   fc, per_joule, friction_per_radps):
+        sources  # noqa: B018 -- in the closure: keys the on-disk cache (simulate/compiled.py)
+        n, steps, K = cost.shape
+        choice = np.empty((n, steps), np.int64)
+        total = np.empty(n)
+        for d in numba.prange(n):
+            value = cost[d, 0].copy()
+            new = np.empty(K)
+            back = np.zeros((steps, K), np.int64)
+            for k in range(1, steps):
+                h = dt[k]
+                for j in range(K):
+                    wj = speeds[d, j]
+                    base = _engine_rate(has_map, fs, ft, fr, fa, fc, per_joule, friction_per_radps,
+                                        wj, torque[d, k, j])
+                    best = np.inf
+                    arg = j
+                    for i in range(K):
+                        wi = speeds[d, i]
+                        if abs(wj - wi) > max_rate * h * (1.0 + RATE_SLACK):
                             continue
-                        up = _engine_rate(has_map, fs, ft, fr, fa, fc, per_joule,
-                                          friction_per_radps, wj, t)
-                        c = max(up - base, 0.0) * h
-                    v = value[i] + c
-                    if v < best:
-                        best = v
-                        arg = i
-                new[j] = best + cost[d, k, j]
-                back[k, j] = arg
-            for j in range(K):
-                value[j] = new[j]
-        j = 0
-        for i in range(1, K):
-            if value[i] < value[j]:
-                j = i
-        total[d] = value[j]
-        for k in range(steps - 1, -1, -1):
-            choice[d, k] = j
-            j = back[k, j]
-    return choice, total
+                        extra = inertia * (wj * wj - wi * wi) / (2.0 * h * wj)
+                        c = 0.0
+                        if extra > 0.0:
+                            t = torque[d, k, j] + extra
+                            if t > max_torque[d, k, j]:
+                                continue
+                            up = _engine_rate(has_map, fs, ft, fr, fa, fc, per_joule,
+                                              friction_per_radps, wj, t)
+                            c = max(up - base, 0.0) * h
+                        v = value[i] + c
+                        if v < best:
+                            best = v
+                            arg = i
+                    new[j] = best + cost[d, k, j]
+                    back[k, j] = arg
+                for j in range(K):
+                    value[j] = new[j]
+            j = 0
+            for i in range(1, K):
+                if value[i] < value[j]:
+                    j = i
+            total[d] = value[j]
+            for k in range(steps - 1, -1, -1):
+                choice[d, k] = j
+                j = back[k, j]
+        return choice, total
+
+    return _dp_kernel
+
+
+_dp_kernel = _compile_dp_kernel(source_hash(fuel_module))
 
 
 def _engine_args(scenario: Scenario):

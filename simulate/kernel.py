@@ -10,6 +10,8 @@ import math
 import numba
 import numpy as np
 
+from pstopt.simulate import fuel, losses, pointsolve, quasistatic
+from pstopt.simulate.compiled import source_hash
 from pstopt.simulate.fuel import (make_fuel_rate, search_right_scalar, table_arrays,
                                   willans_per_joule)
 from pstopt.simulate.losses import wilson_local
@@ -32,88 +34,97 @@ _N_SUMS = len(SUMS)
 _N_FLAGS = len(REASONS)
 
 
-@numba.njit(parallel=True, error_model="numpy", fastmath=_FASTMATH)  # no cache: it would miss edits to pointsolve
-def _kernel(d1, d2, terms1, terms2, gear_ratios, axle, coefficients, eta_link, eta_planet, w_e,
-            max1, max2, max_torque, friction, eta_gear, eta_axle, max_dp, fuel_per_joule, has_map,
-            fuel_speeds, fuel_torques, fuel_rate, fuel_a, fuel_c, peak_min_power, wheel_torque,
-            wheel_speed, dt, gear, moving, work_power, inertia_shaft, inertia_engine,
-            wheel_accel):
-    # w_e, max_torque, friction: (n, 1) for a constant engine speed, (n, steps) for a schedule
-    n = d1.shape[0]
-    steps = dt.shape[0]
-    scheduled = w_e.shape[1] > 1
-    sums = np.zeros((n, _N_SUMS))
-    first = np.full((n, _N_FLAGS), -1, np.int64)
-    maxima = np.zeros((n, 5))
-    torque_out = np.zeros((n, steps if scheduled else 1))
-    for j in numba.prange(n):
-        t1 = (terms1[j, 0], terms1[j, 1], terms1[j, 2], terms1[j, 3], terms1[j, 4])
-        t2 = (terms2[j, 0], terms2[j, 1], terms2[j, 2], terms2[j, 3], terms2[j, 4])
-        fuel_i, fuel_u, fuel_s = _fuel_speed_cell(fuel_speeds, w_e[j, 0])
-        for k in range(steps):
-            c = k if scheduled else 0
-            w = w_e[j, c]
-            if scheduled:
-                fuel_i, fuel_u, fuel_s = _fuel_speed_cell(fuel_speeds, w)
-            g = gear[k]
-            # torques that spin up the rotating parts, at the output and at the engine shaft
-            spin_shaft = inertia_shaft[j, g] * wheel_accel[k]
-            spin_engine = inertia_engine[j, g] * wheel_accel[k]
-            extra = work_power[k] / w + spin_engine
-            demand = wheel_torque[k]
-            total_ratio = gear_ratios[j, g] * axle[j]
-            out = _solve_point(demand, wheel_speed[k], total_ratio, w,
-                               coefficients[j, g, 0], coefficients[j, g, 1],
-                               coefficients[j, g, 2], coefficients[j, g, 3], d1[j], d2[j], t1, t2,
-                               eta_link[j, g, 0], eta_link[j, g, 1], eta_planet[j, g, 0],
-                               eta_planet[j, g, 1], eta_gear, eta_axle,
-                               friction[j, c] + extra, spin_shaft, 0.0, 0.0, 0.0)
-            p, w1, w2 = out[0], out[3], out[4]
-            engine_torque, delivered = out[7] + extra, out[8]
-            if scheduled:
-                torque_out[j, k] = engine_torque
-            valid, ring_reversed = out[18], out[19]
-            h = dt[k]
-            pe = engine_torque * w
-            pw = delivered * wheel_speed[k]
-            pb = (delivered - demand) * wheel_speed[k]
-            net = pw - pb
-            p_spin = spin_shaft * total_ratio * wheel_speed[k] + spin_engine * w
-            sums[j, 0] += max(pe, 0.0) * h
-            sums[j, 1] += min(pe, 0.0) * h
-            sums[j, 2] += max(net, 0.0) * h
-            sums[j, 3] += min(net, 0.0) * h
-            sums[j, 4] += pb * h
-            if has_map:
-                sums[j, 5] += _fuel_rate_in_cell(fuel_torques, fuel_rate, fuel_a, fuel_c, fuel_i,
-                                                 fuel_u, fuel_s, engine_torque) * h
-            else:
-                sums[j, 5] += max(pe + friction[j, c] * w, 0.0) * fuel_per_joule * h
-            # Loss powers out[9:18] (a heterogeneous tuple: literal indices only).
-            sums[j, 6] += out[9] * h
-            sums[j, 7] += out[10] * h
-            sums[j, 8] += out[11] * h
-            sums[j, 9] += out[12] * h
-            sums[j, 10] += out[13] * h
-            sums[j, 11] += out[14] * h
-            sums[j, 12] += out[15] * h
-            sums[j, 13] += out[16] * h
-            sums[j, 14] += out[17] * h
-            if ring_reversed and moving[k]:
-                sums[j, 15] += h
-            sums[j, 16] += p_spin * h
-            flags = (p > max_dp, abs(w1) > max1[j], abs(w2) > max2[j], engine_torque > max_torque[j, c],
-                     (not valid) and moving[k])
-            for f in range(_N_FLAGS):
-                if flags[f] and first[j, f] < 0:
-                    first[j, f] = k
-            maxima[j, 0] = max(maxima[j, 0], p)
-            maxima[j, 1] = max(maxima[j, 1], abs(w1))
-            maxima[j, 2] = max(maxima[j, 2], abs(w2))
-            if pe > peak_min_power:
-                maxima[j, 3] = max(maxima[j, 3], pw / pe)
-            maxima[j, 4] = max(maxima[j, 4], engine_torque / max_torque[j, c])
-    return sums, first, maxima, torque_out
+def _compile_kernel(sources: str):
+    """The scoring kernel, cached on disk, keyed by ``sources`` (:mod:`.compiled`)."""
+
+    @numba.njit(parallel=True, error_model="numpy", fastmath=_FASTMATH, cache=True)
+    def _kernel(d1, d2, terms1, terms2, gear_ratios, axle, coefficients, eta_link, eta_planet, w_e,
+                max1, max2, max_torque, friction, eta_gear, eta_axle, max_dp, fuel_per_joule, has_map,
+                fuel_speeds, fuel_torques, fuel_rate, fuel_a, fuel_c, peak_min_power, wheel_torque,
+                wheel_speed, dt, gear, moving, work_power, inertia_shaft, inertia_engine,
+                wheel_accel):
+        sources  # noqa: B018 -- in the closure: keys the on-disk cache (simulate/compiled.py)
+        # w_e, max_torque, friction: (n, 1) for a constant engine speed, (n, steps) for a schedule
+        n = d1.shape[0]
+        steps = dt.shape[0]
+        scheduled = w_e.shape[1] > 1
+        sums = np.zeros((n, _N_SUMS))
+        first = np.full((n, _N_FLAGS), -1, np.int64)
+        maxima = np.zeros((n, 5))
+        torque_out = np.zeros((n, steps if scheduled else 1))
+        for j in numba.prange(n):
+            t1 = (terms1[j, 0], terms1[j, 1], terms1[j, 2], terms1[j, 3], terms1[j, 4])
+            t2 = (terms2[j, 0], terms2[j, 1], terms2[j, 2], terms2[j, 3], terms2[j, 4])
+            fuel_i, fuel_u, fuel_s = _fuel_speed_cell(fuel_speeds, w_e[j, 0])
+            for k in range(steps):
+                c = k if scheduled else 0
+                w = w_e[j, c]
+                if scheduled:
+                    fuel_i, fuel_u, fuel_s = _fuel_speed_cell(fuel_speeds, w)
+                g = gear[k]
+                # torques that spin up the rotating parts, at the output and at the engine shaft
+                spin_shaft = inertia_shaft[j, g] * wheel_accel[k]
+                spin_engine = inertia_engine[j, g] * wheel_accel[k]
+                extra = work_power[k] / w + spin_engine
+                demand = wheel_torque[k]
+                total_ratio = gear_ratios[j, g] * axle[j]
+                out = _solve_point(demand, wheel_speed[k], total_ratio, w,
+                                   coefficients[j, g, 0], coefficients[j, g, 1],
+                                   coefficients[j, g, 2], coefficients[j, g, 3], d1[j], d2[j], t1, t2,
+                                   eta_link[j, g, 0], eta_link[j, g, 1], eta_planet[j, g, 0],
+                                   eta_planet[j, g, 1], eta_gear, eta_axle,
+                                   friction[j, c] + extra, spin_shaft, 0.0, 0.0, 0.0)
+                p, w1, w2 = out[0], out[3], out[4]
+                engine_torque, delivered = out[7] + extra, out[8]
+                if scheduled:
+                    torque_out[j, k] = engine_torque
+                valid, ring_reversed = out[18], out[19]
+                h = dt[k]
+                pe = engine_torque * w
+                pw = delivered * wheel_speed[k]
+                pb = (delivered - demand) * wheel_speed[k]
+                net = pw - pb
+                p_spin = spin_shaft * total_ratio * wheel_speed[k] + spin_engine * w
+                sums[j, 0] += max(pe, 0.0) * h
+                sums[j, 1] += min(pe, 0.0) * h
+                sums[j, 2] += max(net, 0.0) * h
+                sums[j, 3] += min(net, 0.0) * h
+                sums[j, 4] += pb * h
+                if has_map:
+                    sums[j, 5] += _fuel_rate_in_cell(fuel_torques, fuel_rate, fuel_a, fuel_c, fuel_i,
+                                                     fuel_u, fuel_s, engine_torque) * h
+                else:
+                    sums[j, 5] += max(pe + friction[j, c] * w, 0.0) * fuel_per_joule * h
+                # Loss powers out[9:18] (a heterogeneous tuple: literal indices only).
+                sums[j, 6] += out[9] * h
+                sums[j, 7] += out[10] * h
+                sums[j, 8] += out[11] * h
+                sums[j, 9] += out[12] * h
+                sums[j, 10] += out[13] * h
+                sums[j, 11] += out[14] * h
+                sums[j, 12] += out[15] * h
+                sums[j, 13] += out[16] * h
+                sums[j, 14] += out[17] * h
+                if ring_reversed and moving[k]:
+                    sums[j, 15] += h
+                sums[j, 16] += p_spin * h
+                flags = (p > max_dp, abs(w1) > max1[j], abs(w2) > max2[j], engine_torque > max_torque[j, c],
+                         (not valid) and moving[k])
+                for f in range(_N_FLAGS):
+                    if flags[f] and first[j, f] < 0:
+                        first[j, f] = k
+                maxima[j, 0] = max(maxima[j, 0], p)
+                maxima[j, 1] = max(maxima[j, 1], abs(w1))
+                maxima[j, 2] = max(maxima[j, 2], abs(w2))
+                if pe > peak_min_power:
+                    maxima[j, 3] = max(maxima[j, 3], pw / pe)
+                maxima[j, 4] = max(maxima[j, 4], engine_torque / max_torque[j, c])
+        return sums, first, maxima, torque_out
+
+    return _kernel
+
+
+_kernel = _compile_kernel(source_hash(pointsolve, losses, fuel, quasistatic))
 
 
 def distinct_steps(load):

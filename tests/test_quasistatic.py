@@ -420,3 +420,19 @@ def test_a_point_without_a_consistent_steady_state_is_flagged():
                      split_ratio_1=2.15625, split_ratio_2=2.59375)
     pts, _ = _at_points(design, [(19.25, 0.0, 1)])
     assert pts["flags"][0, 0, 4]
+
+
+def test_compiled_kernels_are_cached_by_the_sources_they_compile_in():
+    """The scoring, candidate and dp kernels are cached on disk (numba) with a key that holds
+    the hash of the modules they compile in, so an edit to the point solver, the loss model or
+    the fuel map recompiles them instead of loading stale code (simulate/compiled.py)."""
+    from pstopt.simulate import control, fuel, kernel, losses, pointsolve, quasistatic
+    from pstopt.simulate.compiled import source_hash
+
+    for dispatcher, modules in ((kernel._kernel, (pointsolve, losses, fuel, quasistatic)),
+                                (control._candidate_kernel, (pointsolve, losses, fuel)),
+                                (control._dp_kernel, (fuel,))):
+        cells = [c.cell_contents for c in dispatcher.py_func.__closure__]
+        assert source_hash(*modules) in cells
+        assert type(dispatcher._cache).__name__ != "NullCache"
+    assert source_hash(pointsolve) != source_hash(losses)
