@@ -73,6 +73,7 @@ def measure(n_designs: int = 10_000, seed: int = 0) -> dict:
     ref_seconds = time.perf_counter() - t0
 
     control = measure_control(designs[:max(1, min(n_designs, 1000) // 5)], catalog, scenario)
+    modes = measure_modes(batch_from_designs(designs[:min(n_designs, 4000)], catalog), catalog)
     dynamic = measure_dynamic(designs[:64])
     return {
         "quasistatic": {
@@ -89,11 +90,56 @@ def measure(n_designs: int = 10_000, seed: int = 0) -> dict:
             "design_steps_per_s": n_ref * steps / ref_seconds,
         },
         "control": control,
+        "modes": modes,
         "dynamic": dynamic,
         "peak_memory_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         "machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
                     "python": platform.python_version()},
     }
+
+
+#: One-mode cycles for :func:`measure_modes`: (name, gear, speed [km/h] as a function of time
+#: [s], pull [N]); speeds jittered by a fraction of a mm/s so that no two intervals coincide.
+MODE_CYCLES = (
+    ("cruise in gear 2", 2, lambda t: 30.0 + 5.0 * np.sin(t), 0.0),
+    ("pull in gear 1", 1, lambda t: 4.0 + np.sin(t), 30_000.0),
+    ("braking in gear 2", 2, lambda t: np.maximum(40.0 - 0.2 * t, 1.0), 0.0),
+)
+MODE_INTERVALS = 2000
+
+
+def measure_modes(batch, catalog, seed: int = 1) -> dict:
+    """Where the kernel's time goes: ns per solved operating point per core on cycles of one
+    mode each (:data:`MODE_CYCLES`, every interval distinct), and the per-design set-up (a
+    cycle of one standstill point). The kernel is the one ``simulate_batch`` uses."""
+    import numba
+    import pandas as pd
+
+    from pstopt.simulate.kernel import distinct_steps, run_kernel
+    from pstopt.simulate.quasistatic import PEAK_EFFICIENCY_MIN_POWER_W, Scenario, design_arrays
+
+    vehicle, engine = catalog.vehicle("paper-10t"), catalog.engine("jd-4045-90kw")
+    t = np.round(np.arange(MODE_INTERVALS + 1) * 0.1, 10)
+    rng = np.random.default_rng(seed)
+    cycles = [("set-up per design (one standstill point)", 1, lambda t: 0.0 * t, 0.0), *MODE_CYCLES]
+    threads = numba.get_num_threads()
+    out = {}
+    for name, gear, speed, pull in cycles:
+        v = speed(t) + (1e-3 * rng.random(len(t)) if name.startswith(("cruise", "pull", "brak")) else 0.0)
+        cycle = pd.DataFrame({"time_s": t, "speed_kmh": v, "gear": gear, "rolling_resistance": 0.015,
+                              "slope": 0.0, "pull_n": pull, "cargo_kg": 0.0})
+        scenario = Scenario.build(cycle, vehicle, engine, cycle_name=name)
+        arrays = design_arrays(batch, scenario)
+        run_kernel(arrays, scenario, PEAK_EFFICIENCY_MIN_POWER_W)       # warm (compiled or cached)
+        best = np.inf
+        for _ in range(3):
+            t0 = time.perf_counter()
+            run_kernel(arrays, scenario, PEAK_EFFICIENCY_MIN_POWER_W)
+            best = min(best, time.perf_counter() - t0)
+        points = len(distinct_steps(scenario.load)[0])
+        out[name] = {"designs": len(batch), "points": points,
+                     "ns_per_point_per_core": 1e9 * best * threads / (len(batch) * points)}
+    return out
 
 
 def measure_control(designs: list, catalog, scenario) -> dict:

@@ -436,3 +436,15 @@ def test_compiled_kernels_are_cached_by_the_sources_they_compile_in():
         assert source_hash(*modules) in cells
         assert type(dispatcher._cache).__name__ != "NullCache"
     assert source_hash(pointsolve) != source_hash(losses)
+
+
+def test_bench_mode_breakdown_solves_every_interval_of_each_mode():
+    """``pstopt bench``'s per-mode figures: each one-mode cycle has all its intervals distinct
+    (else the kernel's de-duplication would flatter it) and the set-up cycle one point."""
+    from pstopt.studies.bench import MODE_INTERVALS, measure_modes
+
+    out = measure_modes(batch_from_designs([CAT.design("paper-pst"), CAT.design("paper-hst")], CAT), CAT)
+    points = {name: v["points"] for name, v in out.items()}
+    assert points.pop("set-up per design (one standstill point)") == 1
+    assert set(points.values()) == {MODE_INTERVALS}
+    assert all(v["ns_per_point_per_core"] > 0 for v in out.values())

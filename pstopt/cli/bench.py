@@ -107,6 +107,10 @@ def run(args) -> int:
           f"{c['candidate_speeds']} candidate engine speeds: "
           + ", ".join(f"{k} {c[k]['ns_per_design_step']:.0f} ns" for k in ("paper", "best-speed", "dp"))
           + " per design-step (candidate speeds and the chosen schedule by the compiled kernels)")
+    m = figures["modes"]
+    print("where the kernel's time goes, ns per solved point per core ("
+          f"{next(iter(m.values()))['designs']} designs, one-mode cycles): "
+          + "; ".join(f"{k} {v['ns_per_point_per_core']:.0f}" for k, v in m.items()))
     d = figures["dynamic"]
     print(f"dynamic model:       one design x {d['cycle_seconds']:g} s at dt = {1e3 * d['dt_s']:g} ms in "
           f"{d['one_design']['seconds']:.3f} s = {d['realtime_factor']:.0f}x real time; "
