@@ -38,8 +38,11 @@ override).
 Results (:func:`simulate_control`) have the columns of ``simulate_batch`` (for the strategy's
 schedule) plus ``control``, ``fuel_kg_<strategy>`` for each strategy computed (``paper``,
 ``best_speed``, ``dp``; NaN where infeasible under it), ``control_gap`` (paper over best-speed
-fuel, :func:`control_gap`), ``mean_engine_speed_rpm`` and for dp ``inertia_fuel_kg`` (inside
-``fuel_kg``; the energies are the transmission's and leave the speed-up work out).
+fuel, :func:`control_gap`), ``mean_engine_speed_rpm``, for dp ``inertia_fuel_kg`` (inside
+``fuel_kg``; the energies are the transmission's and leave the speed-up work out), and
+``fuel_kg_flywheel``: the schedule's fuel with the engine's flywheel counted both ways
+(speeding up costs, slowing down gives back down to fuel cut-off), what a forward model of the
+engine burns along it (:func:`inertia_fuel_kg` with ``credit``).
 """
 
 from __future__ import annotations
@@ -447,19 +450,24 @@ def dp_reference(c: Candidates, scenario: Scenario, max_rate_radps2: float):
     return choice, best
 
 
-def inertia_fuel_kg(schedule: np.ndarray, engine_torque: np.ndarray, scenario: Scenario):
+def inertia_fuel_kg(schedule: np.ndarray, engine_torque: np.ndarray, scenario: Scenario,
+                    credit: bool = False):
     """Fuel [kg] to speed the engine up along a schedule (n, T) [rad/s] with the load torques
     (n, T) [N m] there (the dp transition cost), and the smallest torque margin to the full-load
-    curve with the speed-up torque included (n,) [N m] (>= 0: within it)."""
+    curve with the speed-up torque included (n,) [N m] (>= 0: within it).
+
+    ``credit``: slowing down counts too, its flywheel torque taken off the load (fuel saved,
+    down to fuel cut-off): what a forward model of the engine burns along the schedule."""
     from pstopt.simulate.fuel import engine_fuel_rate
 
     dt = scenario.load.dt_s[1:]
     w0, w1 = schedule[:, :-1], schedule[:, 1:]
-    extra = np.maximum(speed_up_torque(w0, w1, dt, scenario.engine.inertia_kgm2), 0.0)
+    extra = speed_up_torque(w0, w1, dt, scenario.engine.inertia_kgm2)
+    if not credit:
+        extra = np.maximum(extra, 0.0)
     t = engine_torque[:, 1:]
-    up = np.maximum(engine_fuel_rate(scenario.engine, w1, t + extra)
-                    - engine_fuel_rate(scenario.engine, w1, t), 0.0)
-    fuel = np.where(extra > 0.0, up, 0.0) * dt
+    change = engine_fuel_rate(scenario.engine, w1, t + extra) - engine_fuel_rate(scenario.engine, w1, t)
+    fuel = np.where(extra != 0.0, change if credit else np.maximum(change, 0.0), 0.0) * dt
     margin = scenario.max_engine_torque(w1) - (t + extra)
     return fuel.sum(1), np.where(extra > 0.0, margin, np.inf).min(1, initial=np.inf)
 
@@ -552,6 +560,7 @@ def run_control(batch: DesignBatch, scenario: Scenario, control: str = "best-spe
     if control == "paper":
         res = simulate_batch(batch, scenario, backend=backend)
         schedule = np.repeat(batch.engine_speed_radps[:, None], T, 1)
+        res["fuel_kg_flywheel"] = res["fuel_kg"]
         res = with_control_columns(res, {"paper": res["fuel_kg"].to_numpy()},
                                    {"paper": res["feasible"].to_numpy()})
         res.insert(2, "control", control)
@@ -569,6 +578,9 @@ def run_control(batch: DesignBatch, scenario: Scenario, control: str = "best-spe
                               settings.max_speed_rate_rpm_per_s * RPM_TO_RADPS)
     schedule = np.take_along_axis(raw.speeds, choice, 1)
     res, torque = _scored(batch, scenario, schedule, chunk, backend)
+    # the schedule's fuel with the engine's flywheel counted both ways (what the dynamic
+    # model burns along it; dp's own transition cost credits slowing down nothing)
+    res["fuel_kg_flywheel"] = res["fuel_kg"] + inertia_fuel_kg(schedule, torque, scenario, credit=True)[0]
     if control == "dp":
         extra, _ = inertia_fuel_kg(schedule, torque, scenario)
         res["fuel_kg"] = res["fuel_kg"] + extra

@@ -61,7 +61,8 @@ def simulate_designs(designs: list[Design], catalog, cycle: str, *, vehicle: str
         Dynamic model only: the engine-speed control whose quasi-static schedule
         (:func:`pstopt.simulate.control.run_control`) the dynamic model takes as its engine
         set speed (held over each interval); the results then gain ``control``,
-        ``fuel_kg_quasistatic`` (the quasi-static fuel under the same control) and
+        ``fuel_kg_quasistatic`` (the quasi-static fuel along the same schedule, the engine's
+        flywheel counted both ways: ``fuel_kg_flywheel`` of :mod:`pstopt.simulate.control`) and
         ``fuel_vs_quasistatic`` (dynamic over quasi-static fuel, minus 1; NaN where the dynamic
         run ended early). None: each design's
         constant ``engine_speed_rpm``, as before.
@@ -130,7 +131,8 @@ def _simulate_dynamic(group, batch, catalog, table, v, e, cycle_name, params, dt
         from pstopt.simulate.control import ControlSettings, run_control
         qs = run_control(batch, scenario.quasistatic, control,
                          settings=ControlSettings.of(catalog))
-        schedule, quasistatic = qs.engine_speed_radps, qs.results["fuel_kg"].to_numpy()
+        # its fuel with the engine's flywheel both ways, as the forward model burns it
+        schedule, quasistatic = qs.engine_speed_radps, qs.results["fuel_kg_flywheel"].to_numpy()
     run = run_dynamic(batch, scenario, params, inertias=unit_inertias(group, catalog), dt=dt,
                       trace=range(len(group)) if traces else (), engine_speed_schedule=schedule)
     results = run.results

@@ -362,3 +362,29 @@ def test_a_study_scores_its_designs_under_its_control():
     assert (best["fuel_kg"].to_numpy()[ok] <= paper["fuel_kg"].to_numpy()[ok] * (1 + 1e-12)).all()
     with pytest.raises(InputError, match=r"control: must be one of paper, best-speed, dp"):
         parse_study(text.replace('objectives =', 'control = "fast"\nobjectives ='), str(path))
+
+
+def test_the_flywheel_counted_both_ways_by_hand():
+    """On the Willans line (fuel linear in brake power) the engine speeding up from w0 to w1 and
+    back at a steady load costs J (w1^2 - w0^2) / 2 of fuel energy once: dp's transition cost
+    (slowing down credited nothing) charges it, the forward accounting (``credit``) gets it
+    back on the way down, to rounding, while the load stays above what the flywheel gives (1 s
+    intervals: 79 N m of 200); faster, the credit stops at fuel cut-off."""
+    engine = replace(ENGINE, fuel_map=None)
+    w0, w1 = 1200 * RPM_TO_RADPS, 1800 * RPM_TO_RADPS
+    t = np.array([0.0, 1.0, 2.0, 3.0])
+    cycle = {"time_s": t, "speed_kmh": 10.0, "gear": 1, "rolling_resistance": 0.015,
+             "slope": 0.0, "pull_n": 0.0, "cargo_kg": 0.0}
+    import pandas as pd
+    scenario = Scenario.build(pd.DataFrame(cycle), VEHICLE, engine)
+    schedule = np.array([[w0, w1, w0]])
+    torque = np.full((1, 3), 200.0)
+    charged, _ = C.inertia_fuel_kg(schedule, torque, scenario)
+    both, _ = C.inertia_fuel_kg(schedule, torque, scenario, credit=True)
+    energy = 0.5 * engine.inertia_kgm2 * (w1 ** 2 - w0 ** 2)
+    per_joule = 1.0 / (engine.willans_efficiency * engine.fuel_lhv_mj_per_kg * 1e6)
+    assert_allclose(charged, energy * per_joule, rtol=1e-9)
+    assert abs(both[0]) < 1e-9 * charged[0]
+    fast = replace(scenario, load=replace(scenario.load, dt_s=scenario.load.dt_s / 10))
+    cut, _ = C.inertia_fuel_kg(schedule, torque, fast, credit=True)
+    assert cut[0] > 0.5 * charged[0]          # 785 N m back against a 200 N m load: cut-off

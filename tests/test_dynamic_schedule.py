@@ -148,7 +148,8 @@ def test_cli_dynamic_with_a_control(capsys):
     assert out["control"] == "dp"
     qs = run_control(batch_from_designs([DESIGNS[1]], CAT),
                      _scenario("v-loading-27s", 27.0).quasistatic, "dp")
-    assert out["fuel_kg_quasistatic"] == pytest.approx(float(qs.results["fuel_kg"].iloc[0]))
+    # the quasi-static fuel along the same schedule with the flywheel both ways
+    assert out["fuel_kg_quasistatic"] == pytest.approx(float(qs.results["fuel_kg_flywheel"].iloc[0]))
     if out["completed"]:
         assert out["fuel_vs_quasistatic"] == pytest.approx(out["fuel_kg"] / out["fuel_kg_quasistatic"] - 1)
     else:                                     # ended early: no comparison
@@ -178,7 +179,7 @@ def whole_cycle():
 
 
 def test_the_limiter_never_acts_at_the_paper_speed(whole_cycle):
-    """At the paper's 2200 rpm the PID droops at most 3.3 % on paper-120s (2128 rpm, paper-pst),
+    """At the paper's 2200 rpm the PID droops at most 1.6 % on paper-120s (2164 rpm, paper-pst),
     under the limiter's 3.5 %: the results are those without it, to 1e-12."""
     const = whole_cycle[0]
     a, b = const["limiter"].results, const["none"].results
@@ -193,15 +194,18 @@ def test_the_limiter_never_acts_at_the_paper_speed(whole_cycle):
 def test_the_dp_schedule_over_a_whole_cycle_agrees_within_3_percent(whole_cycle):
     """paper-pst at its dp schedule (15 % torque reserve) over all of paper-120s: the engine
     follows the schedule (measured 21 rpm RMS of the interval means), the run completes and the
-    dynamic fuel is within 3 % of the quasi-static dp fuel (measured 279.7 g against 282.7 g,
-    -1.05 %). It is flagged for the engine's droop at full throttle after the first shift
-    (7.7 s), which the limiter holds near its threshold."""
+    dynamic fuel is within 3 % of the quasi-static dp fuel (measured 279.2 g against 282.4 g,
+    -1.1 %), and within 0.5 % of that schedule's fuel with the engine's flywheel counted both
+    ways, as the forward model burns it (278.9 g, +0.12 %; dp's own transition cost credits
+    slowing down nothing). It is flagged for the engine's droop at full throttle after the
+    first shift (7.2 s), which the limiter holds near its threshold."""
     _, qs, dp = whole_cycle
     run = dp["limiter"]
     r = run.results.iloc[0]
     assert r["completed"] and r["end_time_s"] == pytest.approx(120.0)
     q = float(qs.results["fuel_kg"].iloc[0])
     assert abs(r["fuel_kg"] / q - 1.0) < 0.03
+    assert abs(r["fuel_kg"] / float(qs.results["fuel_kg_flywheel"].iloc[0]) - 1.0) < 0.005
     schedule = qs.engine_speed_radps[0] / RPM_TO_RADPS
     err = run.traces["paper-pst"]["engine_speed_rpm"].to_numpy() - schedule
     assert np.sqrt(np.mean(err ** 2)) < 40.0
