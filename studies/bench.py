@@ -73,7 +73,9 @@ def measure(n_designs: int = 10_000, seed: int = 0) -> dict:
     ref_seconds = time.perf_counter() - t0
 
     control = measure_control(designs[:max(1, min(n_designs, 1000) // 5)], catalog, scenario)
-    modes = measure_modes(batch_from_designs(designs[:min(n_designs, 4000)], catalog), catalog)
+    mode_batch = batch_from_designs(designs[:min(n_designs, 4000)], catalog)
+    modes = measure_modes(mode_batch, catalog)
+    loss_terms = measure_loss_terms(mode_batch, scenario)
     dynamic = measure_dynamic(designs[:64])
     return {
         "quasistatic": {
@@ -91,6 +93,7 @@ def measure(n_designs: int = 10_000, seed: int = 0) -> dict:
         },
         "control": control,
         "modes": modes,
+        "loss_terms_ns_per_point_per_core": loss_terms,
         "dynamic": dynamic,
         "peak_memory_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         "machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
@@ -139,6 +142,40 @@ def measure_modes(batch, catalog, seed: int = 1) -> dict:
         points = len(distinct_steps(scenario.load)[0])
         out[name] = {"designs": len(batch), "points": points,
                      "ns_per_point_per_core": 1e9 * best * threads / (len(batch) * points)}
+    return out
+
+
+#: The Wilson loss terms as :func:`pstopt.simulate.losses.wilson_terms` orders them.
+LOSS_TERMS = ("viscous", "Coulomb", "hydrodynamic", "laminar leakage", "compressibility")
+
+
+def measure_loss_terms(batch, scenario) -> dict:
+    """The kernel's time per solved point per core on the scenario with each Wilson loss term
+    set to zero in turn, and with all of them: what each term costs (the closed form is the
+    same code either way, so a term's cost is only what it changes in which candidates the
+    pruning keeps). [ns]"""
+    import numba
+
+    from pstopt.simulate.kernel import distinct_steps, run_kernel
+    from pstopt.simulate.quasistatic import PEAK_EFFICIENCY_MIN_POWER_W, design_arrays
+
+    base = design_arrays(batch, scenario)
+    points = len(distinct_steps(scenario.load)[0])
+    variants = {"every term": ()} | {f"without {name}": (k,) for k, name in enumerate(LOSS_TERMS)}
+    variants["no loss at all"] = tuple(range(len(LOSS_TERMS)))
+    out = {}
+    for label, zero in variants.items():
+        arrays = dict(base, terms1=base["terms1"].copy(), terms2=base["terms2"].copy())
+        for k in zero:
+            arrays["terms1"][:, k] = 0.0
+            arrays["terms2"][:, k] = 0.0
+        run_kernel(arrays, scenario, PEAK_EFFICIENCY_MIN_POWER_W)
+        best = np.inf
+        for _ in range(3):
+            t0 = time.perf_counter()
+            run_kernel(arrays, scenario, PEAK_EFFICIENCY_MIN_POWER_W)
+            best = min(best, time.perf_counter() - t0)
+        out[label] = 1e9 * best * numba.get_num_threads() / (len(batch) * points)
     return out
 
 

@@ -448,3 +448,17 @@ def test_bench_mode_breakdown_solves_every_interval_of_each_mode():
     assert points.pop("set-up per design (one standstill point)") == 1
     assert set(points.values()) == {MODE_INTERVALS}
     assert all(v["ns_per_point_per_core"] > 0 for v in out.values())
+
+
+def test_bench_loss_terms_zero_each_wilson_term(scenarios):
+    """``pstopt bench``'s per-loss-term figures time the kernel with each Wilson term zeroed:
+    one variant per term of wilson_terms, plus every term and none."""
+    from pstopt.studies.bench import LOSS_TERMS, measure_loss_terms
+
+    out = measure_loss_terms(batch_from_designs([CAT.design("paper-pst")], CAT), scenarios["paper-120s"])
+    from pstopt.simulate.losses import wilson_terms
+
+    batch = batch_from_designs([CAT.design("paper-pst")], CAT)
+    assert wilson_terms(batch.displacement1_m3rad, batch.loss1).shape[1] == len(LOSS_TERMS)
+    assert list(out) == ["every term", *(f"without {t}" for t in LOSS_TERMS), "no loss at all"]
+    assert all(v > 0 for v in out.values())

@@ -111,6 +111,9 @@ def run(args) -> int:
     print("where the kernel's time goes, ns per solved point per core ("
           f"{next(iter(m.values()))['designs']} designs, one-mode cycles): "
           + "; ".join(f"{k} {v['ns_per_point_per_core']:.0f}" for k, v in m.items()))
+    lt = figures["loss_terms_ns_per_point_per_core"]
+    print("per loss term, ns per solved point per core on the cycle (each set to zero in turn): "
+          + "; ".join(f"{k} {v:.0f}" for k, v in lt.items()))
     d = figures["dynamic"]
     print(f"dynamic model:       one design x {d['cycle_seconds']:g} s at dt = {1e3 * d['dt_s']:g} ms in "
           f"{d['one_design']['seconds']:.3f} s = {d['realtime_factor']:.0f}x real time; "
