@@ -337,9 +337,9 @@ def make_point_solver(where, sqrt, local_losses, jit=lambda f: f, branching=Fals
             unit speeds w1, w2 (signed) [rad/s], unit shaft torques T1 (into Unit 1) and T2
             (out of Unit 2) [N m], engine load torque [N m] (negative: the engine absorbs), the
             wheel torque delivered (the demand; in braking what the engine's drag allows; the
-            least output torque where that is larger; without ``shaft_spin``) [N m], the losses as powers [W] (unit 1
-            torque, unit 1 flow, unit 2 torque, unit 2 flow, gearbox, axle, split gear 1, split
-            gear 2, planetary), a validity flag (a displacement setting follows the demand) and
+            least output torque where that is larger; without ``shaft_spin``) [N m], the losses
+            as powers [W] (unit 1 torque, unit 1 flow, unit 2 torque, unit 2 flow, gearbox,
+            axle, split gear 1, split gear 2, planetary), a validity flag (a displacement setting follows the demand) and
             a flag that a unit runs beyond a mechanical point (its speed reversed from its
             standstill direction: the paper PST's ring running backwards).
         """

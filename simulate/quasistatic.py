@@ -11,8 +11,8 @@ chunked over designs (the numpy reference), or through the compiled kernel
 Rotating parts: the units' rotating groups, the planetary members carrying them and the
 gearbox input change speed with the vehicle. With the engine speed held, a part turning at
 n = a n_E + b n_O takes J b^2 dn_O/dt of torque from the output shaft and J a b dn_O/dt from
-the engine shaft (negative: it gives to it) (:meth:`pstopt.domain.DesignBatch.reflected_inertias`; the dynamic model's
-mass matrix). Both torques enter every point (the output shaft's past no gearbox mesh); their
+the engine shaft (negative: it gives to it) (:meth:`pstopt.domain.DesignBatch.reflected_inertias`;
+the dynamic model's mass matrix). Both torques enter every point (the output shaft's past no gearbox mesh); their
 net energy is ``rotating_energy_kj`` (zero over a cycle in one gear from rest to rest; the
 speed steps at shifts leave a remainder, as the clutch's impulse does in the dynamic model).
 

@@ -337,9 +337,9 @@ def design_kinematics(batch: DesignBatch, inertias: UnitInertias, params: Dynami
     The units' speed coefficients and the efficiency placement are the batch's (as the
     quasi-static engine's: split gear efficiency where a unit sits behind its gear, the
     planetary's to the power of the planetaries its engine share passes); the planetary member
-    a unit hangs on (its speed coefficients the batch's, :func:`pstopt.kinematics.batch_kinematics`)
-    spins with the member inertia ``ring_kgm2``; members tied to the engine or output shaft are in those
-    shafts' inertias.
+    a unit hangs on (its speed coefficients the batch's,
+    :func:`pstopt.kinematics.batch_kinematics`) spins with the member inertia ``ring_kgm2``;
+    members tied to the engine or output shaft are in those shafts' inertias.
     """
     n, G = batch.speed_coefficients.shape[:2]
     coef = batch.speed_coefficients

@@ -12,13 +12,11 @@ whose ratio gives ``peak_efficiency``.
 
 from __future__ import annotations
 
-import hashlib
-from pathlib import Path
-
 import numba
 import numpy as np
 
 from pstopt.simulate import fuel as fuel_module
+from pstopt.simulate.compiled import source_hash
 from pstopt.simulate.dynamic import layout, model
 from pstopt.simulate.dynamic.layout import O, P, S, U
 from pstopt.simulate.dynamic.model import make_model
@@ -111,8 +109,7 @@ def _compile_kernel(sources: str):
     return kernel
 
 
-kernel = _compile_kernel(hashlib.sha256(b"".join(
-    Path(m.__file__).read_bytes() for m in (layout, model, fuel_module))).hexdigest())
+kernel = _compile_kernel(source_hash(layout, model, fuel_module))
 
 
 def run_numpy(state, acc, design, GR, KIN, shared, xp, fp, fuel, inputs, gear, event, flip,
