@@ -614,6 +614,11 @@ CONTROL = TomlSpec(
         "full_load_reserve": Key("number", "torque reserve best-speed and dp keep below the "
                                  "full-load curve where the cycle allows [-]", required=False,
                                  checks=(at_most_below_one,)),
+        "reserve_droop": Key("number", "the reserve is taken from the full-load curve this "
+                             "fraction below the planned speed [-]", required=False,
+                             checks=(at_most_below_one,)),
+        "work_lead_s": Key("number", "dp plans the work hydraulics' power this long before it "
+                           "comes [s]", required=False, checks=(non_negative,)),
     },
     rules=(below("fine_speed_step_rpm", "speed_step_rpm"),),
 )

@@ -81,13 +81,17 @@ RATE_SLACK = 1e-9
 @dataclass(frozen=True)
 class ControlSettings:
     """``catalog/control.toml``: candidate-speed spacing [rpm], the finer spacing it is checked
-    against [rpm], dp's speed-rate limit [rpm/s], and the torque reserve dp keeps below the
-    full-load curve where it can (:func:`with_reserve`; best-speed, the bound, keeps none) [-]."""
+    against [rpm], dp's speed-rate limit [rpm/s], and the torque reserve dp keeps where it can
+    (:func:`with_reserve`; best-speed, the bound, keeps none): the fraction of the full-load
+    curve kept free [-], taken from the curve at a speed ``reserve_droop`` lower [-], with the
+    work hydraulics' power of the next ``work_lead_s`` already on the engine [s]."""
 
     speed_step_rpm: float
     fine_speed_step_rpm: float
     max_speed_rate_rpm_per_s: float
     full_load_reserve: float = 0.0
+    reserve_droop: float = 0.0
+    work_lead_s: float = 0.0
     source: str = ""
 
     @classmethod
@@ -278,23 +282,58 @@ def _compiled_candidates(batch, scenario, speeds):
                       admissible[:, :, spread])
 
 
-def with_reserve(c: Candidates, reserve: float) -> Candidates:
+def with_reserve(c: Candidates, reserve: float, lead_torque_nm: np.ndarray | float = 0.0,
+                 reserve_curve_nm: np.ndarray | None = None) -> Candidates:
     """The candidates dp plans with, keeping a torque reserve: at each interval only the speeds
-    where the engine torque is within ``(1 - reserve)`` of the full-load curve T_E,100%(w)
-    (Eq. 13) count as admissible, with the speed-up torque of dp held within that curve too;
-    where no candidate of an interval has the reserve, the ones within the curve itself stay
-    admissible (so a design feasible without the reserve stays feasible, and where the cycle
-    needs the engine's full torque, it gets it). The design's own speed (the last candidate)
-    keeps the curve itself: the constant speed stays a path dp may take, so dp <= paper.
-    ``reserve = 0``: ``c`` itself."""
+    where the engine torque, plus ``lead_torque_nm`` (n, K, T) still to come, is within
+    ``(1 - reserve)`` of the full-load curve count as admissible, with the speed-up torque of dp
+    held within that limit too. The curve is ``reserve_curve_nm`` (n, K) where given (the
+    full-load torque at a drooped speed, :func:`reserve_inputs`; never above the curve itself),
+    else T_E,100%(w) (Eq. 13). Where no candidate of an interval has the reserve, the ones
+    within the curve itself stay admissible (so a design feasible without the reserve stays
+    feasible, and where the cycle needs the engine's full torque, it gets it). The design's own
+    speed (the last candidate) keeps the curve itself: the constant speed stays a path dp may
+    take, so dp <= paper. ``reserve = 0``: ``c`` itself."""
     if reserve <= 0.0:
         return c
-    derated = c.max_torque_nm * (1.0 - reserve)
+    curve = c.max_torque_nm
+    if reserve_curve_nm is not None:
+        curve = np.minimum(curve, np.asarray(reserve_curve_nm)[:, :, None])
+    derated = curve * (1.0 - reserve)
     derated[:, -1] = c.max_torque_nm[:, -1]
-    kept = c.admissible & (c.engine_torque_nm <= derated)
+    kept = c.admissible & (c.engine_torque_nm + lead_torque_nm <= derated)
+    kept[:, -1] = c.admissible[:, -1]          # the design's own speed: no reserve
     some = kept[:, :-1].any(1, keepdims=True)
     return Candidates(c.speeds, c.fuel_rate_kgps, c.engine_torque_nm,
                       np.where(some, derated, c.max_torque_nm), np.where(some, kept, c.admissible))
+
+
+def work_lead_power_w(load, lead_s: float) -> np.ndarray:
+    """Per interval, the largest work-hydraulics power of the intervals starting within
+    ``lead_s`` of its start (itself included), shape (T,) [W]: what the engine must be ready
+    to carry, since the operator's lever loads the work pump at once. ``lead_s = 0``: the
+    interval's own."""
+    work = load.work_power_w
+    start = np.cumsum(load.dt_s) - load.dt_s
+    last = np.searchsorted(start, start + lead_s + 1e-9, side="right") - 1   # window's end
+    index = np.arange(len(work))
+    width = int((last - index).max()) + 1 if len(work) else 1
+    window = np.minimum(index[:, None] + np.arange(width)[None, :], last[:, None])
+    return work[window].max(1)
+
+
+def reserve_inputs(c: Candidates, scenario: Scenario, settings: ControlSettings) -> dict:
+    """The torque reserve's inputs of :func:`with_reserve` from the settings: the work
+    hydraulics' power still to come within ``work_lead_s`` at each candidate speed, as torque
+    (n, K, T) [N m], and the full-load curve at the drooped speed w (1 - ``reserve_droop``)
+    (n, K) [N m]: below the peak-torque speed the curve falls with the speed, and a governor
+    that droops under a load step meets less torque than it planned on (jd-4045-90kw: 340 N m
+    at 1000 rpm against 410 N m at 1200 rpm)."""
+    load = scenario.load
+    ahead = work_lead_power_w(load, settings.work_lead_s) - load.work_power_w     # (T,) >= 0
+    lead = ahead[None, None, :] / c.speeds[:, :, None]
+    curve = scenario.max_engine_torque(c.speeds * (1.0 - settings.reserve_droop))
+    return {"lead_torque_nm": lead, "reserve_curve_nm": curve}
 
 
 def best_speed_choice(c: Candidates) -> np.ndarray:
@@ -574,7 +613,9 @@ def run_control(batch: DesignBatch, scenario: Scenario, control: str = "best-spe
     fuel = {"paper": chosen_fuel_kg(raw, own, dt), "best-speed": chosen_fuel_kg(raw, best, dt)}
     choice = best
     if control == "dp":                     # a controller's plan: with the torque reserve
-        choice, _ = dp_choice(with_reserve(raw, settings.full_load_reserve), scenario,
+        planned = with_reserve(raw, settings.full_load_reserve,
+                               **reserve_inputs(raw, scenario, settings))
+        choice, _ = dp_choice(planned, scenario,
                               settings.max_speed_rate_rpm_per_s * RPM_TO_RADPS)
     schedule = np.take_along_axis(raw.speeds, choice, 1)
     res, torque = _scored(batch, scenario, schedule, chunk, backend)

@@ -317,6 +317,57 @@ def test_the_reserve_keeps_the_speeds_with_one_and_falls_back_where_none_has():
     assert C.with_reserve(cand, 0.0) is cand
 
 
+def test_the_reserve_counts_the_work_to_come_and_the_drooped_curve():
+    """By hand, one interval, three candidates (100, 150 rad/s and the design's own, 200): with
+    a 15 % reserve against a curve of 100 N m, torques 70, 70, 70. A work step of 1.5 kW still to
+    come adds 15 and 10 N m: the first (85 N m) keeps the reserve, exactly; a drooped curve of
+    90 N m at the first speed takes it away (85 > 76.5), not the second (80 <= 85). The
+    design's own speed keeps the curve itself, without the lead."""
+    sp = np.array([[100.0, 150.0, 200.0]])
+    torque = np.full((1, 3, 1), 70.0)
+    full = np.full_like(torque, 100.0)
+    cand = C.Candidates(sp, np.ones_like(torque), torque, full, torque <= full)
+    lead = 1500.0 / sp[:, :, None]
+    out = C.with_reserve(cand, 0.15, lead_torque_nm=lead)
+    np.testing.assert_array_equal(out.admissible[0, :, 0], [True, True, True])
+    out = C.with_reserve(cand, 0.15, lead_torque_nm=lead + np.array([0.0, 6.0, 99.0])[None, :, None])
+    np.testing.assert_array_equal(out.admissible[0, :, 0], [True, False, True])
+    out = C.with_reserve(cand, 0.15, lead_torque_nm=lead,
+                         reserve_curve_nm=np.array([[90.0, 120.0, 50.0]]))
+    np.testing.assert_array_equal(out.admissible[0, :, 0], [False, True, True])
+    np.testing.assert_allclose(out.max_torque_nm[0, :, 0], [76.5, 85.0, 100.0])
+
+
+def test_the_work_lead_looks_ahead_by_time():
+    """Work power 0, 0, 0, 5, 0, 9 kW on intervals of 0.1 s: a 0.2 s lead sees two intervals on
+    (the intervals starting 0.1 and 0.2 s later: 0, 5, 5, 9, 9, 9 kW); no lead, the interval's
+    own; a lead past the end, the largest of the rest."""
+    from pstopt.simulate.cycles import RoadLoad
+
+    work = np.array([0.0, 0.0, 0.0, 5.0, 0.0, 9.0]) * 1e3
+    dt = np.full(6, 0.1)
+    load = RoadLoad(np.arange(7) * 0.1, dt, *(np.zeros(6) for _ in range(3)), np.zeros(6, int),
+                    np.ones(6, bool), work_power_w=work)
+    np.testing.assert_allclose(C.work_lead_power_w(load, 0.2), [0, 5e3, 5e3, 9e3, 9e3, 9e3])
+    np.testing.assert_allclose(C.work_lead_power_w(load, 0.0), work)
+    np.testing.assert_allclose(C.work_lead_power_w(load, 5.0), [9e3] * 6)
+
+
+@pytest.mark.parametrize("key, bad, message", [
+    ("reserve_droop = 0.08", "reserve_droop = 1.2", "reserve_droop.*must be in \\[0, 1\\)"),
+    ("work_lead_s = 0.3", "work_lead_s = -0.3", "work_lead_s.*must be"),
+])
+def test_the_reserve_settings_are_validated(catalog_copy, key, bad, message):
+    from pstopt.errors import InputError
+
+    path = catalog_copy / "control.toml"
+    text = path.read_text()
+    assert key in text
+    path.write_text(text.replace(key, bad))
+    with pytest.raises(InputError, match="control.toml.*" + message):
+        load_catalog(catalog_copy)
+
+
 def test_the_kernel_scores_a_schedule_as_the_numpy_reference():
     """An engine-speed schedule (random speeds per interval between idle and rated) scored by
     the compiled kernel and by the numpy path: the same results and engine torques."""

@@ -22,7 +22,7 @@ import pytest
 from pstopt.catalog import load_catalog
 from pstopt.errors import InputError
 from pstopt.simulate.batch import batch_from_designs
-from pstopt.simulate.control import run_control
+from pstopt.simulate.control import ControlSettings, run_control
 from pstopt.simulate.dynamic import DynamicScenario, run_dynamic, unit_inertias
 from pstopt.simulate.dynamic.inputs import schedule_steps, step_inputs
 from pstopt.units import RPM_TO_RADPS
@@ -216,12 +216,61 @@ def test_the_dp_schedule_over_a_whole_cycle_agrees_within_3_percent(whole_cycle)
 def test_without_the_limiter_the_schedule_stalls_the_engine(whole_cycle):
     """The same schedule without the limiter: the 0.4 s shift at 6.2 s leaves a speed error the
     speed controller closes at full throttle, the engine sags below the falling part of its
-    full-load curve and stalls (measured at about 7.3 s); with the limiter, the command is cut
-    while the engine is more than 3.5 % below its set speed and the engine recovers."""
+    full-load curve and stalls (measured at 8.08 s, after 0.30 s below low idle, where the
+    limiter's band still is); with the limiter, the command is cut while the engine is more than
+    3.5 % below its set speed and the engine recovers."""
     _, _, dp = whole_cycle
     none, lim = dp["none"].results.iloc[0], dp["limiter"].results.iloc[0]
     assert not none["completed"] and none["end_time_s"] < 20.0
     assert any("stalled" in reason for reason in none["reasons"])
-    assert none["anti_stall_s"] < 0.1                 # only below low idle, as it stalls
+    assert none["anti_stall_s"] < 0.5                 # only below low idle, as it stalls
     assert lim["completed"]
     assert lim["min_engine_speed_rpm"] > (1 - PARAMS.engine_droop) * CAT.engine(DESIGNS[1].engine).low_idle_rpm
+
+
+@pytest.fixture(scope="module")
+def load_carry():
+    """paper-hst, paper-pst and an output-coupled design (GOOD's, on units of 130 cc) on
+    load-carry-90m (a 26 kW lift at 41 s, shifts at 20 s), each at its dp schedule planned with
+    the default reserve and with each of its two look-aheads switched off."""
+    from test_dynamic_architectures import GOOD
+
+    designs = DESIGNS + [d for d in GOOD if d.name == "good-oc-paper"]
+    batch = batch_from_designs(designs, CAT)
+    sc = DynamicScenario.build(CAT.cycle("load-carry-90m"), CAT.vehicle("paper-10t"),
+                               CAT.engine(DESIGNS[0].engine), name="load-carry-90m")
+    base = ControlSettings.of(CAT)
+    runs = {}
+    for name, settings in (("default", base), ("no lead", replace(base, work_lead_s=0.0)),
+                           ("no droop", replace(base, reserve_droop=0.0))):
+        qs = run_control(batch, sc.quasistatic, "dp", settings=settings)
+        dyn = run_dynamic(batch, sc, PARAMS, inertias=unit_inertias(designs, CAT),
+                          engine_speed_schedule=qs.engine_speed_radps)
+        runs[name] = (qs.results, dyn.results)
+    return designs, runs
+
+
+def test_the_dp_schedule_carries_the_load_carry_cycle(load_carry):
+    """With the reserve taken from the full-load curve 8 % below the planned speed and the work
+    hydraulics' power planned 0.3 s ahead (catalog/control.toml), every design follows its dp
+    schedule over all of load-carry-90m, within 3 % of the schedule's fuel with the engine's
+    flywheel counted both ways (measured: paper-hst -0.27 %, paper-pst +0.81 %, good-oc-paper
+    -1.02 %)."""
+    designs, runs = load_carry
+    qs, dyn = runs["default"]
+    assert qs["feasible"].all() and dyn["completed"].all()
+    np.testing.assert_array_less(np.abs(dyn["fuel_kg"] / qs["fuel_kg_flywheel"] - 1.0), 0.03)
+
+
+def test_without_its_look_aheads_the_plan_stalls_the_engine(load_carry):
+    """Without the work lead, the plan holds paper-hst at low idle until the interval in which
+    the lift steps to 26 kW, and the engine stalls there (measured 41.02 s). Without the
+    drooped curve, the output-coupled design's plan sits on the falling part of the curve
+    (1150 rpm, 320 N m) when the bucket enters the pile; the engine sags, meets less torque,
+    and stalls (measured 3.36 s)."""
+    designs, runs = load_carry
+    names = [d.name for d in designs]
+    for case, design, when in (("no lead", "paper-hst", 41.0), ("no droop", "good-oc-paper", 3.4)):
+        r = runs[case][1].iloc[names.index(design)]
+        assert not r["completed"] and any("stalled" in reason for reason in r["reasons"])
+        assert r["end_time_s"] == pytest.approx(when, abs=0.2)
