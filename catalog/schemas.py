@@ -611,8 +611,8 @@ CONTROL = TomlSpec(
                                        positive),
         "max_speed_rate_rpm_per_s": _number("fastest engine speed change dp control allows "
                                             "[rpm/s]", positive),
-        "full_load_reserve": Key("number", "torque reserve best-speed and dp keep below the "
-                                 "full-load curve where the cycle allows [-]", required=False,
+        "full_load_reserve": Key("number", "torque reserve dp keeps below the full-load "
+                                 "curve where the cycle allows [-]", required=False,
                                  checks=(at_most_below_one,)),
         "reserve_droop": Key("number", "the reserve is taken from the full-load curve this "
                              "fraction below the planned speed [-]", required=False,

@@ -23,7 +23,12 @@ Three strategies (``control``), each scored by the quasi-static engine
   nothing: the energy released is taken as lost to friction and pumping under fuel cut-off
   (*assumed*, conservative; it keeps c_k >= 0 and makes ``best-speed`` a lower bound of
   ``dp``). A constant speed is a ``dp`` path with c = 0, so best-speed <= dp <= paper for
-  every design feasible under paper. The grid must be no coarser than r dt for the speed to
+  every design feasible under paper. dp plans with a torque reserve that looks ahead
+  (:func:`with_reserve`, :func:`reserve_inputs`): within (1 - ``full_load_reserve``) of the
+  full-load curve at a speed ``reserve_droop`` lower, the work hydraulics' power of the next
+  ``work_lead_s`` on the engine, wherever some speed allows it (the design's own speed keeps the
+  curve), so that a real controller (the dynamic model) can follow the plan through shifts,
+  load steps and lifts. The grid must be no coarser than r dt for the speed to
   move at all (defaults: 50 rpm against 1000 rpm/s x 0.1 s = 100 rpm on paper-120s); on a
   coarser grid dp can only hold a constant speed.
 

@@ -4,7 +4,7 @@ the dynamic verifier takes the quasi-static engine-speed schedule as its engine 
 The constant speed of the paper's control is the constant schedule: the same results to the
 last bit. Under a quasi-static ``dp`` schedule the engine follows the schedule and the fuel moves
 with it (the test would fail if the schedule were ignored). Over the whole of paper-120s, with
-the speed controller's anti-stall limiter and the dp's 15 % torque reserve, paper-pst's dynamic
+the speed controller's anti-stall limiter and the dp's torque reserve, paper-pst's dynamic
 fuel is within 3 % of the quasi-static dp fuel; without the limiter the same schedule stalls the
 engine after the first shift. The table over cycles and designs is in the README's
 dynamic-verifier section.
