@@ -168,6 +168,7 @@ def _dynamic(data: dict) -> DynamicParams:
         relief_max_time_s=lim["relief_max_time_s"],
         tracking_error_mps=lim["tracking_error_kmh"] * KMH_TO_MPS,
         tracking_time_s=lim["tracking_time_s"], engine_droop=lim["engine_droop"],
+        overload_time_s=lim["overload_time_s"],
         source=data.get("source", ""),
     )
 

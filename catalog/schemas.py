@@ -705,6 +705,7 @@ DYNAMIC = TomlSpec(
             "tracking_time_s": _number("... for this long [s]", positive),
             "engine_droop": _number("speed droop at full throttle counted as overload [-]",
                                     unit_interval),
+            "overload_time_s": _number("... when it lasts longer than this [s]", positive),
         }),
     },
     rules=(below("circuit.charge_pressure_bar", "circuit.relief_pressure_bar"),

@@ -326,6 +326,7 @@ class DynamicParams:
     tracking_error_mps: float
     tracking_time_s: float
     engine_droop: float
+    overload_time_s: float
     source: str = ""
 
 

@@ -361,7 +361,8 @@ def _run_one(design, t_end=120.0, params=PARAMS, **limits):
 def _stalling_engine():
     """The HST with its engine set to 1200 rpm cannot drive the acceleration: without the
     anti-stall limiter (it only acts below low idle here) it stalls, having drooped at full
-    throttle first (measured 7.21 s, stalled at 7.27 s; the limiter keeps it running)."""
+    throttle first (measured: drooped from 16.0 s, overloaded once that lasted 1 s at 17.0 s,
+    stalled at 17.87 s; the limiter keeps it running)."""
     no_limiter = replace(PARAMS, anti_stall_start=0.98, anti_stall_full=0.99)
     row, _, _ = _run_one(replace(PAPER[0], engine_speed_rpm=1200.0), params=no_limiter)
     assert row["min_engine_speed_rpm"] < ENGINE.low_idle_rpm

@@ -197,12 +197,22 @@ def test_the_dp_schedule_over_a_whole_cycle_agrees_within_3_percent(whole_cycle)
     dynamic fuel is within 3 % of the quasi-static dp fuel (measured 279.2 g against 282.4 g,
     -1.1 %), and within 0.5 % of that schedule's fuel with the engine's flywheel counted both
     ways, as the forward model burns it (278.9 g, +0.12 %; dp's own transition cost credits
-    slowing down nothing). It is flagged for the engine's droop at full throttle after the
-    first shift (7.2 s), which the limiter holds near its threshold."""
+    slowing down nothing). After the first shift the engine lugs at full throttle, more than
+    5 % below its set speed, for a moment (measured 0.3 s at most, from 7.2 s), which the
+    limiter holds near its threshold: shorter than the 1 s that counts as overloaded, so the
+    run is feasible; counted from the first instant, it would be flagged."""
     _, qs, dp = whole_cycle
     run = dp["limiter"]
     r = run.results.iloc[0]
     assert r["completed"] and r["end_time_s"] == pytest.approx(120.0)
+    assert r["feasible"], r["reasons"]
+    sc = DynamicScenario.build(CAT.cycle("paper-120s"), CAT.vehicle("paper-10t"),
+                               CAT.engine(DESIGNS[0].engine), name="paper-120s")
+    eager = run_dynamic(batch_from_designs(DESIGNS[1:], CAT), sc,
+                        replace(PARAMS, overload_time_s=1e-6), inertias=unit_inertias(DESIGNS[1:], CAT),
+                        engine_speed_schedule=qs.engine_speed_radps).results.iloc[0]
+    assert eager["completed"] and not eager["feasible"]
+    assert [x for x in eager["reasons"] if x.startswith("engine overloaded")]
     q = float(qs.results["fuel_kg"].iloc[0])
     assert abs(r["fuel_kg"] / q - 1.0) < 0.03
     assert abs(r["fuel_kg"] / float(qs.results["fuel_kg_flywheel"].iloc[0]) - 1.0) < 0.005

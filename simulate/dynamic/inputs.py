@@ -410,7 +410,7 @@ def shared_parameters(params: DynamicParams, scenario: DynamicScenario, dt: floa
         "EOS0": params.engine_overspeed_start, "EOS1": params.engine_overspeed_full,
         "RELMAX": params.relief_max_time_s,
         "TRKERR": params.tracking_error_mps, "TRKTIME": params.tracking_time_s,
-        "DROOP": params.engine_droop,
+        "DROOP": params.engine_droop, "OVLTIME": params.overload_time_s,
         "ETA_G": dl.gearbox, "ETA_A": dl.axle,
         "IDLE": e.low_idle_rpm * RPM_TO_RADPS,
         "DT": dt,
@@ -451,7 +451,7 @@ def initial_state(design: np.ndarray, kin0: np.ndarray, shared: np.ndarray, xp, 
         "THR": thr, "IE": thr, "WF": w, "XI": 0.0,
         "ABS1": 1.0, "ABS2": 0.0, "SUP1": 1.0, "SUP2": 1.0,
         "EG": shared[P.ETA_G] * shared[P.ETA_A],
-        "TREL": 0.0, "TTRK": 0.0, "ALIVE": 1.0, "FDRIVE": 0.0, "SLIP": 0.0,
+        "TREL": 0.0, "TTRK": 0.0, "TOVL": 0.0, "ALIVE": 1.0, "FDRIVE": 0.0, "SLIP": 0.0,
     }, rows=n)
     first_times = {name: -1.0 for name in A._fields[A_FIRST:]}
     acc = pack(A, {"MINWE": np.inf, "MINP": np.inf, "ASMIN": 1.0, **first_times}, rows=n, fill=0.0)

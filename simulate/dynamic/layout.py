@@ -133,6 +133,7 @@ P = columns("Shared", """
     TRKERR  speed error that counts as not following [m/s]
     TRKTIME  ... for this long [s]
     DROOP  speed droop at full throttle counted as overload [-]
+    OVLTIME  ... when it lasts longer than this [s]
     ETA_G  gearbox mesh efficiency [-]
     ETA_A  axle mesh efficiency [-]
     IDLE   engine low idle [rad/s]
@@ -177,6 +178,7 @@ S = columns("State", """
     EG     gearbox-and-axle efficiency factor [-]
     TREL   time the relief valve has been open [s]
     TTRK   time the speed error has been above the limit [s]
+    TOVL   time the engine has been overloaded (full throttle, drooped) [s]
     ALIVE  1 while the design runs, 0 once it has ended
     FDRIVE  last step's wheel force T_W / r [N]
     SLIP   gearbox input speed above G v / r (during a shift) [rad/s]

@@ -469,9 +469,10 @@ def make_model(where, interp=np.interp, jit=lambda f: f, search=search_right):
         tcurve_brake = where(brake_curve, Tcurve, Tcurve - Tf)
         load = (Tcomb - Tf) / mx(tcurve_brake, 1.0)
         droop = (thr >= 0.999) & (wE < (1.0 - p[P.DROOP]) * wref)
+        tovl = where(droop, s[S.TOVL] + dt, 0.0)
         on = live > 0.5
         conds = (stall, trel > p[P.RELMAX], ttrk > p[P.TRKTIME], aw1 > d[D.MAX1], aw2 > d[D.MAX2],
-                 droop)  # in the order of layout.REASONS
+                 tovl > p[P.OVLTIME])  # in the order of layout.REASONS
 
         # Accumulate (only while the design lives).
         h = live * dt
@@ -551,6 +552,7 @@ def make_model(where, interp=np.interp, jit=lambda f: f, search=search_right):
         s[S.SUP2] = where(on, sup2n, s[S.SUP2])
         s[S.EG] = where(on, eGn, eG)
         s[S.TREL] = where(on, trel, s[S.TREL])
+        s[S.TOVL] = where(on, tovl, s[S.TOVL])
         s[S.TTRK] = where(on, ttrk, s[S.TTRK])
         s[S.FDRIVE] = where(on, TW / r, s[S.FDRIVE])
         s[S.SLIP] = where(on, slip1, slip)

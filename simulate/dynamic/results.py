@@ -38,7 +38,8 @@ def _reason_text(params: DynamicParams) -> dict:
         "unit1_overspeed": "Unit 1 over its max_speed_rpm",
         "unit2_overspeed": "Unit 2 over its max_speed_rpm",
         "engine_overloaded": (f"engine overloaded: full throttle and its speed more than "
-                              f"{100 * params.engine_droop:g} % below the set speed"),
+                              f"{100 * params.engine_droop:g} % below the set speed for more than "
+                              f"{params.overload_time_s:g} s"),
     }
 
 
