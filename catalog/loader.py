@@ -17,8 +17,8 @@ import pandas as pd
 from pstopt.catalog.schemas import layout_of
 from pstopt.catalog.validate import (FOLDER, ITEM_KINDS, SINGULAR, SUFFIX, design_ratio_problems,
                                      item_paths, read_catalog, read_item)
-from pstopt.domain import (Architecture, Design, DynamicParams, Engine, FuelMap, LossModelSpec,
-                           Scenarios, SizingEfficiencies, TorqueConverter, Vehicle)
+from pstopt.domain import (Architecture, Design, DrivelineInertias, DynamicParams, Engine, FuelMap,
+                           LossModelSpec, Scenarios, SizingEfficiencies, TorqueConverter, Vehicle)
 from pstopt.errors import InputError, Problem
 from pstopt.units import BAR_TO_PA, KMH_TO_MPS, KW_TO_W, L_TO_M3, RPM_TO_RADPS
 
@@ -58,7 +58,8 @@ def resolve(name_or_path: str | Path, known: dict[str, Path], what: str, suffix:
 def _vehicle(data: dict) -> Vehicle:
     data = dict(data)
     return Vehicle(efficiency=SizingEfficiencies(**data.pop("efficiency")),
-                   scenarios=Scenarios(**data.pop("scenarios")), **data)
+                   scenarios=Scenarios(**data.pop("scenarios")),
+                   inertias=DrivelineInertias(**data.pop("inertias")), **data)
 
 
 def _design(data: dict) -> Design:
@@ -132,9 +133,10 @@ def _segments(data: dict) -> pd.DataFrame:
 
 def _dynamic(data: dict) -> DynamicParams:
     """From the validated keys of a parameter file (``catalog/dynamic/*.toml``, units as
-    in its key names: l, bar, km/h), converted to SI."""
+    in its key names: l, bar, km/h), converted to SI. (Its inertias are hardware: the vehicle
+    file's, :class:`~pstopt.domain.DrivelineInertias`.)"""
     e, c, s = data["engine_controller"], data["circuit"], data["speed_controller"]
-    b, i, num, lim = data["brakes"], data["inertias"], data["numerics"], data["limits"]
+    b, num, lim = data["brakes"], data["numerics"], data["limits"]
     return DynamicParams(
         name=data["name"], curve_is_brake=data["engine"]["full_load_curve"] == "brake",
         engine_kp=e["kp_per_radps"], engine_ki=e["ki_per_rad"], engine_kd=e["kd_s_per_rad"],
@@ -161,8 +163,6 @@ def _dynamic(data: dict) -> DynamicParams:
         relief_coefficient=c["relief_flow_coefficient"],
         charge_pressure_pa=c["charge_pressure_bar"] * BAR_TO_PA,
         charge_coefficient=c["charge_flow_coefficient"],
-        input_shaft_inertia=i["input_shaft_kgm2"], ring_inertia=i["ring_kgm2"],
-        sun_inertia=i["sun_kgm2"], wheels_inertia=i["wheels_kgm2"],
         time_step_s=num["time_step_s"],
         friction_sign_speed_radps=num["friction_sign_speed_radps"],
         relief_max_time_s=lim["relief_max_time_s"],

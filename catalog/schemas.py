@@ -414,6 +414,19 @@ EFFICIENCY_KEYS = {
     ]
 }
 
+#: The vehicle file's [inertias]: the rotating parts besides the units' rotating groups
+#: (units.csv) and the engine's flywheel (the engine file).
+INERTIA_KEYS = {
+    "input_shaft_kgm2": _number("engine shaft: input shaft and the planetary members tied to it "
+                                "(HST: coupling) [kg m^2]", non_negative),
+    "planetary_member_kgm2": _number("each planetary member that carries a unit, with its side "
+                                     "of the split gear (the paper PST's ring) [kg m^2]",
+                                     non_negative),
+    "output_shaft_kgm2": _number("output shaft: gearbox input and the planetary members tied "
+                                 "to it [kg m^2]", non_negative),
+    "wheels_kgm2": _number("wheels and axle, at the wheels' speed [kg m^2]", non_negative),
+}
+
 VEHICLE = TomlSpec(
     keys={
         **HEADER,
@@ -440,6 +453,8 @@ VEHICLE = TomlSpec(
         "max_dp_bar": _number("maximum pressure difference used for sizing [bar]", positive),
         "gravity_mps2": _number("gravitational acceleration [m/s^2]", positive, required=False),
         "efficiency": Key("table", "efficiencies assumed for sizing [-]", keys=EFFICIENCY_KEYS),
+        "inertias": Key("table", "lumped inertias of the driveline, read by the quasi-static and "
+                                 "the dynamic model [kg m^2]", keys=INERTIA_KEYS),
         "scenarios": Key("table", "load scenarios (paper Table 2)", keys={
             "accel_time_max_speed_s": _number("I: time from 0 to max_speed_kmh [s]", positive),
             "low_speed_kmh": _number("II and III: target speed [km/h]", positive),
@@ -629,6 +644,15 @@ def _table(description: str, keys: dict[str, Key]) -> Key:
     return Key("table", description, keys=keys)
 
 
+def _moved_inertias(value) -> tuple[str, None]:
+    """A parameter set's ``[inertias]`` table (older sets had one): always wrong, saying where
+    the values went."""
+    return ("the gear, shaft and wheel inertias moved to the vehicle file's [inertias] table "
+            "(input_shaft_kgm2, ring_kgm2 -> planetary_member_kgm2, sun_kgm2 -> "
+            "output_shaft_kgm2, wheels_kgm2), which the quasi-static model reads too; "
+            "remove this table", None)
+
+
 DYNAMIC = TomlSpec(
     keys={
         **HEADER,
@@ -684,15 +708,8 @@ DYNAMIC = TomlSpec(
             "charge_pressure_bar": _number("p_c, charge pressure [bar]", positive),
             "charge_flow_coefficient": _number("K_c [m^3/(s Pa)]", positive),
         }),
-        "inertias": _table("lumped gear and shaft inertias", {
-            "input_shaft_kgm2": _number("engine shaft: input shaft and the planetary members "
-                                        "tied to it (HST: coupling) [kg m^2]", non_negative),
-            "ring_kgm2": _number("each planetary member that carries a unit, with its side of "
-                                 "the split gear (the paper's ring) [kg m^2]", non_negative),
-            "sun_kgm2": _number("output shaft: gearbox input and the planetary members tied to "
-                                "it [kg m^2]", non_negative),
-            "wheels_kgm2": _number("wheels and axle [kg m^2]", non_negative),
-        }),
+        "inertias": Key("any table", "no longer here: the vehicle file's [inertias]",
+                        required=False, checks=(_moved_inertias,)),
         "numerics": _table("integration", {
             "time_step_s": _number("fixed time step [s]", positive),
             "friction_sign_speed_radps": _number(

@@ -39,6 +39,25 @@ class Scenarios:
 
 
 @dataclass(frozen=True)
+class DrivelineInertias:
+    """Lumped inertias of the rotating parts other than the units' rotating groups
+    (``units.csv``) and the engine's flywheel (the engine file): the vehicle file's
+    ``[inertias]``, the one source the quasi-static and the dynamic model both read. [kg m^2]
+
+    ``input_shaft_kgm2`` turns with the engine (the planetary members tied to it, the HST's
+    coupling), ``planetary_member_kgm2`` is each planetary member that carries a unit (with its
+    side of the split gear) at its own speed, ``output_shaft_kgm2`` turns with the gearbox input
+    (with the members tied to it), ``wheels_kgm2`` with the wheels (it adds
+    ``wheels_kgm2 / r^2`` to the vehicle's mass in Eq. 24).
+    """
+
+    input_shaft_kgm2: float
+    planetary_member_kgm2: float
+    output_shaft_kgm2: float
+    wheels_kgm2: float
+
+
+@dataclass(frozen=True)
 class Vehicle:
     """A vehicle specification: the paper's Table 1 for the 10 t wheel loader."""
 
@@ -58,6 +77,7 @@ class Vehicle:
     max_dp_bar: float
     efficiency: SizingEfficiencies
     scenarios: Scenarios
+    inertias: DrivelineInertias
     gravity_mps2: float = 9.81
     description: str = ""
     source: str = ""
@@ -274,6 +294,8 @@ class DynamicParams:
     """Parameters of the dynamic model (paper Section 4) that the paper leaves out, SI units.
 
     Read from a catalogue parameter set (``Catalog.dynamic``, ``catalog/dynamic/default.toml``).
+    Hardware is not among them (the quasi-static model reads the same): the inertias are the
+    batch's units' and the vehicle's :class:`DrivelineInertias`, the engine's its own.
     """
 
     name: str
@@ -313,11 +335,6 @@ class DynamicParams:
     relief_coefficient: float     # K_r [m^3/(s Pa)]
     charge_pressure_pa: float
     charge_coefficient: float     # K_c [m^3/(s Pa)]
-    # inertias [kg m^2]
-    input_shaft_inertia: float
-    ring_inertia: float
-    sun_inertia: float
-    wheels_inertia: float
     # numerics
     time_step_s: float
     friction_sign_speed_radps: float
@@ -345,11 +362,14 @@ class DesignBatch:
     passes. ``is_pst`` is True where the architecture has a planetary. Ratio variables an
     architecture does not use are NaN.
 
+    ``layout_mode`` ``(n, G)`` is the index of the first range with the same layout (a change
+    between ranges engages other clutches: a multi-mode shift).
+
     Rotating inertias [kg m^2]: ``inertia1_kgm2``/``inertia2_kgm2`` the units' rotating groups
-    (``units.csv``), ``member_inertia_kgm2`` each planetary member that carries a unit (with its
-    side of the split gear), ``output_shaft_inertia_kgm2`` the gearbox input with what is tied
-    to it; ``member_speed_coefficients`` ``(n, G, 4)`` and ``member_carries`` ``(n, G, 2)`` say
-    how fast each unit's member turns (:func:`pstopt.kinematics.batch_kinematics`).
+    (``units.csv``); the shafts and planetary members are the vehicle's
+    (:class:`DrivelineInertias`); ``member_speed_coefficients`` ``(n, G, 4)`` and
+    ``member_carries`` ``(n, G, 2)`` say how fast each unit's member turns
+    (:func:`pstopt.kinematics.batch_kinematics`).
     """
 
     names: tuple[str, ...]
@@ -373,10 +393,9 @@ class DesignBatch:
     planetaries: np.ndarray
     member_speed_coefficients: np.ndarray
     member_carries: np.ndarray
+    layout_mode: np.ndarray
     inertia1_kgm2: np.ndarray
     inertia2_kgm2: np.ndarray
-    member_inertia_kgm2: np.ndarray
-    output_shaft_inertia_kgm2: np.ndarray
     #: Eq. (19) polynomial loss coefficients in SI, shape (n, K, 2) (torque, flow), zero for
     #: units on the Wilson model (whose ``loss`` rows are then zero for polynomial units);
     #: None when no unit of the batch uses the polynomial.
@@ -387,21 +406,22 @@ class DesignBatch:
     def __len__(self) -> int:
         return len(self.is_pst)
 
-    def reflected_inertias(self) -> tuple[np.ndarray, np.ndarray]:
+    def reflected_inertias(self, shafts: DrivelineInertias) -> tuple[np.ndarray, np.ndarray]:
         """The rotating inertia seen from the output shaft (gearbox input) at a constant engine
         speed, per design and gearbox range, ``(n, G)`` each: ``J_OO = J_out + sum J b^2``, the
         torque the output shaft needs per unit of its acceleration, and ``J_EO = sum J a b``,
         the torque the engine shaft gives per unit of the output's acceleration, summed over
         the units and the planetary members carrying them (n = a n_E + b n_O, so with n_E held
         dn/dt = b dn_O/dt; the kinetic energy 1/2 J n^2 then changes at J_OO w_O + J_EO w_E per
-        unit of dw_O/dt). [kg m^2]"""
+        unit of dw_O/dt). ``shafts`` gives J_out (``output_shaft_kgm2``) and each member's J
+        (``planetary_member_kgm2``), the vehicle's. [kg m^2]"""
         a1, b1, a2, b2 = (self.speed_coefficients[..., c] for c in range(4))
         c1, e1, c2, e2 = (self.member_speed_coefficients[..., c] for c in range(4))
         col = lambda v: np.asarray(v, float)[:, None]  # noqa: E731
         j1, j2 = col(self.inertia1_kgm2), col(self.inertia2_kgm2)
-        m1 = col(self.member_inertia_kgm2) * self.member_carries[..., 0]
-        m2 = col(self.member_inertia_kgm2) * self.member_carries[..., 1]
-        oo = col(self.output_shaft_inertia_kgm2) + j1 * b1 ** 2 + j2 * b2 ** 2 + m1 * e1 ** 2 + m2 * e2 ** 2
+        m1 = shafts.planetary_member_kgm2 * self.member_carries[..., 0]
+        m2 = shafts.planetary_member_kgm2 * self.member_carries[..., 1]
+        oo = shafts.output_shaft_kgm2 + j1 * b1 ** 2 + j2 * b2 ** 2 + m1 * e1 ** 2 + m2 * e2 ** 2
         eo = j1 * a1 * b1 + j2 * a2 * b2 + m1 * c1 * e1 + m2 * c2 * e2
         return oo, eo
 

@@ -149,13 +149,14 @@ def batch_kinematics(architectures, ratios: dict, n_gears: int):
 
     Returns
     -------
-    (coefficients, link_gear, planetaries, members, carries)
+    (coefficients, link_gear, planetaries, members, carries, modes)
         ``(n, G, 4)`` speed coefficients a1, b1, a2, b2; ``(n, G, 2)`` whether each unit sits
         behind its split gear; ``(n, G, 2)`` how many planetaries each unit's engine share
         passes (0: none); ``(n, G, 4)`` the speed coefficients (a, b) of the planetary member
         each unit hangs on (Unit 1's, then Unit 2's; zero where none); ``(n, G, 2)`` whether
         that member spins with its own inertia (a unit on a planetary position; Unit 2 not
-        when it shares Unit 1's member, which is counted once).
+        when it shares Unit 1's member, which is counted once); ``(n, G)`` the index of the
+        first range with the same layout (a change between ranges is a mode change).
     """
     n = len(architectures)
     coefficients = np.zeros((n, n_gears, 4))
@@ -163,6 +164,7 @@ def batch_kinematics(architectures, ratios: dict, n_gears: int):
     planetaries = np.zeros((n, n_gears, 2), np.int64)
     members = np.zeros((n, n_gears, 4))
     carries = np.zeros((n, n_gears, 2), bool)
+    modes = np.zeros((n, n_gears), np.int64)
     groups: dict[str, list[int]] = {}
     by_name = {}
     for k, arch in enumerate(architectures):   # grouping designs by architecture, not solving
@@ -170,8 +172,10 @@ def batch_kinematics(architectures, ratios: dict, n_gears: int):
         by_name[arch.name] = arch
     for name, rows in groups.items():
         arch, rows = by_name[name], np.asarray(rows)
+        layouts = [arch.layout(gear) for gear in range(n_gears)]
         for gear in range(n_gears):
-            layout = arch.layout(gear)
+            layout = layouts[gear]
+            modes[rows, gear] = layouts.index(layout)
             used = {PLANETARY_RATIO[p] for p, _ in layout.planetaries}
             used |= {link.ratio for link in (layout.unit1, layout.unit2) if link.ratio}
             values = {v: np.asarray(ratios[v], float)[rows] for v in used}
@@ -189,7 +193,7 @@ def batch_kinematics(architectures, ratios: dict, n_gears: int):
                     members[rows, gear, 2 * u] = am
                     members[rows, gear, 2 * u + 1] = bm
                     carries[rows, gear, u] = True
-    return coefficients, link_gear, planetaries, members, carries
+    return coefficients, link_gear, planetaries, members, carries, modes
 
 
 _SHORT = {"split_ratio_1": "i1", "split_ratio_2": "i2"}

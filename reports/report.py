@@ -105,17 +105,14 @@ def rescore(space, rows: pd.DataFrame) -> pd.DataFrame:
 def dynamic_run(space, rows: pd.DataFrame, labels: list[str], cycle_name: str):
     """``rows`` through the dynamic model (``simulate/dynamic/``, paper Section 4) on one
     cycle, every design traced; its ``results`` say which follow the cycle within the limits."""
-    from pstopt.simulate.dynamic import DynamicScenario, UnitInertias, run_dynamic
+    from pstopt.simulate.dynamic import DynamicScenario, run_dynamic
     from pstopt.studies.space import design_batch
 
-    inertia = space.catalog.units["inertia_kgm2"]
-    inertias = UnitInertias(inertia.loc[list(rows["unit1"])].to_numpy(float),
-                            inertia.loc[list(rows["unit2"])].to_numpy(float))
     scenario = DynamicScenario.build(space.catalog.cycle(space.spec.locate(cycle_name, ".csv")),
                                      space.vehicle,
                                      space.engine, name=cycle_name)
     batch = replace(design_batch(space, rows), names=tuple(labels))
-    return run_dynamic(batch, scenario, space.catalog.dynamic("default"), inertias=inertias,
+    return run_dynamic(batch, scenario, space.catalog.dynamic("default"),
                        trace=tuple(range(len(rows))))
 
 

@@ -57,28 +57,20 @@ def poly_degree(rows) -> int:
     return degrees.pop() if degrees else 5
 
 
-def shaft_inertias(catalog) -> tuple[float, float]:
-    """The lumped inertias of a planetary member carrying a unit and of the output shaft
-    (gearbox input), ``[inertias] ring_kgm2`` and ``sun_kgm2`` of ``catalog/dynamic/default.toml``:
-    the same the dynamic model spins, so both models see one transmission. [kg m^2]"""
-    params = catalog.dynamic("default")
-    return float(params.ring_inertia), float(params.sun_inertia)
-
-
 def make_batch(names, architectures, *, displacement1, displacement2, max_speed1, max_speed2,
                loss1, loss2, gear_ratios, axle_ratio, engine_speed_radps, ratios: dict,
-               inertia1, inertia2, member_inertia, output_shaft_inertia,
-               poly1=None, poly2=None, poly_degree: int = 5) -> DesignBatch:
+               inertia1, inertia2, poly1=None, poly2=None, poly_degree: int = 5) -> DesignBatch:
     """The one way to a :class:`DesignBatch`: unit arrays (SI, one row per design), each design's
     :class:`~pstopt.domain.Architecture` and its ratio variables (NaN where unused); the
     kinematics per gearbox range come from :func:`pstopt.kinematics.batch_kinematics`.
-    Inertias [kg m^2]: the units' (per design), a planetary member's and the output shaft's
-    (:func:`shaft_inertias`; scalars or per design)."""
+    ``inertia1``/``inertia2``: the units' rotating groups (``units.csv``), per design [kg m^2]
+    (the shafts' and planetary members' are the vehicle's, not the batch's:
+    :class:`~pstopt.domain.DrivelineInertias`)."""
     gear_ratios = np.asarray(gear_ratios, float)
     n = len(architectures)
     full = {k: np.broadcast_to(np.asarray(ratios.get(k, np.nan), float), (n,)).copy()
             for k in RATIO_KEYS}
-    coefficients, link_gear, planetaries, members, carries = batch_kinematics(
+    coefficients, link_gear, planetaries, members, carries, modes = batch_kinematics(
         architectures, full, gear_ratios.shape[1])
     per_design = lambda v: np.broadcast_to(np.asarray(v, float), (n,)).copy()  # noqa: E731
     return DesignBatch(
@@ -92,10 +84,8 @@ def make_batch(names, architectures, *, displacement1, displacement2, max_speed1
         planetary_ratio=full["planetary_ratio"], split_ratio_1=full["split_ratio_1"],
         split_ratio_2=full["split_ratio_2"], planetary_ratio_2=full["planetary_ratio_2"],
         speed_coefficients=coefficients, link_gear=link_gear, planetaries=planetaries,
-        member_speed_coefficients=members, member_carries=carries,
+        member_speed_coefficients=members, member_carries=carries, layout_mode=modes,
         inertia1_kgm2=per_design(inertia1), inertia2_kgm2=per_design(inertia2),
-        member_inertia_kgm2=per_design(member_inertia),
-        output_shaft_inertia_kgm2=per_design(output_shaft_inertia),
         poly1=poly1, poly2=poly2, poly_degree=poly_degree)
 
 
@@ -116,7 +106,6 @@ def batch_from_designs(designs: list[Design], catalog) -> DesignBatch:
             known[d.architecture] = catalog.architecture(d.architecture)
     nan = lambda v: np.nan if v is None else v  # noqa: E731
     inertia = catalog.units["inertia_kgm2"]
-    member_inertia, output_shaft_inertia = shaft_inertias(catalog)
     return make_batch(
         [d.name for d in designs], [known[d.architecture] for d in designs],
         displacement1=[u[0] for u in u1], displacement2=[u[0] for u in u2],
@@ -129,5 +118,4 @@ def batch_from_designs(designs: list[Design], catalog) -> DesignBatch:
         ratios={k: [nan(getattr(d, k)) for d in designs] for k in RATIO_KEYS},
         inertia1=[float(inertia[d.unit1]) for d in designs],
         inertia2=[float(inertia[d.unit2]) for d in designs],
-        member_inertia=member_inertia, output_shaft_inertia=output_shaft_inertia,
         poly1=poly_array(u1, degree), poly2=poly_array(u2, degree), poly_degree=degree)

@@ -123,10 +123,11 @@ def sample_work_power_w(cycle: pd.DataFrame, where: str = "cycle") -> np.ndarray
 def road_load(cycle: pd.DataFrame, vehicle: Vehicle) -> RoadLoad:
     """Wheel torque and speed demanded by a cycle, Eq. (24) without its dynamics.
 
-    m_total dv/dt = T_W/r - R m_total g cos(theta) - m_total g sin(theta) - F_pull, solved for
-    T_W with the interval's acceleration, mean speed and its first sample's conditions (gear:
-    its end sample's, from the cycle or the vehicle's shift rule; work power: its first
-    sample's).
+    (m_total + J_W/r^2) dv/dt = T_W/r - R m_total g cos(theta) - m_total g sin(theta) - F_pull,
+    solved for T_W with the interval's acceleration, mean speed and its first sample's
+    conditions (gear: its end sample's, from the cycle or the vehicle's shift rule; work power:
+    its first sample's). J_W is the wheels' and axle's inertia (the vehicle file's
+    ``[inertias] wheels_kgm2``, as the dynamic model's; the paper's Eq. 24 has none: 0).
     Rolling resistance and pull act against the motion; at standstill the brakes hold the
     vehicle and the transmission carries no torque.
 
@@ -154,8 +155,8 @@ def road_load(cycle: pd.DataFrame, vehicle: Vehicle) -> RoadLoad:
     # Slope is given for forward travel; reversing climbs down what forward climbs up.
     grade_force = mass * g * np.sin(theta) * direction
     resistance = mass * g * left["rolling_resistance"] * np.cos(theta) + left["pull_n"]
-    force = mass * accel + resistance + grade_force
     r = vehicle.rolling_radius_m
+    force = (mass + vehicle.inertias.wheels_kgm2 / (r * r)) * accel + resistance + grade_force
     return RoadLoad(
         time_s=t[:-1] + 0.5 * dt,
         dt_s=dt,

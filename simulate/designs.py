@@ -123,7 +123,7 @@ def simulate_designs(designs: list[Design], catalog, cycle: str, *, vehicle: str
 def _simulate_dynamic(group, batch, catalog, table, v, e, cycle_name, params, dt, traces, control):
     """One (vehicle, engine) group on the dynamic model, at the designs' constant speed or, with
     ``control``, at that control's quasi-static engine-speed schedule."""
-    from pstopt.simulate.dynamic import DynamicScenario, run_dynamic, unit_inertias
+    from pstopt.simulate.dynamic import DynamicScenario, run_dynamic
 
     scenario = DynamicScenario.build(table, v, e, name=cycle_name)
     schedule = quasistatic = None
@@ -133,8 +133,8 @@ def _simulate_dynamic(group, batch, catalog, table, v, e, cycle_name, params, dt
                          settings=ControlSettings.of(catalog))
         # its fuel with the engine's flywheel both ways, as the forward model burns it
         schedule, quasistatic = qs.engine_speed_radps, qs.results["fuel_kg_flywheel"].to_numpy()
-    run = run_dynamic(batch, scenario, params, inertias=unit_inertias(group, catalog), dt=dt,
-                      trace=range(len(group)) if traces else (), engine_speed_schedule=schedule)
+    run = run_dynamic(batch, scenario, params, dt=dt, trace=range(len(group)) if traces else (),
+                      engine_speed_schedule=schedule)
     results = run.results
     if control is not None:
         results.insert(2, "control", control)

@@ -12,7 +12,9 @@ Rotating parts: the units' rotating groups, the planetary members carrying them 
 gearbox input change speed with the vehicle. With the engine speed held, a part turning at
 n = a n_E + b n_O takes J b^2 dn_O/dt of torque from the output shaft and J a b dn_O/dt from
 the engine shaft (negative: it gives to it) (:meth:`pstopt.domain.DesignBatch.reflected_inertias`;
-the dynamic model's mass matrix). Both torques enter every point (the output shaft's past no gearbox mesh); their
+the dynamic model's mass matrix). The inertias are the units' (``units.csv``, in the batch) and
+the vehicle's shafts, members and wheels (its file's ``[inertias]``, in :class:`Driveline`): the
+ones the dynamic model spins. Both torques enter every point (the output shaft's past no gearbox mesh); their
 net energy is ``rotating_energy_kj`` (zero over a cycle in one gear from rest to rest; the
 speed steps at shifts leave a remainder, as the clutch's impulse does in the dynamic model).
 
@@ -28,7 +30,7 @@ from functools import cached_property
 import numpy as np
 import pandas as pd
 
-from pstopt.domain import DesignBatch, Engine, Vehicle
+from pstopt.domain import DesignBatch, DrivelineInertias, Engine, Vehicle
 from pstopt.errors import InputError, Problem
 from pstopt.simulate.cycles import RoadLoad, road_load
 from pstopt.simulate import polynomial
@@ -77,18 +79,22 @@ SUMS = ("engine_pos", "engine_neg", "wheel_pos", "wheel_neg", "brake", "fuel_kg"
 
 @dataclass(frozen=True)
 class Driveline:
-    """Mesh efficiencies used by the simulation (the paper's Table 1 values). [-]"""
+    """The vehicle's driveline as both models simulate it: the mesh efficiencies (the paper's
+    Table 1 values) [-] and the lumped inertias of the shafts, planetary members and wheels
+    (the vehicle file's ``[inertias]``) [kg m^2]."""
 
     gearbox: float
     axle: float
     planetary: float
     split_gear_1: float
     split_gear_2: float
+    inertias: DrivelineInertias
 
     @classmethod
     def of(cls, vehicle: Vehicle) -> "Driveline":
         e = vehicle.efficiency
-        return cls(e.gearbox, e.axle, e.planetary, e.split_gear_1, e.split_gear_2)
+        return cls(e.gearbox, e.axle, e.planetary, e.split_gear_1, e.split_gear_2,
+                   vehicle.inertias)
 
     def as_tuple(self) -> tuple[float, ...]:
         return (self.gearbox, self.axle, self.planetary, self.split_gear_1, self.split_gear_2)
@@ -151,17 +157,17 @@ def design_arrays(batch: DesignBatch, scenario: Scenario,
         poly1=batch.poly1, poly2=batch.poly2, poly_degree=batch.poly_degree,
         max_torque=scenario.max_engine_torque(w_e),
         friction=scenario.friction_torque(w_e),
-        **spin_inertias(batch),
+        **spin_inertias(batch, scenario.driveline),
     )
 
 
-def spin_inertias(batch: DesignBatch) -> dict:
+def spin_inertias(batch: DesignBatch, driveline: Driveline) -> dict:
     """The torques that spin the rotating parts up, per unit of wheel acceleration, ``(n, G)``:
     at the output shaft ``inertia_shaft`` = J_OO i_g i_axle and at the engine shaft
-    ``inertia_engine`` = J_EO i_g i_axle (:meth:`~pstopt.domain.DesignBatch.reflected_inertias`).
-    [kg m^2]"""
+    ``inertia_engine`` = J_EO i_g i_axle (:meth:`~pstopt.domain.DesignBatch.reflected_inertias`,
+    with the driveline's shaft and member inertias). [kg m^2]"""
     total = batch.gear_ratios * batch.axle_ratio[:, None]
-    oo, eo = batch.reflected_inertias()
+    oo, eo = batch.reflected_inertias(driveline.inertias)
     return dict(inertia_shaft=oo * total, inertia_engine=eo * total)
 
 

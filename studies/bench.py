@@ -211,7 +211,7 @@ def measure_dynamic(many: list, reference_seconds: float = 2.0) -> dict:
 
     from pstopt.catalog import load_catalog
     from pstopt.simulate.batch import batch_from_designs
-    from pstopt.simulate.dynamic import DynamicScenario, run_dynamic, unit_inertias
+    from pstopt.simulate.dynamic import DynamicScenario, run_dynamic
 
     catalog = load_catalog()
     vehicle, engine = catalog.vehicle("paper-10t"), catalog.engine("jd-4045-90kw")
@@ -222,9 +222,9 @@ def measure_dynamic(many: list, reference_seconds: float = 2.0) -> dict:
     batch_designs = len(many)
 
     def timed(designs, sc, backend="numba"):
-        batch, inertias = batch_from_designs(designs, catalog), unit_inertias(designs, catalog)
+        batch = batch_from_designs(designs, catalog)
         t0 = time.perf_counter()
-        run = run_dynamic(batch, sc, params, inertias=inertias, backend=backend)
+        run = run_dynamic(batch, sc, params, backend=backend)
         return time.perf_counter() - t0, run.results
 
     compile_s, _ = timed(one, DynamicScenario.build(cycle.iloc[:3], vehicle, engine))

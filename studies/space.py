@@ -132,8 +132,6 @@ class Space:
     displacement: np.ndarray            # [m^3/rad] per unit
     max_speed: np.ndarray               # [rad/s] per unit
     inertia: np.ndarray                 # rotating group [kg m^2] per unit
-    member_inertia: float               # a planetary member carrying a unit [kg m^2]
-    output_shaft_inertia: float         # the gearbox input with what is tied to it [kg m^2]
     loss: np.ndarray                    # Wilson coefficients per unit, shape (units, 7)
     poly: np.ndarray | None             # Eq. (19) coefficients per unit (zeros for Wilson ones),
                                         # shape (units, terms, 2); None when none is polynomial
@@ -223,15 +221,13 @@ class Space:
 
 def _unit_arrays(catalog, ids) -> dict:
     """The :class:`Space` fields holding the catalogue data of units ``ids`` (SI)."""
-    from pstopt.simulate.batch import poly_array, poly_degree, shaft_inertias, unit_table
+    from pstopt.simulate.batch import poly_array, poly_degree, unit_table
 
     table = unit_table(catalog)
     rows = [table[u] for u in ids]
     degree = poly_degree(rows)
-    member_inertia, output_shaft_inertia = shaft_inertias(catalog)
     return dict(unit_ids=tuple(ids), unit_data=catalog.units.loc[list(ids)],
                 inertia=catalog.units.loc[list(ids), "inertia_kgm2"].to_numpy(float),
-                member_inertia=member_inertia, output_shaft_inertia=output_shaft_inertia,
                 displacement=np.array([r[0] for r in rows]),
                 max_speed=np.array([r[1] for r in rows]),
                 loss=np.array([r[2] for r in rows]),
@@ -1210,7 +1206,6 @@ def design_batch(space: Space, designs: pd.DataFrame) -> DesignBatch:
         engine_speed_radps=designs["engine_speed_rpm"].to_numpy(float) * RPM_TO_RADPS,
         ratios={k: ratio(k) for k in RATIO_VARIABLES},
         inertia1=space.inertia[k1], inertia2=space.inertia[k2],
-        member_inertia=space.member_inertia, output_shaft_inertia=space.output_shaft_inertia,
         poly1=None if space.poly is None else space.poly[k1],
         poly2=None if space.poly is None else space.poly[k2], poly_degree=space.poly_degree)
 

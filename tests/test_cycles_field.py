@@ -33,7 +33,7 @@ from pstopt.errors import InputError
 from pstopt.simulate.batch import batch_from_designs
 from pstopt.simulate.cycles import (road_load, sample_gears, sample_work_power_w, shift_gears,
                                     wheel_energy_kj, work_energy_kj)
-from pstopt.simulate.dynamic import DynamicScenario, run_dynamic, unit_inertias
+from pstopt.simulate.dynamic import DynamicScenario, run_dynamic
 from pstopt.simulate.quasistatic import Scenario, simulate_batch
 
 PSTOPT = Path(sys.executable).with_name("pstopt")
@@ -254,10 +254,10 @@ def test_quasistatic_engine_energy_rises_by_the_work_energy():
 
 @pytest.fixture(scope="module")
 def dynamic_pair():
-    batch, inertias = batch_from_designs(PAPER, CAT), unit_inertias(PAPER, CAT)
+    batch = batch_from_designs(PAPER, CAT)
     runs = [run_dynamic(batch, DynamicScenario.build(constant_work("v-loading-27s", kw), VEHICLE,
-                                                     ENGINE), CAT.dynamic("default"),
-                        inertias=inertias).results.set_index("name") for kw in (0.0, P_WORK_KW)]
+                                                     ENGINE), CAT.dynamic("default")
+                        ).results.set_index("name") for kw in (0.0, P_WORK_KW)]
     return runs
 
 
@@ -381,10 +381,10 @@ def test_paper_designs_simulate_the_field_cycles(name, design):
 
 @pytest.mark.parametrize("name", FIELD)
 def test_field_cycles_dynamic_model_feasible_with_their_work_power(name):
-    batch, inertias = batch_from_designs(PAPER, CAT), unit_inertias(PAPER, CAT)
+    batch = batch_from_designs(PAPER, CAT)
     cycle = CAT.cycle(name)
     scenario = DynamicScenario.build(cycle, VEHICLE, ENGINE, name=name)
-    results = run_dynamic(batch, scenario, CAT.dynamic("default"), inertias=inertias).results
+    results = run_dynamic(batch, scenario, CAT.dynamic("default")).results
     assert results["feasible"].all() and results["completed"].all()
     assert_allclose(results["work_energy_kj"], work_energy_kj(scenario.quasistatic.load), rtol=1e-4)
     assert wheel_energy_kj(scenario.quasistatic.load) > 0

@@ -26,7 +26,7 @@ from pstopt.simulate.batch import batch_from_designs
 from pstopt.catalog.validate import read_catalog
 from pstopt.domain import DynamicParams
 from pstopt.simulate.dynamic import (REASONS, DynamicScenario, run_dynamic,
-                                     simulate_dynamic, trace_dynamic, unit_inertias)
+                                     simulate_dynamic, trace_dynamic)
 from pstopt.simulate.pointsolve import LOSS_NAMES
 from pstopt.simulate.quasistatic import simulate_batch
 from pstopt.simulate.quasistatic import trace as qs_trace
@@ -37,6 +37,7 @@ VEHICLE = CAT.vehicle("paper-10t")
 ENGINE = CAT.engine("jd-4045-90kw")
 PAPER = [CAT.design("paper-hst"), CAT.design("paper-pst")]
 PARAMS = CAT.dynamic("default")
+SHAFTS = VEHICLE.inertias
 
 
 def cycle_until(t_end):
@@ -51,13 +52,13 @@ def scenario():
 
 @pytest.fixture(scope="module")
 def paper_batch():
-    return batch_from_designs(PAPER, CAT), unit_inertias(PAPER, CAT)
+    return batch_from_designs(PAPER, CAT)
 
 
 @pytest.fixture(scope="module")
 def paper_run(scenario, paper_batch):
-    batch, inertias = paper_batch
-    return run_dynamic(batch, scenario, PARAMS, inertias=inertias, trace=(0, 1))
+    batch = paper_batch
+    return run_dynamic(batch, scenario, PARAMS, trace=(0, 1))
 
 
 @pytest.fixture(scope="module")
@@ -67,7 +68,7 @@ def results(paper_run):
 
 @pytest.fixture(scope="module")
 def quasistatic(scenario, paper_batch):
-    return simulate_batch(paper_batch[0], scenario.quasistatic).set_index("name")
+    return simulate_batch(paper_batch, scenario.quasistatic).set_index("name")
 
 
 # --- the checks of the brief, on the paper designs ------------------------------------------
@@ -130,7 +131,7 @@ def test_energy_balance_closes(results):
     assert (r[[f"loss_{n}_kj" for n in LOSS_NAMES] + ["loss_relief_kj", "loss_charge_kj"]] >= 0).all().all()
 
 
-def _stored_energy_kj(design, inertias, k, speed_kmh, engine_rpm, gear, mass, p_a, p_b):
+def _stored_energy_kj(design, batch, k, speed_kmh, engine_rpm, gear, mass, p_a, p_b):
     """By hand: kinetic energy of the shafts after the engine's flywheel (whose inertia is before
     the engine's output torque) and of the vehicle, by Eqs. (21), (23) and (6), plus the lines'
     pressure energy p^2 V / (2 K). [kJ]"""
@@ -141,12 +142,12 @@ def _stored_energy_kj(design, inertias, k, speed_kmh, engine_rpm, gear, mass, p_
         i_o = design.planetary_ratio
         w_r = ((1 + i_o) * w_e - w_s) / i_o                                # Willis, Eq. (6)
         w1, w2 = w_r / design.split_ratio_1, design.split_ratio_2 * w_s
-        shafts = PARAMS.input_shaft_inertia * w_e**2 + PARAMS.ring_inertia * w_r**2
+        shafts = SHAFTS.input_shaft_kgm2 * w_e**2 + SHAFTS.planetary_member_kgm2 * w_r**2
     else:
         w1, w2 = w_e, w_s
-        shafts = PARAMS.input_shaft_inertia * w_e**2
-    shafts += inertias.unit1[k] * w1**2 + inertias.unit2[k] * w2**2 + PARAMS.sun_inertia * w_s**2
-    vehicle = (mass + PARAMS.wheels_inertia / r**2) * v**2
+        shafts = SHAFTS.input_shaft_kgm2 * w_e**2
+    shafts += batch.inertia1_kgm2[k] * w1**2 + batch.inertia2_kgm2[k] * w2**2 + SHAFTS.output_shaft_kgm2 * w_s**2
+    vehicle = (mass + SHAFTS.wheels_kgm2 / r**2) * v**2
     lines = (PARAMS.volume_a_m3 * p_a**2 + PARAMS.volume_b_m3 * p_b**2) / PARAMS.bulk_modulus_pa
     return 0.5 * (shafts + vehicle + lines) / 1e3
 
@@ -157,10 +158,10 @@ def test_energy_balance_while_moving(t_end, paper_batch):
     asphalt (t = 32 s) and pulling 25 kN at 5 km/h with 3 t of cargo (t = 84 s). The stored
     energy by hand from the trace's steady end state, the wheel work against the road work and
     the vehicle's kinetic energy, and the balance with the stored energy by hand."""
-    batch, inertias = paper_batch
+    batch = paper_batch
     cycle = cycle_until(t_end)
     sc = DynamicScenario.build(cycle, VEHICLE, ENGINE)
-    run = run_dynamic(batch, sc, PARAMS, inertias=inertias, trace=(0, 1))
+    run = run_dynamic(batch, sc, PARAMS, trace=(0, 1))
     end = cycle.iloc[-1]
     mass = VEHICLE.mass_kg + end["cargo_kg"]
     for k, design in enumerate(PAPER):
@@ -170,8 +171,8 @@ def test_energy_balance_while_moving(t_end, paper_batch):
                      gear=int(end["gear"]), mass=mass, p_a=last["p_a_bar"] * 1e5, p_b=last["p_b_bar"] * 1e5)
         start = dict(speed_kmh=0.0, engine_rpm=design.engine_speed_rpm, gear=1, mass=VEHICLE.mass_kg,
                      p_a=PARAMS.charge_pressure_pa, p_b=PARAMS.charge_pressure_pa)
-        stored = (_stored_energy_kj(design, inertias, k, **state)
-                  - _stored_energy_kj(design, inertias, k, **start))
+        stored = (_stored_energy_kj(design, batch, k, **state)
+                  - _stored_energy_kj(design, batch, k, **start))
         assert stored == pytest.approx(row["stored_energy_change_kj"], rel=2e-3)
         # The wheels' work is the road's plus the vehicle's kinetic energy (the gearbox and axle
         # efficiencies do not enter it), up to what the clutch's impulse at the shift gives the
@@ -184,7 +185,7 @@ def test_energy_balance_while_moving(t_end, paper_batch):
         engine_net = row["engine_energy_kj"] - row["engine_absorbed_kj"]
         assert engine_net - spent == pytest.approx(-row["numerical_mismatch_kj"], abs=2e-4 * row["engine_energy_kj"])
     # What the balance leaves is first order in the step.
-    fine = simulate_dynamic(batch, sc, PARAMS, inertias=inertias, dt=PARAMS.time_step_s / 2)
+    fine = simulate_dynamic(batch, sc, PARAMS, dt=PARAMS.time_step_s / 2)
     ratio = fine["balance_residual"] / run.results["balance_residual"]
     assert ((ratio > 0.4) & (ratio < 0.6)).all(), ratio
 
@@ -203,7 +204,7 @@ def test_balance_is_the_schemes_mismatch_on_random_designs():
                        split_ratio_1=rng.uniform(0.8, 3.0), split_ratio_2=rng.uniform(0.4, 2.0))
                for k in range(8)]
     sc = DynamicScenario.build(CAT.cycle("short-loading-40s"), VEHICLE, ENGINE)
-    r = simulate_dynamic(batch_from_designs(designs, CAT), sc, PARAMS, inertias=unit_inertias(designs, CAT))
+    r = simulate_dynamic(batch_from_designs(designs, CAT), sc, PARAMS)
     assert not r["completed"].all() and r["completed"].any()
     assert (r["balance_residual"].abs() < 1e-3).all()
     assert_allclose(r["balance_residual"] * r["engine_energy_kj"], -r["numerical_mismatch_kj"],
@@ -211,8 +212,8 @@ def test_balance_is_the_schemes_mismatch_on_random_designs():
 
 
 def test_halving_the_step_changes_engine_energy_by_less_than_0_2_percent(scenario, paper_batch, results):
-    batch, inertias = paper_batch
-    fine = simulate_dynamic(batch, scenario, PARAMS, inertias=inertias,
+    batch = paper_batch
+    fine = simulate_dynamic(batch, scenario, PARAMS,
                             dt=PARAMS.time_step_s / 2).set_index("name")
     change = fine["engine_energy_kj"] / results["engine_energy_kj"] - 1.0
     assert (change.abs() < 0.002).all(), change
@@ -257,7 +258,7 @@ def test_displacements_follow_section_5_2(paper_run):
 
 def test_steady_states_agree_with_the_quasistatic_closed_form(scenario, paper_batch, paper_run):
     """At constant speed the forward model settles on the backward model's operating point."""
-    batch = paper_batch[0]
+    batch = paper_batch
     for k, name in enumerate(("paper-hst", "paper-pst")):
         dyn = paper_run.traces[name]
         qs = qs_trace(batch, scenario.quasistatic, k)
@@ -273,7 +274,7 @@ def test_results_and_traces_have_the_quasistatic_columns(scenario, paper_batch, 
     assert list(paper_run.results.columns[:len(quasistatic.columns) + 1]) == ["name", *quasistatic.columns]
     for key in ("tracking_rms_kmh", "balance_residual", "loss_relief_kj", "end_time_s", "completed"):
         assert key in paper_run.results
-    qs = qs_trace(paper_batch[0], scenario.quasistatic, 1)
+    qs = qs_trace(paper_batch, scenario.quasistatic, 1)
     tr = paper_run.traces["paper-pst"]
     assert list(tr.columns[:len(qs.columns)]) == list(qs.columns)
     assert len(tr) == len(qs) and np.allclose(tr["time_s"], qs["time_s"])
@@ -282,7 +283,7 @@ def test_results_and_traces_have_the_quasistatic_columns(scenario, paper_batch, 
     # the trace integrates to the reported energy (interval means)
     energy = (tr["engine_power_kw"].clip(lower=0) * 0.1).sum()
     assert energy == pytest.approx(paper_run.results.loc[1, "engine_energy_kj"], rel=0.01)
-    single = trace_dynamic(paper_batch[0], scenario, PARAMS, inertias=paper_batch[1], index=1)
+    single = trace_dynamic(paper_batch, scenario, PARAMS, index=1)
     assert_allclose(single.to_numpy(float), tr.to_numpy(float))
 
 
@@ -291,8 +292,8 @@ def test_loading_cycle_with_reverse_and_braking():
     Measured: PST +2.1 % engine energy against quasi-static; the HST lifts its relief valve
     pushing into the pile (quasi-static: 377 bar, 3 bar under the 380 bar the valve allows)."""
     sc = DynamicScenario.build(CAT.cycle("short-loading-40s"), VEHICLE, ENGINE, name="short-loading-40s")
-    batch, inertias = batch_from_designs(PAPER, CAT), unit_inertias(PAPER, CAT)
-    run = run_dynamic(batch, sc, PARAMS, inertias=inertias, trace=(1,))
+    batch = batch_from_designs(PAPER, CAT)
+    run = run_dynamic(batch, sc, PARAMS, trace=(1,))
     r = run.results.set_index("name")
     qs = simulate_batch(batch, sc.quasistatic).set_index("name")
     pst = r.loc["paper-pst"]
@@ -313,10 +314,10 @@ def test_numba_kernel_matches_numpy_reference():
     from pstopt.studies.bench import feasible_pst_designs
 
     designs = PAPER + feasible_pst_designs(CAT, 2, seed=3)
-    batch, inertias = batch_from_designs(designs, CAT), unit_inertias(designs, CAT)
+    batch = batch_from_designs(designs, CAT)
     short = DynamicScenario.build(cycle_until(7.0), VEHICLE, ENGINE)   # through the shift
-    ref = run_dynamic(batch, short, PARAMS, inertias=inertias, backend="numpy", trace=(1,))
-    fast = run_dynamic(batch, short, PARAMS, inertias=inertias, backend="numba", trace=(1,))
+    ref = run_dynamic(batch, short, PARAMS, backend="numpy", trace=(1,))
+    fast = run_dynamic(batch, short, PARAMS, backend="numba", trace=(1,))
     num = ref.results.select_dtypes("number").columns
     assert_allclose(fast.results[num].to_numpy(), ref.results[num].to_numpy(), rtol=1e-9, atol=1e-9)
     assert (fast.results["reasons"] == ref.results["reasons"]).all()
@@ -330,7 +331,7 @@ def test_a_bad_time_step_is_bad_input(scenario, paper_batch, dt, message):
     """The model's own check (the CLI's --dt goes through the same): 0 is not "the default"."""
     from pstopt.errors import InputError
     with pytest.raises(InputError, match=message):
-        simulate_dynamic(*paper_batch[:1], scenario, PARAMS, inertias=paper_batch[1], dt=dt)
+        simulate_dynamic(paper_batch, scenario, PARAMS, dt=dt)
 
 
 # --- infeasible designs are results ----------------------------------------------------------
@@ -355,7 +356,7 @@ def _run_one(design, t_end=120.0, params=PARAMS, **limits):
     speed limits replaced by ``limits`` (``max_speed1_radps``, ``max_speed2_radps``)."""
     batch = replace(batch_from_designs([design], CAT), **{k: np.array([v]) for k, v in limits.items()})
     sc = DynamicScenario.build(cycle_until(t_end), VEHICLE, ENGINE)
-    return simulate_dynamic(batch, sc, params, inertias=unit_inertias([design], CAT)).iloc[0], sc, batch
+    return simulate_dynamic(batch, sc, params).iloc[0], sc, batch
 
 
 def _stalling_engine():
@@ -444,10 +445,10 @@ def test_each_reason_fires_in_a_case_built_for_it(reason):
 
 
 def test_polynomial_loss_model_is_refused(scenario, paper_batch):
-    batch, inertias = paper_batch
+    batch = paper_batch
     fake = replace(batch, poly1=np.zeros((2, 3, 2)))
     with pytest.raises(InputError, match="Wilson"):
-        simulate_dynamic(fake, scenario, PARAMS, inertias=inertias)
+        simulate_dynamic(fake, scenario, PARAMS)
 
 
 def test_layout_packs_every_column_by_name():
@@ -547,7 +548,7 @@ def test_recirculating_pst_agrees_with_the_quasi_static_engine(scenario):
     batch = batch_from_designs([beyond], CAT)
     quasi = simulate_batch(batch, scenario.quasistatic).iloc[0]
     assert quasi["ring_reversed_s"] > 10.0
-    dyn = run_dynamic(batch, scenario, PARAMS, inertias=unit_inertias([beyond], CAT)).results.iloc[0]
+    dyn = run_dynamic(batch, scenario, PARAMS).results.iloc[0]
     assert dyn["feasible"] and dyn["tracking_rms_kmh"] < 0.5
     assert dyn["engine_energy_kj"] == pytest.approx(quasi["engine_energy_kj"], rel=0.03)
     assert dyn["ring_reversed_s"] == pytest.approx(quasi["ring_reversed_s"], abs=2.0)

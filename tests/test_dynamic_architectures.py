@@ -33,7 +33,7 @@ from numpy.testing import assert_allclose
 
 from pstopt.catalog import load_catalog
 from pstopt.simulate.batch import batch_from_designs
-from pstopt.simulate.dynamic import DynamicScenario, run_dynamic, simulate_dynamic, unit_inertias
+from pstopt.simulate.dynamic import DynamicScenario, run_dynamic, simulate_dynamic
 from pstopt.simulate.dynamic.inputs import design_constants, shared_parameters
 from pstopt.simulate.dynamic.layout import A, K, S, pack
 from pstopt.simulate.dynamic.loops import command_np, jump_np, kinetic_np, mass_matrix_np
@@ -103,8 +103,7 @@ def scenario():
 @pytest.fixture(scope="module")
 def good(scenario):
     batch = batch_from_designs(GOOD, CAT)
-    run = run_dynamic(batch, scenario, PARAMS, inertias=unit_inertias(GOOD, CAT),
-                      trace=tuple(range(len(GOOD))))
+    run = run_dynamic(batch, scenario, PARAMS, trace=tuple(range(len(GOOD))))
     quasi = simulate_batch(batch, scenario.quasistatic)
     return batch, run, quasi
 
@@ -138,12 +137,13 @@ def test_stop_and_go_agrees_once_the_rotating_parts_are_counted():
     sc = DynamicScenario.build(CAT.cycle("short-loading-40s"), VEHICLE, ENGINE,
                                name="short-loading-40s")
     batch = batch_from_designs(designs, CAT)
-    run = run_dynamic(batch, sc, PARAMS, inertias=unit_inertias(designs, CAT)).results
+    run = run_dynamic(batch, sc, PARAMS).results
     quasi = simulate_batch(batch, sc.quasistatic)
     zero = np.zeros(len(designs))
-    bare = simulate_batch(replace(batch, inertia1_kgm2=zero, inertia2_kgm2=zero,
-                                  member_inertia_kgm2=zero, output_shaft_inertia_kgm2=zero),
-                          sc.quasistatic)
+    no_shafts = replace(sc.quasistatic.driveline, inertias=replace(
+        VEHICLE.inertias, planetary_member_kgm2=0.0, output_shaft_kgm2=0.0))
+    bare = simulate_batch(replace(batch, inertia1_kgm2=zero, inertia2_kgm2=zero),
+                          replace(sc.quasistatic, driveline=no_shafts))
     assert run["feasible"].all() and quasi["feasible"].all()
     ratio = run["engine_energy_kj"].to_numpy() / quasi["engine_energy_kj"].to_numpy()
     assert np.all(np.abs(ratio - 1.0) < 0.015), dict(zip(run["name"], ratio))
@@ -193,7 +193,7 @@ def test_balance_on_random_designs_of_every_architecture():
     the scheme's mismatch."""
     designs = random_designs(11)
     sc = DynamicScenario.build(CAT.cycle("short-loading-40s"), VEHICLE, ENGINE)
-    r = simulate_dynamic(batch_from_designs(designs, CAT), sc, PARAMS, inertias=unit_inertias(designs, CAT))
+    r = simulate_dynamic(batch_from_designs(designs, CAT), sc, PARAMS)
     assert r["completed"].any()
     assert (r["balance_residual"].abs() < 1e-3).all()
     assert_allclose(r["balance_residual"] * r["engine_energy_kj"], -r["numerical_mismatch_kj"],
@@ -202,11 +202,11 @@ def test_balance_on_random_designs_of_every_architecture():
 
 def test_numba_kernel_matches_numpy_reference_on_every_architecture():
     designs = GOOD + random_designs(5, per_architecture=1)
-    batch, inertias = batch_from_designs(designs, CAT), unit_inertias(designs, CAT)
+    batch = batch_from_designs(designs, CAT)
     short = DynamicScenario.build(cycle_until(8.0), VEHICLE, ENGINE)   # through the shift
     mm = [d.name for d in designs].index("good-mm")
-    ref = run_dynamic(batch, short, PARAMS, inertias=inertias, backend="numpy", trace=(mm,))
-    fast = run_dynamic(batch, short, PARAMS, inertias=inertias, backend="numba", trace=(mm,))
+    ref = run_dynamic(batch, short, PARAMS, backend="numpy", trace=(mm,))
+    fast = run_dynamic(batch, short, PARAMS, backend="numba", trace=(mm,))
     num = ref.results.select_dtypes("number").columns
     assert_allclose(fast.results[num].to_numpy(), ref.results[num].to_numpy(), rtol=1e-9, atol=1e-9)
     assert (fast.results["reasons"] == ref.results["reasons"]).all()
@@ -217,8 +217,8 @@ def test_numba_kernel_matches_numpy_reference_on_every_architecture():
 # --- the general description against hand calculations ---------------------------------------
 
 def _arrays(designs, scenario):
-    batch, inertias = batch_from_designs(designs, CAT), unit_inertias(designs, CAT)
-    d, GR, KIN = design_constants(batch, inertias, PARAMS, scenario.driveline)
+    batch = batch_from_designs(designs, CAT)
+    d, GR, KIN = design_constants(batch, scenario.driveline)
     return batch, d, GR, KIN, shared_parameters(PARAMS, scenario, PARAMS.time_step_s)
 
 
@@ -252,17 +252,20 @@ def test_paper_layout_mass_matrix_is_the_papers(scenario):
     _, d, _, KIN, p = _arrays(paper, scenario)
     pst = paper[0]
     io, i1, i2 = pst.planetary_ratio, pst.split_ratio_1, pst.split_ratio_2
-    J1, J2 = unit_inertias(paper, CAT).unit1[0], unit_inertias(paper, CAT).unit2[0]
+    J = CAT.units["inertia_kgm2"]                       # units.csv
+    J1, J2 = J[pst.unit1], J[pst.unit2]
     eta1, eta2, etao = (scenario.driveline.split_gear_1, scenario.driveline.split_gear_2,
                         scenario.driveline.planetary)
-    JE, JIN, JS, JR = ENGINE.inertia_kgm2, PARAMS.input_shaft_inertia, PARAMS.sun_inertia, PARAMS.ring_inertia
+    shafts = VEHICLE.inertias
+    JE, JIN, JS, JR = (ENGINE.inertia_kgm2, shafts.input_shaft_kgm2, shafts.output_shaft_kgm2,
+                       shafts.planetary_member_kgm2)
     c = (1 + io) / io
     for f1, f2, g in ((1 / eta1, eta2, 1 / etao), (eta1, 1 / eta2, etao)):
         M = mass_matrix_np(d[0], KIN[0, 0], p, f1, f2, g, 1.0)
         Jrr = JR + J1 * f1 / i1**2
         assert_allclose(M, (JE + JIN + g * c * c * Jrr, -g * c * Jrr / io, -c * Jrr / io,
                             JS + Jrr / io**2 + i2**2 * f2 * J2), rtol=1e-12)
-    J1h, J2h = unit_inertias(paper, CAT).unit1[1], unit_inertias(paper, CAT).unit2[1]
+    J1h, J2h = J[paper[1].unit1], J[paper[1].unit2]
     assert_allclose(mass_matrix_np(d[1], KIN[1, 0], p, 1.0, 1.0, 1.0, 1.0),
                     (JE + JIN + J1h, 0.0, 0.0, JS + J2h), rtol=1e-12, atol=1e-15)
 
@@ -304,8 +307,7 @@ def test_multi_mode_runs_as_its_hst_until_the_shift():
                   split_ratio_1=None, split_ratio_2=None)
     sc = DynamicScenario.build(cycle_until(6.0), VEHICLE, ENGINE)     # before the shift (6.2 s)
     designs = [mm, hst]
-    run = run_dynamic(batch_from_designs(designs, CAT), sc, PARAMS,
-                      inertias=unit_inertias(designs, CAT), trace=(0, 1))
+    run = run_dynamic(batch_from_designs(designs, CAT), sc, PARAMS, trace=(0, 1))
     assert_allclose(run.traces[mm.name].to_numpy(float), run.traces[hst.name].to_numpy(float),
                     rtol=1e-9, atol=1e-9)
     assert_allclose(run.results.loc[0, "engine_energy_kj"], run.results.loc[1, "engine_energy_kj"], rtol=1e-12)
@@ -330,11 +332,12 @@ def test_mode_change_is_a_plastic_impulse(scenario):
     r = VEHICLE.rolling_radius_m
     wO = Gold * v / r
     n1, n2 = k0[K.KA1][0] * wE + k0[K.KB1][0] * wO, k0[K.KA2][0] * wE + k0[K.KB2][0] * wO
-    J1, J2 = unit_inertias([mm], CAT).unit1[0], unit_inertias([mm], CAT).unit2[0]
+    J1, J2 = CAT.units["inertia_kgm2"][mm.unit1], CAT.units["inertia_kgm2"][mm.unit2]
     M11, M12, M21, M22 = (m[0] for m in mass_matrix_np(d.T, k1, p, 1.0, 1.0, 1.0, 1.0))
     wE1, wO1 = s[S.WE][0], Gnew * s[S.V][0] / r + s[S.SLIP][0]
-    h1 = (ENGINE.inertia_kgm2 + PARAMS.input_shaft_inertia) * wE + J1 * n1 * k1[K.KA1][0] + J2 * n2 * k1[K.KA2][0]
-    h2 = PARAMS.sun_inertia * wO + J1 * n1 * k1[K.KB1][0] + J2 * n2 * k1[K.KB2][0]
+    shafts = VEHICLE.inertias
+    h1 = (ENGINE.inertia_kgm2 + shafts.input_shaft_kgm2) * wE + J1 * n1 * k1[K.KA1][0] + J2 * n2 * k1[K.KA2][0]
+    h2 = shafts.output_shaft_kgm2 * wO + J1 * n1 * k1[K.KB1][0] + J2 * n2 * k1[K.KB2][0]
     assert_allclose([M11 * wE1 + M12 * wO1, M21 * wE1 + M22 * wO1], [h1, h2], rtol=1e-12)
     assert s[S.V][0] == v                                   # open gearbox: the vehicle coasts
     assert s[S.SLIP][1] == 0.0 and s[S.V][1] != v           # closed: the clutch's impulse

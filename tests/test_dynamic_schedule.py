@@ -23,7 +23,7 @@ from pstopt.catalog import load_catalog
 from pstopt.errors import InputError
 from pstopt.simulate.batch import batch_from_designs
 from pstopt.simulate.control import ControlSettings, run_control
-from pstopt.simulate.dynamic import DynamicScenario, run_dynamic, unit_inertias
+from pstopt.simulate.dynamic import DynamicScenario, run_dynamic
 from pstopt.simulate.dynamic.inputs import schedule_steps, step_inputs
 from pstopt.units import RPM_TO_RADPS
 
@@ -46,10 +46,9 @@ def slice_runs():
     designs = DESIGNS[:1]
     batch = batch_from_designs(designs, CAT)
     sc = _scenario()
-    inertias = unit_inertias(designs, CAT)
     qs = {c: run_control(batch, sc.quasistatic, c) for c in ("paper", "dp")}
-    dyn = {"paper": run_dynamic(batch, sc, PARAMS, inertias=inertias, trace=(0,)),
-           "dp": run_dynamic(batch, sc, PARAMS, inertias=inertias, trace=(0,),
+    dyn = {"paper": run_dynamic(batch, sc, PARAMS, trace=(0,)),
+           "dp": run_dynamic(batch, sc, PARAMS, trace=(0,),
                              engine_speed_schedule=qs["dp"].engine_speed_radps)}
     return batch, sc, qs, dyn
 
@@ -59,11 +58,10 @@ def test_a_constant_schedule_is_the_constant_speed():
     own speed, and one speed per design (n,), give the default run's results exactly."""
     batch = batch_from_designs(DESIGNS, CAT)
     sc = _scenario("v-loading-27s", 27.0)
-    inertias = unit_inertias(DESIGNS, CAT)
-    base = run_dynamic(batch, sc, PARAMS, inertias=inertias, trace=(0, 1))
+    base = run_dynamic(batch, sc, PARAMS, trace=(0, 1))
     full = np.repeat(batch.engine_speed_radps[:, None], len(sc.time_s) - 1, 1)
     for schedule, mapping in ((full, "hold"), (full, "linear"), (batch.engine_speed_radps, "hold")):
-        run = run_dynamic(batch, sc, PARAMS, inertias=inertias, trace=(0, 1),
+        run = run_dynamic(batch, sc, PARAMS, trace=(0, 1),
                           engine_speed_schedule=schedule, schedule_mapping=mapping)
         numeric = [c for c in base.results.columns if base.results[c].dtype.kind in "fi"]
         np.testing.assert_allclose(run.results[numeric].to_numpy(float),
@@ -130,11 +128,10 @@ def test_schedule_steps_hold_and_linear():
 def test_a_bad_schedule_is_bad_input():
     batch = batch_from_designs(DESIGNS, CAT)
     sc = _scenario("paper-120s", 1.0)
-    inertias = unit_inertias(DESIGNS, CAT)
     for bad in (np.full((2, 3), 200.0), np.full((2, len(sc.time_s) - 1), np.nan),
                 np.full((2, len(sc.time_s) - 1), -1.0)):
         with pytest.raises(InputError, match="engine_speed_schedule"):
-            run_dynamic(batch, sc, PARAMS, inertias=inertias, engine_speed_schedule=bad)
+            run_dynamic(batch, sc, PARAMS, engine_speed_schedule=bad)
 
 
 def test_cli_dynamic_with_a_control(capsys):
@@ -167,12 +164,11 @@ def whole_cycle():
     batch = batch_from_designs(DESIGNS, CAT)
     sc = DynamicScenario.build(CAT.cycle("paper-120s"), CAT.vehicle("paper-10t"),
                                CAT.engine(DESIGNS[0].engine), name="paper-120s")
-    inertias = unit_inertias(DESIGNS, CAT)
-    const = {"limiter": run_dynamic(batch, sc, PARAMS, inertias=inertias),
-             "none": run_dynamic(batch, sc, NO_LIMITER, inertias=inertias)}
+    const = {"limiter": run_dynamic(batch, sc, PARAMS),
+             "none": run_dynamic(batch, sc, NO_LIMITER)}
     pst = batch_from_designs(DESIGNS[1:], CAT)
     qs = run_control(pst, sc.quasistatic, "dp")
-    dp = {name: run_dynamic(pst, sc, params, inertias=unit_inertias(DESIGNS[1:], CAT), trace=(0,),
+    dp = {name: run_dynamic(pst, sc, params, trace=(0,),
                             engine_speed_schedule=qs.engine_speed_radps)
           for name, params in (("limiter", PARAMS), ("none", NO_LIMITER))}
     return const, qs, dp
@@ -209,7 +205,7 @@ def test_the_dp_schedule_over_a_whole_cycle_agrees_within_3_percent(whole_cycle)
     sc = DynamicScenario.build(CAT.cycle("paper-120s"), CAT.vehicle("paper-10t"),
                                CAT.engine(DESIGNS[0].engine), name="paper-120s")
     eager = run_dynamic(batch_from_designs(DESIGNS[1:], CAT), sc,
-                        replace(PARAMS, overload_time_s=1e-6), inertias=unit_inertias(DESIGNS[1:], CAT),
+                        replace(PARAMS, overload_time_s=1e-6),
                         engine_speed_schedule=qs.engine_speed_radps).results.iloc[0]
     assert eager["completed"] and not eager["feasible"]
     assert [x for x in eager["reasons"] if x.startswith("engine overloaded")]
@@ -254,7 +250,7 @@ def load_carry():
     for name, settings in (("default", base), ("no lead", replace(base, work_lead_s=0.0)),
                            ("no droop", replace(base, reserve_droop=0.0))):
         qs = run_control(batch, sc.quasistatic, "dp", settings=settings)
-        dyn = run_dynamic(batch, sc, PARAMS, inertias=unit_inertias(designs, CAT),
+        dyn = run_dynamic(batch, sc, PARAMS,
                           engine_speed_schedule=qs.engine_speed_radps)
         runs[name] = (qs.results, dyn.results)
     return designs, runs

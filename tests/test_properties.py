@@ -451,7 +451,8 @@ def test_reflected_inertias_are_the_kinetic_energy_rate(design_list):
     n_O at J_OO n_O + J_EO n_E (DesignBatch.reflected_inertias): a central difference of the
     energy from the speeds, member by member."""
     batch = batch_from_designs(design_list, CAT)
-    oo, eo = batch.reflected_inertias()
+    shafts = CAT.vehicle("paper-10t").inertias
+    oo, eo = batch.reflected_inertias(shafts)
     w_e, w_o, h = 220.0, 37.0, 1e-3
     a1, b1, a2, b2 = (batch.speed_coefficients[..., c] for c in range(4))
     c1, e1, c2, e2 = (batch.member_speed_coefficients[..., c] for c in range(4))
@@ -461,9 +462,9 @@ def test_reflected_inertias_are_the_kinetic_energy_rate(design_list):
     def energy(wo):
         return 0.5 * (col(batch.inertia1_kgm2) * (a1 * w_e + b1 * wo) ** 2
                       + col(batch.inertia2_kgm2) * (a2 * w_e + b2 * wo) ** 2
-                      + col(batch.member_inertia_kgm2) * carried[..., 0] * (c1 * w_e + e1 * wo) ** 2
-                      + col(batch.member_inertia_kgm2) * carried[..., 1] * (c2 * w_e + e2 * wo) ** 2
-                      + col(batch.output_shaft_inertia_kgm2) * wo ** 2)
+                      + shafts.planetary_member_kgm2 * carried[..., 0] * (c1 * w_e + e1 * wo) ** 2
+                      + shafts.planetary_member_kgm2 * carried[..., 1] * (c2 * w_e + e2 * wo) ** 2
+                      + shafts.output_shaft_kgm2 * wo ** 2)
 
     rate = (energy(w_o + h) - energy(w_o - h)) / (2 * h)
     assert_allclose(rate, oo * w_o + eo * w_e, rtol=1e-7, atol=1e-9)

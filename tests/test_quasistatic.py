@@ -110,7 +110,7 @@ def test_road_load_cruise_and_slope_by_hand(scenarios):
 def test_rotating_parts_spin_up_by_hand():
     """paper-hst from rest to 10 km/h in 5 s in gear 1, then 2 s at speed. Unit 1 turns with the
     engine, Unit 2 with the output shaft (b_2 = 1): the rotating parts take 1/2 (J_out + J_2)
-    n_O^2 with n_O = i_g i_axle v / r (units.csv, catalog/dynamic/default.toml), and the engine
+    n_O^2 with n_O = i_g i_axle v / r (units.csv, the vehicle file's [inertias]), and the engine
     gives that on top of the road's energy, less what the losses on it take."""
     hst = CAT.design("paper-hst")
     t = np.round(np.arange(0.0, 7.01, 0.1), 10)
@@ -119,12 +119,13 @@ def test_rotating_parts_spin_up_by_hand():
     scenario = Scenario.build(cycle, VEHICLE, ENGINE)
     batch = batch_from_designs([hst], CAT)
     res = simulate_batch(batch, scenario, backend="numpy")
-    j_out = CAT.dynamic("default").sun_inertia
+    j_out = VEHICLE.inertias.output_shaft_kgm2
     j_2 = float(CAT.units.loc[hst.unit2, "inertia_kgm2"])
     n_o = hst.gearbox_ratios[0] * hst.axle_ratio * (10.0 / 3.6) / VEHICLE.rolling_radius_m
     assert_allclose(res["rotating_energy_kj"], 0.5 * (j_out + j_2) * n_o ** 2 / 1e3, rtol=1e-9)
-    bare = simulate_batch(replace(batch, inertia2_kgm2=np.zeros(1), output_shaft_inertia_kgm2=np.zeros(1)),
-                          scenario, backend="numpy")
+    no_shaft = replace(scenario.driveline, inertias=replace(VEHICLE.inertias, output_shaft_kgm2=0.0))
+    bare = simulate_batch(replace(batch, inertia2_kgm2=np.zeros(1)),
+                          replace(scenario, driveline=no_shaft), backend="numpy")
     extra = float(res["engine_energy_kj"].iloc[0] - bare["engine_energy_kj"].iloc[0])
     spun = float(res["rotating_energy_kj"].iloc[0])
     assert spun < extra < spun / 0.7      # through the units at a part-load efficiency

@@ -472,7 +472,7 @@ def test_a_small_seeded_study_finds_a_pst_saving_over_5_percent_in_both_models(s
     mechanical point: the best feasible one uses over 5 % less engine energy than paper-pst in
     the quasi-static scorer and, re-run, saves in the dynamic model too, which it follows within
     every limit. (Seeds 1-5 gave 6.2-6.9 % after 96 trials before 2026-12-20.)"""
-    from pstopt.simulate.dynamic import DynamicScenario, run_dynamic, unit_inertias
+    from pstopt.simulate.dynamic import DynamicScenario, run_dynamic
 
     cat = load_catalog()
     paper = cat.design("paper-pst")
@@ -510,8 +510,7 @@ def test_a_small_seeded_study_finds_a_pst_saving_over_5_percent_in_both_models(s
                     top["engine_energy_kj"], rtol=1e-9)    # the study scored what it stored
     dyn_scenario = DynamicScenario.build(cat.cycle("paper-120s"), cat.vehicle("paper-10t"),
                                          cat.engine(paper.engine), name="paper-120s")
-    dyn = run_dynamic(batch, dyn_scenario, cat.dynamic("default"),
-                      inertias=unit_inertias(designs, cat)).results.set_index("name")
+    dyn = run_dynamic(batch, dyn_scenario, cat.dynamic("default")).results.set_index("name")
     saving = 1 - dyn["engine_energy_kj"] / dyn.loc["paper-pst", "engine_energy_kj"]
     # (Seed 3's best designs keep Unit 2 near centre cruising in gear 2; with the engine
     # governor of before 2026-12-20, kp 0.04, the dynamic model rang there at +-55 rpm and

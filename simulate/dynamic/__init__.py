@@ -13,14 +13,20 @@ of the quasi-static scores.
 
 from pstopt.domain import DynamicParams
 from pstopt.simulate.dynamic.inputs import (MAX_DYNAMIC_STEPS, DynamicScenario, StepInputs,
-                                            UnitInertias, step_inputs, time_step_problem,
-                                            unit_inertias)
+                                            step_inputs, time_step_problem)
 from pstopt.simulate.dynamic.layout import REASONS
 from pstopt.simulate.dynamic.loops import PEAK_EFFICIENCY_MIN_POWER_W
 from pstopt.simulate.dynamic.results import TRACE_EFFICIENCY_MIN_POWER_W, DynamicRun
-from pstopt.simulate.dynamic.run import run_dynamic, simulate_dynamic, trace_dynamic
+from pstopt.simulate.dynamic.run import WHERE_INERTIAS, run_dynamic, simulate_dynamic, trace_dynamic
 
 # (also importable from here, as before the split: REASONS, StepInputs, step_inputs and the
 # two efficiency thresholds)
-__all__ = ["DynamicScenario", "UnitInertias", "unit_inertias", "run_dynamic", "simulate_dynamic",
+__all__ = ["DynamicScenario", "run_dynamic", "simulate_dynamic",
            "trace_dynamic", "DynamicRun", "DynamicParams", "time_step_problem", "MAX_DYNAMIC_STEPS"]
+
+
+def __getattr__(name):
+    """``UnitInertias`` and ``unit_inertias`` are gone: say where the inertias are."""
+    if name in ("UnitInertias", "unit_inertias"):
+        raise ImportError(f"pstopt.simulate.dynamic.{name} was removed: {WHERE_INERTIAS}")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

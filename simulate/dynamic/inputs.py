@@ -1,6 +1,11 @@
 """What the dynamic model runs on, as the arrays its loops read (:mod:`.layout`): the cycle
 resampled at the time step, the designs' constants, the shared parameters and the initial
 state.
+
+The inertias are the quasi-static model's, from the same objects: the units' from the batch
+(``DesignBatch.inertia1_kgm2``/``inertia2_kgm2``, ``units.csv``), the shafts', planetary
+members' and wheels' from the scenario's driveline (the vehicle file's ``[inertias]``), the
+engine's from the engine file. The parameter set holds no hardware.
 """
 
 from __future__ import annotations
@@ -73,31 +78,6 @@ class DynamicScenario:
     @property
     def duration_s(self) -> float:
         return float(self.time_s[-1] - self.time_s[0])
-
-
-@dataclass(frozen=True)
-class UnitInertias:
-    """Rotating-group inertias of each design's Unit 1 and Unit 2 (units.csv), shape (n,)
-    [kg m^2], and the architectures by name (which planetary members spin with which unit;
-    None: the default catalogue's)."""
-
-    unit1: np.ndarray
-    unit2: np.ndarray
-    architectures: dict | None = None
-
-
-def unit_inertias(designs, catalog) -> UnitInertias:
-    """The catalogue inertias (``units.csv`` column ``inertia_kgm2``) of each design's units,
-    with the catalogue's architectures of the designs."""
-    table = catalog.units["inertia_kgm2"]
-    for d in designs:
-        for uid in (d.unit1, d.unit2):
-            if uid not in table.index:
-                raise InputError(Problem(d.name, None, "unit", "unknown unit id", uid))
-    names = {d.architecture for d in designs}
-    return UnitInertias(np.array([float(table[d.unit1]) for d in designs]),
-                        np.array([float(table[d.unit2]) for d in designs]),
-                        {name: catalog.architecture(name) for name in sorted(names)})
 
 
 @dataclass(frozen=True)
@@ -295,16 +275,14 @@ def schedule_steps(speed_radps: np.ndarray, inp: "StepInputs", time_s: np.ndarra
     return ScheduleSteps(np.ascontiguousarray(speed_radps, float), lo, hi, frac, mapping)
 
 
-def design_constants(batch: DesignBatch, inertias: UnitInertias, params: DynamicParams,
-                     driveline: Driveline) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per-design constants (columns :data:`.layout.D`), total gear ratios i_g i_axle, shape
-    ``(n, gears)``, and each design's kinematics per gear (columns :data:`.layout.K`), shape
-    ``(n, gears, len(K))``."""
+def design_constants(batch: DesignBatch, driveline: Driveline
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-design constants (columns :data:`.layout.D`; the units' inertias the batch's),
+    total gear ratios i_g i_axle, shape ``(n, gears)``, and each design's kinematics per gear
+    (columns :data:`.layout.K`), shape ``(n, gears, len(K))``."""
     if getattr(batch, "poly1", None) is not None or getattr(batch, "poly2", None) is not None:
         raise InputError(Problem("loss_models", None, "form",
                                  "the dynamic model has the Wilson loss model only", "polynomial"))
-    if len(inertias.unit1) != len(batch) or len(inertias.unit2) != len(batch):
-        raise ValueError("inertias must have one entry per design of the batch")
     terms = {}
     for unit, d, loss in ((1, batch.displacement1_m3rad, batch.loss1),
                           (2, batch.displacement2_m3rad, batch.loss2)):
@@ -312,62 +290,44 @@ def design_constants(batch: DesignBatch, inertias: UnitInertias, params: Dynamic
         terms.update({f"{name}{unit}": values[:, k] for k, name in enumerate(WILSON_TERMS)})
     design = pack(D, {
         "D1": batch.displacement1_m3rad, "D2": batch.displacement2_m3rad, **terms,
-        "J1": inertias.unit1, "J2": inertias.unit2,
+        "J1": batch.inertia1_kgm2, "J2": batch.inertia2_kgm2,
         "WDES": batch.engine_speed_radps,
         "MAX1": batch.max_speed1_radps, "MAX2": batch.max_speed2_radps,
     }, rows=len(batch))
     GR = np.ascontiguousarray(batch.gear_ratios * np.asarray(batch.axle_ratio)[:, None])
-    return design, GR, design_kinematics(batch, inertias, params, driveline)
+    return design, GR, design_kinematics(batch, driveline)
 
 
-def _architectures(batch: DesignBatch, inertias: UnitInertias) -> dict:
-    known = dict(inertias.architectures or {})
-    missing = sorted(set(batch.architecture) - set(known))
-    if missing:
-        from pstopt.catalog import load_catalog
-        catalog = load_catalog()
-        known.update({name: catalog.architecture(name) for name in missing})
-    return known
-
-
-def design_kinematics(batch: DesignBatch, inertias: UnitInertias, params: DynamicParams,
-                      driveline: Driveline) -> np.ndarray:
+def design_kinematics(batch: DesignBatch, driveline: Driveline) -> np.ndarray:
     """Each design's kinematics per gearbox range (columns :data:`.layout.K`), ``(n, G, len(K))``.
 
-    The units' speed coefficients and the efficiency placement are the batch's (as the
-    quasi-static engine's: split gear efficiency where a unit sits behind its gear, the
-    planetary's to the power of the planetaries its engine share passes); the planetary member
-    a unit hangs on (its speed coefficients the batch's,
-    :func:`pstopt.kinematics.batch_kinematics`) spins with the member inertia ``ring_kgm2``;
-    members tied to the engine or output shaft are in those shafts' inertias.
+    The units' speed coefficients, the efficiency placement and the layout mode are the
+    batch's (as the quasi-static engine's: split gear efficiency where a unit sits behind its
+    gear, the planetary's to the power of the planetaries its engine share passes); the
+    planetary member a unit hangs on (its speed coefficients the batch's,
+    :func:`pstopt.kinematics.batch_kinematics`) spins with the driveline's
+    ``planetary_member_kgm2``; members tied to the engine or output shaft are in those shafts'
+    inertias.
     """
-    n, G = batch.speed_coefficients.shape[:2]
     coef = batch.speed_coefficients
     link = np.asarray(batch.link_gear, bool)
     eta_split = np.array([driveline.split_gear_1, driveline.split_gear_2])
     member = batch.member_speed_coefficients          # MA1, MB1, MA2, MB2 (batch_kinematics)
     has = batch.member_carries.astype(float)
-    mode = np.zeros((n, G))
-    arch = _architectures(batch, inertias)
-    groups: dict[str, list[int]] = {}
-    for j, name in enumerate(batch.architecture):   # grouping designs, not simulating
-        groups.setdefault(name, []).append(j)
-    for name, rows in groups.items():
-        layouts = [arch[name].layout(g) for g in range(G)]
-        for g, lay in enumerate(layouts):
-            mode[np.asarray(rows), g] = next(i for i, other in enumerate(layouts) if other == lay)
+    mode = np.asarray(batch.layout_mode, float)
     ka1, kb1, ka2, kb2 = (coef[..., c] for c in range(4))
-    return _pack_kinematics(ka1, kb1, ka2, kb2, member, has, params, link, eta_split, driveline,
+    return _pack_kinematics(ka1, kb1, ka2, kb2, member, has, link, eta_split, driveline,
                             batch, mode)
 
 
-def _pack_kinematics(ka1, kb1, ka2, kb2, member, has, params, link, eta_split, driveline, batch, mode):
+def _pack_kinematics(ka1, kb1, ka2, kb2, member, has, link, eta_split, driveline, batch, mode):
     n, G = ka1.shape
     kin = np.zeros((n, G, len(K)))
+    j_member = driveline.inertias.planetary_member_kgm2
     cols = {
         "KA1": ka1, "KB1": kb1, "KA2": ka2, "KB2": kb2,
         "MA1": member[..., 0], "MB1": member[..., 1], "MA2": member[..., 2], "MB2": member[..., 3],
-        "JM1": has[..., 0] * params.ring_inertia, "JM2": has[..., 1] * params.ring_inertia,
+        "JM1": has[..., 0] * j_member, "JM2": has[..., 1] * j_member,
         "ETL1": np.where(link[..., 0], eta_split[0], 1.0), "ETL2": np.where(link[..., 1], eta_split[1], 1.0),
         "ETP1": driveline.planetary ** np.asarray(batch.planetaries)[..., 0].astype(float),
         "ETP2": driveline.planetary ** np.asarray(batch.planetaries)[..., 1].astype(float),
@@ -387,10 +347,13 @@ def _pack_kinematics(ka1, kb1, ka2, kb2, member, has, params, link, eta_split, d
 
 
 def shared_parameters(params: DynamicParams, scenario: DynamicScenario, dt: float) -> np.ndarray:
-    """The parameters every design shares (columns :data:`.layout.P`), SI units."""
+    """The parameters every design shares (columns :data:`.layout.P`), SI units; the inertias
+    the engine's and the driveline's (the vehicle file's ``[inertias]``)."""
     e, dl = scenario.engine, scenario.driveline
+    j = dl.inertias
     return pack(P, {
-        "JE": e.inertia_kgm2, "JIN": params.input_shaft_inertia, "JS": params.sun_inertia, "JW": params.wheels_inertia,
+        "JE": e.inertia_kgm2, "JIN": j.input_shaft_kgm2, "JS": j.output_shaft_kgm2,
+        "JW": j.wheels_kgm2,
         "R": scenario.rolling_radius_m, "G": scenario.gravity_mps2,
         "KF": e.friction_torque_per_rpm / RPM_TO_RADPS,  # Eq. (14) with n in rpm [N m s/rad]
         "CURVE_BRAKE": float(params.curve_is_brake),

@@ -66,12 +66,13 @@ the two swash plates, the throttle and the controller states. Everything else is
   the displacement command at zero, and hold the vehicle at rest (on a slope until the
   transmission's force holds the grade).
 
-Lumped inertias (parameter file ``[inertias]``): the engine's own (engine file) is before the
-engine's output torque T_L; the input shaft and the planetary members tied to the engine shaft
-(the paper PST's carrier and planets) turn with the engine; each planetary member carrying a
-unit (the paper PST's ring, ``ring_kgm2``) at its own speed; the gearbox input and the members
-tied to it (the paper PST's sun and split gear 2) with the output shaft; wheels with the vehicle
-mass (zero by default, as the paper's Eq. (24)).
+Lumped inertias (the vehicle file's ``[inertias]``, which the quasi-static model reads too):
+the engine's own (engine file) is before the engine's output torque T_L; the input shaft and
+the planetary members tied to the engine shaft (the paper PST's carrier and planets) turn with
+the engine; each planetary member carrying a unit (the paper PST's ring,
+``planetary_member_kgm2``) at its own speed; the gearbox input and the members tied to it (the
+paper PST's sun and split gear 2) with the output shaft; wheels with the vehicle mass (zero by
+default, as the paper's Eq. (24)).
 Gearbox and axle shafts beyond the input are not modelled (small next to the vehicle).
 
 Numerics. Fixed step, 1 ms by default (``[numerics] time_step_s``). The pressures are advanced

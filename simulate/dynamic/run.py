@@ -8,16 +8,28 @@ import pandas as pd
 
 from pstopt.domain import DesignBatch, DynamicParams
 from pstopt.errors import InputError, Problem
-from pstopt.simulate.dynamic.inputs import (DynamicScenario, UnitInertias, design_constants,
-                                            engine_curve, initial_state, schedule_per_interval,
-                                            schedule_steps, shared_parameters, step_inputs,
-                                            time_step_problem)
+from pstopt.simulate.dynamic.inputs import (DynamicScenario, design_constants, engine_curve,
+                                            initial_state, schedule_per_interval, schedule_steps,
+                                            shared_parameters, step_inputs, time_step_problem)
 from pstopt.simulate.dynamic.layout import A, O, P, S, U
 from pstopt.simulate.dynamic.loops import kernel, kinetic_np, run_numpy
 from pstopt.simulate.dynamic.results import DynamicRun, results_frame, trace_frame
 from pstopt.simulate.fuel import engine_fuel_table, table_arrays
 
 _LOOPS = {"numba": kernel, "numpy": run_numpy}
+
+#: Where the dynamic model's inertias come from (for the errors that refuse the old API).
+WHERE_INERTIAS = ("the units' inertias are the batch's (DesignBatch.inertia1_kgm2/inertia2_kgm2, "
+                  "from units.csv) and the shafts', planetary members' and wheels' the scenario's "
+                  "vehicle's (its file's [inertias]), as in the quasi-static model")
+
+
+def _no_inertias(inertias) -> None:
+    """Refuse the ``inertias`` argument the dynamic API once took (a ``UnitInertias``): the
+    model takes every inertia from where the quasi-static model does."""
+    if inertias is not None:
+        raise TypeError(f"run_dynamic no longer takes inertias=: {WHERE_INERTIAS}; drop the "
+                        "argument")
 
 
 def _stored_energies(design, kinematics, shared, state, G, mass):
@@ -31,21 +43,22 @@ def _stored_energies(design, kinematics, shared, state, G, mass):
 
 
 def run_dynamic(batch: DesignBatch, scenario: DynamicScenario, params: DynamicParams | None = None, *,
-                inertias: UnitInertias, dt: float | None = None, backend: str = "numba",
+                dt: float | None = None, backend: str = "numba",
                 trace: tuple[int, ...] | list[int] = (), engine_speed_schedule=None,
-                schedule_mapping: str = "hold") -> DynamicRun:
+                schedule_mapping: str = "hold", inertias=None) -> DynamicRun:
     """Simulate a batch of designs over a cycle in the time domain (paper Section 4).
 
     Parameters
     ----------
     batch : DesignBatch
-        The designs, as arrays (:func:`pstopt.simulate.batch.batch_from_designs`).
+        The designs, as arrays (:func:`pstopt.simulate.batch.batch_from_designs`), with their
+        units' inertias (``units.csv``).
     scenario : DynamicScenario
-        Cycle, vehicle and engine (:meth:`DynamicScenario.build`).
+        Cycle, vehicle and engine (:meth:`DynamicScenario.build`); the vehicle's driveline
+        gives the shafts', planetary members' and wheels' inertias (its file's ``[inertias]``),
+        the same the quasi-static model counts.
     params : DynamicParams, optional
-        The model's parameter set (default: ``catalog/dynamic/default.toml``).
-    inertias : UnitInertias
-        Unit inertias of each design (:func:`unit_inertias`).
+        The model's parameter set (default: ``catalog/dynamic/default.toml``); no hardware.
     dt : float, optional
         Fixed time step; default the parameter set's ``time_step_s``. Must divide the cycle's
         sample intervals. [s]
@@ -61,6 +74,8 @@ def run_dynamic(batch: DesignBatch, scenario: DynamicScenario, params: DynamicPa
     schedule_mapping : {"hold", "linear"}
         How the schedule becomes a set speed per step (:func:`.inputs.schedule_steps`): held
         over each interval (default), or linear between the intervals' mid times.
+    inertias : None
+        Removed (it took ``UnitInertias``); given, a TypeError says where the inertias are.
 
     Returns
     -------
@@ -75,6 +90,7 @@ def run_dynamic(batch: DesignBatch, scenario: DynamicScenario, params: DynamicPa
         ``completed``, ``dt_s``.
         ``traces``: design name -> per-interval table (:func:`trace_dynamic`).
     """
+    _no_inertias(inertias)
     if backend not in _LOOPS:
         raise ValueError(f"unknown backend {backend!r}; use 'numba' or 'numpy'")
     if params is None:
@@ -85,7 +101,7 @@ def run_dynamic(batch: DesignBatch, scenario: DynamicScenario, params: DynamicPa
         raise InputError(problem)
     dt = float(dt)
     inp = step_inputs(scenario, dt, params.speed_lead_s, params.shift_time_s)
-    design, GR, KIN = design_constants(batch, inertias, params, scenario.driveline)
+    design, GR, KIN = design_constants(batch, scenario.driveline)
     if inp.gear.max() >= GR.shape[1] or inp.gear.min() < 0:
         raise InputError(Problem(scenario.name, None, "gear",
                                  f"the cycle uses gears 1 to {inp.gear.max() + 1}; the designs have "
@@ -129,8 +145,9 @@ def run_dynamic(batch: DesignBatch, scenario: DynamicScenario, params: DynamicPa
 
 
 def simulate_dynamic(batch: DesignBatch, scenario: DynamicScenario, params: DynamicParams | None = None,
-                     *, inertias: UnitInertias, dt: float | None = None, backend: str = "numba",
-                     engine_speed_schedule=None, schedule_mapping: str = "hold") -> pd.DataFrame:
+                     *, dt: float | None = None, backend: str = "numba",
+                     engine_speed_schedule=None, schedule_mapping: str = "hold",
+                     inertias=None) -> pd.DataFrame:
     """Per-design results of the dynamic model (see :func:`run_dynamic`)."""
     return run_dynamic(batch, scenario, params, inertias=inertias, dt=dt, backend=backend,
                        engine_speed_schedule=engine_speed_schedule,
@@ -138,9 +155,9 @@ def simulate_dynamic(batch: DesignBatch, scenario: DynamicScenario, params: Dyna
 
 
 def trace_dynamic(batch: DesignBatch, scenario: DynamicScenario, params: DynamicParams | None = None,
-                  *, inertias: UnitInertias, index: int = 0, dt: float | None = None,
-                  backend: str = "numba", engine_speed_schedule=None,
-                  schedule_mapping: str = "hold") -> pd.DataFrame:
+                  *, index: int = 0, dt: float | None = None, backend: str = "numba",
+                  engine_speed_schedule=None, schedule_mapping: str = "hold",
+                  inertias=None) -> pd.DataFrame:
     """Per-interval trace of one design: the columns of :func:`quasistatic.trace` (``speed_kmh``
     now the simulated speed; interval means) and ``engine_speed_set_rpm`` (the PID's setpoint),
     ``throttle, brake_power_kw, p_a_bar, p_b_bar, unit1_torque_nm, work_power_kw``
