@@ -164,6 +164,16 @@ EDITS = {
                                   "efficiency.gearbox: must be in (0, 1] (found 1.98)"),
     ("vehicle", "duplicate"): (VEHICLE, "axle = 0.98", "gearbox = 0.98",
                                "not valid TOML: Cannot overwrite a value"),
+    # the inertias both models read (moved here from the dynamic parameter set)
+    ("vehicle", "inertia out of range"): (VEHICLE, "planetary_member_kgm2 = 0.04",
+                                          "planetary_member_kgm2 = -0.04",
+                                          "inertias.planetary_member_kgm2: must be >= 0 (found -0.04)"),
+    ("vehicle", "inertia nan"): (VEHICLE, "output_shaft_kgm2 = 0.03", "output_shaft_kgm2 = nan",
+                                 "inertias.output_shaft_kgm2: must be a number (found nan)"),
+    ("vehicle", "inertia wrong type"): (VEHICLE, "input_shaft_kgm2 = 0.05", 'input_shaft_kgm2 = "0.05"',
+                                        "inertias.input_shaft_kgm2: must be a number (found '0.05')"),
+    ("vehicle", "inertia unknown key"): (VEHICLE, "wheels_kgm2 = 0.0", "wheel_kgm2 = 0.0",
+                                         "inertias.wheel_kgm2: unknown key; did you mean wheels_kgm2?"),
     ("design", "wrong type"): (DESIGN, "[20.0, 4.0]", '"20, 4"',
                                "gearbox_ratios: must be a list of numbers (found '20, 4')"),
     ("design", "nan"): (DESIGN, "axle_ratio = 4.25", "axle_ratio = -nan",
@@ -231,6 +241,12 @@ EDITS = {
                                    "limits.overload_time_s: must be > 0 (found -1.0)"),
     ("dynamic", "duplicate"): (DYNAMIC, "ki_per_rad = 1.0 ", "kp_per_radps = 0.3 ",
                                "not valid TOML: Cannot overwrite a value"),
+    ("dynamic", "inertias of before"): (DYNAMIC, "[numerics]", "[inertias]\nring_kgm2 = 0.08\n\n[numerics]",
+                                        "inertias: the gear, shaft and wheel inertias moved to the "
+                                        "vehicle file's [inertias] table (input_shaft_kgm2, "
+                                        "ring_kgm2 -> planetary_member_kgm2, sun_kgm2 -> "
+                                        "output_shaft_kgm2, wheels_kgm2), which the quasi-static "
+                                        "model reads too; remove this table"),
     ("study", "wrong type"): (STUDY, "trials = 400", 'trials = "many"',
                               "search.trials: must be a whole number (found 'many')"),
     ("study", "nan"): (STUDY, "paper-120s = 1.0", "paper-120s = nan",
@@ -322,6 +338,19 @@ def test_bad_input_is_named_by_file_and_line(kind, way, root):
     assert all("\n" not in line and "Traceback" not in line for line in lines)
     if observe is load_catalog:   # the checker returns the same problems, without raising
         assert relative(read_catalog(root).problems, root) == lines
+
+
+def test_a_vehicle_without_its_inertias_is_refused(root):
+    """The [inertias] table is required: both models spin what it says, no default in code."""
+    path = root / VEHICLE
+    text = path.read_text()
+    start, end = text.index("[inertias]"), text.index("[scenarios]")
+    path.write_text(text[:start] + text[end:])
+    lines = relative(read_catalog(root).problems, root)
+    assert lines == [f"{VEHICLE}:1: inertias: missing required table [inertias] (lumped inertias "
+                     "of the driveline, read by the quasi-static and the dynamic model [kg m^2])"]
+    with pytest.raises(InputError):
+        load_catalog(root)
 
 
 def test_a_cycle_of_one_sample_is_refused(root):

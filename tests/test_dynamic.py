@@ -152,6 +152,15 @@ def _stored_energy_kj(design, batch, k, speed_kmh, engine_rpm, gear, mass, p_a, 
     return 0.5 * (shafts + vehicle + lines) / 1e3
 
 
+def test_the_old_inertias_argument_says_where_the_inertias_are(scenario, paper_batch):
+    """``UnitInertias`` / ``unit_inertias`` and ``inertias=`` are gone: every inertia comes from
+    where the quasi-static model takes it; the old API is refused with where that is."""
+    with pytest.raises(TypeError, match=r"units\.csv.*vehicle's \(its file's \[inertias\]\)"):
+        run_dynamic(paper_batch, scenario, PARAMS, inertias=object())
+    with pytest.raises(ImportError, match="unit_inertias was removed: the units' inertias"):
+        from pstopt.simulate.dynamic import unit_inertias  # noqa: F401
+
+
 @pytest.mark.parametrize("t_end", [32.0, 84.0])
 def test_energy_balance_while_moving(t_end, paper_batch):
     """Cut where the vehicle moves, so that the stored energy counts: at 40 km/h cruising on

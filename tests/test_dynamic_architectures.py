@@ -35,7 +35,7 @@ from pstopt.catalog import load_catalog
 from pstopt.simulate.batch import batch_from_designs
 from pstopt.simulate.dynamic import DynamicScenario, run_dynamic, simulate_dynamic
 from pstopt.simulate.dynamic.inputs import design_constants, shared_parameters
-from pstopt.simulate.dynamic.layout import A, K, S, pack
+from pstopt.simulate.dynamic.layout import A, K, P, S, pack
 from pstopt.simulate.dynamic.loops import command_np, jump_np, kinetic_np, mass_matrix_np
 from pstopt.simulate.pointsolve import LOSS_NAMES
 from pstopt.simulate.quasistatic import simulate_batch
@@ -149,6 +149,81 @@ def test_stop_and_go_agrees_once_the_rotating_parts_are_counted():
     assert np.all(np.abs(ratio - 1.0) < 0.015), dict(zip(run["name"], ratio))
     without = run["engine_energy_kj"].to_numpy() / bare["engine_energy_kj"].to_numpy()
     assert np.all(without > 1.02), dict(zip(run["name"], without))
+
+
+# (value in the shipped vehicle file, in the copy) per [inertias] key [kg m^2]
+EDITED_INERTIAS = {"input_shaft_kgm2": ("0.05", "0.11"), "planetary_member_kgm2": ("0.04", "0.13"),
+                   "output_shaft_kgm2": ("0.03", "0.07"), "wheels_kgm2": ("0.0", "250.0")}
+
+
+def test_both_models_spin_the_inertias_of_one_file(tmp_path):
+    """One source per inertia. In a catalogue copy whose vehicle file changes every
+    [inertias] value and whose units.csv changes a unit's rotating group, the quasi-static
+    model's inputs and the dynamic model's change together and agree: J_OO and J_EO
+    (:meth:`DesignBatch.reflected_inertias`, through ``Scenario.driveline``) are the dynamic
+    mass matrix's M22 and M21 at unit efficiency in every range of every architecture, the
+    engine and wheel shafts are the file's values, and the wheels' inertia adds J_W dw/dt to the
+    quasi-static wheel torque as J_W / r^2 adds to the dynamic model's mass."""
+    import shutil
+
+    from pstopt.catalog import DEFAULT_CATALOG_DIR
+    from pstopt.simulate.quasistatic import spin_inertias
+
+    shutil.copytree(DEFAULT_CATALOG_DIR, tmp_path, dirs_exist_ok=True,
+                    ignore=shutil.ignore_patterns("*.py", "__pycache__"))
+    vehicle_file = tmp_path / "vehicles" / "paper-10t.toml"
+    text = vehicle_file.read_text()
+    for key, (old, new) in EDITED_INERTIAS.items():
+        assert text.count(f"{key} = {old} ") == 1
+        text = text.replace(f"{key} = {old} ", f"{key} = {new} ")
+    vehicle_file.write_text(text)
+    units = tmp_path / "units.csv"
+    assert units.read_text().count(",0.0096,49,") == 1     # S90-075's rotating group
+    units.write_text(units.read_text().replace(",0.0096,49,", ",0.0201,49,"))
+    copy = load_catalog(tmp_path)
+    vehicle = copy.vehicle("paper-10t")
+    assert {k: getattr(vehicle.inertias, k) for k in EDITED_INERTIAS} == {
+        k: float(new) for k, (_, new) in EDITED_INERTIAS.items()}
+    designs = GOOD + random_designs(7)
+    cycle = copy.cycle("short-loading-40s")
+    models = {}
+    for name, cat, veh in (("shipped", CAT, VEHICLE), ("copy", copy, vehicle)):
+        sc = DynamicScenario.build(cycle, veh, ENGINE)
+        batch = batch_from_designs(designs, cat)
+        oo, eo = batch.reflected_inertias(sc.quasistatic.driveline.inertias)
+        d, GR, KIN = design_constants(batch, sc.driveline)
+        p = shared_parameters(PARAMS, sc, PARAMS.time_step_s)
+        M = np.stack([mass_matrix_np(d.T, KIN[:, g].T, p, 1.0, 1.0, 1.0, 1.0)
+                      for g in range(KIN.shape[1])], axis=-1)        # (4, n, G)
+        models[name] = dict(oo=oo, eo=eo, M=M, p=p, sc=sc, batch=batch, d=d, KIN=KIN)
+        # the two models' inertias are one: J_OO = M22, J_EO = M21 = M12
+        assert_allclose(M[3], oo, rtol=1e-12)
+        assert_allclose(M[2], eo, rtol=1e-12, atol=1e-15)
+        assert_allclose(M[1], eo, rtol=1e-12, atol=1e-15)
+        total = batch.gear_ratios * batch.axle_ratio[:, None]
+        spin = spin_inertias(batch, sc.quasistatic.driveline)    # what the scorer adds
+        assert_allclose(spin["inertia_shaft"], oo * total, rtol=1e-12)
+        assert (p[P.JIN], p[P.JS], p[P.JW]) == (veh.inertias.input_shaft_kgm2,
+                                               veh.inertias.output_shaft_kgm2,
+                                               veh.inertias.wheels_kgm2)
+    shipped, edited = models["shipped"], models["copy"]
+    assert np.all(edited["oo"] > shipped["oo"])         # every J_OO moved, in both models
+    assert np.any(edited["M"][0] != shipped["M"][0])
+    used = [k for k, d in enumerate(designs) if "S90-075" in (d.unit1, d.unit2)]
+    assert used and np.all(edited["batch"].inertia1_kgm2[used] + edited["batch"].inertia2_kgm2[used]
+                           > shipped["batch"].inertia1_kgm2[used] + shipped["batch"].inertia2_kgm2[used])
+    # the wheels: the quasi-static wheel torque gains J_W dw/dt; the dynamic mass J_W / r^2
+    load0, load1 = shipped["sc"].quasistatic.load, edited["sc"].quasistatic.load
+    j_w = vehicle.inertias.wheels_kgm2
+    assert np.abs(load0.wheel_accel_radps2).max() > 0
+    assert_allclose(load1.wheel_torque_nm - load0.wheel_torque_nm, j_w * load1.wheel_accel_radps2,
+                    rtol=1e-9, atol=1e-6)
+    r, v, n = VEHICLE.rolling_radius_m, 3.0, len(designs)
+    for m, expected in ((shipped, 0.0), (edited, 0.5 * j_w / r**2 * v**2)):
+        # engine and output shaft at rest (G = 0), no vehicle mass: the wheels' energy alone
+        wheels = kinetic_np(m["d"].T, m["KIN"][:, 0].T, m["p"], np.zeros(n), np.full(n, v), 0.0,
+                            0.0, np.zeros(n))
+        assert_allclose(wheels, expected, rtol=1e-12)
 
 
 def test_steady_states_settle_on_the_quasi_static_operating_point(scenario, good):
