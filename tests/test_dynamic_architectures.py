@@ -33,9 +33,9 @@ from numpy.testing import assert_allclose
 
 from pstopt.catalog import load_catalog
 from pstopt.simulate.batch import batch_from_designs
-from pstopt.simulate.dynamic import DynamicScenario, run_dynamic, simulate_dynamic, unit_inertias
+from pstopt.simulate.dynamic import DynamicScenario, run_dynamic, simulate_dynamic
 from pstopt.simulate.dynamic.inputs import design_constants, shared_parameters
-from pstopt.simulate.dynamic.layout import A, K, S, pack
+from pstopt.simulate.dynamic.layout import A, K, P, S, pack
 from pstopt.simulate.dynamic.loops import command_np, jump_np, kinetic_np, mass_matrix_np
 from pstopt.simulate.pointsolve import LOSS_NAMES
 from pstopt.simulate.quasistatic import simulate_batch
@@ -103,8 +103,7 @@ def scenario():
 @pytest.fixture(scope="module")
 def good(scenario):
     batch = batch_from_designs(GOOD, CAT)
-    run = run_dynamic(batch, scenario, PARAMS, inertias=unit_inertias(GOOD, CAT),
-                      trace=tuple(range(len(GOOD))))
+    run = run_dynamic(batch, scenario, PARAMS, trace=tuple(range(len(GOOD))))
     quasi = simulate_batch(batch, scenario.quasistatic)
     return batch, run, quasi
 
@@ -138,17 +137,93 @@ def test_stop_and_go_agrees_once_the_rotating_parts_are_counted():
     sc = DynamicScenario.build(CAT.cycle("short-loading-40s"), VEHICLE, ENGINE,
                                name="short-loading-40s")
     batch = batch_from_designs(designs, CAT)
-    run = run_dynamic(batch, sc, PARAMS, inertias=unit_inertias(designs, CAT)).results
+    run = run_dynamic(batch, sc, PARAMS).results
     quasi = simulate_batch(batch, sc.quasistatic)
     zero = np.zeros(len(designs))
-    bare = simulate_batch(replace(batch, inertia1_kgm2=zero, inertia2_kgm2=zero,
-                                  member_inertia_kgm2=zero, output_shaft_inertia_kgm2=zero),
-                          sc.quasistatic)
+    no_shafts = replace(sc.quasistatic.driveline, inertias=replace(
+        VEHICLE.inertias, planetary_member_kgm2=0.0, output_shaft_kgm2=0.0))
+    bare = simulate_batch(replace(batch, inertia1_kgm2=zero, inertia2_kgm2=zero),
+                          replace(sc.quasistatic, driveline=no_shafts))
     assert run["feasible"].all() and quasi["feasible"].all()
     ratio = run["engine_energy_kj"].to_numpy() / quasi["engine_energy_kj"].to_numpy()
     assert np.all(np.abs(ratio - 1.0) < 0.015), dict(zip(run["name"], ratio))
     without = run["engine_energy_kj"].to_numpy() / bare["engine_energy_kj"].to_numpy()
     assert np.all(without > 1.02), dict(zip(run["name"], without))
+
+
+# (value in the shipped vehicle file, in the copy) per [inertias] key [kg m^2]
+EDITED_INERTIAS = {"input_shaft_kgm2": ("0.05", "0.11"), "planetary_member_kgm2": ("0.04", "0.13"),
+                   "output_shaft_kgm2": ("0.03", "0.07"), "wheels_kgm2": ("0.0", "250.0")}
+
+
+def test_both_models_spin_the_inertias_of_one_file(tmp_path):
+    """One source per inertia. In a catalogue copy whose vehicle file changes every
+    [inertias] value and whose units.csv changes a unit's rotating group, the quasi-static
+    model's inputs and the dynamic model's change together and agree: J_OO and J_EO
+    (:meth:`DesignBatch.reflected_inertias`, through ``Scenario.driveline``) are the dynamic
+    mass matrix's M22 and M21 at unit efficiency in every range of every architecture, the
+    engine and wheel shafts are the file's values, and the wheels' inertia adds J_W dw/dt to the
+    quasi-static wheel torque as J_W / r^2 adds to the dynamic model's mass."""
+    import shutil
+
+    from pstopt.catalog import DEFAULT_CATALOG_DIR
+    from pstopt.simulate.quasistatic import spin_inertias
+
+    shutil.copytree(DEFAULT_CATALOG_DIR, tmp_path, dirs_exist_ok=True,
+                    ignore=shutil.ignore_patterns("*.py", "__pycache__"))
+    vehicle_file = tmp_path / "vehicles" / "paper-10t.toml"
+    text = vehicle_file.read_text()
+    for key, (old, new) in EDITED_INERTIAS.items():
+        assert text.count(f"{key} = {old} ") == 1
+        text = text.replace(f"{key} = {old} ", f"{key} = {new} ")
+    vehicle_file.write_text(text)
+    units = tmp_path / "units.csv"
+    assert units.read_text().count(",0.0096,49,") == 1     # S90-075's rotating group
+    units.write_text(units.read_text().replace(",0.0096,49,", ",0.0201,49,"))
+    copy = load_catalog(tmp_path)
+    vehicle = copy.vehicle("paper-10t")
+    assert {k: getattr(vehicle.inertias, k) for k in EDITED_INERTIAS} == {
+        k: float(new) for k, (_, new) in EDITED_INERTIAS.items()}
+    designs = GOOD + random_designs(7)
+    cycle = copy.cycle("short-loading-40s")
+    models = {}
+    for name, cat, veh in (("shipped", CAT, VEHICLE), ("copy", copy, vehicle)):
+        sc = DynamicScenario.build(cycle, veh, ENGINE)
+        batch = batch_from_designs(designs, cat)
+        oo, eo = batch.reflected_inertias(sc.quasistatic.driveline.inertias)
+        d, GR, KIN = design_constants(batch, sc.driveline)
+        p = shared_parameters(PARAMS, sc, PARAMS.time_step_s)
+        M = np.stack([mass_matrix_np(d.T, KIN[:, g].T, p, 1.0, 1.0, 1.0, 1.0)
+                      for g in range(KIN.shape[1])], axis=-1)        # (4, n, G)
+        models[name] = dict(oo=oo, eo=eo, M=M, p=p, sc=sc, batch=batch, d=d, KIN=KIN)
+        # the two models' inertias are one: J_OO = M22, J_EO = M21 = M12
+        assert_allclose(M[3], oo, rtol=1e-12)
+        assert_allclose(M[2], eo, rtol=1e-12, atol=1e-15)
+        assert_allclose(M[1], eo, rtol=1e-12, atol=1e-15)
+        total = batch.gear_ratios * batch.axle_ratio[:, None]
+        spin = spin_inertias(batch, sc.quasistatic.driveline)    # what the scorer adds
+        assert_allclose(spin["inertia_shaft"], oo * total, rtol=1e-12)
+        assert (p[P.JIN], p[P.JS], p[P.JW]) == (veh.inertias.input_shaft_kgm2,
+                                               veh.inertias.output_shaft_kgm2,
+                                               veh.inertias.wheels_kgm2)
+    shipped, edited = models["shipped"], models["copy"]
+    assert np.all(edited["oo"] > shipped["oo"])         # every J_OO moved, in both models
+    assert np.any(edited["M"][0] != shipped["M"][0])
+    used = [k for k, d in enumerate(designs) if "S90-075" in (d.unit1, d.unit2)]
+    assert used and np.all(edited["batch"].inertia1_kgm2[used] + edited["batch"].inertia2_kgm2[used]
+                           > shipped["batch"].inertia1_kgm2[used] + shipped["batch"].inertia2_kgm2[used])
+    # the wheels: the quasi-static wheel torque gains J_W dw/dt; the dynamic mass J_W / r^2
+    load0, load1 = shipped["sc"].quasistatic.load, edited["sc"].quasistatic.load
+    j_w = vehicle.inertias.wheels_kgm2
+    assert np.abs(load0.wheel_accel_radps2).max() > 0
+    assert_allclose(load1.wheel_torque_nm - load0.wheel_torque_nm, j_w * load1.wheel_accel_radps2,
+                    rtol=1e-9, atol=1e-6)
+    r, v, n = VEHICLE.rolling_radius_m, 3.0, len(designs)
+    for m, expected in ((shipped, 0.0), (edited, 0.5 * j_w / r**2 * v**2)):
+        # engine and output shaft at rest (G = 0), no vehicle mass: the wheels' energy alone
+        wheels = kinetic_np(m["d"].T, m["KIN"][:, 0].T, m["p"], np.zeros(n), np.full(n, v), 0.0,
+                            0.0, np.zeros(n))
+        assert_allclose(wheels, expected, rtol=1e-12)
 
 
 def test_steady_states_settle_on_the_quasi_static_operating_point(scenario, good):
@@ -193,7 +268,7 @@ def test_balance_on_random_designs_of_every_architecture():
     the scheme's mismatch."""
     designs = random_designs(11)
     sc = DynamicScenario.build(CAT.cycle("short-loading-40s"), VEHICLE, ENGINE)
-    r = simulate_dynamic(batch_from_designs(designs, CAT), sc, PARAMS, inertias=unit_inertias(designs, CAT))
+    r = simulate_dynamic(batch_from_designs(designs, CAT), sc, PARAMS)
     assert r["completed"].any()
     assert (r["balance_residual"].abs() < 1e-3).all()
     assert_allclose(r["balance_residual"] * r["engine_energy_kj"], -r["numerical_mismatch_kj"],
@@ -202,11 +277,11 @@ def test_balance_on_random_designs_of_every_architecture():
 
 def test_numba_kernel_matches_numpy_reference_on_every_architecture():
     designs = GOOD + random_designs(5, per_architecture=1)
-    batch, inertias = batch_from_designs(designs, CAT), unit_inertias(designs, CAT)
+    batch = batch_from_designs(designs, CAT)
     short = DynamicScenario.build(cycle_until(8.0), VEHICLE, ENGINE)   # through the shift
     mm = [d.name for d in designs].index("good-mm")
-    ref = run_dynamic(batch, short, PARAMS, inertias=inertias, backend="numpy", trace=(mm,))
-    fast = run_dynamic(batch, short, PARAMS, inertias=inertias, backend="numba", trace=(mm,))
+    ref = run_dynamic(batch, short, PARAMS, backend="numpy", trace=(mm,))
+    fast = run_dynamic(batch, short, PARAMS, backend="numba", trace=(mm,))
     num = ref.results.select_dtypes("number").columns
     assert_allclose(fast.results[num].to_numpy(), ref.results[num].to_numpy(), rtol=1e-9, atol=1e-9)
     assert (fast.results["reasons"] == ref.results["reasons"]).all()
@@ -217,8 +292,8 @@ def test_numba_kernel_matches_numpy_reference_on_every_architecture():
 # --- the general description against hand calculations ---------------------------------------
 
 def _arrays(designs, scenario):
-    batch, inertias = batch_from_designs(designs, CAT), unit_inertias(designs, CAT)
-    d, GR, KIN = design_constants(batch, inertias, PARAMS, scenario.driveline)
+    batch = batch_from_designs(designs, CAT)
+    d, GR, KIN = design_constants(batch, scenario.driveline)
     return batch, d, GR, KIN, shared_parameters(PARAMS, scenario, PARAMS.time_step_s)
 
 
@@ -252,17 +327,20 @@ def test_paper_layout_mass_matrix_is_the_papers(scenario):
     _, d, _, KIN, p = _arrays(paper, scenario)
     pst = paper[0]
     io, i1, i2 = pst.planetary_ratio, pst.split_ratio_1, pst.split_ratio_2
-    J1, J2 = unit_inertias(paper, CAT).unit1[0], unit_inertias(paper, CAT).unit2[0]
+    J = CAT.units["inertia_kgm2"]                       # units.csv
+    J1, J2 = J[pst.unit1], J[pst.unit2]
     eta1, eta2, etao = (scenario.driveline.split_gear_1, scenario.driveline.split_gear_2,
                         scenario.driveline.planetary)
-    JE, JIN, JS, JR = ENGINE.inertia_kgm2, PARAMS.input_shaft_inertia, PARAMS.sun_inertia, PARAMS.ring_inertia
+    shafts = VEHICLE.inertias
+    JE, JIN, JS, JR = (ENGINE.inertia_kgm2, shafts.input_shaft_kgm2, shafts.output_shaft_kgm2,
+                       shafts.planetary_member_kgm2)
     c = (1 + io) / io
     for f1, f2, g in ((1 / eta1, eta2, 1 / etao), (eta1, 1 / eta2, etao)):
         M = mass_matrix_np(d[0], KIN[0, 0], p, f1, f2, g, 1.0)
         Jrr = JR + J1 * f1 / i1**2
         assert_allclose(M, (JE + JIN + g * c * c * Jrr, -g * c * Jrr / io, -c * Jrr / io,
                             JS + Jrr / io**2 + i2**2 * f2 * J2), rtol=1e-12)
-    J1h, J2h = unit_inertias(paper, CAT).unit1[1], unit_inertias(paper, CAT).unit2[1]
+    J1h, J2h = J[paper[1].unit1], J[paper[1].unit2]
     assert_allclose(mass_matrix_np(d[1], KIN[1, 0], p, 1.0, 1.0, 1.0, 1.0),
                     (JE + JIN + J1h, 0.0, 0.0, JS + J2h), rtol=1e-12, atol=1e-15)
 
@@ -304,8 +382,7 @@ def test_multi_mode_runs_as_its_hst_until_the_shift():
                   split_ratio_1=None, split_ratio_2=None)
     sc = DynamicScenario.build(cycle_until(6.0), VEHICLE, ENGINE)     # before the shift (6.2 s)
     designs = [mm, hst]
-    run = run_dynamic(batch_from_designs(designs, CAT), sc, PARAMS,
-                      inertias=unit_inertias(designs, CAT), trace=(0, 1))
+    run = run_dynamic(batch_from_designs(designs, CAT), sc, PARAMS, trace=(0, 1))
     assert_allclose(run.traces[mm.name].to_numpy(float), run.traces[hst.name].to_numpy(float),
                     rtol=1e-9, atol=1e-9)
     assert_allclose(run.results.loc[0, "engine_energy_kj"], run.results.loc[1, "engine_energy_kj"], rtol=1e-12)
@@ -330,11 +407,12 @@ def test_mode_change_is_a_plastic_impulse(scenario):
     r = VEHICLE.rolling_radius_m
     wO = Gold * v / r
     n1, n2 = k0[K.KA1][0] * wE + k0[K.KB1][0] * wO, k0[K.KA2][0] * wE + k0[K.KB2][0] * wO
-    J1, J2 = unit_inertias([mm], CAT).unit1[0], unit_inertias([mm], CAT).unit2[0]
+    J1, J2 = CAT.units["inertia_kgm2"][mm.unit1], CAT.units["inertia_kgm2"][mm.unit2]
     M11, M12, M21, M22 = (m[0] for m in mass_matrix_np(d.T, k1, p, 1.0, 1.0, 1.0, 1.0))
     wE1, wO1 = s[S.WE][0], Gnew * s[S.V][0] / r + s[S.SLIP][0]
-    h1 = (ENGINE.inertia_kgm2 + PARAMS.input_shaft_inertia) * wE + J1 * n1 * k1[K.KA1][0] + J2 * n2 * k1[K.KA2][0]
-    h2 = PARAMS.sun_inertia * wO + J1 * n1 * k1[K.KB1][0] + J2 * n2 * k1[K.KB2][0]
+    shafts = VEHICLE.inertias
+    h1 = (ENGINE.inertia_kgm2 + shafts.input_shaft_kgm2) * wE + J1 * n1 * k1[K.KA1][0] + J2 * n2 * k1[K.KA2][0]
+    h2 = shafts.output_shaft_kgm2 * wO + J1 * n1 * k1[K.KB1][0] + J2 * n2 * k1[K.KB2][0]
     assert_allclose([M11 * wE1 + M12 * wO1, M21 * wE1 + M22 * wO1], [h1, h2], rtol=1e-12)
     assert s[S.V][0] == v                                   # open gearbox: the vehicle coasts
     assert s[S.SLIP][1] == 0.0 and s[S.V][1] != v           # closed: the clutch's impulse
