@@ -157,8 +157,9 @@ POPULATION_RESULTS = ("engine_energy_kj", "fuel_kg", "fuel_l", "c_norms", "c_sim
 #: decoded when it was scored: the designs table needs no second decoding (the general
 #: decoder costs more than the simulation).
 POPULATION_DESIGN = ("gear_ratio_1", "gear_ratio_2", "axle_ratio", "engine_speed_rpm",
-                     "sun_teeth", "planet_teeth", "ring_teeth", "planetary_ratio",
-                     "planetary_ratio_2", "split_ratio_1", "split_ratio_2")
+                     "sun_teeth", "planet_teeth", "ring_teeth", "sun_teeth_2", "planet_teeth_2",
+                     "ring_teeth_2", "planetary_ratio", "planetary_ratio_2", "split_ratio_1",
+                     "split_ratio_2")
 DESIGN_PREFIX = "d_"
 
 

@@ -2,7 +2,9 @@
 ``study.toml`` (a copy) and ``run.json``.
 
 The trials table has one row per evaluated design: every design variable, ``architecture``
-(the catalogue name), ``family``,
+(the catalogue name), ``family``, the tooth counts of each planetary (``sun_teeth``, ... and,
+for a second planetary, ``sun_teeth_2``, ...: NaN without one, and read as NaN from a table
+written before they were, :func:`with_optional`),
 ``engine_energy_kj``, ``efficiency``, ``fuel_kg``, ``cost``, ``displacement_cc``, ``mass_kg``,
 ``feasible``, ``reason`` (why not, with the time in the cycle), ``binds`` (the norms holding a
 ratio at a bound) and the constraint values. It is always written as ``trials.parquet``
@@ -324,7 +326,6 @@ def check_parquet(path: Path, spec: StudySpec, rows: int | None = None):
     import pyarrow.parquet as pq
 
     from pstopt.errors import Problem
-    from pstopt.studies.search import STORED_COLUMNS
 
     name = str(path)
     if not path.exists():
@@ -344,7 +345,7 @@ def check_parquet(path: Path, spec: StudySpec, rows: int | None = None):
         return [Problem(name, None, None, f"not a readable Parquet file ({e}): cut short or "
                         "damaged")], None
     problems = []
-    missing = [c for c in STORED_COLUMNS if c not in table.column_names]
+    missing = [c for c in required_columns() if c not in table.column_names]
     if missing:
         problems.append(Problem(name, None, None, "missing column(s) " + ", ".join(missing)))
     for field in table.schema:
@@ -396,7 +397,6 @@ def check_table(path: Path, spec: StudySpec, rows: int | None = None) -> list:
     import csv
 
     from pstopt.errors import Problem
-    from pstopt.studies.search import STORED_COLUMNS
 
     name = str(path)
     if not path.exists():
@@ -414,7 +414,7 @@ def check_table(path: Path, spec: StudySpec, rows: int | None = None) -> list:
         return [Problem(name, data[: e.start].count(b"\n") + 1, None, "not UTF-8 text")]
     reader = csv.reader(io.StringIO(text))
     header = next(reader)
-    missing = [c for c in STORED_COLUMNS if c not in header]
+    missing = [c for c in required_columns() if c not in header]
     if missing:
         problems.append(Problem(name, 1, None, "missing column(s) " + ", ".join(missing)))
     lines = []                                     # the line of each row
@@ -485,14 +485,42 @@ def _read_table(text: str) -> pd.DataFrame:
     return trials
 
 
+def required_columns() -> list:
+    """The stored columns a trials table must have: all but the optional ones, which tables
+    written before they were added lack."""
+    from pstopt.studies.search import OPTIONAL_COLUMNS, STORED_COLUMNS
+
+    return [c for c in STORED_COLUMNS if c not in OPTIONAL_COLUMNS]
+
+
+def with_optional(frame: pd.DataFrame) -> pd.DataFrame:
+    """``frame`` with each optional stored column it lacks (``sun_teeth_2``, ...: a table or
+    store written before they were added) as NaN, placed after the stored column before it;
+    the frame itself when it has them all (or no columns)."""
+    from pstopt.studies.search import OPTIONAL_COLUMNS, STORED_COLUMNS
+
+    missing = [c for c in OPTIONAL_COLUMNS if c not in frame.columns]
+    if not missing or not len(frame.columns):
+        return frame
+    frame = frame.copy()
+    for col in missing:
+        before = [c for c in STORED_COLUMNS[:STORED_COLUMNS.index(col)] if c in frame.columns]
+        at = frame.columns.get_loc(before[-1]) + 1 if before else len(frame.columns)
+        frame.insert(at, col, np.nan)
+    return frame
+
+
 def _read_trials(path: Path, spec: StudySpec, rows: int | None):
-    """``(problems, frame)`` of a trials table, Parquet or CSV by its name."""
+    """``(problems, frame)`` of a trials table, Parquet or CSV by its name (optional columns
+    it lacks read as NaN, :func:`with_optional`)."""
     if path.name.endswith(".parquet"):
-        return check_parquet(path, spec, rows)
+        problems, frame = check_parquet(path, spec, rows)
+        return problems, None if frame is None else with_optional(frame)
     problems = check_table(path, spec, rows)
     if problems:
         return problems, None
-    return [], _normalised(_read_table(path.read_text(encoding="utf-8")), copy=False)
+    return [], with_optional(_normalised(_read_table(path.read_text(encoding="utf-8")),
+                                         copy=False))
 
 
 #: What ``run.json`` may hold that the reader uses, by type (anything else is kept as it is).

@@ -53,11 +53,15 @@ from pstopt.studies.study import StudySpec, parse_study
 #: Results stored on each trial (``user_attrs["design"]``) and written to ``trials.csv``.
 STORED_COLUMNS = (
     "architecture", "family", "unit1", "unit2", "gear_ratio_1", "gear_ratio_2", "axle_ratio",
-    "engine_speed_rpm", "topology", "sun_teeth", "planet_teeth", "ring_teeth",
+    "engine_speed_rpm", "topology", "sun_teeth", "planet_teeth", "ring_teeth", "sun_teeth_2",
+    "planet_teeth_2", "ring_teeth_2",
     "planetary_ratio", "planetary_ratio_2", "split_ratio_1", "split_ratio_2", "engine_energy_kj", "efficiency",
     "fuel_kg", "fuel_l", "cost", "displacement_cc", "mass_kg", "wheel_energy_kj", "brake_energy_kj",
     "ring_reversed_s", "max_dp_bar", "max_speed1_rpm", "max_speed2_rpm", "max_engine_load", "c_norms",
     "c_simulation", "simulated", "feasible", "reason", "binds")
+#: Stored columns that tables and stores written before them lack (the second planetary's
+#: teeth, added 2026-12-20): readers take them as NaN (:func:`results.with_optional`).
+OPTIONAL_COLUMNS = ("sun_teeth_2", "planet_teeth_2", "ring_teeth_2")
 
 
 def _quiet():
@@ -782,6 +786,13 @@ def trials_frame(spec: StudySpec, storage_url: str, *, repairs: list | None = No
                          else np.nan, **design})
     frame = pd.DataFrame(rows)
     if len(frame):
+        # a store written before the optional columns lacks them (NaN, in their place)
+        from pstopt.studies.results import with_optional
+
+        lead = ["trial", "study", "finished_s"]
+        frame = with_optional(frame[lead + [c for c in frame.columns if c not in lead]])
+        order = lead + list(STORED_COLUMNS)
+        frame = frame[[c for c in order if c in frame] + [c for c in frame if c not in order]]
         frame = frame.sort_values(["finished_s", "study", "trial"]).reset_index(drop=True)
     return frame
 
@@ -797,7 +808,7 @@ def designs_frame(spec: StudySpec, storage_url: str) -> pd.DataFrame:
     from optuna.trial import TrialState
 
     from pstopt.studies import inner
-    from pstopt.studies.space import DESIGN_COLUMNS
+    from pstopt.studies.space import DESIGN_COLUMNS, teeth_of_ratio
 
     _quiet()
     if not two_level(spec):
@@ -817,16 +828,25 @@ def designs_frame(spec: StudySpec, storage_url: str) -> pd.DataFrame:
             n = len(pop["fitness"])
             positions = np.column_stack([pop[k] for k in names]) if names else np.zeros((n, 0))
             stored = [inner.DESIGN_PREFIX + c for c in inner.POPULATION_DESIGN]
-            # the design columns as decoded when scored (kept since 2026-12-20); the cell's
-            # labels from one design decoded again; an older store: every design decoded again
-            m = 1 if all(k in pop for k in stored) and n else n
+            # the design columns as decoded when scored (kept since 2026-12-20; without the
+            # second planetary's teeth in a store written before they were: those of its
+            # stored i_o); the cell's labels from one design decoded again; an older store:
+            # every design decoded again
+            m = 1 if all(inner.DESIGN_PREFIX + c in pop for c in inner.POPULATION_DESIGN
+                         if c not in OPTIONAL_COLUMNS) and n else n
             coords = inner._coords(space, arch, np.zeros(m, int), [by_label[t.params[CELL_PARAM]]],
                                    positions[:m])
             frame = decode(space, arch, coords)[list(DESIGN_COLUMNS)]
             if m < n:
                 frame = frame.iloc[np.zeros(n, int)].reset_index(drop=True)
                 for c in inner.POPULATION_DESIGN:
-                    frame[c] = pop[inner.DESIGN_PREFIX + c]
+                    if inner.DESIGN_PREFIX + c in pop:
+                        frame[c] = pop[inner.DESIGN_PREFIX + c]
+                if any(inner.DESIGN_PREFIX + c not in pop for c in OPTIONAL_COLUMNS):
+                    for c, v in teeth_of_ratio(space, frame["topology"],
+                                               frame["planetary_ratio_2"],
+                                               "planetary_ratio_2").items():
+                        frame[c] = v
             frame.insert(0, "trial", t.number)
             frame.insert(0, "study", study.study_name)
             for k, v in pop.items():

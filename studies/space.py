@@ -63,11 +63,17 @@ CONTINUOUS = ("axle_ratio", "engine_speed_rpm", "gear_ratio_1", "gear_ratio_2", 
 #: The ratio variables an architecture may use (NaN in a design that does not).
 RATIO_VARIABLES = ("planetary_ratio", "planetary_ratio_2", "split_ratio_1", "split_ratio_2")
 
+#: The tooth counts z_S, z_P, z_R [-] of the planetary of each planetary ratio variable (NaN
+#: in a design without that planetary); both planetaries take their sets from the design's
+#: topology table (:attr:`Space.teeth`).
+TEETH_COLUMNS = {"planetary_ratio": ("sun_teeth", "planet_teeth", "ring_teeth"),
+                 "planetary_ratio_2": ("sun_teeth_2", "planet_teeth_2", "ring_teeth_2")}
+ALL_TEETH = tuple(c for cols in TEETH_COLUMNS.values() for c in cols)
+
 #: Columns of a decoded design table that describe the design (``trials.csv`` order).
 DESIGN_COLUMNS = ("architecture", "family", "unit1", "unit2", "gear_ratio_1", "gear_ratio_2",
-                  "axle_ratio", "engine_speed_rpm", "topology", "sun_teeth", "planet_teeth",
-                  "ring_teeth", "planetary_ratio", "planetary_ratio_2", "split_ratio_1",
-                  "split_ratio_2")
+                  "axle_ratio", "engine_speed_rpm", "topology", *ALL_TEETH, "planetary_ratio",
+                  "planetary_ratio_2", "split_ratio_1", "split_ratio_2")
 
 #: The architectures decoded by the paper's own norms (Eqs. 3-11, :mod:`pstopt.sizing.intervals`);
 #: every other one by the general norms (:mod:`pstopt.sizing.general`), which reduce to them.
@@ -468,12 +474,53 @@ def _decode_hst(space: Space, units: _Units, coords: dict) -> _Decoded:
     gear1, gear2 = _place_gears(space, coords, g1, g2, np.zeros(n), np.ones(n), "low gear first",
                                 structural=True)
     columns = {"topology": np.full(n, "", dtype=object),
-               **{col: np.full(n, np.nan) for col in ("sun_teeth", "planet_teeth", "ring_teeth",
-                                                      "planetary_ratio", "split_ratio_1",
-                                                      "split_ratio_2")}}
+               **{col: np.full(n, np.nan) for col in (*ALL_TEETH, "planetary_ratio",
+                                                      "split_ratio_1", "split_ratio_2")}}
     return _Decoded((axle, speed, gear1, gear2), columns,
                     _gap(intervals.hst_unit1_min_displacement(v), units.displacement1),
                     "Unit 1: displacement below Eq. (5)")
+
+
+def _teeth_at(space: Space, topologies, topology, k, ratio: str) -> dict:
+    """The tooth columns of the planetary of ``ratio`` (:data:`TEETH_COLUMNS`): per design,
+    the set at index ``k`` of its topology's table (:class:`ToothTable`), whose ratio is the
+    design's i_o of that planetary; NaN where the table is empty. Every planetary's teeth are
+    taken this way."""
+    names = TEETH_COLUMNS[ratio]
+    out = {col: np.full(len(topology), np.nan) for col in names}
+    k = np.asarray(k, int)
+    for t, name in enumerate(topologies):
+        mine = topology == t
+        table = space.teeth[name]
+        if not len(table.planetary_ratio) or not mine.any():
+            continue
+        at = np.clip(k[mine], 0, len(table.planetary_ratio) - 1)
+        for col, arr in zip(names, (table.sun, table.planet, table.ring)):
+            out[col][mine] = arr[at]
+    return out
+
+
+def teeth_of_ratio(space: Space, topology, values, ratio: str) -> dict:
+    """The tooth columns of the planetary of ``ratio`` for designs of topologies ``topology``
+    (names, shape (n,)) whose i_o of it is ``values``: the set :func:`_teeth_at` gives for
+    the table entry equal to the value (as every decoded i_o is), NaN where none is. For
+    designs stored without those columns (a store written before they were)."""
+    names = list(space.teeth)
+    topology = np.asarray(topology, dtype=object)
+    values = np.asarray(values, float)
+    which = np.full(len(values), -1)
+    for t, name in enumerate(names):
+        which[topology == name] = t
+    k, found = np.zeros(len(values), int), np.zeros(len(values), bool)
+    for t, name in enumerate(names):
+        mine = which == t
+        ratios = space.teeth[name].planetary_ratio
+        if not mine.any() or not len(ratios):
+            continue
+        at = np.clip(np.searchsorted(ratios, values[mine]), 0, len(ratios) - 1)
+        k[mine], found[mine] = at, ratios[at] == values[mine]
+    out = _teeth_at(space, names, which, k, ratio)
+    return {col: np.where(found, v, np.nan) for col, v in out.items()}
 
 
 def _tooth_sets(space: Space, topologies, topology, u, lo, hi):
@@ -485,7 +532,7 @@ def _tooth_sets(space: Space, topologies, topology, u, lo, hi):
     n = len(topology)
     var, tol = space.variable("planetary_ratio"), space.ratio_tolerance
     value, ok = np.full(n, np.nan), np.zeros(n, bool)
-    teeth = {"sun_teeth": np.zeros(n), "planet_teeth": np.zeros(n), "ring_teeth": np.zeros(n)}
+    index = np.zeros(n, int)                   # into the design's topology table
     for t, name in enumerate(topologies):      # one or two topologies
         mine = topology == t
         ratios = space.teeth[name].planetary_ratio
@@ -505,11 +552,8 @@ def _tooth_sets(space: Space, topologies, topology, u, lo, hi):
         k = np.clip(k, 0, len(ratios) - 1)[mine]
         value[mine] = ratios[k]
         ok[mine] = good[mine] & (ratios[k] >= floor[mine] * (1 - 1e-9))
-        table = space.teeth[name]
-        for col, arr in (("sun_teeth", table.sun), ("planet_teeth", table.planet),
-                         ("ring_teeth", table.ring)):
-            teeth[col][mine] = arr[k]
-    return value, ok, teeth
+        index[mine] = k
+    return value, ok, _teeth_at(space, topologies, topology, index, "planetary_ratio")
 
 
 def _pst_gears(space: Space, coords: dict, axle: _Placed, w_e, step_lo, step_hi,
@@ -639,7 +683,7 @@ def _pst_planetary(space: Space, coords: dict, topologies, low_ratio, high_ratio
                                  _position(coords, "planetary_ratio", n), bounds[0], bounds[2])
     names = np.array(topologies, dtype=object)
     columns = {"topology": names[topology] if len(names) else np.full(n, "", dtype=object),
-               **teeth}
+               **teeth, **{col: np.full(n, np.nan) for col in TEETH_COLUMNS["planetary_ratio_2"]}}
     return (_placed("planetary_ratio", space.variable("planetary_ratio"), bounds, i_o, ok,
                     label="planetary_ratio (buildable tooth set of the topology)"), columns)
 
@@ -1012,10 +1056,9 @@ def _decode_general(space: Space, arch, units: _Units, coords: dict, topologies)
     steps = [axle, speed, gear1, gear2]
     names = np.array(topologies, dtype=object)
     columns = {"topology": names[topology] if len(names) else np.full(n, "", dtype=object),
-               **{col: np.full(n, np.nan) for col in ("sun_teeth", "planet_teeth", "ring_teeth",
-                                                      *RATIO_VARIABLES)
-                  if col not in arch.ratio_variables}}
-    columns.update({col: np.full(n, np.nan) for col in ("sun_teeth", "planet_teeth", "ring_teeth")})
+               **{col: np.full(n, np.nan) for col in RATIO_VARIABLES
+                  if col not in arch.ratio_variables},
+               **{col: np.full(n, np.nan) for col in ALL_TEETH}}
     planetary = {}
     for p in planetaries:
         values, inside = _teeth_of(space, topologies, topology, p)
@@ -1064,13 +1107,7 @@ def _decode_general(space: Space, arch, units: _Units, coords: dict, topologies)
                              label=f"{p} (buildable tooth set of the topology leaving every "
                                    "split ratio inside its norms)"))
         planetary[p] = np.where(np.isfinite(chosen), chosen, 1.0)
-        if p == "planetary_ratio":
-            for col, attr in (("sun_teeth", "sun"), ("planet_teeth", "planet"),
-                              ("ring_teeth", "ring")):
-                for t, name in enumerate(topologies):
-                    mine = topology == t
-                    table = getattr(space.teeth[name], attr)
-                    columns[col][mine] = table[np.clip(k[mine], 0, len(table) - 1)]
+        columns.update(_teeth_at(space, topologies, topology, k, p))   # k: into the table
     bounds = ctx.split_bounds(planetary, gears) if use_norms else {}
     for ratio in ("split_ratio_1", "split_ratio_2"):
         if ratio not in arch.ratio_variables:
@@ -1146,7 +1183,8 @@ def decode(space: Space, arch: str, coords: dict, *, choices: dict | None = None
     ids = np.array(space.unit_ids)
     out = {"architecture": np.full(n, arch, dtype=object),
            "family": np.full(n, space.architecture(arch).family, dtype=object),
-           "planetary_ratio_2": np.full(n, np.nan), "unit1": ids[units.index1],
+           "planetary_ratio_2": np.full(n, np.nan),
+           **{col: np.full(n, np.nan) for col in ALL_TEETH}, "unit1": ids[units.index1],
            "unit2": ids[units.index2], **{s.name: s.value for s in decoded.steps},
            **decoded.columns}
     frame = pd.DataFrame({col: out[col] for col in DESIGN_COLUMNS})
@@ -1177,7 +1215,7 @@ def designs_frame(designs, catalog=None) -> pd.DataFrame:
              "unit1": d.unit1, "unit2": d.unit2,
              "gear_ratio_1": d.gearbox_ratios[0], "gear_ratio_2": d.gearbox_ratios[-1],
              "axle_ratio": d.axle_ratio, "engine_speed_rpm": d.engine_speed_rpm, "topology": "",
-             "sun_teeth": np.nan, "planet_teeth": np.nan, "ring_teeth": np.nan,
+             **{col: np.nan for col in ALL_TEETH},
              **{col: nan(getattr(d, col)) for col in RATIO_VARIABLES},
              "norm_violation": 0.0, "norm_reason": "", "binds": ""} for d in designs]
     return pd.DataFrame(rows, columns=[*DESIGN_COLUMNS, "norm_violation", "norm_reason", "binds"],
