@@ -309,7 +309,7 @@ def _cut_at_a_row(text):
 
 
 def _drop_column(text):
-    return "\n".join(",".join(line.split(",")[:22]) for line in text.split("\n"))
+    return "\n".join(",".join(line.split(",")[:25]) for line in text.split("\n"))
 
 
 def _nan_objective(text):
@@ -336,7 +336,7 @@ DAMAGE = {  # damage -> (line, text) of the first problem
     "cut at a row": (_cut_at_a_row, None, "29 rows, run.json says 64"),
     "missing columns": (_drop_column, 1, "missing column(s) fuel_l, cost"),
     "NaN objective": (_nan_objective, 6, "engine_energy_kj: empty or NaN in a simulated"),
-    "a field too many": (_text_in_a_number, 8, "40 fields, the header has 39"),
+    "a field too many": (_text_in_a_number, 8, "43 fields, the header has 42"),
 }
 
 
@@ -524,6 +524,59 @@ def test_pstopt_report_on_a_cut_parquet_table_exits_1_in_one_line(results_64, tm
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith(f"error: {tmp_path / 'trials.parquet'}: ")
     assert "no study store here" in lines[0]
+
+
+OLD_COLUMNS = ["sun_teeth_2", "planet_teeth_2", "ring_teeth_2"]   # not in tables before them
+
+
+@pytest.mark.parametrize("tables", [("trials.parquet", "trials.csv"), ("trials.csv",),
+                                    ("trials.parquet",)])
+def test_a_results_folder_without_the_second_planetary_teeth_reads(results_64, tmp_path,
+                                                                   tables):
+    """A results folder written before the second planetary's teeth were stored (its tables
+    without sun_teeth_2, planet_teeth_2, ring_teeth_2) reads without a problem or a rebuild,
+    to the same frame as today's (the columns NaN, in their place: the small study has no
+    second planetary); a table missing a column that is not optional is still refused."""
+    import csv as csv_module
+    import io
+
+    from pstopt.errors import InputError
+    from pstopt.studies.results import read_results
+
+    src, trials, pareto = results_64
+    assert trials[OLD_COLUMNS].isna().all().all()
+    _folder_with(src, tmp_path, ("study.toml", "run.json", *tables), store=False)
+
+    def drop_from_csv(path, columns):
+        rows = list(csv_module.reader(io.StringIO(path.read_text())))
+        keep = [k for k, c in enumerate(rows[0]) if c not in columns]
+        out = io.StringIO()
+        csv_module.writer(out, lineterminator="\n").writerows([[r[k] for k in keep] for r in rows])
+        path.write_text(out.getvalue())
+
+    for name in tables:
+        if name.endswith(".parquet"):
+            _rewrite_parquet(tmp_path / name, lambda f: f.drop(columns=OLD_COLUMNS))
+        else:
+            drop_from_csv(tmp_path / name, OLD_COLUMNS)
+    (tmp_path / "pareto.csv").write_text((src / "pareto.csv").read_text())
+    drop_from_csv(tmp_path / "pareto.csv", OLD_COLUMNS)
+    header = (tmp_path / tables[-1]).read_bytes()[:4000] if tables[-1].endswith(".csv") else b""
+    assert b"sun_teeth_2" not in header
+    _, old, front, meta = read_results(tmp_path)
+    assert "rebuilt" not in meta
+    pd.testing.assert_frame_equal(old, trials, check_exact=True)
+    pd.testing.assert_frame_equal(front, pareto)
+    # only the optional columns may be missing
+    for name in tables:
+        if name.endswith(".parquet"):
+            _rewrite_parquet(tmp_path / name, lambda f: f.drop(columns=["ring_teeth"]))
+        else:
+            drop_from_csv(tmp_path / name, ["ring_teeth"])
+    with pytest.raises(InputError) as e:
+        read_results(tmp_path)
+    assert "missing column(s) ring_teeth" in str(e.value.problems[0])
+    assert "teeth_2" not in str(e.value.problems[0])
 
 
 def test_the_grid_is_written_by_chunk_with_the_front_of_the_whole(tmp_path, monkeypatch):
