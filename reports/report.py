@@ -328,18 +328,32 @@ def _is_split(rows: pd.DataFrame) -> np.ndarray:
     return (rows["architecture"] != "hst").to_numpy()
 
 
+def _teeth_text(rows: pd.DataFrame, ratio: str) -> list[str]:
+    """``"z_S/z_P/z_R"`` of the planetary of ``ratio`` per row ("" without one, or where a
+    results folder written before those columns lacks them)."""
+    from pstopt.studies.space import TEETH_COLUMNS
+
+    cols = [rows[c] if c in rows else pd.Series(np.nan, index=rows.index)
+            for c in TEETH_COLUMNS[ratio]]
+    return [f"{int(s)}/{int(p)}/{int(r)}" if np.isfinite(s) else "" for s, p, r in zip(*cols)]
+
+
 def design_table(rows: pd.DataFrame, refs: pd.DataFrame) -> pd.DataFrame:
-    """The front as a display table: units, ratios, teeth, results, savings, binding norms."""
+    """The front as a display table: units, ratios, teeth, results, savings, binding norms;
+    the second planetary's i_o and teeth when a row has one (a compound layout)."""
+    second = {}
+    if "planetary_ratio_2" in rows and np.isfinite(rows["planetary_ratio_2"].to_numpy(float)).any():
+        second = {"teeth 2 S/P/R": _teeth_text(rows, "planetary_ratio_2"),
+                  "i_o 2": rows["planetary_ratio_2"].map(lambda v: _fmt(v))}
     out = pd.DataFrame({
         "arch": rows["architecture"],
         "Unit 1": rows["unit1"], "Unit 2": rows["unit2"],
         "i_I": rows["gear_ratio_1"].map(lambda v: f"{v:.3f}"),
         "i_II": rows["gear_ratio_2"].map(lambda v: f"{v:.3f}"),
         "topology": rows["topology"].fillna(""),
-        "teeth S/P/R": [f"{int(s)}/{int(p)}/{int(r)}" if np.isfinite(s) else ""
-                        for s, p, r in zip(rows["sun_teeth"], rows["planet_teeth"],
-                                           rows["ring_teeth"])],
+        "teeth S/P/R": _teeth_text(rows, "planetary_ratio"),
         "i_o": rows["planetary_ratio"].map(lambda v: _fmt(v)),
+        **second,
         "i1": rows["split_ratio_1"].map(lambda v: _fmt(v)),
         "i2": rows["split_ratio_2"].map(lambda v: _fmt(v)),
         "E_CE [kJ]": rows["engine_energy_kj"].map(lambda v: f"{v:.1f}"),
@@ -460,8 +474,9 @@ def front_section(data: ReportData) -> Section:
     s = Section("Pareto front").figure(
         "front.png", front_figure(data.spec, data.trials, pareto, refs, data.grid_pareto),
         "Feasible designs, the Pareto front and the paper's designs (stars).")
-    s.para("Non-dominated feasible designs (ratios dimensionless; teeth sun/planet/ring; "
-           "saving: engine energy against the paper's designs on the same cycles):")
+    s.para("Non-dominated feasible designs (ratios dimensionless; teeth sun/planet/ring, "
+           "'2': a compound layout's second planetary; saving: engine energy against the "
+           "paper's designs on the same cycles):")
     s.table(design_table(pareto, refs))
     if len(refs):
         ref_table = design_table(refs, refs.iloc[0:0])
