@@ -246,13 +246,71 @@ def test_every_decoded_design_meets_every_general_norm(space, name):
             for topology, group in d.groupby("topology"):
                 table = space.teeth[topology].planetary_ratio
                 assert np.isin(group[col].to_numpy(), table).all()
-    if "planetary_ratio" in arch.ratio_variables:
-        sun, ring = d["sun_teeth"].to_numpy(), d["ring_teeth"].to_numpy()
-        built = np.where(d["topology"] == "sun-on-s", ring / sun, sun / ring)
-        np.testing.assert_allclose(built, d["planetary_ratio"], rtol=1e-12)
+    for col, (s, p, r) in TEETH.items():      # each planetary's teeth give its i_o
+        if col in arch.ratio_variables:
+            sun, ring = d[s].to_numpy(), d[r].to_numpy()
+            built = np.where(d["topology"] == "sun-on-s", ring / sun, sun / ring)
+            np.testing.assert_allclose(built, d[col], rtol=1e-12)
+        else:                                   # no such planetary: no teeth (all designs)
+            assert designs[[s, p, r]].isna().all().all(), (name, col)
     for col in ("planetary_ratio", "planetary_ratio_2", "split_ratio_1", "split_ratio_2"):
         assert d[col].isna().all() == (col not in arch.ratio_variables)
     assert (d["family"] == arch.family).all() and (d["architecture"] == name).all()
+
+
+#: The tooth columns of each planetary ratio (sun, planet, ring), written out.
+TEETH = {"planetary_ratio": ("sun_teeth", "planet_teeth", "ring_teeth"),
+         "planetary_ratio_2": ("sun_teeth_2", "planet_teeth_2", "ring_teeth_2")}
+
+
+def _buildable(sun, planet, ring, rules):
+    """Whether each tooth set meets catalog/planetary.toml's rules, written out here from
+    sizing/planetary.py's text: teeth of at least min_teeth, coaxial z_R = z_S + 2 z_P up to
+    max_ring_teeth, z_R / z_S within [min_ratio, max_ratio], and some planet count N with
+    (z_S + z_R) / N whole and neighbouring planets clear, (z_S + z_P) sin(pi / N) > z_P +
+    tip_clearance_teeth."""
+    sun, planet, ring = (np.asarray(a, float) for a in (sun, planet, ring))
+    whole = (sun == np.round(sun)) & (planet == np.round(planet)) & (ring == np.round(ring))
+    ok = (whole & (np.minimum(sun, planet) >= rules["min_teeth"]) & (ring == sun + 2 * planet)
+          & (ring <= rules["max_ring_teeth"]) & (ring / sun >= rules["min_ratio"])
+          & (ring / sun <= rules["max_ratio"]))
+    some_n = np.zeros(len(sun), bool)
+    for n in rules["planet_counts"]:
+        some_n |= ((sun + ring) % n == 0) & (
+            (sun + planet) * np.sin(np.pi / n) > planet + rules["tip_clearance_teeth"])
+    return ok & some_n
+
+
+def test_the_compound_second_planetary_has_its_own_buildable_teeth(space):
+    """cpd-two-ring: each planetary's tooth set meets the planetary rules, and gives that
+    planetary's i_o exactly by the definition of sizing/planetary.py (z_R / z_S with the sun on
+    the S shaft, z_S / z_R with the ring there); the second's are not the first's; the
+    teeth of a stored i_o (``teeth_of_ratio``, for stores without the columns) are those
+    decoded."""
+    from pstopt.sizing.planetary import tooth_sets
+    from pstopt.studies.space import teeth_of_ratio
+
+    d = _decoded(space, "cpd-two-ring", 96, seed=23)
+    d = d[d["norm_violation"] <= 0]
+    assert len(d) > 60
+    rules = CAT.planetary_rules
+    allowed = set(zip(*(tooth_sets(rules).sun, tooth_sets(rules).planet, tooth_sets(rules).ring)))
+    sun_on_s = (d["topology"] == "sun-on-s").to_numpy()
+    assert 0 < sun_on_s.sum() < len(d)         # both topologies, both definitions of i_o
+    for col, (s, p, r) in TEETH.items():
+        z = d[[s, p, r]].to_numpy(float)
+        assert np.isfinite(z).all(), col
+        assert _buildable(*z.T, rules).all(), col
+        assert all(tuple(t) in allowed for t in z.astype(int)), col
+        built = np.where(sun_on_s, z[:, 2] / z[:, 0], z[:, 0] / z[:, 2])
+        np.testing.assert_array_equal(built, d[col].to_numpy())      # exactly, not within tol
+        np.testing.assert_array_less(0.2 * (1 - 1e-12), d[col].to_numpy())  # study bounds
+        np.testing.assert_array_less(d[col].to_numpy(), 6.0 * (1 + 1e-12))
+        again = teeth_of_ratio(space, d["topology"], d[col], col)
+        for c in (s, p, r):
+            np.testing.assert_array_equal(again[c], d[c].to_numpy())
+    assert (d["planetary_ratio_2"] != d["planetary_ratio"]).mean() > 0.5
+    assert (d["sun_teeth_2"] != d["sun_teeth"]).mean() > 0.5
 
 
 # --- study files ----------------------------------------------------------------------------------

@@ -235,3 +235,54 @@ def test_fuel_and_control_table(report):
         assert by[design, "best-speed"] <= by[design, "dp"] <= by[design, "paper"] * (1 + 1e-12)
     md = (out / "report.md").read_text()
     assert "## Fuel and control" in md and "best-speed [L/h]" in md and "converter [L]" in md
+
+
+TEETH_2 = ["sun_teeth_2", "planet_teeth_2", "ring_teeth_2"]
+
+
+def test_a_results_folder_without_the_second_planetary_teeth_reports(report, tmp_path):
+    """A results folder written before sun_teeth_2, planet_teeth_2, ring_teeth_2 were stored
+    (the columns dropped from each table) reports as today's: the same report.md (the small
+    study has no second planetary, so the columns hold nothing it shows)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    out, _ = report
+    old = tmp_path / "res"
+    shutil.copytree(out.parent / "res", old)
+    table = pq.read_table(old / "trials.parquet")
+    assert set(TEETH_2) <= set(table.column_names)
+    pq.write_table(table.drop(TEETH_2), old / "trials.parquet")
+    for name in ("trials.csv", "pareto.csv"):
+        pd.read_csv(old / name).drop(columns=TEETH_2).to_csv(old / name, index=False)
+    _, trials, _, meta = results.read_results(old)     # read as it is, not rebuilt from the
+    assert "rebuilt" not in meta and trials[TEETH_2].isna().all().all()      # journal beside
+    build_report(old, tmp_path / "out", grid_dir=out.parent / "grid")
+    assert (tmp_path / "out" / "report.md").read_text() == (out / "report.md").read_text()
+
+
+def test_the_design_table_shows_the_second_planetary_when_a_row_has_one():
+    """Rows of a compound layout get the second planetary's teeth and i_o beside the first's;
+    a table without compound rows (or without the columns, an older results folder) keeps
+    today's columns."""
+    from pstopt.reports.report import design_table
+
+    base = {"architecture": ["cpd-two-ring", "pst-oc-paper"], "unit1": ["S90-100"] * 2,
+            "unit2": ["S90-130"] * 2, "gear_ratio_1": [20.0, 20.0], "gear_ratio_2": [4.0, 4.0],
+            "topology": ["ring-on-s", "ring-on-s"], "sun_teeth": [58.0, 97.0],
+            "planet_teeth": [22.0, 25.0], "ring_teeth": [102.0, 147.0],
+            "planetary_ratio": [58 / 102, 97 / 147], "split_ratio_1": [1.2, 1.4],
+            "split_ratio_2": [0.9, 1.0], "engine_energy_kj": [4000.0, 4100.0],
+            "efficiency": [0.8, 0.79], "cost": [2.6, 2.44], "binds": ["", ""]}
+    rows = pd.DataFrame({**base, "sun_teeth_2": [25.0, np.nan], "planet_teeth_2": [19.0, np.nan],
+                         "ring_teeth_2": [63.0, np.nan], "planetary_ratio_2": [25 / 63, np.nan]})
+    refs = pd.DataFrame()
+    table = design_table(rows, refs)
+    cols = list(table.columns)
+    assert cols[cols.index("i_o") + 1:cols.index("i_o") + 3] == ["teeth 2 S/P/R", "i_o 2"]
+    assert table["teeth S/P/R"].tolist() == ["58/22/102", "97/25/147"]
+    assert table["teeth 2 S/P/R"].tolist() == ["25/19/63", ""]
+    assert table["i_o 2"].tolist() == ["0.3968", ""]
+    for single in (rows.iloc[1:], pd.DataFrame({**base, "planetary_ratio_2": np.nan}),
+                   pd.DataFrame(base)):
+        assert "teeth 2 S/P/R" not in design_table(single, refs)

@@ -835,3 +835,137 @@ def test_bench_against_ten_times_the_budget(tmp_path):
     for c in [f["all"], *f["by_family"].values(), *f["by_architecture"].values()]:
         assert c["best_gap"] >= 0.0
     assert set(f["by_architecture"]) == {"pst-oc-paper"}
+
+
+# --- the second planetary's teeth (compound layouts) ----------------------------------------------
+
+COMPOUND = """
+name = "small-cpd"
+vehicle = "paper-10t"
+engine = "jd-4045-90kw"
+architectures = ["pst-oc-paper", "cpd-two-ring"]
+units = ["S90-075", "S90-100", "S90-130"]
+objectives = ["engine_energy", "cost"]
+constraints = ["norms", "simulation"]
+
+[cycles]
+paper-120s = 1.0
+
+[variables]
+gear_ratio_1 = [8.0, 60.0]
+gear_ratio_2 = [1.5, 15.0]
+engine_speed_rpm = 2200.0
+planetary_ratio = [0.2, 6.0]
+split_ratio_1 = [0.3, 5.0]
+split_ratio_2 = [0.3, 5.0]
+
+[planetary]
+topologies = ["sun-on-s", "ring-on-s"]
+
+[search]
+sampler = "random"
+seed = 5
+trials = 24
+workers = 1
+batch = 12
+"""
+TEETH = {"planetary_ratio": ("sun_teeth", "planet_teeth", "ring_teeth"),
+         "planetary_ratio_2": ("sun_teeth_2", "planet_teeth_2", "ring_teeth_2")}
+TEETH_2 = list(TEETH["planetary_ratio_2"])
+
+
+def _check_teeth(frame, *, old_rows=None, rtol=0.0):
+    """Each planetary's teeth in a trials table: a tooth set the rules allow giving the row's
+    i_o exactly (sizing/planetary.py: z_R / z_S with the sun on the S shaft, z_S / z_R with
+    the ring there; ``rtol``: pareto.csv's 10 digits); NaN where the design has no such
+    planetary (and in ``old_rows``)."""
+    sets = tooth_sets(load_catalog().planetary_rules)
+    allowed = set(zip(sets.sun, sets.planet, sets.ring))
+    old = np.zeros(len(frame), bool) if old_rows is None else np.asarray(old_rows, bool)
+    sun_on_s = (frame["topology"] == "sun-on-s").to_numpy()
+    for ratio, cols in TEETH.items():
+        i_o = frame[ratio].to_numpy(float)
+        z = frame[list(cols)].to_numpy(float)
+        has = np.isfinite(i_o) & ~(old & (ratio == "planetary_ratio_2"))
+        assert np.isnan(z[~has]).all(), ratio
+        assert np.isfinite(z[has]).all(), ratio
+        assert all(tuple(t) in allowed for t in z[has].astype(int)), ratio
+        built = np.where(sun_on_s, z[:, 2] / z[:, 0], z[:, 0] / z[:, 2])
+        np.testing.assert_allclose(built[has], i_o[has], rtol=rtol, atol=0)
+    second = np.isfinite(frame["planetary_ratio_2"].to_numpy(float))
+    assert (second == (frame["architecture"] == "cpd-two-ring").to_numpy()).all()
+
+
+def test_a_compound_study_writes_both_planetaries_teeth(tmp_path):
+    """trials.csv, trials.parquet, pareto.csv (and the frame read back) carry sun_teeth_2,
+    planet_teeth_2, ring_teeth_2 beside the first planetary's: the compound's tooth set of its
+    planetary_ratio_2, NaN for the single-planetary PST."""
+    path = tmp_path / "small-cpd.toml"
+    path.write_text(COMPOUND)
+    spec = load_study(path)
+    storage = str(tmp_path / "res" / "study.journal")
+    search.run_search(spec, storage)
+    frame = search.trials_frame(spec, storage)
+    paths = results.write_results(tmp_path / "res", spec, frame, {"mode": "search"})
+    tables = {"trials.csv": pd.read_csv(paths["trials_csv"]),
+              "trials.parquet": pd.read_parquet(paths["trials"]),
+              "read_results": results.read_results(tmp_path / "res")[1]}
+    for name, table in tables.items():
+        assert len(table) == 24 and set(table["architecture"]) == {"pst-oc-paper", "cpd-two-ring"}
+        cols = list(table.columns)
+        k = cols.index("ring_teeth")
+        assert cols[k + 1:k + 4] == TEETH_2, name          # beside the first planetary's
+        _check_teeth(table)
+    pareto = pd.read_csv(paths["pareto"])
+    assert list(pareto.columns) == list(tables["trials.csv"].columns) and len(pareto)
+    _check_teeth(pareto, rtol=1e-9)
+
+
+def test_a_store_written_without_the_second_teeth_resumes_and_reads(tmp_path, monkeypatch):
+    """A two-level compound study whose store was written before the second planetary's teeth
+    were stored (the old STORED_COLUMNS and POPULATION_DESIGN while it ran): its trials read
+    with those columns NaN and otherwise as a store of today's; its designs table (every
+    population) gets them from each design's stored i_o, the same as today's store; resumed,
+    its new trials carry them, and the table writes and reads back."""
+    from pstopt.studies import inner
+
+    text = (COMPOUND.replace('sampler = "random"', 'sampler = "random"\ninner = "de"\n'
+                                                   'inner_generations = 1')
+            .replace("trials = 24", "trials = 4").replace("batch = 12", "batch = 2"))
+    path = tmp_path / "small-cpd-de.toml"
+    path.write_text(text)
+    spec = load_study(path)
+    old, new = str(tmp_path / "old" / "study.journal"), str(tmp_path / "new.journal")
+    with monkeypatch.context() as m:          # a writer from before the columns
+        m.setattr(search, "STORED_COLUMNS",
+                  tuple(c for c in search.STORED_COLUMNS if c not in TEETH_2))
+        m.setattr(inner, "POPULATION_DESIGN",
+                  tuple(c for c in inner.POPULATION_DESIGN if c not in TEETH_2))
+        search.run_search(spec, old)
+    search.run_search(spec, new)
+    drop = ["finished_s", *TEETH_2]
+    before, today = search.trials_frame(spec, old), search.trials_frame(spec, new)
+    assert list(before.columns) == list(today.columns)
+    assert before[TEETH_2].isna().all().all() and today["sun_teeth_2"].notna().any()
+    pd.testing.assert_frame_equal(before.drop(columns=drop), today.drop(columns=drop))
+    _check_teeth(before, old_rows=np.ones(len(before), bool))
+    designs_before, designs_today = search.designs_frame(spec, old), search.designs_frame(spec, new)
+    assert (designs_before["architecture"] == "cpd-two-ring").any()
+    pd.testing.assert_frame_equal(designs_before, designs_today, check_exact=True)
+    _check_teeth(designs_before)
+    # resumed by today's code: the new visits carry the teeth, the old ones stay NaN
+    search.run_search(spec, old, trials=8)
+    search.run_search(spec, new, trials=8)
+    resumed, today = search.trials_frame(spec, old), search.trials_frame(spec, new)
+    assert len(resumed) == 8 and list(resumed.columns) == list(today.columns)
+    was_old = np.array([(s, t) in set(zip(before["study"], before["trial"]))
+                        for s, t in zip(resumed["study"], resumed["trial"])])
+    assert 0 < was_old.sum() < len(resumed)
+    _check_teeth(resumed, old_rows=was_old)
+    pd.testing.assert_frame_equal(resumed.drop(columns=drop), today.drop(columns=drop))
+    pd.testing.assert_frame_equal(resumed.loc[~was_old, TEETH_2], today.loc[~was_old, TEETH_2])
+    out = tmp_path / "old"
+    results.write_results(out, spec, resumed, {"mode": "search", "storage": old})
+    _, read, _, meta = results.read_results(out)
+    assert "rebuilt" not in meta
+    pd.testing.assert_frame_equal(read, results.frame_as_stored(resumed), check_exact=True)
