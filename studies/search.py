@@ -786,13 +786,10 @@ def trials_frame(spec: StudySpec, storage_url: str, *, repairs: list | None = No
                          else np.nan, **design})
     frame = pd.DataFrame(rows)
     if len(frame):
-        # a store written before the optional columns lacks them (NaN, in their place)
-        from pstopt.studies.results import with_optional
-
-        lead = ["trial", "study", "finished_s"]
-        frame = with_optional(frame[lead + [c for c in frame.columns if c not in lead]])
-        order = lead + list(STORED_COLUMNS)
-        frame = frame[[c for c in order if c in frame] + [c for c in frame if c not in order]]
+        # in the stored order; a store written before the optional columns lacks them (NaN)
+        order = ["trial", "study", "finished_s"] + [c for c in STORED_COLUMNS
+                                                    if c in frame or c in OPTIONAL_COLUMNS]
+        frame = frame.reindex(columns=order + [c for c in frame if c not in order])
         frame = frame.sort_values(["finished_s", "study", "trial"]).reset_index(drop=True)
     return frame
 

@@ -474,8 +474,8 @@ def _decode_hst(space: Space, units: _Units, coords: dict) -> _Decoded:
     gear1, gear2 = _place_gears(space, coords, g1, g2, np.zeros(n), np.ones(n), "low gear first",
                                 structural=True)
     columns = {"topology": np.full(n, "", dtype=object),
-               **{col: np.full(n, np.nan) for col in (*ALL_TEETH, "planetary_ratio",
-                                                      "split_ratio_1", "split_ratio_2")}}
+               **{col: np.full(n, np.nan) for col in ("planetary_ratio", "split_ratio_1",
+                                                      "split_ratio_2")}}
     return _Decoded((axle, speed, gear1, gear2), columns,
                     _gap(intervals.hst_unit1_min_displacement(v), units.displacement1),
                     "Unit 1: displacement below Eq. (5)")
@@ -508,17 +508,15 @@ def teeth_of_ratio(space: Space, topology, values, ratio: str) -> dict:
     names = list(space.teeth)
     topology = np.asarray(topology, dtype=object)
     values = np.asarray(values, float)
-    which = np.full(len(values), -1)
+    which, k = np.full(len(values), -1), np.zeros(len(values), int)
+    found = np.zeros(len(values), bool)
     for t, name in enumerate(names):
-        which[topology == name] = t
-    k, found = np.zeros(len(values), int), np.zeros(len(values), bool)
-    for t, name in enumerate(names):
-        mine = which == t
+        mine = topology == name
         ratios = space.teeth[name].planetary_ratio
         if not mine.any() or not len(ratios):
             continue
         at = np.clip(np.searchsorted(ratios, values[mine]), 0, len(ratios) - 1)
-        k[mine], found[mine] = at, ratios[at] == values[mine]
+        which[mine], k[mine], found[mine] = t, at, ratios[at] == values[mine]
     out = _teeth_at(space, names, which, k, ratio)
     return {col: np.where(found, v, np.nan) for col, v in out.items()}
 
@@ -683,7 +681,7 @@ def _pst_planetary(space: Space, coords: dict, topologies, low_ratio, high_ratio
                                  _position(coords, "planetary_ratio", n), bounds[0], bounds[2])
     names = np.array(topologies, dtype=object)
     columns = {"topology": names[topology] if len(names) else np.full(n, "", dtype=object),
-               **teeth, **{col: np.full(n, np.nan) for col in TEETH_COLUMNS["planetary_ratio_2"]}}
+               **teeth}
     return (_placed("planetary_ratio", space.variable("planetary_ratio"), bounds, i_o, ok,
                     label="planetary_ratio (buildable tooth set of the topology)"), columns)
 
@@ -1057,8 +1055,7 @@ def _decode_general(space: Space, arch, units: _Units, coords: dict, topologies)
     names = np.array(topologies, dtype=object)
     columns = {"topology": names[topology] if len(names) else np.full(n, "", dtype=object),
                **{col: np.full(n, np.nan) for col in RATIO_VARIABLES
-                  if col not in arch.ratio_variables},
-               **{col: np.full(n, np.nan) for col in ALL_TEETH}}
+                  if col not in arch.ratio_variables}}
     planetary = {}
     for p in planetaries:
         values, inside = _teeth_of(space, topologies, topology, p)
@@ -1183,8 +1180,9 @@ def decode(space: Space, arch: str, coords: dict, *, choices: dict | None = None
     ids = np.array(space.unit_ids)
     out = {"architecture": np.full(n, arch, dtype=object),
            "family": np.full(n, space.architecture(arch).family, dtype=object),
-           "planetary_ratio_2": np.full(n, np.nan),
-           **{col: np.full(n, np.nan) for col in ALL_TEETH}, "unit1": ids[units.index1],
+           "planetary_ratio_2": np.full(n, np.nan),          # a planetary's teeth: NaN without
+           **{col: np.full(n, np.nan) for col in ALL_TEETH},  # it (decoders set their own)
+           "unit1": ids[units.index1],
            "unit2": ids[units.index2], **{s.name: s.value for s in decoded.steps},
            **decoded.columns}
     frame = pd.DataFrame({col: out[col] for col in DESIGN_COLUMNS})
