@@ -51,6 +51,7 @@ def _compile_kernel(sources: str):
         sums = np.zeros((n, _N_SUMS))
         first = np.full((n, _N_FLAGS), -1, np.int64)
         maxima = np.zeros((n, 5))
+        maxima[:, 4] = -np.inf     # the engine's load fraction is negative where it absorbs
         torque_out = np.zeros((n, steps if scheduled else 1))
         for j in numba.prange(n):
             t1 = (terms1[j, 0], terms1[j, 1], terms1[j, 2], terms1[j, 3], terms1[j, 4])
