@@ -627,13 +627,13 @@ CONTROL = TomlSpec(
         "max_speed_rate_rpm_per_s": _number("fastest engine speed change dp control allows "
                                             "[rpm/s]", positive),
         "full_load_reserve": Key("number", "torque reserve dp keeps below the full-load "
-                                 "curve where the cycle allows [-]", required=False,
+                                 "curve where the cycle allows [-]",
                                  checks=(at_most_below_one,)),
         "reserve_droop": Key("number", "the reserve is taken from the full-load curve this "
-                             "fraction below the planned speed [-]", required=False,
+                             "fraction below the planned speed [-]",
                              checks=(at_most_below_one,)),
         "work_lead_s": Key("number", "dp plans the work hydraulics' power this long before it "
-                           "comes [s]", required=False, checks=(non_negative,)),
+                           "comes [s]", checks=(non_negative,)),
     },
     rules=(below("fine_speed_step_rpm", "speed_step_rpm"),),
 )
@@ -722,7 +722,9 @@ DYNAMIC = TomlSpec(
             "tracking_time_s": _number("... for this long [s]", positive),
             "engine_droop": _number("speed droop at full throttle counted as overload [-]",
                                     unit_interval),
-            "overload_time_s": _number("... when it lasts longer than this [s]", positive),
+            "overload_time_s": _number("longest the engine may lug (full throttle, engine_droop "
+                                       "below its set speed) before it counts as overloaded; 0: "
+                                       "every instant counts [s]", non_negative),
         }),
     },
     rules=(below("circuit.charge_pressure_bar", "circuit.relief_pressure_bar"),

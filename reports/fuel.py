@@ -30,11 +30,12 @@ def fuel_control_table(space, designs: pd.DataFrame | None = None,
     its front, named by ``labels``) on every cycle of the study, under each strategy that
     applies (see the module docstring)."""
     from pstopt.simulate.batch import batch_from_designs
-    from pstopt.simulate.control import run_control
+    from pstopt.simulate.control import ControlSettings, run_control
     from pstopt.simulate.designs import simulate_designs
     from pstopt.studies.space import design_batch
 
     catalog = space.catalog
+    settings = ControlSettings.of(catalog)       # the study catalogue's control.toml
     known = set(catalog.names("designs"))
     references = [catalog.design(n) for n in REFERENCE_DESIGNS if n in known]
     rows: list[dict] = []
@@ -47,12 +48,14 @@ def fuel_control_table(space, designs: pd.DataFrame | None = None,
                 continue
             batch = batch_from_designs([d], catalog)
             for control in ("paper", "best-speed"):
-                rows += _rows(d.name, cycle, run_control(batch, scenario, control).results,
+                rows += _rows(d.name, cycle, run_control(batch, scenario, control,
+                                                        settings=settings).results,
                               control)
         if designs is not None and len(designs):
             batch = design_batch(space, designs.reset_index(drop=True))
             for control in ("paper", "best-speed", "dp"):
-                res = run_control(batch, scenario, control).results.reset_index(drop=True)
+                res = run_control(batch, scenario, control,
+                                  settings=settings).results.reset_index(drop=True)
                 for k, label in enumerate(labels or [f"design {j + 1}" for j in range(len(res))]):
                     rows += _rows(label, cycle, res.iloc[[k]], control)
     return pd.DataFrame(rows, columns=list(COLUMNS))

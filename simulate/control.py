@@ -77,8 +77,12 @@ from pstopt.units import RPM_TO_RADPS
 
 #: Fuel charged per interval a dp path spends at an inadmissible speed, so that the programme
 #: first breaks as few limits as it can (a design with no admissible path is still reported,
-#: with its reasons). Far above any interval's fuel (a 90 kW diesel: < 0.01 kg/s). [kg]
-INADMISSIBLE_PENALTY_KG = 1.0
+#: with its reasons). Far above the reserve's penalties over any cycle (10^4 intervals). [kg]
+INADMISSIBLE_PENALTY_KG = 1.0e4
+#: Fuel charged per interval and per level of the torque reserve a dp path does not keep
+#: (:func:`with_reserve`): far above any interval's fuel (a 90 kW diesel: < 0.01 kg/s, 1 s
+#: intervals), so dp gives up the reserve only where no path keeps it. [kg]
+RESERVE_PENALTY_KG = 0.1
 #: Rounding allowed on the speed-rate limit (grid speeds from linspace). [-]
 RATE_SLACK = 1e-9
 
@@ -94,9 +98,9 @@ class ControlSettings:
     speed_step_rpm: float
     fine_speed_step_rpm: float
     max_speed_rate_rpm_per_s: float
-    full_load_reserve: float = 0.0
-    reserve_droop: float = 0.0
-    work_lead_s: float = 0.0
+    full_load_reserve: float
+    reserve_droop: float
+    work_lead_s: float
     source: str = ""
 
     @classmethod
@@ -145,14 +149,17 @@ def take(batch: DesignBatch, index: np.ndarray) -> DesignBatch:
 @dataclass(frozen=True)
 class Candidates:
     """Operating points of every design at every candidate speed, shape (n, K, T): fuel rate
-    [kg/s], engine (brake) torque [N m], full-load torque [N m], and whether no limit is
-    broken; ``speeds`` (n, K) [rad/s]."""
+    [kg/s], engine (brake) torque [N m], the torque limit of dp's speed-up torque [N m] (the
+    full-load curve; with a reserve, the limit the candidate keeps), whether no limit is
+    broken, and the penalty dp charges for the reserve not kept [kg] (None: none);
+    ``speeds`` (n, K) [rad/s]."""
 
     speeds: np.ndarray
     fuel_rate_kgps: np.ndarray
     engine_torque_nm: np.ndarray
     max_torque_nm: np.ndarray
     admissible: np.ndarray
+    reserve_penalty_kg: np.ndarray | None = None
 
 
 def evaluate_candidates(batch: DesignBatch, scenario: Scenario, speeds: np.ndarray,
@@ -289,28 +296,30 @@ def _compiled_candidates(batch, scenario, speeds):
 
 def with_reserve(c: Candidates, reserve: float, lead_torque_nm: np.ndarray | float = 0.0,
                  reserve_curve_nm: np.ndarray | None = None) -> Candidates:
-    """The candidates dp plans with, keeping a torque reserve: at each interval only the speeds
-    where the engine torque, plus ``lead_torque_nm`` (n, K, T) still to come, is within
-    ``(1 - reserve)`` of the full-load curve count as admissible, with the speed-up torque of dp
-    held within that limit too. The curve is ``reserve_curve_nm`` (n, K) where given (the
-    full-load torque at a drooped speed, :func:`reserve_inputs`; never above the curve itself),
-    else T_E,100%(w) (Eq. 13). Where no candidate of an interval has the reserve, the ones
-    within the curve itself stay admissible (so a design feasible without the reserve stays
-    feasible, and where the cycle needs the engine's full torque, it gets it). The design's own
-    speed (the last candidate) keeps the curve itself: the constant speed stays a path dp may
-    take, so dp <= paper. ``reserve = 0``: ``c`` itself."""
+    """The candidates dp plans with, keeping a torque reserve: the engine torque plus
+    ``lead_torque_nm`` (n, K, T) still to come must stay within ``(1 - reserve)`` of the curve
+    ``reserve_curve_nm`` (n, K) (the full-load torque at a drooped speed,
+    :func:`reserve_inputs`; never above the curve itself; default T_E,100%(w), Eq. 13), and
+    within that curve itself. Each of the two a candidate breaks costs dp
+    :data:`RESERVE_PENALTY_KG` per interval: dp keeps the reserve wherever some path can, gives
+    up the 15 % before the lead, and where the cycle needs the engine's full torque it still
+    gets it (every candidate stays admissible as it was). dp's speed-up torque must stay within
+    the limit the candidate keeps (less the lead), else within the full-load curve. Every speed
+    is reserved alike, the design's own too (:func:`run_control` then keeps the constant speed
+    where it burns less, so dp <= paper). ``reserve = 0``: ``c`` itself."""
     if reserve <= 0.0:
         return c
     curve = c.max_torque_nm
     if reserve_curve_nm is not None:
         curve = np.minimum(curve, np.asarray(reserve_curve_nm)[:, :, None])
     derated = curve * (1.0 - reserve)
-    derated[:, -1] = c.max_torque_nm[:, -1]
-    kept = c.admissible & (c.engine_torque_nm + lead_torque_nm <= derated)
-    kept[:, -1] = c.admissible[:, -1]          # the design's own speed: no reserve
-    some = kept[:, :-1].any(1, keepdims=True)
-    return Candidates(c.speeds, c.fuel_rate_kgps, c.engine_torque_nm,
-                      np.where(some, derated, c.max_torque_nm), np.where(some, kept, c.admissible))
+    need = c.engine_torque_nm + lead_torque_nm
+    with np.errstate(invalid="ignore"):
+        keeps, lead_only = need <= derated, need <= curve
+    penalty = RESERVE_PENALTY_KG * ((~keeps).astype(float) + (~lead_only))
+    limit = np.where(keeps, derated - lead_torque_nm,
+                     np.where(lead_only, curve - lead_torque_nm, c.max_torque_nm))
+    return replace(c, max_torque_nm=limit, reserve_penalty_kg=penalty)
 
 
 def work_lead_power_w(load, lead_s: float) -> np.ndarray:
@@ -318,13 +327,23 @@ def work_lead_power_w(load, lead_s: float) -> np.ndarray:
     ``lead_s`` of its start (itself included), shape (T,) [W]: what the engine must be ready
     to carry, since the operator's lever loads the work pump at once. ``lead_s = 0``: the
     interval's own."""
-    work = load.work_power_w
+    work = np.asarray(load.work_power_w, float)
+    if len(work) == 0:
+        return work
     start = np.cumsum(load.dt_s) - load.dt_s
-    last = np.searchsorted(start, start + lead_s + 1e-9, side="right") - 1   # window's end
     index = np.arange(len(work))
-    width = int((last - index).max()) + 1 if len(work) else 1
-    window = np.minimum(index[:, None] + np.arange(width)[None, :], last[:, None])
-    return work[window].max(1)
+    last = np.searchsorted(start, start + lead_s + 1e-9, side="right") - 1   # window's end
+    # Sparse table: level j holds the maxima over windows of 2^j intervals (clipped at the
+    # end); a window of length L is the maximum of two overlapping ones of 2^floor(log2 L).
+    length = last - index + 1
+    levels = [work]
+    while 1 << len(levels) <= length.max():
+        half = 1 << (len(levels) - 1)
+        below = levels[-1]
+        levels.append(np.maximum(below, below[np.minimum(index + half, len(work) - 1)]))
+    level = np.floor(np.log2(length)).astype(int)
+    table = np.stack(levels)
+    return np.maximum(table[level, index], table[level, last - (1 << level) + 1])
 
 
 def reserve_inputs(c: Candidates, scenario: Scenario, settings: ControlSettings) -> dict:
@@ -359,12 +378,15 @@ def chosen_fuel_kg(c: Candidates, choice: np.ndarray, dt: np.ndarray) -> tuple[n
 # --- dynamic programming ---------------------------------------------------------------------
 
 def _stage_inputs(c: Candidates, dt: np.ndarray):
-    """(n, T, K) stage costs [kg] (fuel, plus the penalty where inadmissible), load and
-    full-load torques (non-finite load torques at inadmissible points set to 0)."""
+    """(n, T, K) stage costs [kg] (fuel, plus the penalties where inadmissible or the reserve
+    is not kept), load torques and the speed-up torque limits (non-finite load torques at
+    inadmissible points set to 0)."""
     fuel = np.moveaxis(c.fuel_rate_kgps, 1, 2) * dt[None, :, None]
     adm = np.moveaxis(c.admissible, 1, 2)
     fuel = np.where(np.isfinite(fuel), fuel, 0.0)
     cost = np.where(adm, fuel, fuel + INADMISSIBLE_PENALTY_KG)
+    if c.reserve_penalty_kg is not None:
+        cost = cost + np.where(adm, np.moveaxis(c.reserve_penalty_kg, 1, 2), 0.0)
     torque = np.moveaxis(c.engine_torque_nm, 1, 2)
     torque = np.where(np.isfinite(torque), torque, 0.0)
     return (np.ascontiguousarray(cost), np.ascontiguousarray(torque),
@@ -622,6 +644,15 @@ def run_control(batch: DesignBatch, scenario: Scenario, control: str = "best-spe
                                **reserve_inputs(raw, scenario, settings))
         choice, _ = dp_choice(planned, scenario,
                               settings.max_speed_rate_rpm_per_s * RPM_TO_RADPS)
+        # the constant speed stays a path dp may take: where the design is feasible at it and
+        # it burns less than the plan (the reserve can cost fuel), dp holds it, so dp <= paper
+        plan_fuel = chosen_fuel_kg(raw, choice, dt)[0] + inertia_fuel_kg(
+            np.take_along_axis(raw.speeds, choice, 1),
+            np.take_along_axis(np.nan_to_num(raw.engine_torque_nm), choice[:, None, :], 1)[:, 0],
+            scenario)[0]
+        paper_fuel, paper_ok = fuel["paper"]
+        hold = paper_ok & ~(plan_fuel <= paper_fuel)
+        choice = np.where(hold[:, None], own, choice)
     schedule = np.take_along_axis(raw.speeds, choice, 1)
     res, torque = _scored(batch, scenario, schedule, chunk, backend)
     # the schedule's fuel with the engine's flywheel counted both ways (what the dynamic

@@ -238,7 +238,7 @@ EDITS = {
     ("dynamic", "anti-stall out of range"): (DYNAMIC, "anti_stall_floor = 0.1 ", "anti_stall_floor = 1.5 ",
                                              "speed_controller.anti_stall_floor: must be in [0, 1] (found 1.5)"),
     ("dynamic", "overload time"): (DYNAMIC, "overload_time_s = 1.0 ", "overload_time_s = -1.0 ",
-                                   "limits.overload_time_s: must be > 0 (found -1.0)"),
+                                   "limits.overload_time_s: must be >= 0 (found -1.0)"),
     ("dynamic", "duplicate"): (DYNAMIC, "ki_per_rad = 1.0 ", "kp_per_radps = 0.3 ",
                                "not valid TOML: Cannot overwrite a value"),
     ("dynamic", "inertias of before"): (DYNAMIC, "[numerics]", "[inertias]\nring_kgm2 = 0.08\n\n[numerics]",

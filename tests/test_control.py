@@ -134,7 +134,8 @@ def test_compiled_candidates_equal_the_numpy_reference(design_list, scenario):
 # --- the dynamic programme ------------------------------------------------------------------------
 
 def synthetic(seed, n=3, K=3, T=5, dt=0.2, willans=True):
-    """Random candidates (some inadmissible) on a scenario of T intervals of ``dt``."""
+    """Random candidates (some inadmissible; odd seeds with a torque reserve) on a scenario of
+    T intervals of ``dt``."""
     rng = np.random.default_rng(seed)
     load = RoadLoad(time_s=np.arange(T) * dt, dt_s=np.full(T, dt), speed_cmd_kmh=np.ones(T),
                     wheel_speed_radps=np.ones(T), wheel_torque_nm=np.ones(T),
@@ -146,7 +147,11 @@ def synthetic(seed, n=3, K=3, T=5, dt=0.2, willans=True):
     max_torque = np.full((n, K, T), 390.0)
     fuel = engine_fuel_rate(engine, speeds[:, :, None], torque)
     admissible = rng.random((n, K, T)) > 0.15
-    return C.Candidates(speeds, fuel, torque, max_torque, admissible), sc
+    cand = C.Candidates(speeds, fuel, torque, max_torque, admissible)
+    if seed % 2:    # a torque reserve, as dp plans with it: penalties, speed-up limits
+        cand = C.with_reserve(cand, 0.15, rng.uniform(0, 40, (n, K, T)),
+                              rng.uniform(300, 420, (n, K)))
+    return cand, sc
 
 
 @pytest.mark.parametrize("willans", [True, False])
@@ -169,6 +174,8 @@ def test_dp_kernel_equals_reference_and_enumeration(seed, willans):
             for k, j in enumerate(path):
                 cost += cand.fuel_rate_kgps[d, j, k] * dt[k]
                 cost += 0.0 if cand.admissible[d, j, k] else C.INADMISSIBLE_PENALTY_KG
+                if cand.reserve_penalty_kg is not None and cand.admissible[d, j, k]:
+                    cost += cand.reserve_penalty_kg[d, j, k]
                 if k == 0:
                     continue
                 if abs(w[k] - w[k - 1]) > rate * dt[k] * (1 + 1e-9):
@@ -192,7 +199,7 @@ def test_dp_kernel_equals_reference_and_enumeration(seed, willans):
 def test_dp_identities():
     """Free speed changes (no inertia, no rate limit): dp is best-speed. No speed change at all
     (a rate limit below the grid spacing): dp is the best constant speed."""
-    cand, sc = synthetic(7, n=4, K=5, T=12)
+    cand, sc = synthetic(8, n=4, K=5, T=12)     # (even: no reserve)
     free = replace(sc, engine=replace(sc.engine, inertia_kgm2=0.0))
     _, total = C.dp_choice(cand, free, 1e300)
     best = C.best_speed_choice(cand)
@@ -300,42 +307,49 @@ def test_the_torque_reserve_is_validated(catalog_copy):
         load_catalog(catalog_copy)
 
 
-def test_the_reserve_keeps_the_speeds_with_one_and_falls_back_where_none_has():
-    """By hand, two intervals of three candidate speeds (full-load torque 100 N m), the last
-    the design's own: with a 15 % reserve, interval 0 (torques 80, 90, 95) keeps the 80 N m speed
-    and the design's own (it keeps the curve: the constant speed stays a dp path); in interval
-    1 (90, 95, 120) no other speed has the reserve, so the two within the curve stay admissible,
-    the limit the curve."""
+def test_the_reserve_is_a_penalty_per_level_not_kept():
+    """By hand, two intervals of three candidate speeds (full-load torque 100 N m): with a 15 %
+    reserve, torques 80, 90, 95 in interval 0 and 90, 95, 120 in interval 1. Within 85 N m: no
+    penalty; within the curve only: one RESERVE_PENALTY_KG; over it: two (and inadmissible as it
+    was). Admissibility is unchanged; dp's speed-up limit is the limit the candidate keeps (85,
+    else 100). The design's own speed (the last) is reserved like the others."""
     sp = np.array([[100.0, 150.0, 200.0]])
     torque = np.array([[[80.0, 90.0], [90.0, 95.0], [95.0, 120.0]]])      # (n, K, T)
     full = np.full_like(torque, 100.0)
     cand = C.Candidates(sp, np.ones_like(torque), torque, full, torque <= full)
     out = C.with_reserve(cand, 0.15)
-    np.testing.assert_array_equal(out.admissible[0], [[True, True], [False, True], [True, False]])
-    np.testing.assert_allclose(out.max_torque_nm[0, :, 0], [85.0, 85.0, 100.0])
-    np.testing.assert_allclose(out.max_torque_nm[0, :, 1], 100.0)
+    p = C.RESERVE_PENALTY_KG
+    np.testing.assert_allclose(out.reserve_penalty_kg[0], [[0, p], [p, p], [p, 2 * p]])
+    np.testing.assert_array_equal(out.admissible, cand.admissible)
+    np.testing.assert_allclose(out.max_torque_nm[0], [[85, 100], [100, 100], [100, 100]])
     assert C.with_reserve(cand, 0.0) is cand
+    # dp's stage cost carries it: fuel 1 kg/s x 1 s, plus the penalties where admissible
+    cost, _, _ = C._stage_inputs(out, np.ones(2))
+    np.testing.assert_allclose(cost[0], [[1, 1 + p, 1 + p],
+                                         [1 + p, 1 + p, 1 + C.INADMISSIBLE_PENALTY_KG]])
 
 
 def test_the_reserve_counts_the_work_to_come_and_the_drooped_curve():
-    """By hand, one interval, three candidates (100, 150 rad/s and the design's own, 200): with
-    a 15 % reserve against a curve of 100 N m, torques 70, 70, 70. A work step of 1.5 kW still to
-    come adds 15 and 10 N m: the first (85 N m) keeps the reserve, exactly; a drooped curve of
-    90 N m at the first speed takes it away (85 > 76.5), not the second (80 <= 85). The
-    design's own speed keeps the curve itself, without the lead."""
+    """By hand, one interval, three candidates (100, 150 and 200 rad/s), torques 70 N m, a
+    15 % reserve against a curve of 100 N m. A work step of 1.5 kW still to come adds 15, 10
+    and 7.5 N m: all keep the reserve, the first exactly (85 N m), and dp's speed-up limit is
+    85 less the lead. A drooped curve of 90, 120, 50 N m: the first breaks the 15 % (85 > 76.5)
+    but not the curve (one penalty, its limit 90 - 15), the second keeps it (limit 85 - 10, the
+    curve itself being lower than 120), the third breaks both (77.5 > 50: two penalties, limit
+    the full-load curve)."""
     sp = np.array([[100.0, 150.0, 200.0]])
     torque = np.full((1, 3, 1), 70.0)
     full = np.full_like(torque, 100.0)
     cand = C.Candidates(sp, np.ones_like(torque), torque, full, torque <= full)
     lead = 1500.0 / sp[:, :, None]
+    p = C.RESERVE_PENALTY_KG
     out = C.with_reserve(cand, 0.15, lead_torque_nm=lead)
-    np.testing.assert_array_equal(out.admissible[0, :, 0], [True, True, True])
-    out = C.with_reserve(cand, 0.15, lead_torque_nm=lead + np.array([0.0, 6.0, 99.0])[None, :, None])
-    np.testing.assert_array_equal(out.admissible[0, :, 0], [True, False, True])
+    np.testing.assert_allclose(out.reserve_penalty_kg[0, :, 0], [0, 0, 0])
+    np.testing.assert_allclose(out.max_torque_nm[0, :, 0], [70, 75, 77.5])
     out = C.with_reserve(cand, 0.15, lead_torque_nm=lead,
                          reserve_curve_nm=np.array([[90.0, 120.0, 50.0]]))
-    np.testing.assert_array_equal(out.admissible[0, :, 0], [False, True, True])
-    np.testing.assert_allclose(out.max_torque_nm[0, :, 0], [76.5, 85.0, 100.0])
+    np.testing.assert_allclose(out.reserve_penalty_kg[0, :, 0], [p, 0, 2 * p])
+    np.testing.assert_allclose(out.max_torque_nm[0, :, 0], [75, 75, 100])
 
 
 def test_the_work_lead_looks_ahead_by_time():

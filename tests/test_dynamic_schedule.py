@@ -188,20 +188,21 @@ def test_the_limiter_never_acts_at_the_paper_speed(whole_cycle):
 
 
 def test_the_dp_schedule_over_a_whole_cycle_agrees_within_3_percent(whole_cycle):
-    """paper-pst at its dp schedule (15 % torque reserve) over all of paper-120s: the engine
-    follows the schedule (measured 21 rpm RMS of the interval means), the run completes and the
-    dynamic fuel is within 3 % of the quasi-static dp fuel (measured 279.2 g against 282.4 g,
-    -1.1 %), and within 0.5 % of that schedule's fuel with the engine's flywheel counted both
-    ways, as the forward model burns it (278.9 g, +0.12 %; dp's own transition cost credits
-    slowing down nothing). After the first shift the engine lugs at full throttle, more than
-    5 % below its set speed, for a moment (measured 0.3 s at most, from 7.2 s), which the
-    limiter holds near its threshold: shorter than the 1 s that counts as overloaded, so the
-    run is feasible; counted from the first instant, it would be flagged."""
+    """paper-pst at its dp schedule (with dp's torque reserve) over all of paper-120s: the
+    engine follows the schedule (measured 15 rpm RMS of the interval means), the run completes
+    and the dynamic fuel is within 3 % of the quasi-static dp fuel (measured 279.7 g against
+    282.8 g, -1.1 %), and within 0.5 % of that schedule's fuel with the engine's flywheel
+    counted both ways, as the forward model burns it (279.3 g, +0.14 %; dp's own transition
+    cost credits slowing down nothing). After the first shift the engine lugs at full throttle,
+    more than 5 % below its set speed, for moments (measured 0.27 s in all, from 7.2 s), which
+    the limiter holds near its threshold: shorter than the 1 s that counts as overloaded, so
+    the run is feasible; counted from the first instant, it would be flagged."""
     _, qs, dp = whole_cycle
     run = dp["limiter"]
     r = run.results.iloc[0]
     assert r["completed"] and r["end_time_s"] == pytest.approx(120.0)
     assert r["feasible"], r["reasons"]
+    assert 0.0 < r["lugging_s"] < PARAMS.overload_time_s
     sc = DynamicScenario.build(CAT.cycle("paper-120s"), CAT.vehicle("paper-10t"),
                                CAT.engine(DESIGNS[0].engine), name="paper-120s")
     eager = run_dynamic(batch_from_designs(DESIGNS[1:], CAT), sc,
@@ -260,8 +261,8 @@ def test_the_dp_schedule_carries_the_load_carry_cycle(load_carry):
     """With the reserve taken from the full-load curve 8 % below the planned speed and the work
     hydraulics' power planned 0.3 s ahead (catalog/control.toml), every design follows its dp
     schedule over all of load-carry-90m, within 3 % of the schedule's fuel with the engine's
-    flywheel counted both ways (measured: paper-hst -0.27 %, paper-pst +0.81 %, good-oc-paper
-    -1.02 %)."""
+    flywheel counted both ways (measured: paper-hst -0.25 %, paper-pst +0.87 %, good-oc-paper
+    -0.99 %)."""
     designs, runs = load_carry
     qs, dyn = runs["default"]
     assert qs["feasible"].all() and dyn["completed"].all()
@@ -280,3 +281,25 @@ def test_without_its_look_aheads_the_plan_stalls_the_engine(load_carry):
         r = runs[case][1].iloc[names.index(design)]
         assert not r["completed"] and any("stalled" in reason for reason in r["reasons"])
         assert r["end_time_s"] == pytest.approx(when, abs=0.2)
+
+
+def test_under_a_schedule_the_verdict_does_not_hang_on_the_designs_own_speed():
+    """The same output-coupled design with its own (paper-control) engine speed at 1910 and at
+    1200 rpm: dp plans the same schedule on load-carry-90m, and the dynamic model, whose
+    service brakes take over from the highest speed the schedule sets, gives the same results.
+    (When they took over from the design's own speed, the 1200 rpm one stalled at the 21 s
+    shift: the brakes left the vehicle behind as the engine lagged its falling set speed.)"""
+    from test_dynamic_architectures import GOOD
+
+    good = [d for d in GOOD if d.name == "good-oc-paper"][0]
+    designs = [good, replace(good, name="good-oc-paper-1200", engine_speed_rpm=1200.0)]
+    batch = batch_from_designs(designs, CAT)
+    sc = DynamicScenario.build(CAT.cycle("load-carry-90m"), CAT.vehicle("paper-10t"),
+                               CAT.engine(good.engine), name="load-carry-90m")
+    qs = run_control(batch, sc.quasistatic, "dp")
+    np.testing.assert_array_equal(qs.engine_speed_radps[0], qs.engine_speed_radps[1])
+    dyn = run_dynamic(batch, sc, PARAMS, engine_speed_schedule=qs.engine_speed_radps).results
+    assert dyn["completed"].all() and dyn["feasible"].all()
+    numeric = [c for c in dyn.columns if dyn[c].dtype.kind == "f" and c != "engine_speed_rpm"]
+    np.testing.assert_allclose(dyn[numeric].iloc[0].to_numpy(float),
+                               dyn[numeric].iloc[1].to_numpy(float), rtol=1e-12)

@@ -75,7 +75,7 @@ D = columns("Design", """
     CV2, CF2, CH2, CS2, CB2  Unit 2's Wilson terms
     J1     Unit 1 rotating-group inertia [kg m^2]
     J2     Unit 2 rotating-group inertia [kg m^2]
-    WDES   the design's own (constant) engine speed engine_speed_rpm [rad/s]
+    WDES   highest set speed of the design's schedule (paper: its own speed), the service brakes' overspeed reference [rad/s]
     MAX1   Unit 1 maximum speed [rad/s]
     MAX2   Unit 2 maximum speed [rad/s]
 """)
@@ -221,6 +221,7 @@ A = columns("Accumulators", """
     MINWE  smallest engine speed [rad/s]
     RELT   time with the relief valve open [s]
     ASTIME  time the anti-stall limiter cut the output speed command [s]
+    LUGTIME  time the engine lugged: full throttle, more than DROOP below its set speed [s]
     ASMIN  smallest anti-stall factor (1: never cut) [-]
     TIME   time simulated [s]
     MINP   smallest line pressure [Pa]

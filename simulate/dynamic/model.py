@@ -309,9 +309,9 @@ def make_model(where, interp=np.interp, jit=lambda f: f, search=search_right):
         # engine_overspeed_start above its set speed, fully at engine_overspeed_full; and they
         # help when the vehicle is too fast with the displacement command already at zero.
         excess = where(vstar <= 0.0, mx(v - vc - p[P.BDB], 0.0), 0.0)
-        # Under a schedule below the design's own speed the engine may be driven up to that
-        # speed before the service brakes take over: an engine above a falling set speed is
-        # slowing down (by friction alone at most k_f omega / J), not being overrun.
+        # Under a schedule the engine may be driven up to the highest speed the schedule sets
+        # before the service brakes take over: an engine above a falling set speed is slowing
+        # down (by friction alone at most k_f omega / J), not being overrun.
         over = (wE / mx(wref, d[D.WDES]) - 1.0 - p[P.EOS0]) / (p[P.EOS1] - p[P.EOS0])
         overspeed = where(s[S.FDRIVE] < 0.0, mx(mn(over, 1.0), 0.0), 0.0)
         Fb = mn(p[P.BFB] * mass * excess + overspeed * p[P.BMAX] * mass * g, p[P.BMAX] * mass * g)
@@ -511,6 +511,7 @@ def make_model(where, interp=np.interp, jit=lambda f: f, search=search_right):
         a[A.MINP] = where(on, mn(a[A.MINP], mn(nA, nB)), a[A.MINP])
         a[A.RELT] += h * where(relief_open, 1.0, 0.0)
         a[A.ASTIME] += h * where(cut, 1.0, 0.0)
+        a[A.LUGTIME] += h * where(droop, 1.0, 0.0)
         a[A.ASMIN] = where(on & cut, mn(a[A.ASMIN], fas), a[A.ASMIN])
         beyond = ((ka1 * w1 < 0.0) & (kb1 != 0.0)) | ((ka2 * w2 < 0.0) & (kb2 != 0.0))
         a[A.RINGREV] += h * where(beyond, 1.0, 0.0)  # beyond a mechanical point

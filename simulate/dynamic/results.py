@@ -106,6 +106,7 @@ def results_frame(batch: DesignBatch, scenario: DynamicScenario, params: Dynamic
     df["numerical_mismatch_kj"] = acc[:, A.MISMATCH] * kj
     df["relief_open_s"] = acc[:, A.RELT]
     df["anti_stall_s"] = acc[:, A.ASTIME]
+    df["lugging_s"] = acc[:, A.LUGTIME]
     df["anti_stall_min"] = acc[:, A.ASMIN]
     df["min_engine_speed_rpm"] = acc[:, A.MINWE] / RPM_TO_RADPS
     df["min_line_pressure_bar"] = acc[:, A.MINP] / BAR_TO_PA
