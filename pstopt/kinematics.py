@@ -48,26 +48,26 @@ def shaft_speeds(layout: Layout, ratios: dict) -> dict[str, tuple[np.ndarray, np
     index = {s: k for k, s in enumerate(names)}
     shape = np.broadcast(*[np.asarray(v, float) for v in ratios.values()]).shape if ratios else ()
     m = len(names)
-    rows, rhs = [], []
-
-    def row(entries):
-        r = [np.zeros(shape) for _ in range(m)]
-        for k, value in entries:
-            r[k] = r[k] + np.broadcast_to(np.asarray(value, float), shape)
-        rows.append(r)
-
-    row([(0, 1.0)]); rhs.append((1.0, 0.0))      # n_engine = n_E
-    row([(1, 1.0)]); rhs.append((0.0, 1.0))      # n_output = n_O
+    equations = 2 + sum(len(ties) + 1 for _, ties in layout.planetaries)
+    if equations != m:
+        raise np.linalg.LinAlgError(f"{equations} equations for {m} shafts")
+    # the system (..., m, m) filled in place: each entry 0 + its coefficient, one row each
+    a = np.zeros(shape + (m, m))
+    rhs = np.zeros((m, 2))
+    a[..., 0, 0] += 1.0; rhs[0] = (1.0, 0.0)                  # n_engine = n_E
+    a[..., 1, 1] += 1.0; rhs[1] = (0.0, 1.0)                  # n_output = n_O
+    eq = 2
     for name, ties in layout.planetaries:
         i_o = np.asarray(ratios[PLANETARY_RATIO[name]], float)
         for position, shaft in ties.items():
-            row([(index[f"{name}.{position}"], 1.0), (index[shaft], -1.0)]); rhs.append((0.0, 0.0))
-        row([(index[f"{name}.s"], 1.0), (index[f"{name}.r"], i_o),
-             (index[f"{name}.c"], -(1.0 + i_o))]); rhs.append((0.0, 0.0))
-    if len(rows) != m:
-        raise np.linalg.LinAlgError(f"{len(rows)} equations for {m} shafts")
-    a = np.moveaxis(np.array(rows), (0, 1), (-2, -1))          # (..., m, m)
-    b = np.broadcast_to(np.array(rhs, float), a.shape[:-2] + (m, 2))
+            a[..., eq, index[f"{name}.{position}"]] += 1.0
+            a[..., eq, index[shaft]] += -1.0
+            eq += 1
+        a[..., eq, index[f"{name}.s"]] += 1.0
+        a[..., eq, index[f"{name}.r"]] += i_o
+        a[..., eq, index[f"{name}.c"]] += -(1.0 + i_o)
+        eq += 1
+    b = np.broadcast_to(rhs, a.shape[:-2] + (m, 2))
     x = np.linalg.solve(a, b)                                   # (..., m, 2)
     return {s: (x[..., k, 0], x[..., k, 1]) for s, k in index.items()}
 
