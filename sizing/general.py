@@ -41,6 +41,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from pstopt.domain import Architecture, Layout, UnitLink, Vehicle
@@ -316,3 +317,324 @@ def mechanical_points(arch: Architecture, vehicle: Vehicle, ratios: dict, gear_r
             pair.append(np.where(v > 0, v, np.nan))
         points.append(np.stack(np.broadcast_arrays(*pair), axis=-1))
     return np.stack(np.broadcast_arrays(*points), axis=-2)
+
+
+# --- the split-ratio norms compiled: many designs against many planetary ratios at once ------
+
+@dataclass(frozen=True)
+class SplitNorms:
+    """The terms of :func:`split_ratio_bounds` (and of the mechanical points' check) that do not
+    depend on the design, as arrays for :func:`fits`: per gear g and unit u, which split ratio
+    gears the unit (-1: none), whether the unit turns at the shaft's speed times it, whether it
+    hangs on a planetary position, its eta_u; per gear its layout (an index into the distinct
+    ``layouts``), top speed and Table 2 wheel torque."""
+
+    layouts: tuple            # the distinct layouts of the gears
+    layout_of_gear: np.ndarray  # (G,) index into ``layouts``
+    ratio_of: np.ndarray      # (G, 2) 0: split_ratio_1, 1: split_ratio_2, -1: none
+    multiply: np.ndarray      # (G, 2) n_unit = n_shaft * ratio (else / ratio)
+    planet: np.ndarray        # (G, 2) the unit on a planetary position
+    efficiency: np.ndarray    # (G, 2) eta_u [-]
+    top_speed: np.ndarray     # (G,) v_g [m/s]
+    wheel_torque: np.ndarray  # (G,) Table 2 wheel torque [N m]
+    constants: np.ndarray     # r [m], eta_gearbox, eta_axle, rated torque [N m], dp_max [Pa]
+
+
+#: Split ratio variables in :class:`SplitNorms` order.
+SPLIT_RATIOS = ("split_ratio_1", "split_ratio_2")
+
+
+def split_norms(arch: Architecture, vehicle: Vehicle, torques: GearTorques,
+                n_gears: int = 2) -> SplitNorms:
+    """:class:`SplitNorms` of an architecture (the constants of :func:`shaft_loads` and
+    :func:`factor_bounds`, computed as they compute them)."""
+    layouts, of_gear = [], []
+    for g in range(n_gears):
+        layout = arch.layout(g)
+        if not any(layout is x for x in layouts):
+            layouts.append(layout)
+        of_gear.append(next(k for k, x in enumerate(layouts) if x is layout))
+    ratio_of, multiply = np.full((n_gears, 2), -1), np.zeros((n_gears, 2), bool)
+    planet, eta = np.zeros((n_gears, 2), bool), np.zeros((n_gears, 2))
+    for g in range(n_gears):
+        layout = arch.layout(g)
+        for u, link in enumerate((layout.unit1, layout.unit2)):
+            ratio_of[g, u] = SPLIT_RATIOS.index(link.ratio) if link.ratio is not None else -1
+            multiply[g, u] = link.multiply
+            planet[g, u] = on_planetary(link)
+            eta[g, u] = unit_efficiency(vehicle, layout, u)
+    eff = vehicle.efficiency
+    return SplitNorms(tuple(layouts), np.array(of_gear), ratio_of, multiply, planet, eta,
+                      np.array(gear_top_speeds(vehicle, n_gears)),
+                      np.array(gear_wheel_torques(torques, n_gears)),
+                      np.array([vehicle.rolling_radius_m, eff.gearbox, eff.axle,
+                                vehicle.rated_power_w / vehicle.rated_speed_radps,
+                                vehicle.max_dp_pa]))
+
+
+def coefficient_table(norms: SplitNorms, ratios: dict) -> np.ndarray:
+    """Both units' shaft coefficients in each distinct layout for the planetary ratios
+    ``ratios`` (arrays that broadcast to shape S): shape S + (layouts, 4), (alpha1, beta1,
+    alpha2, beta2), exactly :func:`unit_shaft_coefficients`'s (a layout without planetary:
+    constants). [-]"""
+    shape = np.broadcast_shapes(*(np.shape(v) for v in ratios.values())) if ratios else ()
+    out = np.empty(shape + (len(norms.layouts), 4))
+    for k, layout in enumerate(norms.layouts):
+        (a1, b1), (a2, b2) = unit_shaft_coefficients(layout, ratios)
+        for j, c in enumerate((a1, b1, a2, b2)):
+            out[..., k, j] = c
+    return out
+
+
+def fits(norms: SplitNorms, coefficients, group, design, gear_ratios, need, displacement,
+         max_speed, engine_speed, low, high, *, mechanical_point: bool = False,
+         tolerance: float = 0.0, first: bool = False) -> np.ndarray:
+    """For elements e (a design with its overall gear ratios) and candidates k (a set of
+    planetary ratios, through ``coefficients``), whether every split ratio has a value inside
+    its norms (:func:`split_ratio_bounds`) and within ``[low, high]`` and (``mechanical_point``)
+    no unit on a planetary stops within a gear (:func:`mechanical_points`, as reached within
+    the relative ``tolerance``): the same arithmetic as those functions, compiled.
+
+    Parameters
+    ----------
+    coefficients : numpy.ndarray, shape (P, K, layouts, 4)
+        :func:`coefficient_table` of the candidate ratios, per group p of elements.
+    group, design : numpy.ndarray of int, shape (E,)
+        Each element's group (into ``coefficients``) and design (into the unit arrays).
+    gear_ratios : numpy.ndarray, shape (E, G)
+        Overall ratio of each gear, i_g of Eq. (2). [-]
+    need : numpy.ndarray of bool, shape (E,)
+        False: the element is not judged (False).
+    displacement, max_speed : numpy.ndarray, shape (R, 2)
+        Per design and unit [m^3/rad], [rad/s]; ``engine_speed`` shape (R,) [rad/s].
+    low, high : sequence of 2 floats
+        The study's bounds of split_ratio_1 and split_ratio_2. [-]
+    first : bool
+        True: whether *some* candidate fits, shape (E,) (stops at the first that does);
+        False: each candidate, shape (E, K).
+    """
+    norms_args = (norms.layout_of_gear.astype(np.int64), norms.ratio_of.astype(np.int64),
+                  norms.multiply, norms.planet, norms.efficiency, norms.top_speed,
+                  norms.wheel_torque, norms.constants)
+    out = _fits_kernel(*_element_args(coefficients, group, design, gear_ratios),
+                       np.ascontiguousarray(need, np.bool_),
+                       *_design_args(displacement, max_speed, engine_speed), *norms_args,
+                       np.array(low, float), np.array(high, float),
+                       norms.top_speed * (1 - tolerance), bool(mechanical_point), bool(first))
+    return out[:, 0] if first else out
+
+
+def split_intervals(norms: SplitNorms, coefficients, group, design, gear_ratios, displacement,
+                    max_speed, engine_speed) -> np.ndarray:
+    """The intervals :func:`fits` tests, compiled: per element and candidate each split ratio's
+    ``(max lows, min highs)`` of :func:`split_ratio_bounds` (:func:`interval`), shape
+    (E, K, 2, 2), NaN where either is NaN or the ratio is not used (arguments as :func:`fits`)."""
+    return _intervals_kernel(*_element_args(coefficients, group, design, gear_ratios),
+                             *_design_args(displacement, max_speed, engine_speed),
+                             norms.layout_of_gear.astype(np.int64), norms.ratio_of.astype(np.int64),
+                             norms.multiply, norms.efficiency, norms.top_speed, norms.wheel_torque,
+                             norms.constants)
+
+
+def _element_args(coefficients, group, design, gear_ratios):
+    return (np.ascontiguousarray(coefficients, float), np.ascontiguousarray(group, np.int64),
+            np.ascontiguousarray(design, np.int64), np.ascontiguousarray(gear_ratios, float))
+
+
+def _design_args(displacement, max_speed, engine_speed):
+    return (np.ascontiguousarray(displacement, float), np.ascontiguousarray(max_speed, float),
+            np.ascontiguousarray(engine_speed, float))
+
+
+@numba.njit(error_model="numpy", cache=True)
+def _speed_bound(a, b, w, n_top, n_max):
+    """A unit's speed norm on its link factor, :func:`factor_bounds`' high: ``n_max`` over the
+    largest |shaft speed| of :func:`shaft_loads` (standstill, top speed; NaN carried)."""
+    standstill = abs(a * w)
+    top = abs(a * w + b * n_top)
+    if standstill != standstill or top != top:
+        return np.nan
+    return n_max / (standstill if standstill >= top else top)
+
+
+@numba.njit(error_model="numpy", cache=True)
+def _torque_bounds(u, a1, b1, a2, b2, det, t_out, t_rated, w, cap, cap_eta, eta):
+    """Unit ``u``'s torque norms on its link factor, :func:`factor_bounds`' lows (Table 2 load,
+    rated engine torque), from :func:`shaft_loads`' torques; ``cap`` = dp_max D_u and
+    ``cap_eta`` = dp_max D_u eta_u as :func:`factor_bounds` forms them."""
+    if u == 0:
+        a, b = a1, b1
+        tau_w = abs(a2 * t_out / det)
+        tau_e = abs(b2 * t_rated / det)
+    else:
+        a, b = a2, b2
+        tau_w = abs(-a1 * t_out / det)
+        tau_e = abs(-b1 * t_rated / det)
+    if not abs(a) > 1e-12 * abs(b):
+        tau_e = 0.0
+    tau_e = tau_e + 0 * w
+    return tau_w / cap_eta, tau_e * eta / cap
+
+
+@numba.njit(error_model="numpy", cache=True)
+def _gear_terms(gears, e, tops, wheel, r, eta_gearbox, eta_axle, n_top, t_out):
+    """n_O at each gear's top speed and the output torque of its Table 2 load
+    (:func:`shaft_loads`) for element ``e``, into ``n_top`` and ``t_out``."""
+    for g in range(gears.shape[1]):
+        n_top[g] = tops[g] * gears[e, g] / r
+        t_out[g] = wheel[g] / (gears[e, g] * eta_gearbox * eta_axle)
+
+
+@numba.njit(error_model="numpy", cache=True)
+def _fits_kernel(coef, group, design, gears, need, disp, nmax, w_e, layout_of_gear, ratio_of,
+                 multiply, planet, eta, tops, wheel, constants, low, high, threshold,
+                 mechanical, first):
+    """:func:`fits`: per element and candidate, each used split ratio's interval from the
+    terms of :func:`_speed_bound` and :func:`_torque_bounds` (unit by unit, gear by gear)
+    against the study's bounds as the decoder tests it, ``max(lows, low) <= min(highs, high)
+    (1 + 1e-12)``, then :func:`mechanical_points`' check. A term can only raise the lower
+    bound or lower the upper one (a NaN fails the test, as numpy's maximum and minimum carry
+    it), so a candidate stops at the first term that empties an interval; with ``first``, the
+    search for a fitting candidate starts at the one that fitted the element before (an
+    order that changes no answer)."""
+    n_el, n_cand, n_gears = design.shape[0], coef.shape[1], gears.shape[1]
+    r, eta_gearbox, eta_axle, t_rated, dp = (constants[0], constants[1], constants[2],
+                                             constants[3], constants[4])
+    out = np.zeros((n_el, 1 if first else n_cand), np.bool_)
+    used = np.zeros(2, np.bool_)
+    for g in range(n_gears):
+        for u in range(2):
+            if ratio_of[g, u] >= 0:
+                used[ratio_of[g, u]] = True
+    slack = 1 + 1e-12
+    n_top, t_out = np.empty(n_gears), np.empty(n_gears)
+    cap, cap_eta = np.empty((n_gears, 2)), np.empty((n_gears, 2))
+    last = 0
+    for e in range(n_el):
+        if not need[e]:
+            continue
+        d, p = design[e], group[e]
+        w = w_e[d]
+        _gear_terms(gears, e, tops, wheel, r, eta_gearbox, eta_axle, n_top, t_out)
+        for g in range(n_gears):
+            for u in range(2):
+                cap[g, u] = dp * disp[d, u]
+                cap_eta[g, u] = dp * disp[d, u] * eta[g, u]
+        for step in range(n_cand):
+            k = (last + step) % n_cand if first else step
+            ok = True
+            for j in range(2):      # each split ratio's interval, then the next one's
+                if not used[j]:
+                    continue
+                lo, hi = low[j], high[j]
+                for g in range(n_gears):
+                    c = layout_of_gear[g]
+                    a1, b1 = coef[p, k, c, 0], coef[p, k, c, 1]
+                    a2, b2 = coef[p, k, c, 2], coef[p, k, c, 3]
+                    for u in range(2):
+                        if ratio_of[g, u] != j:
+                            continue
+                        s_high = _speed_bound(a1 if u == 0 else a2, b1 if u == 0 else b2, w,
+                                              n_top[g], nmax[d, u])
+                        if s_high != s_high:
+                            ok = False
+                            break
+                        if multiply[g, u]:
+                            hi = s_high if s_high < hi else hi
+                        else:                   # n_unit = n_shaft / ratio: bounds swap
+                            x = 1.0 / s_high
+                            lo = x if x > lo else lo
+                        if lo > hi * slack:
+                            ok = False
+                            break
+                        det = a1 * b2 - a2 * b1
+                        s_low1, s_low2 = _torque_bounds(u, a1, b1, a2, b2, det, t_out[g],
+                                                        t_rated, w, cap[g, u], cap_eta[g, u],
+                                                        eta[g, u])
+                        if multiply[g, u]:
+                            if s_low1 != s_low1 or s_low2 != s_low2:
+                                ok = False
+                                break
+                            lo = s_low1 if s_low1 > lo else lo
+                            lo = s_low2 if s_low2 > lo else lo
+                        else:
+                            x1, x2 = 1.0 / s_low1, 1.0 / s_low2
+                            if x1 != x1 or x2 != x2:
+                                ok = False
+                                break
+                            hi = x1 if x1 < hi else hi
+                            hi = x2 if x2 < hi else hi
+                        if lo > hi * slack:
+                            ok = False
+                            break
+                    if not ok:
+                        break
+                if not ok:
+                    break
+            if ok and mechanical:
+                for g in range(n_gears):
+                    c = layout_of_gear[g]
+                    for u in range(2):
+                        if not planet[g, u]:
+                            continue
+                        a, b = coef[p, k, c, 2 * u], coef[p, k, c, 2 * u + 1]
+                        if abs(b) > 1e-12:
+                            v = -a * w / b * r / gears[e, g]
+                            if v > 0 and not v >= threshold[g]:
+                                ok = False
+            if first:
+                if ok:
+                    out[e, 0] = True
+                    last = k
+                    break
+            else:
+                out[e, k] = ok
+    return out
+
+
+@numba.njit(error_model="numpy", cache=True)
+def _intervals_kernel(coef, group, design, gears, disp, nmax, w_e, layout_of_gear, ratio_of,
+                      multiply, eta, tops, wheel, constants):
+    """Each split ratio's ``(max lows, min highs)`` per element and candidate from the terms
+    :func:`_fits_kernel` tests, shape (E, K, 2, 2), NaN where either is NaN or the ratio is
+    not used (for the tests)."""
+    n_el, n_cand, n_gears = design.shape[0], coef.shape[1], gears.shape[1]
+    r, eta_gearbox, eta_axle, t_rated, dp = (constants[0], constants[1], constants[2],
+                                             constants[3], constants[4])
+    out = np.full((n_el, n_cand, 2, 2), np.nan)
+    n_top, t_out = np.empty(n_gears), np.empty(n_gears)
+    for e in range(n_el):
+        d, p = design[e], group[e]
+        w = w_e[d]
+        _gear_terms(gears, e, tops, wheel, r, eta_gearbox, eta_axle, n_top, t_out)
+        for k in range(n_cand):
+            for j in range(2):
+                if not (ratio_of == j).any():
+                    continue
+                lo, hi, nan = -np.inf, np.inf, False
+                for g in range(n_gears):
+                    c = layout_of_gear[g]
+                    a1, b1 = coef[p, k, c, 0], coef[p, k, c, 1]
+                    a2, b2 = coef[p, k, c, 2], coef[p, k, c, 3]
+                    for u in range(2):
+                        if ratio_of[g, u] != j:
+                            continue
+                        s_high = _speed_bound(a1 if u == 0 else a2, b1 if u == 0 else b2, w,
+                                              n_top[g], nmax[d, u])
+                        s_low1, s_low2 = _torque_bounds(u, a1, b1, a2, b2, a1 * b2 - a2 * b1,
+                                                        t_out[g], t_rated, w, dp * disp[d, u],
+                                                        dp * disp[d, u] * eta[g, u], eta[g, u])
+                        if multiply[g, u]:
+                            lows, highs = (s_low1, s_low2), (s_high, s_high)
+                        else:
+                            lows = (1.0 / s_high, 1.0 / s_high)
+                            highs = (1.0 / s_low1, 1.0 / s_low2)
+                        for x in lows:
+                            nan = nan or x != x
+                            lo = x if x > lo else lo
+                        for x in highs:
+                            nan = nan or x != x
+                            hi = x if x < hi else hi
+                if not nan:
+                    out[e, k, j, 0], out[e, k, j, 1] = lo, hi
+    return out

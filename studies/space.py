@@ -42,7 +42,7 @@ interval away) decodes with ``norm_violation > 0`` and a ``norm_reason``; it is 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pandas as pd
@@ -120,6 +120,78 @@ def tooth_table(rules: dict, topology: str) -> ToothTable:
     return ToothTable(i_o[keep], sun[keep], planet[keep], ring[keep])
 
 
+#: Shaft coefficient systems solved at once when a table of :class:`ShaftTables` grows
+#: (bounded memory: each is an 8 x 8 system for two planetaries).
+SHAFT_SOLVE_BLOCK = 16384
+
+
+class ShaftTables:
+    """Both units' shaft coefficients (:func:`pstopt.sizing.general.coefficient_table`) of the
+    tooth-set candidates the general decoder judges, solved once per space.
+
+    Every planetary ratio the decoder tries is an entry of a topology's tooth table (or a
+    look-ahead sample of one), so the same candidate lists come back call after call; a table
+    is kept per architecture and candidate list (its values, exactly), with one row per value
+    of the other planetary's ratio (a compound's first i_o, fixed per design; one row when
+    there is none), added as new values come. Bounded by the tooth tables: at most one row
+    per entry of a table (a compound: about 1 300 x 1 200 x 32 bytes, 50 MB, per topology).
+    The coefficients are those of :func:`~pstopt.sizing.general.unit_shaft_coefficients` for
+    the same ratios, bit for bit (one linear solve per distinct set of ratios). Not pickled.
+    """
+
+    def __init__(self):
+        self.tables = {}
+
+    def __getstate__(self):
+        return {"tables": {}}
+
+    def rows(self, arch_name: str, norms, candidates: dict, fixed: str | None = None,
+             values=None):
+        """``(coefficients, row)``: coefficients of shape (rows, K, layouts, 4) for the
+        candidates (``candidates``: ratio name to values, shape (K,)) with ratio ``fixed`` at
+        each of ``values`` (shape (P,)), and the row of each value (shape (P,); without
+        ``fixed``: one row, row 0)."""
+        key = (arch_name, fixed, tuple((k, np.asarray(v, float).tobytes())
+                                       for k, v in sorted(candidates.items())))
+        table = self.tables.get(key)
+        if fixed is None:
+            if table is None:
+                coef = general.coefficient_table(norms, candidates)
+                table = self.tables[key] = coef.reshape((1, -1) + coef.shape[-2:])
+            return table, np.zeros(0 if values is None else len(values), int)
+        if table is None:
+            k = len(next(iter(candidates.values())))
+            table = self.tables[key] = {"values": np.zeros(0), "slots": np.zeros(0, int),
+                                        "rows": np.empty((0, k, len(norms.layouts), 4)),
+                                        "count": 0}
+        wanted, inverse = np.unique(np.asarray(values, float), return_inverse=True)
+        pos = np.searchsorted(table["values"], wanted)
+        known = table["values"][np.minimum(pos, len(table["values"]) - 1)] == wanted \
+            if len(table["values"]) else np.zeros(len(wanted), bool)
+        new = wanted[~known]
+        if len(new):
+            k = table["rows"].shape[1]
+            block = max(1, SHAFT_SOLVE_BLOCK // max(k, 1))
+            coef = np.concatenate([general.coefficient_table(
+                norms, {fixed: new[i:i + block, None],
+                        **{name: np.asarray(c, float)[None, :] for name, c in candidates.items()}})
+                for i in range(0, len(new), block)])       # blocks of systems, not designs
+            count = table["count"]
+            if count + len(new) > len(table["rows"]):          # grow by half at least
+                grown = np.empty((max(count + len(new), len(table["rows"]) * 3 // 2),)
+                                 + table["rows"].shape[1:])
+                grown[:count] = table["rows"][:count]
+                table["rows"] = grown
+            table["rows"][count:count + len(new)] = coef
+            table["count"] = count + len(new)
+            allv = np.concatenate([table["values"], new])
+            slots = np.concatenate([table["slots"], count + np.arange(len(new))])
+            order = np.argsort(allv, kind="stable")
+            table["values"], table["slots"] = allv[order], slots[order]
+            pos = np.searchsorted(table["values"], wanted)
+        return table["rows"][:table["count"]], table["slots"][pos][inverse.ravel()]
+
+
 @dataclass
 class Space:
     """A study's design space over a loaded catalogue: unit data, norms, tooth sets, cycles.
@@ -149,6 +221,8 @@ class Space:
     choices: dict
     ruled_out: dict
     archs: dict = None                  # name -> Architecture (filled as used)
+    shaft_tables: "ShaftTables" = field(default_factory=lambda: ShaftTables(), repr=False,
+                                        compare=False)   # the general decoder's, filled as used
 
     @classmethod
     def build(cls, spec: StudySpec, catalog=None) -> "Space":
@@ -737,8 +811,10 @@ LOOKAHEAD_GEAR_POINTS = 9
 LOOKAHEAD_TEETH = (48, 6)
 #: Tooth sets of the second planetary sampled when the first one's i_o is placed.
 LOOKAHEAD_TEETH_2 = 8
-#: Designs the general decoder takes at once (its look-ahead arrays grow with the candidates).
-GENERAL_CHUNK = 256
+#: Designs the general decoder takes at once, per backend (its look-ahead arrays grow with the
+#: candidates: the numpy reference broadcasts designs x candidates, the compiled norms keep
+#: only the (designs, tooth sets) tables).
+GENERAL_CHUNK = {"numpy": 256, "numba": 1024}
 
 
 @dataclass(frozen=True)
@@ -751,6 +827,8 @@ class _General:
     displacement: tuple      # per unit [m^3/rad]
     max_speed: tuple         # per unit [rad/s]
     w_e: np.ndarray          # [rad/s]
+    backend: str = "numpy"   # the fit_* questions: "numba" compiled, "numpy" by :meth:`feasible`
+    norms: object = None     # general.SplitNorms of the architecture (the "numba" backend)
 
     def at(self, extra: int) -> "_General":
         """The same with ``extra`` trailing axes on the design arrays (for candidates)."""
@@ -800,11 +878,98 @@ class _General:
         return ok
 
 
+    # --- the decoder's three questions: the compiled norms on the space's shaft tables, or
+    # the numpy reference (:meth:`feasible`, by blocks of candidates); the same answers ------
+
+    def fit_any(self, rows, gears, candidates: dict, need=None):
+        """Per element of the gears' broadcast shape (designs ``rows`` along the first axis),
+        whether some candidate (``candidates``: planetary ratio name to values, shape (K,);
+        empty: the layouts have no planetary) leaves every split ratio inside its norms
+        (:meth:`feasible`); False where ``need`` is False."""
+        shape = np.broadcast_shapes(*(np.shape(g) for g in gears))
+        if self.backend == "numpy":
+            if candidates:
+                return _any_candidate(self, rows, gears, candidates, need=need)
+            ok = np.broadcast_to(self.rows(rows).at(len(shape) - 1).feasible({}, gears), shape)
+            return ok if need is None else ok & need
+        owner = np.broadcast_to(np.arange(shape[0]).reshape((-1,) + (1,) * (len(shape) - 1)),
+                                shape).ravel()
+        flat = np.stack([np.broadcast_to(g, shape).ravel() for g in gears], -1)
+        need = np.ones(len(owner), bool) if need is None else np.broadcast_to(need, shape).ravel()
+        coef, _ = self.space.shaft_tables.rows(self.arch.name, self.norms, candidates)
+        return self._fits(coef, np.zeros(len(owner), int), np.asarray(rows)[owner], flat, need,
+                          first=True).reshape(shape)
+
+    def fit_pairs(self, rows, gears, p: str, values, second):
+        """Per design ``rows`` and value of ``p`` (the first planetary's i_o, shape (C,)),
+        whether some second i_o (``second``, shape (L,)) leaves every split ratio inside its
+        norms: shape (rows, C). ``gears``: the designs' overall ratios, shape (rows,) each."""
+        if self.backend == "numpy":
+            # as _any_candidate, by blocks of candidates, on the tooth sets some design has no
+            # fit for yet (the sets broadcast: solved once per distinct pair)
+            c, g = self.rows(rows).at(2), tuple(x[:, None, None] for x in gears)
+            found, start = np.zeros((len(rows), len(values)), bool), 0
+            for size in CANDIDATE_BLOCKS:
+                todo = np.flatnonzero(~found.all(0))
+                if not len(todo) or start >= len(second):
+                    break
+                block = slice(start, len(second) if size is None else min(start + size,
+                                                                          len(second)))
+                start = block.stop
+                found[:, todo] |= c.feasible(
+                    {p: values[todo][None, :, None],
+                     "planetary_ratio_2": second[block][None, None, :]}, g).any(-1)
+            return found
+        coef, row = self.space.shaft_tables.rows(self.arch.name, self.norms,
+                                                 {"planetary_ratio_2": second}, p, values)
+        n, m = len(rows), len(values)
+        flat = np.repeat(np.stack(gears, -1), m, axis=0)
+        return self._fits(coef, np.tile(row, n), np.repeat(rows, m), flat,
+                          np.ones(n * m, bool), first=True).reshape(n, m)
+
+    def fit_each(self, rows, gears, chosen: dict, p: str, values):
+        """Per design ``rows`` and value of ``p`` (shape (C,)), with the other planetary's i_o
+        of each design (``chosen``: name to values of every design, at most one), whether
+        every split ratio has a value inside its norms: shape (rows, C). ``gears``: the
+        designs' overall ratios, shape (rows,) each."""
+        if self.backend == "numpy":
+            trial = {**{k: val[rows][:, None] for k, val in chosen.items()}, p: values[None, :]}
+            return np.broadcast_to(self.rows(rows).at(1).feasible(
+                trial, tuple(x[:, None] for x in gears)), (len(rows), len(values)))
+        if len(chosen) > 1:
+            raise ValueError("fit_each: at most one other planetary ratio")
+        tables = self.space.shaft_tables
+        if chosen:
+            (name, val), = chosen.items()
+            coef, row = tables.rows(self.arch.name, self.norms, {p: values}, name, val[rows])
+        else:
+            (coef, _), row = tables.rows(self.arch.name, self.norms, {p: values}), \
+                np.zeros(len(rows), int)
+        return self._fits(coef, row, rows, np.stack(gears, -1), np.ones(len(rows), bool),
+                          first=False)
+
+    def _fits(self, coef, group, design, gears, need, first: bool):
+        """:func:`pstopt.sizing.general.fits` with this context's designs and the study's
+        bounds and constraints (without "norms": every element that is needed fits)."""
+        sp = self.space
+        if "norms" not in sp.spec.constraints:
+            ok = np.broadcast_to(need[:, None], (len(need), coef.shape[1]))
+            return ok.any(-1) if first else ok.copy()
+        used = {general.SPLIT_RATIOS[j] for j in np.unique(self.norms.ratio_of) if j >= 0}
+        low = [sp.variable(r).low if r in used else -np.inf for r in general.SPLIT_RATIOS]
+        high = [sp.variable(r).high if r in used else np.inf for r in general.SPLIT_RATIOS]
+        return general.fits(self.norms, coef, group, design, gears, need,
+                            np.stack(self.displacement, -1), np.stack(self.max_speed, -1),
+                            self.w_e, low, high,
+                            mechanical_point="mechanical_point" in sp.spec.constraints,
+                            tolerance=sp.ratio_tolerance, first=first)
+
+
 def _pick(u, feasible):
     """Index of the ``floor(u count)``-th True of each row, and whether the row has one."""
     count = feasible.sum(-1)
     target = np.minimum(np.floor(np.clip(u, 0, 1) * count), np.maximum(count - 1, 0))
-    k = np.argmax(np.cumsum(feasible, -1) > target[..., None], -1)
+    k = np.argmax(np.cumsum(feasible, -1, dtype=np.int32) > target[..., None], -1)
     return k, count > 0
 
 
@@ -943,7 +1108,8 @@ def _teeth_of(space: Space, topologies, topology, var_name: str):
     return values, inside
 
 
-def _decode_general(space: Space, arch, units: _Units, coords: dict, topologies) -> _Decoded:
+def _decode_general(space: Space, arch, units: _Units, coords: dict, topologies,
+                    backend: str = "numba") -> _Decoded:
     """Any architecture by the general norms (:mod:`pstopt.sizing.general`), norms first:
     the axle and engine speed (capped by a unit on the engine shaft), the gears (with the
     bounds of units linked without ratio, Eqs. 3-4, low gear first, and looking ahead: kept
@@ -964,7 +1130,8 @@ def _decode_general(space: Space, arch, units: _Units, coords: dict, topologies)
         for need, _ in direct.min_displacement[u]:
             gap = np.maximum(gap, _gap(need, disp[u]))
     gap_text = "; ".join(sorted({t for u in range(2) for _, t in direct.min_displacement[u]}))
-    ctx = _General(space, arch, disp, nmax, w_e)
+    ctx = _General(space, arch, disp, nmax, w_e, backend,
+                   general.split_norms(arch, v, space.torques) if backend == "numba" else None)
     topology = np.asarray(coords.get("topology", np.zeros(n)), int)
     planetaries = [p for p in ("planetary_ratio", "planetary_ratio_2")
                    if p in arch.ratio_variables]
@@ -1012,11 +1179,8 @@ def _decode_general(space: Space, arch, units: _Units, coords: dict, topologies)
             return inside.any(-1)
         gears = ((g1[..., None] * ax[:, None, None])[..., None],
                  (g2 * ax[:, None, None])[..., None])
-        if not look:
-            ok = ctx.rows(rows).at(2).feasible({}, (gears[0][..., 0], gears[1][..., 0]))
-            return (ok & inside).any(-1)
-        ok = _any_candidate(ctx, rows, (gears[0][..., 0], gears[1][..., 0]),
-                            candidates_of(t), need=inside)
+        ok = ctx.fit_any(rows, (gears[0][..., 0], gears[1][..., 0]),
+                         candidates_of(t) if look else {}, need=inside)
         return ok.any(-1)
 
     g1_keys = (lo2, hi2, axle.value, w_e, *disp, *nmax)
@@ -1033,12 +1197,10 @@ def _decode_general(space: Space, arch, units: _Units, coords: dict, topologies)
     def feasible_g2_rows(g2, rows, t):      # (r, m) -> any i_o candidate
         if not use_norms:
             return np.ones(g2.shape, bool)
-        ax, c = axle.value[rows], ctx.rows(rows)
+        ax = axle.value[rows]
         gears = ((gear1.value[rows] * ax)[:, None, None], (g2 * ax[:, None])[..., None])
-        if not look:
-            return c.at(1).feasible({}, (gears[0][..., 0], gears[1][..., 0]))
-        return _any_candidate(ctx, rows, (gears[0][..., 0], gears[1][..., 0]),
-                              candidates_of(t))
+        return ctx.fit_any(rows, (gears[0][..., 0], gears[1][..., 0]),
+                           candidates_of(t) if look else {})
 
     feasible_g2 = lambda g2: _by_topology(groups, feasible_g2_rows, g2)  # noqa: E731
 
@@ -1063,27 +1225,11 @@ def _decode_general(space: Space, arch, units: _Units, coords: dict, topologies)
             row = values[first_of[t]][0]
             cols = np.flatnonzero(inside[first_of[t]][0] & np.isfinite(row))  # the rest: False
             out = np.zeros((len(rows), len(row)), bool)
-            g = tuple(x[rows][:, None] for x in gears)
+            g = tuple(x[rows] for x in gears)
             if c2 is not None:                             # some second i_o must fit
-                # as _any_candidate, by blocks of candidates, on the tooth sets some design
-                # has no fit for yet (the sets broadcast: solved once per distinct pair)
-                cand, vals, c = c2[first_of[t]][0], row[cols], ctx.rows(rows).at(2)
-                found, start = np.zeros((len(rows), len(cols)), bool), 0
-                for size in CANDIDATE_BLOCKS:
-                    todo = np.flatnonzero(~found.all(0))
-                    if not len(todo) or start >= len(cand):
-                        break
-                    block = slice(start, len(cand) if size is None else min(start + size,
-                                                                            len(cand)))
-                    start = block.stop
-                    found[:, todo] |= c.feasible(
-                        {p: vals[todo][None, :, None],
-                         "planetary_ratio_2": cand[block][None, None, :]},
-                        tuple(x[..., None] for x in g)).any(-1)
-                out[:, cols] = found
-                return out
-            trial = {**{k: val[rows][:, None] for k, val in chosen.items()}, p: row[cols][None, :]}
-            out[:, cols] = ctx.rows(rows).at(1).feasible(trial, g)
+                out[:, cols] = ctx.fit_pairs(rows, g, p, row[cols], c2[first_of[t]][0])
+            else:
+                out[:, cols] = ctx.fit_each(rows, g, chosen, p, row[cols])
             return out
 
         good = _by_topology(groups, good_rows, values, shape=values.shape) if use_norms \
@@ -1135,7 +1281,8 @@ def _joined(parts) -> np.ndarray:
     return out
 
 
-def decode(space: Space, arch: str, coords: dict, *, choices: dict | None = None) -> pd.DataFrame:
+def decode(space: Space, arch: str, coords: dict, *, choices: dict | None = None,
+           backend: str = "numba") -> pd.DataFrame:
     """Designs of one architecture from coordinates, as a table (one row per design).
 
     Parameters
@@ -1148,6 +1295,11 @@ def decode(space: Space, arch: str, coords: dict, *, choices: dict | None = None
         positions in [0, 1] for the free continuous variables (see :meth:`Space.params`).
     choices : dict, optional
         Choice lists ``unit1``, ``unit2``, ``topology`` (default: ``space.choices[arch]``).
+    backend : {"numba", "numpy"}
+        How the general decoder judges its look-ahead candidates: the compiled norms
+        (:func:`pstopt.sizing.general.fits` on :class:`ShaftTables`) or the numpy reference
+        (:func:`pstopt.sizing.general.split_ratio_bounds`); the same designs, bit for bit
+        (the paper's decoders have one path).
 
     Returns
     -------
@@ -1157,12 +1309,16 @@ def decode(space: Space, arch: str, coords: dict, *, choices: dict | None = None
         ``norm_violation`` (0 when every norm holds, else the relative emptiness of the first
         empty interval), ``norm_reason`` and ``binds`` (the rules holding each ratio at a bound).
     """
+    if backend not in ("numba", "numpy"):
+        raise ValueError(f"decode: backend {backend!r}: 'numba' or 'numpy'")
     choices = choices or space.choices[arch]
     n_all = len(np.asarray(coords["unit1"]))
-    if arch not in (PAPER_HST, PAPER_PST) and n_all > GENERAL_CHUNK:   # bounded memory
-        return pd.concat([decode(space, arch, {k: np.asarray(c)[i:i + GENERAL_CHUNK]
-                                               for k, c in coords.items()}, choices=choices)
-                          for i in range(0, n_all, GENERAL_CHUNK)], ignore_index=True)
+    chunk = GENERAL_CHUNK[backend]
+    if arch not in (PAPER_HST, PAPER_PST) and n_all > chunk:   # bounded memory
+        return pd.concat([decode(space, arch, {k: np.asarray(c)[i:i + chunk]
+                                               for k, c in coords.items()}, choices=choices,
+                                 backend=backend)
+                          for i in range(0, n_all, chunk)], ignore_index=True)
     units = _chosen_units(space, choices, coords)
     if arch == PAPER_PST:
         decoded = _decode_pst(space, units, coords, choices["topology"])
@@ -1170,7 +1326,7 @@ def decode(space: Space, arch: str, coords: dict, *, choices: dict | None = None
         decoded = _decode_hst(space, units, coords)
     else:
         decoded = _decode_general(space, space.architecture(arch), units, coords,
-                                  choices["topology"])
+                                  choices["topology"], backend)
     violation, reason = _verdict(decoded, "norms" in space.spec.constraints)
     n = len(units.index1)
     ids = np.array(space.unit_ids)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from pstopt.catalog import load_catalog
-from pstopt.kinematics import unit_speed_coefficients
+from pstopt.kinematics import on_planetary, unit_speed_coefficients
 from pstopt.sizing import general, intervals
 from pstopt.sizing.loads import gear_torques, load_scenarios
 from pstopt.units import RPM_TO_RADPS
@@ -378,3 +378,203 @@ def test_design_batch_of_every_architecture_simulates(space, name):
     out = evaluate(space, d)
     assert out["simulated"].all() and np.isfinite(out["engine_energy_kj"]).all()
     assert (out["family"] == CAT.architecture(name).family).all()
+
+
+# --- the compiled norms (general.fits) against the numpy norms, and decoding with each --------
+
+def _norm_inputs(rng, arch, m, k):
+    """m random designs (units, gears, engine speeds, some at the edges: no gear, an infinite
+    one) and k candidate planetary ratios (tooth-table values and 1.0)."""
+    from pstopt.studies.space import tooth_table
+
+    k1, k2 = rng.integers(0, len(D), m), rng.integers(0, len(D), m)
+    disp, nmax = np.stack([D[k1], D[k2]], 1), np.stack([NMAX[k1], NMAX[k2]], 1)
+    w_e = rng.uniform(1500, 2400, m) * RPM_TO_RADPS
+    gears = np.stack([rng.uniform(8, 60, m), rng.uniform(1.5, 15, m)], 1) * 4.25
+    gears[:3, 0], gears[3:6, 1] = 0.0, np.inf
+    table = np.r_[tooth_table(CAT.planetary_rules, "sun-on-s").planetary_ratio,
+                  tooth_table(CAT.planetary_rules, "ring-on-s").planetary_ratio, 1.0]
+    cands = {p: rng.choice(table, k) for p in ("planetary_ratio", "planetary_ratio_2")
+             if p in arch.ratio_variables}
+    return disp, nmax, w_e, gears, cands
+
+
+@pytest.mark.parametrize("name", ARCHS)
+def test_compiled_split_intervals_are_the_numpy_ones_bit_for_bit(name):
+    """general.split_intervals (the compiled terms general.fits tests) gives every split
+    ratio's max-of-lows and min-of-highs of split_ratio_bounds exactly, per design and
+    candidate, with designs at the edges (a gear of 0 or infinity: NaN and infinite terms)."""
+    arch = CAT.architecture(name)
+    rng = np.random.default_rng(17)
+    m, k = 120, 25
+    disp, nmax, w_e, gears, cands = _norm_inputs(rng, arch, m, k)
+    norms = general.split_norms(arch, VEHICLE, TORQUES)
+    coef = general.coefficient_table(norms, cands)
+    coef = np.broadcast_to(coef, (1, k) + coef.shape[-2:])
+    got = general.split_intervals(norms, coef, np.zeros(m, int), np.arange(m), gears, disp, nmax,
+                                  w_e)
+    with np.errstate(all="ignore"):
+        bounds = general.split_ratio_bounds(
+            arch, VEHICLE, TORQUES, {p: v[None, :] for p, v in cands.items()},
+            (gears[:, :1], gears[:, 1:]), w_e[:, None], (disp[:, :1], disp[:, 1:]),
+            (nmax[:, :1], nmax[:, 1:]))
+        for j, ratio in enumerate(general.SPLIT_RATIOS):
+            if ratio not in bounds:
+                assert np.isnan(got[:, :, j]).all()
+                continue
+            lo, hi = (np.broadcast_to(x, (m, k)) for x in general.interval(bounds[ratio]))
+            nan = np.isnan(lo) | np.isnan(hi)
+            assert not nan.all()
+            for ref, x in ((lo, got[:, :, j, 0]), (hi, got[:, :, j, 1])):
+                assert (np.isnan(x) == nan).all()
+                assert (np.where(nan, 0.0, ref).view(np.int64)
+                        == np.where(nan, 0.0, x).view(np.int64)).all()
+
+
+@pytest.mark.parametrize("name", ARCHS)
+@pytest.mark.parametrize("mechanical_point, bounds_at", [(False, "ends"), (False, "tie"),
+                                                         (True, "ends")])
+def test_compiled_fits_are_the_numpy_norms(name, mechanical_point, bounds_at):
+    """general.fits answers, per design and candidate, what the decoder's numpy check asks
+    (every split ratio's interval within the study's bounds, Eq. 7's mechanical points), with
+    the study's bounds set at interval ends that occur ("ends") or a lower bound at exactly
+    an upper end times (1 + 1e-12) ("tie": the test's equality decides); with ``first``,
+    whether some candidate fits."""
+    arch = CAT.architecture(name)
+    rng = np.random.default_rng(5)
+    m, k = 150, 30
+    disp, nmax, w_e, gears, cands = _norm_inputs(rng, arch, m, k)
+    norms = general.split_norms(arch, VEHICLE, TORQUES)
+    ratios = {p: v[None, :] for p, v in cands.items()}
+    gear_pair = (gears[:, :1], gears[:, 1:])
+    with np.errstate(all="ignore"):
+        bounds = general.split_ratio_bounds(arch, VEHICLE, TORQUES, ratios, gear_pair,
+                                            w_e[:, None], (disp[:, :1], disp[:, 1:]),
+                                            (nmax[:, :1], nmax[:, 1:]))
+        low, high, ref = [0.3, 0.3], [5.0, 3.0], np.ones((m, k), bool)
+        for j, ratio in enumerate(general.SPLIT_RATIOS):
+            if ratio not in bounds:
+                continue
+            lo, hi = general.interval(bounds[ratio])
+            finite = np.isfinite(lo) & np.isfinite(hi) & (lo <= hi)
+            if finite.any() and bounds_at == "ends":   # study bounds exactly at interval ends
+                low[j] = float(np.median(lo[finite]))
+                high[j] = float(np.median(hi[finite]))
+            elif finite.any():                         # max(lo, low) == hi (1 + 1e-12)
+                at = np.flatnonzero(finite.ravel())[finite.sum() // 2]
+                low[j], high[j] = float(hi.ravel()[at] * (1 + 1e-12)), np.inf
+                assert (np.maximum(lo, low[j]) == hi * (1 + 1e-12)).any()
+            ref &= np.maximum(lo, low[j]) <= np.minimum(hi, high[j]) * (1 + 1e-12)
+        if mechanical_point:
+            points = general.mechanical_points(arch, VEHICLE, ratios, gear_pair, w_e[:, None])
+            for g, top in enumerate(general.gear_top_speeds(VEHICLE, 2)):
+                layout = arch.layout(g)
+                for u, link in enumerate((layout.unit1, layout.unit2)):
+                    if on_planetary(link):
+                        v = points[..., g, u]
+                        ref &= np.isnan(v) | (v >= top * (1 - 0.01))
+    coef = general.coefficient_table(norms, cands)
+    coef = np.ascontiguousarray(np.broadcast_to(coef, (1, k) + coef.shape[-2:]))
+    args = (norms, coef, np.zeros(m, int), np.arange(m), gears, np.ones(m, bool), disp, nmax,
+            w_e, low, high)
+    opts = dict(mechanical_point=mechanical_point, tolerance=0.01)
+    got = general.fits(*args, **opts)
+    if arch.is_split and not mechanical_point:      # (with it some layouts never pass)
+        assert 0 < ref.sum() < ref.size              # both answers occur
+    assert (got == ref).all()
+    assert (general.fits(*args, **opts, first=True) == ref.any(1)).all()
+    need = rng.random(m) < 0.5
+    assert (general.fits(*args[:5], need, *args[6:], **opts, first=True)
+            == (ref.any(1) & need)).all()
+
+
+def test_shaft_tables_give_the_solved_coefficients():
+    """A space's ShaftTables row for a value, grown value by value over calls (repeats,
+    new values, in any order), is coefficient_table of that value with the candidates."""
+    from pstopt.studies.space import ShaftTables, tooth_table
+
+    arch = CAT.architecture("cpd-two-ring")
+    norms = general.split_norms(arch, VEHICLE, TORQUES)
+    rng = np.random.default_rng(2)
+    table = tooth_table(CAT.planetary_rules, "ring-on-s").planetary_ratio
+    second = table[::97]
+    tables = ShaftTables()
+    for size in (5, 40, 3, 200):
+        values = rng.choice(table, size)
+        coef, row = tables.rows(arch.name, norms, {"planetary_ratio_2": second},
+                                "planetary_ratio", values)
+        want = general.coefficient_table(norms, {"planetary_ratio": values[:, None],
+                                                 "planetary_ratio_2": second[None, :]})
+        assert coef.shape[1:] == want.shape[1:] and len(np.unique(row)) == len(np.unique(values))
+        assert (coef[row].view(np.int64) == want.view(np.int64)).all()
+    one, row = tables.rows(arch.name, norms, {"planetary_ratio": second,
+                                              "planetary_ratio_2": second[::-1]})
+    want = general.coefficient_table(norms, {"planetary_ratio": second,
+                                             "planetary_ratio_2": second[::-1]})
+    assert one.shape == (1,) + want.shape and (one[0].view(np.int64) == want.view(np.int64)).all()
+
+
+def _identical(a, b):
+    """Two decoded tables equal bit for bit: columns, dtypes, every value (floats by their
+    bits, NaN included), strings and objects equal."""
+    assert list(a.columns) == list(b.columns) and len(a) == len(b)
+    for col in a.columns:
+        x, y = a[col].to_numpy(), b[col].to_numpy()
+        assert x.dtype == y.dtype, col
+        if x.dtype.kind == "f":
+            assert (x.view(np.int64) == y.view(np.int64)).all(), col
+        else:
+            assert (x == y).all(), col
+
+
+@pytest.fixture(scope="module")
+def study_spaces():
+    from pstopt.studies.space import Space
+    from pstopt.studies.study import load_study
+
+    return {name: Space.build(load_study(name), CAT)
+            for name in ("architectures", "paper-wheel-loader", "small-pst")}
+
+
+@pytest.mark.parametrize("study, name", [
+    *[("architectures", a) for a in ("hst", "pst-oc-carrier-out", "pst-oc-carrier-unit",
+                                     "pst-oc-paper", "pst-ic-carrier-engine", "pst-ic-carrier-out",
+                                     "pst-ic-carrier-unit", "mm-hst-oc", "cpd-two-ring")],
+    ("paper-wheel-loader", "hst"), ("paper-wheel-loader", "pst-oc-paper"),
+    ("small-pst", "pst-oc-paper")])
+def test_compiled_decoding_gives_the_numpy_designs_bit_for_bit(study_spaces, study, name):
+    """decode with the compiled norms (the default) gives the numpy reference's designs, every
+    column of every row bit for bit (ratios, teeth of both planetaries, norm_violation,
+    norm_reason, binds), on 1000 random positions per architecture of the bundled studies;
+    decoded again on the tables the first call filled, the same."""
+    from pstopt.studies.space import decode
+
+    space = study_spaces[study]
+    assert name in space.spec.architectures
+    rng = np.random.default_rng(2024)
+    n = 1000
+    coords = {p.name: (rng.integers(0, len(p.choices), n) if p.kind == "choice"
+                       else rng.random(n)) for p in space.params(name)}
+    for p in space.params(name):          # positions at the ends of their ranges too
+        if p.kind != "choice":
+            coords[p.name][rng.random(n) < 0.05] = rng.choice([0.0, 1.0])
+    ref = decode(space, name, coords, backend="numpy")
+    _identical(ref, decode(space, name, coords))
+    _identical(ref, decode(space, name, coords))
+    assert (ref["norm_violation"] <= 0).mean() > 0.5
+
+
+@pytest.mark.parametrize("constraints", [("norms", "simulation", "mechanical_point"),
+                                         ("simulation",)])
+def test_compiled_decoding_with_other_constraints_gives_the_numpy_designs(constraints):
+    """The same with Eq. (7)'s mechanical points as a constraint and without the norms (and
+    with a free engine speed): every general architecture, 300 designs each."""
+    from pstopt.studies.space import Space, decode
+
+    names = ["pst-oc-carrier-unit", "pst-ic-carrier-engine", "mm-hst-oc", "cpd-two-ring"]
+    space = Space.build(_spec(names, constraints), CAT)
+    for k, name in enumerate(names):
+        rng = np.random.default_rng(k)
+        coords = {p.name: (rng.integers(0, len(p.choices), 300) if p.kind == "choice"
+                           else rng.random(300)) for p in space.params(name)}
+        _identical(decode(space, name, coords, backend="numpy"), decode(space, name, coords))
