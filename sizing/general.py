@@ -509,21 +509,28 @@ def _fits_kernel(coef, group, design, gears, need, disp, nmax, w_e, layout_of_ge
     slack = 1 + 1e-12
     n_top, t_out = np.empty(n_gears), np.empty(n_gears)
     cap, cap_eta = np.empty((n_gears, 2)), np.empty((n_gears, 2))
-    last = 0
+    last, before = 0, -1
+    fails = np.zeros(2, np.int64)
     for e in range(n_el):
         if not need[e]:
             continue
         d, p = design[e], group[e]
         w = w_e[d]
-        _gear_terms(gears, e, tops, wheel, r, eta_gearbox, eta_axle, n_top, t_out)
+        same = before >= 0 and d == design[before]       # the terms of the element before
         for g in range(n_gears):
-            for u in range(2):
-                cap[g, u] = dp * disp[d, u]
-                cap_eta[g, u] = dp * disp[d, u] * eta[g, u]
+            same = same and gears[e, g] == gears[before, g]
+        if not same:
+            _gear_terms(gears, e, tops, wheel, r, eta_gearbox, eta_axle, n_top, t_out)
+            for g in range(n_gears):
+                for u in range(2):
+                    cap[g, u] = dp * disp[d, u]
+                    cap_eta[g, u] = dp * disp[d, u] * eta[g, u]
+        before = e
+        order = (0, 1) if fails[0] >= fails[1] else (1, 0)
         for step in range(n_cand):
             k = (last + step) % n_cand if first else step
             ok = True
-            for j in range(2):      # each split ratio's interval, then the next one's
+            for j in order:         # each split ratio's interval (the one failing more first)
                 if not used[j]:
                     continue
                 lo, hi = low[j], high[j]
@@ -570,6 +577,7 @@ def _fits_kernel(coef, group, design, gears, need, disp, nmax, w_e, layout_of_ge
                     if not ok:
                         break
                 if not ok:
+                    fails[j] += 1
                     break
             if ok and mechanical:
                 for g in range(n_gears):

@@ -44,6 +44,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 
+import numba
 import numpy as np
 import pandas as pd
 
@@ -966,11 +967,27 @@ class _General:
 
 
 def _pick(u, feasible):
-    """Index of the ``floor(u count)``-th True of each row, and whether the row has one."""
+    """Index of the ``floor(u count)``-th True of each row (``feasible``: shape (n, m)), and
+    whether the row has one (index 0 where none, or where ``u`` is NaN)."""
     count = feasible.sum(-1)
     target = np.minimum(np.floor(np.clip(u, 0, 1) * count), np.maximum(count - 1, 0))
-    k = np.argmax(np.cumsum(feasible, -1, dtype=np.int32) > target[..., None], -1)
-    return k, count > 0
+    return _first_above(np.ascontiguousarray(feasible, np.bool_),
+                        np.ascontiguousarray(target, float)), count > 0
+
+
+@numba.njit(cache=True)
+def _first_above(feasible, target):
+    """Per row, the first index whose running count of Trues exceeds ``target`` (0 if none):
+    ``argmax(cumsum(feasible, -1) > target[:, None], -1)``, without the running counts."""
+    out = np.zeros(feasible.shape[0], np.int64)
+    for i in range(feasible.shape[0]):
+        count = 0
+        for j in range(feasible.shape[1]):
+            count += feasible[i, j]
+            if count > target[i]:
+                out[i] = j
+                break
+    return out
 
 
 def _place_lookahead(u, lo, hi, var: Variable, feasible_at):

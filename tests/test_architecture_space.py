@@ -578,3 +578,23 @@ def test_compiled_decoding_with_other_constraints_gives_the_numpy_designs(constr
         coords = {p.name: (rng.integers(0, len(p.choices), 300) if p.kind == "choice"
                            else rng.random(300)) for p in space.params(name)}
         _identical(decode(space, name, coords, backend="numpy"), decode(space, name, coords))
+
+
+def test_pick_is_the_running_count_rule():
+    """space._pick (compiled running count) picks, per row, the index numpy's
+    ``argmax(cumsum(feasible) > floor(u count))`` picks: positions at and beyond both ends,
+    NaN, rows without a True, one-column and empty tables."""
+    from pstopt.studies.space import _pick
+
+    rng = np.random.default_rng(9)
+    for _ in range(200):
+        n, m = int(rng.integers(0, 30)), int(rng.integers(1, 50))
+        feasible = rng.random((n, m)) < rng.random()
+        u = rng.random(n)
+        u[rng.random(n) < 0.15] = np.nan
+        u[rng.random(n) < 0.15] = rng.choice([0.0, 1.0, -2.0, 3.0, np.inf, -np.inf])
+        count = feasible.sum(-1)
+        target = np.minimum(np.floor(np.clip(u, 0, 1) * count), np.maximum(count - 1, 0))
+        want = np.argmax(np.cumsum(feasible, -1) > target[..., None], -1)
+        k, some = _pick(u, feasible)
+        assert k.dtype == want.dtype and (k == want).all() and (some == (count > 0)).all()
