@@ -34,7 +34,16 @@ For the paper's layouts these are Eqs. (3)-(5) and (8)-(11) term by term (with E
 each gear's top speed where the ring runs backwards, as ``pstopt size`` does). :func:`check` evaluates every norm of complete
 designs; :func:`mechanical_points` gives the vehicle speeds where a unit stands still.
 
-Vectorised numpy; SI units: speeds [rad/s], torques [N m], displacements [m^3/rad].
+The same split-ratio norms compiled (:func:`fits`, numba): many designs against many
+candidate planetary ratios at once, from the shaft coefficients of each candidate
+(:func:`coefficient_table`, exactly :func:`unit_shaft_coefficients`' solve) and the terms of
+:func:`shaft_loads`, :func:`factor_bounds` and :func:`split_ratio_bounds` in their own order of
+operations, so every interval end is the numpy one bit for bit (:func:`split_intervals`, for
+the tests) and every answer the numpy test's; the general decoder of
+:mod:`pstopt.studies.space` asks it whether a candidate leaves every split ratio an interval.
+
+Vectorised numpy (and the compiled check); SI units: speeds [rad/s], torques [N m],
+displacements [m^3/rad].
 """
 
 from __future__ import annotations

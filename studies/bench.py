@@ -317,6 +317,49 @@ def _compared(trials, grid_front, cols, grid_evaluations: int, designs: int) -> 
     return out
 
 
+def measure_decode(study: str, n: int = 2000, seed: int = 0, repeats: int = 3) -> dict:
+    """Decoding speed per architecture of a study: ``n`` random positions (every choice and
+    position uniform) decoded on a fresh :class:`~pstopt.studies.space.Space` ("cold": its
+    shaft tables empty) and ``n`` others on the same space after them ("warm"); the best of
+    ``repeats`` runs, in designs/s, on one process (the compiled kernels loaded before, and
+    on ``NUMBA_NUM_THREADS`` threads: the decoder's are sequential). ``reference``: the numpy
+    reference (``decode(..., backend="numpy")``), once, on ``n // 4`` designs."""
+    from pstopt.catalog import load_catalog
+    from pstopt.studies.space import Space, decode
+
+    spec = load_study_spec(study)
+    catalog = load_catalog(spec.catalog)
+    scratch = Space.build(spec, catalog)
+    out = {"study": spec.name, "designs": n, "repeats": repeats, "architectures": {}}
+    for arch in spec.architectures:
+        params = scratch.params(arch)
+
+        def coords(k, m=n):
+            rng = np.random.default_rng([seed, k])
+            return {p.name: rng.integers(len(p.choices), size=m) if p.kind == "choice"
+                    else rng.random(m) for p in params}
+
+        decode(scratch, arch, coords(0, 8))                 # compiled (or cached) kernels
+        cold, warm = [], []
+        for rep in range(repeats):
+            space = Space.build(spec, catalog)
+            first, second = coords(1 + 2 * rep), coords(2 + 2 * rep)
+            t0 = time.perf_counter()
+            decode(space, arch, first)
+            cold.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            decode(space, arch, second)
+            warm.append(time.perf_counter() - t0)
+        m, space = max(1, n // 4), Space.build(spec, catalog)
+        t0 = time.perf_counter()
+        decode(space, arch, coords(99, m), backend="numpy")
+        ref = time.perf_counter() - t0
+        out["architectures"][arch] = {"cold_designs_per_s": round(n / min(cold), 1),
+                                      "warm_designs_per_s": round(n / min(warm), 1),
+                                      "reference_designs_per_s": round(m / ref, 1)}
+    return out
+
+
 def warm_up(spec) -> float:
     """Compile the scoring kernel (a few designs of the study's first architecture) before
     anything is timed, so that neither the search nor the grid pays for it; returns the

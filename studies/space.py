@@ -34,7 +34,11 @@ planetary (a buildable tooth set of the design's topology), split ratios; the ge
 ahead on a grid (a value is kept where some i_o of a sample of tooth sets leaves every split
 ratio an interval), i_o among every tooth set that does. Each placement is a pure step
 returning the value, whether its interval was empty and the rules that bind it; ``_verdict``
-names the first empty one.
+names the first empty one. The general decoder's look-ahead questions (does some candidate
+i_o leave every split ratio an interval?) are answered by the compiled norms
+(:func:`pstopt.sizing.general.fits`) on the shaft coefficients of the tooth-set candidates,
+solved once per space (:class:`ShaftTables`); ``decode(..., backend="numpy")`` answers them
+with the numpy norms instead (the reference: the same designs, bit for bit, tested).
 
 A combination whose interval is still empty (an unbuildable topology, bounds that cut a norm
 interval away) decodes with ``norm_violation > 0`` and a ``norm_reason``; it is not simulated.

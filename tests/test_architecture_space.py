@@ -598,3 +598,20 @@ def test_pick_is_the_running_count_rule():
         want = np.argmax(np.cumsum(feasible, -1) > target[..., None], -1)
         k, some = _pick(u, feasible)
         assert k.dtype == want.dtype and (k == want).all() and (some == (count > 0)).all()
+
+
+def test_bench_decode_line_runs():
+    """A smoke test: ``pstopt bench --decode``'s figures (measurements, never asserted) come for
+    every architecture of the study; a backend other than numba or numpy is refused."""
+    from pstopt.studies.bench import measure_decode
+    from pstopt.studies.space import Space, decode
+    from pstopt.studies.study import load_study
+
+    f = measure_decode("small-pst", n=16, repeats=1)
+    assert list(f["architectures"]) == ["pst-oc-paper"]
+    assert all(v > 0 for v in f["architectures"]["pst-oc-paper"].values())
+    space = Space.build(load_study("small-pst"), CAT)
+    coords = {p.name: np.zeros(2, int) if p.kind == "choice" else np.full(2, 0.5)
+              for p in space.params("pst-oc-paper")}
+    with pytest.raises(ValueError, match="backend"):
+        decode(space, "pst-oc-paper", coords, backend="fortran")

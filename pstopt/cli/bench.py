@@ -19,6 +19,9 @@ def register(sub) -> None:
                    help="instead: the search against the exhaustive grid on a study (file or bundled "
                         "name, e.g. paper-wheel-loader): best energy gap, share of the grid's "
                         "evaluations, hypervolume ratio, wall times (minutes, not seconds)")
+    p.add_argument("--decode", metavar="STUDY",
+                   help="instead: decoding speed per architecture of a study (designs/s, one "
+                        "process; cold and warm shaft tables, and the numpy reference)")
     p.add_argument("--against", choices=["grid", "budget"], default="grid",
                    help="with --study: compare with the exhaustive grid (default), or, for a space "
                         "whose grid is out of reach, with the same search at ten times its budget")
@@ -73,6 +76,21 @@ def print_budget(f: dict) -> None:
 def run(args) -> int:
     from pstopt.studies.bench import measure, measure_study
 
+    if args.decode:
+        from pstopt.studies.bench import measure_decode
+
+        f = measure_decode(args.decode, seed=args.seed)
+        if args.json:
+            json.dump(f, sys.stdout, indent=2)
+            print()
+            return 0
+        print(f"decoding {f['study']}: {f['designs']} random designs per architecture, best of "
+              f"{f['repeats']}, designs/s (cold: a fresh space; warm: the next {f['designs']})")
+        for name, c in f["architectures"].items():
+            print(f"  {name:>22}: cold {c['cold_designs_per_s']:9.0f}  warm "
+                  f"{c['warm_designs_per_s']:9.0f}  numpy reference "
+                  f"{c['reference_designs_per_s']:9.0f}")
+        return 0
     if args.study and args.against == "budget":
         from pstopt.studies.bench import measure_budget
 
