@@ -139,7 +139,8 @@ class ShaftTables:
     is kept per architecture and candidate list (its values, exactly), with one row per value
     of the other planetary's ratio (a compound's first i_o, fixed per design; one row when
     there is none), added as new values come. Bounded by the tooth tables: at most one row
-    per entry of a table (a compound: about 1 300 x 1 200 x 32 bytes, 50 MB, per topology).
+    per entry of a table (a compound: about 1 200 x 1 200 x 32 bytes, 45 MB, per topology;
+    110 MiB allocated for both of the architectures study's, measured, growth margin included).
     The coefficients are those of :func:`~pstopt.sizing.general.unit_shaft_coefficients` for
     the same ratios, bit for bit (one linear solve per distinct set of ratios). Not pickled.
     """
