@@ -426,7 +426,7 @@ def fits(norms: SplitNorms, coefficients, group, design, gear_ratios, need, disp
                   norms.multiply, norms.planet, norms.efficiency, norms.top_speed,
                   norms.wheel_torque, norms.constants)
     out = _fits_kernel(*_element_args(coefficients, group, design, gear_ratios),
-                       np.ascontiguousarray(need, np.bool_),
+                       _array(need, np.bool_),
                        *_design_args(displacement, max_speed, engine_speed), *norms_args,
                        np.array(low, float), np.array(high, float),
                        norms.top_speed * (1 - tolerance), bool(mechanical_point), bool(first))
@@ -445,14 +445,18 @@ def split_intervals(norms: SplitNorms, coefficients, group, design, gear_ratios,
                              norms.constants)
 
 
+def _array(a, dtype):
+    """``a`` as the kernels take it: C-contiguous and writeable (one compiled signature)."""
+    return np.require(a, dtype, ("C_CONTIGUOUS", "WRITEABLE"))
+
+
 def _element_args(coefficients, group, design, gear_ratios):
-    return (np.ascontiguousarray(coefficients, float), np.ascontiguousarray(group, np.int64),
-            np.ascontiguousarray(design, np.int64), np.ascontiguousarray(gear_ratios, float))
+    return (_array(coefficients, float), _array(group, np.int64), _array(design, np.int64),
+            _array(gear_ratios, float))
 
 
 def _design_args(displacement, max_speed, engine_speed):
-    return (np.ascontiguousarray(displacement, float), np.ascontiguousarray(max_speed, float),
-            np.ascontiguousarray(engine_speed, float))
+    return (_array(displacement, float), _array(max_speed, float), _array(engine_speed, float))
 
 
 @numba.njit(error_model="numpy", cache=True)

@@ -976,8 +976,8 @@ def _pick(u, feasible):
     whether the row has one (index 0 where none, or where ``u`` is NaN)."""
     count = feasible.sum(-1)
     target = np.minimum(np.floor(np.clip(u, 0, 1) * count), np.maximum(count - 1, 0))
-    return _first_above(np.ascontiguousarray(feasible, np.bool_),
-                        np.ascontiguousarray(target, float)), count > 0
+    return _first_above(np.require(feasible, np.bool_, ("C_CONTIGUOUS", "WRITEABLE")),
+                        np.require(target, float, ("C_CONTIGUOUS", "WRITEABLE"))), count > 0
 
 
 @numba.njit(cache=True)
