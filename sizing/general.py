@@ -383,9 +383,9 @@ def split_norms(arch: Architecture, vehicle: Vehicle, torques: GearTorques,
 
 def coefficient_table(norms: SplitNorms, ratios: dict) -> np.ndarray:
     """Both units' shaft coefficients in each distinct layout for the planetary ratios
-    ``ratios`` (arrays that broadcast to shape S): shape S + (layouts, 4), (alpha1, beta1,
-    alpha2, beta2), exactly :func:`unit_shaft_coefficients`'s (a layout without planetary:
-    constants). [-]"""
+    ``ratios`` (arrays that broadcast to shape S; Willis, Eq. 6): shape S + (layouts, 4),
+    (alpha1, beta1, alpha2, beta2), exactly :func:`unit_shaft_coefficients`'s (a layout
+    without planetary: constants). [-]"""
     shape = np.broadcast_shapes(*(np.shape(v) for v in ratios.values())) if ratios else ()
     out = np.empty(shape + (len(norms.layouts), 4))
     for k, layout in enumerate(norms.layouts):
@@ -400,9 +400,10 @@ def fits(norms: SplitNorms, coefficients, group, design, gear_ratios, need, disp
          tolerance: float = 0.0, first: bool = False) -> np.ndarray:
     """For elements e (a design with its overall gear ratios) and candidates k (a set of
     planetary ratios, through ``coefficients``), whether every split ratio has a value inside
-    its norms (:func:`split_ratio_bounds`) and within ``[low, high]`` and (``mechanical_point``)
-    no unit on a planetary stops within a gear (:func:`mechanical_points`, as reached within
-    the relative ``tolerance``): the same arithmetic as those functions, compiled.
+    its speed and torque norms (:func:`split_ratio_bounds`: Eqs. 8-11 for the paper's PST) and
+    within ``[low, high]`` and (``mechanical_point``) no unit on a planetary stops within a
+    gear (:func:`mechanical_points`, Eq. 7 generalised, as reached within the relative
+    ``tolerance``): the same arithmetic as those functions, compiled.
 
     Parameters
     ----------
