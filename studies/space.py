@@ -1483,8 +1483,9 @@ def evaluate(space: Space, designs: pd.DataFrame, *, backend: str = "auto") -> p
             if space.spec.control == "paper":
                 res = simulate_batch(batch, scenario, backend=backend)
             else:   # hardware and engine-speed control together
-                from pstopt.simulate.control import run_control
-                res = run_control(batch, scenario, space.spec.control, backend=backend).results
+                from pstopt.simulate.control import ControlSettings, run_control
+                res = run_control(batch, scenario, space.spec.control, backend=backend,
+                                  settings=ControlSettings.of(space.catalog)).results
             loss_cols = [c for c in res.columns if c.startswith("loss_")]
             for col in (*ENERGY_COLUMNS, *loss_cols):
                 sums[col] = sums.get(col, 0.0) + weight * res[col].to_numpy(float)

@@ -968,3 +968,33 @@ def test_a_store_written_without_the_second_teeth_resumes_and_reads(tmp_path, mo
     _, read, _, meta = results.read_results(out)
     assert "rebuilt" not in meta
     pd.testing.assert_frame_equal(read, results.frame_as_stored(resumed), check_exact=True)
+
+
+def test_a_study_scores_with_its_own_catalogues_control_settings(catalog_copy):
+    """A study with its own catalogue and ``control = "best-speed"`` scores on that catalogue's
+    control.toml: candidate speeds 450 rpm apart instead of 50 give other fuel (the coarser grid
+    burns at least as much), and exactly what run_control gives with those settings."""
+    from pstopt.simulate.control import ControlSettings, run_control
+    from pstopt.studies.space import design_batch
+
+    path = catalog_copy / "control.toml"
+    path.write_text(path.read_text().replace("speed_step_rpm = 50.0", "speed_step_rpm = 450.0"))
+    text = SMALL.read_text().replace('objectives = ["engine_energy", "cost"]',
+                                     'objectives = ["engine_energy", "cost"]\ncontrol = "best-speed"'
+                                     f'\ncatalog = "{catalog_copy}"')
+    assert 'control = "best-speed"' in text
+    own = Space.build(parse_study(text, str(SMALL), base=SMALL.parent, path=SMALL))
+    embedded = Space.build(parse_study(text.replace(f'\ncatalog = "{catalog_copy}"', ""),
+                                       str(SMALL), base=SMALL.parent, path=SMALL))
+    designs = random_designs(own, "pst-oc-paper", 40, seed=4)
+    designs = designs[designs["norm_violation"] == 0].head(6).reset_index(drop=True)
+    assert len(designs) >= 3
+    coarse = evaluate(own, designs)["fuel_kg"].to_numpy()
+    fine = evaluate(embedded, designs)["fuel_kg"].to_numpy()
+    settings = ControlSettings.of(own.catalog)
+    assert settings.speed_step_rpm == 450.0
+    _, _, scenario = own.scenarios[0]
+    direct = run_control(design_batch(own, designs), scenario, "best-speed",
+                         settings=settings).results["fuel_kg"].to_numpy()
+    assert_allclose(coarse, direct, rtol=1e-12)
+    assert np.all(coarse >= fine * (1 - 1e-12)) and np.any(coarse > fine * (1 + 1e-6))
