@@ -26,7 +26,7 @@ demo: $(STAMP)
 	$(BIN)/pstopt report results/paper-wheel-loader
 
 # The second demo: every shipped architecture (catalog/architectures) in one study on the paper's
-# cycle and the short loading cycle, and its report (about two minutes on 2 cores).
+# cycle and the short loading cycle, and its report (about 45 s on 2 cores from scratch).
 demo-architectures: $(STAMP)
 	mkdir -p results
 	$(BIN)/pstopt study run architectures --out results/architectures
