@@ -26,9 +26,10 @@ Three strategies (``control``), each scored by the quasi-static engine
   every design feasible under paper. dp plans with a torque reserve that looks ahead
   (:func:`with_reserve`, :func:`reserve_inputs`): within (1 - ``full_load_reserve``) of the
   full-load curve at a speed ``reserve_droop`` lower, the work hydraulics' power of the next
-  ``work_lead_s`` on the engine, wherever some speed allows it (the design's own speed keeps the
-  curve), so that a real controller (the dynamic model) can follow the plan through shifts,
-  load steps and lifts. The grid must be no coarser than r dt for the speed to
+  ``work_lead_s`` on the engine, a penalty per interval where it is not kept (every speed
+  alike), so that a real controller (the dynamic model) can follow the plan through shifts,
+  load steps and lifts; where the design's constant speed burns less than that plan, dp holds
+  it (dp <= paper). The grid must be no coarser than r dt for the speed to
   move at all (defaults: 50 rpm against 1000 rpm/s x 0.1 s = 100 rpm on paper-120s); on a
   coarser grid dp can only hold a constant speed.
 
@@ -368,11 +369,18 @@ def best_speed_choice(c: Candidates) -> np.ndarray:
     return np.where(c.admissible.any(1), choice, c.speeds.shape[1] - 1)
 
 
+def along(values: np.ndarray, choice: np.ndarray) -> np.ndarray:
+    """The candidate values (n, K, T) along a choice of candidate per interval (n, T), or the
+    candidate speeds (n, K) along it: shape (n, T)."""
+    if values.ndim == 2:
+        return np.take_along_axis(values, choice, 1)
+    return np.take_along_axis(values, choice[:, None, :], 1)[:, 0, :]
+
+
 def chosen_fuel_kg(c: Candidates, choice: np.ndarray, dt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Fuel [kg] of a choice of candidate per interval (no transition cost) and whether every
     interval is admissible."""
-    pick = lambda a: np.take_along_axis(a, choice[:, None, :], 1)[:, 0, :]  # noqa: E731
-    return (pick(c.fuel_rate_kgps) * dt).sum(1), pick(c.admissible).all(1)
+    return (along(c.fuel_rate_kgps, choice) * dt).sum(1), along(c.admissible, choice).all(1)
 
 
 # --- dynamic programming ---------------------------------------------------------------------
@@ -647,13 +655,12 @@ def run_control(batch: DesignBatch, scenario: Scenario, control: str = "best-spe
         # the constant speed stays a path dp may take: where the design is feasible at it and
         # it burns less than the plan (the reserve can cost fuel), dp holds it, so dp <= paper
         plan_fuel = chosen_fuel_kg(raw, choice, dt)[0] + inertia_fuel_kg(
-            np.take_along_axis(raw.speeds, choice, 1),
-            np.take_along_axis(np.nan_to_num(raw.engine_torque_nm), choice[:, None, :], 1)[:, 0],
+            along(raw.speeds, choice), np.nan_to_num(along(raw.engine_torque_nm, choice)),
             scenario)[0]
         paper_fuel, paper_ok = fuel["paper"]
         hold = paper_ok & ~(plan_fuel <= paper_fuel)
         choice = np.where(hold[:, None], own, choice)
-    schedule = np.take_along_axis(raw.speeds, choice, 1)
+    schedule = along(raw.speeds, choice)
     res, torque = _scored(batch, scenario, schedule, chunk, backend)
     # the schedule's fuel with the engine's flywheel counted both ways (what the dynamic
     # model burns along it; dp's own transition cost credits slowing down nothing)

@@ -275,11 +275,14 @@ def schedule_steps(speed_radps: np.ndarray, inp: "StepInputs", time_s: np.ndarra
     return ScheduleSteps(np.ascontiguousarray(speed_radps, float), lo, hi, frac, mapping)
 
 
-def design_constants(batch: DesignBatch, driveline: Driveline
+def design_constants(batch: DesignBatch, driveline: Driveline,
+                     brake_reference_radps: np.ndarray | None = None
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per-design constants (columns :data:`.layout.D`; the units' inertias the batch's),
     total gear ratios i_g i_axle, shape ``(n, gears)``, and each design's kinematics per gear
-    (columns :data:`.layout.K`), shape ``(n, gears, len(K))``."""
+    (columns :data:`.layout.K`), shape ``(n, gears, len(K))``. ``brake_reference_radps`` (n,):
+    the engine speed the service brakes' overspeed counts from, the highest set speed of each
+    design's schedule (default: its own speed, the paper's control). [rad/s]"""
     if getattr(batch, "poly1", None) is not None or getattr(batch, "poly2", None) is not None:
         raise InputError(Problem("loss_models", None, "form",
                                  "the dynamic model has the Wilson loss model only", "polynomial"))
@@ -291,7 +294,8 @@ def design_constants(batch: DesignBatch, driveline: Driveline
     design = pack(D, {
         "D1": batch.displacement1_m3rad, "D2": batch.displacement2_m3rad, **terms,
         "J1": batch.inertia1_kgm2, "J2": batch.inertia2_kgm2,
-        "WDES": batch.engine_speed_radps,
+        "WDES": (batch.engine_speed_radps if brake_reference_radps is None
+                 else brake_reference_radps),
         "MAX1": batch.max_speed1_radps, "MAX2": batch.max_speed2_radps,
     }, rows=len(batch))
     GR = np.ascontiguousarray(batch.gear_ratios * np.asarray(batch.axle_ratio)[:, None])

@@ -11,7 +11,7 @@ from pstopt.errors import InputError, Problem
 from pstopt.simulate.dynamic.inputs import (DynamicScenario, design_constants, engine_curve,
                                             initial_state, schedule_per_interval, schedule_steps,
                                             shared_parameters, step_inputs, time_step_problem)
-from pstopt.simulate.dynamic.layout import A, D, O, P, S, U
+from pstopt.simulate.dynamic.layout import A, O, P, S, U
 from pstopt.simulate.dynamic.loops import kernel, kinetic_np, run_numpy
 from pstopt.simulate.dynamic.results import DynamicRun, results_frame, trace_frame
 from pstopt.simulate.fuel import engine_fuel_table, table_arrays
@@ -101,7 +101,10 @@ def run_dynamic(batch: DesignBatch, scenario: DynamicScenario, params: DynamicPa
         raise InputError(problem)
     dt = float(dt)
     inp = step_inputs(scenario, dt, params.speed_lead_s, params.shift_time_s)
-    design, GR, KIN = design_constants(batch, scenario.driveline)
+    schedule = schedule_per_interval(batch, scenario, engine_speed_schedule)
+    # the service brakes take over from an engine driven above the highest speed its schedule
+    # sets (the design's own speed under the paper's control), not from a falling set speed
+    design, GR, KIN = design_constants(batch, scenario.driveline, schedule.max(1))
     if inp.gear.max() >= GR.shape[1] or inp.gear.min() < 0:
         raise InputError(Problem(scenario.name, None, "gear",
                                  f"the cycle uses gears 1 to {inp.gear.max() + 1}; the designs have "
@@ -109,10 +112,6 @@ def run_dynamic(batch: DesignBatch, scenario: DynamicScenario, params: DynamicPa
     shared = shared_parameters(params, scenario, dt)
     xp, fp = engine_curve(scenario.engine)
     n = len(batch)
-    schedule = schedule_per_interval(batch, scenario, engine_speed_schedule)
-    # the service brakes take over from an engine driven above the highest speed its schedule
-    # sets (the design's own speed under the paper's control), not from a falling set speed
-    design[:, D.WDES] = schedule.max(1)
     wset = schedule_steps(schedule, inp, scenario.time_s, schedule_mapping)
     w_start = wset.speed_radps[:, wset.lo[0]] + wset.frac[0] * (
         wset.speed_radps[:, wset.hi[0]] - wset.speed_radps[:, wset.lo[0]])
