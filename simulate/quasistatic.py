@@ -34,10 +34,13 @@ from pstopt.domain import DesignBatch, DrivelineInertias, Engine, Vehicle
 from pstopt.errors import InputError, Problem
 from pstopt.simulate.cycles import RoadLoad, road_load
 from pstopt.simulate import polynomial
-from pstopt.simulate.fuel import (FuelTable, engine_fuel_table, fuel_rate, fuel_volume,
+from pstopt.simulate.fuel import (FuelTable, engine_fuel_table, fuel_rate,
                                   willans_rate)
 from pstopt.simulate.losses import wilson_local, wilson_terms
 from pstopt.simulate.pointsolve import LOSS_NAMES, make_point_solver
+from pstopt.simulate.results import (PEAK_EFFICIENCY_MIN_POWER_W, CycleTotals, cycle_work_energy_j,
+                                     instant_efficiency, reasons_text)
+from pstopt.simulate.results import results_frame as build_results
 from pstopt.units import BAR_TO_PA, RPM_TO_RADPS
 
 
@@ -70,8 +73,6 @@ REASON_TEXT = {
     "displacement_saturated": "displacement saturated: the cycle cannot be followed",
 }
 #: Per-design energy sums, in the order of the kernel's sum columns. [J] (fuel: [kg])
-#: Instants with less engine power are left out of the peak efficiency (idling noise). [W]
-PEAK_EFFICIENCY_MIN_POWER_W = 1.0e3
 SUMS = ("engine_pos", "engine_neg", "wheel_pos", "wheel_neg", "brake", "fuel_kg") + LOSS_NAMES + (
     "ring_reversed_s",  # time a PST spends beyond its full mechanical point (recirculating)
     "rotating")         # energy into the transmission's rotating parts (net)
@@ -254,8 +255,7 @@ def reduce_points(points: dict, dt: np.ndarray) -> tuple[np.ndarray, np.ndarray,
     ])
     flags = points["flags"]
     first = np.where(flags.any(1), flags.argmax(1), -1)
-    driving = pe > PEAK_EFFICIENCY_MIN_POWER_W
-    efficiency = np.where(driving, pw / np.where(driving, pe, 1.0), 0.0)
+    efficiency = instant_efficiency(pw, pe, otherwise=0.0)
     maxima = np.column_stack([points["dp_pa"].max(1), np.abs(points["speed1_radps"]).max(1),
                               np.abs(points["speed2_radps"]).max(1), efficiency.max(1),
                               points["engine_load_fraction"].max(1)])
@@ -320,44 +320,20 @@ def simulate_batch(batch: DesignBatch, scenario: Scenario, *, backend: str = "au
 
 
 def results_frame(batch, scenario, sums, first, maxima) -> pd.DataFrame:
-    """Assemble the per-design results table from the reduced sums."""
+    """The per-design results table (:func:`pstopt.simulate.results.results_frame`) from the
+    reduced sums (:data:`SUMS`), first flagged steps and maxima of :func:`reduce_points` or the
+    kernel."""
     s = {name: sums[:, k] for k, name in enumerate(SUMS)}
-    kj = 1e-3
-    df = pd.DataFrame({
-        "name": list(batch.names),
-        "architecture": list(batch.architecture),
-        "engine_energy_kj": s["engine_pos"] * kj,
-        "wheel_energy_kj": (s["wheel_pos"] + s["wheel_neg"]) * kj,
-        "wheel_energy_pos_kj": s["wheel_pos"] * kj,
-        "wheel_energy_neg_kj": s["wheel_neg"] * kj,
-        "brake_energy_kj": s["brake"] * kj,
-        "engine_absorbed_kj": -s["engine_neg"] * kj,
-        "fuel_kg": s["fuel_kg"],
-    })
-    df["fuel_l"], df["fuel_l_per_h"] = fuel_volume(df["fuel_kg"].to_numpy(), scenario.engine,
-                                                   scenario.load.dt_s.sum())
-    # The work hydraulics' energy (the cycle's work_power_kw) is part of the engine's; the
-    # transmission's efficiency (Eq. 26) leaves it out.
-    work_kj = float(np.sum(scenario.load.work_power_w * scenario.load.dt_s)) * kj
-    df["efficiency"] = df["wheel_energy_kj"] / (df["engine_energy_kj"] - work_kj)
-    for name in LOSS_NAMES:
-        df[f"loss_{name}_kj"] = s[name] * kj
-    df["ring_reversed_s"] = s["ring_reversed_s"]
-    df["rotating_energy_kj"] = s["rotating"] * kj
-    df["max_dp_bar"] = maxima[:, 0] / BAR_TO_PA
-    df["max_speed1_rpm"] = maxima[:, 1] / RPM_TO_RADPS
-    df["max_speed2_rpm"] = maxima[:, 2] / RPM_TO_RADPS
-    df["peak_efficiency"] = maxima[:, 3]
-    df["max_engine_load"] = maxima[:, 4]
-    times = scenario.load.time_s
-    reasons = []
-    for row in first:  # one short list per design: building result text, not simulating
-        reasons.append([f"{REASON_TEXT[r]} (first at t = {times[k]:.1f} s)"
-                        for r, k in zip(REASONS, row) if k >= 0])
-    df["feasible"] = [not r for r in reasons]
-    df["reasons"] = reasons
-    df["work_energy_kj"] = work_kj
-    return df
+    totals = CycleTotals(
+        engine_pos_j=s["engine_pos"], engine_neg_j=s["engine_neg"], wheel_pos_j=s["wheel_pos"],
+        wheel_neg_j=s["wheel_neg"], brake_j=s["brake"], fuel_kg=s["fuel_kg"],
+        work_j=cycle_work_energy_j(scenario.load), losses_j={name: s[name] for name in LOSS_NAMES},
+        ring_reversed_s=s["ring_reversed_s"], rotating_j=s["rotating"], max_dp_pa=maxima[:, 0],
+        max_speed1_radps=maxima[:, 1], max_speed2_radps=maxima[:, 2],
+        peak_efficiency=maxima[:, 3], max_engine_load=maxima[:, 4])
+    reasons = reasons_text(first, scenario.load.time_s, REASON_TEXT, REASONS)
+    return build_results(batch.names, batch.architecture, totals, reasons, scenario.engine,
+                         float(scenario.load.dt_s.sum()))
 
 
 def trace(batch: DesignBatch, scenario: Scenario, index: int = 0,
@@ -377,7 +353,6 @@ def trace(batch: DesignBatch, scenario: Scenario, index: int = 0,
     speed = np.broadcast_to(np.asarray(arrays["w_e"])[index], (load.steps,))
     pe = pts["engine_power_w"]
     pw = pts["wheel_power_w"] - pts["brake_power_w"]
-    driving = pe > PEAK_EFFICIENCY_MIN_POWER_W
     return pd.DataFrame({
         "time_s": load.time_s,
         "speed_cmd_kmh": load.speed_cmd_kmh,
@@ -390,7 +365,7 @@ def trace(batch: DesignBatch, scenario: Scenario, index: int = 0,
         "engine_power_kw": pe / 1e3,
         "wheel_power_kw": pw / 1e3,
         "unit2_torque_nm": pts["unit2_torque_nm"],
-        "efficiency": np.where(driving, pw / np.where(driving, pe, 1.0), np.nan),
+        "efficiency": instant_efficiency(pw, pe),
         "engine_torque_nm": pts["engine_torque_nm"],
         "fuel_rate_g_per_h": pts["fuel_rate_kgps"] * 3.6e6,
     })

@@ -68,7 +68,11 @@ import pandas as pd
 
 from pstopt.domain import Design, TorqueConverter
 from pstopt.errors import InputError, Problem
-from pstopt.simulate.fuel import fuel_rate, fuel_volume, willans_rate
+from pstopt.simulate.fuel import fuel_rate, willans_rate
+from pstopt.simulate.pointsolve import LOSS_NAMES
+from pstopt.simulate.results import (CycleTotals, cycle_work_energy_j, instant_efficiency,
+                                     reasons_text)
+from pstopt.simulate.results import results_frame as build_results
 from pstopt.units import RPM_TO_RADPS
 
 TC_ARCHITECTURE = "tc-powershift"
@@ -79,8 +83,6 @@ CHUNK = 256
 #: Engine speeds tried, converter speed to high idle, where the governor is raised for the work
 #: hydraulics (:func:`_raised_for_work`; 401: under 5 rpm apart on the paper engine).
 GOVERNOR_GRID_POINTS = 401
-#: Instants with less engine power are left out of the peak efficiency, as in quasistatic. [W]
-PEAK_EFFICIENCY_MIN_POWER_W = 1.0e3
 #: Losses of a tc-powershift design, in the order of :func:`evaluate_points`' ``losses_w``.
 TC_LOSS_NAMES = ("converter", "lockup", "gearbox", "axle")
 REASONS = ("engine_torque_above_curve", "engine_over_high_idle")
@@ -301,8 +303,7 @@ def reduce_points(points: dict, dt: np.ndarray):
     ])
     flags = points["flags"]
     first = np.where(flags.any(1), flags.argmax(1), -1)
-    driving = pe > PEAK_EFFICIENCY_MIN_POWER_W
-    efficiency = np.where(driving, pw / np.where(driving, pe, 1.0), 0.0)
+    efficiency = instant_efficiency(pw, pe, otherwise=0.0)
     maxima = np.column_stack([efficiency.max(1), points["engine_load_fraction"].max(1)])
     return sums, first, maxima
 
@@ -331,46 +332,24 @@ def simulate_tc(batch: TcBatch, scenario, *, chunk: int = CHUNK) -> pd.DataFrame
 
 
 def results_frame(batch: TcBatch, scenario, sums, first, maxima) -> pd.DataFrame:
-    """The per-design results table, columns in the order of the HST/PST one."""
-    from pstopt.simulate.pointsolve import LOSS_NAMES
-
-    kj = 1e-3
+    """The per-design results table (:func:`pstopt.simulate.results.results_frame`) from
+    :func:`reduce_points`' sums: the HST/PST losses and rotating energy 0 (the converter and
+    gearbox inertias are not modelled), the hydraulic maxima NaN, then ``loss_converter_kj`` and
+    ``loss_lockup_kj``; the efficiency without the work hydraulics, as every model's."""
+    n = len(batch)
     engine_pos, engine_neg, wheel_pos, wheel_neg, brake, fuel = sums[:, :6].T
-    losses = dict(zip(TC_LOSS_NAMES, sums[:, 6:].T))
-    df = pd.DataFrame({
-        "name": list(batch.names),
-        "architecture": TC_ARCHITECTURE,
-        "engine_energy_kj": engine_pos * kj,
-        "wheel_energy_kj": (wheel_pos + wheel_neg) * kj,
-        "wheel_energy_pos_kj": wheel_pos * kj,
-        "wheel_energy_neg_kj": wheel_neg * kj,
-        "brake_energy_kj": brake * kj,
-        "engine_absorbed_kj": -engine_neg * kj,
-        "fuel_kg": fuel,
-    })
-    df["fuel_l"], df["fuel_l_per_h"] = fuel_volume(fuel, scenario.engine, dt_total(scenario))
-    df["efficiency"] = df["wheel_energy_kj"] / df["engine_energy_kj"]
-    for name in LOSS_NAMES:
-        df[f"loss_{name}_kj"] = losses.get(name, np.zeros(len(df))) * kj
-    df["loss_converter_kj"] = losses["converter"] * kj
-    df["loss_lockup_kj"] = losses["lockup"] * kj
-    df["ring_reversed_s"] = 0.0
-    df["rotating_energy_kj"] = 0.0   # the converter and gearbox inertias are not modelled
-    df["max_dp_bar"] = np.nan
-    df["max_speed1_rpm"] = np.nan
-    df["max_speed2_rpm"] = np.nan
-    df["peak_efficiency"] = maxima[:, 0]
-    df["max_engine_load"] = maxima[:, 1]
-    times = scenario.load.time_s
-    reasons = [[f"{REASON_TEXT[r]} (first at t = {times[k]:.1f} s)"
-                for r, k in zip(REASONS, row) if k >= 0] for row in first]
-    df["feasible"] = [not r for r in reasons]
-    df["reasons"] = reasons
-    return df
-
-
-def dt_total(scenario) -> float:
-    return float(scenario.load.dt_s.sum())
+    tc_losses = dict(zip(TC_LOSS_NAMES, sums[:, 6:].T))
+    losses = {name: tc_losses.get(name, np.zeros(n)) for name in LOSS_NAMES}
+    losses.update(converter=tc_losses["converter"], lockup=tc_losses["lockup"])
+    totals = CycleTotals(
+        engine_pos_j=engine_pos, engine_neg_j=engine_neg, wheel_pos_j=wheel_pos,
+        wheel_neg_j=wheel_neg, brake_j=brake, fuel_kg=fuel, work_j=cycle_work_energy_j(scenario.load),
+        losses_j=losses, ring_reversed_s=0.0, rotating_j=0.0, max_dp_pa=np.nan,
+        max_speed1_radps=np.nan, max_speed2_radps=np.nan, peak_efficiency=maxima[:, 0],
+        max_engine_load=maxima[:, 1])
+    reasons = reasons_text(first, scenario.load.time_s, REASON_TEXT, REASONS)
+    return build_results(batch.names, TC_ARCHITECTURE, totals, reasons, scenario.engine,
+                         float(scenario.load.dt_s.sum()))
 
 
 def trace(batch: TcBatch, scenario, index: int = 0) -> pd.DataFrame:
@@ -382,7 +361,6 @@ def trace(batch: TcBatch, scenario, index: int = 0) -> pd.DataFrame:
     load = scenario.load
     pe = pts["engine_power_w"]
     pw = pts["wheel_power_w"] - pts["brake_power_w"]
-    driving = pe > PEAK_EFFICIENCY_MIN_POWER_W
     return pd.DataFrame({
         "time_s": load.time_s,
         "speed_cmd_kmh": load.speed_cmd_kmh,
@@ -391,7 +369,7 @@ def trace(batch: TcBatch, scenario, index: int = 0) -> pd.DataFrame:
         "engine_speed_rpm": pts["engine_speed_radps"] / RPM_TO_RADPS,
         "engine_power_kw": pe / 1e3,
         "wheel_power_kw": pw / 1e3,
-        "efficiency": np.where(driving, pw / np.where(driving, pe, 1.0), np.nan),
+        "efficiency": instant_efficiency(pw, pe),
         "engine_torque_nm": pts["engine_torque_nm"],
         "fuel_rate_g_per_h": pts["fuel_rate_kgps"] * 3.6e6,
         "speed_ratio": pts["speed_ratio"],

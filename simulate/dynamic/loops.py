@@ -17,7 +17,8 @@ import numpy as np
 
 from pstopt.simulate import fuel as fuel_module
 from pstopt.simulate.compiled import source_hash
-from pstopt.simulate.dynamic import layout, model
+import pstopt.simulate.dynamic.layout as layout
+import pstopt.simulate.dynamic.model as model
 from pstopt.simulate.dynamic.layout import O, P, S, U
 from pstopt.simulate.dynamic.model import make_model
 
