@@ -32,13 +32,13 @@ import pandas as pd
 
 from pstopt.domain import DesignBatch, DrivelineInertias, Engine, Vehicle
 from pstopt.errors import InputError, Problem
-from pstopt.simulate.cycles import RoadLoad, road_load
+from pstopt.simulate.cycles import RoadLoad, road_load, work_energy_kj
 from pstopt.simulate import polynomial
 from pstopt.simulate.fuel import (FuelTable, engine_fuel_table, fuel_rate,
                                   willans_rate)
 from pstopt.simulate.losses import wilson_local, wilson_terms
 from pstopt.simulate.pointsolve import LOSS_NAMES, make_point_solver
-from pstopt.simulate.results import (PEAK_EFFICIENCY_MIN_POWER_W, CycleTotals, cycle_work_energy_j,
+from pstopt.simulate.results import (PEAK_EFFICIENCY_MIN_POWER_W, CycleTotals,
                                      instant_efficiency, reasons_text)
 from pstopt.simulate.results import results_frame as build_results
 from pstopt.units import BAR_TO_PA, RPM_TO_RADPS
@@ -327,7 +327,7 @@ def results_frame(batch, scenario, sums, first, maxima) -> pd.DataFrame:
     totals = CycleTotals(
         engine_pos_j=s["engine_pos"], engine_neg_j=s["engine_neg"], wheel_pos_j=s["wheel_pos"],
         wheel_neg_j=s["wheel_neg"], brake_j=s["brake"], fuel_kg=s["fuel_kg"],
-        work_j=cycle_work_energy_j(scenario.load), losses_j={name: s[name] for name in LOSS_NAMES},
+        work_j=1e3 * work_energy_kj(scenario.load), losses_j={name: s[name] for name in LOSS_NAMES},
         ring_reversed_s=s["ring_reversed_s"], rotating_j=s["rotating"], max_dp_pa=maxima[:, 0],
         max_speed1_radps=maxima[:, 1], max_speed2_radps=maxima[:, 2],
         peak_efficiency=maxima[:, 3], max_engine_load=maxima[:, 4])

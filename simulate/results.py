@@ -10,8 +10,9 @@ holds the one definition of each quantity:
 * ``engine_energy_kj`` E_CE: the positive part of the engine's brake energy, what it gives to the
   transmission and to the work hydraulics;
 * ``work_energy_kj``: what the work hydraulics took, the integral of the cycle's
-  ``work_power_kw`` over the run (:func:`cycle_work_energy_j` for the quasi-static models; the
-  dynamic model integrates the same power over its time steps);
+  ``work_power_kw`` over the run (:func:`pstopt.simulate.cycles.work_energy_kj`, the sum of
+  P_work dt over the cycle's intervals, for the quasi-static models; the dynamic model
+  integrates the same power over its time steps);
 * ``efficiency``: the transmission's, Eq. (26) with the work hydraulics left out of the engine
   energy, E_CW / (E_CE - E_work), in every model;
 * ``fuel_l_per_h``: the fuel burnt over the **cycle's duration** (its last time less its
@@ -145,9 +146,10 @@ class CycleTotals:
     max_engine_load: np.ndarray
 
 
-def cycle_work_energy_j(load) -> float:
-    """The work hydraulics' energy over a quasi-static cycle, sum of P_work dt. [J]"""
-    return float(np.sum(load.work_power_w * load.dt_s))
+def fuel_columns(fuel_kg, engine: Engine, duration_s: float):
+    """``fuel_l`` [l] (the engine's fuel density) and ``fuel_l_per_h`` [l/h], the litres over
+    the cycle's duration ``duration_s`` [s] (every model's time base)."""
+    return fuel_volume(fuel_kg, engine, duration_s)
 
 
 def instant_efficiency(wheel_power_w, engine_power_w, otherwise=np.nan):
@@ -193,7 +195,7 @@ def results_frame(names, architecture, totals: CycleTotals, reasons: list, engin
         "engine_absorbed_kj": -full(t.engine_neg_j) * kj,
         "fuel_kg": full(t.fuel_kg),
     })
-    df["fuel_l"], df["fuel_l_per_h"] = fuel_volume(df["fuel_kg"].to_numpy(), engine, duration_s)
+    df["fuel_l"], df["fuel_l_per_h"] = fuel_columns(df["fuel_kg"].to_numpy(), engine, duration_s)
     work_kj = full(t.work_j) * kj
     df["efficiency"] = df["wheel_energy_kj"] / (df["engine_energy_kj"] - work_kj)
     for name, values in t.losses_j.items():
@@ -214,5 +216,5 @@ def results_frame(names, architecture, totals: CycleTotals, reasons: list, engin
 
 
 __all__ = ["RESULT_COLUMNS", "CONVERTER_COLUMNS", "DYNAMIC_COLUMNS", "PEAK_EFFICIENCY_MIN_POWER_W",
-           "CycleTotals", "cycle_work_energy_j", "instant_efficiency", "reasons_text",
+           "CycleTotals", "fuel_columns", "instant_efficiency", "reasons_text",
            "result_columns", "results_frame"]

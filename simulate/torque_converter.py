@@ -68,9 +68,10 @@ import pandas as pd
 
 from pstopt.domain import Design, TorqueConverter
 from pstopt.errors import InputError, Problem
+from pstopt.simulate.cycles import work_energy_kj
 from pstopt.simulate.fuel import fuel_rate, willans_rate
 from pstopt.simulate.pointsolve import LOSS_NAMES
-from pstopt.simulate.results import (CycleTotals, cycle_work_energy_j, instant_efficiency,
+from pstopt.simulate.results import (CycleTotals, instant_efficiency,
                                      reasons_text)
 from pstopt.simulate.results import results_frame as build_results
 from pstopt.units import RPM_TO_RADPS
@@ -343,7 +344,7 @@ def results_frame(batch: TcBatch, scenario, sums, first, maxima) -> pd.DataFrame
     losses.update(converter=tc_losses["converter"], lockup=tc_losses["lockup"])
     totals = CycleTotals(
         engine_pos_j=engine_pos, engine_neg_j=engine_neg, wheel_pos_j=wheel_pos,
-        wheel_neg_j=wheel_neg, brake_j=brake, fuel_kg=fuel, work_j=cycle_work_energy_j(scenario.load),
+        wheel_neg_j=wheel_neg, brake_j=brake, fuel_kg=fuel, work_j=1e3 * work_energy_kj(scenario.load),
         losses_j=losses, ring_reversed_s=0.0, rotating_j=0.0, max_dp_pa=np.nan,
         max_speed1_radps=np.nan, max_speed2_radps=np.nan, peak_efficiency=maxima[:, 0],
         max_engine_load=maxima[:, 1])
