@@ -285,11 +285,14 @@ def simulate_batch(batch: DesignBatch, scenario: Scenario, *, backend: str = "au
     Returns
     -------
     pandas.DataFrame
-        Columns ``engine_energy_kj`` (E_CE, positive part of engine brake energy), ``wheel_energy_kj``
+        The columns of :data:`pstopt.simulate.results.RESULT_COLUMNS` (name, unit, meaning), built
+        by :func:`pstopt.simulate.results.results_frame`:
+        ``engine_energy_kj`` (E_CE, positive part of engine brake energy), ``wheel_energy_kj``
         (E_CW, net), ``wheel_energy_pos_kj``, ``wheel_energy_neg_kj``, ``efficiency`` (Eq. 26,
-        fraction), ``brake_energy_kj``, ``fuel_kg`` (from the engine's fuel map where it has
-        one, else its Willans line: :mod:`pstopt.simulate.fuel`), ``fuel_l`` (by the engine's
-        fuel density), ``fuel_l_per_h`` (mean over the cycle), ``loss_<part>_kj``,
+        fraction, without the work hydraulics' ``work_energy_kj``), ``brake_energy_kj``,
+        ``fuel_kg`` (from the engine's fuel map where it has one, else its Willans line:
+        :mod:`pstopt.simulate.fuel`), ``fuel_l`` (by the engine's fuel density),
+        ``fuel_l_per_h`` (mean over the cycle's duration), ``loss_<part>_kj``,
         ``rotating_energy_kj`` (net energy into the rotating parts), ``max_dp_bar``,
         ``max_speed1_rpm``, ``max_speed2_rpm``, ``feasible``, ``reasons`` (list of text).
     """
