@@ -9,13 +9,10 @@ in the cycle table); the sampled values are checked against
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pandas as pd
 
 from pstopt.catalog.schemas import SEGMENT_COLUMNS
-from pstopt.errors import InputError
 
 
 def sample_points(points, time_s: np.ndarray) -> np.ndarray:
@@ -53,16 +50,3 @@ def cycle_table(data: dict) -> pd.DataFrame:
     if "gear" in df:
         df["gear"] = df["gear"].round().astype(int)
     return df
-
-
-def sample_segments(path: str | Path) -> pd.DataFrame:
-    """Read, validate and sample a ``*.segments.toml`` file into a cycle table.
-
-    Raises :class:`InputError` listing every problem (file, line, key).
-    """
-    from pstopt.catalog.validate import read_item
-
-    data, problems = read_item("segments", Path(path))
-    if problems:
-        raise InputError(problems)
-    return cycle_table(data)

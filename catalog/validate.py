@@ -29,7 +29,8 @@ import pandera.pandas as pa
 
 from pstopt.catalog import schemas
 from pstopt.catalog.schemas import CycleTable, EngineCurveTable, Key, TomlSpec, UnitsTable
-from pstopt.errors import Problem
+from pstopt.catalog.segments import cycle_table, sample
+from pstopt.errors import InputError, Problem
 
 # Kinds of catalogue items kept one per file: kind -> (folder, file name ending, what one is
 # called), in checking order.
@@ -452,8 +453,6 @@ def read_item(kind: str, path: Path, references: References | None = None,
 def _segments_sampled(path: Path, data: dict) -> list[Problem]:
     """The values of a segments file as sampled, checked against the cycle table's rules and
     reported at their column's key (one problem per column and check)."""
-    from pstopt.catalog.segments import sample
-
     lines = key_lines(path.read_text(encoding="utf-8-sig"))
     table = sample(data)
     _, found = validate_frame(str(path), table, CycleTable)
@@ -710,3 +709,14 @@ def read_catalog(root: str | Path) -> CatalogContents:
         contents.problems += problems
         contents.control = settings or {}
     return contents
+
+
+def sample_segments(path: str | Path) -> pd.DataFrame:
+    """Read, validate and sample a ``*.segments.toml`` file into a cycle table.
+
+    Raises :class:`InputError` listing every problem (file, line, key).
+    """
+    data, problems = read_item("segments", Path(path))
+    if problems:
+        raise InputError(problems)
+    return cycle_table(data)

@@ -26,7 +26,7 @@ from hypothesis import given, settings, strategies as st
 from numpy.testing import assert_allclose, assert_array_equal
 
 from pstopt.catalog import load_catalog
-from pstopt.catalog.segments import sample_segments
+from pstopt.catalog.validate import sample_segments
 from pstopt.catalog.validate import read_catalog
 from pstopt.cli import main
 from pstopt.errors import InputError

@@ -11,7 +11,7 @@ from numpy.testing import assert_allclose
 
 from pstopt.catalog import load_catalog
 from pstopt.simulate.batch import batch_from_designs
-from pstopt.catalog.segments import sample_segments
+from pstopt.catalog.validate import sample_segments
 from pstopt.simulate.cycles import wheel_energy_kj
 from pstopt.simulate.losses import unit_efficiency, wilson_losses
 from pstopt.simulate.quasistatic import (LOSS_NAMES, Scenario, design_arrays, evaluate_points,
