@@ -14,26 +14,7 @@ import time
 import numpy as np
 import pandas as pd
 
-from pstopt.studies.space import Space, decode, evaluate
-
-
-def grid_axes(space: Space, arch: str) -> dict[str, np.ndarray]:
-    """The values of each coordinate on the grid: choice indices or positions."""
-    axes = {}
-    for p in space.params(arch):
-        if p.kind == "choice":
-            axes[p.name] = np.arange(len(p.choices))
-        else:
-            var = space.variable(p.name[2:])
-            m = var.grid or space.spec.grid_points
-            axes[p.name] = np.linspace(0.0, 1.0, m) if m > 1 else np.array([0.5])
-    return axes
-
-
-def grid_size(space: Space) -> dict[str, int]:
-    """Grid points per architecture (before the norms' rejections)."""
-    return {a: int(np.prod([len(v) for v in grid_axes(space, a).values()]))
-            for a in space.spec.architectures}
+from pstopt.studies.space import Space, decode, evaluate, grid_axes, grid_size
 
 
 def iter_grid(space: Space, *, chunk: int = 20_000, backend: str = "auto", progress=None,

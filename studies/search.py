@@ -550,7 +550,7 @@ def _proportional(n: int, weights: dict, low: dict, high: dict) -> dict[str, int
 def space_sizes(space: Space) -> dict[str, int]:
     """The size of each architecture's space: its grid points (every choice times the grid
     positions of each free ratio, what ``pstopt study grid`` enumerates)."""
-    from pstopt.studies.grid import grid_size
+    from pstopt.studies.space import grid_size
 
     if two_level(space.spec):
         return {a: len(space_cells(space, a)) for a in space.spec.architectures}

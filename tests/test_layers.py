@@ -145,3 +145,78 @@ def test_checker_catches_a_forbidden_import(module, source, is_package, bad):
     assert violations(allowed) == []
     found = violations({**allowed, module: (source, is_package)})
     assert len(found) == 1 and found[0].startswith(bad), found
+
+
+#: Import circles known on main (a087ea5) inside simulate/, which issue 17's other branches
+#: (the engine model and the point evaluator) remove; the lead empties this list after merging
+#: them. Each entry is one circle: the set of its modules.
+KNOWN_CIRCLES = (
+    frozenset({"pstopt.simulate.kernel", "pstopt.simulate.quasistatic"}),
+    frozenset({"pstopt.simulate.control", "pstopt.simulate.designs"}),
+)
+
+
+def import_graph(sources: dict[str, tuple[str, bool]]) -> dict[str, set[str]]:
+    """Module -> the project modules it imports (anywhere in the file, itself left out)."""
+    known = set(sources)
+    return {module: {t for t in imports(module, source, is_package, known)
+                     if t in known and t != module}
+            for module, (source, is_package) in sources.items()}
+
+
+def circles(graph: dict[str, set[str]]) -> list[frozenset[str]]:
+    """The import circles of a graph: its strongly connected components of two modules or more
+    (Tarjan's algorithm, iterative)."""
+    index, low, on_stack, stack, found = {}, {}, set(), [], []
+    for root in sorted(graph):
+        if root in index:
+            continue
+        work = [(root, iter(sorted(graph[root])))]
+        index[root] = low[root] = len(index)
+        stack.append(root)
+        on_stack.add(root)
+        while work:
+            node, targets = work[-1]
+            target = next(targets, None)
+            if target is not None:
+                if target not in index:
+                    index[target] = low[target] = len(index)
+                    stack.append(target)
+                    on_stack.add(target)
+                    work.append((target, iter(sorted(graph[target]))))
+                elif target in on_stack:
+                    low[node] = min(low[node], index[target])
+                continue
+            work.pop()
+            if work:
+                low[work[-1][0]] = min(low[work[-1][0]], low[node])
+            if low[node] == index[node]:
+                component = set()
+                while True:
+                    member = stack.pop()
+                    on_stack.discard(member)
+                    component.add(member)
+                    if member == node:
+                        break
+                if len(component) > 1:
+                    found.append(frozenset(component))
+    return found
+
+
+def test_circle_finder_finds_a_circle_through_a_function_level_import():
+    sources = {"pstopt.studies.a": ("from pstopt.studies import b\n", False),
+               "pstopt.studies.b": ("def f():\n    from pstopt.studies.c import x\n", False),
+               "pstopt.studies.c": ("import pstopt.studies.a\n", False),
+               "pstopt.studies.d": ("from pstopt.studies import a\n", False)}
+    assert circles(import_graph(sources)) == [
+        frozenset({"pstopt.studies.a", "pstopt.studies.b", "pstopt.studies.c"})]
+    del sources["pstopt.studies.c"]
+    assert circles(import_graph(sources)) == []
+
+
+def test_no_import_circle_between_project_modules():
+    sources = {m: (path.read_text(), is_package) for m, (path, is_package)
+               in project_sources().items()}
+    found = [c for c in circles(import_graph(sources)) if c not in KNOWN_CIRCLES]
+    assert not found, "import circles (imports inside functions counted):\n" + "\n".join(
+        " <-> ".join(sorted(c)) for c in found)
