@@ -328,7 +328,7 @@ def _is_split(rows: pd.DataFrame) -> np.ndarray:
 def _teeth_text(rows: pd.DataFrame, ratio: str) -> list[str]:
     """``"z_S/z_P/z_R"`` of the planetary of ``ratio`` per row ("" without one, or where a
     results folder written before those columns lacks them)."""
-    from pstopt.studies.space import TEETH_COLUMNS
+    from pstopt.sizing.teeth import TEETH_COLUMNS
 
     cols = [rows[c] if c in rows else pd.Series(np.nan, index=rows.index)
             for c in TEETH_COLUMNS[ratio]]

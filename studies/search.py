@@ -805,7 +805,8 @@ def designs_frame(spec: StudySpec, storage_url: str) -> pd.DataFrame:
     from optuna.trial import TrialState
 
     from pstopt.studies import inner
-    from pstopt.studies.space import DESIGN_COLUMNS, teeth_of_ratio
+    from pstopt.sizing.teeth import teeth_of_ratio
+    from pstopt.studies.space import DESIGN_COLUMNS
 
     _quiet()
     if not two_level(spec):
@@ -840,7 +841,7 @@ def designs_frame(spec: StudySpec, storage_url: str) -> pd.DataFrame:
                     if inner.DESIGN_PREFIX + c in pop:
                         frame[c] = pop[inner.DESIGN_PREFIX + c]
                 if any(inner.DESIGN_PREFIX + c not in pop for c in OPTIONAL_COLUMNS):
-                    for c, v in teeth_of_ratio(space, frame["topology"],
+                    for c, v in teeth_of_ratio(space.teeth, frame["topology"],
                                                frame["planetary_ratio_2"],
                                                "planetary_ratio_2").items():
                         frame[c] = v

@@ -37,7 +37,7 @@ returning the value, whether its interval was empty and the rules that bind it; 
 names the first empty one. The general decoder's look-ahead questions (does some candidate
 i_o leave every split ratio an interval?) are answered by the compiled norms
 (:func:`pstopt.sizing.general.fits`) on the shaft coefficients of the tooth-set candidates,
-solved once per space (:class:`ShaftTables`); ``decode(..., backend="numpy")`` answers them
+solved once per space (:class:`pstopt.sizing.shafts.ShaftTables`); ``decode(..., backend="numpy")`` answers them
 with the numpy norms instead (the reference: the same designs, bit for bit, tested).
 
 A combination whose interval is still empty (an unbuildable topology, bounds that cut a norm
@@ -57,7 +57,9 @@ from pstopt.errors import InputError, Problem
 from pstopt.kinematics import on_planetary
 from pstopt.sizing import general, intervals
 from pstopt.sizing.loads import gear_torques, load_scenarios
-from pstopt.sizing.planetary import DEFAULT_RATIO_TOLERANCE, tooth_sets
+from pstopt.sizing.planetary import DEFAULT_RATIO_TOLERANCE
+from pstopt.sizing.shafts import ShaftTables
+from pstopt.sizing.teeth import ALL_TEETH, ToothTable, teeth_at, tooth_table
 from pstopt.studies.study import OBJECTIVES, StudySpec, Variable, check_references
 from pstopt.units import RPM_TO_RADPS
 
@@ -67,13 +69,6 @@ CONTINUOUS = ("axle_ratio", "engine_speed_rpm", "gear_ratio_1", "gear_ratio_2", 
               "planetary_ratio_2", "split_ratio_1", "split_ratio_2")
 #: The ratio variables an architecture may use (NaN in a design that does not).
 RATIO_VARIABLES = ("planetary_ratio", "planetary_ratio_2", "split_ratio_1", "split_ratio_2")
-
-#: The tooth counts z_S, z_P, z_R [-] of the planetary of each planetary ratio variable (NaN
-#: in a design without that planetary); both planetaries take their sets from the design's
-#: topology table (:attr:`Space.teeth`).
-TEETH_COLUMNS = {"planetary_ratio": ("sun_teeth", "planet_teeth", "ring_teeth"),
-                 "planetary_ratio_2": ("sun_teeth_2", "planet_teeth_2", "ring_teeth_2")}
-ALL_TEETH = tuple(c for cols in TEETH_COLUMNS.values() for c in cols)
 
 #: Columns of a decoded design table that describe the design (``trials.csv`` order).
 DESIGN_COLUMNS = ("architecture", "family", "unit1", "unit2", "gear_ratio_1", "gear_ratio_2",
@@ -101,101 +96,6 @@ class Param:
     name: str
     kind: str                    # "choice" or "position"
     choices: tuple = ()
-
-
-@dataclass(frozen=True)
-class ToothTable:
-    """Buildable tooth sets of one topology, sorted by the planetary ratio they give."""
-
-    planetary_ratio: np.ndarray   # i_o [-], increasing, unique
-    sun: np.ndarray               # z_S [-]
-    planet: np.ndarray            # z_P [-]
-    ring: np.ndarray              # z_R [-]
-
-
-def tooth_table(rules: dict, topology: str) -> ToothTable:
-    """The distinct buildable planetary ratios of a topology, fewest ring teeth on ties."""
-    sets = tooth_sets(rules)
-    triples = np.unique(np.column_stack([sets.sun, sets.planet, sets.ring]), axis=0)
-    sun, planet, ring = triples.T
-    i_o = ring / sun if topology == "sun-on-s" else sun / ring
-    order = np.lexsort((ring, i_o))
-    i_o, sun, planet, ring = i_o[order], sun[order], planet[order], ring[order]
-    keep = np.r_[True, np.diff(i_o) > 1e-12]
-    return ToothTable(i_o[keep], sun[keep], planet[keep], ring[keep])
-
-
-#: Shaft coefficient systems solved at once when a table of :class:`ShaftTables` grows
-#: (bounded memory: each is an 8 x 8 system for two planetaries).
-SHAFT_SOLVE_BLOCK = 16384
-
-
-class ShaftTables:
-    """Both units' shaft coefficients (:func:`pstopt.sizing.general.coefficient_table`) of the
-    tooth-set candidates the general decoder judges, solved once per space.
-
-    Every planetary ratio the decoder tries is an entry of a topology's tooth table (or a
-    look-ahead sample of one), so the same candidate lists come back call after call; a table
-    is kept per architecture and candidate list (its values, exactly), with one row per value
-    of the other planetary's ratio (a compound's first i_o, fixed per design; one row when
-    there is none), added as new values come. Bounded by the tooth tables: at most one row
-    per entry of a table (a compound: about 1 200 x 1 200 x 32 bytes, 45 MB, per topology;
-    110 MiB allocated for both of the architectures study's, measured, growth margin included).
-    The coefficients are those of :func:`~pstopt.sizing.general.unit_shaft_coefficients` for
-    the same ratios, bit for bit (one linear solve per distinct set of ratios). Not pickled.
-    """
-
-    def __init__(self):
-        self.tables = {}
-
-    def __getstate__(self):
-        return {"tables": {}}
-
-    def rows(self, arch_name: str, norms, candidates: dict, fixed: str | None = None,
-             values=None):
-        """``(coefficients, row)``: coefficients of shape (rows, K, layouts, 4) for the
-        candidates (``candidates``: ratio name to values, shape (K,)) with ratio ``fixed`` at
-        each of ``values`` (shape (P,)), and the row of each value (shape (P,); without
-        ``fixed``: one row, row 0)."""
-        key = (arch_name, fixed, tuple((k, np.asarray(v, float).tobytes())
-                                       for k, v in sorted(candidates.items())))
-        table = self.tables.get(key)
-        if fixed is None:
-            if table is None:
-                coef = general.coefficient_table(norms, candidates)
-                table = self.tables[key] = coef.reshape((1, -1) + coef.shape[-2:])
-            return table, np.zeros(0 if values is None else len(values), int)
-        if table is None:
-            k = len(next(iter(candidates.values())))
-            table = self.tables[key] = {"values": np.zeros(0), "slots": np.zeros(0, int),
-                                        "rows": np.empty((0, k, len(norms.layouts), 4)),
-                                        "count": 0}
-        wanted, inverse = np.unique(np.asarray(values, float), return_inverse=True)
-        pos = np.searchsorted(table["values"], wanted)
-        known = table["values"][np.minimum(pos, len(table["values"]) - 1)] == wanted \
-            if len(table["values"]) else np.zeros(len(wanted), bool)
-        new = wanted[~known]
-        if len(new):
-            k = table["rows"].shape[1]
-            block = max(1, SHAFT_SOLVE_BLOCK // max(k, 1))
-            coef = np.concatenate([general.coefficient_table(
-                norms, {fixed: new[i:i + block, None],
-                        **{name: np.asarray(c, float)[None, :] for name, c in candidates.items()}})
-                for i in range(0, len(new), block)])       # blocks of systems, not designs
-            count = table["count"]
-            if count + len(new) > len(table["rows"]):          # grow by half at least
-                grown = np.empty((max(count + len(new), len(table["rows"]) * 3 // 2),)
-                                 + table["rows"].shape[1:])
-                grown[:count] = table["rows"][:count]
-                table["rows"] = grown
-            table["rows"][count:count + len(new)] = coef
-            table["count"] = count + len(new)
-            allv = np.concatenate([table["values"], new])
-            slots = np.concatenate([table["slots"], count + np.arange(len(new))])
-            order = np.argsort(allv, kind="stable")
-            table["values"], table["slots"] = allv[order], slots[order]
-            pos = np.searchsorted(table["values"], wanted)
-        return table["rows"][:table["count"]], table["slots"][pos][inverse.ravel()]
 
 
 @dataclass
@@ -576,46 +476,6 @@ def _decode_hst(space: Space, units: _Units, coords: dict) -> _Decoded:
                     "Unit 1: displacement below Eq. (5)")
 
 
-def _teeth_at(space: Space, topologies, topology, k, ratio: str) -> dict:
-    """The tooth columns of the planetary of ``ratio`` (:data:`TEETH_COLUMNS`): per design,
-    the set at index ``k`` of its topology's table (:class:`ToothTable`), whose ratio is the
-    design's i_o of that planetary; NaN where the table is empty. Every planetary's teeth are
-    taken this way."""
-    names = TEETH_COLUMNS[ratio]
-    out = {col: np.full(len(topology), np.nan) for col in names}
-    k = np.asarray(k, int)
-    for t, name in enumerate(topologies):
-        mine = topology == t
-        table = space.teeth[name]
-        if not len(table.planetary_ratio) or not mine.any():
-            continue
-        at = np.clip(k[mine], 0, len(table.planetary_ratio) - 1)
-        for col, arr in zip(names, (table.sun, table.planet, table.ring)):
-            out[col][mine] = arr[at]
-    return out
-
-
-def teeth_of_ratio(space: Space, topology, values, ratio: str) -> dict:
-    """The tooth columns of the planetary of ``ratio`` for designs of topologies ``topology``
-    (names, shape (n,)) whose i_o of it is ``values``: the set :func:`_teeth_at` gives for
-    the table entry equal to the value (as every decoded i_o is), NaN where none is. For
-    designs stored without those columns (a store written before they were)."""
-    names = list(space.teeth)
-    topology = np.asarray(topology, dtype=object)
-    values = np.asarray(values, float)
-    which, k = np.full(len(values), -1), np.zeros(len(values), int)
-    found = np.zeros(len(values), bool)
-    for t, name in enumerate(names):
-        mine = topology == name
-        ratios = space.teeth[name].planetary_ratio
-        if not mine.any() or not len(ratios):
-            continue
-        at = np.clip(np.searchsorted(ratios, values[mine]), 0, len(ratios) - 1)
-        which[mine], k[mine], found[mine] = t, at, ratios[at] == values[mine]
-    out = _teeth_at(space, names, which, k, ratio)
-    return {col: np.where(found, v, np.nan) for col, v in out.items()}
-
-
 def _tooth_sets(space: Space, topologies, topology, u, lo, hi):
     """The buildable tooth set of each design's topology at position ``u`` among those in [lo, hi].
 
@@ -646,7 +506,7 @@ def _tooth_sets(space: Space, topologies, topology, u, lo, hi):
         value[mine] = ratios[k]
         ok[mine] = good[mine] & (ratios[k] >= floor[mine] * (1 - 1e-9))
         index[mine] = k
-    return value, ok, _teeth_at(space, topologies, topology, index, "planetary_ratio")
+    return value, ok, teeth_at(space.teeth, topologies, topology, index, "planetary_ratio")
 
 
 def _pst_gears(space: Space, coords: dict, axle: _Placed, w_e, step_lo, step_hi,
@@ -1287,7 +1147,7 @@ def _decode_general(space: Space, arch, units: _Units, coords: dict, topologies,
                              label=f"{p} (buildable tooth set of the topology leaving every "
                                    "split ratio inside its norms)"))
         planetary[p] = np.where(np.isfinite(chosen), chosen, 1.0)
-        columns.update(_teeth_at(space, topologies, topology, k, p))   # k: into the table
+        columns.update(teeth_at(space.teeth, topologies, topology, k, p))   # k: into the table
     bounds = ctx.split_bounds(planetary, gears) if use_norms else {}
     for ratio in ("split_ratio_1", "split_ratio_2"):
         if ratio not in arch.ratio_variables:

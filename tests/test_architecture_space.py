@@ -288,7 +288,7 @@ def test_the_compound_second_planetary_has_its_own_buildable_teeth(space):
     teeth of a stored i_o (``teeth_of_ratio``, for stores without the columns) are those
     decoded."""
     from pstopt.sizing.planetary import tooth_sets
-    from pstopt.studies.space import teeth_of_ratio
+    from pstopt.sizing.teeth import teeth_of_ratio
 
     d = _decoded(space, "cpd-two-ring", 96, seed=23)
     d = d[d["norm_violation"] <= 0]
@@ -306,7 +306,7 @@ def test_the_compound_second_planetary_has_its_own_buildable_teeth(space):
         np.testing.assert_array_equal(built, d[col].to_numpy())      # exactly, not within tol
         np.testing.assert_array_less(0.2 * (1 - 1e-12), d[col].to_numpy())  # study bounds
         np.testing.assert_array_less(d[col].to_numpy(), 6.0 * (1 + 1e-12))
-        again = teeth_of_ratio(space, d["topology"], d[col], col)
+        again = teeth_of_ratio(space.teeth, d["topology"], d[col], col)
         for c in (s, p, r):
             np.testing.assert_array_equal(again[c], d[c].to_numpy())
     assert (d["planetary_ratio_2"] != d["planetary_ratio"]).mean() > 0.5
@@ -385,7 +385,7 @@ def test_design_batch_of_every_architecture_simulates(space, name):
 def _norm_inputs(rng, arch, m, k):
     """m random designs (units, gears, engine speeds, some at the edges: no gear, an infinite
     one) and k candidate planetary ratios (tooth-table values and 1.0)."""
-    from pstopt.studies.space import tooth_table
+    from pstopt.sizing.teeth import tooth_table
 
     k1, k2 = rng.integers(0, len(D), m), rng.integers(0, len(D), m)
     disp, nmax = np.stack([D[k1], D[k2]], 1), np.stack([NMAX[k1], NMAX[k2]], 1)
@@ -491,7 +491,8 @@ def test_compiled_fits_are_the_numpy_norms(name, mechanical_point, bounds_at):
 def test_shaft_tables_give_the_solved_coefficients():
     """A space's ShaftTables row for a value, grown value by value over calls (repeats,
     new values, in any order), is coefficient_table of that value with the candidates."""
-    from pstopt.studies.space import ShaftTables, tooth_table
+    from pstopt.sizing.shafts import ShaftTables
+    from pstopt.sizing.teeth import tooth_table
 
     arch = CAT.architecture("cpd-two-ring")
     norms = general.split_norms(arch, VEHICLE, TORQUES)
