@@ -32,7 +32,7 @@ def fuel_control_table(space, designs: pd.DataFrame | None = None,
     from pstopt.simulate.batch import batch_from_designs
     from pstopt.simulate.control import ControlSettings, run_control
     from pstopt.simulate.designs import simulate_designs
-    from pstopt.studies.space import design_batch
+    from pstopt.studies.scoring import design_batch
 
     catalog = space.catalog
     settings = ControlSettings.of(catalog)       # the study catalogue's control.toml

@@ -9,7 +9,7 @@ the dynamic model (paper Section 4), with the dynamic model's verdict on each; t
 the search (against the grid's optimum when a grid folder is given); the units the norms rule
 out; the data sources and models.
 
-Every design is scored by the study's own path (:func:`pstopt.studies.space.evaluate`: weighted
+Every design is scored by the study's own path (:func:`pstopt.studies.scoring.evaluate`: weighted
 sums over the study's cycles, unit cost, constraints), the paper's designs included, so the
 report's numbers are the study's. :func:`load_report_data` scores once; the sections only read.
 Figures are PNG files beside ``report.md`` and embedded as base64 in ``index.html``.
@@ -76,11 +76,11 @@ class Section:
 def score_paper_designs(space) -> pd.DataFrame:
     """The paper's designs of the study's catalogue, scored as the study scores its trials.
 
-    :func:`~pstopt.studies.space.evaluate` on the study's cycles and weights (in the space
+    :func:`~pstopt.studies.scoring.evaluate` on the study's cycles and weights (in the space
     extended with their units); rows in the layout of ``trials.csv`` plus ``name`` (designs
     missing from the catalogue are left out).
     """
-    from pstopt.studies.space import designs_frame, evaluate
+    from pstopt.studies.scoring import designs_frame, evaluate
 
     catalog = space.catalog
     designs = [catalog.design(n) for n in PAPER_DESIGNS if n in catalog.names("designs")]
@@ -92,9 +92,9 @@ def score_paper_designs(space) -> pd.DataFrame:
 
 def rescore(space, rows: pd.DataFrame) -> pd.DataFrame:
     """Result rows (decoded design columns, e.g. from ``trials.csv``) scored again by
-    :func:`~pstopt.studies.space.evaluate`, for what a results folder does not store (the losses
+    :func:`~pstopt.studies.scoring.evaluate`, for what a results folder does not store (the losses
     by component). Index 0..n-1."""
-    from pstopt.studies.space import evaluate
+    from pstopt.studies.scoring import evaluate
 
     designs = rows.reset_index(drop=True)
     designs["norm_violation"] = 0.0
@@ -106,7 +106,7 @@ def dynamic_run(space, rows: pd.DataFrame, labels: list[str], cycle_name: str):
     """``rows`` through the dynamic model (``simulate/dynamic/``, paper Section 4) on one
     cycle, every design traced; its ``results`` say which follow the cycle within the limits."""
     from pstopt.simulate.dynamic import DynamicScenario, run_dynamic
-    from pstopt.studies.space import design_batch
+    from pstopt.studies.scoring import design_batch
 
     scenario = DynamicScenario.build(space.catalog.cycle(space.spec.locate(cycle_name, ".csv")),
                                      space.vehicle,
@@ -560,7 +560,7 @@ def dynamic_table(data: ReportData) -> pd.DataFrame:
 def traces_section(data: ReportData) -> Section:
     """Quasi-static and dynamic traces of paper-pst and the front's best designs."""
     from pstopt.simulate.quasistatic import trace
-    from pstopt.studies.space import design_batch
+    from pstopt.studies.scoring import design_batch
 
     s = Section("Time traces of the best designs")
     if not len(data.traced):

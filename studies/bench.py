@@ -364,7 +364,8 @@ def warm_up(spec) -> float:
     """Compile the scoring kernel (a few designs of the study's first architecture) before
     anything is timed, so that neither the search nor the grid pays for it; returns the
     seconds it took (numba compiles once per process; the numpy path needs nothing)."""
-    from pstopt.studies.space import Space, decode, evaluate
+    from pstopt.studies.scoring import evaluate
+    from pstopt.studies.space import Space, decode
 
     t0 = time.perf_counter()
     space = Space.build(spec)

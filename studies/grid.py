@@ -14,7 +14,8 @@ import time
 import numpy as np
 import pandas as pd
 
-from pstopt.studies.space import Space, decode, evaluate, grid_axes, grid_size
+from pstopt.studies.scoring import evaluate
+from pstopt.studies.space import Space, decode, grid_axes, grid_size
 
 
 def iter_grid(space: Space, *, chunk: int = 20_000, backend: str = "auto", progress=None,

@@ -9,7 +9,7 @@ cell's free ratios (positions in [0, 1] inside the norm intervals, :mod:`pstopt.
 
 Every cell of a batch evolves its own population with its own random stream (so a cell's result
 depends only on its cell and seed, not on the batch it ran in), but each generation of all cells
-is decoded and simulated as one vectorised batch (:func:`pstopt.studies.space.evaluate`):
+is decoded and simulated as one vectorised batch (:func:`pstopt.studies.scoring.evaluate`):
 thousands of designs per call. The strategy is DE/current-to-best/1/bin (Storn & Price 1997,
 J. Global Optim. 11:341) with positions clipped to [0, 1] (the norm-bound optima lie on the
 bounds; trial vectors beyond them land exactly there), initialised by a scrambled Sobol
@@ -26,7 +26,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from pstopt.studies.space import Space, decode, evaluate
+from pstopt.studies.scoring import evaluate
+from pstopt.studies.space import Space, decode
 from pstopt.studies.study import OBJECTIVES
 
 #: Population per free ratio (population = this x dimensions, at least :data:`MIN_POPULATION`);

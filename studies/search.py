@@ -47,7 +47,8 @@ import pandas as pd
 
 from pstopt.studies import inner
 from pstopt.studies import storage as st
-from pstopt.studies.space import SEED_LABEL, Space, decode, evaluate
+from pstopt.studies.scoring import evaluate
+from pstopt.studies.space import SEED_LABEL, Space, decode
 from pstopt.studies.study import StudySpec, parse_study
 
 #: Results stored on each trial (``user_attrs["design"]``) and written to ``trials.csv``.

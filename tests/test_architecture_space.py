@@ -367,7 +367,7 @@ def test_paper_architectures_decode_as_before(space):
 def test_design_batch_of_every_architecture_simulates(space, name):
     """Decoded designs of the general architectures go through design_batch and the
     quasi-static engine: the batch carries each design's architecture and ratios."""
-    from pstopt.studies.space import design_batch, evaluate
+    from pstopt.studies.scoring import design_batch, evaluate
 
     d = _decoded(space, name, 12, seed=5)
     d = d[d["norm_violation"] <= 0].reset_index(drop=True)

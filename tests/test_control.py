@@ -407,7 +407,8 @@ def test_a_study_scores_its_designs_under_its_control():
     study's evaluate, burn no more than under the paper's control (a constant speed is one of
     best-speed's choices) and run the engine slower on the cycle; a bad value is one line."""
     from pstopt.errors import InputError
-    from pstopt.studies.space import Space, decode, evaluate
+    from pstopt.studies.scoring import evaluate
+    from pstopt.studies.space import Space, decode
     from pstopt.studies.study import STUDIES_DIR, parse_study
 
     path = STUDIES_DIR / "small-pst.toml"

@@ -24,7 +24,8 @@ from pstopt.simulate.batch import batch_from_designs
 from pstopt.simulate.quasistatic import Scenario, simulate_batch
 from pstopt.studies import results, search
 from pstopt.studies.grid import grid_size, run_grid
-from pstopt.studies.space import Space, decode, evaluate
+from pstopt.studies.scoring import evaluate
+from pstopt.studies.space import Space, decode
 from pstopt.studies.study import STUDIES_DIR, load_study, parse_study
 
 SMALL = STUDIES_DIR / "small-pst.toml"
@@ -975,7 +976,7 @@ def test_a_study_scores_with_its_own_catalogues_control_settings(catalog_copy):
     control.toml: candidate speeds 450 rpm apart instead of 50 give other fuel (the coarser grid
     burns at least as much), and exactly what run_control gives with those settings."""
     from pstopt.simulate.control import ControlSettings, run_control
-    from pstopt.studies.space import design_batch
+    from pstopt.studies.scoring import design_batch
 
     path = catalog_copy / "control.toml"
     path.write_text(path.read_text().replace("speed_step_rpm = 50.0", "speed_step_rpm = 450.0"))
