@@ -32,8 +32,8 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
+from pstopt.sizing.decode import DESIGN_COLUMNS
 from pstopt.studies.results import pareto_front
-from pstopt.studies.space import DESIGN_COLUMNS
 from pstopt.studies.study import OBJECTIVES
 
 #: The paper's designs in the catalogue, marked on the front and compared against.

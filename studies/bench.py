@@ -20,7 +20,8 @@ def feasible_pst_designs(catalog, n: int, seed: int, study: str = "paper-wheel-l
     import numpy as np
     import pandas as pd
 
-    from pstopt.studies.space import Space, decode
+    from pstopt.sizing.decode import decode
+    from pstopt.studies.space import Space
     from pstopt.studies.study import load_study
 
     space = Space.build(load_study(study), catalog)
@@ -325,7 +326,8 @@ def measure_decode(study: str, n: int = 2000, seed: int = 0, repeats: int = 3) -
     on ``NUMBA_NUM_THREADS`` threads: the decoder's are sequential). ``reference``: the numpy
     reference (``decode(..., backend="numpy")``), once, on ``n // 4`` designs."""
     from pstopt.catalog import load_catalog
-    from pstopt.studies.space import Space, decode
+    from pstopt.sizing.decode import decode
+    from pstopt.studies.space import Space
 
     spec = load_study_spec(study)
     catalog = load_catalog(spec.catalog)
@@ -365,7 +367,8 @@ def warm_up(spec) -> float:
     anything is timed, so that neither the search nor the grid pays for it; returns the
     seconds it took (numba compiles once per process; the numpy path needs nothing)."""
     from pstopt.studies.scoring import evaluate
-    from pstopt.studies.space import Space, decode
+    from pstopt.sizing.decode import decode
+    from pstopt.studies.space import Space
 
     t0 = time.perf_counter()
     space = Space.build(spec)

@@ -14,8 +14,9 @@ import time
 import numpy as np
 import pandas as pd
 
+from pstopt.sizing.decode import decode
 from pstopt.studies.scoring import evaluate
-from pstopt.studies.space import Space, decode, grid_axes, grid_size
+from pstopt.studies.space import Space, grid_axes, grid_size
 
 
 def iter_grid(space: Space, *, chunk: int = 20_000, backend: str = "auto", progress=None,

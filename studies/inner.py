@@ -26,8 +26,9 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from pstopt.sizing.decode import decode
 from pstopt.studies.scoring import evaluate
-from pstopt.studies.space import Space, decode
+from pstopt.studies.space import Space
 from pstopt.studies.study import OBJECTIVES
 
 #: Population per free ratio (population = this x dimensions, at least :data:`MIN_POPULATION`);

@@ -15,8 +15,9 @@ import numpy as np
 import pandas as pd
 
 from pstopt.domain import DesignBatch
+from pstopt.sizing.decode import DESIGN_COLUMNS, RATIO_VARIABLES
 from pstopt.sizing.teeth import ALL_TEETH
-from pstopt.studies.space import DESIGN_COLUMNS, RATIO_VARIABLES, Space
+from pstopt.studies.space import Space
 from pstopt.studies.study import OBJECTIVES
 from pstopt.units import RPM_TO_RADPS
 

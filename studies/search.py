@@ -45,10 +45,11 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from pstopt.sizing.decode import decode
 from pstopt.studies import inner
 from pstopt.studies import storage as st
 from pstopt.studies.scoring import evaluate
-from pstopt.studies.space import SEED_LABEL, Space, decode
+from pstopt.studies.space import SEED_LABEL, Space
 from pstopt.studies.study import StudySpec, parse_study
 
 #: Results stored on each trial (``user_attrs["design"]``) and written to ``trials.csv``.
@@ -807,7 +808,7 @@ def designs_frame(spec: StudySpec, storage_url: str) -> pd.DataFrame:
 
     from pstopt.studies import inner
     from pstopt.sizing.teeth import teeth_of_ratio
-    from pstopt.studies.space import DESIGN_COLUMNS
+    from pstopt.sizing.decode import DESIGN_COLUMNS
 
     _quiet()
     if not two_level(spec):

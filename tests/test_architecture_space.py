@@ -216,7 +216,7 @@ def space():
 
 
 def _decoded(space, arch, n, seed):
-    from pstopt.studies.space import decode
+    from pstopt.sizing.decode import decode
 
     rng = np.random.default_rng(seed)
     coords = {p.name: (rng.integers(0, len(p.choices), n) if p.kind == "choice"
@@ -548,7 +548,7 @@ def test_compiled_decoding_gives_the_numpy_designs_bit_for_bit(study_spaces, stu
     column of every row bit for bit (ratios, teeth of both planetaries, norm_violation,
     norm_reason, binds), on 1000 random positions per architecture of the bundled studies;
     decoded again on the tables the first call filled, the same."""
-    from pstopt.studies.space import decode
+    from pstopt.sizing.decode import decode
 
     space = study_spaces[study]
     assert name in space.spec.architectures
@@ -570,7 +570,8 @@ def test_compiled_decoding_gives_the_numpy_designs_bit_for_bit(study_spaces, stu
 def test_compiled_decoding_with_other_constraints_gives_the_numpy_designs(constraints):
     """The same with Eq. (7)'s mechanical points as a constraint and without the norms (and
     with a free engine speed): every general architecture, 300 designs each."""
-    from pstopt.studies.space import Space, decode
+    from pstopt.sizing.decode import decode
+    from pstopt.studies.space import Space
 
     names = ["pst-oc-carrier-unit", "pst-ic-carrier-engine", "mm-hst-oc", "cpd-two-ring"]
     space = Space.build(_spec(names, constraints), CAT)
@@ -585,7 +586,7 @@ def test_pick_is_the_running_count_rule():
     """space._pick (compiled running count) picks, per row, the index numpy's
     ``argmax(cumsum(feasible) > floor(u count))`` picks: positions at and beyond both ends,
     NaN, rows without a True, one-column and empty tables."""
-    from pstopt.studies.space import _pick
+    from pstopt.sizing.decode import _pick
 
     rng = np.random.default_rng(9)
     for _ in range(200):
@@ -605,7 +606,8 @@ def test_bench_decode_line_runs():
     """A smoke test: ``pstopt bench --decode``'s figures (measurements, never asserted) come for
     every architecture of the study; a backend other than numba or numpy is refused."""
     from pstopt.studies.bench import measure_decode
-    from pstopt.studies.space import Space, decode
+    from pstopt.sizing.decode import decode
+    from pstopt.studies.space import Space
     from pstopt.studies.study import load_study
 
     f = measure_decode("small-pst", n=16, repeats=1)

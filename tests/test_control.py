@@ -408,7 +408,8 @@ def test_a_study_scores_its_designs_under_its_control():
     best-speed's choices) and run the engine slower on the cycle; a bad value is one line."""
     from pstopt.errors import InputError
     from pstopt.studies.scoring import evaluate
-    from pstopt.studies.space import Space, decode
+    from pstopt.sizing.decode import decode
+    from pstopt.studies.space import Space
     from pstopt.studies.study import STUDIES_DIR, parse_study
 
     path = STUDIES_DIR / "small-pst.toml"

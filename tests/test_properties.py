@@ -27,9 +27,10 @@ from pstopt.simulate.losses import wilson_losses
 from pstopt.simulate.quasistatic import (LOSS_NAMES, Scenario, design_arrays, evaluate_points,
                                          simulate_batch)
 from pstopt.sizing import norms
+from pstopt.sizing.decode import decode
 from pstopt.sizing.loads import gear_torques, load_scenarios
 from pstopt.sizing.planetary import DEFAULT_RATIO_TOLERANCE, tooth_sets
-from pstopt.studies.space import Space, decode
+from pstopt.studies.space import Space
 from pstopt.studies.study import load_study
 from pstopt.units import KMH_TO_MPS, RPM_TO_RADPS, cc_per_rev_to_m3_per_rad
 

@@ -16,6 +16,7 @@ from numpy.testing import assert_allclose
 from pstopt.catalog import load_catalog
 from pstopt.errors import InputError
 from pstopt.sizing import intervals, norms
+from pstopt.sizing.decode import decode
 from pstopt.sizing.loads import gear_torques, load_scenarios
 from pstopt.sizing.planetary import tooth_sets
 from pstopt.sizing.procedure import size_transmissions
@@ -25,7 +26,7 @@ from pstopt.simulate.quasistatic import Scenario, simulate_batch
 from pstopt.studies import results, search
 from pstopt.studies.grid import grid_size, run_grid
 from pstopt.studies.scoring import evaluate
-from pstopt.studies.space import Space, decode
+from pstopt.studies.space import Space
 from pstopt.studies.study import STUDIES_DIR, load_study, parse_study
 
 SMALL = STUDIES_DIR / "small-pst.toml"
@@ -712,7 +713,7 @@ def test_two_level_scores_designs_as_a_direct_evaluation(two_level):
     numpy reference) gives the stored energy: the side table is what was simulated."""
     spec, space, _, _, _, designs = two_level
     rows = designs[designs["simulated"]].iloc[::97]
-    from pstopt.studies.space import DESIGN_COLUMNS
+    from pstopt.sizing.decode import DESIGN_COLUMNS
 
     again = evaluate(space, rows.reset_index(drop=True)[list(DESIGN_COLUMNS)].assign(
         norm_violation=0.0, norm_reason="", binds=""), backend="numpy")
@@ -747,7 +748,7 @@ def test_any_candidate_is_the_full_broadcast(architectures_space, arch):
     """The decoder tries tooth-set candidates in blocks on what has no fit yet
     (``space._any_candidate``): the same answer as judging every (design, candidate) pair in
     one broadcast, on decoded designs' gears, for candidates that fit some and not others."""
-    from pstopt.studies import space as sp
+    from pstopt.sizing import decode as sp
 
     space = architectures_space
     rng = np.random.default_rng(3)
@@ -800,7 +801,7 @@ def test_two_level_designs_table_is_its_positions_decoded(two_level):
     """The designs table keeps the design columns as decoded when scored: decoding its
     positions again gives every column, bit for bit."""
     from pstopt.studies import inner
-    from pstopt.studies.space import DESIGN_COLUMNS
+    from pstopt.sizing.decode import DESIGN_COLUMNS
 
     spec, space, _, _, _, designs = two_level
     arch = "pst-oc-paper"
