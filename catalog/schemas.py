@@ -615,6 +615,11 @@ PLANETARY = TomlSpec(
     },
     rules=(below("min_ratio", "max_ratio"), below("min_teeth", "max_ring_teeth")),
 )
+#: The tooth-set rules of ``planetary.toml`` (what :func:`pstopt.sizing.planetary.tooth_sets`
+#: reads; a study's ``[planetary]`` table may set each): every key but the provenance and
+#: the ratio tolerance. The one list of them.
+PLANETARY_RULE_KEYS = tuple(k for k in PLANETARY.keys
+                            if k not in ("source", "description", "ratio_tolerance"))
 
 CONTROL = TomlSpec(
     keys={

@@ -20,10 +20,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pstopt.catalog.schemas import PLANETARY_RULE_KEYS
 from pstopt.errors import InputError, Problem
 
-RULE_KEYS = ("min_teeth", "max_ring_teeth", "planet_counts", "min_ratio", "max_ratio",
-             "tip_clearance_teeth")
 
 #: Relative error of i_o within which a tooth set counts as reaching it (assumed: 1 %).
 DEFAULT_RATIO_TOLERANCE = 0.01
@@ -31,7 +30,7 @@ DEFAULT_RATIO_TOLERANCE = 0.01
 
 def check_rules(rules: dict, source: str = "planetary.toml") -> dict:
     """The planetary rules, or an :class:`InputError` naming every missing key."""
-    missing = [k for k in RULE_KEYS if k not in rules]
+    missing = [k for k in PLANETARY_RULE_KEYS if k not in rules]
     if missing:
         raise InputError([Problem(source, None, k, "missing planetary rule") for k in missing])
     return rules
@@ -58,7 +57,8 @@ def tooth_sets(rules: dict) -> ToothSets:
     Parameters
     ----------
     rules : dict
-        Planetary rules (``Catalog.planetary_rules``), keys as in :data:`RULE_KEYS`.
+        Planetary rules (``Catalog.planetary_rules``), keys as in
+        :data:`pstopt.catalog.schemas.PLANETARY_RULE_KEYS`.
 
     Returns
     -------

@@ -30,8 +30,9 @@ from pathlib import Path
 
 from pstopt.catalog import DEFAULT_ENGINE, DEFAULT_VEHICLE
 from pstopt.catalog.loader import resolve
-from pstopt.catalog.schemas import (CONTROLS, FAMILIES, PLANETARY, Key, TomlSpec, at_least, below,
-                                    distinct, each, get, non_empty, one_of, positive)
+from pstopt.catalog.schemas import (CONTROLS, FAMILIES, PLANETARY, PLANETARY_RULE_KEYS, Key,
+                                    TomlSpec, at_least, below, distinct, each, get, non_empty,
+                                    one_of, positive)
 from pstopt.catalog.validate import (SINGULAR, SUFFIX, check_toml, item_paths, key_lines, line_of,
                                      read_text, unknown_name)
 from pstopt.errors import InputError, Problem
@@ -59,9 +60,6 @@ TOPOLOGIES = {
     "sun-on-s": "sun on the S shaft (gearbox side), ring on the R shaft (Unit 1): i_o = z_R/z_S",
     "ring-on-s": "ring on the S shaft, sun on the R shaft (sun and ring swapped): i_o = z_S/z_R",
 }
-
-PLANETARY_RULE_KEYS = ("min_teeth", "max_ring_teeth", "planet_counts", "min_ratio", "max_ratio",
-                       "tip_clearance_teeth")
 
 SAMPLERS = ("tpe", "nsga2", "random", "qmc", "gp")
 
