@@ -9,6 +9,12 @@ Modules, in the order of the procedure:
 - :mod:`~pstopt.sizing.tables`: the norms over catalogue units (Tables 3, 5, 6), feasibility and
   the reason a unit is ruled out.
 - :mod:`~pstopt.sizing.planetary`: whether a planetary ratio i_o can be built (tooth counts).
+- :mod:`~pstopt.sizing.general`: the norms of any architecture (speed and torque of every unit
+  over the envelope), numpy and compiled (:func:`~pstopt.sizing.general.fits`).
+- :mod:`~pstopt.sizing.teeth`: the buildable tooth sets of a topology as a table, by i_o.
+- :mod:`~pstopt.sizing.shafts`: the shaft coefficients of tooth-set candidates, kept per space.
+- :mod:`~pstopt.sizing.decode`: a design from search coordinates, every variable placed inside
+  its norm interval (the paper's decoders, Eqs. 3-11, and the general one).
 - :mod:`~pstopt.sizing.select`: the MILP choosing Unit 1 and Unit 2 (cvxpy, HiGHS).
 - :mod:`~pstopt.sizing.procedure`: HST then PST, end to end.
 - :mod:`~pstopt.sizing.paper_check`: the paper's printed values against the equations.

@@ -40,7 +40,7 @@ candidate planetary ratios at once, from the shaft coefficients of each candidat
 :func:`shaft_loads`, :func:`factor_bounds` and :func:`split_ratio_bounds` in their own order of
 operations, so every interval end is the numpy one bit for bit (:func:`split_intervals`, for
 the tests) and every answer the numpy test's; the general decoder of
-:mod:`pstopt.studies.space` asks it whether a candidate leaves every split ratio an interval.
+:mod:`pstopt.sizing.decode` asks it whether a candidate leaves every split ratio an interval.
 
 Vectorised numpy (and the compiled check); SI units: speeds [rad/s], torques [N m],
 displacements [m^3/rad].

@@ -4,7 +4,7 @@ Each function binds the vehicle's data (Table 1: efficiencies, pressure, speeds,
 required wheel torques (Table 2) to the pure norms of :mod:`pstopt.sizing.norms`, and returns
 the bounds as arrays: unit data and ratios may be scalars or arrays (one entry per catalogue
 unit, or per design) and the result broadcasts. :mod:`pstopt.sizing.tables` labels these
-bounds per catalogue unit (Tables 3, 5, 6); :mod:`pstopt.studies.space` places design variables
+bounds per catalogue unit (Tables 3, 5, 6); :mod:`pstopt.sizing.decode` places design variables
 inside them. SI units: displacements [m^3/rad], speeds [rad/s], ratios [-].
 
 Speed norms take the engine (carrier) speed as an argument, default the rated speed (as the

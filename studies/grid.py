@@ -2,7 +2,7 @@
 
 Every choice (Unit 1, Unit 2, topology) times ``points`` positions in [0, 1] per free continuous
 variable (``grid`` of the variable, else ``[grid] points`` of the study), decoded inside the norm
-intervals exactly as the search decodes its trials (:mod:`pstopt.studies.space`), so the grid
+intervals exactly as the search decodes its trials (:mod:`pstopt.sizing.decode`), so the grid
 and the search cover the same space. Enumerated in chunks of flat indices, each chunk decoded and
 simulated as one vectorised batch; only designs that meet the norms are simulated and kept.
 """

@@ -5,7 +5,7 @@ A *cell* is one combination of an architecture's choices (Unit 1, Unit 2, topolo
 displacement and mass of a design depend on its cell only; for a fixed cell the energy (or fuel)
 front needs only its least value. The outer level (optuna, :mod:`pstopt.studies.search`) picks
 cells; this module minimises the first energy-like objective over the positions ``x_*`` of the
-cell's free ratios (positions in [0, 1] inside the norm intervals, :mod:`pstopt.studies.space`).
+cell's free ratios (positions in [0, 1] inside the norm intervals, :mod:`pstopt.sizing.decode`).
 
 Every cell of a batch evolves its own population with its own random stream (so a cell's result
 depends only on its cell and seed, not on the batch it ran in), but each generation of all cells
