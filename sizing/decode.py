@@ -848,34 +848,28 @@ def _teeth_of(space: DecodingSpace, topologies, topology, var_name: str):
     return values, inside
 
 
-def _decode_general(space: DecodingSpace, arch, units: _Units, coords: dict, topologies,
-                    backend: str = "numba") -> _Decoded:
-    """Any architecture by the general norms (:mod:`pstopt.sizing.general`), norms first:
-    the axle and engine speed (capped by a unit on the engine shaft), the gears (with the
-    bounds of units linked without ratio, Eqs. 3-4, low gear first, and looking ahead: kept
-    where a buildable i_o leaves every split ratio an interval), i_o of a buildable tooth set
-    of the design's topology (each planetary) among those that leave every split ratio an
-    interval, then each split ratio inside its speed and torque norms."""
-    v, n = space.vehicle, len(units.index1)
-    use_norms = "norms" in space.spec.constraints
-    disp, nmax = (units.displacement1, units.displacement2), (units.max_speed1, units.max_speed2)
-    direct = general.direct_bounds(arch, v, space.torques, disp, nmax)
-    caps = [(np.full(n, np.inf), "")] + list(direct.engine_speed_caps)
-    cap = np.min([np.broadcast_to(c, (n,)) for c, _ in caps], 0)
-    axle, speed = _place_drive(space, coords, n, cap / RPM_TO_RADPS,
-                               next((text for _, text in caps[1:]), "unit max speed"))
-    w_e = speed.value * RPM_TO_RADPS
-    gap = np.zeros(n)
-    for u in range(2):
-        for need, _ in direct.min_displacement[u]:
-            gap = np.maximum(gap, _gap(need, disp[u]))
-    gap_text = "; ".join(sorted({t for u in range(2) for _, t in direct.min_displacement[u]}))
-    ctx = _General(space, arch, disp, nmax, w_e, backend,
-                   general.split_norms(arch, v, space.torques) if backend == "numba" else None)
-    topology = np.asarray(coords.get("topology", np.zeros(n)), int)
-    planetaries = [p for p in ("planetary_ratio", "planetary_ratio_2")
-                   if p in arch.ratio_variables]
-    # look-ahead candidates of i_o: (n, L) for one planetary, (n, L1 L2) pairs for two
+@dataclass(frozen=True)
+class _Groups:
+    """The designs of the general decoder by topology, with the look-ahead candidates of i_o.
+
+    The candidates of one topology are the same for all its designs, so each group passes
+    them once (:func:`_by_topology`)."""
+
+    rows: list        # (topology index t, designs of t) per topology present
+    first_of: dict    # t -> the first design of t (shape (1,))
+    look: dict        # ratio name -> look-ahead i_o per design, (n, L) (pairs for two planetaries)
+    finite: dict      # ratio name -> which of ``look`` are buildable, (n, L)
+
+    def candidates(self, t) -> dict:
+        """The look-ahead candidates of topology t, the buildable ones (shape (L',) each)."""
+        keep = np.logical_and.reduce([f[self.first_of[t]][0] for f in self.finite.values()])
+        return {k: v[self.first_of[t]][0][keep] for k, v in self.look.items()}
+
+
+def _general_groups(space: DecodingSpace, planetaries, topologies, topology) -> _Groups:
+    """The designs by topology and the look-ahead candidates of i_o: :data:`LOOKAHEAD_TEETH`
+    tooth sets spread over the study's bounds, (n, L) for one planetary, (n, L1 L2) pairs for
+    two, none without a planetary."""
     if len(planetaries) == 1:
         look = {"planetary_ratio": _candidates(space, topologies, topology, LOOKAHEAD_TEETH[0])}
     elif planetaries:
@@ -885,6 +879,40 @@ def _decode_general(space: DecodingSpace, arch, units: _Units, coords: dict, top
                 "planetary_ratio_2": np.tile(c2, (1, c1.shape[1]))}
     else:
         look = {}
+    rows = [(t, np.flatnonzero(topology == t)) for t in np.unique(topology)]
+    return _Groups(rows, {t: r[:1] for t, r in rows}, look,
+                   {k: np.isfinite(c) for k, c in look.items()})
+
+
+def _general_drive(space: DecodingSpace, arch, units: _Units, coords: dict):
+    """The general decoder's first steps: the axle and the engine speed (capped by the speed
+    limit of a unit on the engine shaft, Eq. 3 generalised) and the unit-level norms (the
+    minimum displacements of units linked without ratio, Eq. 5). Returns the direct bounds
+    (:func:`pstopt.sizing.general.direct_bounds`), the axle and engine speed steps, the
+    unit-level gap [-] and its text."""
+    v, n = space.vehicle, len(units.index1)
+    disp, nmax = (units.displacement1, units.displacement2), (units.max_speed1, units.max_speed2)
+    direct = general.direct_bounds(arch, v, space.torques, disp, nmax)
+    caps = [(np.full(n, np.inf), "")] + list(direct.engine_speed_caps)
+    cap = np.min([np.broadcast_to(c, (n,)) for c, _ in caps], 0)
+    axle, speed = _place_drive(space, coords, n, cap / RPM_TO_RADPS,
+                               next((text for _, text in caps[1:]), "unit max speed"))
+    gap = np.zeros(n)
+    for u in range(2):
+        for need, _ in direct.min_displacement[u]:
+            gap = np.maximum(gap, _gap(need, disp[u]))
+    gap_text = "; ".join(sorted({t for u in range(2) for _, t in direct.min_displacement[u]}))
+    return direct, axle, speed, gap, gap_text
+
+
+def _general_gears(space: DecodingSpace, ctx: _General, coords: dict, direct, axle: _Placed,
+                   groups: _Groups, n: int):
+    """The two gear ratios of the general decoder, low gear first: each within the bounds of
+    the units linked without ratio (Eqs. 3-4 generalised) and the study's, placed by
+    :func:`_place_lookahead` where some look-ahead i_o candidate (and, for gear 1, some
+    gear 2 on its grid) leaves every split ratio an interval. Returns both gear steps."""
+    use_norms = "norms" in space.spec.constraints
+    look = groups.look
 
     def intervals_of(g):
         gi = _Interval.of(space, f"gear_ratio_{g + 1}", n)
@@ -898,16 +926,6 @@ def _decode_general(space: DecodingSpace, arch, units: _Units, coords: dict, top
     lo2, _, hi2, _ = g2i.bounds()
     g1i = g1i.low(lo2, "low gear first", norm=False)
     b1 = g1i.bounds()
-    valid = lambda a: np.where(np.isfinite(a), a, 1.0)  # noqa: E731
-    finite = {k: np.isfinite(c) for k, c in look.items()}
-
-    # designs by topology (the candidates of one topology are the same for all its designs)
-    groups = [(t, np.flatnonzero(topology == t)) for t in np.unique(topology)]
-    first_of = {t: rows[:1] for t, rows in groups}
-
-    def candidates_of(t):     # the look-ahead candidates of topology t, the buildable ones
-        keep = np.logical_and.reduce([f[first_of[t]][0] for f in finite.values()])
-        return {k: v[first_of[t]][0][keep] for k, v in look.items()}
 
     def feasible_g1_rows(g1, rows, t):      # (r, m) -> any g2 in its grid and any i_o candidate
         ax, lo, hi = axle.value[rows], lo2[rows], hi2[rows]
@@ -920,11 +938,12 @@ def _decode_general(space: DecodingSpace, arch, units: _Units, coords: dict, top
         gears = ((g1[..., None] * ax[:, None, None])[..., None],
                  (g2 * ax[:, None, None])[..., None])
         ok = ctx.fit_any(rows, (gears[0][..., 0], gears[1][..., 0]),
-                         candidates_of(t) if look else {}, need=inside)
+                         groups.candidates(t) if look else {}, need=inside)
         return ok.any(-1)
 
-    g1_keys = (lo2, hi2, axle.value, w_e, *disp, *nmax)
-    feasible_g1 = lambda g1: _by_topology(groups, feasible_g1_rows, g1, keys=g1_keys)  # noqa: E731
+    g1_keys = (lo2, hi2, axle.value, ctx.w_e, *ctx.displacement, *ctx.max_speed)
+    feasible_g1 = lambda g1: _by_topology(groups.rows, feasible_g1_rows, g1,  # noqa: E731
+                                          keys=g1_keys)
 
     value1, ok1 = _place_lookahead(_position(coords, "gear_ratio_1", n), b1[0], b1[2],
                                    space.variable("gear_ratio_1"), feasible_g1)
@@ -940,21 +959,28 @@ def _decode_general(space: DecodingSpace, arch, units: _Units, coords: dict, top
         ax = axle.value[rows]
         gears = ((gear1.value[rows] * ax)[:, None, None], (g2 * ax[:, None])[..., None])
         return ctx.fit_any(rows, (gears[0][..., 0], gears[1][..., 0]),
-                           candidates_of(t) if look else {})
+                           groups.candidates(t) if look else {})
 
-    feasible_g2 = lambda g2: _by_topology(groups, feasible_g2_rows, g2)  # noqa: E731
+    feasible_g2 = lambda g2: _by_topology(groups.rows, feasible_g2_rows, g2)  # noqa: E731
 
     value2, ok2 = _place_lookahead(_position(coords, "gear_ratio_2", n), b2[0], b2[2],
                                    space.variable("gear_ratio_2"), feasible_g2)
     gear2 = _placed("gear_ratio_2", space.variable("gear_ratio_2"), b2, value2, ok2,
                     label="gear_ratio_2 (with a buildable i_o and split ratios inside the norms)")
-    gears = (gear1.value * axle.value, gear2.value * axle.value)
-    steps = [axle, speed, gear1, gear2]
-    names = np.array(topologies, dtype=object)
-    columns = {"topology": names[topology] if len(names) else np.full(n, "", dtype=object),
-               **{col: np.full(n, np.nan) for col in RATIO_VARIABLES
-                  if col not in arch.ratio_variables}}
-    planetary = {}
+    return gear1, gear2
+
+
+def _general_planetaries(space: DecodingSpace, ctx: _General, coords: dict, topologies,
+                         topology, planetaries, groups: _Groups, gears, n: int):
+    """i_o of each planetary of the general decoder, in turn: a buildable tooth set of the
+    design's topology within the study's bounds, among those that leave every split ratio an
+    interval (with two planetaries, the first where some sampled second one does,
+    :data:`LOOKAHEAD_TEETH_2`). ``gears``: the overall ratios i_g i_axle [-]. Returns the
+    steps, i_o per planetary (1 where none) and the tooth columns."""
+    use_norms = "norms" in space.spec.constraints
+    valid = lambda a: np.where(np.isfinite(a), a, 1.0)  # noqa: E731
+    first_of = groups.first_of
+    steps, planetary, columns = [], {}, {}
     for p in planetaries:
         values, inside = _teeth_of(space, topologies, topology, p)
         c2 = (valid(_candidates(space, topologies, topology, LOOKAHEAD_TEETH_2))
@@ -972,7 +998,7 @@ def _decode_general(space: DecodingSpace, arch, units: _Units, coords: dict, top
                 out[:, cols] = ctx.fit_each(rows, g, chosen, p, row[cols])
             return out
 
-        good = _by_topology(groups, good_rows, values, shape=values.shape) if use_norms \
+        good = _by_topology(groups.rows, good_rows, values, shape=values.shape) if use_norms \
             else np.zeros(values.shape, bool)
         good &= inside & np.isfinite(values)
         k, ok = _pick(_position(coords, p, n), good if use_norms else inside)
@@ -987,7 +1013,16 @@ def _decode_general(space: DecodingSpace, arch, units: _Units, coords: dict, top
                                    "split ratio inside its norms)"))
         planetary[p] = np.where(np.isfinite(chosen), chosen, 1.0)
         columns.update(teeth_at(space.teeth, topologies, topology, k, p))   # k: into the table
-    bounds = ctx.split_bounds(planetary, gears) if use_norms else {}
+    return steps, planetary, columns
+
+
+def _general_split_ratios(space: DecodingSpace, ctx: _General, arch, coords: dict, planetary,
+                          gears, n: int) -> list:
+    """Each split ratio of the general decoder inside its speed and torque norms
+    (:func:`pstopt.sizing.general.split_ratio_bounds`, Eqs. 8-11 generalised) and the
+    study's bounds, at the placed i_o ``planetary`` and overall ratios ``gears``."""
+    bounds = ctx.split_bounds(planetary, gears) if "norms" in space.spec.constraints else {}
+    steps = []
     for ratio in ("split_ratio_1", "split_ratio_2"):
         if ratio not in arch.ratio_variables:
             continue
@@ -997,6 +1032,39 @@ def _decode_general(space: DecodingSpace, arch, units: _Units, coords: dict, top
         for value, text in bounds.get(ratio, ((), ()))[1]:
             iv = iv.high(value, text)
         steps.append(_settle(space, ratio, iv, coords))
+    return steps
+
+
+def _decode_general(space: DecodingSpace, arch, units: _Units, coords: dict, topologies,
+                    backend: str = "numba") -> _Decoded:
+    """Any architecture by the general norms (:mod:`pstopt.sizing.general`), norms first:
+    the axle and engine speed (capped by a unit on the engine shaft), the gears (with the
+    bounds of units linked without ratio, Eqs. 3-4, low gear first, and looking ahead: kept
+    where a buildable i_o leaves every split ratio an interval), i_o of a buildable tooth set
+    of the design's topology (each planetary) among those that leave every split ratio an
+    interval, then each split ratio inside its speed and torque norms."""
+    n = len(units.index1)
+    disp, nmax = (units.displacement1, units.displacement2), (units.max_speed1, units.max_speed2)
+    direct, axle, speed, gap, gap_text = _general_drive(space, arch, units, coords)
+    w_e = speed.value * RPM_TO_RADPS
+    ctx = _General(space, arch, disp, nmax, w_e, backend,
+                   general.split_norms(arch, space.vehicle, space.torques)
+                   if backend == "numba" else None)
+    topology = np.asarray(coords.get("topology", np.zeros(n)), int)
+    planetaries = [p for p in ("planetary_ratio", "planetary_ratio_2")
+                   if p in arch.ratio_variables]
+    groups = _general_groups(space, planetaries, topologies, topology)
+    gear1, gear2 = _general_gears(space, ctx, coords, direct, axle, groups, n)
+    gears = (gear1.value * axle.value, gear2.value * axle.value)
+    names = np.array(topologies, dtype=object)
+    columns = {"topology": names[topology] if len(names) else np.full(n, "", dtype=object),
+               **{col: np.full(n, np.nan) for col in RATIO_VARIABLES
+                  if col not in arch.ratio_variables}}
+    planetary_steps, planetary, teeth = _general_planetaries(
+        space, ctx, coords, topologies, topology, planetaries, groups, gears, n)
+    columns.update(teeth)
+    steps = [axle, speed, gear1, gear2, *planetary_steps,
+             *_general_split_ratios(space, ctx, arch, coords, planetary, gears, n)]
     return _Decoded(tuple(steps), columns, gap, gap_text or "unit-level norm")
 
 
