@@ -45,9 +45,11 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from pstopt.sizing.decode import decode
 from pstopt.studies import inner
 from pstopt.studies import storage as st
-from pstopt.studies.space import SEED_LABEL, Space, decode, evaluate
+from pstopt.studies.scoring import evaluate
+from pstopt.studies.space import SEED_LABEL, Space
 from pstopt.studies.study import StudySpec, parse_study
 
 #: Results stored on each trial (``user_attrs["design"]``) and written to ``trials.csv``.
@@ -550,7 +552,7 @@ def _proportional(n: int, weights: dict, low: dict, high: dict) -> dict[str, int
 def space_sizes(space: Space) -> dict[str, int]:
     """The size of each architecture's space: its grid points (every choice times the grid
     positions of each free ratio, what ``pstopt study grid`` enumerates)."""
-    from pstopt.studies.grid import grid_size
+    from pstopt.studies.space import grid_size
 
     if two_level(space.spec):
         return {a: len(space_cells(space, a)) for a in space.spec.architectures}
@@ -805,7 +807,8 @@ def designs_frame(spec: StudySpec, storage_url: str) -> pd.DataFrame:
     from optuna.trial import TrialState
 
     from pstopt.studies import inner
-    from pstopt.studies.space import DESIGN_COLUMNS, teeth_of_ratio
+    from pstopt.sizing.teeth import teeth_of_ratio
+    from pstopt.sizing.decode import DESIGN_COLUMNS
 
     _quiet()
     if not two_level(spec):
@@ -840,7 +843,7 @@ def designs_frame(spec: StudySpec, storage_url: str) -> pd.DataFrame:
                     if inner.DESIGN_PREFIX + c in pop:
                         frame[c] = pop[inner.DESIGN_PREFIX + c]
                 if any(inner.DESIGN_PREFIX + c not in pop for c in OPTIONAL_COLUMNS):
-                    for c, v in teeth_of_ratio(space, frame["topology"],
+                    for c, v in teeth_of_ratio(space.teeth, frame["topology"],
                                                frame["planetary_ratio_2"],
                                                "planetary_ratio_2").items():
                         frame[c] = v

@@ -216,7 +216,7 @@ def space():
 
 
 def _decoded(space, arch, n, seed):
-    from pstopt.studies.space import decode
+    from pstopt.sizing.decode import decode
 
     rng = np.random.default_rng(seed)
     coords = {p.name: (rng.integers(0, len(p.choices), n) if p.kind == "choice"
@@ -288,7 +288,7 @@ def test_the_compound_second_planetary_has_its_own_buildable_teeth(space):
     teeth of a stored i_o (``teeth_of_ratio``, for stores without the columns) are those
     decoded."""
     from pstopt.sizing.planetary import tooth_sets
-    from pstopt.studies.space import teeth_of_ratio
+    from pstopt.sizing.teeth import teeth_of_ratio
 
     d = _decoded(space, "cpd-two-ring", 96, seed=23)
     d = d[d["norm_violation"] <= 0]
@@ -306,7 +306,7 @@ def test_the_compound_second_planetary_has_its_own_buildable_teeth(space):
         np.testing.assert_array_equal(built, d[col].to_numpy())      # exactly, not within tol
         np.testing.assert_array_less(0.2 * (1 - 1e-12), d[col].to_numpy())  # study bounds
         np.testing.assert_array_less(d[col].to_numpy(), 6.0 * (1 + 1e-12))
-        again = teeth_of_ratio(space, d["topology"], d[col], col)
+        again = teeth_of_ratio(space.teeth, d["topology"], d[col], col)
         for c in (s, p, r):
             np.testing.assert_array_equal(again[c], d[c].to_numpy())
     assert (d["planetary_ratio_2"] != d["planetary_ratio"]).mean() > 0.5
@@ -367,7 +367,7 @@ def test_paper_architectures_decode_as_before(space):
 def test_design_batch_of_every_architecture_simulates(space, name):
     """Decoded designs of the general architectures go through design_batch and the
     quasi-static engine: the batch carries each design's architecture and ratios."""
-    from pstopt.studies.space import design_batch, evaluate
+    from pstopt.studies.scoring import design_batch, evaluate
 
     d = _decoded(space, name, 12, seed=5)
     d = d[d["norm_violation"] <= 0].reset_index(drop=True)
@@ -385,7 +385,7 @@ def test_design_batch_of_every_architecture_simulates(space, name):
 def _norm_inputs(rng, arch, m, k):
     """m random designs (units, gears, engine speeds, some at the edges: no gear, an infinite
     one) and k candidate planetary ratios (tooth-table values and 1.0)."""
-    from pstopt.studies.space import tooth_table
+    from pstopt.sizing.teeth import tooth_table
 
     k1, k2 = rng.integers(0, len(D), m), rng.integers(0, len(D), m)
     disp, nmax = np.stack([D[k1], D[k2]], 1), np.stack([NMAX[k1], NMAX[k2]], 1)
@@ -491,7 +491,8 @@ def test_compiled_fits_are_the_numpy_norms(name, mechanical_point, bounds_at):
 def test_shaft_tables_give_the_solved_coefficients():
     """A space's ShaftTables row for a value, grown value by value over calls (repeats,
     new values, in any order), is coefficient_table of that value with the candidates."""
-    from pstopt.studies.space import ShaftTables, tooth_table
+    from pstopt.sizing.shafts import ShaftTables
+    from pstopt.sizing.teeth import tooth_table
 
     arch = CAT.architecture("cpd-two-ring")
     norms = general.split_norms(arch, VEHICLE, TORQUES)
@@ -547,7 +548,7 @@ def test_compiled_decoding_gives_the_numpy_designs_bit_for_bit(study_spaces, stu
     column of every row bit for bit (ratios, teeth of both planetaries, norm_violation,
     norm_reason, binds), on 1000 random positions per architecture of the bundled studies;
     decoded again on the tables the first call filled, the same."""
-    from pstopt.studies.space import decode
+    from pstopt.sizing.decode import decode
 
     space = study_spaces[study]
     assert name in space.spec.architectures
@@ -569,7 +570,8 @@ def test_compiled_decoding_gives_the_numpy_designs_bit_for_bit(study_spaces, stu
 def test_compiled_decoding_with_other_constraints_gives_the_numpy_designs(constraints):
     """The same with Eq. (7)'s mechanical points as a constraint and without the norms (and
     with a free engine speed): every general architecture, 300 designs each."""
-    from pstopt.studies.space import Space, decode
+    from pstopt.sizing.decode import decode
+    from pstopt.studies.space import Space
 
     names = ["pst-oc-carrier-unit", "pst-ic-carrier-engine", "mm-hst-oc", "cpd-two-ring"]
     space = Space.build(_spec(names, constraints), CAT)
@@ -584,7 +586,7 @@ def test_pick_is_the_running_count_rule():
     """space._pick (compiled running count) picks, per row, the index numpy's
     ``argmax(cumsum(feasible) > floor(u count))`` picks: positions at and beyond both ends,
     NaN, rows without a True, one-column and empty tables."""
-    from pstopt.studies.space import _pick
+    from pstopt.sizing.decode import _pick
 
     rng = np.random.default_rng(9)
     for _ in range(200):
@@ -604,7 +606,8 @@ def test_bench_decode_line_runs():
     """A smoke test: ``pstopt bench --decode``'s figures (measurements, never asserted) come for
     every architecture of the study; a backend other than numba or numpy is refused."""
     from pstopt.studies.bench import measure_decode
-    from pstopt.studies.space import Space, decode
+    from pstopt.sizing.decode import decode
+    from pstopt.studies.space import Space
     from pstopt.studies.study import load_study
 
     f = measure_decode("small-pst", n=16, repeats=1)
