@@ -21,6 +21,9 @@ for by name or by path (:func:`pstopt.catalog.loader.resolve`).
 #: (Table 1) and its 90 kW engine (catalogue names; kept here, light, for the command line).
 DEFAULT_VEHICLE = "paper-10t"
 DEFAULT_ENGINE = "jd-4045-90kw"
+#: The vehicle the paper sizes and simulates: the paper check and the paper's baseline designs
+#: concern only it.
+PAPER_VEHICLE = "paper-10t"
 
 __all__ = ["Catalog", "DEFAULT_CATALOG_DIR", "load_catalog"]
 

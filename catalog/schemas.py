@@ -257,6 +257,12 @@ def at_least(low: float) -> ValueCheck:
     return check
 
 
+def at_most(high: float) -> ValueCheck:
+    def check(value) -> str | None:
+        return None if value <= high else f"must be <= {high:g}"
+    return check
+
+
 def one_of(*choices: str) -> ValueCheck:
     def check(value) -> str | None:
         return None if value in choices else f"must be one of {', '.join(choices)}"
@@ -452,6 +458,10 @@ VEHICLE = TomlSpec(
         "rated_speed_rpm": _number("engine rated speed [rpm]", positive),
         "max_dp_bar": _number("maximum pressure difference used for sizing [bar]", positive),
         "gravity_mps2": _number("gravitational acceleration [m/s^2]", positive, required=False),
+        "gear_ratio_step": _number(
+            "precision of a proposed gearbox ratio where no whole number fits its feasible "
+            "interval (pstopt size), > 0 and <= 1; default 0.1 [-]", positive, at_most(1.0),
+            required=False),
         "efficiency": Key("table", "efficiencies assumed for sizing [-]", keys=EFFICIENCY_KEYS),
         "inertias": Key("table", "lumped inertias of the driveline, read by the quasi-static and "
                                  "the dynamic model [kg m^2]", keys=INERTIA_KEYS),

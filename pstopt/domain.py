@@ -86,6 +86,9 @@ class Vehicle:
     # shift_speed_kmh, down at standstill.
     upshift_speeds_kmh: tuple[float, ...] = ()
     downshift_speeds_kmh: tuple[float, ...] = ()
+    # Precision of a proposed gearbox ratio where no integer fits its interval; default one
+    # decimal (assumed: what a gear maker quotes without a tooth count).
+    gear_ratio_step: float = 0.1
 
     @property
     def shift_rule_kmh(self) -> tuple[tuple[float, ...], tuple[float, ...]]:

@@ -20,9 +20,29 @@ from pstopt.domain import Vehicle
 from pstopt.sizing import intervals, norms
 from pstopt.sizing.loads import GearTorques, gear_torques, load_scenarios
 from pstopt.sizing.planetary import PlanetaryCheck, check_planetary_ratio
-from pstopt.sizing.select import Selection, propose_gear_ratios, select_units
+from pstopt.sizing.select import GearProposal, Selection, propose_gear_ratios, select_units
 from pstopt.sizing.tables import (UnitTable, hst_unit1_table, hst_unit2_table, pst_unit1_table,
                                   pst_unit2_table)
+
+#: Slack of the MILP's continuous ratios at an interval's edge: HiGHS's default primal
+#: feasibility tolerance (1e-7) with a margin. [-]
+SOLVER_TOLERANCE = 1e-6
+
+
+@dataclass(frozen=True)
+class ProposalCheck:
+    """A proposed ratio checked against the interval its norms give, evaluated afresh."""
+
+    quantity: str                           # "i_low", "i_high", "i2", "i1"
+    value: float                            # the proposal [-]
+    interval: tuple[float, float]           # feasible interval from the norms [-]
+    norms: str                              # the norms and the unit they were evaluated for
+    tolerance: float = 0.0                  # absolute slack of a solver's point [-]
+
+    @property
+    def ok(self) -> bool:
+        lo, hi = self.interval
+        return lo - self.tolerance <= self.value <= hi + self.tolerance
 
 
 @dataclass(frozen=True)
@@ -32,9 +52,16 @@ class HstSizing:
     unit2: UnitTable
     unit1: UnitTable
     selection: Selection
-    gear_ratios: tuple[int, int] | None     # proposed (i_I, i_II); None when infeasible
+    gear_ratios: tuple[float, float] | None  # proposed (i_I, i_II); None when infeasible
     low_ratio: float | None                 # i_low = i_I i_axle, Eq. (2)
     high_ratio: float | None                # i_high = i_II i_axle
+    gear_proposals: tuple[GearProposal, GearProposal] | None = None
+    checks: tuple[ProposalCheck, ...] = ()
+
+    @property
+    def checked(self) -> bool:
+        """Whether every proposed ratio lies in the interval of its norms."""
+        return bool(self.checks) and all(c.ok for c in self.checks)
 
 
 @dataclass(frozen=True)
@@ -48,6 +75,15 @@ class PstSizing:
     unit2: UnitTable
     unit1: UnitTable
     selection: Selection
+    checks: tuple[ProposalCheck, ...] = ()
+
+
+def check_proposals(table_of_unit, unit_id: str, proposals: dict, norms: str, *,
+                    tolerance: float = 0.0) -> tuple[ProposalCheck, ...]:
+    """Each proposed ratio against the norms of ``table_of_unit(unit_id)``, evaluated afresh."""
+    table = table_of_unit(unit_id)
+    return tuple(ProposalCheck(q, float(v), table.interval(q, unit_id), f"{norms}, {unit_id}",
+                               tolerance) for q, v in proposals.items())
 
 
 def size_hst(vehicle: Vehicle, units: pd.DataFrame, torques: GearTorques, *,
@@ -74,10 +110,14 @@ def size_hst(vehicle: Vehicle, units: pd.DataFrame, torques: GearTorques, *,
     selection = select_units(unit1, unit2, units, objective=objective)
     if not selection.feasible:
         return HstSizing(unit2, unit1, selection, None, None, None)
-    gears = propose_gear_ratios(selection.intervals["i_low"], selection.intervals["i_high"],
-                                axle_ratio=vehicle.axle_ratio)
+    proposals = propose_gear_ratios(selection.intervals["i_low"], selection.intervals["i_high"],
+                                    axle_ratio=vehicle.axle_ratio, step=vehicle.gear_ratio_step)
+    gears = tuple(p.gearbox_ratio for p in proposals)
     low, high = (float(norms.overall_ratio(g, vehicle.axle_ratio)) for g in gears)
-    return HstSizing(unit2, unit1, selection, gears, low, high)
+    checks = check_proposals(
+        lambda uid: hst_unit2_table(vehicle, units.loc[[uid]], torques), selection.unit2,
+        {"i_low": low, "i_high": high}, "Eqs. (3)-(4)")
+    return HstSizing(unit2, unit1, selection, gears, low, high, proposals, checks)
 
 
 def size_pst(vehicle: Vehicle, units: pd.DataFrame, torques: GearTorques, rules: dict, *,
@@ -107,8 +147,17 @@ def size_pst(vehicle: Vehicle, units: pd.DataFrame, torques: GearTorques, rules:
     unit2 = pst_unit2_table(vehicle, units, torques, low_ratio=low_ratio, high_ratio=high_ratio)
     unit1 = pst_unit1_table(vehicle, units, planetary_ratio=i_o)
     selection = select_units(unit1, unit2, units, objective=objective)
+    checks = () if not selection.feasible else (
+        check_proposals(lambda uid: pst_unit2_table(vehicle, units.loc[[uid]], torques,
+                                                    low_ratio=low_ratio, high_ratio=high_ratio),
+                        selection.unit2, {"i2": selection.ratios["i2"]}, "Eqs. (8)-(9)",
+                        tolerance=SOLVER_TOLERANCE)
+        + check_proposals(lambda uid: pst_unit1_table(vehicle, units.loc[[uid]],
+                                                      planetary_ratio=i_o),
+                          selection.unit1, {"i1": selection.ratios["i1"]}, "Eqs. (10)-(11)",
+                          tolerance=SOLVER_TOLERANCE))
     return PstSizing(low_ratio, high_ratio, i_o, check_planetary_ratio(i_o, rules), unit2, unit1,
-                     selection)
+                     selection, checks)
 
 
 def size_transmissions(vehicle: Vehicle, units: pd.DataFrame, rules: dict, *,

@@ -17,6 +17,7 @@ import ctypes
 import os
 import sys
 from dataclasses import dataclass, field
+from decimal import Decimal
 
 import numpy as np
 import pandas as pd
@@ -142,11 +143,90 @@ def select_units(unit1: UnitTable, unit2: UnitTable, units: pd.DataFrame, *,
                      float(w1[k1] + w2[k2]), intervals, ratios, ruled_out)
 
 
-def propose_gear_ratios(low_interval, high_interval, *, axle_ratio: float) -> tuple[int, int]:
-    """Integer gearbox ratios (i_I, i_II) nearest to the middle of the feasible intervals.
+@dataclass(frozen=True)
+class GearProposal:
+    """A proposed gearbox ratio for one stage and how it was found (Eq. 2 backwards).
 
-    ``i_I = round(mid(i_low) / i_axle)``, kept inside the interval when an integer fits there
-    (Eq. 2 backwards). For the paper's HST this gives 20 and 4.
+    ``gearbox_ratio`` is an integer when one fits the feasible interval; otherwise it is the
+    multiple of ``step`` nearest the middle of the interval, and ``nearest_integer`` (outside
+    the interval) is shown beside it. ``inside`` is the check of the proposal against the
+    interval it comes from.
+    """
+
+    quantity: str                           # "i_low" or "i_high"
+    interval: tuple[float, float]           # feasible overall ratio [-]
+    gearbox_ratio: float                    # proposed i_I or i_II [-]
+    overall_ratio: float                    # gearbox_ratio * i_axle [-]
+    integer_fits: bool
+    nearest_integer: int                    # integer nearest the middle of the interval [-]
+    nearest_integer_overall: float          # nearest_integer * i_axle [-]
+    step: float                             # precision of a non-integer proposal [-]
+    inside: bool                            # overall_ratio lies in interval
+
+    @property
+    def nearest_integer_inside(self) -> bool:
+        lo, hi = self.interval
+        return lo <= self.nearest_integer_overall <= hi
+
+
+def _step_decimals(step: float) -> int:
+    """Decimals of a ratio step written in a vehicle file: 0.1 -> 1, 0.25 -> 2, 1 -> 0."""
+    return max(0, -Decimal(repr(float(step))).normalize().as_tuple().exponent)
+
+
+def _nearest_multiple(lo: float, hi: float, *, axle_ratio: float, step: float):
+    """The multiple of ``step`` nearest the middle of [lo, hi] / i_axle whose overall ratio
+    lies in [lo, hi], or None. [-]"""
+    decimals = _step_decimals(step)
+    middle = (lo + hi) / 2.0 / axle_ratio
+    k = np.arange(np.floor(lo / axle_ratio / step) - 1, np.ceil(hi / axle_ratio / step) + 2)
+    candidates = np.round(k * step, decimals)
+    overall = candidates * axle_ratio
+    inside = candidates[(overall >= lo) & (overall <= hi)]
+    return float(inside[np.argmin(np.abs(inside - middle))]) if inside.size else None
+
+
+def propose_gear_ratio(quantity: str, interval, *, axle_ratio: float,
+                       step: float) -> GearProposal:
+    """The gearbox ratio of one stage for a feasible interval of its overall ratio (Eq. 2).
+
+    An integer nearest the middle of ``interval / i_axle`` when one fits; otherwise the
+    multiple of ``step`` nearest the middle that fits (``step`` / 10, / 100, ... when the
+    interval is narrower than ``step``), with the nearest integer reported as outside.
+
+    Parameters
+    ----------
+    quantity : str
+        Name of the overall ratio (``i_low``, ``i_high``).
+    interval : tuple of float
+        Feasible interval of the overall ratio. [-]
+    axle_ratio : float
+        Axle gear ratio i_axle. [-]
+    step : float
+        Precision of a non-integer proposal (the vehicle file's ``gear_ratio_step``). [-]
+    """
+    lo, hi = (float(v) for v in interval)
+    nearest_integer = int(round((lo + hi) / 2.0 / axle_ratio))
+    proposal, used = _nearest_multiple(lo, hi, axle_ratio=axle_ratio, step=1.0), 1.0
+    integer_fits = proposal is not None
+    refinements = iter(step / 10.0 ** n for n in range(7))
+    while proposal is None and (used := next(refinements, None)) is not None:
+        proposal = _nearest_multiple(lo, hi, axle_ratio=axle_ratio, step=used)
+    if proposal is None:                    # an interval of (almost) no width: its middle
+        proposal, used = (lo + hi) / 2.0 / axle_ratio, 0.0
+    overall = float(proposal * axle_ratio)
+    return GearProposal(quantity, (lo, hi), int(proposal) if integer_fits else proposal, overall,
+                        integer_fits, nearest_integer, float(nearest_integer * axle_ratio),
+                        used, lo <= overall <= hi)
+
+
+def propose_gear_ratios(low_interval, high_interval, *, axle_ratio: float,
+                        step: float = 0.1) -> tuple[GearProposal, GearProposal]:
+    """Gearbox ratios (i_I, i_II) for the feasible intervals of i_low and i_high (Eq. 2).
+
+    Each stage by :func:`propose_gear_ratio`: an integer nearest the middle of the interval
+    over i_axle when one fits (for the paper's HST 20 and 4), else a multiple of ``step``
+    inside the interval.
 
     Parameters
     ----------
@@ -154,15 +234,13 @@ def propose_gear_ratios(low_interval, high_interval, *, axle_ratio: float) -> tu
         Feasible intervals of the overall ratios i_low and i_high. [-]
     axle_ratio : float
         Axle gear ratio i_axle. [-]
+    step : float
+        Precision of a non-integer proposal. [-]
 
     Returns
     -------
-    tuple of int
-        Gearbox ratios (i_I, i_II). [-]
+    tuple of GearProposal
+        The proposals for i_I (i_low) and i_II (i_high).
     """
-    def nearest(interval):
-        lo, hi = (v / axle_ratio for v in interval)
-        middle = (lo + hi) / 2.0
-        inside = np.arange(np.ceil(lo), np.floor(hi) + 1)
-        return int(inside[np.argmin(np.abs(inside - middle))]) if inside.size else round(middle)
-    return nearest(low_interval), nearest(high_interval)
+    return (propose_gear_ratio("i_low", low_interval, axle_ratio=axle_ratio, step=step),
+            propose_gear_ratio("i_high", high_interval, axle_ratio=axle_ratio, step=step))

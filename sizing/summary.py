@@ -11,9 +11,10 @@ from __future__ import annotations
 
 import math
 
-from pstopt.catalog import load_catalog
+from pstopt.catalog import PAPER_VEHICLE, load_catalog
 from pstopt.sizing.loads import gear_torques, load_scenarios
-from pstopt.sizing.paper_check import paper_check, paper_remarks, table7_planetary
+from pstopt.sizing.paper_check import paper_check as paper_check_rows
+from pstopt.sizing.paper_check import paper_remarks, table7_planetary
 from pstopt.sizing.planetary import PlanetaryCheck
 from pstopt.sizing.procedure import size_hst, size_pst
 from pstopt.sizing.select import Selection
@@ -63,8 +64,32 @@ def _planetary(check: PlanetaryCheck) -> dict:
                 for a in check.arrangements]}
 
 
-def size_summary(vehicle, catalog, *, objective: str = "displacement") -> dict:
-    """Everything ``pstopt size`` shows, as JSON-ready data in display units."""
+def _checks(checks) -> list[dict]:
+    return [{"quantity": c.quantity, "value": c.value, "interval": list(c.interval),
+             "norms": c.norms, "ok": c.ok} for c in checks]
+
+
+def _proposals(proposals) -> list[dict]:
+    return [{"quantity": p.quantity, "interval": list(p.interval),
+             "gearbox_ratio": p.gearbox_ratio, "overall_ratio": p.overall_ratio,
+             "integer_fits": p.integer_fits, "nearest_integer": p.nearest_integer,
+             "nearest_integer_overall": p.nearest_integer_overall,
+             "nearest_integer_inside": p.nearest_integer_inside, "step": p.step,
+             "inside": p.inside} for p in proposals or ()]
+
+
+def is_paper_vehicle(vehicle) -> bool:
+    """Whether ``vehicle`` is the paper's 10 t loader (the paper check concerns only it)."""
+    return vehicle.name == PAPER_VEHICLE
+
+
+def size_summary(vehicle, catalog, *, objective: str = "displacement",
+                 paper_check: bool | None = None) -> dict:
+    """Everything ``pstopt size`` shows, as JSON-ready data in display units.
+
+    ``paper_check``: include the check of the paper's printed values (the paper's inputs);
+    default only for the paper's vehicle.
+    """
     scenarios = load_scenarios(vehicle)
     torques = gear_torques(scenarios)
     hst = size_hst(vehicle, catalog.units, torques, objective=objective)
@@ -83,7 +108,9 @@ def size_summary(vehicle, catalog, *, objective: str = "displacement") -> dict:
                 "selection": _selection(hst.selection),
                 "gear_ratios": None if hst.gear_ratios is None else
                 {"i_I": hst.gear_ratios[0], "i_II": hst.gear_ratios[1],
-                 "i_low": hst.low_ratio, "i_high": hst.high_ratio}},
+                 "i_low": hst.low_ratio, "i_high": hst.high_ratio},
+                "gear_proposals": _proposals(hst.gear_proposals),
+                "checks": _checks(hst.checks), "checked": hst.checked},
         "pst": None,
     }
     if hst.low_ratio is not None:
@@ -93,9 +120,13 @@ def size_summary(vehicle, catalog, *, objective: str = "displacement") -> dict:
                           "planetary_ratio": pst.planetary_ratio,
                           "planetary": _planetary(pst.planetary),
                           "unit2": _table_rows(pst.unit2), "unit1": _table_rows(pst.unit1),
-                          "selection": _selection(pst.selection)}
-    summary["paper_check"] = paper_check()
-    summary["paper_remarks"] = paper_remarks()
-    summary["paper_table7_planetary"] = _planetary(table7_planetary(load_catalog().planetary_rules))
+                          "selection": _selection(pst.selection),
+                          "gearbox_checked": hst.checked, "checks": _checks(pst.checks),
+                          "checked": hst.checked and all(c.ok for c in pst.checks)}
+    if paper_check if paper_check is not None else is_paper_vehicle(vehicle):
+        summary["paper_check"] = paper_check_rows()
+        summary["paper_remarks"] = paper_remarks()
+        summary["paper_table7_planetary"] = _planetary(
+            table7_planetary(load_catalog().planetary_rules))
     return summary
 

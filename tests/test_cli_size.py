@@ -70,3 +70,22 @@ def test_unknown_vehicle_is_a_clear_error(capsys):
     assert main(["size", "--vehicle", "no-such-loader"]) == 1
     err = capsys.readouterr().err
     assert "no-such-loader" in err and "paper-10t" in err
+
+
+def test_paper_check_only_for_the_paper_vehicle(tmp_path, capsys):
+    text = (DEFAULT_CATALOG_DIR / "vehicles" / "paper-10t.toml").read_text()
+    path = tmp_path / "loader25t.toml"
+    path.write_text(text.replace('name = "paper-10t"', 'name = "loader25t"')
+                    .replace("mass_kg = 10000.0", "mass_kg = 25000.0")
+                    .replace("max_cargo_kg = 3000.0", "max_cargo_kg = 7500.0"))
+    assert main(["size", "--vehicle", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "Paper check" not in out and "Table 7: can" not in out
+    # no whole i_I fits 56.92 to 58.15 over i_axle = 4.25: 13.5, the integer 14 flagged
+    assert "i_I = 13.5 (i_low = 57.375): no whole number fits" in " ".join(out.split())
+    assert "nearest integer 14 (i_low = 59.5) is outside" in " ".join(out.split())
+    assert "checked i_low = 57.38" in out and "NO" not in out
+    assert main(["size", "--vehicle", str(path), "--paper-check", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert "paper_check" in data and data["hst"]["checked"] and data["pst"]["gearbox_checked"]
+    assert data["hst"]["gear_ratios"]["i_I"] == 13.5

@@ -74,10 +74,28 @@ def test_vehicle_file_inputs_give_the_same_picks(vehicle, units, catalog):
     assert_allclose(hst.selection.intervals["i_low"][0], 75.89, atol=0.01)
 
 
+def gearbox(*intervals, **options):
+    return tuple(p.gearbox_ratio for p in propose_gear_ratios(*intervals, **options))
+
+
 def test_propose_gear_ratios():
-    assert propose_gear_ratios((77.66, 91.88), (12.07, 22.97), axle_ratio=4.25) == (20, 4)
+    assert gearbox((77.66, 91.88), (12.07, 22.97), axle_ratio=4.25) == (20, 4)
     # an integer that fits the interval is preferred to the rounded middle
-    assert propose_gear_ratios((4.0, 4.3), (1.0, 1.2), axle_ratio=1.0) == (4, 1)
+    assert gearbox((4.0, 4.3), (1.0, 1.2), axle_ratio=1.0) == (4, 1)
+
+
+def test_no_integer_fits_proposes_a_step_inside():
+    # the 16 t loader of issue 19 (i_axle = 5): i_low 82.45 to 83.32, i_I = 17 (85) was
+    # proposed, outside; over i_axle 16.49 to 16.66, middle 16.58
+    low, high = propose_gear_ratios((82.45, 83.32), (12.07, 22.97), axle_ratio=5.0)
+    assert not low.integer_fits and low.nearest_integer == 17 and not low.nearest_integer_inside
+    assert low.nearest_integer_overall == 85.0
+    assert low.gearbox_ratio == 16.6 and low.overall_ratio == pytest.approx(83.0) and low.inside
+    assert high.integer_fits and high.gearbox_ratio == 4
+    # at another step, and below the step when the interval is narrower than it
+    assert gearbox((82.45, 83.32), (1, 2), axle_ratio=5.0, step=0.25)[0] == 16.5
+    narrow = propose_gear_ratios((10.02, 10.07), (1, 2), axle_ratio=2.0, step=0.1)[0]
+    assert (narrow.gearbox_ratio, narrow.step) == (5.02, 0.01) and narrow.inside
 
 
 # --- brute force --------------------------------------------------------------------------------

@@ -2,8 +2,12 @@
 
 Prints the load scenarios (Table 2), the Unit 2 and Unit 1 lookup tables of the HST (Table 3,
 Eq. 5) and the PST (Tables 5, 6) with feasibility per unit, the planetary ratio i_o (Eq. 7) and
-whether it can be built, the MILP selections, and the check of the paper's printed values. The
-main tables use the chosen vehicle file throughout; the paper check uses the paper's inputs.
+whether it can be built, the MILP selections with each proposed ratio checked against the
+interval of its norms, and, for the paper's vehicle (or with --paper-check), the check of the
+paper's printed values. The main tables use the chosen vehicle file throughout; the paper check
+uses the paper's inputs. Where no whole gearbox ratio fits its interval, the proposal is a
+multiple of the vehicle file's gear_ratio_step (default 0.1) inside it, and the nearest integer
+is shown as outside.
 ``--json`` prints the same as one JSON object whose keys carry their units.
 """
 
@@ -35,6 +39,9 @@ def register(subparsers) -> None:
     parser.add_argument("--objective", default="displacement", choices=list(OBJECTIVES),
                         help="selection objective: least total displacement [cc], cost "
                              "[relative] or mass [kg] of Unit 1 + Unit 2 (default: displacement)")
+    parser.add_argument("--paper-check", action="store_true",
+                        help="also check the paper's printed values (Tables 2, 3, 5, 6, "
+                             "Eqs. 5, 7), shown by default only for the paper's vehicle")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(handler=run)
 
@@ -139,6 +146,34 @@ def _render_selection(console, name, sel, extra=()):
     console.print()
 
 
+def _gearbox_text(gears: dict, proposals: list[dict]) -> Text:
+    """The proposed gearbox: integers when they fit, else the step's ratio and the integer."""
+    if all(p["integer_fits"] for p in proposals):
+        return Text(f"i_I = {gears['i_I']}, i_II = {gears['i_II']} (nearest integers to the "
+                    f"middle of the intervals over i_axle): i_low = {gears['i_low']:g}, "
+                    f"i_high = {gears['i_high']:g}")
+    text = Text()
+    for name, p in zip(("i_I", "i_II"), proposals):
+        text.append(f"{name} = {p['gearbox_ratio']:g} ({p['quantity']} = "
+                    f"{p['overall_ratio']:g})")
+        if not p["integer_fits"]:
+            text.append(f": no whole number fits {p['interval'][0]:.2f} to "
+                        f"{p['interval'][1]:.2f} over i_axle, so a step of {p['step']:g}; "
+                        f"the nearest integer {p['nearest_integer']} ({p['quantity']} = "
+                        f"{p['nearest_integer_overall']:g}) is ", "")
+            text.append("outside", "bold red")
+        text.append("\n" if name == "i_I" else "")
+    return text
+
+
+def _check_lines(checks: list[dict]) -> list[tuple[str, Text]]:
+    """One line per proposed ratio checked against the interval of its norms."""
+    return [("checked", Text.assemble(
+        f"{c['quantity']} = {c['value']:.4g} in {c['interval'][0]:.4g} to "
+        f"{c['interval'][1]:.4g} ({c['norms']}): ",
+        ("yes", "green") if c["ok"] else ("NO", "bold red"))) for c in checks]
+
+
 def _render_planetary(console, title, planetary):
     console.print(Text(f"  {title}", "bold"))
     _lines(console, [("-", Text.assemble(
@@ -202,10 +237,8 @@ def render(console: Console, summary: dict) -> None:
     _render_units(console, "Unit 1, Eq. (5), turning at the rated engine speed", hst["unit1"],
                   (), sel["unit1"])
     gears = hst["gear_ratios"]
-    extra = [] if gears is None else [
-        ("gearbox", f"i_I = {gears['i_I']}, i_II = {gears['i_II']} (nearest integers to the "
-                    f"middle of the intervals over i_axle): i_low = {gears['i_low']:g}, "
-                    f"i_high = {gears['i_high']:g}")]
+    extra = [] if gears is None else [("gearbox", _gearbox_text(gears, hst["gear_proposals"]))]
+    extra += _check_lines(hst["checks"])
     _render_selection(console, "HST selection", sel, extra)
 
     pst = summary["pst"]
@@ -213,8 +246,9 @@ def render(console: Console, summary: dict) -> None:
     if pst is None:
         console.print(Text("  not sized: the HST has no feasible gearbox ratios\n", "red"))
     else:
+        checked = "checked" if pst["gearbox_checked"] else "NOT inside its intervals"
         console.print(f"  Same gearbox as the HST (i_low = {pst['i_low']:g}, i_high = "
-                      f"{pst['i_high']:g}).\n  Planetary ratio by Eq. (7): "
+                      f"{pst['i_high']:g}; {checked}).\n  Planetary ratio by Eq. (7): "
                       f"[bold]i_o = {pst['planetary_ratio']:.3f}[/]\n")
         _render_planetary(console, f"Can i_o = {pst['planetary_ratio']:.3f} be built as a simple "
                           "planetary?", pst["planetary"])
@@ -223,10 +257,11 @@ def render(console: Console, summary: dict) -> None:
                       ("i2",), sel["unit2"])
         _render_units(console, "Unit 1 and split gear i1, Eqs. (10)-(11) (Table 6)",
                       pst["unit1"], ("i1",), sel["unit1"])
-        _render_selection(console, "PST selection", sel)
+        _render_selection(console, "PST selection", sel, _check_lines(pst["checks"]))
 
-    console.rule(Text("Paper check (Tables 2, 3, 5, 6, Eqs. 5, 7)", "bold"), align="left")
-    _render_paper_check(console, summary)
+    if "paper_check" in summary:
+        console.rule(Text("Paper check (Tables 2, 3, 5, 6, Eqs. 5, 7)", "bold"), align="left")
+        _render_paper_check(console, summary)
 
 
 def run(args) -> int:
@@ -235,7 +270,8 @@ def run(args) -> int:
 
     catalog = load_catalog(args.catalog)
     vehicle = catalog.vehicle(args.vehicle)
-    summary = size_summary(vehicle, catalog, objective=args.objective)
+    summary = size_summary(vehicle, catalog, objective=args.objective,
+                           paper_check=True if args.paper_check else None)
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
