@@ -415,9 +415,15 @@ class _Placed:
     binds: np.ndarray        # per design, the rules holding the value at a bound ("; "-joined)
 
     def reason(self, k: int) -> str:
-        """Why design ``k`` has no value."""
-        return (f"{self.label}: needs >= {self.lo[k]:.4g} ({self.lo_by[k]}) but <= "
-                f"{self.hi[k]:.4g} ({self.hi_by[k]})")
+        """Why design ``k`` has no value: the bounds that cross, or, when its interval is not
+        empty, that no value in it meets what the label's brackets ask (a look-ahead, a tooth
+        set, the step, a fixed value)."""
+        lo, hi = self.lo[k], self.hi[k]
+        if lo > hi * (1 + 1e-12):
+            return (f"{self.label}: needs >= {lo:.4g} ({self.lo_by[k]}) but <= {hi:.4g} "
+                    f"({self.hi_by[k]})")
+        return (f"{self.label}: no value from {lo:.4g} ({self.lo_by[k]}) to {hi:.4g} "
+                f"({self.hi_by[k]}) will do, though that interval is not empty")
 
 
 def _place(u, lo, hi, var: Variable):
