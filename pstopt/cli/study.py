@@ -158,6 +158,42 @@ def grid_cmd(args) -> int:
     return 0
 
 
+def _print_cycle_bounds(console, space) -> None:
+    """Per cycle, its need through a lossless transmission against the engine's peak power
+    (:func:`pstopt.simulate.bounds.cycle_power_bound`): the first instant no design can meet."""
+    from rich.markup import escape
+    from rich.text import Text
+
+    from pstopt.simulate.bounds import cycle_power_bound
+
+    speeds = space.variable("engine_speed_rpm")
+    paper_control = space.spec.control == "paper"   # constant engine speed within the bounds
+    speed_range = (speeds.low, speeds.high) if paper_control else None
+    where = (("the study's engine speed" if speeds.low == speeds.high else
+              f"within the study's engine speeds, {speeds.low:g} to {speeds.high:g} rpm")
+             if paper_control else "anywhere on its full-load curve")
+    for name, _, scenario in space.scenarios:
+        bound = cycle_power_bound(scenario.load, space.engine, speed_range)
+        k = bound.first_infeasible
+        head = (f"cycle {name} through a lossless transmission: the engine gives at most "
+                f"{bound.available_w / 1e3:.1f} kW (at {bound.available_speed_rpm:g} rpm, {where})")
+        if k is None:
+            peak = int(bound.need_w.argmax())
+            console.print(escape(f"{head}; the cycle needs at most {bound.need_w[peak] / 1e3:.1f} "
+                                 f"kW (t = {bound.time_s[peak]:.2f} s): not ruled out"))
+            continue
+        worst = int(bound.shortfall_w.argmax())
+        console.print(Text.assemble(
+            f"{head}; ", (f"no design can meet the cycle from t = {bound.time_s[k]:.2f} s",
+                          "bold red"),
+            f": it needs {bound.need_w[k] / 1e3:.1f} kW there (wheels "
+            f"{bound.wheel_power_w[k] / 1e3:.1f} kW at {bound.wheel_torque_nm[k]:,.0f} N m, "
+            f"work hydraulics {bound.work_power_w[k] / 1e3:.1f} kW), "
+            f"{bound.shortfall_w[k] / 1e3:.2f} kW short; at most "
+            f"{bound.shortfall_w[worst] / 1e3:.1f} kW short (t = {bound.time_s[worst]:.2f} s); "
+            f"{int((bound.shortfall_w > 0).sum())} of {len(bound.need_w)} intervals short"))
+
+
 def check_cmd(args) -> int:
     from rich.console import Console
     from rich.markup import escape
@@ -178,6 +214,7 @@ def check_cmd(args) -> int:
     eq7 = ("on: i_o >= Eq. (7), no recirculation within a gear" if "mechanical_point" in spec.constraints
            else "off: i_o free, recirculation beyond the full mechanical point is simulated")
     console.print(esc(f"constraints: {', '.join(spec.constraints)} (mechanical_point {eq7})"))
+    _print_cycle_bounds(console, space)
     sizes = grid_size(space)
     for arch in spec.architectures:
         console.print(f"\n[bold]{arch.upper()}[/bold]")
