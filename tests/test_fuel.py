@@ -25,7 +25,9 @@ VEHICLE = CAT.vehicle("paper-10t")
 TABLE = engine_fuel_table(ENGINE)
 MAP_CSV = DEFAULT_CATALOG_DIR / "engines" / "heywood-fc-ci119-scaled-90kw.csv"
 
-# Heywood Fig. 15-21 as tabulated in ADVISOR's FC_CI119 (shared REFERENCES.md): BSFC [g/kWh].
+# Heywood, Internal Combustion Engine Fundamentals (1988), Fig. 15-21, as tabulated in NREL's
+# ADVISOR (data file FC_CI119; the header of catalog/engines/heywood-fc-ci119-scaled-90kw.csv
+# says how it is scaled): BSFC [g/kWh].
 SOURCE_RPM = [1000, 1500, 2000, 2500, 3000, 3500]
 SOURCE_NM = [120, 140, 180, 220, 260, 300, 340, 380, 420]
 SOURCE_BSFC = [

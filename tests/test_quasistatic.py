@@ -56,7 +56,10 @@ def random_designs(n, seed=1):
 # --- loss model --------------------------------------------------------------------------------
 
 def test_wilson_model_matches_published_efficiencies():
-    """REFERENCES.md: 100 cc pump, 2200 rpm, 300 bar, full stroke: volumetric 0.96, mechanical 0.92."""
+    """Wilson form with the coefficients of Pourmovahed, Beachley & Fronczak, ASME J. Dyn. Syst.
+    Meas. Control 114 (1992) (catalog/loss_models/pourmovahed-1992.toml and its source), scaled
+    to a 100 cc pump at 2200 rpm, 300 bar, full stroke: volumetric 0.96, mechanical 0.92, and the
+    total-efficiency bands below, as recorded when the model was chosen."""
     lm = CAT.loss_model("pourmovahed-1992")
     c = np.array([lm.params[k] for k in ("Cs", "Cv", "Cf", "Ch", "viscosity_pas", "bulk_modulus_pa", "density_kgm3")])
     d = 100e-6 / (2 * math.pi)
