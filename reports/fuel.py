@@ -1,7 +1,8 @@
 """What each design burns: fuel per cycle under each engine-speed control strategy.
 
-For the paper's designs, the torque-converter machine (``paper-tc``, the baseline of today's
-loaders) and a study's front: fuel [kg, L] and mean rate [L/h] on each of the study's
+For a study's baseline designs (its file's ``baselines``; by default, for the paper's vehicle,
+the paper's designs and the torque-converter machine ``paper-tc``, the baseline of today's
+loaders) and its front: fuel [kg, L] and mean rate [L/h] on each of the study's
 cycles under ``paper`` control (constant engine speed, Section 4.4) and ``best-speed`` (the
 fuel-optimal engine speed at every interval: the bound without energy storage), and ``dp``
 (dynamic programming with the engine's inertia and a speed-rate limit) for the study's designs.
@@ -12,7 +13,8 @@ from __future__ import annotations
 
 import pandas as pd
 
-#: Catalogue designs the fuel table compares (those present in the catalogue).
+#: Catalogue designs the fuel table compares by default for the paper's vehicle (a study's
+#: ``baselines`` replace them: :func:`pstopt.studies.study.baseline_names`).
 REFERENCE_DESIGNS = ("paper-hst", "paper-pst", "paper-tc")
 COLUMNS = ("design", "cycle", "control", "fuel_kg", "fuel_l", "fuel_l_per_h", "feasible")
 
@@ -26,7 +28,7 @@ def _rows(name: str, cycle: str, results: pd.DataFrame, control: str) -> list[di
 
 def fuel_control_table(space, designs: pd.DataFrame | None = None,
                        labels: list[str] | None = None) -> pd.DataFrame:
-    """Fuel of the reference designs and of ``designs`` (decoded design rows of the study, e.g.
+    """Fuel of the study's baseline designs and of ``designs`` (decoded design rows of the study, e.g.
     its front, named by ``labels``) on every cycle of the study, under each strategy that
     applies (see the module docstring)."""
     from pstopt.simulate.batch import batch_from_designs
@@ -36,8 +38,10 @@ def fuel_control_table(space, designs: pd.DataFrame | None = None,
 
     catalog = space.catalog
     settings = ControlSettings.of(catalog)       # the study catalogue's control.toml
-    known = set(catalog.names("designs"))
-    references = [catalog.design(n) for n in REFERENCE_DESIGNS if n in known]
+    from pstopt.studies.study import baseline_names
+
+    references = [catalog.design(n) for n in
+                  baseline_names(space.spec, space.vehicle.name, catalog)]
     rows: list[dict] = []
     for cycle, _, scenario in space.scenarios:
         for d in references:

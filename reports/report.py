@@ -36,7 +36,8 @@ from pstopt.studies.results import pareto_front
 from pstopt.studies.space import DESIGN_COLUMNS
 from pstopt.studies.study import OBJECTIVES
 
-#: The paper's designs in the catalogue, marked on the front and compared against.
+#: The paper's designs in the catalogue: the default baselines of a study on the paper's vehicle
+#: (:func:`pstopt.studies.study.baseline_names`) that the quasi-static front is compared with.
 PAPER_DESIGNS = ("paper-hst", "paper-pst")
 #: Designs of the front whose time traces are drawn (best first objective first).
 TRACED = 3
@@ -73,17 +74,47 @@ class Section:
 
 # --- data: every design scored once, by the study's own path -------------------------------------
 
+def study_baselines(space) -> tuple[str, ...]:
+    """The study's baseline designs (:func:`pstopt.studies.study.baseline_names`)."""
+    from pstopt.studies.study import baseline_names
+
+    return baseline_names(space.spec, space.vehicle.name, space.catalog)
+
+
+def hydraulic_baselines(space) -> tuple[str, ...]:
+    """The baselines the study's own scorer can score: those with hydraulic units (a
+    torque-converter machine is scored by its own model, in the fuel table)."""
+    catalog = space.catalog
+    return tuple(n for n in study_baselines(space)
+                 if catalog.design(n).architecture != "tc-powershift")
+
+
+def reference_baseline(space) -> str | None:
+    """The baseline every saving is measured against: the first power split among the
+    hydraulic baselines (like for like with the best PST), else the first; None without."""
+    names = hydraulic_baselines(space)
+    split = [n for n in names if space.catalog.design(n).architecture != "hst"]
+    return (split or list(names) or [None])[0]
+
+
+def baseline_words(space) -> str:
+    """How the text names the baselines: the paper's designs, or the study's."""
+    names = hydraulic_baselines(space)
+    return "the paper's designs" if set(names) <= set(PAPER_DESIGNS) and names \
+        else "the study's baseline designs"
+
+
 def score_paper_designs(space) -> pd.DataFrame:
-    """The paper's designs of the study's catalogue, scored as the study scores its trials.
+    """The study's baseline designs with hydraulic units (:func:`hydraulic_baselines`; for the
+    paper's vehicle by default the paper's), scored as the study scores its trials.
 
     :func:`~pstopt.studies.space.evaluate` on the study's cycles and weights (in the space
-    extended with their units); rows in the layout of ``trials.csv`` plus ``name`` (designs
-    missing from the catalogue are left out).
+    extended with their units); rows in the layout of ``trials.csv`` plus ``name``.
     """
     from pstopt.studies.space import designs_frame, evaluate
 
     catalog = space.catalog
-    designs = [catalog.design(n) for n in PAPER_DESIGNS if n in catalog.names("designs")]
+    designs = [catalog.design(n) for n in hydraulic_baselines(space)]
     if not designs:
         return pd.DataFrame()
     units = [u for d in designs for u in (d.unit1, d.unit2)]
@@ -126,16 +157,18 @@ class ReportData:
     trials: pd.DataFrame
     pareto: pd.DataFrame
     meta: dict
-    refs: pd.DataFrame              # the paper's designs (:func:`score_paper_designs`)
+    refs: pd.DataFrame              # the baselines (:func:`score_paper_designs`)
     best_pst: pd.DataFrame          # the best feasible PST of the trials (0 or 1 row, as stored)
     chosen: pd.DataFrame            # the front's first TRACED designs (as stored)
     rescored: pd.DataFrame          # best_pst then chosen, rescored (losses by component)
-    traced: pd.DataFrame            # paper-pst (if any) then chosen, rescored
+    traced: pd.DataFrame            # the reference baseline (if any) then chosen, rescored
     labels: list                    # a label per traced row
     dynamic: object                 # DynamicRun of ``traced`` on the first cycle (None: no rows)
     grid_dir: object = None
     comparison: dict | None = None  # the search against the grid (:func:`compare_to_grid`)
     grid_pareto: pd.DataFrame | None = None
+    reference: str | None = "paper-pst"     # the baseline savings are measured against
+    words: str = "the paper's designs"     # how the text names the baselines
 
     @property
     def first(self) -> str:
@@ -143,7 +176,7 @@ class ReportData:
         return self.spec.objective_columns[0]
 
     def ref(self, name: str) -> pd.DataFrame:
-        """The paper's design ``name`` as a one-row table (empty when missing)."""
+        """The baseline design ``name`` as a one-row table (empty when missing)."""
         return _named(self.refs, name)
 
 
@@ -167,10 +200,11 @@ def load_report_data(results_dir, grid_dir=None) -> ReportData:
     chosen = pareto.sort_values(first).head(TRACED)
     found = pd.concat([best_pst, chosen], ignore_index=True)
     rescored = rescore(scoring, found) if len(found) else found
-    paper_pst = _named(refs, "paper-pst")
-    traced = pd.concat([paper_pst.drop(columns=["name"], errors="ignore"),
+    reference = reference_baseline(space)
+    ref_row = _named(refs, reference) if reference else refs.iloc[0:0]
+    traced = pd.concat([ref_row.drop(columns=["name"], errors="ignore"),
                         rescored.iloc[len(best_pst):]], ignore_index=True)
-    labels = ["paper-pst"] * len(paper_pst) + [
+    labels = [reference] * len(ref_row) + [
         f"front #{k + 1} ({r['architecture'].upper()} {r['unit1']}/{r['unit2']})"
         for k, (_, r) in enumerate(chosen.iterrows())]
     dynamic = (dynamic_run(scoring, traced, labels, spec.cycles[0][0]) if len(traced)
@@ -183,7 +217,8 @@ def load_report_data(results_dir, grid_dir=None) -> ReportData:
             comparison["search_evaluations"] = meta["designs"]
             comparison["evaluation_share"] = meta["designs"] / max(len(grid_trials), 1)
     return ReportData(spec, space, scoring, trials, pareto, meta, refs, best_pst, chosen,
-                      rescored, traced, labels, dynamic, grid_dir, comparison, grid_pareto)
+                      rescored, traced, labels, dynamic, grid_dir, comparison, grid_pareto,
+                      reference, baseline_words(space))
 
 
 # --- figures -------------------------------------------------------------------------------------
@@ -311,6 +346,34 @@ def _fmt(v, digits=4) -> str:
     return str(v)
 
 
+#: Significant digits a column's spread (max - min) is shown with. [-]
+SPREAD_DIGITS = 2
+
+
+def spread_decimals(values, *, min_decimals: int = 0, spread_digits: int = SPREAD_DIGITS) -> int:
+    """Decimals that show a column's spread with ``spread_digits`` significant digits (at
+    least ``min_decimals``): 0.112 and 0.116 kg need 4 (0.1120, 0.1160), not 1 (0.1, 0.1).
+    A column of one value, or of equal values, shows that value to ``spread_digits``."""
+    v = np.asarray([x for x in values if x is not None], float)
+    v = v[np.isfinite(v)]
+    if not v.size:
+        return min_decimals
+    spread = float(v.max() - v.min())
+    scale = spread if spread > 0 else float(np.abs(v).max())
+    if scale == 0:
+        return min_decimals
+    return max(min_decimals, spread_digits - 1 - math.floor(math.log10(scale)))
+
+
+def spread_format(values, *, min_decimals: int = 0,
+                  spread_digits: int = SPREAD_DIGITS) -> list[str]:
+    """A column's values at :func:`spread_decimals` ("" for a missing one)."""
+    values = list(values)
+    d = spread_decimals(values, min_decimals=min_decimals, spread_digits=spread_digits)
+    return ["" if x is None or not math.isfinite(float(x)) else f"{float(x):.{d}f}"
+            for x in values]
+
+
 def saving_text(value: float, reference: float, name: str) -> str:
     """``"51.3 kJ (1.17 %) less than paper-pst (4380.5 kJ)"`` (or "more than")."""
     diff = reference - value
@@ -419,23 +482,25 @@ def _key(*parts: str) -> str:
 
 
 def savings(data: ReportData) -> dict:
-    """The best feasible PST's engine energy and its saving against each paper design. [kJ, -]"""
+    """The best feasible PST's engine energy and its saving against each baseline; the
+    reference baseline's is ``best_pst_saving``. [kJ, -]"""
     if not len(data.best_pst) or data.first != "engine_energy_kj":
         return {}
     best = float(data.best_pst["engine_energy_kj"].iloc[0])
     out = {"best_pst_energy_kj": best}
-    for name in PAPER_DESIGNS:
+    for name in (data.refs["name"] if len(data.refs) else ()):
         ref = data.ref(name)
-        if len(ref):
-            out[_key(name, "energy_kj")] = float(ref["engine_energy_kj"].iloc[0])
-            out[_key("best_pst_saving_vs", name)] = 1 - best / out[_key(name, "energy_kj")]
-    if "best_pst_saving_vs_paper_pst" in out:
-        out["best_pst_saving"] = out["best_pst_saving_vs_paper_pst"]
+        out[_key(name, "energy_kj")] = float(ref["engine_energy_kj"].iloc[0])
+        out[_key("best_pst_saving_vs", name)] = 1 - best / out[_key(name, "energy_kj")]
+    if data.reference and _key("best_pst_saving_vs", data.reference) in out:
+        out["best_pst_saving"] = out[_key("best_pst_saving_vs", data.reference)]
+        if data.reference != "paper-pst":           # (the paper's numbers.json as it was)
+            out["best_pst_saving_reference"] = data.reference
     return out
 
 
 def summary_section(data: ReportData) -> Section:
-    """What was searched, and what the best PST saves against the paper's designs."""
+    """What was searched, and what the best PST saves against the baseline designs."""
     spec, meta, trials = data.spec, data.meta, data.trials
     s = Section("Summary")
     feasible = trials[trials["feasible"].astype(bool)]
@@ -456,11 +521,13 @@ def summary_section(data: ReportData) -> Section:
     saved = savings(data)
     if saved:
         best = data.best_pst.iloc[0]
+        names = [data.reference] + [n for n in reversed(list(data.refs["name"]))
+                                    if n != data.reference]
         against = [saving_text(saved["best_pst_energy_kj"], saved[_key(n, "energy_kj")], n)
-                   for n in ("paper-pst", "paper-hst") if _key(n, "energy_kj") in saved]
+                   for n in names if _key(n, "energy_kj") in saved]
         s.para(f"Best feasible PST: {best['unit1']} / {best['unit2']}, "
                f"{saved['best_pst_energy_kj']:.1f} kJ of engine energy: "
-               + " and ".join(against) + ", the paper's designs scored the same way on the same "
+               + " and ".join(against) + f", {data.words} scored the same way on the same "
                "cycles and catalogue (where the difference comes from: 'Why' below).")
     return s
 
@@ -470,16 +537,17 @@ def front_section(data: ReportData) -> Section:
     refs, pareto = data.refs, data.pareto
     s = Section("Pareto front").figure(
         "front.png", front_figure(data.spec, data.trials, pareto, refs, data.grid_pareto),
-        "Feasible designs, the Pareto front and the paper's designs (stars).")
+        f"Feasible designs, the Pareto front and {data.words} (stars).")
     s.para("Non-dominated feasible designs (ratios dimensionless; teeth sun/planet/ring, "
-           "'2': a compound layout's second planetary; saving: engine energy against the "
-           "paper's designs on the same cycles):")
+           "'2': a compound layout's second planetary; saving: engine energy against "
+           f"{data.words} on the same cycles):")
     s.table(design_table(pareto, refs))
     if len(refs):
         ref_table = design_table(refs, refs.iloc[0:0])
         ref_table["feasible"] = ["yes" if f else f"no: {r}" for f, r in
                                  zip(refs["feasible"], refs["reason"])]
-        s.para("The paper's designs (catalogue designs/*.toml), scored the same way:")
+        s.para(f"{data.words[0].upper()}{data.words[1:]} (catalogue designs/*.toml), scored "
+               "the same way:")
         s.table(ref_table)
     binds = binding_counts(pareto)
     if len(binds):
@@ -496,8 +564,10 @@ def binding_counts(rows: pd.DataFrame) -> pd.Series:
 
 
 def why_section(data: ReportData) -> Section | None:
-    """Where the best PST's saving against paper-pst comes from: losses by component."""
-    ref = data.ref("paper-pst")
+    """Where the best PST's saving against the reference baseline (paper-pst for the paper's
+    vehicle) comes from: losses by component."""
+    name = data.reference
+    ref = data.ref(name) if name else data.refs.iloc[0:0]
     if not len(data.best_pst) or not len(ref):
         return None
     losses = pd.concat([ref, data.rescored.iloc[:1]], ignore_index=True)
@@ -505,17 +575,17 @@ def why_section(data: ReportData) -> Section | None:
     total = losses[loss_cols].sum(axis=1).to_numpy()
     wheel = losses["wheel_energy_kj"].to_numpy()
     gear = losses[[c for c in loss_cols if "unit" not in c]].sum(axis=1).to_numpy()
-    s = Section("Why: the best PST against paper-pst").figure(
-        "losses.png", loss_figure(losses, ["paper-pst", "best PST"]),
+    s = Section(f"Why: the best PST against {name}").figure(
+        "losses.png", loss_figure(losses, [name, "best PST"]),
         "Energy lost per component over the cycles.")
-    s.para(f"paper-pst turns {losses['engine_energy_kj'].iloc[0]:.0f} kJ of engine energy into "
+    s.para(f"{name} turns {losses['engine_energy_kj'].iloc[0]:.0f} kJ of engine energy into "
            f"{wheel[0]:.0f} kJ at the wheels and loses {total[0]:.0f} kJ, of which "
            f"{gear[0]:.0f} kJ in gear meshes at the fixed efficiencies of Table 1 and "
            f"{total[0] - gear[0]:.0f} kJ in the hydraulic units. The best PST loses "
            f"{total[1]:.0f} kJ ({total[1] - gear[1]:.0f} kJ in the units, {gear[1]:.0f} kJ in "
            f"gear meshes), {total[0] - total[1]:.0f} kJ less; its engine energy is "
            + saving_text(float(data.best_pst["engine_energy_kj"].iloc[0]),
-                         float(ref["engine_energy_kj"].iloc[0]), "paper-pst")
+                         float(ref["engine_energy_kj"].iloc[0]), name)
            + ". The wheel energy is fixed by "
            "the cycle; the gearbox and axle meshes carry all of it whatever the design, so the "
            "saving comes from the units and from the power the split gears and planetary carry "
@@ -551,14 +621,14 @@ def dynamic_table(data: ReportData) -> pd.DataFrame:
         "dynamic verdict": ["feasible" if f else "infeasible: " + "; ".join(r)
                             for f, r in zip(dyn["feasible"], dyn["reasons"])],
     })
-    if data.labels and data.labels[0] == "paper-pst":
-        out["dynamic saving vs paper-pst"] = [f"{100 * (1 - d / de[0]):+.2f} %" if w else "-"
-                                              for d, w in zip(de, whole)]
+    if data.labels and data.reference and data.labels[0] == data.reference:
+        out[f"dynamic saving vs {data.reference}"] = [
+            f"{100 * (1 - d / de[0]):+.2f} %" if w else "-" for d, w in zip(de, whole)]
     return out
 
 
 def traces_section(data: ReportData) -> Section:
-    """Quasi-static and dynamic traces of paper-pst and the front's best designs."""
+    """Quasi-static and dynamic traces of the reference baseline and the front's best designs."""
     from pstopt.simulate.quasistatic import trace
     from pstopt.studies.space import design_batch
 
@@ -634,16 +704,17 @@ def architectures_section(data: ReportData) -> Section | None:
     fronts = {f: pareto_front(g, cols) for f, g in feasible.groupby("family", sort=False)}
     best = pd.concat([g.sort_values(first).iloc[:1] for _, g in feasible.groupby("family")],
                      ignore_index=True).sort_values(first).reset_index(drop=True)
-    ref = data.ref("paper-pst")
+    ref = data.ref(data.reference) if data.reference else data.refs.iloc[0:0]
     rescored = rescore(data.space, best[[c for c in best.columns if c in DESIGN_COLUMNS]])
     rows = []
+    shown = spread_format(best[first], min_decimals=1)   # (kJ as before: one decimal at least)
     for k, r in best.iterrows():
         row = {"family": r["family"], "architecture": r["architecture"],
-               "units": f"{r['unit1']} / {r['unit2']}", first: f"{r[first]:.1f}"}
+               "units": f"{r['unit1']} / {r['unit2']}", first: shown[k]}
         for c in cols[1:]:
             row[c] = f"{r[c]:.4g}"
         if len(ref):
-            row["vs paper-pst"] = f"{100 * (r[first] / float(ref[first].iloc[0]) - 1):+.2f} %"
+            row[f"vs {data.reference}"] = f"{100 * (r[first] / float(ref[first].iloc[0]) - 1):+.2f} %"
         row["feasible designs"] = int((feasible["family"] == r["family"]).sum())
         binds = binding_counts(fronts[r["family"]])
         row["binding on its front"] = "; ".join(binds.index[:3])
@@ -651,11 +722,12 @@ def architectures_section(data: ReportData) -> Section | None:
     s = Section("Architectures: which layout")
     s.para(f"{trials['family'].nunique()} families, {trials['architecture'].nunique()} "
            "architectures (catalog/architectures/*.toml) searched in one study. The best feasible "
-           "design of each family (first objective), its difference against paper-pst scored "
-           "the same way, and the rules holding its family's front:")
+           "design of each family (first objective), its difference against "
+           f"{data.reference or 'a baseline (none named)'} scored the same way, and the rules "
+           "holding its family's front:")
     s.table(pd.DataFrame(rows))
     s.figure("fronts.png", family_fronts_figure(data.spec, fronts, data.refs),
-             "The feasible front of each architecture family; the paper's designs (stars).")
+             f"The feasible front of each architecture family; {data.words} (stars).")
     labels = [f"{a} ({f})" for a, f in zip(best["architecture"], best["family"])]
     s.figure("family-losses.png", loss_figure(rescored, labels),
              "Where each family's best design loses its energy over the cycles.")
@@ -668,8 +740,22 @@ def architectures_section(data: ReportData) -> Section | None:
     return s
 
 
+def _converter_text(space) -> str:
+    """What the fuel table says of the study's torque-converter baselines."""
+    names = [n for n in study_baselines(space)
+             if space.catalog.design(n).architecture == "tc-powershift"]
+    if names == ["paper-tc"]:
+        return ("paper-tc is today's machine, a torque converter and a four-range powershift "
+                "gearbox: its engine speed follows the converter ('converter'). ")
+    if names:
+        return (", ".join(names) + ": torque converter and powershift gearbox, its engine speed "
+                "following the converter ('converter'). ")
+    return ""
+
+
 def fuel_section(data: ReportData) -> tuple[Section, pd.DataFrame]:
-    """Fuel of paper-hst, paper-pst, paper-tc and the front's designs per cycle under each
+    """Fuel of the study's baselines (for the paper's vehicle by default paper-hst,
+    paper-pst, paper-tc) and the front's designs per cycle under each
     control strategy (:mod:`pstopt.reports.fuel`), and the long table behind it."""
     from pstopt.reports.fuel import fuel_control_table, fuel_summary
 
@@ -684,9 +770,8 @@ def fuel_section(data: ReportData) -> tuple[Section, pd.DataFrame]:
            "under best-speed (at every interval the engine speed and displacements that burn "
            "least with every limit respected: the bound when speed changes are free), and for "
            "the front's designs (front 1: the least first objective) under dp (dynamic programming over engine speed with the engine's "
-           "inertia and a speed-rate limit: what a real controller can approach). paper-tc is "
-           "today's machine, a torque converter and a four-range powershift gearbox: its "
-           "engine speed follows the converter ('converter'). An infeasible design's fuel is "
+           "inertia and a speed-rate limit: what a real controller can approach). "
+           + _converter_text(data.space) + "An infeasible design's fuel is "
            "what it burns where it runs; it does not follow the cycle within its limits.")
     s.table(wide.map(lambda v: "-" if isinstance(v, float) and not math.isfinite(v)
                      else _fmt(v)))   # 4 significant digits, "-" where not computed

@@ -28,7 +28,7 @@ import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from pstopt.catalog import DEFAULT_ENGINE, DEFAULT_VEHICLE
+from pstopt.catalog import DEFAULT_ENGINE, DEFAULT_VEHICLE, PAPER_VEHICLE
 from pstopt.catalog.loader import resolve
 from pstopt.catalog.schemas import (CONTROLS, FAMILIES, PLANETARY, Key, TomlSpec, at_least, below,
                                     distinct, each, get, non_empty, one_of, positive)
@@ -38,6 +38,10 @@ from pstopt.errors import InputError, Problem
 
 #: The architectures of a study that names none: the paper's two (catalog/architectures).
 ARCHITECTURES = ("hst", "pst-oc-paper")
+
+#: The baselines of a study on the paper's vehicle that names none: the paper's HST and PST
+#: and the torque-converter machine of today's loaders (catalog/designs).
+PAPER_BASELINES = ("paper-hst", "paper-pst", "paper-tc")
 
 #: Objective name -> (results column, display label with unit). All are minimised.
 OBJECTIVES = {
@@ -146,6 +150,9 @@ class StudySpec:
     #: the engine-speed control every design is scored under (:mod:`pstopt.simulate.control`):
     #: ``best-speed`` optimises hardware and control together
     control: str = "paper"
+    #: the designs the report, the fuel table and every saving measure against; None: not
+    #: named in the file (:func:`baseline_names` gives the default)
+    baselines: tuple[str, ...] | None = None
 
     def locate(self, name: str, suffix: str) -> str:
         """A vehicle, engine or cycle as the file names it: a catalogue name as it is, a
@@ -248,6 +255,11 @@ STUDY = TomlSpec(
                       checks=(non_empty,), values=Key("number", "weight [-]", checks=(positive,))),
         "objectives": _choices("objectives, minimised", OBJECTIVES, DEFAULTS["objectives"]),
         "constraints": _choices("constraint groups", CONSTRAINTS, DEFAULTS["constraints"]),
+        "baselines": Key("strings", "catalogue designs the report, the fuel table and every "
+                                    "saving measure against, e.g. the machine of today "
+                                    "(default: " + ", ".join(PAPER_BASELINES) + " for the "
+                                    "paper's vehicle paper-10t, none for another)",
+                         required=False, checks=(distinct,)),
         "control": Key("string", "engine-speed control the designs are scored under: paper "
                                  "(constant engine_speed_rpm), best-speed or dp (default paper)",
                        required=False, checks=(one_of(*CONTROLS),)),
@@ -321,6 +333,7 @@ def parse_study(text: str, where: str = "<study>", base: Path | None = None,
         units=data.get("units"), cycles=tuple(data["cycles"].items()),
         objectives=data["objectives"], constraints=data["constraints"], variables=variables,
         control=data.get("control", "paper"),
+        baselines=None if data.get("baselines") is None else tuple(data["baselines"]),
         topologies=tuple(t for t in TOPOLOGIES if t in planetary.get("topologies", TOPOLOGIES)),
         planetary_rules={k: planetary[k] for k in PLANETARY_RULE_KEYS if k in planetary},
         search=SearchSpec(**data.get("search", {})),
@@ -381,8 +394,24 @@ def check_references(spec: StudySpec, catalog) -> None:
         if unit not in catalog.units.index:
             problems.append(Problem(where, line_of(lines, "units"), "units",
                                     unknown_name("units", catalog.units.index), unit))
+    designs = catalog.names("designs")
+    for design in spec.baselines or ():
+        if design not in designs:
+            problems.append(Problem(where, line_of(lines, "baselines"), "baselines",
+                                    unknown_name("designs", designs), design))
     if problems:
         raise InputError(problems)
+
+
+def baseline_names(spec: StudySpec, vehicle_name: str, catalog) -> tuple[str, ...]:
+    """The study's baseline designs: those its file names, else the paper's designs
+    (:data:`PAPER_BASELINES`, those in the catalogue) for the paper's vehicle, else none."""
+    if spec.baselines is not None:
+        return spec.baselines
+    if vehicle_name != PAPER_VEHICLE:
+        return ()
+    known = set(catalog.names("designs"))
+    return tuple(n for n in PAPER_BASELINES if n in known)
 
 
 #: Folder of the bundled study files.

@@ -119,7 +119,7 @@ def test_an_infeasible_dynamic_run_is_a_result_with_its_reasons():
                             "reasons": [[], ["unit 1 above its max speed (first at t = 3.0 s)"]]})
     data = SimpleNamespace(dynamic=SimpleNamespace(results=results),
                            traced=pd.DataFrame({"engine_energy_kj": [4380.0, 4090.0]}),
-                           labels=["paper-pst", "front #1"],
+                           labels=["paper-pst", "front #1"], reference="paper-pst",
                            scoring=SimpleNamespace(scenarios=[("paper-120s", 1.0, None)]))
     table = dynamic_table(data)
     assert table["dynamic verdict"].tolist() == [
@@ -135,7 +135,7 @@ def test_a_dynamic_run_that_ended_early_shows_no_saving():
                             "reasons": [[], ["relief valve open for more than 1 s"]]})
     data = SimpleNamespace(dynamic=SimpleNamespace(results=results),
                            traced=pd.DataFrame({"engine_energy_kj": [4380.6, 4066.1]}),
-                           labels=["paper-pst", "front #2"],
+                           labels=["paper-pst", "front #2"], reference="paper-pst",
                            scoring=SimpleNamespace(scenarios=[("paper-120s", 1.0, None)]))
     table = dynamic_table(data)
     assert table["dynamic E_CE [kJ]"].tolist() == ["4396.5", "176.6 (run ended)"]
@@ -154,7 +154,7 @@ def test_the_dynamic_table_compares_one_cycle_with_the_same_cycle(scenarios, tra
                             "feasible": [True], "reasons": [[]]})
     data = SimpleNamespace(dynamic=SimpleNamespace(results=results),
                            traced=pd.DataFrame(traced), labels=["front #1"],
-                           scoring=SimpleNamespace(scenarios=scenarios))
+                           reference="paper-pst", scoring=SimpleNamespace(scenarios=scenarios))
     table = dynamic_table(data)
     assert table["quasi-static E_CE [kJ]"].tolist() == ["4400.0"]
     assert table["difference"].tolist() == ["+1.00 %"]

@@ -29,9 +29,10 @@ def run(args) -> int:
 
     numbers = build_report(args.results, args.out, grid_dir=args.grid)
     if "best_pst_saving" in numbers:
+        reference = numbers.get("best_pst_saving_reference", "paper-pst")
         print(f"best feasible PST: {numbers['best_pst_energy_kj']:.1f} kJ, "
-              f"{100 * numbers['best_pst_saving']:.2f} % less engine energy than paper-pst "
-              f"({numbers['paper_pst_energy_kj']:.1f} kJ)")
+              f"{100 * numbers['best_pst_saving']:.2f} % less engine energy than {reference} "
+              f"({numbers[reference.replace('-', '_') + '_energy_kj']:.1f} kJ)")
     if "grid" in numbers:
         g = numbers["grid"]
         line = (f"search vs grid: best {100 * g['best_gap']:+.3f} % with "
