@@ -500,73 +500,6 @@ def _gear_terms(gears, e, tops, wheel, r, eta_gearbox, eta_axle, n_top, t_out):
 
 
 @numba.njit(error_model="numpy", cache=True)
-def _ratio_fits(j, lo, hi, coef, layout_of_gear, ratio_of, multiply, w, n_top, t_out, nmax,
-                t_rated, cap, cap_eta, eta, slack):
-    """Whether split ratio ``j`` keeps an interval inside ``[lo, hi]`` (the study's bounds)
-    under the terms of :func:`_speed_bound` and :func:`_torque_bounds` of every unit linked
-    by it, gear by gear (``coef``: one candidate's shaft coefficients, shape (layouts, 4);
-    ``nmax``: the design's unit speeds [rad/s]): ``max(lows) <= min(highs) (1 + 1e-12)``,
-    False at the first term that empties it or is NaN (:func:`factor_bounds`, Eqs. 8-11
-    generalised)."""
-    for g in range(n_top.shape[0]):
-        c = layout_of_gear[g]
-        a1, b1 = coef[c, 0], coef[c, 1]
-        a2, b2 = coef[c, 2], coef[c, 3]
-        for u in range(2):
-            if ratio_of[g, u] != j:
-                continue
-            s_high = _speed_bound(a1 if u == 0 else a2, b1 if u == 0 else b2, w,
-                                  n_top[g], nmax[u])
-            if s_high != s_high:
-                return False
-            if multiply[g, u]:
-                hi = s_high if s_high < hi else hi
-            else:                   # n_unit = n_shaft / ratio: bounds swap
-                x = 1.0 / s_high
-                lo = x if x > lo else lo
-            if lo > hi * slack:
-                return False
-            det = a1 * b2 - a2 * b1
-            s_low1, s_low2 = _torque_bounds(u, a1, b1, a2, b2, det, t_out[g],
-                                            t_rated, w, cap[g, u], cap_eta[g, u],
-                                            eta[g, u])
-            if multiply[g, u]:
-                if s_low1 != s_low1 or s_low2 != s_low2:
-                    return False
-                lo = s_low1 if s_low1 > lo else lo
-                lo = s_low2 if s_low2 > lo else lo
-            else:
-                x1, x2 = 1.0 / s_low1, 1.0 / s_low2
-                if x1 != x1 or x2 != x2:
-                    return False
-                hi = x1 if x1 < hi else hi
-                hi = x2 if x2 < hi else hi
-            if lo > hi * slack:
-                return False
-    return True
-
-
-@numba.njit(error_model="numpy", cache=True)
-def _beyond_mechanical_points(coef, layout_of_gear, planet, w, r, gears, threshold):
-    """:func:`mechanical_points`' check for one candidate (``coef``, shape (layouts, 4)) and
-    element (``gears``: its overall ratios): every unit on a planetary that stops at a
-    positive vehicle speed [m/s] stops at or beyond ``threshold`` of its gear (Eq. 7
-    generalised)."""
-    ok = True
-    for g in range(gears.shape[0]):
-        c = layout_of_gear[g]
-        for u in range(2):
-            if not planet[g, u]:
-                continue
-            a, b = coef[c, 2 * u], coef[c, 2 * u + 1]
-            if abs(b) > 1e-12:
-                v = -a * w / b * r / gears[g]
-                if v > 0 and not v >= threshold[g]:
-                    ok = False
-    return ok
-
-
-@numba.njit(error_model="numpy", cache=True)
 def _fits_kernel(coef, group, design, gears, need, disp, nmax, w_e, layout_of_gear, ratio_of,
                  multiply, planet, eta, tops, wheel, constants, low, high, threshold,
                  mechanical, first):
@@ -614,15 +547,63 @@ def _fits_kernel(coef, group, design, gears, need, disp, nmax, w_e, layout_of_ge
             for j in order:         # each split ratio's interval (the one failing more first)
                 if not used[j]:
                     continue
-                ok = _ratio_fits(j, low[j], high[j], coef[p, k], layout_of_gear, ratio_of,
-                                 multiply, w, n_top, t_out, nmax[d], t_rated, cap, cap_eta,
-                                 eta, slack)
+                lo, hi = low[j], high[j]
+                for g in range(n_gears):
+                    c = layout_of_gear[g]
+                    a1, b1 = coef[p, k, c, 0], coef[p, k, c, 1]
+                    a2, b2 = coef[p, k, c, 2], coef[p, k, c, 3]
+                    for u in range(2):
+                        if ratio_of[g, u] != j:
+                            continue
+                        s_high = _speed_bound(a1 if u == 0 else a2, b1 if u == 0 else b2, w,
+                                              n_top[g], nmax[d, u])
+                        if s_high != s_high:
+                            ok = False
+                            break
+                        if multiply[g, u]:
+                            hi = s_high if s_high < hi else hi
+                        else:                   # n_unit = n_shaft / ratio: bounds swap
+                            x = 1.0 / s_high
+                            lo = x if x > lo else lo
+                        if lo > hi * slack:
+                            ok = False
+                            break
+                        det = a1 * b2 - a2 * b1
+                        s_low1, s_low2 = _torque_bounds(u, a1, b1, a2, b2, det, t_out[g],
+                                                        t_rated, w, cap[g, u], cap_eta[g, u],
+                                                        eta[g, u])
+                        if multiply[g, u]:
+                            if s_low1 != s_low1 or s_low2 != s_low2:
+                                ok = False
+                                break
+                            lo = s_low1 if s_low1 > lo else lo
+                            lo = s_low2 if s_low2 > lo else lo
+                        else:
+                            x1, x2 = 1.0 / s_low1, 1.0 / s_low2
+                            if x1 != x1 or x2 != x2:
+                                ok = False
+                                break
+                            hi = x1 if x1 < hi else hi
+                            hi = x2 if x2 < hi else hi
+                        if lo > hi * slack:
+                            ok = False
+                            break
+                    if not ok:
+                        break
                 if not ok:
                     fails[j] += 1
                     break
             if ok and mechanical:
-                ok = _beyond_mechanical_points(coef[p, k], layout_of_gear, planet, w, r,
-                                               gears[e], threshold)
+                for g in range(n_gears):
+                    c = layout_of_gear[g]
+                    for u in range(2):
+                        if not planet[g, u]:
+                            continue
+                        a, b = coef[p, k, c, 2 * u], coef[p, k, c, 2 * u + 1]
+                        if abs(b) > 1e-12:
+                            v = -a * w / b * r / gears[e, g]
+                            if v > 0 and not v >= threshold[g]:
+                                ok = False
             if first:
                 if ok:
                     out[e, 0] = True
