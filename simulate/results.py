@@ -152,6 +152,12 @@ def fuel_columns(fuel_kg, engine: Engine, duration_s: float):
     return fuel_volume(fuel_kg, engine, duration_s)
 
 
+def cycle_efficiency(wheel_energy_kj, engine_energy_kj, work_energy_kj):
+    """The transmission's efficiency over a cycle, Eq. (26) with the work hydraulics left out
+    of the engine's energy: E_CW / (E_CE - E_work). Any units, all three alike. [-]"""
+    return wheel_energy_kj / (engine_energy_kj - work_energy_kj)
+
+
 def instant_efficiency(wheel_power_w, engine_power_w, otherwise=np.nan):
     """Instantaneous efficiency P_W / P_E (Eq. 25) where the engine gives more than
     :data:`PEAK_EFFICIENCY_MIN_POWER_W`, else ``otherwise``."""
@@ -197,7 +203,7 @@ def results_frame(names, architecture, totals: CycleTotals, reasons: list, engin
     })
     df["fuel_l"], df["fuel_l_per_h"] = fuel_columns(df["fuel_kg"].to_numpy(), engine, duration_s)
     work_kj = full(t.work_j) * kj
-    df["efficiency"] = df["wheel_energy_kj"] / (df["engine_energy_kj"] - work_kj)
+    df["efficiency"] = cycle_efficiency(df["wheel_energy_kj"], df["engine_energy_kj"], work_kj)
     for name, values in t.losses_j.items():
         df[f"loss_{name}_kj"] = full(values) * kj
     df["ring_reversed_s"] = full(t.ring_reversed_s)
@@ -216,5 +222,5 @@ def results_frame(names, architecture, totals: CycleTotals, reasons: list, engin
 
 
 __all__ = ["RESULT_COLUMNS", "CONVERTER_COLUMNS", "DYNAMIC_COLUMNS", "PEAK_EFFICIENCY_MIN_POWER_W",
-           "CycleTotals", "fuel_columns", "instant_efficiency", "reasons_text",
+           "CycleTotals", "cycle_efficiency", "fuel_columns", "instant_efficiency", "reasons_text",
            "result_columns", "results_frame"]

@@ -15,6 +15,7 @@ import numpy as np
 import pandas as pd
 
 from pstopt.domain import DesignBatch
+from pstopt.simulate.results import cycle_efficiency
 from pstopt.sizing.decode import DESIGN_COLUMNS, RATIO_VARIABLES
 from pstopt.sizing.teeth import ALL_TEETH
 from pstopt.studies.space import Space
@@ -110,8 +111,8 @@ def evaluate(space: Space, designs: pd.DataFrame, *, backend: str = "auto") -> p
     Returns ``designs`` with, added: the weighted sums over cycles of ``engine_energy_kj``,
     ``wheel_energy_kj``, ``fuel_kg``, ``fuel_l`` (from the engine's fuel map where it has one),
     ``brake_energy_kj``, ``ring_reversed_s`` (time beyond the full mechanical point [s]), the
-    ``loss_<part>_kj``; their ratio
-    ``efficiency`` (Eq. 26); maxima over cycles of ``max_dp_bar``, ``max_speed1_rpm``,
+    ``loss_<part>_kj``; ``efficiency`` (Eq. 26, the weighted wheel energy over the weighted
+    engine energy less the work hydraulics', :func:`~pstopt.simulate.results.cycle_efficiency`); maxima over cycles of ``max_dp_bar``, ``max_speed1_rpm``,
     ``max_speed2_rpm``, ``max_engine_load``; ``cost``, ``displacement_cc``, ``mass_kg`` of the
     two units; with several cycles ``engine_energy_kj@<cycle>``; ``simulated``; the constraint
     values ``c_norms`` and ``c_simulation`` (<= 0 met); ``feasible`` and ``reason``.
@@ -131,6 +132,7 @@ def evaluate(space: Space, designs: pd.DataFrame, *, backend: str = "auto") -> p
     sums, maxima = {}, {}
     c_sim = np.zeros(len(sub))
     reasons = [[] for _ in range(len(sub))]
+    work_kj = np.zeros(len(sub))       # the work hydraulics' weighted energy, out of Eq. (26)
     if len(sub):
         batch = design_batch(space, sub)
         for name, weight, scenario in space.scenarios:
@@ -143,6 +145,7 @@ def evaluate(space: Space, designs: pd.DataFrame, *, backend: str = "auto") -> p
             loss_cols = [c for c in res.columns if c.startswith("loss_")]
             for col in (*ENERGY_COLUMNS, *loss_cols):
                 sums[col] = sums.get(col, 0.0) + weight * res[col].to_numpy(float)
+            work_kj = work_kj + weight * res["work_energy_kj"].to_numpy(float)
             for col in MAX_COLUMNS:
                 maxima[col] = np.maximum(maxima.get(col, -np.inf), res[col].to_numpy(float))
             if len(space.scenarios) > 1:
@@ -157,7 +160,9 @@ def evaluate(space: Space, designs: pd.DataFrame, *, backend: str = "auto") -> p
     for col in (*ENERGY_COLUMNS, *MAX_COLUMNS):
         if col not in out:
             out[col] = np.nan
-    out["efficiency"] = out["wheel_energy_kj"] / out["engine_energy_kj"]  # weights cancel
+    work = np.zeros(len(out))
+    work[run] = work_kj
+    out["efficiency"] = cycle_efficiency(out["wheel_energy_kj"], out["engine_energy_kj"], work)
     out["c_norms"] = out["norm_violation"]
     out["c_simulation"] = 0.0
     out.loc[run, "c_simulation"] = c_sim
