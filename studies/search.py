@@ -48,7 +48,7 @@ import pandas as pd
 from pstopt.studies import inner
 from pstopt.studies import storage as st
 from pstopt.studies.space import SEED_LABEL, Space, decode, evaluate
-from pstopt.studies.study import StudySpec, parse_study
+from pstopt.studies.study import StudySpec, input_digests, parse_study
 
 #: Results stored on each trial (``user_attrs["design"]``) and written to ``trials.csv``.
 STORED_COLUMNS = (
@@ -282,24 +282,74 @@ def tell_results(study, space: Space, trials: list, results) -> None:
     kept beside it, user attribute :data:`POPULATION_ATTR`)."""
     from optuna.trial import TrialState
 
-    columns = space.spec.objective_columns
     if isinstance(results, pd.DataFrame):
         results = [row for _, row in results.iterrows()]
     for trial, result in zip(trials, results):
-        row = result
-        if not isinstance(result, pd.Series):             # a cell visit
-            row = result.best
-            trial.set_user_attr(POPULATION_ATTR, encode_population(result.population))
-            trial.set_user_attr("designs", len(result))
-        trial.set_user_attr("design", _stored(row))
-        if "norms" in space.spec.constraints:
-            trial.set_constraint("norms", float(row["c_norms"]))
-        if "simulation" in space.spec.constraints:
-            trial.set_constraint("simulation", float(row["c_simulation"]))
-        if row["simulated"]:
-            study.tell(trial, [float(row[c]) for c in columns])
+        attrs, constraints, simulated, values = _outcome(space, result)
+        for key, value in attrs.items():        # in the order they were always set
+            trial.set_user_attr(key, value)
+        for key, value in constraints.items():
+            trial.set_constraint(key, value)
+        if simulated:
+            study.tell(trial, values)
         else:
             study.tell(trial, state=TrialState.PRUNED)
+
+
+def _outcome(space: Space, result) -> tuple[dict, dict, bool, list | None]:
+    """What a trial is told for one result (:func:`tell_results`): its user attributes, its
+    constraints, whether it was simulated, its objective values."""
+    row, attrs = result, {}
+    if not isinstance(result, pd.Series):                 # a cell visit
+        row = result.best
+        attrs = {POPULATION_ATTR: encode_population(result.population), "designs": len(result)}
+    attrs["design"] = _stored(row)
+    constraints = {name: float(row[col]) for name, col in
+                   (("norms", "c_norms"), ("simulation", "c_simulation"))
+                   if name in space.spec.constraints}
+    values = [float(row[c]) for c in space.spec.objective_columns] if row["simulated"] else None
+    return attrs, constraints, bool(row["simulated"]), values
+
+
+def rescore(spec: StudySpec, storage, studies: dict, inputs: dict) -> dict:
+    """Re-score every finished trial of a store on the present inputs, in place: each
+    architecture's optuna study is rebuilt under its name with the same trials (parameters,
+    seeds, attributes, times), told what their designs (of a cell visit: its inner search with
+    its stored seed) score now; trials that failed or were left open are dropped (they count
+    towards nothing). The inputs' digests are recorded. Returns the studies (rebuilt) and
+    the count of trials re-scored (``"rescored"``)."""
+    import optuna
+    from optuna.trial import TrialState, create_trial
+
+    _quiet()
+    space = build_space(spec)
+    out, count = {}, 0
+    for arch, study in studies.items():
+        trials = sorted(study.get_trials(deepcopy=True, states=(TrialState.COMPLETE,
+                                                                TrialState.PRUNED)),
+                        key=lambda t: t.number)
+        results = score_trials(space, arch, trials) if trials else []
+        attrs = dict(study.user_attrs)
+        name = study.study_name
+        optuna.delete_study(study_name=name, storage=storage)
+        new = optuna.create_study(study_name=name, storage=storage,
+                                  directions=["minimize"] * len(spec.objectives))
+        for key, value in {**attrs, st.INPUTS_ATTR: inputs}.items():
+            new.set_user_attr(key, value)
+        rebuilt = []
+        for t, result in zip(trials, results):
+            user, constraints, simulated, values = _outcome(space, result)
+            system = {k: v for k, v in t.system_attrs.items() if not k.startswith("constraints:")}
+            system.update({f"constraints:{k}": v for k, v in constraints.items()})
+            frozen = create_trial(state=TrialState.COMPLETE if simulated else TrialState.PRUNED,
+                                  values=values, params=t.params, distributions=t.distributions,
+                                  user_attrs={**t.user_attrs, **user}, system_attrs=system)
+            frozen.datetime_start, frozen.datetime_complete = t.datetime_start, t.datetime_complete
+            rebuilt.append(frozen)
+        new.add_trials(rebuilt)
+        st.sync(storage)
+        out[arch], count = new, count + len(rebuilt)
+    return {"studies": out, "rescored": count}
 
 
 @dataclass(frozen=True)
@@ -358,11 +408,12 @@ def run_worker(task: WorkerTask) -> int:
     """Ask-evaluate-tell batches until each study holds its target of trials (finished or
     being evaluated, by any worker of any host); returns the trials this worker told.
 
-    The architectures take turns: each batch goes to the one furthest behind its target
-    (the smallest share of its target held, ties in the study's order), so that a study
-    stopped at any moment has explored every architecture in proportion. The choice depends
-    only on what the storage holds, so a seeded one-worker study resumed after a kill makes
-    the same choices as an uninterrupted one."""
+    The architectures take turns: the next turn goes to the one furthest behind its target
+    (the smallest share of its target held, ties in the study's order) and is its share of a
+    batch (:func:`turn_sizes`), so that a study stopped after its first ``batch`` visits has
+    visited every architecture. The choice depends only on what the storage holds, so a
+    seeded one-worker study resumed after a kill makes the same choices as an uninterrupted
+    one."""
     import optuna
 
     _quiet()
@@ -385,7 +436,9 @@ def run_worker(task: WorkerTask) -> int:
         arch = min(open_, key=lambda a: (taken[a] / max(plan[a][0], 1), open_.index(a)))
         target, quota = plan[arch]
         study = studies[arch]
-        n = min(spec.search.batch, target - taken[arch], quota - done[arch])
+        room = {a: min(plan[a][0] - taken[a], plan[a][1] - done[a]) for a in open_}
+        n = turn_sizes(spec.search.batch, {a: plan[a][0] for a in open_}, room,
+                       {a: first_pass_left(space, a, taken[a]) for a in open_})[arch]
         # Seeded by what the study holds (finished or being evaluated), not by every
         # trial: a batch a kill interrupted while it was being asked is told FAIL by the
         # next run (finish_stale) and asked again with the same seed and history.
@@ -421,6 +474,25 @@ def run_worker(task: WorkerTask) -> int:
         if len(trials) < asked:
             open_.remove(arch)     # the study is full
     return sum(done.values())
+
+
+def first_pass_left(space: Space, arch: str, taken: int) -> float:
+    """Cells of a two-level study's architecture not yet visited once, while its first pass
+    (every cell once, :class:`CellSampler`) lasts; unbounded otherwise [-]."""
+    if not two_level(space.spec):
+        return float("inf")
+    left = len(space_cells(space, arch)) - taken
+    return left if left > 0 else float("inf")
+
+
+def turn_sizes(batch: int, targets: dict, room: dict, first_pass: dict) -> dict[str, int]:
+    """Each open architecture's turn: its share of a ``batch`` in proportion to its target,
+    at most what it may still ask (``room``) and, during a two-level first pass, its cells not
+    yet visited (``first_pass``), the rest of the batch going to the others; at least one."""
+    high = {a: min(room[a], first_pass[a]) for a in targets}
+    n = int(min(batch, sum(high.values())))
+    shares = _proportional(n, dict(targets), {a: 0 for a in targets}, high)
+    return {a: max(1, min(shares[a], int(room[a]))) for a in targets}
 
 
 def drop_surplus(study, trials: list, target: int) -> list:
@@ -487,11 +559,13 @@ def _whole_batches(study, stale: list, dists: dict) -> set[int]:
     return whole
 
 
-def finish_stale(spec: StudySpec, space: Space, studies: dict) -> int:
+def finish_stale(spec: StudySpec, space: Space, studies: dict, room: dict | None = None) -> int:
     """Evaluate and tell the trials a killed run left RUNNING in a batch that was asked in
     full (killed while the batch was evaluated or told); the trials of a batch killed while
     being asked are told FAIL, never evaluated, so that the next batch is asked again exactly
-    as it would have been. Returns how many were finished."""
+    as it would have been. ``room``: per architecture, how many may still finish (the first
+    by number are finished, the others told FAIL: a resume with a smaller ``--trials`` ends
+    at its total). Returns how many were finished."""
     from optuna.trial import TrialState
 
     count = 0
@@ -499,8 +573,11 @@ def finish_stale(spec: StudySpec, space: Space, studies: dict) -> int:
         stale = st.stale_trials(study)
         dists = distributions(space, arch)
         whole = _whole_batches(study, stale, dists)
-        complete = [t for t in stale if t.number in whole
-                    or (st.REPAIRED_MARK == t.user_attrs.get("worker") and _whole(t, dists))]
+        complete = sorted((t for t in stale if t.number in whole
+                           or (st.REPAIRED_MARK == t.user_attrs.get("worker") and _whole(t, dists))),
+                          key=lambda t: t.number)
+        if room is not None:
+            complete = complete[:max(room.get(arch, 0), 0)]
         for t in stale:
             if t not in complete:
                 study.tell(t.number, state=TrialState.FAIL, skip_if_finished=True)
@@ -646,8 +723,13 @@ def _wait_for_peers(studies: dict, total: int, start: int, t0: float, poll_s: fl
 
 def run_search(spec: StudySpec, storage_url: str, *, trials: int | None = None,
                workers: int | None = None, backend: str | None = None,
-               scheduler: str | None = None, progress=None, poll_s: float = 0.5) -> dict:
+               scheduler: str | None = None, progress=None, poll_s: float = 0.5,
+               rescore_changed: bool = False) -> dict:
     """Run (or resume) a study until it holds ``trials`` finished trials.
+
+    A store scored on inputs whose contents have changed since is refused
+    (:func:`storage.create_studies`), unless ``rescore_changed``: its finished trials are
+    re-scored on the present inputs first (:func:`rescore`).
 
     Parameters
     ----------
@@ -676,12 +758,22 @@ def run_search(spec: StudySpec, storage_url: str, *, trials: int | None = None,
     space = build_space(spec)
     repairs: list[str] = []
     storage = st.open_storage(storage_url, repairs=repairs)
-    studies = st.create_studies(spec, storage)
+    notices: list[str] = []
+    inputs = input_digests(spec, space.catalog)
+    studies = st.create_studies(spec, storage, inputs=inputs, notices=notices,
+                                rescore=rescore_changed)
+    rescored = 0
+    if rescore_changed:
+        done = rescore(spec, storage, studies, inputs)
+        studies, rescored = done["studies"], done["rescored"]
     t0 = time.perf_counter()
     start = sum(finished_counts(studies).values())
     start_designs = snapshot(studies, total, start, 0.0).designs
-    stale = finish_stale(spec, space, studies)
+    # the shares first: trials a killed run left open count only within them (a resume with
+    # a smaller total does not finish a whole batch beyond it)
     targets = split_trials(space, total, finished_counts(studies))
+    stale = finish_stale(spec, space, studies, room={
+        a: targets[a] - n for a, n in finished_counts(studies).items()})
     # A journal (or SQLite) file serves one host, whose parent splits the work: no salt, so a
     # seeded study repeats. A shared storage may be filled by several hosts (or several runs on
     # one host): host and process join the seeds so that they never draw the same numbers.
@@ -713,6 +805,7 @@ def run_search(spec: StudySpec, storage_url: str, *, trials: int | None = None,
     return {"trials": final.done, "finished_now": final.done - start, "stale_finished": stale,
             "seconds": seconds, "workers": n_tasks, "backend": backend,
             "evaluations_per_s": final.evaluations_per_s, "repaired": repairs,
+            "notices": notices, "rescored": rescored,
             "designs": final.designs, "designs_now": final.designs - start_designs,
             "designs_per_s": (final.designs - start_designs) / seconds if seconds > 0 else 0.0}
 

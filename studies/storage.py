@@ -456,11 +456,25 @@ def space_digest(spec) -> str:
     return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
-def create_studies(spec, storage) -> dict:
+#: User attribute of each architecture's optuna study: per input of the study, the digest of
+#: its contents (:func:`pstopt.studies.study.input_digests`).
+INPUTS_ATTR = "input_digests"
+
+
+def changed_inputs(stored: dict, now: dict) -> list[str]:
+    """The inputs whose contents differ between two digest maps (added or removed count)."""
+    return sorted(k for k in set(stored) | set(now) if stored.get(k) != now.get(k))
+
+
+def create_studies(spec, storage, *, inputs: dict | None = None, notices: list | None = None,
+                   rescore: bool = False) -> dict:
     """Create (or load) the optuna study of each architecture; the parent does this once.
 
-    Raises :class:`InputError` when the storage holds a study of that name with a different
-    design space.
+    ``inputs``: the digest of each input's contents (:func:`study.input_digests`), recorded
+    on a new study and compared on an existing one. Raises :class:`InputError` when the
+    storage holds a study of that name with a different design space, or (unless
+    ``rescore``) scored on inputs whose contents changed since: the message names them. A
+    store written before the digests were kept records them, with one line in ``notices``.
     """
     import optuna
 
@@ -468,6 +482,7 @@ def create_studies(spec, storage) -> dict:
 
     digest = space_digest(spec)
     studies = {}
+    changed: set[str] = set()
     for arch in spec.architectures:
         study = optuna.create_study(study_name=study_name(spec, arch), storage=storage,
                                     directions=["minimize"] * len(spec.objectives),
@@ -483,7 +498,22 @@ def create_studies(spec, storage) -> dict:
                                      f"the storage already holds study {study.study_name!r} with "
                                      "a different design space, objectives or sampler; use a new "
                                      "--out folder or --storage"))
+        if inputs is not None:
+            held = study.user_attrs.get(INPUTS_ATTR)
+            if held is None:
+                if stored is not None and notices is not None and not notices:
+                    notices.append("the store was written before it recorded its inputs' "
+                                   "digests: resumed as it is, its inputs recorded from now on")
+                study.set_user_attr(INPUTS_ATTR, inputs)
+            elif held != inputs:
+                changed |= set(changed_inputs(held, inputs))
         studies[arch] = study
+    if changed and not rescore:
+        raise InputError(Problem(str(spec.path), None, None,
+                                 "the store's trials were scored on other contents of: "
+                                 + ", ".join(sorted(changed)) + "; to go on, run into a new "
+                                 "results folder (--out DIR), or re-score the finished trials "
+                                 "on the new inputs (--rescore)"))
     return studies
 
 

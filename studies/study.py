@@ -406,3 +406,87 @@ def load_study(name_or_path: str | Path) -> StudySpec:
         raise InputError(Problem(str(path), line_of(key_lines(text), "catalog"), "catalog",
                                  "catalogue folder not found", str(spec.catalog)))
     return spec
+
+
+# --- what a study reads: the digest of each input's contents -------------------------------------
+
+def _file_digest(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()[:16]
+
+
+def _referenced_files(path: Path) -> list[Path]:
+    """Files an item file names beside itself (an engine's curve and fuel map, a polynomial
+    loss model's coefficients: any string value of a TOML item that is a file in its folder)
+    and a cycle's segments file (``NAME.segments.toml`` beside ``NAME.csv``)."""
+    import tomllib
+
+    found = []
+    if path.suffix == ".csv":
+        segments = path.with_name(path.name[:-len(".csv")] + ".segments.toml")
+        return [segments] if segments.is_file() else []
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8-sig"))
+    except (OSError, ValueError):
+        return []
+
+    def walk(value):
+        if isinstance(value, dict):
+            for v in value.values():
+                walk(v)
+        elif isinstance(value, list):
+            for v in value:
+                walk(v)
+        elif isinstance(value, str) and value.endswith((".csv", ".toml")) \
+                and "/" not in value and (path.parent / value).is_file():
+            found.append(path.parent / value)
+
+    walk(data)
+    return found
+
+
+def input_files(spec: StudySpec, catalog) -> dict[str, Path]:
+    """Every file a study's scores depend on, by a name that says what it is: the study file,
+    its vehicle, engine, cycles, architectures (multi-mode: each mode's too), the loss models
+    of its units, each with the files it names beside itself (:func:`_referenced_files`), and
+    the catalogue's ``planetary.toml`` and ``control.toml`` (the embedded one's when the
+    catalogue has none). Items resolve as the loader resolves them (:func:`resolve`)."""
+    from pstopt.catalog.loader import DEFAULT_CATALOG_DIR
+
+    root = Path(catalog.root)
+    ids = spec.units or tuple(catalog.units.index)
+    archs = list(spec.architectures)
+    for arch in list(archs):
+        archs += [m for m in catalog.architecture(arch).modes if m not in archs]
+    wanted = [("vehicles", spec.vehicle), ("engines", spec.engine),
+              *(("cycles", name) for name, _ in spec.cycles),
+              *(("architectures", a) for a in archs),
+              *(("loss_models", m) for m in sorted(set(catalog.units.loc[list(ids), "loss_model"])))]
+    files = {"study file": Path(spec.path)}
+    for kind, name in wanted:
+        path = resolve(spec.locate(name, SUFFIX[kind]), item_paths(root, kind), SINGULAR[kind],
+                       SUFFIX[kind])
+        label = f"{SINGULAR[kind]} {name}"
+        files[label] = path
+        for extra in _referenced_files(path):
+            files[f"{label}: {extra.name}"] = extra
+    files["planetary.toml"] = root / "planetary.toml"
+    control = root / "control.toml"
+    files["control.toml"] = control if control.is_file() else DEFAULT_CATALOG_DIR / "control.toml"
+    return files
+
+
+def input_digests(spec: StudySpec, catalog=None) -> dict[str, str]:
+    """Per input of a study (:func:`input_files`, plus ``units.csv rows``: the rows of the
+    units it uses), the digest of its contents, so that a store can say which changed. The
+    study file's digest is that of its text as loaded."""
+    from pstopt.catalog import load_catalog
+
+    catalog = catalog if catalog is not None else load_catalog(spec.catalog)
+    out = {}
+    for label, path in input_files(spec, catalog).items():
+        data = spec.text.encode() if label == "study file" else Path(path).read_bytes()
+        out[label] = _file_digest(data)
+    ids = list(spec.units or catalog.units.index)
+    out["units.csv rows"] = _file_digest(
+        catalog.units.loc[ids].to_csv(index=False, float_format="%.17g").encode())
+    return out

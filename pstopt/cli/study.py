@@ -2,6 +2,7 @@
 
     pstopt study run STUDY [--trials N] [--workers K] [--storage URL] [--out DIR]
                            [--backend loky|dask] [--scheduler ADDRESS] [--csv|--no-csv]
+                           [--rescore]
     pstopt study grid STUDY [--out DIR] [--csv|--no-csv]
     pstopt study check STUDY
 
@@ -11,7 +12,10 @@ a killed run resumes where it stopped; N is the total over the architectures), t
 ``trials.parquet`` (and ``trials.csv`` up to 200 000 rows; ``--csv`` always, ``--no-csv``
 never), ``pareto.csv``, a copy of the study file and ``run.json`` into DIR (default
 ``results/<study name>/``), with the trials in ``DIR/study.journal`` unless ``--storage``
-names another optuna storage. A two-level study (``[search] inner = "de"``) has a trial per
+names another optuna storage. The store keeps a digest of each input's contents (vehicle,
+engine and its curve and fuel map, cycles, units, loss models, architectures, planetary.toml,
+control.toml): resuming after one changed exits 1 naming it, unless ``--rescore`` re-scores
+the finished trials on the present inputs first. A two-level study (``[search] inner = "de"``) has a trial per
 visit of a discrete cell (its best design in the trials table) and writes every design of every
 visit to ``designs.parquet`` (keyed by study and trial). ``grid`` evaluates the exhaustive grid of the same space into DIR
 (default ``results/<study name>-grid/``), written chunk by chunk.
@@ -47,6 +51,9 @@ def register(subparsers) -> None:
     run.add_argument("--scheduler", metavar="ADDRESS",
                      help="Dask scheduler address, e.g. tcp://10.0.0.5:8786 (with --backend dask)")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    run.add_argument("--rescore", action="store_true",
+                     help="re-score the store's finished trials on the present inputs (after "
+                          "a change of the vehicle, engine, cycles, units, ...), then go on")
     run.add_argument("--csv", action=argparse.BooleanOptionalAction, default=None,
                      help="also write trials.csv (default: when it has at most 200000 rows; "
                           "trials.parquet is always written)")
@@ -100,9 +107,15 @@ def run_cmd(args) -> int:
 
     with _progress_bar(console, show, f"{spec.name}", total) as update:
         summary = search.run_search(spec, storage, trials=args.trials, workers=args.workers,
-                                    backend=backend, scheduler=args.scheduler, progress=update)
+                                    backend=backend, scheduler=args.scheduler, progress=update,
+                                    rescore_changed=args.rescore)
     for line in summary.get("repaired", []):      # the journal's damage, one line each
         console.print(f"repaired: {line}", highlight=False, markup=False, soft_wrap=True)
+    for line in summary.get("notices", []):
+        console.print(f"note: {line}", highlight=False, markup=False, soft_wrap=True)
+    if args.rescore:
+        console.print(f"re-scored {summary['rescored']} finished trials on the present inputs",
+                      highlight=False, markup=False)
     frame = search.trials_frame(spec, storage)
     s = spec.search
     meta = {"mode": "search", "sampler": s.sampler, "seed": s.seed, "batch": s.batch,
