@@ -32,7 +32,74 @@ import pandas as pd
 from pstopt.studies.study import StudySpec
 
 TRIALS_CSV, PARETO_CSV, STUDY_COPY, RUN_JSON = "trials.csv", "pareto.csv", "study.toml", "run.json"
-TRIALS_PARQUET = "trials.parquet"
+TRIALS_PARQUET, DESIGNS_PARQUET = "trials.parquet", "designs.parquet"
+
+#: The version of a results folder's layout, ``run.json["format"]``; readers check it first
+#: (:func:`read_results`). 1 (no ``format`` key): before 2026-12-22, the same tables, written
+#: in place; 2: written as a generation committed by ``run.json.pending`` (:class:`TrialsWriter`).
+RESULTS_FORMAT = 2
+#: A new generation's tables are written as NAME + this ending, renamed once committed.
+NEW = ".new"
+#: The commit point of a generation: ``run.json`` of the new run, renamed to ``run.json`` last.
+PENDING = RUN_JSON + ".pending"
+#: Tables a generation may leave out (an older, smaller table of another run is removed).
+OPTIONAL_TABLES = (TRIALS_CSV, DESIGNS_PARQUET)
+#: Test hook: the writer kills itself (SIGKILL) after this many file operations.
+KILL_AFTER_ENV = "PSTOPT_RESULTS_KILL_AFTER"
+_file_ops = [0]
+
+
+def _file_op() -> None:
+    """Count one file operation of the results writer (a table written, a rename, a
+    ``run.json`` written); with :data:`KILL_AFTER_ENV` set, SIGKILL this process after the
+    k-th (the test of the write order)."""
+    import signal
+
+    _file_ops[0] += 1
+    if os.environ.get(KILL_AFTER_ENV) == str(_file_ops[0]):
+        os.kill(os.getpid(), signal.SIGKILL)
+
+
+def committed(folder: Path) -> tuple[Path, dict[str, Path]]:
+    """``(run.json, files)`` of the run a results folder holds: a generation that was
+    committed (``run.json.pending``) but not yet renamed in full is read through (each table
+    its ``.new`` file where that is still there), so that a reader sees the old run or the new
+    one, never a mix. ``files``: table name -> path to read."""
+    folder = Path(folder)
+    names = (TRIALS_PARQUET, TRIALS_CSV, PARETO_CSV, STUDY_COPY, DESIGNS_PARQUET)
+    pending = folder / PENDING
+    if pending.exists():
+        try:
+            listed = set(json.loads(pending.read_text(encoding="utf-8"))["files"])
+        except (ValueError, KeyError, TypeError):
+            listed = set(names)
+        return pending, {n: (folder / (n + NEW) if (folder / (n + NEW)).exists() else folder / n)
+                         for n in names if n in listed}
+    return folder / RUN_JSON, {n: folder / n for n in names}
+
+
+def settle(folder: Path) -> None:
+    """Finish the renames of a generation a killed writer committed (``run.json.pending``):
+    each ``.new`` table to its name, tables it left out removed, ``run.json`` last."""
+    folder = Path(folder)
+    pending = folder / PENDING
+    if not pending.exists():
+        return
+    try:
+        listed = list(json.loads(pending.read_text(encoding="utf-8"))["files"])
+    except (ValueError, KeyError, TypeError):
+        pending.unlink()                  # not a whole commit record: the old run stands
+        return
+    for name in listed:
+        if (folder / (name + NEW)).exists():
+            os.replace(folder / (name + NEW), folder / name)
+            _file_op()
+    for name in OPTIONAL_TABLES:
+        if name not in listed and (folder / name).exists():
+            (folder / name).unlink()
+            _file_op()
+    os.replace(pending, folder / RUN_JSON)
+    _file_op()
 
 #: ``trials.csv`` is written beside ``trials.parquet`` while the table has at most this many
 #: rows (about 75 MB of text); beyond it only the Parquet file, unless asked (``csv=True``).
@@ -140,13 +207,14 @@ class TrialsWriter:
                  columns=None):
         self.out, self.spec, self.csv, self.columns = Path(out), spec, csv, columns
         self.out.mkdir(parents=True, exist_ok=True)
+        settle(self.out)                   # a generation a killed writer committed: finish it
         self.rows, self.front, self._parquet, self._schema = 0, None, None, None
         self.best: dict[str, pd.Series] = {}     # per architecture, the best feasible row
         self.fronts: dict[str, pd.DataFrame] = {}  # per architecture, its own Pareto front
         self.rows_by_architecture: dict[str, int] = {}
         self.feasible = 0
-        self._csv_path = self.out / (TRIALS_CSV + ".tmp")
-        self._parquet_path = self.out / (TRIALS_PARQUET + ".tmp")
+        self._csv_path = self.out / (TRIALS_CSV + NEW)
+        self._parquet_path = self.out / (TRIALS_PARQUET + NEW)
         self._csv_open = csv is not False
         self._closed = False
 
@@ -183,9 +251,16 @@ class TrialsWriter:
             self.fronts[arch] = _front_rows(self.fronts.get(arch), group,
                                             self.spec.objective_columns)
 
-    def close(self, meta: dict, columns=None) -> dict:
-        """Finish the tables, write ``pareto.csv``, the study copy and ``run.json``; returns
-        the paths written. ``columns``: the table's columns when no row was written."""
+    def close(self, meta: dict, columns=None, extra: dict | None = None) -> dict:
+        """Finish the tables, write ``pareto.csv``, the study copy, ``extra`` tables (name ->
+        frame, Parquet: ``designs.parquet``) and ``run.json``; returns the paths written.
+        ``columns``: the table's columns when no row was written.
+
+        Write order (:func:`committed`): every table as NAME.new; then ``run.json.pending``
+        (the commit point, one rename); then each rename to NAME; then ``run.json``. A kill
+        before the commit leaves the old run, after it the new one (read through, and
+        finished by the next writer, :func:`settle`)."""
+        import pyarrow as pa
         import pyarrow.parquet as pq
 
         if self._parquet is None:                        # no rows: an empty table, its header
@@ -197,30 +272,37 @@ class TrialsWriter:
             self.front = empty
         self._parquet.close()
         self._closed = True
+        _file_op()
         self.front = _normalised(self.front)             # as read back from the table
         self.fronts = {a: _normalised(f) for a, f in self.fronts.items()}
-        out = self.out
+        out, spec = self.out, self.spec
+        names = [TRIALS_PARQUET] + ([TRIALS_CSV] if self._csv_open else [])
+        pareto = self.front
+        pareto.to_csv(out / (PARETO_CSV + NEW), index=False, float_format="%.10g")
+        _file_op()
+        study_text = (spec.path.read_bytes() if spec.path.exists() else spec.text.encode())
+        (out / (STUDY_COPY + NEW)).write_bytes(study_text)
+        _file_op()
+        for name, frame in (extra or {}).items():
+            pq.write_table(pa.Table.from_pandas(frame, preserve_index=False), out / (name + NEW),
+                           compression="zstd")
+            _file_op()
+        files = names + [PARETO_CSV, STUDY_COPY, *(extra or {})]
+        meta = {"format": RESULTS_FORMAT, "study": spec.name, "objectives": list(spec.objectives),
+                "study_dir": str(spec.path.resolve().parent), "rows": self.rows,
+                "pareto_rows": len(pareto), "tables": names, "files": files, **meta}
+        tmp = out / (PENDING + ".tmp")
+        tmp.write_text(json.dumps(meta, indent=2, default=str) + "\n", encoding="utf-8")
+        _file_op()
+        os.replace(tmp, out / PENDING)                   # the commit point
+        _file_op()
+        settle(out)
         paths = {"trials": out / TRIALS_PARQUET}
-        os.replace(self._parquet_path, paths["trials"])
         if self._csv_open:
             paths["trials_csv"] = out / TRIALS_CSV
-            os.replace(self._csv_path, paths["trials_csv"])
-        else:                                            # an older, smaller table: not this one
-            (out / TRIALS_CSV).unlink(missing_ok=True)
-        paths.update({"pareto": out / PARETO_CSV, "study": out / STUDY_COPY,
-                      "run": out / RUN_JSON})
-        pareto = self.front
-        pareto.to_csv(paths["pareto"], index=False, float_format="%.10g")
-        spec = self.spec
-        if spec.path.exists() and spec.path.resolve() != paths["study"].resolve():
-            shutil.copyfile(spec.path, paths["study"])
-        elif not paths["study"].exists():
-            paths["study"].write_text(spec.text, encoding="utf-8")
-        meta = {"study": spec.name, "objectives": list(spec.objectives),
-                "study_dir": str(spec.path.resolve().parent), "rows": self.rows,
-                "pareto_rows": len(pareto),
-                "tables": [TRIALS_PARQUET] + ([TRIALS_CSV] if self._csv_open else []), **meta}
-        paths["run"].write_text(json.dumps(meta, indent=2, default=str) + "\n", encoding="utf-8")
+        paths.update({"pareto": out / PARETO_CSV, "study": out / STUDY_COPY})
+        paths.update({name.split(".")[0]: out / name for name in extra or {}})
+        paths["run"] = out / RUN_JSON
         return paths
 
     def abort(self) -> None:
@@ -240,15 +322,15 @@ class TrialsWriter:
 
 
 def write_results(out: Path, spec: StudySpec, trials: pd.DataFrame, meta: dict, *,
-                  csv: bool | None = None) -> dict:
+                  csv: bool | None = None, extra: dict | None = None) -> dict:
     """Write the results folder from a whole table (:class:`TrialsWriter`); returns the paths
     written (``trials``: the Parquet file, ``trials_csv`` when written, ``pareto``, ``study``,
-    ``run``)."""
+    one per ``extra`` table (``designs``), ``run``)."""
     writer = TrialsWriter(out, spec, csv=csv)
     try:
         if len(trials):
             writer.write(trials)
-        return writer.close(meta, columns=trials.columns)
+        return writer.close(meta, columns=trials.columns, extra=extra)
     except BaseException:
         writer.abort()
         raise
@@ -316,7 +398,8 @@ def frame_as_stored(frame: pd.DataFrame) -> pd.DataFrame:
     return _normalised(to_arrow(frame).to_pandas(), copy=False) if len(frame.columns) else frame
 
 
-def check_parquet(path: Path, spec: StudySpec, rows: int | None = None):
+def check_parquet(path: Path, spec: StudySpec, rows: int | None = None,
+                  mode: str | None = None):
     """What is wrong with a ``trials.parquet``: ``(problems, frame)``, the frame read when it
     could be. Checked: the file can be opened and every row group read (a file cut short or
     overwritten anywhere), missing columns, columns of the wrong type, the number of rows
@@ -372,7 +455,7 @@ def check_parquet(path: Path, spec: StudySpec, rows: int | None = None):
             for k in np.flatnonzero(bad)[:3]:
                 problems.append(Problem(name, None, col, f"row {k + 1}: empty or NaN in a "
                                         "simulated design's row", frame[col].iloc[k]))
-    key = _key(frame)
+    key = _key(frame, mode)
     if key:
         for k in np.flatnonzero(frame.duplicated(key).to_numpy())[:3]:
             problems.append(Problem(name, None, key[-1], f"row {k + 1}: repeated",
@@ -380,15 +463,20 @@ def check_parquet(path: Path, spec: StudySpec, rows: int | None = None):
     return problems, (None if problems else frame)
 
 
-def _key(frame) -> list:
-    """The columns that name a row: study and trial (a search), grid_point (a grid)."""
+def _key(frame, mode: str | None = None) -> list:
+    """The columns that name a row: study and trial (a search), grid_point (a grid), by the
+    ``mode`` ``run.json`` names (a folder without it: by the columns it has)."""
+    if mode in ("search", "grid"):
+        named = ["study", "trial"] if mode == "search" else ["grid_point"]
+        return [c for c in named if c in frame]
     return [c for c in ("study", "trial") if c in frame] if "trial" in frame else (
         ["grid_point"] if "grid_point" in frame else [])
 
 _log = logging.getLogger("pstopt")
 
 
-def check_table(path: Path, spec: StudySpec, rows: int | None = None) -> list:
+def check_table(path: Path, spec: StudySpec, rows: int | None = None,
+                mode: str | None = None) -> list:
     """What is wrong with a ``trials.csv`` or ``pareto.csv``: one :class:`Problem` each, with
     the line (the header is line 1). Checked: a last line cut short (no newline), rows with
     more or fewer fields than the header, missing columns, text or booleans that do not
@@ -450,7 +538,7 @@ def check_table(path: Path, spec: StudySpec, rows: int | None = None) -> list:
             for k in np.flatnonzero(bad.to_numpy())[:3]:
                 problems.append(Problem(name, lines[k], col,
                                         "empty or NaN in a simulated design's row", frame[col].iloc[k]))
-    key = _key(frame)
+    key = _key(frame, mode)
     if key:
         dup = frame.duplicated(key).to_numpy()
         for k in np.flatnonzero(dup)[:3]:
@@ -510,13 +598,13 @@ def with_optional(frame: pd.DataFrame) -> pd.DataFrame:
     return frame
 
 
-def _read_trials(path: Path, spec: StudySpec, rows: int | None):
+def _read_trials(path: Path, spec: StudySpec, rows: int | None, mode: str | None = None):
     """``(problems, frame)`` of a trials table, Parquet or CSV by its name (optional columns
     it lacks read as NaN, :func:`with_optional`)."""
-    if path.name.endswith(".parquet"):
-        problems, frame = check_parquet(path, spec, rows)
+    if path.name.removesuffix(NEW).endswith(".parquet"):
+        problems, frame = check_parquet(path, spec, rows, mode)
         return problems, None if frame is None else with_optional(frame)
-    problems = check_table(path, spec, rows)
+    problems = check_table(path, spec, rows, mode)
     if problems:
         return problems, None
     return [], with_optional(_normalised(_read_table(path.read_text(encoding="utf-8")),
@@ -552,6 +640,32 @@ def _read_meta(path: Path) -> dict:
     return meta
 
 
+def _check_format(run_json: Path, meta: dict, folder: Path) -> str:
+    """How to read a folder by its ``run.json["format"]``: ``"current"``; ``"older"`` (read as
+    it is: format 1 holds the same tables, ``meta["format_note"]`` says so); ``"newer"``
+    (its tables are rebuilt from the study's store when it is readable here, else it is an
+    :class:`InputError` saying to upgrade pstopt)."""
+    from pstopt.errors import InputError, Problem
+
+    fmt = meta.get("format", 1) if meta else RESULTS_FORMAT
+    if not isinstance(fmt, int) or isinstance(fmt, bool) or fmt < 1:
+        raise InputError(Problem(str(run_json), None, "format", "must be a whole number >= 1",
+                                 fmt))
+    if fmt > RESULTS_FORMAT:
+        if _store_of(folder, meta) is None:
+            raise InputError(Problem(str(run_json), None, "format",
+                                     f"results format {fmt} is newer than this pstopt reads "
+                                     f"({RESULTS_FORMAT}) and no study store is here to "
+                                     "rebuild it from: upgrade pstopt", fmt))
+        return "newer"
+    if fmt < RESULTS_FORMAT:
+        meta["format_note"] = (f"results format {fmt}: read as it is (the same tables); "
+                               "`pstopt study run` into this folder rewrites it as format "
+                               f"{RESULTS_FORMAT}")
+        return "older"
+    return "current"
+
+
 def read_results(folder: Path):
     """``(spec, trials, pareto, meta)`` of a results folder; the spec from its study copy.
 
@@ -570,8 +684,10 @@ def read_results(folder: Path):
     from pstopt.studies.study import parse_study
 
     folder = Path(folder)
-    copy = folder / STUDY_COPY
-    parquet, csv = folder / TRIALS_PARQUET, folder / TRIALS_CSV
+    run_json, files = committed(folder)          # the old run or the new, never a mix
+    copy = files.get(STUDY_COPY, folder / STUDY_COPY)
+    parquet = files.get(TRIALS_PARQUET, folder / TRIALS_PARQUET)
+    csv = files.get(TRIALS_CSV, folder / (TRIALS_CSV + ".absent"))
     source = parquet if parquet.exists() or not csv.exists() else csv
     if not copy.exists():
         raise InputError(Problem(str(folder), None, None,
@@ -579,21 +695,26 @@ def read_results(folder: Path):
                                  + ("" if source.exists() else
                                     f" or {TRIALS_PARQUET} or {TRIALS_CSV}")
                                  + " (run `pstopt study run` or `pstopt study grid` first)"))
-    meta = _read_meta(folder / RUN_JSON)
+    meta = _read_meta(run_json)
+    fmt = _check_format(run_json, meta, folder)
     base = Path(meta.get("study_dir", folder))   # relative paths as in the original's folder
     text, problems = read_text(copy)
     if text is None or problems:
         raise InputError(problems)
     spec = parse_study(text, str(copy), base=base, path=copy)
     rows = meta.get("rows")                      # an int or None (_read_meta checked it)
-    problems, trials = _read_trials(source, spec, rows)
+    problems, trials = _read_trials(source, spec, rows, meta.get("mode"))
     notes = []
+    if fmt == "newer":                # tables of a layout this version does not know: the store
+        problems = [Problem(str(run_json), None, "format",
+                            f"results format {meta['format']} is newer than this pstopt reads "
+                            f"({RESULTS_FORMAT}): upgrade pstopt", meta["format"])]
     if problems:
         first = f"{problems[0]}" + (f" (and {len(problems) - 1} more)" if len(problems) > 1
                                     else "")
         store = _store_of(folder, meta)
         fallback = ([], None) if store is not None or source == csv or not csv.exists() \
-            else _read_trials(csv, spec, rows)
+            else _read_trials(csv, spec, rows, meta.get("mode"))
         if store is not None:
             from pstopt.studies.search import trials_frame
 
@@ -621,8 +742,9 @@ def read_results(folder: Path):
                                          p.found))
             raise InputError(problems + [Problem(str(source), None, None, hint)])
     pareto = pareto_front(trials, spec.objective_columns)
-    if (folder / PARETO_CSV).exists() and not problems:
-        bad = check_table(folder / PARETO_CSV, spec, meta.get("pareto_rows"))
+    pareto_csv = files.get(PARETO_CSV, folder / PARETO_CSV)
+    if pareto_csv.exists() and not problems:
+        bad = check_table(pareto_csv, spec, meta.get("pareto_rows"), meta.get("mode"))
         if bad:
             notes.append(f"{bad[0]}; the front was recomputed from {source.name} "
                          f"({len(pareto)} rows)")

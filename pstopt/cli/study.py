@@ -124,27 +124,12 @@ def run_cmd(args) -> int:
             "versions": _versions()}
     extra = {}
     if search.two_level(spec):                # every design of every cell visit, beside
-        extra["designs"] = _write_designs(out, search.designs_frame(spec, storage))
-        meta["designs_table"] = extra["designs"].name
+        extra[results.DESIGNS_PARQUET] = search.designs_frame(spec, storage)
+        meta["designs_table"] = results.DESIGNS_PARQUET
         meta["evaluations"] = int(summary["designs"])      # designs simulated, not visits
-    paths = results.write_results(out, spec, frame, meta, csv=args.csv)
-    _summarise(console, spec, frame, {**paths, **extra}, summary)
+    paths = results.write_results(out, spec, frame, meta, csv=args.csv, extra=extra)
+    _summarise(console, spec, frame, paths, summary)
     return 0
-
-
-def _write_designs(out: Path, designs) -> Path:
-    """``designs.parquet``: a two-level study's populations (one row per design evaluated,
-    keyed by study and trial), written under a temporary name and renamed."""
-    import os
-
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
-    out.mkdir(parents=True, exist_ok=True)
-    path, tmp = out / "designs.parquet", out / "designs.parquet.tmp"
-    pq.write_table(pa.Table.from_pandas(designs, preserve_index=False), tmp, compression="zstd")
-    os.replace(tmp, path)
-    return path
 
 
 def grid_cmd(args) -> int:
