@@ -80,10 +80,14 @@ def committed(folder: Path) -> tuple[Path, dict[str, Path]]:
 
 def settle(folder: Path) -> None:
     """Finish the renames of a generation a killed writer committed (``run.json.pending``):
-    each ``.new`` table to its name, tables it left out removed, ``run.json`` last."""
+    each ``.new`` table to its name, tables it left out removed, ``run.json`` last; without a
+    commit, remove the tables of a generation killed before it (the old run stands)."""
     folder = Path(folder)
     pending = folder / PENDING
-    if not pending.exists():
+    if not pending.exists():              # an uncommitted generation's tables: not a run
+        for name in (TRIALS_PARQUET, TRIALS_CSV, PARETO_CSV, STUDY_COPY, DESIGNS_PARQUET):
+            (folder / (name + NEW)).unlink(missing_ok=True)
+        (folder / (PENDING + ".tmp")).unlink(missing_ok=True)
         return
     try:
         listed = list(json.loads(pending.read_text(encoding="utf-8"))["files"])

@@ -8,7 +8,9 @@ Default: one optuna ``JournalStorage(JournalFileBackend(path))`` file per study,
 Each architecture of a study is one optuna study in the storage, named ``<study>:<arch>``
 (``paper-wheel-loader:pst-oc-paper``), so that each has a fixed search space that any sampler handles.
 The study file's design space is stored with it (``space_digest``); resuming with a changed
-space is refused.
+space is refused. So is resuming after the contents of an input changed (the digest of each,
+:data:`INPUTS_ATTR`, :func:`pstopt.studies.study.input_digests`), naming it, unless the run
+re-scores the finished trials (``--rescore``, :func:`pstopt.studies.search.rescore`).
 
 Resumption: a run killed at any moment leaves (a) finished trials, which are kept, (b) trials
 asked but not told, left RUNNING, which :func:`stale_trials` finds (their worker process is

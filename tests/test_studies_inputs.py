@@ -2,6 +2,8 @@
 input) changed is refused naming the file, ``--rescore`` re-scores the finished trials on the
 new inputs, and a store written before the digests resumes with a one-line notice."""
 
+import json
+import os
 import subprocess
 import sys
 
@@ -113,3 +115,111 @@ def test_a_store_without_digests_resumes_with_a_notice_and_records_them(tmp_path
     search._SPACES.clear()
     with pytest.raises(InputError, match="vehicle my-loader.toml"):
         search.run_search(load_study(study), journal, trials=8)
+
+
+# --- results folders: a format version, and a write order a SIGKILL cannot mix ------------------
+
+WRITER = """
+import pickle, sys
+from pathlib import Path
+from pstopt.studies import results
+from pstopt.studies.study import load_study
+spec = load_study(sys.argv[1])
+frame, meta, designs = pickle.loads(Path(sys.argv[3]).read_bytes())
+results.write_results(Path(sys.argv[2]), spec, frame, meta, extra={"designs.parquet": designs})
+"""
+
+
+def _tables(folder):
+    from pstopt.studies import results
+
+    spec, trials, pareto, meta = results.read_results(folder)
+    run_json, files = results.committed(folder)
+    designs = pd.read_parquet(files["designs.parquet"])
+    return trials, pareto, meta["run_id"], designs
+
+
+@pytest.fixture(scope="module")
+def two_runs(tmp_path_factory):
+    """A small study's results at 4 trials (the old run) and 8 trials without trials.csv (the
+    new), with a designs table each."""
+    folder = tmp_path_factory.mktemp("runs")
+    study = _study_with_own_vehicle(folder)
+    spec = load_study(study)
+    journal = str(folder / "study.journal")
+    runs = []
+    for k, trials in enumerate((4, 8)):
+        search.run_search(spec, journal, trials=trials)
+        frame = search.trials_frame(spec, journal)
+        designs = frame[["trial", "unit1"]].assign(run=k)
+        runs.append((frame, {"mode": "search", "run_id": k}, designs))
+    return study, runs
+
+
+def test_a_sigkill_after_any_file_operation_leaves_the_old_run_or_the_new(two_runs, tmp_path):
+    import pickle
+    import shutil
+
+    from pstopt.studies import results
+
+    study, (old, new) = two_runs
+    base = tmp_path / "old"
+    results.write_results(base, load_study(study), old[0], old[1], extra={"designs.parquet": old[2]})
+    payload = tmp_path / "new.pickle"
+    payload.write_bytes(pickle.dumps(new))
+    expect = {}
+    for name, run in (("old", old), ("new", new)):
+        folder = tmp_path / f"whole-{name}"
+        shutil.copytree(base, folder)
+        if name == "new":
+            r = subprocess.run([sys.executable, "-c", WRITER, str(study), str(folder), str(payload)],
+                               capture_output=True, text=True)
+            assert r.returncode == 0, r.stderr
+        expect[name] = _tables(folder)
+    assert len(expect["old"][0]) == 4 and len(expect["new"][0]) == 8
+    seen = set()
+    for k in range(1, 30):
+        folder = tmp_path / f"killed-{k}"
+        shutil.copytree(base, folder)
+        r = subprocess.run([sys.executable, "-c", WRITER, str(study), str(folder), str(payload)],
+                           capture_output=True, text=True, env={**os.environ,
+                                                               results.KILL_AFTER_ENV: str(k)})
+        if r.returncode == 0:             # k is beyond the writer's last file operation
+            break
+        assert r.returncode == -9, r.stderr
+        trials, pareto, run_id, designs = _tables(folder)
+        name = ("old", "new")[run_id]
+        seen.add(name)
+        want = expect[name]
+        pd.testing.assert_frame_equal(trials, want[0])
+        pd.testing.assert_frame_equal(pareto, want[1])
+        pd.testing.assert_frame_equal(designs, want[3])
+        # the next writer finishes a committed generation: the folder then holds it in place
+        results.settle(folder)
+        assert not (folder / results.PENDING).exists()
+        pd.testing.assert_frame_equal(_tables(folder)[0], want[0])
+        assert not list(folder.glob("*.new"))
+    assert k > 8 and seen == {"old", "new"}
+
+
+def test_readers_check_the_results_format_first(two_runs, tmp_path):
+    from pstopt.studies import results
+
+    study, (old, _) = two_runs
+    folder = tmp_path / "r"
+    results.write_results(folder, load_study(study), old[0], old[1])
+    meta = json.loads((folder / "run.json").read_text())
+    assert meta["format"] == results.RESULTS_FORMAT
+    # an older folder (no format): read as it is, and said so
+    (folder / "run.json").write_text(json.dumps({k: v for k, v in meta.items() if k != "format"}))
+    _, trials, _, read = results.read_results(folder)
+    assert len(trials) == 4 and "read as it is" in read["format_note"]
+    # a newer one with no store to rebuild from: refused, saying what to do
+    (folder / "run.json").write_text(json.dumps({**meta, "format": results.RESULTS_FORMAT + 1}))
+    with pytest.raises(InputError, match="newer than this pstopt reads.*upgrade pstopt"):
+        results.read_results(folder)
+    # ... with the study's store here: rebuilt from it
+    shutil_copy = __import__("shutil").copy
+    shutil_copy(study.parent / "study.journal", folder / "study.journal")
+    _, trials, _, read = results.read_results(folder)
+    assert len(trials) == 8 and "rebuilt from" in read["rebuilt"][0]
