@@ -10,7 +10,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from pstopt.domain import Engine
-from pstopt.simulate.fuel import engine_fuel_rate
+from pstopt.simulate.engine import engine_fuel_rate, full_load_torque
 from pstopt.units import RPM_TO_RADPS
 
 #: BSFC levels of the filled contours. [g/kWh]
@@ -30,7 +30,7 @@ def bsfc_grid(engine: Engine, points: int = 120) -> tuple[np.ndarray, np.ndarray
                        np.linspace(MIN_TORQUE_NM, top, points))
     w = n * RPM_TO_RADPS
     bsfc = engine_fuel_rate(engine, w, t) / (w * t) * 3.6e9
-    full = np.interp(n, engine.curve_speed_rpm, engine.curve_torque_nm)
+    full = full_load_torque(engine, w)
     return n, t, np.where(t <= full, bsfc, np.nan)
 
 

@@ -63,18 +63,21 @@ import pandas as pd
 
 from pstopt.catalog.schemas import CONTROLS
 from pstopt.domain import DesignBatch
-from pstopt.simulate.fuel import (fuel_volume, make_fuel_rate, search_right_scalar, table_arrays,
-                                  willans_per_joule)
+from pstopt.simulate import engine as engine_module
 from pstopt.simulate import fuel as fuel_module
-from pstopt.simulate import losses, pointsolve
+from pstopt.simulate import losses, point, pointsolve
 from pstopt.simulate.compiled import source_hash
-from pstopt.simulate.losses import wilson_local
-from pstopt.simulate.pointsolve import make_point_solver
+from pstopt.simulate.engine import engine_arguments, engine_fuel_rate, make_numba_engine
+from pstopt.simulate.fuel import fuel_volume
+from pstopt.simulate.point import (ENGINE, FASTMATH, distinct_steps, evaluate_point,
+                                   kernel_arguments)
 from pstopt.simulate.quasistatic import (AUTO_NUMBA_MIN_DESIGN_STEPS, PEAK_EFFICIENCY_MIN_POWER_W,
                                          Scenario, design_arrays,
                                          evaluate_points, reduce_points, results_frame,
                                          simulate_batch, trace)
 from pstopt.units import RPM_TO_RADPS
+
+_speed_cell = ENGINE.speed_cell
 
 #: Fuel charged per interval a dp path spends at an inadmissible speed, so that the programme
 #: first breaks as few limits as it can (a design with no admissible path is still reported,
@@ -203,32 +206,17 @@ def evaluate_candidates(batch: DesignBatch, scenario: Scenario, speeds: np.ndarr
     return Candidates(speeds, out["fuel"], out["torque"], out["max"], admissible)
 
 
-@numba.njit(inline="always")
-def _where(cond, a, b):
-    return a if cond else b
-
-
-_FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}  # as the scoring kernel's
-_jit = numba.njit(error_model="numpy")
-_jit_fast = numba.njit(error_model="numpy", fastmath=_FASTMATH)
-_solve_point = make_point_solver(_where, math.sqrt, _jit_fast(wilson_local), jit=_jit_fast,
-                                 branching=True)
-_fuel_speed_cell, _fuel_rate_in_cell, _mapped_rate = make_fuel_rate(
-    _where, _jit(search_right_scalar), jit=_jit)
-
-
 def _compile_candidate_kernel(sources: str):
     """``_candidate_kernel``, cached on disk, keyed by ``sources`` (:mod:`.compiled`)."""
 
-    @numba.njit(parallel=True, error_model="numpy", fastmath=_FASTMATH, cache=True)
-    def _candidate_kernel(speeds, max_torque, d1, d2, terms1, terms2, gear_ratios, axle,
-                          coefficients, eta_link, eta_planet, max1, max2, eta_gear, eta_axle, max_dp,
-                          friction_per_radps, per_joule, has_map, fs, ft, fr, fa, fc, wheel_torque,
-                          wheel_speed, gear, moving, work_power, inertia_shaft, inertia_engine,
-                          wheel_accel):
+    @numba.njit(parallel=True, error_model="numpy", fastmath=FASTMATH, cache=True)
+    def _candidate_kernel(design, drive, engine_args, load, speeds, max_torque):
+        """Fuel rate [kg/s], engine torque [N m] and admissibility of every design at every
+        candidate speed ``speeds`` (n, K) [rad/s] and step of ``load``
+        (:func:`pstopt.simulate.point.evaluate_point`), each (n, K, steps)."""
         sources  # noqa: B018 -- in the closure: keys the on-disk cache (simulate/compiled.py)
         n, K = speeds.shape
-        steps = wheel_torque.shape[0]
+        steps = load[0].shape[0]
         fuel = np.empty((n, K, steps))
         torque = np.empty((n, K, steps))
         admissible = np.empty((n, K, steps), np.bool_)
@@ -236,60 +224,33 @@ def _compile_candidate_kernel(sources: str):
             j = job // K
             c = job % K
             w = speeds[j, c]
-            t1 = (terms1[j, 0], terms1[j, 1], terms1[j, 2], terms1[j, 3], terms1[j, 4])
-            t2 = (terms2[j, 0], terms2[j, 1], terms2[j, 2], terms2[j, 3], terms2[j, 4])
-            friction = friction_per_radps * w
-            cell_i, cell_u, cell_s = _fuel_speed_cell(fs, w)
+            cell = _speed_cell(engine_args[3], w)
             for k in range(steps):
-                g = gear[k]
-                work = work_power[k] / w + inertia_engine[j, g] * wheel_accel[k]
-                out = _solve_point(wheel_torque[k], wheel_speed[k], gear_ratios[j, g] * axle[j], w,
-                                   coefficients[j, g, 0], coefficients[j, g, 1],
-                                   coefficients[j, g, 2], coefficients[j, g, 3], d1[j], d2[j], t1, t2,
-                                   eta_link[j, g, 0], eta_link[j, g, 1], eta_planet[j, g, 0],
-                                   eta_planet[j, g, 1], eta_gear, eta_axle, friction + work,
-                                   inertia_shaft[j, g] * wheel_accel[k], 0.0, 0.0, 0.0)
-                p, w1, w2, te, valid = out[0], out[3], out[4], out[7] + work, out[18]
-                if has_map:
-                    rate = _fuel_rate_in_cell(ft, fr, fa, fc, cell_i, cell_u, cell_s, te)
-                else:
-                    rate = max((te + friction) * w, 0.0) * per_joule
+                _, engine_torque, _, _, _, rate, flags = evaluate_point(
+                    design, drive, engine_args, load, j, k, w, max_torque[j, c], cell)
                 fuel[j, c, k] = rate
-                torque[j, c, k] = te
-                admissible[j, c, k] = not (p > max_dp or abs(w1) > max1[j] or abs(w2) > max2[j]
-                                           or te > max_torque[j, c] or ((not valid) and moving[k]))
+                torque[j, c, k] = engine_torque
+                admissible[j, c, k] = not (flags[0] or flags[1] or flags[2] or flags[3]
+                                           or flags[4])
         return fuel, torque, admissible
 
     return _candidate_kernel
 
 
-_candidate_kernel = _compile_candidate_kernel(source_hash(pointsolve, losses, fuel_module))
+_candidate_kernel = _compile_candidate_kernel(
+    source_hash(pointsolve, losses, fuel_module, engine_module, point))
 
 
 def _compiled_candidates(batch, scenario, speeds):
-    """:func:`evaluate_candidates` by the compiled kernel (Wilson units only)."""
-    load = scenario.load
-    # solve each distinct operating point once, then spread them over the steps
-    _, steps, spread = np.unique(load.point_keys(), axis=0, return_index=True,
-                                 return_inverse=True)
-    spread = spread.ravel()
-    f = lambda v: np.ascontiguousarray(v, dtype=np.float64)  # noqa: E731
-    arrays = design_arrays(batch, scenario)
+    """:func:`evaluate_candidates` by the compiled kernel (Wilson units only), each distinct
+    operating point solved once, then spread over the steps."""
+    steps, _, spread = distinct_steps(scenario.load)
     max_torque = scenario.max_engine_torque(speeds)
-    e = scenario.engine
     fuel, torque, admissible = _candidate_kernel(
-        f(speeds), f(max_torque), f(arrays["d1"]), f(arrays["d2"]), f(arrays["terms1"]),
-        f(arrays["terms2"]), f(arrays["gear_ratios"]), f(arrays["axle"]),
-        f(arrays["coefficients"]), f(arrays["eta_link"]), f(arrays["eta_planet"]),
-        f(arrays["max1"]), f(arrays["max2"]), float(scenario.driveline.gearbox),
-        float(scenario.driveline.axle), float(scenario.max_dp_pa),
-        e.friction_torque_per_rpm / RPM_TO_RADPS, willans_per_joule(e),
-        scenario.fuel_table is not None, *table_arrays(scenario.fuel_table),
-        f(load.wheel_torque_nm[steps]), f(load.wheel_speed_radps[steps]),
-        np.ascontiguousarray(load.gear_index[steps], dtype=np.int64),
-        np.ascontiguousarray(load.moving[steps]), f(load.work_power_w[steps]),
-        f(arrays["inertia_shaft"]), f(arrays["inertia_engine"]), f(load.wheel_accel_radps2[steps]))
-    T = load.steps
+        *kernel_arguments(design_arrays(batch, scenario), scenario, steps),
+        np.ascontiguousarray(speeds, dtype=np.float64),
+        np.ascontiguousarray(max_torque, dtype=np.float64))
+    T = scenario.load.steps
     return Candidates(speeds, fuel[:, :, spread], torque[:, :, spread],
                       np.broadcast_to(max_torque[:, :, None], fuel.shape[:2] + (T,)),
                       admissible[:, :, spread])
@@ -407,21 +368,19 @@ def speed_up_torque(w_from, w_to, dt, inertia):
     return inertia * (w_to * w_to - w_from * w_from) / (2.0 * dt * w_to)
 
 
-@_jit
-def _engine_rate(has_map, fs, ft, fr, fa, fc, per_joule, friction_per_radps, w, torque):
-    """Fuel rate [kg/s] at speed w [rad/s] and brake torque [N m]: map, else Willans line."""
-    if has_map:
-        return _mapped_rate(fs, ft, fr, fa, fc, w, torque)
-    return max((torque + friction_per_radps * w) * w, 0.0) * per_joule
+#: The engine compiled as dp's kernel is (no fast-math: dp compares path costs).
+_DP_ENGINE = make_numba_engine(numba.njit(error_model="numpy"))
+_dp_speed_cell, _dp_fuel_rate_at, _dp_friction = (_DP_ENGINE.speed_cell, _DP_ENGINE.fuel_rate_at,
+                                                  _DP_ENGINE.friction_torque)
 
 
 def _compile_dp_kernel(sources: str):
     """``_dp_kernel``, cached on disk, keyed by ``sources`` (:mod:`.compiled`)."""
 
     @numba.njit(parallel=True, error_model="numpy", cache=True)
-    def _dp_kernel(cost, speeds, torque, max_torque, dt, inertia, max_rate, has_map, fs, ft, fr, fa,
-                   fc, per_joule, friction_per_radps):
+    def _dp_kernel(cost, speeds, torque, max_torque, dt, inertia, max_rate, engine_args):
         sources  # noqa: B018 -- in the closure: keys the on-disk cache (simulate/compiled.py)
+        has_map, per_joule, k_f, fs, ft, fr, fa, fc = engine_args
         n, steps, K = cost.shape
         choice = np.empty((n, steps), np.int64)
         total = np.empty(n)
@@ -433,8 +392,11 @@ def _compile_dp_kernel(sources: str):
                 h = dt[k]
                 for j in range(K):
                     wj = speeds[d, j]
-                    base = _engine_rate(has_map, fs, ft, fr, fa, fc, per_joule, friction_per_radps,
-                                        wj, torque[d, k, j])
+                    table = (fs, ft, fr, fa, fc)
+                    cell = _dp_speed_cell(fs, wj)
+                    friction = _dp_friction(k_f, wj)
+                    base = _dp_fuel_rate_at(has_map, table, cell, per_joule, friction, wj,
+                                            torque[d, k, j])
                     best = np.inf
                     arg = j
                     for i in range(K):
@@ -447,8 +409,8 @@ def _compile_dp_kernel(sources: str):
                             t = torque[d, k, j] + extra
                             if t > max_torque[d, k, j]:
                                 continue
-                            up = _engine_rate(has_map, fs, ft, fr, fa, fc, per_joule,
-                                              friction_per_radps, wj, t)
+                            up = _dp_fuel_rate_at(has_map, table, cell, per_joule, friction,
+                                                  wj, t)
                             c = max(up - base, 0.0) * h
                         v = value[i] + c
                         if v < best:
@@ -471,13 +433,7 @@ def _compile_dp_kernel(sources: str):
     return _dp_kernel
 
 
-_dp_kernel = _compile_dp_kernel(source_hash(fuel_module))
-
-
-def _engine_args(scenario: Scenario):
-    e = scenario.engine
-    return (scenario.fuel_table is not None, *table_arrays(scenario.fuel_table),
-            willans_per_joule(e), e.friction_torque_per_rpm / RPM_TO_RADPS)
+_dp_kernel = _compile_dp_kernel(source_hash(fuel_module, engine_module))
 
 
 def dp_choice(c: Candidates, scenario: Scenario, max_rate_radps2: float):
@@ -487,20 +443,17 @@ def dp_choice(c: Candidates, scenario: Scenario, max_rate_radps2: float):
     return _dp_kernel(cost, np.ascontiguousarray(c.speeds), torque, max_torque,
                       np.ascontiguousarray(scenario.load.dt_s, float),
                       float(scenario.engine.inertia_kgm2), float(max_rate_radps2),
-                      *_engine_args(scenario))
+                      engine_arguments(scenario.engine, scenario.fuel_table))
 
 
 def dp_reference(c: Candidates, scenario: Scenario, max_rate_radps2: float):
     """Numpy reference of :func:`dp_choice`: the same recursion vectorised over designs and
     (from, to) speed pairs, with a Python loop over steps (tests only, not the scoring path)."""
-    from pstopt.simulate.fuel import fuel_rate, willans_rate
-
     cost, torque, max_torque = _stage_inputs(c, scenario.load.dt_s)
     n, steps, K = cost.shape
     dt = scenario.load.dt_s
     J = scenario.engine.inertia_kgm2
-    rate = ((lambda w, t: fuel_rate(scenario.fuel_table, w, t)) if scenario.fuel_table is not None
-            else (lambda w, t: willans_rate(scenario.engine, w, t)))
+    rate = lambda w, t: engine_fuel_rate(scenario.engine, w, t, scenario.fuel_table)  # noqa: E731
     wi, wj = c.speeds[:, :, None], c.speeds[:, None, :]          # (n, from, to)
     value = cost[:, 0].copy()
     back = np.zeros((n, steps, K), np.int64)
@@ -532,15 +485,14 @@ def inertia_fuel_kg(schedule: np.ndarray, engine_torque: np.ndarray, scenario: S
 
     ``credit``: slowing down counts too, its flywheel torque taken off the load (fuel saved,
     down to fuel cut-off): what a forward model of the engine burns along the schedule."""
-    from pstopt.simulate.fuel import engine_fuel_rate
-
     dt = scenario.load.dt_s[1:]
     w0, w1 = schedule[:, :-1], schedule[:, 1:]
     extra = speed_up_torque(w0, w1, dt, scenario.engine.inertia_kgm2)
     if not credit:
         extra = np.maximum(extra, 0.0)
     t = engine_torque[:, 1:]
-    change = engine_fuel_rate(scenario.engine, w1, t + extra) - engine_fuel_rate(scenario.engine, w1, t)
+    rate = lambda t: engine_fuel_rate(scenario.engine, w1, t, scenario.fuel_table)  # noqa: E731
+    change = rate(t + extra) - rate(t)
     fuel = np.where(extra != 0.0, change if credit else np.maximum(change, 0.0), 0.0) * dt
     margin = scenario.max_engine_torque(w1) - (t + extra)
     return fuel.sum(1), np.where(extra > 0.0, margin, np.inf).min(1, initial=np.inf)
@@ -710,35 +662,3 @@ def control_trace(batch: DesignBatch, scenario: Scenario, schedule: np.ndarray,
     :func:`pstopt.simulate.quasistatic.trace`, ``engine_speed_rpm`` from the schedule."""
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         return trace(batch, scenario, index, schedule)
-
-
-def simulate_designs_control(designs, catalog, cycle: str, *, control: str | None = None,
-                             vehicle: str | None = None, traces: bool = False
-                             ) -> tuple[pd.DataFrame, dict[str, pd.DataFrame]]:
-    """Catalogue designs under their control strategy (``control`` overrides each design's
-    own, else ``paper``), each (vehicle, engine, strategy) group on its own scenario; rows in
-    the given order, and design name -> trace (at the strategy's schedule) when ``traces``."""
-    from pstopt.simulate.batch import batch_from_designs
-    from pstopt.simulate.designs import design_groups
-
-    table = catalog.cycle(cycle)
-    settings = ControlSettings.of(catalog)
-    frames, order, out_traces = [], [], {}
-    for (vehicle_name, engine_name), rows in design_groups(designs, vehicle).items():
-        by_control: dict[str, list[int]] = {}
-        for k in rows:
-            by_control.setdefault(control or designs[k].control or "paper", []).append(k)
-        scenario = Scenario.build(table, catalog.vehicle(vehicle_name), catalog.engine(engine_name),
-                                  cycle_name=str(cycle))
-        for strategy, members in by_control.items():
-            group = [designs[k] for k in members]
-            batch = batch_from_designs(group, catalog)
-            run = run_control(batch, scenario, strategy, settings=settings)
-            frames.append(run.results.reset_index(drop=True))
-            order += members
-            if traces:
-                out_traces.update({d.name: control_trace(batch, scenario, run.engine_speed_radps, k)
-                                   for k, d in enumerate(group)})
-    results = pd.concat(frames, ignore_index=True)
-    results = results.iloc[np.argsort(order, kind="stable")].reset_index(drop=True)
-    return results, out_traces

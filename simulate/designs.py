@@ -120,6 +120,40 @@ def simulate_designs(designs: list[Design], catalog, cycle: str, *, vehicle: str
     return results, {n: out_traces[n] for n in names if n in out_traces}
 
 
+def simulate_designs_control(designs, catalog, cycle: str, *, control: str | None = None,
+                             vehicle: str | None = None, traces: bool = False
+                             ) -> tuple[pd.DataFrame, dict[str, pd.DataFrame]]:
+    """Catalogue designs under their control strategy (:mod:`pstopt.simulate.control`;
+    ``control`` overrides each design's own, else ``paper``), each (vehicle, engine, strategy)
+    group on its own scenario; rows in the given order, and design name -> trace (at the
+    strategy's schedule) when ``traces``."""
+    from pstopt.simulate.batch import batch_from_designs
+    from pstopt.simulate.control import ControlSettings, control_trace, run_control
+    from pstopt.simulate.quasistatic import Scenario
+
+    table = catalog.cycle(cycle)
+    settings = ControlSettings.of(catalog)
+    frames, order, out_traces = [], [], {}
+    for (vehicle_name, engine_name), rows in design_groups(designs, vehicle).items():
+        by_control: dict[str, list[int]] = {}
+        for k in rows:
+            by_control.setdefault(control or designs[k].control or "paper", []).append(k)
+        scenario = Scenario.build(table, catalog.vehicle(vehicle_name), catalog.engine(engine_name),
+                                  cycle_name=str(cycle))
+        for strategy, members in by_control.items():
+            group = [designs[k] for k in members]
+            batch = batch_from_designs(group, catalog)
+            run = run_control(batch, scenario, strategy, settings=settings)
+            frames.append(run.results.reset_index(drop=True))
+            order += members
+            if traces:
+                out_traces.update({d.name: control_trace(batch, scenario, run.engine_speed_radps, k)
+                                   for k, d in enumerate(group)})
+    results = pd.concat(frames, ignore_index=True)
+    results = results.iloc[np.argsort(order, kind="stable")].reset_index(drop=True)
+    return results, out_traces
+
+
 def _simulate_dynamic(group, batch, catalog, table, v, e, cycle_name, params, dt, traces, control):
     """One (vehicle, engine) group on the dynamic model, at the designs' constant speed or, with
     ``control``, at that control's quasi-static engine-speed schedule."""

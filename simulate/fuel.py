@@ -1,4 +1,6 @@
-"""What the engine burns: its fuel map where its catalogue file names one, else the Willans line.
+"""What the engine burns: its fuel map where its catalogue file names one, else the Willans line
+(the tables here; the relations, written once for numpy and numba, in
+:mod:`pstopt.simulate.engine`).
 
 **Willans line** (the fallback, an engine without a map): fuel power is brake plus friction
 power over an indicated efficiency,
@@ -32,8 +34,8 @@ it is interpolated, not BSFC. At speed w and brake torque T:
   still burns what its friction needs beyond what the transmission supplies.
 
 The map is turned into arrays once per engine (:func:`fuel_table`); the interpolation is
-written once (:func:`make_fuel_rate`) for the vectorised numpy references and, compiled by
-numba, the kernels.
+written once (:func:`pstopt.simulate.engine.make_engine`) for the vectorised numpy references
+and, compiled by numba, the kernels.
 
 References: J. B. Heywood, Internal Combustion Engine Fundamentals (1988), Sec. 15.6 (Willans
 line), Fig. 15-21 (the shipped map's source); NREL ADVISOR (map scaling).
@@ -53,23 +55,11 @@ WILLANS_FIT_POINTS = 3
 G_PER_H_TO_KG_PER_S = 1e-3 / 3600.0
 
 
-def willans_per_joule(engine: Engine) -> float:
-    """Fuel per unit of fuel work on the Willans line, 1/(eta_W H_u). [kg/J]"""
-    return 1.0 / (engine.willans_efficiency * engine.fuel_lhv_mj_per_kg * 1e6)
-
-
 def fuel_volume(fuel_kg, engine: Engine, seconds):
     """Fuel [kg] burnt over ``seconds`` [s] as litres [l] (the engine's fuel density) and as the
     mean rate over that time [l/h]."""
     litres = np.asarray(fuel_kg, float) / engine.fuel_density_kg_per_l
     return litres, litres / (np.asarray(seconds, float) / 3600.0)
-
-
-def willans_rate(engine: Engine, speed_radps, torque_nm):
-    """Fuel rate on the Willans line, max(T w + T_f w, 0) / (eta_W H_u), T_f = k_f n (Eq. 14).
-    [kg/s]"""
-    friction = engine.friction_torque_per_rpm * speed_radps / RPM_TO_RADPS
-    return np.maximum((torque_nm + friction) * speed_radps, 0.0) * willans_per_joule(engine)
 
 
 @dataclass(frozen=True)
@@ -120,82 +110,17 @@ def search_right_scalar(grid, x):
     return k
 
 
-def make_fuel_rate(where, search=search_right, jit=lambda f: f):
-    """Build the map's interpolation from ``where``, ``search`` (:func:`search_right`),
-    indexing and arithmetic only, so that the same source runs as vectorised numpy (speed and
-    torque arrays of one shape) and, with numba's ``njit`` as ``jit``, a scalar ``where`` and
-    :func:`search_right_scalar` compiled, in the kernels. Returns three functions:
-
-    * ``speed_cell(speeds, speed)``: the map row i below the engine speed [rad/s] (clamped to
-      the map's speeds), the fraction u of the way to the next, and the ratio s of the speed
-      to the clamped one (1 on the map): outside the map's speeds the fuel per revolution at
-      a torque, i.e. the BSFC, is held at the edge row's, so the rate scales with s;
-    * ``rate_in_cell(torques, rate, a, c, i, u, s, torque)``: the fuel rate [kg/s] at brake
-      torque ``torque`` [N m] between rows i and i + 1: bilinear on the map, the Willans line
-      a + c T (interpolated in speed) below its lowest torque, floored at zero (fuel cut-off);
-    * ``mapped_fuel_rate(speeds, torques, rate, a, c, speed, torque)``: the two in one (the
-      arrays of a :class:`FuelTable`, in its field order, :func:`table_arrays`).
-
-    (A kernel at constant engine speed finds the speed cell once per design.)
-    """
-
-    @jit
-    def speed_cell(speeds, speed):
-        last = speeds.shape[0] - 2
-        w = where(speed < speeds[0], speeds[0], where(speed > speeds[last + 1], speeds[last + 1],
-                                                      speed))
-        i = search(speeds, w) - 1
-        i = where(i > last, last, i)
-        return i, (w - speeds[i]) / (speeds[i + 1] - speeds[i]), speed / w
-
-    @jit
-    def rate_in_cell(torques, rate, a, c, i, u, s, torque):
-        last = torques.shape[0] - 2
-        k = search(torques, torque) - 1
-        k = where(k < 0, 0, where(k > last, last, k))
-        v = (torque - torques[k]) / (torques[k + 1] - torques[k])
-        # (1 - u) x + u y with u = 0 or 1 gives x or y exactly: the grid points are the file's.
-        mapped = ((1.0 - u) * ((1.0 - v) * rate[i, k] + v * rate[i, k + 1])
-                  + u * ((1.0 - v) * rate[i + 1, k] + v * rate[i + 1, k + 1]))
-        line = ((1.0 - u) * a[i] + u * a[i + 1]) + ((1.0 - u) * c[i] + u * c[i + 1]) * torque
-        return s * where(torque >= torques[0], mapped, where(line > 0.0, line, 0.0))
-
-    @jit
-    def mapped_fuel_rate(speeds, torques, rate, a, c, speed, torque):
-        i, u, s = speed_cell(speeds, speed)
-        return rate_in_cell(torques, rate, a, c, i, u, s, torque)
-
-    return speed_cell, rate_in_cell, mapped_fuel_rate
-
-
-_mapped_fuel_rate = make_fuel_rate(np.where)[2]
-
-
-def fuel_rate(table: FuelTable, speed_radps, torque_nm) -> np.ndarray:
-    """Fuel rate of a mapped engine at (speed [rad/s], brake torque [N m]), any broadcastable
-    shapes (the numpy form of :func:`make_fuel_rate`). [kg/s]"""
-    w, t = np.broadcast_arrays(np.asarray(speed_radps, float), np.asarray(torque_nm, float))
-    return _mapped_fuel_rate(*table_arrays(table), w, t)
-
-
 def table_arrays(table: FuelTable | None) -> tuple[np.ndarray, ...]:
-    """The arrays of a :class:`FuelTable` in the argument order of :func:`make_fuel_rate`
+    """The arrays of a :class:`FuelTable` in the argument order of
+    :func:`pstopt.simulate.engine.make_engine`'s ``mapped_fuel_rate``
     (contiguous float64, for the kernels); for None (no map) placeholders of the same kinds,
     which the kernels do not use."""
     if table is None:
-        return (np.zeros(2), np.zeros(2), np.zeros((2, 2)), np.zeros(2), np.zeros(2))
+        grid = np.array([0.0, 1.0])     # increasing, so that a speed cell is finite
+        return (grid, grid.copy(), np.zeros((2, 2)), np.zeros(2), np.zeros(2))
     return tuple(np.ascontiguousarray(v, dtype=np.float64) for v in (
         table.speed_radps, table.torque_nm, table.rate_kgps, table.willans_a_kgps,
         table.willans_c_kgps_per_nm))
-
-
-def engine_fuel_rate(engine: Engine, speed_radps, torque_nm) -> np.ndarray:
-    """Fuel rate of an engine at (speed [rad/s], brake torque [N m]): its map where it has one,
-    else its Willans line. [kg/s]"""
-    table = engine_fuel_table(engine)
-    if table is None:
-        return willans_rate(engine, np.asarray(speed_radps, float), np.asarray(torque_nm, float))
-    return fuel_rate(table, speed_radps, torque_nm)
 
 
 def boundary_step(table: FuelTable) -> np.ndarray:

@@ -34,8 +34,8 @@ from pstopt.domain import DesignBatch, DrivelineInertias, Engine, Vehicle
 from pstopt.errors import InputError, Problem
 from pstopt.simulate.cycles import RoadLoad, road_load
 from pstopt.simulate import polynomial
-from pstopt.simulate.fuel import (FuelTable, engine_fuel_table, fuel_rate, fuel_volume,
-                                  willans_rate)
+from pstopt.simulate import engine as engine_model
+from pstopt.simulate.fuel import FuelTable, engine_fuel_table, fuel_volume
 from pstopt.simulate.losses import wilson_local, wilson_terms
 from pstopt.simulate.pointsolve import LOSS_NAMES, make_point_solver
 from pstopt.units import BAR_TO_PA, RPM_TO_RADPS
@@ -118,12 +118,11 @@ class Scenario:
 
     def max_engine_torque(self, engine_speed_radps: np.ndarray) -> np.ndarray:
         """Full-load torque T_E,100% at the given speeds (Eq. 13 at full throttle). [N m]"""
-        e = self.engine
-        return np.interp(engine_speed_radps / RPM_TO_RADPS, e.curve_speed_rpm, e.curve_torque_nm)
+        return engine_model.full_load_torque(self.engine, engine_speed_radps)
 
     def friction_torque(self, engine_speed_radps: np.ndarray) -> np.ndarray:
         """Engine friction torque T_f = k_f n_E, Eq. (14). [N m]"""
-        return self.engine.friction_torque_per_rpm * engine_speed_radps / RPM_TO_RADPS
+        return engine_model.friction_torque(self.engine, engine_speed_radps)
 
     @cached_property
     def fuel_table(self) -> FuelTable | None:
@@ -221,10 +220,8 @@ def evaluate_points(arrays: dict, scenario: Scenario, rows: slice) -> dict:
     engine_torque = engine_torque + extra_torque
     valid = valid & settled
     engine_power = engine_torque * col(a["w_e"])
-    if scenario.fuel_table is not None:     # the engine's fuel map
-        rate = fuel_rate(scenario.fuel_table, col(a["w_e"]), engine_torque)
-    else:                                   # the Willans line
-        rate = willans_rate(scenario.engine, col(a["w_e"]), engine_torque)
+    rate = engine_model.engine_fuel_rate(scenario.engine, col(a["w_e"]), engine_torque,
+                                         scenario.fuel_table)   # its map, else Willans
     moving = load.moving[None, :]
     flags = np.stack(np.broadcast_arrays(
         p > scenario.max_dp_pa, np.abs(w1) > col(a["max1"]), np.abs(w2) > col(a["max2"]),

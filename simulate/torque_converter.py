@@ -68,7 +68,8 @@ import pandas as pd
 
 from pstopt.domain import Design, TorqueConverter
 from pstopt.errors import InputError, Problem
-from pstopt.simulate.fuel import fuel_rate, fuel_volume, willans_rate
+from pstopt.simulate.engine import fuel_rate, willans_rate
+from pstopt.simulate.fuel import fuel_volume
 from pstopt.units import RPM_TO_RADPS
 
 TC_ARCHITECTURE = "tc-powershift"

@@ -19,7 +19,7 @@ from pstopt.catalog import load_catalog
 from pstopt.simulate import control as C
 from pstopt.simulate.batch import batch_from_designs
 from pstopt.simulate.cycles import RoadLoad
-from pstopt.simulate.fuel import engine_fuel_rate
+from pstopt.simulate.engine import engine_fuel_rate
 from pstopt.simulate.quasistatic import Scenario, design_arrays, evaluate_points, simulate_batch
 from pstopt.units import RPM_TO_RADPS
 

@@ -13,8 +13,8 @@ from numpy.testing import assert_allclose
 from pstopt.catalog import DEFAULT_CATALOG_DIR, load_catalog
 from pstopt.cli import main
 from pstopt.simulate.batch import batch_from_designs
-from pstopt.simulate.fuel import (WILLANS_FIT_POINTS, boundary_step, engine_fuel_table,
-                                  fuel_rate, willans_per_joule)
+from pstopt.simulate.engine import fuel_rate, willans_per_joule
+from pstopt.simulate.fuel import WILLANS_FIT_POINTS, boundary_step, engine_fuel_table
 from pstopt.simulate.quasistatic import Scenario, design_arrays, evaluate_points, simulate_batch
 from pstopt.units import RPM_TO_RADPS
 
@@ -126,7 +126,8 @@ def test_compiled_scalar_fuel_rate_equals_the_numpy_form():
     """The kernels' compiled form of the one interpolation source against its numpy form, over
     and beyond the map (speeds 300-3000 rpm, torques -100 to 600 N m)."""
     from pstopt.simulate.fuel import table_arrays
-    from pstopt.simulate.kernel import _fuel_rate
+    from pstopt.simulate.point import ENGINE
+    _fuel_rate = ENGINE.mapped_fuel_rate
     rng = np.random.default_rng(3)
     w = rng.uniform(300, 3000, 2000) * RPM_TO_RADPS
     t = np.concatenate([rng.uniform(-100, 600, 1994), TABLE.torque_nm[[0, 0, -1, -1, 1, 2]]])

@@ -362,7 +362,7 @@ def test_kernel_solves_each_distinct_operating_point_once(scenarios):
     from pstopt.simulate.kernel import distinct_steps
 
     load = scenarios["paper-120s"].load
-    first, weight = distinct_steps(load)
+    first, weight, spread = distinct_steps(load)
     groups = {}                       # dicts keep insertion order: first occurrence
     for k, key in enumerate(zip(load.wheel_torque_nm, load.wheel_speed_radps, load.gear_index,
                                 load.moving)):
@@ -427,12 +427,12 @@ def test_compiled_kernels_are_cached_by_the_sources_they_compile_in():
     """The scoring, candidate and dp kernels are cached on disk (numba) with a key that holds
     the hash of the modules they compile in, so an edit to the point solver, the loss model or
     the fuel map recompiles them instead of loading stale code (simulate/compiled.py)."""
-    from pstopt.simulate import control, fuel, kernel, losses, pointsolve, quasistatic
+    from pstopt.simulate import control, engine, fuel, kernel, losses, point, pointsolve
     from pstopt.simulate.compiled import source_hash
 
-    for dispatcher, modules in ((kernel._kernel, (pointsolve, losses, fuel, quasistatic)),
-                                (control._candidate_kernel, (pointsolve, losses, fuel)),
-                                (control._dp_kernel, (fuel,))):
+    for dispatcher, modules in ((kernel._kernel, (pointsolve, losses, fuel, engine, point)),
+                                (control._candidate_kernel, (pointsolve, losses, fuel, engine, point)),
+                                (control._dp_kernel, (fuel, engine))):
         cells = [c.cell_contents for c in dispatcher.py_func.__closure__]
         assert source_hash(*modules) in cells
         assert type(dispatcher._cache).__name__ != "NullCache"

@@ -14,7 +14,7 @@ from pstopt.domain import TorqueConverter
 from pstopt.errors import InputError
 from pstopt.simulate.cycles import road_load
 from pstopt.simulate.designs import simulate_designs
-from pstopt.simulate.fuel import fuel_rate
+from pstopt.simulate.engine import fuel_rate
 from pstopt.simulate.quasistatic import Scenario
 from pstopt.simulate.torque_converter import (ConverterCurves, TcBatch, evaluate_points,
                                               gear_index, simulate_tc, tc_batch)

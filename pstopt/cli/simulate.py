@@ -69,7 +69,7 @@ def run(args) -> int:
                                          value))
     want_traces = bool(args.trace or args.plot)
     if args.model == "quasistatic" and (args.control or any(d.control for d in designs)):
-        from pstopt.simulate.control import simulate_designs_control
+        from pstopt.simulate.designs import simulate_designs_control
         results, traces = simulate_designs_control(designs, catalog, args.cycle,
                                                    control=args.control, vehicle=args.vehicle,
                                                    traces=want_traces)

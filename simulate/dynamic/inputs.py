@@ -22,7 +22,7 @@ from pstopt.simulate.dynamic.layout import A, A_FIRST, D, K, P, S, U, WILSON_TER
 from pstopt.simulate.dynamic.model import make_model
 from pstopt.simulate.losses import wilson_terms
 from pstopt.simulate.cycles import sample_gears, sample_work_power_w
-from pstopt.simulate.fuel import willans_per_joule
+from pstopt.simulate.engine import NUMPY as ENGINE, friction_per_radps, willans_per_joule
 from pstopt.simulate.quasistatic import Driveline, Scenario
 from pstopt.units import KMH_TO_MPS, RPM_TO_RADPS
 
@@ -359,7 +359,7 @@ def shared_parameters(params: DynamicParams, scenario: DynamicScenario, dt: floa
         "JE": e.inertia_kgm2, "JIN": j.input_shaft_kgm2, "JS": j.output_shaft_kgm2,
         "JW": j.wheels_kgm2,
         "R": scenario.rolling_radius_m, "G": scenario.gravity_mps2,
-        "KF": e.friction_torque_per_rpm / RPM_TO_RADPS,  # Eq. (14) with n in rpm [N m s/rad]
+        "KF": friction_per_radps(e),  # Eq. (14) per rad/s [N m s/rad]
         "CURVE_BRAKE": float(params.curve_is_brake),
         "EKP": params.engine_kp, "EKI": params.engine_ki, "EKD": params.engine_kd,
         "ETD": params.engine_derivative_filter_s, "EAW": params.engine_anti_windup_s,
@@ -391,12 +391,6 @@ def shared_parameters(params: DynamicParams, scenario: DynamicScenario, dt: floa
     })
 
 
-def engine_curve(engine: Engine) -> tuple[np.ndarray, np.ndarray]:
-    """The engine file's full-load curve: speeds [rad/s] and torques [N m]."""
-    return (np.asarray(engine.curve_speed_rpm, float) * RPM_TO_RADPS,
-            np.asarray(engine.curve_torque_nm, float))
-
-
 def initial_state(design: np.ndarray, kin0: np.ndarray, shared: np.ndarray, xp, fp,
                   w_start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """States (:data:`.layout.S`) and accumulators (:data:`.layout.A`) at the start: the
@@ -409,8 +403,8 @@ def initial_state(design: np.ndarray, kin0: np.ndarray, shared: np.ndarray, xp, 
     delivering, the engine supplying), the reasons' first times at -1 (never)."""
     n = design.shape[0]
     w = np.asarray(w_start, float)
-    friction = shared[P.KF] * w
-    full = np.interp(w, xp, fp) + (friction if shared[P.CURVE_BRAKE] > 0.5 else 0.0)
+    friction = ENGINE.friction_torque(shared[P.KF], w)
+    full = ENGINE.full_load_torque(xp, fp, w) + (friction if shared[P.CURVE_BRAKE] > 0.5 else 0.0)
     thr = np.clip(friction / np.maximum(full, 1.0), 0.0, 1.0)
     b1, b2, _ = _command(kin0.T, design.T, shared, w, 0.0 * w)
     state = pack(S, {

@@ -15,6 +15,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from pstopt.simulate import engine as engine_module
 from pstopt.simulate import fuel as fuel_module
 from pstopt.simulate.compiled import source_hash
 from pstopt.simulate.dynamic import layout, model
@@ -109,7 +110,7 @@ def _compile_kernel(sources: str):
     return kernel
 
 
-kernel = _compile_kernel(source_hash(layout, model, fuel_module))
+kernel = _compile_kernel(source_hash(layout, model, fuel_module, engine_module))
 
 
 def run_numpy(state, acc, design, GR, KIN, shared, xp, fp, fuel, inputs, gear, event, flip,

@@ -97,13 +97,14 @@ from __future__ import annotations
 import numpy as np
 
 from pstopt.simulate.dynamic.layout import A, A_FIRST, D, K, O, P, S, U
-from pstopt.simulate.fuel import make_fuel_rate, search_right
+from pstopt.simulate.engine import make_engine
+from pstopt.simulate.fuel import search_right
 
 
 def make_model(where, interp=np.interp, jit=lambda f: f, search=search_right):
     """Build ``step``, ``jump``, ``kinetic``, ``command`` and ``mass_matrix`` from an element-wise ``where(cond, a, b)`` and a
     linear interpolation ``interp(x, xp, fp)`` clamped at the ends (as ``np.interp``), and
-    ``search`` for the fuel map (:func:`pstopt.simulate.fuel.make_fuel_rate`).
+    ``search`` for the fuel map (the engine's relations: :func:`pstopt.simulate.engine.make_engine`).
 
     The functions take the state ``s``, accumulators ``a``, outputs ``o``, design constants
     ``d``, shared parameters ``p`` and one step's inputs ``u``, indexed by the columns of
@@ -112,7 +113,7 @@ def make_model(where, interp=np.interp, jit=lambda f: f, search=search_right):
     i_g i_axle.
     """
     mn, mx, ab, lnot = np.minimum, np.maximum, np.abs, np.logical_not
-    mapped_fuel_rate = make_fuel_rate(where, search, jit)[2]
+    engine = make_engine(where, search, interp, jit)
 
     @jit
     def kinematics(k, wE, v, G, r, slip):
@@ -278,8 +279,8 @@ def make_model(where, interp=np.interp, jit=lambda f: f, search=search_right):
         Tfl2 = -b2 * d2 * dp - Ts2
 
         # Engine, Eqs. (12)-(14).
-        Tcurve = interp(wE, xp, fp)
-        Tf = p[P.KF] * wE
+        Tcurve = engine.full_load_torque(xp, fp, wE)
+        Tf = engine.friction_torque(p[P.KF], wE)
         brake_curve = p[P.CURVE_BRAKE] > 0.5
         Tfull = Tcurve + where(brake_curve, Tf, 0.0)
         Tcomb = thr * Tfull
@@ -484,8 +485,8 @@ def make_model(where, interp=np.interp, jit=lambda f: f, search=search_right):
         a[A.WNEG] += h * mn(Pwnet, 0.0)
         a[A.BRAKE] += h * Pbrake
         # Fuel: the map at the mean speed and the brake torque, else the Willans line.
-        fuel_map = mapped_fuel_rate(fuel[0], fuel[1], fuel[2], fuel[3], fuel[4], wEm, Tcomb - Tf)
-        fuel_rate = where(p[P.MAP] > 0.5, fuel_map, mx(Tcomb * wEm, 0.0) * p[P.FUEL])
+        fuel_rate = engine.fuel_rate_at(p[P.MAP] > 0.5, fuel, engine.speed_cell(fuel[0], wEm),
+                                        p[P.FUEL], Tf, wEm, Tcomb - Tf)
         a[A.FUEL] += h * fuel_rate
         a[A.L_U1T] += h * loss_u1t
         a[A.L_U1F] += h * loss_u1f

@@ -8,12 +8,13 @@ import pandas as pd
 
 from pstopt.domain import DesignBatch, DynamicParams
 from pstopt.errors import InputError, Problem
-from pstopt.simulate.dynamic.inputs import (DynamicScenario, design_constants, engine_curve,
+from pstopt.simulate.dynamic.inputs import (DynamicScenario, design_constants,
                                             initial_state, schedule_per_interval, schedule_steps,
                                             shared_parameters, step_inputs, time_step_problem)
 from pstopt.simulate.dynamic.layout import A, O, P, S, U
 from pstopt.simulate.dynamic.loops import kernel, kinetic_np, run_numpy
 from pstopt.simulate.dynamic.results import DynamicRun, results_frame, trace_frame
+from pstopt.simulate.engine import curve_radps
 from pstopt.simulate.fuel import engine_fuel_table, table_arrays
 
 _LOOPS = {"numba": kernel, "numpy": run_numpy}
@@ -110,7 +111,7 @@ def run_dynamic(batch: DesignBatch, scenario: DynamicScenario, params: DynamicPa
                                  f"the cycle uses gears 1 to {inp.gear.max() + 1}; the designs have "
                                  f"{GR.shape[1]}", int(inp.gear.max() + 1)))
     shared = shared_parameters(params, scenario, dt)
-    xp, fp = engine_curve(scenario.engine)
+    xp, fp = curve_radps(scenario.engine)
     n = len(batch)
     wset = schedule_steps(schedule, inp, scenario.time_s, schedule_mapping)
     w_start = wset.speed_radps[:, wset.lo[0]] + wset.frac[0] * (

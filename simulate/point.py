@@ -1,0 +1,123 @@
+"""One design at one operating point, compiled once: the closed form (:mod:`.pointsolve`), the
+work hydraulics, the torques that spin the rotating parts, the fuel (:mod:`.engine`) and the
+five limits. The scoring kernel (:mod:`.kernel`: cycle sums, first flags, maxima) and the
+control candidates (:mod:`.control`: fuel and torque per candidate speed) call it; only their
+reductions differ. Also what both take: the arguments marshalled once
+(:func:`kernel_arguments`) and the cycle's distinct operating points (:func:`distinct_steps`).
+
+The numpy reference of the same evaluation is :func:`pstopt.simulate.quasistatic.evaluate_points`
+(vectorised over designs and steps, the polynomial loss model too), which tests check this
+against.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from pstopt.simulate.engine import engine_arguments, make_numba_engine
+from pstopt.simulate.losses import wilson_local
+from pstopt.simulate.pointsolve import make_point_solver
+
+#: The limit flags :func:`evaluate_point` returns (dp above max, Unit 1 and Unit 2 overspeed,
+#: engine torque above its full-load curve, displacement saturated while moving), in the order
+#: of ``quasistatic.REASONS``.
+N_LIMITS = 5
+
+FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}  # not nnan/ninf: guards use inf
+jit_fast = numba.njit(error_model="numpy", fastmath=FASTMATH)
+
+
+@numba.njit(inline="always")
+def _where(cond, a, b):
+    return a if cond else b
+
+
+solve_point = make_point_solver(_where, math.sqrt, jit_fast(wilson_local), jit=jit_fast,
+                                branching=True)
+ENGINE = make_numba_engine(jit_fast)
+_fuel_rate_at = ENGINE.fuel_rate_at
+_friction_torque = ENGINE.friction_torque
+
+
+@jit_fast
+def evaluate_point(design, drive, engine, load, j, k, w, max_torque, cell):
+    """Design ``j`` at step ``k`` of ``load`` with the engine at ``w`` [rad/s], its full-load
+    torque there ``max_torque`` [N m] and the fuel map's speed cell there ``cell``
+    (``ENGINE.speed_cell``). The tuples are :func:`kernel_arguments`'.
+
+    Returns ``(out, engine_torque, spin_shaft, spin_engine, total_ratio, fuel_rate, flags)``:
+    the point solver's tuple, the engine's brake torque with the work hydraulics' P / w and
+    the spin torque at the engine shaft [N m], the spin torques at the output and engine
+    shafts [N m], i_g i_axle [-], the fuel rate [kg/s] and the :data:`N_LIMITS` limit flags."""
+    (d1, d2, terms1, terms2, gear_ratios, axle, coefficients, eta_link, eta_planet, max1, max2,
+     inertia_shaft, inertia_engine) = design
+    eta_gear, eta_axle, max_dp = drive
+    has_map, per_joule, k_f, speeds, torques, rates, line_a, line_c = engine
+    table = (speeds, torques, rates, line_a, line_c)
+    wheel_torque, wheel_speed, gear, moving, work_power, wheel_accel = load
+    g = gear[k]
+    t1 = (terms1[j, 0], terms1[j, 1], terms1[j, 2], terms1[j, 3], terms1[j, 4])
+    t2 = (terms2[j, 0], terms2[j, 1], terms2[j, 2], terms2[j, 3], terms2[j, 4])
+    friction = _friction_torque(k_f, w)
+    # torques that spin up the rotating parts, at the output and at the engine shaft
+    spin_shaft = inertia_shaft[j, g] * wheel_accel[k]
+    spin_engine = inertia_engine[j, g] * wheel_accel[k]
+    extra = work_power[k] / w + spin_engine
+    total_ratio = gear_ratios[j, g] * axle[j]
+    out = solve_point(wheel_torque[k], wheel_speed[k], total_ratio, w,
+                      coefficients[j, g, 0], coefficients[j, g, 1], coefficients[j, g, 2],
+                      coefficients[j, g, 3], d1[j], d2[j], t1, t2, eta_link[j, g, 0],
+                      eta_link[j, g, 1], eta_planet[j, g, 0], eta_planet[j, g, 1], eta_gear,
+                      eta_axle, friction + extra, spin_shaft, 0.0, 0.0, 0.0)
+    p, w1, w2, valid = out[0], out[3], out[4], out[18]
+    engine_torque = out[7] + extra
+    rate = _fuel_rate_at(has_map, table, cell, per_joule, friction, w, engine_torque)
+    flags = (p > max_dp, abs(w1) > max1[j], abs(w2) > max2[j], engine_torque > max_torque,
+             (not valid) and moving[k])
+    return out, engine_torque, spin_shaft, spin_engine, total_ratio, rate, flags
+
+
+def _f(v):
+    return np.ascontiguousarray(v, dtype=np.float64)
+
+
+def kernel_arguments(arrays: dict, scenario, steps: np.ndarray) -> tuple:
+    """The tuples :func:`evaluate_point` takes, from ``quasistatic.design_arrays`` and the
+    scenario at the cycle's ``steps``: ``(design, drive, engine, load)`` with design the
+    per-design arrays, drive = (eta_gear, eta_axle, max dp [Pa]), engine
+    (:func:`~pstopt.simulate.engine.engine_arguments`: a flat tuple) and load the cycle's wheel torque,
+    wheel speed, gear, moving, work power and wheel acceleration at ``steps``."""
+    design = tuple(_f(arrays[k]) for k in (
+        "d1", "d2", "terms1", "terms2", "gear_ratios", "axle", "coefficients", "eta_link",
+        "eta_planet", "max1", "max2", "inertia_shaft", "inertia_engine"))
+    drive = (float(scenario.driveline.gearbox), float(scenario.driveline.axle),
+             float(scenario.max_dp_pa))
+    load = scenario.load
+    cycle = (_f(load.wheel_torque_nm[steps]), _f(load.wheel_speed_radps[steps]),
+             np.ascontiguousarray(load.gear_index[steps], dtype=np.int64),
+             np.ascontiguousarray(load.moving[steps]), _f(load.work_power_w[steps]),
+             _f(load.wheel_accel_radps2[steps]))
+    return design, drive, engine_arguments(scenario.engine, scenario.fuel_table), cycle
+
+
+def distinct_steps(load):
+    """The cycle's distinct operating points (:meth:`RoadLoad.point_keys`) in the order they
+    first occur: the step where each first occurs, its total time [s] and, per step, which of
+    them it is.
+
+    Every sum the kernel keeps is a time integral and every maximum and first-flag time is a
+    function of the operating point alone, so solving each distinct point once, weighted by
+    its time, gives the same results as solving every step. (paper-120s: 1200 steps, 804
+    distinct points: the cruise, standstill and constant-pull intervals repeat.)
+    """
+    _, first, inverse = np.unique(load.point_keys(), axis=0, return_index=True,
+                                  return_inverse=True)
+    order = np.argsort(first)                 # distinct points in order of first occurrence
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    spread = rank[inverse.ravel()]
+    weight = np.bincount(spread, weights=load.dt_s, minlength=len(order))
+    return first[order], weight, spread
