@@ -12,7 +12,7 @@ import numpy as np
 from pstopt.simulate import engine, fuel, losses, point, pointsolve
 from pstopt.simulate.compiled import source_hash
 from pstopt.simulate.point import (ENGINE, FASTMATH, N_LIMITS, distinct_steps, evaluate_point,
-                                   kernel_arguments)
+                                   jit_inline, kernel_arguments)
 from pstopt.simulate.pointsolve import LOSS_NAMES
 
 __all__ = ["distinct_steps", "run_kernel", "N_SUMS"]
@@ -23,7 +23,7 @@ N_SUMS = 6 + len(LOSS_NAMES) + 2
 _speed_cell = ENGINE.speed_cell
 
 
-@numba.njit(error_model="numpy", fastmath=FASTMATH)
+@jit_inline
 def _accumulate(sums, maxima, j, out, engine_torque, spin_shaft, spin_engine, total_ratio, rate,
                 w, demand, wheel_speed, moving, h, max_torque, peak_min_power):
     """Adds one point's energies [J], fuel [kg], losses [J], time recirculating [s] and

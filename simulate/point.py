@@ -28,6 +28,9 @@ N_LIMITS = 5
 
 FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}  # not nnan/ninf: guards use inf
 jit_fast = numba.njit(error_model="numpy", fastmath=FASTMATH)
+#: The evaluator and the reductions inlined into the kernels (numba IR): a call would pass
+#: some thirty arrays, each with its reference count, per point (about 0.7 us a point).
+jit_inline = numba.njit(error_model="numpy", fastmath=FASTMATH, inline="always")
 
 
 @numba.njit(inline="always")
@@ -42,7 +45,7 @@ _fuel_rate_at = ENGINE.fuel_rate_at
 _friction_torque = ENGINE.friction_torque
 
 
-@jit_fast
+@jit_inline
 def evaluate_point(design, drive, engine, load, j, k, w, max_torque, cell):
     """Design ``j`` at step ``k`` of ``load`` with the engine at ``w`` [rad/s], its full-load
     torque there ``max_torque`` [N m] and the fuel map's speed cell there ``cell``
