@@ -392,11 +392,10 @@ def _compile_dp_kernel(sources: str):
                 h = dt[k]
                 for j in range(K):
                     wj = speeds[d, j]
-                    table = (fs, ft, fr, fa, fc)
                     cell = _dp_speed_cell(fs, wj)
                     friction = _dp_friction(k_f, wj)
-                    base = _dp_fuel_rate_at(has_map, table, cell, per_joule, friction, wj,
-                                            torque[d, k, j])
+                    base = _dp_fuel_rate_at(has_map, ft, fr, fa, fc, cell, per_joule, friction,
+                                            wj, torque[d, k, j])
                     best = np.inf
                     arg = j
                     for i in range(K):
@@ -409,8 +408,8 @@ def _compile_dp_kernel(sources: str):
                             t = torque[d, k, j] + extra
                             if t > max_torque[d, k, j]:
                                 continue
-                            up = _dp_fuel_rate_at(has_map, table, cell, per_joule, friction,
-                                                  wj, t)
+                            up = _dp_fuel_rate_at(has_map, ft, fr, fa, fc, cell, per_joule,
+                                                  friction, wj, t)
                             c = max(up - base, 0.0) * h
                         v = value[i] + c
                         if v < best:

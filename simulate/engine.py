@@ -63,9 +63,9 @@ def make_engine(where, search=search_right, interp=np.interp, jit=_identity) -> 
       torque, floored at zero [kg/s];
     * ``mapped_fuel_rate(speeds, torques, rate, a, c, speed, torque)``: the two in one (the
       arrays of :func:`pstopt.simulate.fuel.table_arrays`) [kg/s];
-    * ``fuel_rate_at(has_map, table, cell, per_joule, friction, speed, torque)``: the choice,
-      the map (``table`` the five arrays, ``cell`` = ``speed_cell(table[0], speed)``, found
-      once where the speed is held) where ``has_map``, else the Willans line [kg/s].
+    * ``fuel_rate_at(has_map, torques, rate, a, c, cell, per_joule, friction, speed, torque)``:
+      the choice, the map (its arrays but the speeds, ``cell`` = ``speed_cell(speeds, speed)``,
+      found once where the speed is held) where ``has_map``, else the Willans line [kg/s].
     """
 
     @jit
@@ -108,10 +108,9 @@ def make_engine(where, search=search_right, interp=np.interp, jit=_identity) -> 
         return rate_in_cell(torques, rate, a, c, i, u, s, torque)
 
     @jit
-    def fuel_rate_at(has_map, table, cell, per_joule, friction, speed, torque):
+    def fuel_rate_at(has_map, torques, rate, a, c, cell, per_joule, friction, speed, torque):
         if has_map:
-            return rate_in_cell(table[1], table[2], table[3], table[4], cell[0], cell[1], cell[2],
-                                torque)
+            return rate_in_cell(torques, rate, a, c, cell[0], cell[1], cell[2], torque)
         return willans_fuel_rate(per_joule, friction, speed, torque)
 
     return EngineModel(full_load_torque, friction_torque, willans_fuel_rate, speed_cell,
@@ -196,4 +195,5 @@ def engine_fuel_rate(engine: Engine, speed_radps, torque_nm,
     w, t = np.broadcast_arrays(np.asarray(speed_radps, float), np.asarray(torque_nm, float))
     has_map, per_joule, k_f, *arrays = engine_arguments(engine, table)
     cell = NUMPY.speed_cell(arrays[0], w)
-    return NUMPY.fuel_rate_at(has_map, arrays, cell, per_joule, NUMPY.friction_torque(k_f, w), w, t)
+    return NUMPY.fuel_rate_at(has_map, *arrays[1:], cell, per_joule, NUMPY.friction_torque(k_f, w),
+                              w, t)

@@ -55,31 +55,32 @@ def evaluate_point(design, drive, engine, load, j, k, w, max_torque, cell):
     the point solver's tuple, the engine's brake torque with the work hydraulics' P / w and
     the spin torque at the engine shaft [N m], the spin torques at the output and engine
     shafts [N m], i_g i_axle [-], the fuel rate [kg/s] and the :data:`N_LIMITS` limit flags."""
-    (d1, d2, terms1, terms2, gear_ratios, axle, coefficients, eta_link, eta_planet, max1, max2,
-     inertia_shaft, inertia_engine) = design
-    eta_gear, eta_axle, max_dp = drive
-    has_map, per_joule, k_f, speeds, torques, rates, line_a, line_c = engine
-    table = (speeds, torques, rates, line_a, line_c)
-    wheel_torque, wheel_speed, gear, moving, work_power, wheel_accel = load
-    g = gear[k]
-    t1 = (terms1[j, 0], terms1[j, 1], terms1[j, 2], terms1[j, 3], terms1[j, 4])
-    t2 = (terms2[j, 0], terms2[j, 1], terms2[j, 2], terms2[j, 3], terms2[j, 4])
-    friction = _friction_torque(k_f, w)
+    # The tuples are indexed, not unpacked: each unpacked array would take a reference count
+    # at every point. design: d1 0, d2 1, terms 2-3, gear ratios 4, axle 5, speed
+    # coefficients 6, link and planetary efficiencies 7-8, max speeds 9-10, spin inertias
+    # 11-12; load: wheel torque 0, wheel speed 1, gear 2, moving 3, work power 4, accel 5.
+    g = load[2][k]
+    t1 = (design[2][j, 0], design[2][j, 1], design[2][j, 2], design[2][j, 3], design[2][j, 4])
+    t2 = (design[3][j, 0], design[3][j, 1], design[3][j, 2], design[3][j, 3], design[3][j, 4])
+    friction = _friction_torque(engine[2], w)
     # torques that spin up the rotating parts, at the output and at the engine shaft
-    spin_shaft = inertia_shaft[j, g] * wheel_accel[k]
-    spin_engine = inertia_engine[j, g] * wheel_accel[k]
-    extra = work_power[k] / w + spin_engine
-    total_ratio = gear_ratios[j, g] * axle[j]
-    out = solve_point(wheel_torque[k], wheel_speed[k], total_ratio, w,
-                      coefficients[j, g, 0], coefficients[j, g, 1], coefficients[j, g, 2],
-                      coefficients[j, g, 3], d1[j], d2[j], t1, t2, eta_link[j, g, 0],
-                      eta_link[j, g, 1], eta_planet[j, g, 0], eta_planet[j, g, 1], eta_gear,
-                      eta_axle, friction + extra, spin_shaft, 0.0, 0.0, 0.0)
+    accel = load[5][k]
+    spin_shaft = design[11][j, g] * accel
+    spin_engine = design[12][j, g] * accel
+    extra = load[4][k] / w + spin_engine
+    total_ratio = design[4][j, g] * design[5][j]
+    c = design[6]
+    out = solve_point(load[0][k], load[1][k], total_ratio, w, c[j, g, 0], c[j, g, 1],
+                      c[j, g, 2], c[j, g, 3], design[0][j], design[1][j], t1, t2,
+                      design[7][j, g, 0], design[7][j, g, 1], design[8][j, g, 0],
+                      design[8][j, g, 1], drive[0], drive[1], friction + extra, spin_shaft,
+                      0.0, 0.0, 0.0)
     p, w1, w2, valid = out[0], out[3], out[4], out[18]
     engine_torque = out[7] + extra
-    rate = _fuel_rate_at(has_map, table, cell, per_joule, friction, w, engine_torque)
-    flags = (p > max_dp, abs(w1) > max1[j], abs(w2) > max2[j], engine_torque > max_torque,
-             (not valid) and moving[k])
+    rate = _fuel_rate_at(engine[0], engine[4], engine[5], engine[6], engine[7], cell, engine[1],
+                         friction, w, engine_torque)
+    flags = (p > drive[2], abs(w1) > design[9][j], abs(w2) > design[10][j],
+             engine_torque > max_torque, (not valid) and load[3][k])
     return out, engine_torque, spin_shaft, spin_engine, total_ratio, rate, flags
 
 

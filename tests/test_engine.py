@@ -84,7 +84,7 @@ def test_numpy_and_compiled_builds_agree(engine):
         "friction": friction,
         "willans": np_.willans_fuel_rate(per_joule, friction, w, t),
         "mapped": np_.mapped_fuel_rate(*table_arrays(TABLE), w, t),
-        "choice": np_.fuel_rate_at(has_map, tuple(arrays), cell, per_joule, friction, w, t),
+        "choice": np_.fuel_rate_at(has_map, *arrays[1:], cell, per_joule, friction, w, t),
     }
     c = COMPILED
     got = {k: [] for k in expected}
@@ -94,7 +94,7 @@ def test_numpy_and_compiled_builds_agree(engine):
         got["friction"].append(fi)
         got["willans"].append(c.willans_fuel_rate(per_joule, fi, wi, ti))
         got["mapped"].append(c.mapped_fuel_rate(*table_arrays(TABLE), wi, ti))
-        got["choice"].append(c.fuel_rate_at(has_map, tuple(arrays), c.speed_cell(arrays[0], wi),
+        got["choice"].append(c.fuel_rate_at(has_map, *arrays[1:], c.speed_cell(arrays[0], wi),
                                             per_joule, fi, wi, ti))
     for k in expected:
         assert_allclose(got[k], expected[k], rtol=1e-12, atol=1e-15, err_msg=k)

@@ -485,8 +485,9 @@ def make_model(where, interp=np.interp, jit=lambda f: f, search=search_right):
         a[A.WNEG] += h * mn(Pwnet, 0.0)
         a[A.BRAKE] += h * Pbrake
         # Fuel: the map at the mean speed and the brake torque, else the Willans line.
-        fuel_rate = engine.fuel_rate_at(p[P.MAP] > 0.5, fuel, engine.speed_cell(fuel[0], wEm),
-                                        p[P.FUEL], Tf, wEm, Tcomb - Tf)
+        fuel_rate = engine.fuel_rate_at(p[P.MAP] > 0.5, fuel[1], fuel[2], fuel[3], fuel[4],
+                                        engine.speed_cell(fuel[0], wEm), p[P.FUEL], Tf, wEm,
+                                        Tcomb - Tf)
         a[A.FUEL] += h * fuel_rate
         a[A.L_U1T] += h * loss_u1t
         a[A.L_U1F] += h * loss_u1f
