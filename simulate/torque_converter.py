@@ -69,7 +69,7 @@ import pandas as pd
 from pstopt.domain import Design, TorqueConverter
 from pstopt.errors import InputError, Problem
 from pstopt.simulate.cycles import work_energy_kj
-from pstopt.simulate.fuel import fuel_rate, willans_rate
+from pstopt.simulate.engine import engine_fuel_rate
 from pstopt.simulate.pointsolve import LOSS_NAMES
 from pstopt.simulate.results import (CycleTotals, instant_efficiency,
                                      reasons_text)
@@ -242,10 +242,7 @@ def evaluate_points(batch: TcBatch, scenario, rows) -> dict:
     p_hydro = p_pump - p_t
     losses = np.stack([np.where(locked, 0.0, p_hydro), np.where(locked, p_hydro, 0.0),
                        (1.0 - eta_g) * p_t, eta_g * (1.0 - eta_a) * p_t], axis=-1)
-    if scenario.fuel_table is not None:
-        rate = fuel_rate(scenario.fuel_table, w_e, t_e)
-    else:
-        rate = willans_rate(engine, w_e, t_e)
+    rate = engine_fuel_rate(engine, w_e, t_e, scenario.fuel_table)   # its map, else Willans
     max_torque = scenario.max_engine_torque(w_e)
     with np.errstate(divide="ignore", invalid="ignore"):  # (no torque left above high idle)
         load_fraction = np.where(max_torque > 0.0, t_e / max_torque, np.inf)

@@ -147,13 +147,8 @@ def test_checker_catches_a_forbidden_import(module, source, is_package, bad):
     assert len(found) == 1 and found[0].startswith(bad), found
 
 
-#: Import circles known on main (a087ea5) inside simulate/, which issue 17's other branches
-#: (the engine model and the point evaluator) remove; the lead empties this list after merging
-#: them. Each entry is one circle: the set of its modules.
-KNOWN_CIRCLES = (
-    frozenset({"pstopt.simulate.kernel", "pstopt.simulate.quasistatic"}),
-    frozenset({"pstopt.simulate.control", "pstopt.simulate.designs"}),
-)
+#: Import circles allowed between project modules: none (issue 17 removed the last ones).
+KNOWN_CIRCLES: tuple[frozenset, ...] = ()
 
 
 def import_graph(sources: dict[str, tuple[str, bool]]) -> dict[str, set[str]]:
