@@ -213,6 +213,12 @@ class Design:
     torque_converter: str | None = None
     shift_speeds_kmh: tuple[float, ...] = ()
 
+    @property
+    def has_converter(self) -> bool:
+        """A torque-converter machine (it names its converter): no hydraulic units, scored by
+        :mod:`pstopt.simulate.torque_converter`."""
+        return self.torque_converter is not None
+
 
 @dataclass(frozen=True)
 class FuelMap:

@@ -45,7 +45,7 @@ def fuel_control_table(space, designs: pd.DataFrame | None = None,
     rows: list[dict] = []
     for cycle, _, scenario in space.scenarios:
         for d in references:
-            if d.architecture == "tc-powershift":
+            if d.has_converter:
                 res, _ = simulate_designs([d], catalog, space.spec.locate(cycle, ".csv"),
                                           vehicle=space.spec.locate(space.spec.vehicle, ".toml"))
                 rows += _rows(d.name, cycle, res, "converter")

@@ -86,7 +86,7 @@ def hydraulic_baselines(space) -> tuple[str, ...]:
     torque-converter machine is scored by its own model, in the fuel table)."""
     catalog = space.catalog
     return tuple(n for n in study_baselines(space)
-                 if catalog.design(n).architecture != "tc-powershift")
+                 if not catalog.design(n).has_converter)
 
 
 def reference_baseline(space) -> str | None:
@@ -744,7 +744,7 @@ def architectures_section(data: ReportData) -> Section | None:
 def _converter_text(space) -> str:
     """What the fuel table says of the study's torque-converter baselines."""
     names = [n for n in study_baselines(space)
-             if space.catalog.design(n).architecture == "tc-powershift"]
+             if space.catalog.design(n).has_converter]
     if names == ["paper-tc"]:
         return ("paper-tc is today's machine, a torque converter and a four-range powershift "
                 "gearbox: its engine speed follows the converter ('converter'). ")

@@ -68,7 +68,7 @@ from pstopt.simulate import fuel as fuel_module
 from pstopt.simulate import losses, point, pointsolve
 from pstopt.simulate.compiled import source_hash
 from pstopt.simulate.engine import engine_arguments, engine_fuel_rate, make_numba_engine
-from pstopt.simulate.fuel import fuel_volume
+from pstopt.simulate.results import fuel_columns
 from pstopt.simulate.point import (ENGINE, FASTMATH, distinct_steps, evaluate_point,
                                    kernel_arguments)
 from pstopt.simulate.quasistatic import (AUTO_NUMBA_MIN_DESIGN_STEPS, PEAK_EFFICIENCY_MIN_POWER_W,
@@ -619,8 +619,8 @@ def run_control(batch: DesignBatch, scenario: Scenario, control: str = "best-spe
     if control == "dp":
         extra, _ = inertia_fuel_kg(schedule, torque, scenario)
         res["fuel_kg"] = res["fuel_kg"] + extra
-        res["fuel_l"], res["fuel_l_per_h"] = fuel_volume(res["fuel_kg"].to_numpy(), scenario.engine,
-                                                         dt.sum())
+        res["fuel_l"], res["fuel_l_per_h"] = fuel_columns(res["fuel_kg"].to_numpy(),
+                                                          scenario.engine, dt.sum())
         res["inertia_fuel_kg"] = extra
         fuel["dp"] = (res["fuel_kg"].to_numpy(), res["feasible"].to_numpy())
     res = with_control_columns(res, {k: v[0] for k, v in fuel.items()},

@@ -37,7 +37,12 @@ def simulate_designs(designs: list[Design], catalog, cycle: str, *, vehicle: str
                      model: str = "quasistatic", params=None, dt: float | None = None,
                      traces: bool = False, control: str | None = None
                      ) -> tuple[pd.DataFrame, dict[str, pd.DataFrame]]:
-    """Score designs on a cycle, each group of (vehicle, engine) on its own scenario.
+    """Score catalogue designs on a cycle: the one entry point for designs given as
+    :class:`~pstopt.domain.Design` (the command line, the report's fuel table).
+
+    Each group of (vehicle, engine) runs on its own scenario; a torque-converter machine
+    (:attr:`Design.has_converter`) on its own scorer, whose engine speed follows the converter
+    (``control`` = ``"converter"`` where the others have a control column).
 
     Parameters
     ----------
@@ -58,57 +63,67 @@ def simulate_designs(designs: list[Design], catalog, cycle: str, *, vehicle: str
     traces : bool
         Also return every design's per-interval trace.
     control : {"paper", "best-speed", "dp"}, optional
-        Dynamic model only: the engine-speed control whose quasi-static schedule
-        (:func:`pstopt.simulate.control.run_control`) the dynamic model takes as its engine
-        set speed (held over each interval); the results then gain ``control``,
-        ``fuel_kg_quasistatic`` (the quasi-static fuel along the same schedule, the engine's
-        flywheel counted both ways: ``fuel_kg_flywheel`` of :mod:`pstopt.simulate.control`) and
+        The engine-speed control for every hydraulic design (None: each design's own
+        ``control``). Quasi-static: where it or any design's own is set, every hydraulic design
+        runs under its strategy (:func:`pstopt.simulate.control.run_control`, ``paper`` for a
+        design without one), otherwise at its constant ``engine_speed_rpm``
+        (:func:`~pstopt.simulate.quasistatic.simulate_batch`). Dynamic: the control's
+        quasi-static engine-speed schedule is the dynamic model's set speed (held over each
+        interval); the results then gain ``control``, ``fuel_kg_quasistatic`` (the quasi-static
+        fuel along the same schedule, the engine's flywheel counted both ways) and
         ``fuel_vs_quasistatic`` (dynamic over quasi-static fuel, minus 1; NaN where the dynamic
-        run ended early). None: each design's
-        constant ``engine_speed_rpm``, as before.
+        run ended early).
 
     Returns
     -------
     (results, traces)
-        One row per design in the given order (columns of
-        :func:`~pstopt.simulate.quasistatic.simulate_batch` or
-        :func:`~pstopt.simulate.dynamic.run_dynamic`), and design name -> trace table.
+        One row per design in the given order (the columns of :mod:`pstopt.simulate.results`,
+        ``result_columns(model)``), and design name -> trace table.
     """
-    from pstopt.simulate.batch import batch_from_designs
-
     if model not in MODELS:
         raise ValueError(f"unknown model {model!r}; use one of {', '.join(MODELS)}")
     table = catalog.cycle(cycle)
-    if model == "dynamic":
-        if params is None:
-            params = catalog.dynamic("default")
+    if model == "dynamic" and params is None:
+        params = catalog.dynamic("default")
+    controlled = model == "quasistatic" and (control is not None
+                                              or any(d.control for d in designs))
     frames, order, out_traces = [], [], {}
     for (vehicle_name, engine_name), rows in design_groups(designs, vehicle).items():
         v, e = catalog.vehicle(vehicle_name), catalog.engine(engine_name)
-        tc_rows = [k for k in rows if designs[k].architecture == "tc-powershift"]
-        if tc_rows:  # the torque-converter baseline has its own scorer
-            results, group_traces = _simulate_tc([designs[k] for k in tc_rows], catalog, table,
-                                                 v, e, str(cycle), model, traces)
-            frames.append(results)
-            order += tc_rows
+        for kind, members in _kinds(designs, rows, control, controlled).items():
+            group = [designs[k] for k in members]
+            if kind == "converter":   # the torque-converter machine has its own scorer
+                results, group_traces = _simulate_tc(group, catalog, table, v, e, str(cycle),
+                                                     model, traces)
+                if controlled:
+                    results.insert(2, "control", "converter")
+            elif model == "dynamic":
+                results, group_traces = _simulate_dynamic(group, catalog, table, v, e,
+                                                          str(cycle), params, dt, traces, control)
+            else:
+                results, group_traces = _simulate_quasistatic(group, catalog, table, v, e,
+                                                              str(cycle), traces, kind)
+            frames.append(results.reset_index(drop=True))
+            order += members
             out_traces.update(group_traces)
-            rows = [k for k in rows if k not in tc_rows]
-            if not rows:
-                continue
-        group = [designs[k] for k in rows]
-        batch = batch_from_designs(group, catalog)
-        if model == "dynamic":
-            results, group_traces = _simulate_dynamic(group, batch, catalog, table, v, e,
-                                                      str(cycle), params, dt, traces, control)
-        else:
-            from pstopt.simulate.quasistatic import Scenario, simulate_batch, trace
-            scenario = Scenario.build(table, v, e, cycle_name=str(cycle))
-            results = simulate_batch(batch, scenario)
-            group_traces = ({d.name: trace(batch, scenario, k) for k, d in enumerate(group)}
-                            if traces else {})
-        frames.append(results.reset_index(drop=True))
-        order += rows
-        out_traces.update(group_traces)
+    return _in_order(frames, order, designs, out_traces)
+
+
+def _kinds(designs, rows, control, controlled) -> dict[str | None, list[int]]:
+    """The rows of one group by how they are scored: ``"converter"``, a control strategy
+    (quasi-static under control), or None (at the design's constant speed / dynamic)."""
+    kinds: dict[str | None, list[int]] = {}
+    for k in rows:
+        d = designs[k]
+        kind = ("converter" if d.has_converter
+                else (control or d.control or "paper") if controlled else None)
+        kinds.setdefault(kind, []).append(k)
+    return kinds
+
+
+def _in_order(frames, order, designs, out_traces):
+    """The groups' results as one table in the designs' order (converter losses 0 for the
+    designs without one), and their traces."""
     if len(frames) == 1:
         return frames[0], out_traces
     results = pd.concat(frames, ignore_index=True)
@@ -120,44 +135,32 @@ def simulate_designs(designs: list[Design], catalog, cycle: str, *, vehicle: str
     return results, {n: out_traces[n] for n in names if n in out_traces}
 
 
-def simulate_designs_control(designs, catalog, cycle: str, *, control: str | None = None,
-                             vehicle: str | None = None, traces: bool = False
-                             ) -> tuple[pd.DataFrame, dict[str, pd.DataFrame]]:
-    """Catalogue designs under their control strategy (:mod:`pstopt.simulate.control`;
-    ``control`` overrides each design's own, else ``paper``), each (vehicle, engine, strategy)
-    group on its own scenario; rows in the given order, and design name -> trace (at the
-    strategy's schedule) when ``traces``."""
+def _simulate_quasistatic(group, catalog, table, v, e, cycle_name, traces, strategy):
+    """One (vehicle, engine) group on the quasi-static model: at the designs' constant engine
+    speed (``strategy`` None) or under a control strategy (:mod:`pstopt.simulate.control`)."""
     from pstopt.simulate.batch import batch_from_designs
     from pstopt.simulate.control import ControlSettings, control_trace, run_control
-    from pstopt.simulate.quasistatic import Scenario
+    from pstopt.simulate.quasistatic import Scenario, simulate_batch, trace
 
-    table = catalog.cycle(cycle)
-    settings = ControlSettings.of(catalog)
-    frames, order, out_traces = [], [], {}
-    for (vehicle_name, engine_name), rows in design_groups(designs, vehicle).items():
-        by_control: dict[str, list[int]] = {}
-        for k in rows:
-            by_control.setdefault(control or designs[k].control or "paper", []).append(k)
-        scenario = Scenario.build(table, catalog.vehicle(vehicle_name), catalog.engine(engine_name),
-                                  cycle_name=str(cycle))
-        for strategy, members in by_control.items():
-            group = [designs[k] for k in members]
-            batch = batch_from_designs(group, catalog)
-            run = run_control(batch, scenario, strategy, settings=settings)
-            frames.append(run.results.reset_index(drop=True))
-            order += members
-            if traces:
-                out_traces.update({d.name: control_trace(batch, scenario, run.engine_speed_radps, k)
-                                   for k, d in enumerate(group)})
-    results = pd.concat(frames, ignore_index=True)
-    results = results.iloc[np.argsort(order, kind="stable")].reset_index(drop=True)
-    return results, out_traces
+    scenario = Scenario.build(table, v, e, cycle_name=cycle_name)
+    batch = batch_from_designs(group, catalog)
+    if strategy is None:
+        results = simulate_batch(batch, scenario)
+        out = {d.name: trace(batch, scenario, k) for k, d in enumerate(group)} if traces else {}
+        return results, out
+    run = run_control(batch, scenario, strategy, settings=ControlSettings.of(catalog))
+    out = ({d.name: control_trace(batch, scenario, run.engine_speed_radps, k)
+            for k, d in enumerate(group)} if traces else {})
+    return run.results, out
 
 
-def _simulate_dynamic(group, batch, catalog, table, v, e, cycle_name, params, dt, traces, control):
+def _simulate_dynamic(group, catalog, table, v, e, cycle_name, params, dt, traces, control):
     """One (vehicle, engine) group on the dynamic model, at the designs' constant speed or, with
     ``control``, at that control's quasi-static engine-speed schedule."""
+    from pstopt.simulate.batch import batch_from_designs
     from pstopt.simulate.dynamic import DynamicScenario, run_dynamic
+
+    batch = batch_from_designs(group, catalog)
 
     scenario = DynamicScenario.build(table, v, e, name=cycle_name)
     schedule = quasistatic = None
@@ -181,7 +184,7 @@ def _simulate_dynamic(group, batch, catalog, table, v, e, cycle_name, params, dt
 
 def _simulate_tc(group: list[Design], catalog, table, v, e, cycle_name: str, model: str,
                  traces: bool) -> tuple[pd.DataFrame, dict[str, pd.DataFrame]]:
-    """tc-powershift designs of one (vehicle, engine) group, quasi-static only
+    """Torque-converter designs of one (vehicle, engine) group, quasi-static only
     (:mod:`pstopt.simulate.torque_converter`)."""
     from pstopt.errors import InputError, Problem
     from pstopt.simulate.quasistatic import Scenario
@@ -190,7 +193,7 @@ def _simulate_tc(group: list[Design], catalog, table, v, e, cycle_name: str, mod
     if model != "quasistatic":
         raise InputError(Problem(group[0].name, None, "architecture", "the dynamic model has no "
                                  "torque converter yet; use the quasi-static model",
-                                 "tc-powershift"))
+                                 group[0].architecture))
     scenario = Scenario.build(table, v, e, cycle_name=cycle_name)
     batch = tc_batch(group, catalog)
     results = simulate_tc(batch, scenario).reset_index(drop=True)

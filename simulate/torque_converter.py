@@ -66,6 +66,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from pstopt.catalog.schemas import TC_ARCHITECTURE
 from pstopt.domain import Design, TorqueConverter
 from pstopt.errors import InputError, Problem
 from pstopt.simulate.cycles import work_energy_kj
@@ -76,7 +77,6 @@ from pstopt.simulate.results import (CycleTotals, instant_efficiency,
 from pstopt.simulate.results import results_frame as build_results
 from pstopt.units import RPM_TO_RADPS
 
-TC_ARCHITECTURE = "tc-powershift"
 #: Points of the speed-ratio grid the capacity relation is inverted on (0 to the no-load point).
 GRID_POINTS = 4001
 #: Designs per numpy chunk.

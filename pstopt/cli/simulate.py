@@ -68,16 +68,9 @@ def run(args) -> int:
                 raise InputError(Problem(option, None, None, "applies to --model dynamic only",
                                          value))
     want_traces = bool(args.trace or args.plot)
-    if args.model == "quasistatic" and (args.control or any(d.control for d in designs)):
-        from pstopt.simulate.designs import simulate_designs_control
-        results, traces = simulate_designs_control(designs, catalog, args.cycle,
-                                                   control=args.control, vehicle=args.vehicle,
-                                                   traces=want_traces)
-    else:
-        results, traces = simulate_designs(designs, catalog, args.cycle, vehicle=args.vehicle,
-                                           model=args.model, params=params, dt=dt,
-                                           traces=want_traces,
-                                           control=args.control if args.model == "dynamic" else None)
+    results, traces = simulate_designs(designs, catalog, args.cycle, vehicle=args.vehicle,
+                                       model=args.model, params=params, dt=dt,
+                                       traces=want_traces, control=args.control)
     label = "dynamic" if args.model == "dynamic" else "quasi-static"
     if args.trace:
         traces[designs[0].name].to_csv(args.trace, index=False, float_format="%.6g")
