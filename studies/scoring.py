@@ -1,8 +1,8 @@
 """Scoring a study's designs: decoded designs simulated on the study's cycles, with its
 objectives and constraints.
 
-:func:`evaluate` simulates the norm-feasible rows of a decoded design table (:func:`pstopt.
-studies.space.decode`) on every cycle of the space (the paper's control or the study's
+:func:`evaluate` simulates the norm-feasible rows of a decoded design table
+(:func:`pstopt.sizing.decode.decode`) on every cycle of the space (the paper's control or the study's
 ``control``), weights the energies over the cycles and adds the constraint values
 ``c_norms``, ``c_simulation`` and ``feasible``; :func:`objective_values` reads the study's
 objectives from it. :func:`designs_frame` turns catalogue designs into rows of such a table,
