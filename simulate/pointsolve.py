@@ -38,6 +38,8 @@ service brakes take the rest; where neither holds, the transmission idles (zero 
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 
 #: Rounding allowed in the sign of a torque that decides the direction of a mesh's power. [N m]
 TORQUE_SLACK = 1e-9
@@ -52,16 +54,9 @@ CANDIDATES = ((True, -1.0, 1.0), (True, 1.0, -1.0), (False, 1.0, -1.0), (False, 
 N_CANDIDATES = len(CANDIDATES)
 
 
-def make_point_solver(where, sqrt, local_losses, jit=lambda f: f, branching=False):
-    """Build ``solve_point`` from element-wise ``where(cond, a, b)`` and ``sqrt``.
-
-    ``local_losses(params, speed, dp_guess, x_guess)`` gives a unit's bilinear loss coefficients
-    ``(t0, tp, tx, txp, q0, qp, qx, qxp)`` at a shaft speed (magnitude): exact for the Wilson
-    model (the guesses are ignored), a linearisation about the guess for the paper's Eq. (19)
-    polynomial (solve again from the new point until dp settles). ``jit`` compiles each inner
-    function (numba's ``njit`` for the kernel, identity for numpy). ``branching`` (scalar use
-    only) skips the braking solves at points that do not brake; the answer is the same.
-    """
+def _make_unit_relations(where, sqrt, jit):
+    """One unit's shaft torque (Eq. 15), its bounds, and the quadratic in dp that flow
+    continuity and a torque balance give together: ``(quadratic_mode, torque, torque_span)``."""
 
     @jit
     def quadratic_mode(coefficients):
@@ -103,6 +98,31 @@ def make_point_solver(where, sqrt, local_losses, jit=lambda f: f, branching=Fals
         t0, tp, tx, txp = loss[0], loss[1], loss[2], loss[3]
         x_abs = where(x < 0.0, -x, x)
         return x * d * p + s * (t0 + tp * p + tx * x_abs + txp * x_abs * p)
+
+    @jit
+    def torque_span(x_lo, x_hi, d, p_max, s, loss, ca, cd):
+        """Bounds of c T over x in [x_lo, x_hi], dp in [0, p_max] and either power direction
+        (c = ca or cd, one sign): T = x D dp + sgn(w) T_L with 0 <= T_L <= its value at
+        |x| = 1, dp = p_max."""
+        h_lo = min(min(x_lo * d * p_max, x_hi * d * p_max), 0.0)
+        h_hi = max(max(x_lo * d * p_max, x_hi * d * p_max), 0.0)
+        t_l = loss[0] + loss[2] + (loss[1] + loss[3]) * p_max
+        t_lo = h_lo + min(s * t_l, 0.0)
+        t_hi = h_hi + max(s * t_l, 0.0)
+        c_lo = min(ca, cd)
+        c_hi = max(ca, cd)
+        a = c_lo * t_lo
+        b = c_lo * t_hi
+        c = c_hi * t_lo
+        e = c_hi * t_hi
+        return min(min(a, b), min(c, e)), max(max(a, b), max(c, e))
+
+    return quadratic_mode, torque, torque_span
+
+
+def _make_candidate(where, jit, quadratic_mode):
+    """``candidate``: one candidate's dp and displacements from the torque balance and flow
+    continuity (Eqs. 15-16 at steady state) with one unit at full displacement."""
 
     @jit
     def candidate(full2, role, side, absorb1, absorb2, c1a, c1d, c2a, c2d, rhs,
@@ -157,23 +177,11 @@ def make_point_solver(where, sqrt, local_losses, jit=lambda f: f, branching=Fals
         x2 = where(full2, xk, xj)
         return p, x1, x2, ok
 
-    @jit
-    def torque_span(x_lo, x_hi, d, p_max, s, loss, ca, cd):
-        """Bounds of c T over x in [x_lo, x_hi], dp in [0, p_max] and either power direction
-        (c = ca or cd, one sign): T = x D dp + sgn(w) T_L with 0 <= T_L <= its value at
-        |x| = 1, dp = p_max."""
-        h_lo = min(min(x_lo * d * p_max, x_hi * d * p_max), 0.0)
-        h_hi = max(max(x_lo * d * p_max, x_hi * d * p_max), 0.0)
-        t_l = loss[0] + loss[2] + (loss[1] + loss[3]) * p_max
-        t_lo = h_lo + min(s * t_l, 0.0)
-        t_hi = h_hi + max(s * t_l, 0.0)
-        c_lo = min(ca, cd)
-        c_hi = max(ca, cd)
-        a = c_lo * t_lo
-        b = c_lo * t_hi
-        c = c_hi * t_lo
-        e = c_hi * t_hi
-        return min(min(a, b), min(c, e)), max(max(a, b), max(c, e))
+    return candidate
+
+
+def _make_screening(jit, torque_span):
+    """The scalar kernel's shortcuts through the candidates: ``(may_hold, predicted)``."""
 
     @jit
     def may_hold(full2, role, side, p_max, c1a, c1d, c2a, c2d, rhs, d1, d2, w1, w2, s1, s2,
@@ -231,6 +239,12 @@ def make_point_solver(where, sqrt, local_losses, jit=lambda f: f, branching=Fals
             if f2 == full2 and r == role and side == -role:
                 return index
         return 0
+
+    return may_hold, predicted
+
+
+def _make_balance_solver(where, jit, branching, candidate, torque, may_hold, predicted):
+    """``solve_balance``: the candidate of a torque balance with the least dp."""
 
     @jit
     def solve_balance(c1a, c1d, c2a, c2d, rhs, d1, d2, w1, w2, s1, s2, l1, l2):
@@ -304,6 +318,222 @@ def make_point_solver(where, sqrt, local_losses, jit=lambda f: f, branching=Fals
             found = found | take
         return where(found, best_p, 0.0), best_x1, best_x2, best_a1, best_a2, found
 
+    return solve_balance
+
+
+def _make_drive_relations(where, jit):
+    """The output shaft's demand (Eqs. 20, 22), the balance coefficients of the mechanical
+    network (Eq. 22) and the least output torque (Eqs. 15-16 at dp = 0):
+    ``(shaft_demand, balance_coefficients, least_output_torque)``."""
+
+    @jit
+    def shaft_demand(wheel_torque, total_ratio, eta_gear, eta_axle, shaft_spin):
+        """The output shaft's torque for a wheel torque [N m]: the wheels' through the gearbox
+        and axle, T_W = i_g i_axle T_O eta_g eta_axle (Eqs. 20, 22; divided by the mesh
+        efficiencies where power flows to the wheels), plus ``shaft_spin`` [N m].
+
+        Returns the driving demand (>= 0), whether it brakes, and the braking demand (>= 0)
+        [N m]."""
+        # The output shaft's torque: the wheels' through the gearbox and axle (mesh efficiency
+        # by power direction), plus what spins up the rotating parts.
+        eta_drive = eta_gear * eta_axle
+        road_shaft = wheel_torque / total_ratio * where(wheel_torque > 0.0, 1.0 / eta_drive, eta_drive)
+        total_shaft = road_shaft + shaft_spin
+        demand_shaft_torque = where(total_shaft > 0.0, total_shaft, 0.0)
+        braking = total_shaft < 0.0
+        brake_shaft_torque = where(braking, -total_shaft, 0.0)
+        return demand_shaft_torque, braking, brake_shaft_torque
+
+    @jit
+    def balance_coefficients(a1, b1, a2, b2, s1, s2, eta_link1, eta_link2, eta_planet1,
+                             eta_planet2):
+        """Coefficients c of the output balance T_O = -(c_1 T_1 + c_2 T_2) and e of the engine
+        load T_E = e_1 T_1 + e_2 T_2 (Eq. 22 generalised: T_R = T_1 / (i_1 eta_g1),
+        T_C = (T_S + T_R) / eta_o), each for a unit absorbing (``a``) and delivering (``d``)
+        power: ``(o1a, o1d, o2a, o2d, e1a, e1d, e2a, e2d)``. [-] (a_i, b_i [-]; s_i the sign
+        of w_i)"""
+        # Output balance coefficients: T_O = -(c_1 T_1 + c_2 T_2), by power direction.
+        o1a, o1d = b1 / eta_link1, b1 * eta_link1
+        o2a, o2d = b2 / eta_link2, b2 * eta_link2
+        # Engine balance: T_E = e_1 T_1 + e_2 T_2; the planetary divides where the share's
+        # power flows from the engine (sign of a_i T_i, T_i along w_i when absorbing).
+        e1a = a1 / eta_link1 * where(a1 * s1 > 0.0, 1.0 / eta_planet1, eta_planet1)
+        e1d = a1 * eta_link1 * where(a1 * s1 < 0.0, 1.0 / eta_planet1, eta_planet1)
+        e2a = a2 / eta_link2 * where(a2 * s2 > 0.0, 1.0 / eta_planet2, eta_planet2)
+        e2d = a2 * eta_link2 * where(a2 * s2 < 0.0, 1.0 / eta_planet2, eta_planet2)
+        return o1a, o1d, o2a, o2d, e1a, e1d, e2a, e2d
+
+    @jit
+    def least_output_torque(d1, d2, w1, w2, s1, s2, l1, l2, o1a, o2a):
+        """The least output torque [N m]: both units' drag at dp = 0 (Eq. 15), Unit 2 full
+        motoring, else Unit 1 full pumping, the other's |x| from flow continuity at dp = 0
+        (Eq. 16: x_1 D_1 w_1 - Q_L1 + x_2 D_2 w_2 - Q_L2 = 0). D_i [m^3/rad], w_i [rad/s],
+        l_i the local loss coefficients. Returns it and the two |x| there [-]."""
+        # Least output torque: both units' drag at dp = 0 (Unit 2 full motoring, else Unit 1
+        # full pumping, the other's x from flow continuity at dp = 0).
+        q_loss1 = l1[4] + l1[6]
+        q_loss2 = l2[4] + l2[6]
+        motor_net = d1 * w1 * s1 - l1[6]
+        x1_idle = (d2 * w2 * s2 + l2[4] + l2[6] + l1[4]) / where(motor_net > 0.0, motor_net, 1e-300)
+        pump_net = d2 * w2 * s2 + l2[6]
+        x2_idle = (d1 * w1 * s1 - q_loss1 - l2[4]) / where(pump_net > 0.0, pump_net, 1e-300)
+        full2_idle = x1_idle < 1.0
+        x1_idle_abs = where(full2_idle, where(x1_idle > 0.0, x1_idle, 0.0), 1.0)
+        x2_idle_abs = where(full2_idle, 1.0, where(x2_idle > 0.0, where(x2_idle < 1.0, x2_idle, 1.0), 0.0))
+        drag1 = l1[0] + l1[2] * x1_idle_abs
+        drag2 = l2[0] + l2[2] * x2_idle_abs
+        min_shaft_torque = -(o1a * s1 * drag1 + o2a * s2 * drag2)
+        return min_shaft_torque, x1_idle_abs, x2_idle_abs
+
+    return shaft_demand, balance_coefficients, least_output_torque
+
+
+def _make_setting(where, jit, branching, solve_balance, torque, least_output_torque):
+    """The setting for a demand: ``(braking_point, setting_for_demand)``."""
+
+    @jit
+    def braking_point(o1a, o1d, o2a, o2d, e1a, e1d, e2a, e2d, brake_shaft_torque, engine_drag,
+                      d1, d2, w1, w2, s1, s2, l1, l2):
+        """Braking the output shaft by ``brake_shaft_torque`` [N m]: the whole demand where the
+        engine's load T_E = e_1 T_1 + e_2 T_2 (Eq. 22) stays within its drag ``engine_drag``
+        (T_f, Eq. 14) [N m], else as much as that drag absorbs.
+
+        Returns whether either holds, dp [Pa], x1, x2 [-], whether unit 1 and 2 absorb power,
+        and the output torque delivered (<= 0) [N m]."""
+        # Braking: the whole demand, then as much as the engine's drag absorbs.
+        pb, x1b, x2b, ab1, ab2, okb = solve_balance(o1a, o1d, o2a, o2d, brake_shaft_torque,
+                                                    d1, d2, w1, w2, s1, s2, l1, l2)
+        t1b = torque(x1b, d1, pb, s1, l1)
+        t2b = torque(x2b, d2, pb, s2, l2)
+        engine_b = where(ab1, e1a, e1d) * t1b + where(ab2, e2a, e2d) * t2b
+        whole = okb & (engine_b >= -engine_drag)
+        if branching and whole:   # the engine takes it all: no limited solve needed
+            pl, x1l, x2l, al1, al2, okl, braked_l = pb, x1b, x2b, ab1, ab2, False, 0.0
+        else:
+            pl, x1l, x2l, al1, al2, okl = solve_balance(e1a, e1d, e2a, e2d, -engine_drag,
+                                                        d1, d2, w1, w2, s1, s2, l1, l2)
+            t1l = torque(x1l, d1, pl, s1, l1)
+            t2l = torque(x2l, d2, pl, s2, l2)
+            braked_l = where(al1, o1a, o1d) * t1l + where(al2, o2a, o2d) * t2l
+        limited = (okl & where(whole, False, True) & (braked_l >= 0.0)
+                   & (braked_l <= brake_shaft_torque * (1.0 + 1e-12)))
+        return (whole | limited, where(whole, pb, pl), where(whole, x1b, x1l),
+                where(whole, x2b, x2l), where(whole, ab1, al1), where(whole, ab2, al2),
+                -where(whole, brake_shaft_torque, braked_l))
+
+
+    @jit
+    def setting_for_demand(demand_shaft_torque, braking, brake_shaft_torque, engine_drag,
+                           coefficients, d1, d2, w1, w2, s1, s2, l1, l2):
+        """The setting that delivers the output shaft's demand [N m] (:func:`shaft_demand`):
+        idling below the least output torque (:func:`least_output_torque`), else the torque
+        balance's candidate of least dp (:func:`solve_balance`, Eqs. 15-16, 22), or braking
+        (:func:`braking_point`). ``coefficients`` are :func:`balance_coefficients`'.
+
+        Returns dp [Pa], x1, x2 [-], whether unit 1 and 2 absorb power, the output torque
+        delivered [N m] and whether the setting follows the demand."""
+        o1a, o1d, o2a, o2d, e1a, e1d, e2a, e2d = coefficients
+        min_shaft_torque, x1_idle_abs, x2_idle_abs = least_output_torque(
+            d1, d2, w1, w2, s1, s2, l1, l2, o1a, o2a)
+        idle = (demand_shaft_torque <= min_shaft_torque) & where(braking, False, True)
+        shaft_torque = where(idle, min_shaft_torque, demand_shaft_torque)
+
+        p, x1, x2, absorb1, absorb2, ok = solve_balance(o1a, o1d, o2a, o2d, -shaft_torque,
+                                                        d1, d2, w1, w2, s1, s2, l1, l2)
+        p = where(idle, 0.0, p)
+        x1 = where(idle, s1 * x1_idle_abs, x1)
+        x2 = where(idle, -s2 * x2_idle_abs, x2)
+        absorb1 = absorb1 | idle
+        absorb2 = absorb2 | idle
+        valid = idle | ok
+        delivered_shaft = shaft_torque
+        if branching:
+            brakes = braking
+        else:       # numpy: only where some point brakes
+            brakes = bool(braking.any())
+        if brakes:
+            held, pb, x1b, x2b, ab1, ab2, braked = braking_point(
+                o1a, o1d, o2a, o2d, e1a, e1d, e2a, e2d, brake_shaft_torque, engine_drag,
+                d1, d2, w1, w2, s1, s2, l1, l2)
+            use_b = braking & held
+            p = where(use_b, pb, p)
+            x1 = where(use_b, x1b, x1)
+            x2 = where(use_b, x2b, x2)
+            absorb1 = where(use_b, ab1, absorb1)
+            absorb2 = where(use_b, ab2, absorb2)
+            delivered_shaft = where(use_b, braked, delivered_shaft)
+            valid = valid | use_b
+        return p, x1, x2, absorb1, absorb2, delivered_shaft, valid
+
+    return braking_point, setting_for_demand
+
+
+def _make_loss_relations(where, jit):
+    """The torques and losses at a solved point: ``(unit_torques, mesh_losses,
+    gearbox_losses)``."""
+
+    @jit
+    def unit_torques(p, x1, x2, d1, d2, s1, s2, l1, l2):
+        """Each unit's shaft torque T_i = x_i D_i dp + sgn(w_i) T_L,i (Eq. 15 at steady state)
+        [N m], with its torque loss T_L,i [N m] and flow loss Q_L,i [m^3/s] (Eq. 19 in the
+        local bilinear form ``l_i``) at dp [Pa] and x_i [-]: ``(t1, t2, torque_loss1,
+        torque_loss2, flow_loss1, flow_loss2)``."""
+        x1_abs = where(x1 < 0.0, -x1, x1)
+        x2_abs = where(x2 < 0.0, -x2, x2)
+        torque_loss1 = l1[0] + l1[1] * p + l1[2] * x1_abs + l1[3] * x1_abs * p
+        torque_loss2 = l2[0] + l2[1] * p + l2[2] * x2_abs + l2[3] * x2_abs * p
+        flow_loss1 = l1[4] + l1[5] * p + l1[6] * x1_abs + l1[7] * x1_abs * p
+        flow_loss2 = l2[4] + l2[5] * p + l2[6] * x2_abs + l2[7] * x2_abs * p
+        t1 = x1 * d1 * p + s1 * torque_loss1
+        t2 = x2 * d2 * p + s2 * torque_loss2
+        return t1, t2, torque_loss1, torque_loss2, flow_loss1, flow_loss2
+
+    @jit
+    def mesh_losses(t1, t2, w1, w2, a1, a2, absorb1, absorb2, eta_link1, eta_link2, eta_planet1,
+                    eta_planet2, engine_speed):
+        """The engine's load torque T_E = sum_i a_i phi_i T_i psi_i (Eq. 22 generalised) [N m]
+        and the split gears' and the planetary's losses [W], from the unit torques T_i [N m],
+        speeds w_i [rad/s] and power directions: ``(engine_torque, loss_split1, loss_split2,
+        loss_planet)``."""
+        power1 = t1 * w1
+        power2 = t2 * w2
+        loss_split1 = where(absorb1, power1 * (1.0 / eta_link1 - 1.0), -power1 * (1.0 - eta_link1))
+        loss_split2 = where(absorb2, power2 * (1.0 / eta_link2 - 1.0), -power2 * (1.0 - eta_link2))
+        share1 = a1 * where(absorb1, 1.0 / eta_link1, eta_link1) * t1
+        share2 = a2 * where(absorb2, 1.0 / eta_link2, eta_link2) * t2
+        engine_share1 = share1 * where(share1 > 0.0, 1.0 / eta_planet1, eta_planet1)
+        engine_share2 = share2 * where(share2 > 0.0, 1.0 / eta_planet2, eta_planet2)
+        engine_torque = engine_share1 + engine_share2
+        # The planetary's loss at the engine shaft: the engine gives more, or receives less,
+        # than the lossless share: T_E - sum(share) either way. [W]
+        loss_planet = (engine_share1 - share1 + engine_share2 - share2) * engine_speed
+        return engine_torque, loss_split1, loss_split2, loss_planet
+
+    @jit
+    def gearbox_losses(gear_shaft, shaft_speed, total_ratio, eta_gear, eta_axle):
+        """The wheel torque T_W = i_g i_axle T eta_g eta_axle (Eqs. 20, 22; divided where the
+        wheels drive) [N m] for the torque entering the gearbox ``gear_shaft`` [N m] at
+        ``shaft_speed`` [rad/s], and the gearbox's and axle's losses [W]:
+        ``(delivered_wheel_torque, loss_gearbox, loss_axle)``."""
+        shaft_power = gear_shaft * shaft_speed
+        loss_gearbox = where(gear_shaft >= 0.0, shaft_power * (1.0 - eta_gear),
+                             -shaft_power * (1.0 / eta_gear - 1.0))
+        loss_axle = where(gear_shaft >= 0.0, shaft_power * eta_gear * (1.0 - eta_axle),
+                          -shaft_power / eta_gear * (1.0 / eta_axle - 1.0))
+        delivered_wheel_torque = where(gear_shaft >= 0.0,
+                                       gear_shaft * total_ratio * eta_gear * eta_axle,
+                                       gear_shaft * total_ratio / (eta_gear * eta_axle))
+        return delivered_wheel_torque, loss_gearbox, loss_axle
+
+    return unit_torques, mesh_losses, gearbox_losses
+
+
+def _make_solve_point(where, jit, branching, local_losses, r):
+    """``solve_point`` composed of the relations of ``r`` (:func:`make_point_relations`)."""
+    shaft_demand, balance_coefficients = r.shaft_demand, r.balance_coefficients
+    setting_for_demand = r.setting_for_demand
+    unit_torques, mesh_losses, gearbox_losses = r.unit_torques, r.mesh_losses, r.gearbox_losses
+
     @jit
     def solve_point(wheel_torque, wheel_speed, total_ratio, engine_speed, a1, b1, a2, b2,
                     d1, d2, loss1, loss2, eta_link1, eta_link2, eta_planet1, eta_planet2,
@@ -344,15 +574,8 @@ def make_point_solver(where, sqrt, local_losses, jit=lambda f: f, branching=Fals
             standstill direction: the paper PST's ring running backwards).
         """
         shaft_speed = total_ratio * wheel_speed  # gearbox input (output of the transmission)
-        # The output shaft's torque: the wheels' through the gearbox and axle (mesh efficiency
-        # by power direction), plus what spins up the rotating parts.
-        eta_drive = eta_gear * eta_axle
-        road_shaft = wheel_torque / total_ratio * where(wheel_torque > 0.0, 1.0 / eta_drive, eta_drive)
-        total_shaft = road_shaft + shaft_spin
-        demand_shaft_torque = where(total_shaft > 0.0, total_shaft, 0.0)
-        braking = total_shaft < 0.0
-        brake_shaft_torque = where(braking, -total_shaft, 0.0)
-
+        demand_shaft_torque, braking, brake_shaft_torque = shaft_demand(
+            wheel_torque, total_ratio, eta_gear, eta_axle, shaft_spin)
         w1 = a1 * engine_speed + b1 * shaft_speed
         w2 = a2 * engine_speed + b2 * shaft_speed
         s1 = where(w1 < 0.0, -1.0, 1.0)
@@ -360,111 +583,58 @@ def make_point_solver(where, sqrt, local_losses, jit=lambda f: f, branching=Fals
         beyond = ((a1 * w1 < 0.0) & (b1 != 0.0)) | ((a2 * w2 < 0.0) & (b2 != 0.0))
         l1 = local_losses(loss1, s1 * w1, dp_guess, x1_guess)
         l2 = local_losses(loss2, s2 * w2, dp_guess, x2_guess)
-
-        # Output balance coefficients: T_O = -(c_1 T_1 + c_2 T_2), by power direction.
-        o1a, o1d = b1 / eta_link1, b1 * eta_link1
-        o2a, o2d = b2 / eta_link2, b2 * eta_link2
-        # Engine balance: T_E = e_1 T_1 + e_2 T_2; the planetary divides where the share's
-        # power flows from the engine (sign of a_i T_i, T_i along w_i when absorbing).
-        e1a = a1 / eta_link1 * where(a1 * s1 > 0.0, 1.0 / eta_planet1, eta_planet1)
-        e1d = a1 * eta_link1 * where(a1 * s1 < 0.0, 1.0 / eta_planet1, eta_planet1)
-        e2a = a2 / eta_link2 * where(a2 * s2 > 0.0, 1.0 / eta_planet2, eta_planet2)
-        e2d = a2 * eta_link2 * where(a2 * s2 < 0.0, 1.0 / eta_planet2, eta_planet2)
-
-        # Least output torque: both units' drag at dp = 0 (Unit 2 full motoring, else Unit 1
-        # full pumping, the other's x from flow continuity at dp = 0).
-        q_loss1 = l1[4] + l1[6]
-        q_loss2 = l2[4] + l2[6]
-        motor_net = d1 * w1 * s1 - l1[6]
-        x1_idle = (d2 * w2 * s2 + l2[4] + l2[6] + l1[4]) / where(motor_net > 0.0, motor_net, 1e-300)
-        pump_net = d2 * w2 * s2 + l2[6]
-        x2_idle = (d1 * w1 * s1 - q_loss1 - l2[4]) / where(pump_net > 0.0, pump_net, 1e-300)
-        full2_idle = x1_idle < 1.0
-        x1_idle_abs = where(full2_idle, where(x1_idle > 0.0, x1_idle, 0.0), 1.0)
-        x2_idle_abs = where(full2_idle, 1.0, where(x2_idle > 0.0, where(x2_idle < 1.0, x2_idle, 1.0), 0.0))
-        drag1 = l1[0] + l1[2] * x1_idle_abs
-        drag2 = l2[0] + l2[2] * x2_idle_abs
-        min_shaft_torque = -(o1a * s1 * drag1 + o2a * s2 * drag2)
-        idle = (demand_shaft_torque <= min_shaft_torque) & where(braking, False, True)
-        shaft_torque = where(idle, min_shaft_torque, demand_shaft_torque)
-
-        p, x1, x2, absorb1, absorb2, ok = solve_balance(o1a, o1d, o2a, o2d, -shaft_torque,
-                                                        d1, d2, w1, w2, s1, s2, l1, l2)
-        p = where(idle, 0.0, p)
-        x1 = where(idle, s1 * x1_idle_abs, x1)
-        x2 = where(idle, -s2 * x2_idle_abs, x2)
-        absorb1 = absorb1 | idle
-        absorb2 = absorb2 | idle
-        valid = idle | ok
-        delivered_shaft = shaft_torque
-        if branching:
-            brakes = braking
-        else:       # numpy: only where some point brakes
-            brakes = bool(braking.any())
-        if brakes:
-            # Braking: the whole demand, then as much as the engine's drag absorbs.
-            pb, x1b, x2b, ab1, ab2, okb = solve_balance(o1a, o1d, o2a, o2d, brake_shaft_torque,
-                                                        d1, d2, w1, w2, s1, s2, l1, l2)
-            t1b = torque(x1b, d1, pb, s1, l1)
-            t2b = torque(x2b, d2, pb, s2, l2)
-            engine_b = where(ab1, e1a, e1d) * t1b + where(ab2, e2a, e2d) * t2b
-            whole = okb & (engine_b >= -engine_drag)
-            if branching and whole:   # the engine takes it all: no limited solve needed
-                pl, x1l, x2l, al1, al2, okl, braked_l = pb, x1b, x2b, ab1, ab2, False, 0.0
-            else:
-                pl, x1l, x2l, al1, al2, okl = solve_balance(e1a, e1d, e2a, e2d, -engine_drag,
-                                                            d1, d2, w1, w2, s1, s2, l1, l2)
-                t1l = torque(x1l, d1, pl, s1, l1)
-                t2l = torque(x2l, d2, pl, s2, l2)
-                braked_l = where(al1, o1a, o1d) * t1l + where(al2, o2a, o2d) * t2l
-            limited = (okl & where(whole, False, True) & (braked_l >= 0.0)
-                       & (braked_l <= brake_shaft_torque * (1.0 + 1e-12)))
-            use_b = braking & (whole | limited)
-            p = where(use_b, where(whole, pb, pl), p)
-            x1 = where(use_b, where(whole, x1b, x1l), x1)
-            x2 = where(use_b, where(whole, x2b, x2l), x2)
-            absorb1 = where(use_b, where(whole, ab1, al1), absorb1)
-            absorb2 = where(use_b, where(whole, ab2, al2), absorb2)
-            delivered_shaft = where(use_b, -where(whole, brake_shaft_torque, braked_l),
-                                    delivered_shaft)
-            valid = valid | use_b
+        o1a, o1d, o2a, o2d, e1a, e1d, e2a, e2d = balance_coefficients(
+            a1, b1, a2, b2, s1, s2, eta_link1, eta_link2, eta_planet1, eta_planet2)
+        p, x1, x2, absorb1, absorb2, delivered_shaft, valid = setting_for_demand(
+            demand_shaft_torque, braking, brake_shaft_torque, engine_drag,
+            (o1a, o1d, o2a, o2d, e1a, e1d, e2a, e2d), d1, d2, w1, w2, s1, s2, l1, l2)
 
         # Torques and losses at the solution.
-        x1_abs = where(x1 < 0.0, -x1, x1)
-        x2_abs = where(x2 < 0.0, -x2, x2)
-        torque_loss1 = l1[0] + l1[1] * p + l1[2] * x1_abs + l1[3] * x1_abs * p
-        torque_loss2 = l2[0] + l2[1] * p + l2[2] * x2_abs + l2[3] * x2_abs * p
-        flow_loss1 = l1[4] + l1[5] * p + l1[6] * x1_abs + l1[7] * x1_abs * p
-        flow_loss2 = l2[4] + l2[5] * p + l2[6] * x2_abs + l2[7] * x2_abs * p
-        t1 = x1 * d1 * p + s1 * torque_loss1
-        t2 = x2 * d2 * p + s2 * torque_loss2
-        power1 = t1 * w1
-        power2 = t2 * w2
-        loss_split1 = where(absorb1, power1 * (1.0 / eta_link1 - 1.0), -power1 * (1.0 - eta_link1))
-        loss_split2 = where(absorb2, power2 * (1.0 / eta_link2 - 1.0), -power2 * (1.0 - eta_link2))
-        share1 = a1 * where(absorb1, 1.0 / eta_link1, eta_link1) * t1
-        share2 = a2 * where(absorb2, 1.0 / eta_link2, eta_link2) * t2
-        engine_share1 = share1 * where(share1 > 0.0, 1.0 / eta_planet1, eta_planet1)
-        engine_share2 = share2 * where(share2 > 0.0, 1.0 / eta_planet2, eta_planet2)
-        engine_torque = engine_share1 + engine_share2
-        # The planetary's loss at the engine shaft: the engine gives more, or receives less,
-        # than the lossless share: T_E - sum(share) either way. [W]
-        loss_planet = (engine_share1 - share1 + engine_share2 - share2) * engine_speed
+        t1, t2, torque_loss1, torque_loss2, flow_loss1, flow_loss2 = unit_torques(
+            p, x1, x2, d1, d2, s1, s2, l1, l2)
+        engine_torque, loss_split1, loss_split2, loss_planet = mesh_losses(
+            t1, t2, w1, w2, a1, a2, absorb1, absorb2, eta_link1, eta_link2, eta_planet1,
+            eta_planet2, engine_speed)
         gear_shaft = delivered_shaft - shaft_spin   # what enters the gearbox
-        shaft_power = gear_shaft * shaft_speed
-        loss_gearbox = where(gear_shaft >= 0.0, shaft_power * (1.0 - eta_gear),
-                             -shaft_power * (1.0 / eta_gear - 1.0))
-        loss_axle = where(gear_shaft >= 0.0, shaft_power * eta_gear * (1.0 - eta_axle),
-                          -shaft_power / eta_gear * (1.0 / eta_axle - 1.0))
-        delivered_wheel_torque = where(gear_shaft >= 0.0,
-                                       gear_shaft * total_ratio * eta_gear * eta_axle,
-                                       gear_shaft * total_ratio / (eta_gear * eta_axle))
+        delivered_wheel_torque, loss_gearbox, loss_axle = gearbox_losses(
+            gear_shaft, shaft_speed, total_ratio, eta_gear, eta_axle)
         return (p, x1, x2, w1, w2, t1, -t2, engine_torque, delivered_wheel_torque,
                 torque_loss1 * s1 * w1, flow_loss1 * p, torque_loss2 * s2 * w2, flow_loss2 * p,
                 loss_gearbox, loss_axle, loss_split1, loss_split2, loss_planet,
                 valid, beyond)
 
     return solve_point
+
+
+def make_point_relations(where, sqrt, local_losses, jit=lambda f: f, branching=False):
+    """The closed form's relations and ``solve_point`` composed of them, built from
+    element-wise ``where(cond, a, b)`` and ``sqrt``, as a namespace.
+
+    ``local_losses(params, speed, dp_guess, x_guess)`` gives a unit's bilinear loss coefficients
+    ``(t0, tp, tx, txp, q0, qp, qx, qxp)`` at a shaft speed (magnitude): exact for the Wilson
+    model (the guesses are ignored), a linearisation about the guess for the paper's Eq. (19)
+    polynomial (solve again from the new point until dp settles). ``jit`` compiles each inner
+    function (numba's ``njit`` for the kernel, identity for numpy). ``branching`` (scalar use
+    only) skips the braking solves at points that do not brake; the answer is the same.
+    """
+    r = SimpleNamespace()
+    r.quadratic_mode, r.torque, r.torque_span = _make_unit_relations(where, sqrt, jit)
+    r.candidate = _make_candidate(where, jit, r.quadratic_mode)
+    r.may_hold, r.predicted = _make_screening(jit, r.torque_span)
+    r.solve_balance = _make_balance_solver(where, jit, branching, r.candidate, r.torque,
+                                           r.may_hold, r.predicted)
+    r.shaft_demand, r.balance_coefficients, r.least_output_torque = _make_drive_relations(
+        where, jit)
+    r.braking_point, r.setting_for_demand = _make_setting(where, jit, branching, r.solve_balance,
+                                                          r.torque, r.least_output_torque)
+    r.unit_torques, r.mesh_losses, r.gearbox_losses = _make_loss_relations(where, jit)
+    r.solve_point = _make_solve_point(where, jit, branching, local_losses, r)
+    return r
+
+
+def make_point_solver(where, sqrt, local_losses, jit=lambda f: f, branching=False):
+    """``solve_point`` of :func:`make_point_relations` (the same arguments)."""
+    return make_point_relations(where, sqrt, local_losses, jit, branching).solve_point
 
 
 #: Names of the loss powers returned by ``solve_point``, in order. [W]
