@@ -3,6 +3,11 @@
 Written once, with the element-wise ``where`` and ``sqrt`` injected, so the same source runs as
 vectorised numpy over ``(designs, steps)`` arrays (the reference) and, compiled by numba, as a
 scalar kernel (:mod:`pstopt.simulate.kernel`). Only arithmetic, ``where`` and ``sqrt`` appear.
+It is composed of named relations, each a small function of the same factory for both
+backends (:func:`make_point_relations` returns them with ``solve_point``; numba compiles each
+and the kernel calls them): the output shaft's demand, the balance coefficients, the least
+output torque, the torque-balance candidates and their solve, braking, the unit torques and
+the mesh and gearbox losses.
 
 **The general form.** An architecture's kinematics (:mod:`pstopt.kinematics`) gives each
 unit's speed ``w_i = a_i w_E + b_i w_O`` from the engine speed and the output (gearbox input)
