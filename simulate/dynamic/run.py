@@ -43,6 +43,26 @@ def _stored_energies(design, kinematics, shared, state, G, mass):
     return kin, pressure
 
 
+def _stored_energy_changes(design, GR, KIN, shared, inp, state0, state, acc, dt):
+    """The change of the stored energy over the run (kinetic and pressure, from the initial
+    state ``state0`` to the final ``state``), and of the transmission's rotating parts alone (no
+    vehicle mass: the quasi-static column). [J]"""
+    n = state.shape[0]
+    kin0, pres0 = _stored_energies(design, KIN[:, inp.gear[0]], shared, state0, GR[:, inp.gear[0]],
+                                   inp.U[0, U.MASS])
+    # State energies at the end (in the gear and with the load of the last step each design ran).
+    steps_run = np.rint(acc[:, A.TIME] / dt).astype(np.int64)
+    last = np.clip(steps_run - 1, 0, len(inp.t0) - 1)
+    rows = np.arange(n)
+    kin1, pres1 = _stored_energies(design, KIN[rows, inp.gear[last]], shared, state,
+                                   GR[rows, inp.gear[last]], inp.U[last, U.MASS])
+    # the transmission's rotating parts alone (no vehicle mass): the quasi-static column
+    spin0, _ = _stored_energies(design, KIN[:, inp.gear[0]], shared, state0, GR[:, inp.gear[0]], 0.0)
+    spin1, _ = _stored_energies(design, KIN[rows, inp.gear[last]], shared, state,
+                                GR[rows, inp.gear[last]], 0.0)
+    return kin1 - kin0 + pres1 - pres0, spin1 - spin0
+
+
 def run_dynamic(batch: DesignBatch, scenario: DynamicScenario, params: DynamicParams | None = None, *,
                 dt: float | None = None, backend: str = "numba",
                 trace: tuple[int, ...] | list[int] = (), engine_speed_schedule=None,
@@ -117,8 +137,6 @@ def run_dynamic(batch: DesignBatch, scenario: DynamicScenario, params: DynamicPa
     w_start = wset.speed_radps[:, wset.lo[0]] + wset.frac[0] * (
         wset.speed_radps[:, wset.hi[0]] - wset.speed_radps[:, wset.lo[0]])
     state, acc = initial_state(design, KIN[:, inp.gear[0]], shared, xp, fp, w_start)
-    kin0, pres0 = _stored_energies(design, KIN[:, inp.gear[0]], shared, state, GR[:, inp.gear[0]],
-                                   inp.U[0, U.MASS])
     state0 = state.copy()
     trace = [int(i) for i in trace]
     trace_row = np.full(n, -1, np.int64)
@@ -130,18 +148,8 @@ def run_dynamic(batch: DesignBatch, scenario: DynamicScenario, params: DynamicPa
     _LOOPS[backend](state, acc, design, GR, KIN, shared, xp, fp, fuel, inp.U, inp.gear, inp.event, inp.flip,
                     inp.step_interval, inp.interval_len, inp.t0, trace_row, TR, peak,
                     wset.speed_radps, wset.lo, wset.hi, wset.frac)
-    # State energies at the end (in the gear and with the load of the last step each design ran).
-    steps_run = np.rint(acc[:, A.TIME] / dt).astype(np.int64)
-    last = np.clip(steps_run - 1, 0, len(inp.t0) - 1)
-    rows = np.arange(n)
-    kin1, pres1 = _stored_energies(design, KIN[rows, inp.gear[last]], shared, state,
-                                   GR[rows, inp.gear[last]], inp.U[last, U.MASS])
-    # the transmission's rotating parts alone (no vehicle mass): the quasi-static column
-    spin0, _ = _stored_energies(design, KIN[:, inp.gear[0]], shared, state0, GR[:, inp.gear[0]], 0.0)
-    spin1, _ = _stored_energies(design, KIN[rows, inp.gear[last]], shared, state,
-                                GR[rows, inp.gear[last]], 0.0)
-    results = results_frame(batch, scenario, params, acc, peak, kin1 - kin0 + pres1 - pres0, dt,
-                            rotating=spin1 - spin0)
+    stored, rotating = _stored_energy_changes(design, GR, KIN, shared, inp, state0, state, acc, dt)
+    results = results_frame(batch, scenario, params, acc, peak, stored, dt, rotating=rotating)
     traces = {batch.names[i]: trace_frame(scenario, inp, TR[row], acc[i, A.TIME])
               for row, i in enumerate(trace)}
     return DynamicRun(results, traces)
