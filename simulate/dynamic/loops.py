@@ -50,7 +50,7 @@ def _interp_scalar(x, xp, fp):
 
 # Not inlined: numba's inline="always" on the step costs ~15 s of compile time for nothing.
 _jit = numba.njit(error_model="numpy")
-# The step's relations inlined into it (LLVM leaves some of them called, at ~20 % of the time).
+# The step's relations inlined into it (as plain njit functions LLVM leaves four of them called).
 _step_nb, _jump_nb, _kinetic_nb, _command_nb, _mass_matrix_nb = make_model(_where_scalar, _interp_scalar, jit=_jit,
                                              search=_jit(fuel_module.search_right_scalar),
                                              inline=numba.njit(inline="always", error_model="numpy"))

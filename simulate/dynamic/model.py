@@ -111,8 +111,8 @@ def make_model(where, interp=np.interp, jit=lambda f: f, search=search_right, in
     :mod:`.layout` (``s[S.WE]``): with numpy, the transposed arrays (a row per column, one
     entry per design), with numba a single design's row. ``G`` is the total gear ratio
     i_g i_axle. ``inline`` (default ``jit``) wraps the step's relations: numba's
-    ``njit(inline="always")`` puts them in the step's code, as one function (some, called,
-    cost the compiled loop about a fifth of its time).
+    ``njit(inline="always")`` puts them in the step's code, as one function (with plain
+    ``njit`` LLVM leaves four of them called, each call passing arrays with reference counts).
     """
     engine = make_engine(where, search, interp, jit)
     kinematics, kinetic, mass_matrix = _make_mechanics(where, jit)
