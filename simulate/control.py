@@ -70,7 +70,7 @@ from pstopt.simulate.compiled import source_hash
 from pstopt.simulate.engine import engine_arguments, engine_fuel_rate, make_numba_engine
 from pstopt.simulate.results import fuel_columns
 from pstopt.simulate.point import (ENGINE, FASTMATH, distinct_steps, evaluate_point,
-                                   kernel_arguments)
+                                   kernel_arguments, unit_terms)
 from pstopt.simulate.quasistatic import (AUTO_NUMBA_MIN_DESIGN_STEPS, PEAK_EFFICIENCY_MIN_POWER_W,
                                          Scenario, design_arrays,
                                          evaluate_points, reduce_points, results_frame,
@@ -225,9 +225,10 @@ def _compile_candidate_kernel(sources: str):
             c = job % K
             w = speeds[j, c]
             cell = _speed_cell(engine_args[3], w)
+            t1, t2 = unit_terms(design[2], j), unit_terms(design[3], j)
             for k in range(steps):
                 _, engine_torque, _, _, _, rate, flags = evaluate_point(
-                    design, drive, engine_args, load, j, k, w, max_torque[j, c], cell)
+                    design, drive, engine_args, load, j, k, w, max_torque[j, c], cell, t1, t2)
                 fuel[j, c, k] = rate
                 torque[j, c, k] = engine_torque
                 admissible[j, c, k] = not (flags[0] or flags[1] or flags[2] or flags[3]

@@ -12,7 +12,7 @@ import numpy as np
 from pstopt.simulate import engine, fuel, losses, point, pointsolve
 from pstopt.simulate.compiled import source_hash
 from pstopt.simulate.point import (ENGINE, FASTMATH, N_LIMITS, distinct_steps, evaluate_point,
-                                   jit_inline, kernel_arguments)
+                                   jit_inline, kernel_arguments, unit_terms)
 from pstopt.simulate.pointsolve import LOSS_NAMES
 
 __all__ = ["distinct_steps", "run_kernel", "N_SUMS"]
@@ -80,6 +80,7 @@ def _compile_kernel(sources: str):
         torque_out = np.zeros((n, steps if scheduled else 1))
         for j in numba.prange(n):
             cell = _speed_cell(speeds, w_e[j, 0])
+            t1, t2 = unit_terms(design[2], j), unit_terms(design[3], j)
             for k in range(steps):
                 c = k if scheduled else 0
                 w = w_e[j, c]
@@ -87,7 +88,7 @@ def _compile_kernel(sources: str):
                     cell = _speed_cell(speeds, w)
                 out, engine_torque, spin_shaft, spin_engine, total_ratio, rate, flags = (
                     evaluate_point(design, drive, engine_args, load, j, k, w, max_torque[j, c],
-                                   cell))
+                                   cell, t1, t2))
                 if scheduled:
                     torque_out[j, k] = engine_torque
                 _accumulate(sums, maxima, j, out, engine_torque, spin_shaft, spin_engine,

@@ -46,10 +46,19 @@ _friction_torque = ENGINE.friction_torque
 
 
 @jit_inline
-def evaluate_point(design, drive, engine, load, j, k, w, max_torque, cell):
+def unit_terms(terms, j):
+    """Design ``j``'s Wilson terms of one unit (a row of ``design[2]`` or ``design[3]``,
+    :func:`~pstopt.simulate.losses.wilson_terms`) as a tuple, taken once per design, not per
+    point."""
+    return (terms[j, 0], terms[j, 1], terms[j, 2], terms[j, 3], terms[j, 4])
+
+
+@jit_inline
+def evaluate_point(design, drive, engine, load, j, k, w, max_torque, cell, t1, t2):
     """Design ``j`` at step ``k`` of ``load`` with the engine at ``w`` [rad/s], its full-load
     torque there ``max_torque`` [N m] and the fuel map's speed cell there ``cell``
-    (``ENGINE.speed_cell``). The tuples are :func:`kernel_arguments`'.
+    (``ENGINE.speed_cell``) and its units' Wilson terms ``t1``, ``t2`` (:func:`unit_terms`). The
+    tuples are :func:`kernel_arguments`'.
 
     Returns ``(out, engine_torque, spin_shaft, spin_engine, total_ratio, fuel_rate, flags)``:
     the point solver's tuple, the engine's brake torque with the work hydraulics' P / w and
@@ -60,8 +69,6 @@ def evaluate_point(design, drive, engine, load, j, k, w, max_torque, cell):
     # coefficients 6, link and planetary efficiencies 7-8, max speeds 9-10, spin inertias
     # 11-12; load: wheel torque 0, wheel speed 1, gear 2, moving 3, work power 4, accel 5.
     g = load[2][k]
-    t1 = (design[2][j, 0], design[2][j, 1], design[2][j, 2], design[2][j, 3], design[2][j, 4])
-    t2 = (design[3][j, 0], design[3][j, 1], design[3][j, 2], design[3][j, 3], design[3][j, 4])
     friction = _friction_torque(engine[2], w)
     # torques that spin up the rotating parts, at the output and at the engine shaft
     accel = load[5][k]

@@ -33,7 +33,8 @@ def test_point_evaluator_equals_the_numpy_reference_at_every_step():
     for j in range(2):
         w = float(batch.engine_speed_radps[j])
         cell = point.ENGINE.speed_cell(speeds, w)
-        got = [point.evaluate_point(*args, j, k, w, float(arrays["max_torque"][j]), cell)
+        t1, t2 = point.unit_terms(args[0][2], j), point.unit_terms(args[0][3], j)
+        got = [point.evaluate_point(*args, j, k, w, float(arrays["max_torque"][j]), cell, t1, t2)
                for k in steps]
         out = [g[0] for g in got]
         assert_allclose([g[1] for g in got], ref["engine_torque_nm"][j], rtol=1e-9, atol=1e-9)
