@@ -13,9 +13,6 @@ from __future__ import annotations
 
 import pandas as pd
 
-#: Catalogue designs the fuel table compares by default for the paper's vehicle (a study's
-#: ``baselines`` replace them: :func:`pstopt.studies.study.baseline_names`).
-REFERENCE_DESIGNS = ("paper-hst", "paper-pst", "paper-tc")
 COLUMNS = ("design", "cycle", "control", "fuel_kg", "fuel_l", "fuel_l_per_h", "feasible")
 
 
