@@ -500,6 +500,47 @@ def _gear_terms(gears, e, tops, wheel, r, eta_gearbox, eta_axle, n_top, t_out):
 
 
 @numba.njit(error_model="numpy", cache=True)
+def _used_ratios(ratio_of):
+    """Which of the two split ratios any gear's unit is linked by (``ratio_of`` >= 0)."""
+    used = np.zeros(2, np.bool_)
+    for g in range(ratio_of.shape[0]):
+        for u in range(2):
+            if ratio_of[g, u] >= 0:
+                used[ratio_of[g, u]] = True
+    return used
+
+
+@numba.njit(error_model="numpy", inline="always")
+def _same_element(e, before, design, gears) -> bool:
+    """Whether element ``e`` has the design and gear ratios of element ``before`` (>= 0)."""
+    if before < 0 or design[e] != design[before]:
+        return False
+    for g in range(gears.shape[1]):
+        if gears[e, g] != gears[before, g]:
+            return False
+    return True
+
+
+@numba.njit(error_model="numpy", inline="always")
+def _clears_mechanical_points(coef, p, k, gears, e, layout_of_gear, planet, w, r,
+                              threshold) -> bool:
+    """:func:`mechanical_points`' check for candidate ``k`` of group ``p`` at element ``e``
+    (``coef`` as :func:`_fits_kernel` takes it): no planetary unit stops (a full mechanical point) at a vehicle speed
+    v = -a w_e / b r / i_g [m/s] between standstill and the gear's ``threshold``."""
+    for g in range(gears.shape[1]):
+        c = layout_of_gear[g]
+        for u in range(2):
+            if not planet[g, u]:
+                continue
+            a, b = coef[p, k, c, 2 * u], coef[p, k, c, 2 * u + 1]
+            if abs(b) > 1e-12:
+                v = -a * w / b * r / gears[e, g]
+                if v > 0 and not v >= threshold[g]:
+                    return False
+    return True
+
+
+@numba.njit(error_model="numpy", cache=True)
 def _fits_kernel(coef, group, design, gears, need, disp, nmax, w_e, layout_of_gear, ratio_of,
                  multiply, planet, eta, tops, wheel, constants, low, high, threshold,
                  mechanical, first):
@@ -515,11 +556,7 @@ def _fits_kernel(coef, group, design, gears, need, disp, nmax, w_e, layout_of_ge
     r, eta_gearbox, eta_axle, t_rated, dp = (constants[0], constants[1], constants[2],
                                              constants[3], constants[4])
     out = np.zeros((n_el, 1 if first else n_cand), np.bool_)
-    used = np.zeros(2, np.bool_)
-    for g in range(n_gears):
-        for u in range(2):
-            if ratio_of[g, u] >= 0:
-                used[ratio_of[g, u]] = True
+    used = _used_ratios(ratio_of)
     slack = 1 + 1e-12
     n_top, t_out = np.empty(n_gears), np.empty(n_gears)
     cap, cap_eta = np.empty((n_gears, 2)), np.empty((n_gears, 2))
@@ -530,10 +567,7 @@ def _fits_kernel(coef, group, design, gears, need, disp, nmax, w_e, layout_of_ge
             continue
         d, p = design[e], group[e]
         w = w_e[d]
-        same = before >= 0 and d == design[before]       # the terms of the element before
-        for g in range(n_gears):
-            same = same and gears[e, g] == gears[before, g]
-        if not same:
+        if not _same_element(e, before, design, gears):     # else the terms of the one before
             _gear_terms(gears, e, tops, wheel, r, eta_gearbox, eta_axle, n_top, t_out)
             for g in range(n_gears):
                 for u in range(2):
@@ -594,16 +628,8 @@ def _fits_kernel(coef, group, design, gears, need, disp, nmax, w_e, layout_of_ge
                     fails[j] += 1
                     break
             if ok and mechanical:
-                for g in range(n_gears):
-                    c = layout_of_gear[g]
-                    for u in range(2):
-                        if not planet[g, u]:
-                            continue
-                        a, b = coef[p, k, c, 2 * u], coef[p, k, c, 2 * u + 1]
-                        if abs(b) > 1e-12:
-                            v = -a * w / b * r / gears[e, g]
-                            if v > 0 and not v >= threshold[g]:
-                                ok = False
+                ok = _clears_mechanical_points(coef, p, k, gears, e, layout_of_gear, planet, w,
+                                               r, threshold)
             if first:
                 if ok:
                     out[e, 0] = True
