@@ -56,7 +56,7 @@ import pandas as pd
 from pstopt.kinematics import on_planetary
 from pstopt.sizing import general, intervals
 from pstopt.sizing.teeth import ALL_TEETH, teeth_at
-from pstopt.units import RPM_TO_RADPS
+from pstopt.units import RPM_TO_RADPS, cc_per_rev_to_m3_per_rad
 
 #: Continuous variables in decoding order; an architecture has the ratio variables its file
 #: uses (:attr:`pstopt.domain.Architecture.ratio_variables`).
@@ -264,13 +264,54 @@ def _chosen_units(space: DecodingSpace, choices: dict, coords: dict) -> _Units:
 
 
 @dataclass(frozen=True)
+class _UnitNorm:
+    """A unit-level norm of n designs, met where ``need <= have``: its reason names both
+    numbers, ``"<label>: needs >= <need> (<need_by>) but <have_how> <have> (<have_by>)"`` (no
+    brackets where ``have_by`` is empty)
+    (values divided by ``scale``, e.g. m^3/rad to cc, and followed by ``unit``)."""
+
+    label: str
+    need: np.ndarray
+    need_by: str
+    have: np.ndarray
+    have_by: str
+    have_how: str = "<="
+    scale: float = 1.0
+    unit: str = ""
+
+    @property
+    def gap(self) -> np.ndarray:
+        """Relative emptiness (0: met). [-]"""
+        return _gap(self.need, self.have)
+
+    def reasons(self, rows: np.ndarray) -> np.ndarray:
+        """The reason of each design in ``rows`` (formatted for those rows only)."""
+        def number(values):
+            shown = np.char.mod("%.4g", np.broadcast_to(values, self.gap.shape)[rows] / self.scale)
+            return np.char.add(shown, self.unit)
+        text = np.char.add(f"{self.label}: needs >= ", number(self.need))
+        text = np.char.add(text, f" ({self.need_by}) but {self.have_how} ")
+        return np.char.add(np.char.add(text, number(self.have)),
+                           f" ({self.have_by})" if self.have_by else "")
+
+
+#: Cubic metres per radian to cubic centimetres per revolution (a unit-level reason's cc).
+M3_PER_RAD_PER_CC = cc_per_rev_to_m3_per_rad(1.0)
+
+
+def _displacement_norm(u: int, need, have) -> _UnitNorm:
+    """Unit ``u`` (0-based)'s smallest displacement, Eq. (5) [m^3/rad], against its own."""
+    return _UnitNorm(f"Unit {u + 1} displacement", np.asarray(need, float), "Eq. (5)",
+                     np.asarray(have, float), "", "is", M3_PER_RAD_PER_CC, " cc")
+
+
+@dataclass(frozen=True)
 class _Decoded:
     """One architecture's decoding: the placed variables in order and the unit-level norms."""
 
     steps: tuple[_Placed, ...]      # in decoding order; the first empty one names the reason
     columns: dict                   # the other design columns (topology, teeth; NaN for an HST)
-    unit_gap: np.ndarray            # relative emptiness of the unit-level norms (0: met) [-]
-    unit_text: str                  # the reason when unit_gap > 0
+    unit_norms: tuple[_UnitNorm, ...]   # checked before any variable is placed
 
 
 def _place_drive(space: DecodingSpace, coords: dict, n: int, speed_cap, speed_cap_text: str):
@@ -317,8 +358,8 @@ def _decode_hst(space: DecodingSpace, units: _Units, coords: dict) -> _Decoded:
                **{col: np.full(n, np.nan) for col in ("planetary_ratio", "split_ratio_1",
                                                       "split_ratio_2")}}
     return _Decoded((axle, speed, gear1, gear2), columns,
-                    _gap(intervals.hst_unit1_min_displacement(v), units.displacement1),
-                    "Unit 1: displacement below Eq. (5)")
+                    (_displacement_norm(0, intervals.hst_unit1_min_displacement(v),
+                                        units.displacement1),))
 
 
 def _tooth_sets(space: DecodingSpace, topologies, topology, u, lo, hi):
@@ -516,8 +557,14 @@ def _decode_pst(space: DecodingSpace, units: _Units, coords: dict, topologies) -
                                     efficiency=intervals.pst_unit2_efficiency(v.efficiency))
     step_lo, step_hi = b.step_range()
     step_hi = np.minimum(step_hi, 1.0)                   # low gear first
-    unit_gap = np.maximum(np.maximum(_gap(b.low_min, b.low_max), _gap(b.high_min, b.high_max)),
-                          _gap(step_lo, step_hi))
+    torque, speed_norm = "torque norm Eq. (9)", "speed norm Eq. (8)"
+    unit_norms = (
+        _UnitNorm("Unit 2, ratio to the wheel in the low gear (i2 i_low)", b.low_min, torque,
+                  b.low_max, speed_norm),
+        _UnitNorm("Unit 2, ratio to the wheel in the high gear (i2 i_high)", b.high_min, torque,
+                  b.high_max, speed_norm),
+        _UnitNorm("Unit 2, gear step i_high/i_low", step_lo, "Eqs. (8)-(9)", step_hi,
+                  "Eqs. (8)-(9), low gear first"))
     speed_cap = intervals.pst_max_engine_speed(v, units.displacement1, units.max_speed1)
     axle, speed = _place_drive(space, coords, n, speed_cap / RPM_TO_RADPS,
                                "Eqs. (10)-(11): Unit 1 too small for this engine speed")
@@ -530,8 +577,7 @@ def _decode_pst(space: DecodingSpace, units: _Units, coords: dict, topologies) -
                                         later)
     split1, split2 = _pst_split_ratios(space, units, coords, planetary.value, low_ratio,
                                        high_ratio, w_e)
-    return _Decoded((axle, speed, gear1, gear2, planetary, split1, split2), columns, unit_gap,
-                    "Unit 2: no i2 meets the torque norm Eq. (9) and the speed norm Eq. (8)")
+    return _Decoded((axle, speed, gear1, gear2, planetary, split1, split2), columns, unit_norms)
 
 # --- the general decoder (every other architecture) ------------------------------------------
 
@@ -894,8 +940,8 @@ def _general_drive(space: DecodingSpace, arch, units: _Units, coords: dict):
     """The general decoder's first steps: the axle and the engine speed (capped by the speed
     limit of a unit on the engine shaft, Eq. 3 generalised) and the unit-level norms (the
     minimum displacements of units linked without ratio, Eq. 5). Returns the direct bounds
-    (:func:`pstopt.sizing.general.direct_bounds`), the axle and engine speed steps, the
-    unit-level gap [-] and its text."""
+    (:func:`pstopt.sizing.general.direct_bounds`), the axle and engine speed steps and the
+    unit-level norms."""
     v, n = space.vehicle, len(units.index1)
     disp, nmax = (units.displacement1, units.displacement2), (units.max_speed1, units.max_speed2)
     direct = general.direct_bounds(arch, v, space.torques, disp, nmax)
@@ -903,12 +949,9 @@ def _general_drive(space: DecodingSpace, arch, units: _Units, coords: dict):
     cap = np.min([np.broadcast_to(c, (n,)) for c, _ in caps], 0)
     axle, speed = _place_drive(space, coords, n, cap / RPM_TO_RADPS,
                                next((text for _, text in caps[1:]), "unit max speed"))
-    gap = np.zeros(n)
-    for u in range(2):
-        for need, _ in direct.min_displacement[u]:
-            gap = np.maximum(gap, _gap(need, disp[u]))
-    gap_text = "; ".join(sorted({t for u in range(2) for _, t in direct.min_displacement[u]}))
-    return direct, axle, speed, gap, gap_text
+    unit_norms = tuple(_displacement_norm(u, need, disp[u])
+                       for u in range(2) for need, _ in direct.min_displacement[u])
+    return direct, axle, speed, unit_norms
 
 
 def _general_gears(space: DecodingSpace, ctx: _General, coords: dict, direct, axle: _Placed,
@@ -1051,7 +1094,7 @@ def _decode_general(space: DecodingSpace, arch, units: _Units, coords: dict, top
     interval, then each split ratio inside its speed and torque norms."""
     n = len(units.index1)
     disp, nmax = (units.displacement1, units.displacement2), (units.max_speed1, units.max_speed2)
-    direct, axle, speed, gap, gap_text = _general_drive(space, arch, units, coords)
+    direct, axle, speed, unit_norms = _general_drive(space, arch, units, coords)
     w_e = speed.value * RPM_TO_RADPS
     ctx = _General(space, arch, disp, nmax, w_e, backend,
                    general.split_norms(arch, space.vehicle, space.torques)
@@ -1071,14 +1114,19 @@ def _decode_general(space: DecodingSpace, arch, units: _Units, coords: dict, top
     columns.update(teeth)
     steps = [axle, speed, gear1, gear2, *planetary_steps,
              *_general_split_ratios(space, ctx, arch, coords, planetary, gears, n)]
-    return _Decoded(tuple(steps), columns, gap, gap_text or "unit-level norm")
+    return _Decoded(tuple(steps), columns, unit_norms)
 
 
 def _verdict(decoded: _Decoded, use_norms: bool):
     """``norm_violation`` and ``norm_reason``: the unit-level norms, then the first variable
     whose interval is empty (its relative emptiness, at least 1e-6)."""
-    violation = np.where((decoded.unit_gap > 0) & use_norms, decoded.unit_gap, 0.0)
-    reason = np.where(violation > 0, decoded.unit_text, "").astype(object)
+    n = len(decoded.steps[0].value)
+    violation, reason = np.zeros(n), np.full(n, "", dtype=object)
+    for norm in decoded.unit_norms if use_norms else ():
+        gap = norm.gap
+        rows = np.flatnonzero(gap > 0)
+        reason[rows] = _joined([reason[rows], norm.reasons(rows).astype(object)])
+        violation = np.maximum(violation, gap)
     for step in decoded.steps:
         fresh = ~step.ok & (violation <= 0)
         violation = np.where(fresh, np.maximum(_gap(step.lo, step.hi), 1e-6), violation)

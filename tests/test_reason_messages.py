@@ -25,3 +25,42 @@ def test_a_non_empty_interval_is_not_given_as_the_reason():
     assert "needs >=" not in text and "but <=" not in text
     assert "no value from 8 (torque norm Eq. (4)) to 60 (study bound)" in text
     assert "not empty" in text
+
+
+def _unit_reasons(study: str, arch: str, unit_key: str, unit: str) -> str:
+    """The decoder's reason for designs of ``arch`` with ``unit`` as ``unit_key``."""
+    from pstopt.catalog import load_catalog
+    from pstopt.sizing.decode import decode
+    from pstopt.studies.space import Space
+    from pstopt.studies.study import load_study
+
+    spec = load_study(study)
+    space = Space.build(spec, load_catalog(spec.catalog))
+    choices = {**space.choices[arch], "unit1": ("S90-250",), "unit2": ("S90-250",),
+               unit_key: (unit,)}
+    coords = {p.name: np.zeros(1, int) if p.kind == "choice" else np.full(1, 0.5)
+              for p in space.params(arch)}
+    designs = decode(space, arch, coords, choices=choices)
+    return designs["norm_reason"].iloc[0], space
+
+
+def test_a_unit_below_eq5_names_its_displacement_and_the_norms():
+    from pstopt.sizing import intervals
+    from pstopt.units import cc_per_rev_to_m3_per_rad
+
+    reason, space = _unit_reasons("paper-wheel-loader", "hst", "unit1", "S90-042")
+    need_cc = intervals.hst_unit1_min_displacement(space.vehicle) / cc_per_rev_to_m3_per_rad(1.0)
+    assert reason == f"Unit 1 displacement: needs >= {need_cc:.4g} cc (Eq. (5)) but is 42 cc"
+
+
+def test_a_pst_unit2_that_no_i2_fits_names_the_crossing_bounds():
+    from pstopt.sizing import intervals
+
+    reason, space = _unit_reasons("paper-wheel-loader", "pst-oc-paper", "unit2", "S90-042")
+    k = list(space.unit_ids).index("S90-042")
+    b = intervals.unit2_gear_bounds(space.vehicle, space.torques, space.displacement[k],
+                                    space.max_speed[k],
+                                    efficiency=intervals.pst_unit2_efficiency(space.vehicle.efficiency))
+    assert b.low_min > b.low_max            # the low gear's Eqs. (8)-(9) cross
+    assert (f"Unit 2, ratio to the wheel in the low gear (i2 i_low): needs >= {b.low_min:.4g} "
+            f"(torque norm Eq. (9)) but <= {b.low_max:.4g} (speed norm Eq. (8))") in reason
