@@ -1,15 +1,16 @@
-# Quick start: `make demo` (set-up + the main job) and `make test` (set-up + the full test suite).
+# Quick start: `make demo` (set-up + the main job) and `make test` (set-up + the full test suite,
+# the tutorial, the site's strict build, ruff and mypy included); `make docs` builds the site.
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo demo-architectures test bench setup clean
+.PHONY: demo demo-architectures test docs lint bench setup clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test]'
+	$(BIN)/python -m pip install --quiet -e '.[test,docs,lint]'
 	touch $(STAMP)
 
 setup: $(STAMP)
@@ -34,6 +35,17 @@ demo-architectures: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
+
+# The documentation site into build/site/ (warnings, broken links and unknown generated blocks
+# fail it; docs/hooks.py generates the reference, validation and performance parts).
+docs: $(STAMP)
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict
+
+# ruff (configured in pyproject.toml) and mypy on the public API (through tools/pkgtree.py's tree).
+lint: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/python tools/pkgtree.py build/pkgtree >/dev/null
+	$(BIN)/mypy
 
 bench: $(STAMP)
 	$(BIN)/pstopt bench

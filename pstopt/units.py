@@ -11,5 +11,9 @@ L_TO_M3 = 1.0e-3
 
 
 def cc_per_rev_to_m3_per_rad(displacement_cc):
-    """Displacement per revolution [cc] to displacement per radian [m^3/rad]."""
+    """Displacement per revolution [cc] to displacement per radian [m^3/rad].
+
+    >>> round(cc_per_rev_to_m3_per_rad(75.0) * 1e6, 4)   # the paper's 75 cc unit [cm^3/rad]
+    11.9366
+    """
     return displacement_cc * CC_TO_M3 / (2.0 * math.pi)

@@ -30,6 +30,13 @@ def overall_ratio(gear_ratio, axle_ratio):
     -------
     numpy.ndarray or float
         Overall ratio i_low or i_high. [-]
+
+    Examples
+    --------
+    The paper's low gear, i_I = 20 on its 4.25 axle (Table 7):
+
+    >>> float(overall_ratio(20.0, 4.25))
+    85.0
     """
     return np.multiply(gear_ratio, axle_ratio)
 

@@ -1,0 +1,345 @@
+"""MkDocs hooks: the pages' generated parts, made from the code at build time.
+
+A page asks for a generated block with a marker on a line of its own::
+
+    <!-- pstopt:NAME ARGS -->
+
+and the hook replaces it with Markdown before the page is rendered. Nothing here is retyped
+from the code: the command reference walks the argument parser of ``pstopt.cli``, the file
+formats read the catalogue's key specs and table schemas (``pstopt.catalog.schemas``) and the
+study spec (``pstopt.studies.study.STUDY``), the validation tables run the paper check and the
+quasi-static model and read the tests' recorded tables, and the performance page renders the
+committed ``docs/data/bench.json``. A marker of an unknown name fails the build.
+"""
+
+from __future__ import annotations
+
+import argparse
+import html
+import importlib.util
+import json
+import re
+import sys
+from functools import cache
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+DOCS = ROOT / "docs"
+MARKER = re.compile(r"^<!-- pstopt:(?P<name>[a-z0-9-]+)(?P<args>[^>]*?)\s*-->\s*$", re.M)
+
+
+# --- helpers --------------------------------------------------------------------------------
+
+def _escape(text: str) -> str:
+    """Text for a table cell: HTML-safe, no column separator, no link brackets ("[km/h]")."""
+    return (html.escape(text, quote=False).replace("|", "&#124;")
+            .replace("[", "&#91;").replace("]", "&#93;"))
+
+
+def _cell(value: object) -> str:
+    """A table cell; `code` spans become <code> elements (a | inside one stays a |)."""
+    parts = re.split(r"(`[^`]+`)", str(value).replace("\n", " "))
+    return "".join(f"<code>{_escape(p[1:-1])}</code>" if p.startswith("`") and p.endswith("`")
+                   else _escape(p) for p in parts)
+
+
+def _table(header: list[str], rows: list[list[object]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(_cell(v) for v in row) + " |" for row in rows]
+    return "\n".join(lines) + "\n"
+
+
+def _num(value: float, digits: int = 4) -> str:
+    """A figure to ``digits`` significant digits, as the command line prints it."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return str(value)
+    return f"{value:.{digits}g}"
+
+
+@cache
+def _tests_module(name: str):
+    """A test module (its recorded tables), imported from tests/ by path."""
+    path = ROOT / "tests" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(f"_docs_{name}", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.path.insert(0, str(ROOT / "tests"))
+    try:
+        spec.loader.exec_module(module)
+    finally:
+        sys.path.remove(str(ROOT / "tests"))
+    return module
+
+
+# --- the command reference --------------------------------------------------------------------
+
+def _option_rows(parser: argparse.ArgumentParser) -> list[list[object]]:
+    rows = []
+    for action in parser._actions:
+        if isinstance(action, (argparse._HelpAction, argparse._SubParsersAction)):
+            continue
+        name = ", ".join(f"`{s}`" for s in action.option_strings) or f"`{action.metavar or action.dest}`"
+        if action.option_strings and action.nargs != 0:
+            name += f" `{action.metavar or action.dest.upper()}`"
+        if action.choices and not isinstance(action, argparse._SubParsersAction):
+            name += " (" + ", ".join(f"`{c}`" for c in action.choices) + ")"
+        default = action.default
+        shown = "" if default in (None, False, argparse.SUPPRESS) or action.nargs == 0 else f"`{default}`"
+        if action.required and action.option_strings:
+            shown = "required"
+        text = (action.help or "").replace("%(default)s", str(default))
+        if action.nargs == "?" and not action.option_strings:
+            text += " (optional)"
+        if isinstance(action, argparse._AppendAction):
+            text += " (repeatable)"
+        rows.append([name, text, shown])
+    return rows
+
+
+def _subcommands(parser: argparse.ArgumentParser):
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            helps = {a.dest: a.help for a in action._choices_actions}
+            for name, sub in action.choices.items():
+                yield name, helps.get(name), sub
+
+
+def _command_section(path: str, parser: argparse.ArgumentParser, helptext: str | None,
+                     level: int) -> list[str]:
+    out = [f"{'#' * level} `{path}`", ""]
+    if helptext:
+        out += [helptext[0].upper() + helptext[1:] + ".", ""]
+    out += ["```text", parser.format_usage().strip().removeprefix("usage: "), "```", ""]
+    if parser.description and parser.description != helptext:
+        out += [parser.description, ""]
+    rows = _option_rows(parser)
+    if rows:
+        out += [_table(["argument", "what", "default"], rows)]
+    for name, sub_help, sub in _subcommands(parser):
+        out += _command_section(f"{path} {name}", sub, sub_help, min(level + 1, 4))
+    return out
+
+
+def gen_cli(_args: str) -> str:
+    import os
+
+    from pstopt.cli import build_parser
+
+    os.environ.setdefault("COLUMNS", "100")  # the usage lines' width
+    parser = build_parser()
+    out = ["The options of `pstopt` and of every subcommand, read from the argument parser "
+           "(`pstopt.cli.build_parser`) when this site is built; `pstopt COMMAND --help` prints "
+           "the same.", ""]
+    out += _command_section("pstopt", parser, None, 2)
+    return "\n".join(out)
+
+
+# --- file formats -----------------------------------------------------------------------------
+
+def _key_rows(keys: dict, prefix: str = "") -> list[list[object]]:
+    rows = []
+    for name, key in keys.items():
+        kind = key.type + (f" naming one of `{key.ref}`" if key.ref else "")
+        rows.append([f"`{prefix}{name}`", kind, "yes" if key.required else "no", key.description])
+        if key.keys:
+            rows += _key_rows(key.keys, f"{prefix}{name}.")
+        if key.values is not None:
+            rows.append([f"`{prefix}{name}.*`", key.values.type, "-", key.values.description])
+    return rows
+
+
+def _spec_markdown(spec) -> str:
+    out = _table(["key", "type", "required", "meaning [unit]"], _key_rows(spec.keys))
+    if spec.variants:
+        selector, variants = spec.variants
+        for value, keys in variants.items():
+            out += f"\nWith `{selector} = \"{value}\"`:\n\n"
+            out += _table(["key", "type", "required", "meaning [unit]"], _key_rows(keys))
+    return out
+
+
+def gen_toml_spec(args: str) -> str:
+    """``toml-spec MODULE:NAME``: the keys of a TomlSpec."""
+    import importlib
+
+    module, name = args.split(":")
+    return _spec_markdown(getattr(importlib.import_module(module), name))
+
+
+def gen_table_schema(args: str) -> str:
+    """``table-schema NAME``: the columns of a pandera table model of pstopt.catalog.schemas."""
+    from pstopt.catalog import schemas
+
+    model = getattr(schemas, args)
+    schema = model.to_schema()
+    rows = []
+    for name, column in schema.columns.items():
+        checks = ", ".join(str(c) for c in column.checks) or ""
+        rows.append([f"`{name}`", str(column.dtype), "yes" if column.required else "no",
+                     column.description or "", checks.replace("<Check ", "").replace(">", "")])
+    doc = (model.__doc__ or "").strip().splitlines()[0]
+    return doc + "\n\n" + _table(["column", "type", "required", "meaning [unit]", "checks"], rows)
+
+
+def gen_result_columns(args: str) -> str:
+    from pstopt.simulate import results
+
+    table = getattr(results, args or "RESULT_COLUMNS")
+    return _table(["column", "unit", "meaning"], [[f"`{n}`", u, m] for n, u, m in table])
+
+
+# --- validation -------------------------------------------------------------------------------
+
+def gen_paper_check(_args: str) -> str:
+    from pstopt.sizing.paper_check import paper_check
+
+    rows = [[e["reference"], e["item"], e.get("printed_text", e["printed"]), _num(e["computed"], 5),
+             "yes" if e["agrees"] else "**no**", e.get("match") or "", e.get("note") or ""]
+            for e in paper_check()]
+    agree = sum(1 for r in rows if r[4] == "yes")
+    return (f"{agree} of {len(rows)} printed values agree.\n\n"
+            + _table(["where", "value", "printed", "computed", "agrees", "how", "note"], rows))
+
+
+def gen_paper_remarks(_args: str) -> str:
+    from pstopt.sizing.paper_check import load_printed
+
+    remarks = load_printed().get("remarks", [])
+    return "\n".join(f"- **{r.get('reference', r.get('item', ''))}**: {r.get('text', r.get('note', ''))}"
+                     for r in remarks) + "\n"
+
+
+@cache
+def _paper_designs_results():
+    from pstopt.catalog import load_catalog
+    from pstopt.simulate.designs import simulate_designs
+
+    catalog = load_catalog()
+    designs = [catalog.design(n) for n in ("paper-hst", "paper-pst", "paper-tc")]
+    results, _ = simulate_designs(designs, catalog, "paper-120s")
+    return results.set_index("name")
+
+
+def gen_table8(_args: str) -> str:
+    from pstopt.sizing.paper_check import load_printed
+
+    module = _tests_module("test_quasistatic")
+    results = _paper_designs_results()
+    table8 = load_printed()["table8"]
+    rows = []
+    for arch, quantity, _recorded, gap, cause in module.TABLE8_GAPS:
+        printed_row = table8[arch]
+        key = "efficiency_pct" if quantity == "efficiency" else quantity
+        printed = float(printed_row[key]) / (100 if quantity == "efficiency" else 1)
+        computed = float(results.loc[printed_row["design"], quantity])
+        rows.append([printed_row["design"], quantity, _num(printed), _num(computed),
+                     f"{computed / printed - 1:+.1%}", f"{gap:+.1%}", cause])
+    return (f"Cycle `{table8['cycle']}`; {table8['note']}. Printed: `sizing/paper_printed.toml` "
+            "`[table8]`; recorded gap and cause: `tests/test_quasistatic.py` `TABLE8_GAPS`; "
+            "computed: the quasi-static model when this page was built.\n\n"
+            + _table(["design", "quantity", "paper", "ours", "gap", "gap the tests hold", "likely cause"],
+                     rows))
+
+
+def gen_paper_designs(_args: str) -> str:
+    """The paper's designs and the converter machine on paper-120s, as `pstopt simulate` prints."""
+    results = _paper_designs_results()
+    columns = [("engine_energy_kj", "E_CE [kJ]", 4), ("wheel_energy_kj", "E_CW [kJ]", 4),
+               ("efficiency", "efficiency", 3), ("fuel_kg", "fuel [kg]", 3),
+               ("fuel_l_per_h", "fuel [L/h]", 3), ("max_dp_bar", "max dp [bar]", 3)]
+    rows = []
+    for name, row in results.iterrows():
+        reasons = "; ".join(row["reasons"]) if len(row["reasons"]) else ""
+        rows.append([f"`{name}`"] + [_num(float(row[c]), d) for c, _, d in columns]
+                    + ["yes" if row["feasible"] else f"no: {reasons}"])
+    return _table(["design"] + [h for _, h, _ in columns] + ["feasible"], rows)
+
+
+# --- performance ------------------------------------------------------------------------------
+
+def _flatten(data, prefix: str = "") -> list[tuple[str, object]]:
+    if isinstance(data, dict):
+        items = []
+        for key, value in data.items():
+            items += _flatten(value, f"{prefix}{key}.")
+        return items
+    if isinstance(data, list) and data and all(not isinstance(v, (dict, list)) for v in data):
+        return [(prefix.rstrip("."), ", ".join(_num(v) for v in data))]
+    if isinstance(data, list):
+        items = []
+        for i, value in enumerate(data):
+            items += _flatten(value, f"{prefix}{i}.")
+        return items
+    return [(prefix.rstrip("."), _num(data) if isinstance(data, float) else data)]
+
+
+def gen_bench(args: str) -> str:
+    path = DOCS / (args or "data/bench.json")
+    data = json.loads(path.read_text())
+    rows = [[f"`{key}`", value] for key, value in _flatten(data)]
+    return (f"Every figure of `{path.relative_to(ROOT)}`, as `pstopt bench --json` wrote it:\n\n"
+            + _table(["key", "value"], rows))
+
+
+def bench_value(key: str, path: str = "data/bench.json") -> object:
+    data = json.loads((DOCS / path).read_text())
+    for part in key.split("."):
+        data = data[int(part)] if isinstance(data, list) else data[part]
+    return data
+
+
+def gen_bench_value(args: str) -> str:
+    """``bench-value KEY``: one figure of bench.json, inline (the marker's line is replaced)."""
+    value = bench_value(args)
+    return _num(value) if isinstance(value, float) else str(value)
+
+
+# --- includes ---------------------------------------------------------------------------------
+
+def gen_include(args: str) -> str:
+    """``include PATH [SHIFT]``: a repository file's text; SHIFT adds that many # to headings."""
+    parts = args.split()
+    text = (ROOT / parts[0]).read_text()
+    shift = int(parts[1]) if len(parts) > 1 else 0
+    if shift:
+        text = re.sub(r"(?m)^(#+) ", lambda m: "#" * (len(m.group(1)) + shift) + " ", text)
+    return text
+
+
+def gen_file(args: str) -> str:
+    """``file PATH LANG``: a repository file as a code block."""
+    path, *lang = args.split()
+    return f"```{lang[0] if lang else ''}\n{(ROOT / path).read_text().rstrip()}\n```\n"
+
+
+GENERATORS = {
+    "cli": gen_cli, "toml-spec": gen_toml_spec, "table-schema": gen_table_schema,
+    "result-columns": gen_result_columns, "paper-check": gen_paper_check,
+    "paper-remarks": gen_paper_remarks, "table8": gen_table8, "paper-designs": gen_paper_designs,
+    "bench": gen_bench, "bench-value": gen_bench_value, "include": gen_include, "file": gen_file,
+}
+
+INLINE = re.compile(r"<!-- pstopt:bench-value (?P<key>[^ >]+) -->")
+
+
+def expand(markdown: str) -> str:
+    """Replace every marker of a page's Markdown with its generated block."""
+    def block(match: re.Match) -> str:
+        name = match.group("name")
+        if name not in GENERATORS:
+            raise ValueError(f"unknown generated block <!-- pstopt:{name} -->")
+        return GENERATORS[name](match.group("args").strip())
+
+    markdown = INLINE.sub(lambda m: gen_bench_value(m.group("key")), markdown)
+    return MARKER.sub(block, markdown)
+
+
+def on_config(config, **kwargs):
+    sys.path.insert(0, str(ROOT / "tools"))
+    import pkgtree
+
+    pkgtree.lay_out(ROOT / "build" / "pkgtree")  # griffe reads the API from this tree
+    return config
+
+
+def on_page_markdown(markdown, page, config, files, **kwargs):
+    return expand(markdown)

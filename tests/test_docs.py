@@ -1,0 +1,88 @@
+"""The habits CI keeps: ruff, mypy on the public API, the docstring examples, the site's build.
+
+The site is built with ``mkdocs build --strict`` (a warning, a broken internal link, an unknown
+generated block fails it); ruff and mypy read their configuration from pyproject.toml. The
+tools come with the ``docs`` and ``lint`` extras (``make test`` installs them); without them the
+tests skip, except under CI, where they fail.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+BIN = Path(sys.executable).parent
+sys.path.insert(0, str(ROOT / "tools"))
+import pkgtree  # noqa: E402  (tools/ is not a package)
+
+
+def _tool(name: str) -> str:
+    path = BIN / name
+    if path.exists():
+        return str(path)
+    found = shutil.which(name)
+    if found is None:
+        if os.environ.get("CI"):
+            pytest.fail(f"{name} is not installed (pip install -e '.[docs,lint]')")
+        pytest.skip(f"{name} is not installed")
+    return found
+
+
+def _run(command: list[str], timeout: float = 600) -> subprocess.CompletedProcess:
+    return subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=timeout,
+                          env=dict(os.environ, NO_MKDOCS_2_WARNING="1"))
+
+
+def test_ruff_passes():
+    done = _run([_tool("ruff"), "check", "."])
+    assert done.returncode == 0, done.stdout + done.stderr
+
+
+def test_mypy_passes_on_the_public_api():
+    pkgtree.lay_out(ROOT / "build" / "pkgtree")
+    done = _run([_tool("mypy")])
+    assert done.returncode == 0, done.stdout + done.stderr
+
+
+def test_site_builds_strict(tmp_path):
+    done = _run([_tool("mkdocs"), "build", "--strict", "--site-dir", str(tmp_path / "site")])
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    cli = (tmp_path / "site" / "reference" / "cli" / "index.html").read_text()
+    for command in ("pstopt size", "pstopt study run", "pstopt catalog fit-loss", "--trials"):
+        assert command in cli, command
+    for page in tmp_path.glob("site/**/*.html"):
+        assert "<!-- pstopt:" not in page.read_text(), f"{page}: a generated block was left"
+
+
+def test_pkgtree_links_every_package():
+    tree = pkgtree.lay_out(ROOT / "build" / "pkgtree")
+    dirs = pkgtree.package_dirs()
+    for name, folder in dirs.items():
+        if name != "pstopt":
+            assert tree.joinpath(*name.split(".")).resolve() == folder.resolve(), name
+    for module in dirs["pstopt"].glob("*.py"):
+        assert (tree / "pstopt" / module.name).resolve() == module.resolve()
+
+
+#: Modules whose docstring examples run as doctests (cheap ones; a module with a slow example
+#: marks it ``# doctest: +SKIP``).
+DOCTEST_MODULES = ("pstopt.units", "pstopt.catalog", "pstopt.sizing.norms",
+                   "pstopt.sizing.paper_check", "pstopt.sizing.procedure", "pstopt.studies.study",
+                   "pstopt.reports.report")
+
+
+@pytest.mark.parametrize("name", DOCTEST_MODULES)
+def test_docstring_examples(name):
+    import doctest
+    import importlib
+
+    module = importlib.import_module(name)
+    result = doctest.testmod(module, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
+    assert result.attempted > 0, f"{name} has no docstring example"
+    assert result.failed == 0, f"{name}: {result.failed} of {result.attempted} examples failed"
