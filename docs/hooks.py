@@ -78,10 +78,12 @@ def _option_rows(parser: argparse.ArgumentParser) -> list[list[object]]:
         if isinstance(action, (argparse._HelpAction, argparse._SubParsersAction)):
             continue
         name = ", ".join(f"`{s}`" for s in action.option_strings) or f"`{action.metavar or action.dest}`"
-        if action.option_strings and action.nargs != 0:
-            name += f" `{action.metavar or action.dest.upper()}`"
-        if action.choices and not isinstance(action, argparse._SubParsersAction):
+        if action.option_strings and action.nargs != 0 and action.metavar:
+            name += f" `{action.metavar}`"
+        if action.choices:
             name += " (" + ", ".join(f"`{c}`" for c in action.choices) + ")"
+        elif action.option_strings and action.nargs != 0 and not action.metavar:
+            name += f" `{action.dest.upper()}`"
         default = action.default
         shown = "" if default in (None, False, argparse.SUPPRESS) or action.nargs == 0 else f"`{default}`"
         if action.required and action.option_strings:
@@ -89,7 +91,7 @@ def _option_rows(parser: argparse.ArgumentParser) -> list[list[object]]:
         text = (action.help or "").replace("%(default)s", str(default))
         if action.nargs == "?" and not action.option_strings:
             text += " (optional)"
-        if isinstance(action, argparse._AppendAction):
+        if isinstance(action, argparse._AppendAction) and "repeat" not in text:
             text += " (repeatable)"
         rows.append([name, text, shown])
     return rows
@@ -104,18 +106,19 @@ def _subcommands(parser: argparse.ArgumentParser):
 
 
 def _command_section(path: str, parser: argparse.ArgumentParser, helptext: str | None,
-                     level: int) -> list[str]:
+                     level: int, parent_description: str | None = None) -> list[str]:
     out = [f"{'#' * level} `{path}`", ""]
     if helptext:
         out += [helptext[0].upper() + helptext[1:] + ".", ""]
     out += ["```text", parser.format_usage().strip().removeprefix("usage: "), "```", ""]
-    if parser.description and parser.description != helptext:
-        out += [parser.description, ""]
+    if parser.description and parser.description not in (helptext, parent_description):
+        out += [parser.description.replace("``", "`"), ""]
     rows = _option_rows(parser)
     if rows:
         out += [_table(["argument", "what", "default"], rows)]
     for name, sub_help, sub in _subcommands(parser):
-        out += _command_section(f"{path} {name}", sub, sub_help, min(level + 1, 4))
+        out += _command_section(f"{path} {name}", sub, sub_help, min(level + 1, 4),
+                                parser.description)
     return out
 
 
@@ -173,11 +176,15 @@ def gen_table_schema(args: str) -> str:
     schema = model.to_schema()
     rows = []
     for name, column in schema.columns.items():
-        checks = ", ".join(str(c) for c in column.checks) or ""
-        rows.append([f"`{name}`", str(column.dtype), "yes" if column.required else "no",
-                     column.description or "", checks.replace("<Check ", "").replace(">", "")])
+        checks = ", ".join(str(c.error or c.name) for c in column.checks)
+        rows.append([f"`{name}`", str(column.dtype).split("[")[0],
+                     "yes" if column.required else "no", column.description or "", checks])
     doc = (model.__doc__ or "").strip().splitlines()[0]
-    return doc + "\n\n" + _table(["column", "type", "required", "meaning [unit]", "checks"], rows)
+    out = doc + "\n\n" + _table(["column", "type", "required", "meaning [unit]", "checks"], rows)
+    rules = [str(c.error or c.name) for c in schema.checks]
+    if rules:
+        out += "\nAcross columns: " + "; ".join(rules) + ".\n"
+    return out
 
 
 def gen_result_columns(args: str) -> str:
@@ -231,6 +238,9 @@ def gen_table8(_args: str) -> str:
         key = "efficiency_pct" if quantity == "efficiency" else quantity
         printed = float(printed_row[key]) / (100 if quantity == "efficiency" else 1)
         computed = float(results.loc[printed_row["design"], quantity])
+        if abs(computed / printed - 1 - gap) > 5e-4:  # the figure moved from its record
+            raise ValueError(f"Table 8 {arch} {quantity}: gap {computed / printed - 1:+.4f} "
+                             f"against the recorded {gap:+.4f} (tests/test_quasistatic.py)")
         rows.append([printed_row["design"], quantity, _num(printed), _num(computed),
                      f"{computed / printed - 1:+.1%}", f"{gap:+.1%}", cause])
     return (f"Cycle `{table8['cycle']}`; {table8['note']}. Printed: `sizing/paper_printed.toml` "

@@ -2,7 +2,8 @@
 
 Each ``$ `` line of a ```console block is run by bash (a trailing backslash continues it) in one
 fresh folder holding the tutorial's files (docs/tutorial/), in the order the page gives them,
-with this Python's ``bin`` first on PATH (so ``pstopt`` and ``python`` are the installed ones).
+with this Python's ``bin`` first on PATH (so ``pstopt`` and ``python`` are the installed ones)
+and the output and error streams merged, unbuffered.
 Every command must exit 0, and every output line the page shows under a command (the lines up
 to the next ``$ ``; ``...`` stands for lines left out) must appear in its output in that order,
 spaces collapsed: the page cannot drift from what the code prints.
@@ -78,12 +79,12 @@ def test_tutorial_runs_as_written(tmp_path):
     assert any(cmd.startswith("pstopt study run") for cmd, _ in steps)
     for path in (DOCS / "tutorial").iterdir():
         shutil.copy(path, tmp_path / path.name)
-    env = dict(os.environ, COLUMNS="80", NO_COLOR="1", TERM="dumb",
+    env = dict(os.environ, COLUMNS="80", NO_COLOR="1", TERM="dumb", PYTHONUNBUFFERED="1",
                PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}")
     for command, shown in steps:
         done = subprocess.run(["bash", "-c", command], cwd=tmp_path, env=env, text=True,
-                              capture_output=True, timeout=600)
-        output = done.stdout + done.stderr
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, timeout=600)
+        output = done.stdout  # with the errors, in the order printed
         assert done.returncode == 0, f"$ {command}\nexit {done.returncode}\n{output[-3000:]}"
         missing = shown_lines_in_order(shown, output)
         if missing is not None:
