@@ -221,7 +221,7 @@ def _paper_designs_results():
     from pstopt.simulate.designs import simulate_designs
 
     catalog = load_catalog()
-    designs = [catalog.design(n) for n in ("paper-hst", "paper-pst", "paper-tc")]
+    designs = [catalog.design(n) for n in ("paper-hst", "paper-pst")]
     results, _ = simulate_designs(designs, catalog, "paper-120s")
     return results.set_index("name")
 
@@ -248,20 +248,6 @@ def gen_table8(_args: str) -> str:
             "computed: the quasi-static model when this page was built.\n\n"
             + _table(["design", "quantity", "paper", "ours", "gap", "gap the tests hold", "likely cause"],
                      rows))
-
-
-def gen_paper_designs(_args: str) -> str:
-    """The paper's designs and the converter machine on paper-120s, as `pstopt simulate` prints."""
-    results = _paper_designs_results()
-    columns = [("engine_energy_kj", "E_CE [kJ]", 4), ("wheel_energy_kj", "E_CW [kJ]", 4),
-               ("efficiency", "efficiency", 3), ("fuel_kg", "fuel [kg]", 3),
-               ("fuel_l_per_h", "fuel [L/h]", 3), ("max_dp_bar", "max dp [bar]", 3)]
-    rows = []
-    for name, row in results.iterrows():
-        reasons = "; ".join(row["reasons"]) if len(row["reasons"]) else ""
-        rows.append([f"`{name}`"] + [_num(float(row[c]), d) for c, _, d in columns]
-                    + ["yes" if row["feasible"] else f"no: {reasons}"])
-    return _table(["design"] + [h for _, h, _ in columns] + ["feasible"], rows)
 
 
 # --- performance ------------------------------------------------------------------------------
@@ -324,7 +310,7 @@ def gen_file(args: str) -> str:
 GENERATORS = {
     "cli": gen_cli, "toml-spec": gen_toml_spec, "table-schema": gen_table_schema,
     "result-columns": gen_result_columns, "paper-check": gen_paper_check,
-    "paper-remarks": gen_paper_remarks, "table8": gen_table8, "paper-designs": gen_paper_designs,
+    "paper-remarks": gen_paper_remarks, "table8": gen_table8,
     "bench": gen_bench, "bench-value": gen_bench_value, "include": gen_include, "file": gen_file,
 }
 
