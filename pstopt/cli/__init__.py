@@ -1,7 +1,7 @@
 """The ``pstopt`` command: the top layer, one module per command group.
 
 Every argparse parser and handler lives here (``size``, ``simulate``, ``study``, ``report``,
-``catalog``, ``bench``); each module has a ``register(subparsers)`` function, and its handlers
+``explore``, ``catalog``, ``bench``); each module has a ``register(subparsers)`` function, and its handlers
 call the layers' Python API and format what it returns. Handlers return an exit code. Bad input
 is reported as one line per problem (``file:line: column: what is wrong (found X)``) and exit
 code 1; a bug is one line and exit code 2; tracebacks only with ``--debug``.
@@ -13,11 +13,11 @@ import argparse
 import sys
 
 from pstopt import __version__
-from pstopt.cli import bench, catalog, report, simulate, size, study
+from pstopt.cli import bench, catalog, explore, report, simulate, size, study
 from pstopt.errors import InputError
 
 #: Command groups, in the order they appear in --help.
-COMMANDS = (size, simulate, study, report, catalog, bench)
+COMMANDS = (size, simulate, study, report, explore, catalog, bench)
 
 
 def build_parser() -> argparse.ArgumentParser:
