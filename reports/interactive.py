@@ -511,13 +511,11 @@ def whatif(ctx: StudyContext, change: dict) -> dict:
     for key in POINT_RATIOS:
         row[key] = np.nan if row[key] is None else float(row[key])
     detail = design_detail(ctx, pd.Series(row), str(change.get("name") or "what-if"))
-    units = ctx.space.unit_data
     values = {"cost": detail["cost"], "displacement_cc": detail["displacement_cc"],
               "mass_kg": detail["mass_kg"], **detail["weighted"]}
     detail["objectives"] = {c: values.get(c) for _, c, _ in objective_columns(ctx)}
     detail["feasible"] = (all(n["holds"] for n in detail["norms"])
                           and not any(c["reasons"] for c in detail["cycles"]))
-    del units
     return detail
 
 

@@ -4,7 +4,9 @@
 
 RESULTS is a folder written by ``pstopt study run`` (or ``grid``); its trials are read from
 ``trials.parquet``, or ``trials.csv`` when there is no Parquet file. Writes a self-contained
-``index.html`` (figures embedded) and ``report.md`` with its PNG figures into DIR (default
+``index.html`` (figures embedded), ``explore.html`` (the interactive report, Plotly
+inlined: open it offline; ``pstopt explore RESULTS`` serves it with a what-if panel) and
+``report.md`` with its PNG figures into DIR (default
 ``RESULTS/report/``). With ``--grid`` (a grid results folder of the same study) the report
 compares the search with the exhaustive grid.
 """
@@ -49,5 +51,6 @@ def run(args) -> int:
               "(paper: constant speed; best-speed: the free-speed bound; dp: with inertia):")
         print(wide.to_string(index=False, float_format=lambda v: f"{v:.4g}", na_rep="-"))
     print(f"wrote {numbers['markdown']}")
+    print(f"interactive report: {numbers['explore']}")
     print(f"report: {numbers['html']}")
     return 0

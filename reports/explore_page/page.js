@@ -41,7 +41,7 @@ function allowed(name) {
 }
 function passes(set, k, f) {
   return f.family.has(category(set, "family", k)) && f.architecture.has(category(set, "architecture", k))
-    && (f.unit.has(category(set, "unit1", k)) || f.unit.has(category(set, "unit2", k)));
+    && f.unit.has(category(set, "unit1", k)) && f.unit.has(category(set, "unit2", k));
 }
 function filters() { return {family: allowed("family"), architecture: allowed("architecture"), unit: allowed("unit")}; }
 
@@ -144,9 +144,9 @@ function detailHtml(d) {
     const cols = ["engine_energy_kj", "fuel_kg", "efficiency", "max_dp_bar"];
     h += `<h3>Score on each cycle (control: ${esc(d.control)})</h3>`
       + table(["cycle", "weight", ...cols, "verdict"], d.cycles.map((c) => [esc(c.cycle), fmt(c.weight),
-        ...cols.map((k) => `<span data-col="${k}" data-cycle="${esc(c.cycle)}">${fmt(c[k], 10)}</span>`),
+        ...cols.map((k) => `<span data-col="${k}" data-cycle="${esc(c.cycle)}" data-value="${c[k]}">${fmt(c[k], 10)}</span>`),
         c.reasons && c.reasons.length ? `<span class="bad">${esc(c.reasons.join("; "))}</span>` : "feasible"]))
-      + `<p id="weighted">weighted sum: engine energy <b data-col="weighted-energy">${fmt(d.weighted.engine_energy_kj, 10)}</b> kJ, fuel ${fmt(d.weighted.fuel_kg, 6)} kg</p>`;
+      + `<p id="weighted">weighted sum: engine energy <b data-col="weighted-energy" data-value="${d.weighted.engine_energy_kj}">${fmt(d.weighted.engine_energy_kj, 10)}</b> kJ, fuel ${fmt(d.weighted.fuel_kg, 6)} kg</p>`;
     h += "<h3>Losses by component, weighted over the cycles [kJ]</h3>"
       + table(["component", "kJ"], lossColumns(d).map((c) => [esc(c.slice(5, -3).replace(/_/g, " ")), fmt(d.weighted[c], 5)]));
   } else h += `<p class="hint">${esc(d.note || "")}</p>`;
@@ -173,12 +173,19 @@ async function select(d) {
   if (P.live) buildWhatif(d);
   if (P.live && !d.cycles) select(await score(changeOf(d)));
 }
-function onClick(ev) {
-  const p = ev.points && ev.points[0];
+async function onClick(ev) {
+  const p = ev.points && ev.points[0], t0 = performance.now();
   if (!p || !p.data.meta) return;
   const kind = p.data.meta.kind, k = p.customdata;
-  if (kind === "front" || kind === "knee") select(P.details[k] || rowDetail(P.front, k, `front-${k + 1}`));
-  else if (kind === "cloud") select(rowDetail(P.points, k, `design-${k + 1}`));
+  if (kind === "front" || kind === "knee") await select(P.details[k] || rowDetail(P.front, k, `front-${k + 1}`));
+  else if (kind === "cloud") {   // a front design is also in the cloud: its front detail
+    const x = $("xaxis").value, y = $("yaxis").value, F = P.front;
+    let f = -1;
+    for (let j = 0; j < F.n && f < 0; j++)
+      if (F.values[x][j] === P.points.values[x][k] && F.values[y][j] === P.points.values[y][k]) f = j;
+    await select(f >= 0 ? (P.details[f] || rowDetail(F, f, `front-${f + 1}`)) : rowDetail(P.points, k, `design-${k + 1}`));
+  }
+  window.pstoptClickMs = performance.now() - t0;   // the page's share of a click's response
 }
 
 // --- pin and compare -------------------------------------------------------------------------
@@ -282,7 +289,7 @@ function buildWhatif(d) {
   let h = `<h2>What if</h2><label>Unit 1 <select id="wi-unit1">${opts(d.unit1)}</select></label> `
     + `<label>Unit 2 <select id="wi-unit2">${opts(d.unit2)}</select></label>`;
   for (const [v, iv] of Object.entries(d.intervals || {})) {
-    const step = iv.step || (iv.study_high - iv.study_low) / 1000;
+    const step = iv.step || "any";   // "any": the design's own value, not snapped
     h += `<div class="slider-row"><label>${esc(RATIO_LABELS[v] || v)} <input type="range" data-var="${v}" id="wi-${v}" min="${iv.study_low}" max="${iv.study_high}" step="${step}" value="${d.ratios[v]}"> <output id="wi-${v}-value">${fmt(d.ratios[v], 6)}</output></label>`
       + `<div class="interval" data-var="${v}"><span></span></div></div>`;
   }
@@ -332,6 +339,7 @@ window.pstopt = {
     const gd = $("front"), L = gd._fullLayout, r = gd.getBoundingClientRect();
     return {x: r.left + L._size.l + L.xaxis.l2p(x), y: r.top + L._size.t + L.yaxis.l2p(y)};
   },
+  redraw: () => drawFront(),
   cloudCount() { return $("front").data.filter((t) => t.meta && t.meta.kind === "cloud").reduce((s, t) => s + t.x.length, 0); },
 };
 start();

@@ -1,0 +1,275 @@
+"""The interactive report (``explore.html``) and ``pstopt explore`` in a real headless Chromium
+(Playwright driving the Debian ``/usr/bin/chromium``): every feasible design drawn, a click names
+the design's units and ratios, pin and compare, filters, the knee where the rule puts it, no
+network request; the explorer's what-if score equals ``pstopt simulate --cycle`` of the design
+file it saves and the study's own scoring (:func:`pstopt.studies.scoring.evaluate`).
+
+Under ``CI=true`` a missing browser or Playwright fails these tests instead of skipping them.
+With ``PSTOPT_SCREENSHOTS=DIR`` the tests save screenshots of both pages into DIR (the ones in
+docs/images/ come from there).
+"""
+
+import json
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from pstopt.reports import interactive
+from pstopt.studies import results, search
+from pstopt.studies.study import STUDIES_DIR, load_study
+
+SMALL = STUDIES_DIR / "small-pst.toml"
+CHROMIUM = Path("/usr/bin/chromium")
+#: The page has Plotly's 4.8 MB to evaluate: in this 2-core machine's headless Chromium it takes
+#: 10-50 s under load. [ms]
+LOAD_TIMEOUT_MS = 180_000
+SCREENSHOTS = os.environ.get("PSTOPT_SCREENSHOTS")
+
+
+def _browser_or_fail():
+    """Playwright's Chromium on /usr/bin/chromium; skip without one (fail under CI=true)."""
+    missing = None
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        missing = "playwright is not installed (pip install -e .[test])"
+    if missing is None and not CHROMIUM.exists():
+        missing = f"no {CHROMIUM} (.ci/run installs it with apt)"
+    if missing:
+        if os.environ.get("CI") == "true":
+            pytest.fail(missing)
+        pytest.skip(missing)
+    return sync_playwright
+
+
+@pytest.fixture(scope="module")
+def browser():
+    sync_playwright = _browser_or_fail()
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=str(CHROMIUM), args=["--no-sandbox"])
+        yield b
+        b.close()
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    """The small study searched (64 trials) into a results folder, and its explore.html."""
+    root = tmp_path_factory.mktemp("explore")
+    spec = load_study(SMALL)
+    storage = str(root / "res" / "study.journal")
+    summary = search.run_search(spec, storage, trials=64)
+    results.write_results(root / "res", spec, search.trials_frame(spec, storage),
+                          {"mode": "search", "sampler": "tpe", "seed": 3, "batch": 32, **summary})
+    ctx = interactive.load_context(root / "res")
+    page = interactive.write_interactive(root / "res", root / "explore.html", ctx=ctx)
+    return root, ctx, page
+
+
+def _open(browser, url: str):
+    """A page at ``url`` once Plotly has drawn the front, and the requests it made."""
+    page = browser.new_page(viewport={"width": 1300, "height": 1000})
+    requests, errors = [], []
+    page.on("request", lambda r: requests.append(r.url))
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.goto(url, wait_until="commit")
+    page.wait_for_function("window.pstoptRendered !== undefined", timeout=LOAD_TIMEOUT_MS,
+                           polling=250)
+    return page, requests, errors
+
+
+def _click_front(page, k: int):
+    """Click front design ``k`` (its marker on the front plot) and wait for its detail."""
+    x, y = page.evaluate(f"""(() => {{ const F = pstopt.payload.front,
+        x = document.getElementById('xaxis').value, y = document.getElementById('yaxis').value;
+        return [F.values[x][{k}], F.values[y][{k}]]; }})()""")
+    where = page.evaluate(f"pstopt.pagePosition({x}, {y})")
+    page.mouse.click(where["x"], where["y"])
+    page.wait_for_function(f"document.getElementById('detail-title') && document.getElementById("
+                           f"'detail-title').textContent.startsWith('front-{k + 1}:')",
+                           timeout=30_000)
+
+
+@pytest.fixture(scope="module")
+def report_page(browser, study):
+    root, ctx, path = study
+    page, requests, errors = _open(browser, path.resolve().as_uri())
+    yield page, requests, errors, ctx
+    page.close()
+
+
+def test_the_report_draws_every_feasible_design_and_fetches_nothing(report_page, study):
+    page, requests, errors, ctx = report_page
+    feasible = int(ctx.trials["feasible"].astype(bool).sum())
+    assert feasible > 10
+    assert page.evaluate("pstopt.cloudCount()") == feasible
+    assert page.evaluate("pstopt.payload.front.n") == len(ctx.pareto)
+    assert not errors
+    # No network: the page's own file is the one request (Plotly and the data are inline).
+    assert requests == [study[2].resolve().as_uri()], requests
+    size = study[2].stat().st_size
+    assert size < 15e6
+
+
+def test_a_click_names_the_designs_units_and_ratios_and_pin_compares(report_page):
+    page, _, _, ctx = report_page
+    front = ctx.pareto
+    last = len(front) - 1
+    _click_front(page, last)
+    row = front.iloc[last]
+    text = page.inner_text("#detail")
+    assert f"Unit 1 {row['unit1']}, Unit 2 {row['unit2']}" in text
+    ratios = page.inner_text("#detail-ratios")
+    for label, col in (("i_II", "gear_ratio_2"), ("i_o", "planetary_ratio"),
+                       ("i2", "split_ratio_2")):
+        shown = re.search(rf"^{label}\s+(\S+)$", ratios, re.M)
+        assert shown and float(shown.group(1)) == pytest.approx(row[col], rel=1e-5)
+    # Every norm listed with its margin; the binding one at ~0 %.
+    assert "torque (Table 2)" in text and "holds" in text
+    page.click("#pin")
+    _click_front(page, 0)
+    compare = page.inner_text("#compare")
+    assert f"front-{last + 1} (pinned) and front-1" in compare
+    i2 = re.search(r"^i_II\t(\S+)\t(\S+)\t(\S+)$", compare, re.M)
+    assert float(i2.group(3)) == pytest.approx(front.iloc[0]["gear_ratio_2"]
+                                               - row["gear_ratio_2"], rel=1e-3, abs=1e-6)
+    if SCREENSHOTS:
+        Path(SCREENSHOTS).mkdir(parents=True, exist_ok=True)
+        page.screenshot(path=str(Path(SCREENSHOTS) / "explore-report.png"))
+
+
+def test_filters_take_designs_away(report_page, study):
+    page, _, _, ctx = report_page
+    feasible = ctx.trials[ctx.trials["feasible"].astype(bool)]
+    unit = "S90-100"
+    page.uncheck(f"input[data-filter='unit'][value='{unit}']")
+    kept = int(((feasible["unit1"] != unit) & (feasible["unit2"] != unit)).sum())
+    assert kept < len(feasible)
+    assert page.evaluate("pstopt.cloudCount()") == kept
+    page.check(f"input[data-filter='unit'][value='{unit}']")
+    family = feasible["family"].iloc[0]
+    page.uncheck(f"input[data-filter='family'][value='{family}']")
+    assert page.evaluate("pstopt.cloudCount()") == int((feasible["family"] != family).sum())
+    assert page.evaluate("document.getElementById('front').data.find(t => t.meta && "
+                         "t.meta.kind === 'front').x.length") == 0
+    page.check(f"input[data-filter='family'][value='{family}']")
+    assert page.evaluate("pstopt.cloudCount()") == len(feasible)
+
+
+def test_the_knee_is_the_point_nearest_the_utopia_point():
+    """On normalised objectives: cost (0, 0.2, 0.4, 1) and energy (1, 1/7, 1/14, 0) put the
+    second point nearest the ideal point (distance 0.246 against 0.406 and 1)."""
+    values = np.array([[10.0, 1.0], [4.0, 2.0], [3.5, 3.0], [3.0, 6.0]])
+    assert interactive.knee_index(values) == 1
+    assert interactive.knee_index(values[::-1]) == 2
+    assert interactive.knee_index(values[:1]) == 0 and interactive.knee_index(values[:0]) is None
+
+
+def test_the_page_marks_the_knee_of_a_front_built_for_the_test(report_page):
+    """The front of the page replaced by one built here: the knee marker on its second point."""
+    page, _, errors, _ = report_page
+    front = pd.DataFrame({"architecture": "pst-oc-paper", "family": "output-coupled",
+                          "unit1": "S90-055", "unit2": "S90-075",
+                          "engine_energy_kj": [5000.0, 4400.0, 4350.0, 4300.0],
+                          "cost": [1.0, 2.0, 3.0, 6.0], "gear_ratio_2": [4.0, 4.5, 5.0, 5.5]})
+    built = {**interactive.points_payload(front, ["engine_energy_kj", "cost"]),
+             "knee": interactive.knee_index(front[["engine_energy_kj", "cost"]].to_numpy()),
+             "knee_rule": interactive.KNEE_RULE}
+    old = page.evaluate("pstopt.payload.front")
+    page.evaluate(f"(f) => {{ pstopt.payload.front = f; return pstopt.redraw(); }}", built)
+    knee = page.evaluate("document.getElementById('front').data.find(t => t.meta && "
+                         "t.meta.kind === 'knee')")
+    assert (knee["x"], knee["y"]) == ([2.0], [4400.0])
+    assert "nearest the utopia point" in knee["hovertext"][0] and not errors
+    page.evaluate("(f) => { pstopt.payload.front = f; return pstopt.redraw(); }", old)
+
+
+@pytest.fixture()
+def explorer(study, tmp_path):
+    """``pstopt explore RES --port 0`` running (its request log in a file); its address."""
+    root, _, _ = study
+    log = open(tmp_path / "explore.log", "w")
+    proc = subprocess.Popen([sys.executable, "-m", "pstopt.cli", "explore", str(root / "res"),
+                             "--port", "0"], stdout=subprocess.PIPE, stderr=log, text=True)
+    try:
+        line = proc.stdout.readline()
+        match = re.search(r"http://127\.0\.0\.1:\d+/", line)
+        assert match, (line, (tmp_path / "explore.log").read_text())
+        yield match.group(0)
+    finally:
+        proc.terminate()
+        proc.wait(timeout=30)
+        log.close()
+
+
+def _simulate(design: Path, cycle: str) -> dict:
+    """``pstopt simulate --design DESIGN --cycle CYCLE --json`` (its handler, in this process)."""
+    import contextlib
+    import io
+
+    from pstopt.cli import main
+
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        assert main(["simulate", "--design", str(design), "--cycle", cycle, "--json"]) == 0
+    return json.loads(out.getvalue())
+
+
+def test_explore_what_if_scores_as_simulate_and_the_study(browser, study, explorer, tmp_path):
+    from pstopt.studies.scoring import designs_frame, evaluate
+
+    root, ctx, _ = study
+    page, requests, errors = _open(browser, explorer)
+    page.wait_for_selector("#wi-gear_ratio_2")
+    shown = float(page.get_attribute("#detail [data-col='weighted-energy']", "data-value"))
+    assert shown == pytest.approx(ctx.pareto.iloc[0]["engine_energy_kj"], rel=1e-12)
+    interval = page.evaluate("pstopt.state.selected.intervals.gear_ratio_2")
+    moved = round(0.5 * (interval["low"] + interval["high"]), 3)
+    page.fill("#wi-gear_ratio_2", str(moved))
+    page.wait_for_function("document.getElementById('whatif-status').textContent"
+                           ".startsWith('scored')", timeout=60_000)
+    result = page.locator("#whatif-result")
+    per_cycle = {el.get_attribute("data-cycle"): float(el.get_attribute("data-value"))
+                 for el in result.locator("[data-col='engine_energy_kj']").all()}
+    weighted = float(result.locator("[data-col='weighted-energy']").get_attribute("data-value"))
+    target = tmp_path / "what-if.toml"
+    page.fill("#wi-path", str(target))
+    page.click("#wi-save")
+    page.wait_for_function("document.getElementById('wi-saved').textContent.startsWith('wrote')",
+                           timeout=30_000)
+    if SCREENSHOTS:
+        page.screenshot(path=str(Path(SCREENSHOTS) / "explore-whatif.png"), full_page=False)
+    assert f"gearbox_ratios = [20.0, {moved!r}]" in target.read_text()
+    assert set(per_cycle) == {c for c, _ in ctx.spec.cycles}
+    total = 0.0
+    for cycle, weight in ctx.spec.cycles:
+        simulated = _simulate(target, cycle)["engine_energy_kj"]
+        assert per_cycle[cycle] == pytest.approx(simulated, rel=1e-9)
+        total += weight * simulated
+    assert weighted == pytest.approx(total, rel=1e-9)
+    # The study's own scoring of the saved design: its objective is the weighted sum shown.
+    design = ctx.catalog.design(target)
+    study_row = evaluate(ctx.space, designs_frame([design], ctx.catalog))
+    assert weighted == pytest.approx(float(study_row["engine_energy_kj"].iloc[0]), rel=1e-9)
+    assert not errors
+    assert all(u.startswith(explorer) for u in requests), requests
+    page.close()
+
+
+def test_explore_refuses_to_save_into_the_results_folder(study):
+    from pstopt.cli.explore import save_target
+    from pstopt.errors import InputError
+
+    root, _, _ = study
+    with pytest.raises(InputError, match="inside the results folder"):
+        save_target(str(root / "res" / "x.toml"), root / "res", None, False)
+    assert save_target(str(root / "res" / "x.toml"), root / "res", None, True).name == "x.toml"
+    assert save_target("x.toml", root / "res", str(root / "ws"), False) == (
+        root / "ws" / "designs" / "x.toml").resolve()
+    with pytest.raises(InputError, match="ends in .toml"):
+        save_target("x.txt", root / "res", None, False)
