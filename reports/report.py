@@ -823,24 +823,9 @@ def build_report(results_dir, out_dir=None, *, grid_dir=None) -> dict:
         numbers["dynamic"] = dynamic_table(data).to_dict(orient="records")
     if data.comparison is not None:
         numbers["grid"] = data.comparison
-    sections.insert(2, Section("Interactive report").para(
-        "explore.html beside this page: every feasible design, the front and its knee, each "
-        "front design's norms, losses, traces and tractive forces, in one self-contained file "
-        "(Plotly inlined, works offline); `pstopt explore RESULTS` serves it with a what-if "
-        "panel."))
     numbers.update(write_report(out, data.spec, [s for s in sections if s is not None]))
-    numbers["explore"] = str(write_interactive_report(data, results_dir, out))
     (out / "numbers.json").write_text(json.dumps(numbers, indent=2, default=str) + "\n")
     return numbers
-
-
-def write_interactive_report(data: ReportData, results_dir, out: Path) -> Path:
-    """``explore.html`` of the report's data (:mod:`pstopt.reports.interactive`)."""
-    from pstopt.reports.interactive import StudyContext, write_interactive
-
-    ctx = StudyContext(data.spec, data.scoring, data.trials, data.pareto, data.meta, data.refs,
-                       Path(results_dir))
-    return write_interactive(results_dir, out / "explore.html", ctx=ctx)
 
 
 CSS = """body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;

@@ -27,9 +27,14 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
+    from pathlib import Path
+
+    from pstopt.reports.interactive import write_interactive
     from pstopt.reports.report import build_report
 
     numbers = build_report(args.results, args.out, grid_dir=args.grid)
+    numbers["explore"] = write_interactive(args.results,
+                                           Path(numbers["html"]).with_name("explore.html"))
     if "best_pst_saving" in numbers:
         reference = numbers.get("best_pst_saving_reference", "paper-pst")
         print(f"best feasible PST: {numbers['best_pst_energy_kj']:.1f} kJ, "

@@ -1,0 +1,100 @@
+"""Measure the interactive report (docs/explore.md): file size, build time, first render and a
+click's response in headless Chromium (Playwright on /usr/bin/chromium, software WebGL).
+
+    python tests/measure_explore.py RESULTS [--points N] [--out DIR]
+
+Builds ``explore.html`` of RESULTS and, with ``--points N``, a second page whose cloud holds
+N designs (the study's feasible designs drawn again with a 1 % jitter of both objectives, to
+time the renderer at that size). Prints one JSON line per page. Not a test (not collected).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def jittered(payload: dict, n: int, seed: int = 0) -> dict:
+    """``payload`` with its points resampled to ``n`` designs, objectives jittered by 1 %."""
+    rng = np.random.default_rng(seed)
+    pts = payload["points"]
+    pick = rng.integers(0, pts["n"], n)
+    values = {}
+    for col, v in pts["values"].items():
+        arr = np.array([np.nan if x is None else x for x in v], float)[pick]
+        if col in ("engine_energy_kj", "fuel_kg", "cost", "displacement_cc", "mass_kg"):
+            arr = arr * (1 + 0.01 * rng.standard_normal(n))
+        values[col] = [None if not np.isfinite(x) else float(f"{x:.8g}") for x in arr]
+    cats = {c: {"labels": d["labels"], "codes": np.asarray(d["codes"])[pick].tolist()}
+            for c, d in pts["categories"].items()}
+    return {**payload, "points": {"n": n, "categories": cats, "values": values},
+            "drawn": f"{n} designs (the study's feasible designs resampled, 1 % jitter)"}
+
+
+def measure(path: Path) -> dict:
+    """Load ``path``; wall time to the front drawn, the page's own render time, a click."""
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=["--no-sandbox"])
+        page = browser.new_page(viewport={"width": 1300, "height": 1000})
+        t0 = time.perf_counter()
+        page.goto(path.resolve().as_uri(), wait_until="commit")
+        page.wait_for_function("window.pstoptRendered !== undefined", timeout=600_000,
+                               polling=100)
+        load_s = time.perf_counter() - t0
+        render_ms = page.evaluate("window.pstoptRendered")
+        n = page.evaluate("pstopt.payload.front.n")
+        x, y = page.evaluate("""(() => { const F = pstopt.payload.front,
+            x = document.getElementById('xaxis').value, y = document.getElementById('yaxis').value;
+            return [F.values[x][F.n - 1], F.values[y][F.n - 1]]; })()""")
+        where = page.evaluate(f"pstopt.pagePosition({x}, {y})")
+        page.evaluate("window.pstoptClickMs = undefined")
+        t0 = time.perf_counter()
+        page.mouse.click(where["x"], where["y"])
+        page.wait_for_function("window.pstoptClickMs !== undefined", timeout=120_000, polling=20)
+        click_s = time.perf_counter() - t0
+        zoom_ms = page.evaluate("""(async () => { const gd = document.getElementById('front'),
+            r = gd._fullLayout.xaxis.range, t = performance.now();
+            await Plotly.relayout(gd, {'xaxis.range': [r[0], (r[0] + r[1]) / 2]});
+            return performance.now() - t; })()""")
+        out = {"page": str(path), "mb": round(path.stat().st_size / 1e6, 2),
+               "points": page.evaluate("pstopt.cloudCount()"), "front": n,
+               "load_to_front_drawn_s": round(load_s, 2), "front_render_ms": round(render_ms),
+               "click_to_detail_s": round(click_s, 3),
+               "click_page_ms": round(page.evaluate("window.pstoptClickMs")),
+               "zoom_redraw_ms": round(zoom_ms)}
+        browser.close()
+    return out
+
+
+def main(argv=None) -> int:
+    from pstopt.reports import interactive
+
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("results")
+    parser.add_argument("--points", type=int)
+    parser.add_argument("--out", default="/tmp/explore-measure")
+    args = parser.parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    payload = interactive.build_payload(args.results)
+    build_s = time.perf_counter() - t0
+    page = out / "explore.html"
+    page.write_text(interactive.render_page(payload), encoding="utf-8")
+    print(json.dumps({"build_s": round(build_s, 1), **measure(page)}), flush=True)
+    if args.points:
+        big = out / f"explore-{args.points}.html"
+        big.write_text(interactive.render_page(jittered(payload, args.points)), encoding="utf-8")
+        print(json.dumps(measure(big)), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
