@@ -273,3 +273,39 @@ def test_explore_refuses_to_save_into_the_results_folder(study):
         root / "ws" / "designs" / "x.toml").resolve()
     with pytest.raises(InputError, match="ends in .toml"):
         save_target("x.txt", root / "res", None, False)
+
+
+def test_a_table_beyond_the_point_budget_is_drawn_as_a_stated_sample(monkeypatch):
+    """A grid's 10^6 designs: a uniform sample of MAX_POINTS (seeded, the same every build),
+    and the sentence the page shows says so with both counts."""
+    monkeypatch.setattr(interactive, "MAX_POINTS", 100)
+    feasible = pd.DataFrame({"engine_energy_kj": np.arange(1000.0), "cost": 1.0})
+    drawn, note = interactive.drawn_points(feasible, feasible.head(3))
+    again, _ = interactive.drawn_points(feasible, feasible.head(3))
+    assert len(drawn) == 100 and drawn.equals(again)
+    assert drawn["engine_energy_kj"].is_unique and drawn["engine_energy_kj"].is_monotonic_increasing
+    assert "sample of 100 of the 1000 feasible designs (seed 0)" in note and "front's 3" in note
+    kept, note = interactive.drawn_points(feasible.head(50), feasible.head(3))
+    assert len(kept) == 50 and note == "all 50 feasible designs"
+
+
+def test_an_older_results_folder_builds_and_says_what_it_is(study, tmp_path):
+    """A format-1 folder (no ``format`` in run.json) without the second planetary's teeth: the
+    page is built from it and its notes say how it was read (a table lacking a required
+    column is rebuilt from the study's journal or refused by ``read_results``, naming it)."""
+    import shutil
+
+    import pyarrow.parquet as pq
+
+    root, ctx, _ = study
+    old = tmp_path / "old"
+    shutil.copytree(root / "res", old)
+    meta = json.loads((old / "run.json").read_text())
+    del meta["format"]
+    (old / "run.json").write_text(json.dumps(meta))
+    teeth_2 = ["sun_teeth_2", "planet_teeth_2", "ring_teeth_2"]
+    pq.write_table(pq.read_table(old / "trials.parquet").drop(teeth_2), old / "trials.parquet")
+    (old / "trials.csv").unlink()
+    payload = interactive.build_payload(old)
+    assert payload["feasible_count"] == int(ctx.trials["feasible"].sum())
+    assert any("results format 1" in n for n in payload["notes"])
