@@ -150,11 +150,12 @@ def _value(row, col):
     return None if v is None or (isinstance(v, float) and not math.isfinite(v)) else v
 
 
-def row_design(ctx: StudyContext, row, name: str) -> Design:
+def row_design(ctx: StudyContext, row, name: str, control: str | None = None) -> Design:
     """A design table's row as the :class:`Design` ``pstopt simulate --design`` reads: the
-    study's vehicle, engine and control."""
+    study's vehicle, engine and control (``control``: another engine-speed control)."""
     ratio = lambda c: None if _value(row, c) is None else float(row[c])  # noqa: E731
-    control = None if ctx.spec.control == "paper" else ctx.spec.control
+    control = control or ctx.spec.control
+    control = None if control == "paper" else control
     return Design(name=name, architecture=str(row["architecture"]), unit1=str(row["unit1"]),
                   unit2=str(row["unit2"]),
                   gearbox_ratios=(float(row["gear_ratio_1"]), float(row["gear_ratio_2"])),
@@ -335,11 +336,29 @@ def teeth_text(row) -> dict:
     return out
 
 
+#: Nearest buildable tooth sets offered per arrangement (*assumed*: a short list to pick from).
+TOOTH_CHOICES = 4
+
+
+def tooth_choices(ctx: StudyContext, planetary_ratio) -> list[dict]:
+    """The buildable tooth sets nearest a planetary ratio i_o (Eq. 6) in either arrangement
+    (:func:`pstopt.sizing.planetary.check_planetary_ratio`), each with the i_o it gives."""
+    from pstopt.sizing.planetary import check_planetary_ratio
+
+    if planetary_ratio is None or not math.isfinite(float(planetary_ratio)):
+        return []
+    check = check_planetary_ratio(float(planetary_ratio), ctx.catalog.planetary_rules,
+                                  count=TOOTH_CHOICES)
+    return [{"arrangement": a.name, "sun_teeth": t.sun, "planet_teeth": t.planet,
+             "ring_teeth": t.ring, "planetary_ratio": t.planetary_ratio}
+            for a in check.arrangements for t in a.nearest]
+
+
 def design_detail(ctx: StudyContext, row, name: str, traces: bool = True) -> dict:
     """What the detail panel shows of one design: units, ratios, teeth, binding norms, every
     norm's margin, the intervals of the free variables, the score on each cycle with its
     losses, traces and the tractive-force diagram."""
-    design = row_design(ctx, row, name)
+    design = row_design(ctx, row, name, _value(row, "control"))
     scored = score_cycles(ctx, design, traces)
     ratios = {c: _value(row, c) for c in POINT_RATIOS}
     units = ctx.space.unit_data
@@ -354,7 +373,8 @@ def design_detail(ctx: StudyContext, row, name: str, traces: bool = True) -> dic
             "ratios": {k: (float(v) if v is not None else None) for k, v in ratios.items()},
             "topology": str(_value(row, "topology") or ""), "teeth": teeth_text(row),
             "binds": str(_value(row, "binds") or ""), "norms": norm_margins(ctx, row),
-            "intervals": ratio_intervals(ctx, row), "control": ctx.spec.control, **scored,
+            "intervals": ratio_intervals(ctx, row), "control": design.control or "paper",
+            "tooth_choices": tooth_choices(ctx, ratios.get("planetary_ratio")), **scored,
             "tractive": tractive_diagram(ctx, row, scored["traces"])}
 
 
@@ -488,7 +508,9 @@ def write_interactive(results_dir, out_path=None, *, ctx: StudyContext | None = 
 # --- the what-if panel ---------------------------------------------------------------------------
 
 CHANGE_KEYS = ("architecture", "unit1", "unit2", *POINT_RATIOS, "topology", "sun_teeth",
-               "planet_teeth", "ring_teeth")
+               "planet_teeth", "ring_teeth", "control")
+#: Engine-speed controls the what-if panel offers (``pstopt simulate --control``).
+CONTROLS = ("paper", "best-speed", "dp")
 
 
 def whatif(ctx: StudyContext, change: dict) -> dict:
@@ -508,6 +530,9 @@ def whatif(ctx: StudyContext, change: dict) -> dict:
     if row["architecture"] not in {a for a in ctx.trials["architecture"].unique()}:
         raise InputError(Problem("what-if", None, "architecture", "not an architecture of "
                                  "the study", row["architecture"]))
+    if row["control"] is not None and row["control"] not in CONTROLS:
+        raise InputError(Problem("what-if", None, "control", "one of " + ", ".join(CONTROLS),
+                                 row["control"]))
     for key in POINT_RATIOS:
         row[key] = np.nan if row[key] is None else float(row[key])
     detail = design_detail(ctx, pd.Series(row), str(change.get("name") or "what-if"))
@@ -553,7 +578,7 @@ def save_design(ctx: StudyContext, change: dict, path) -> Path:
     row = {k: change.get(k) for k in CHANGE_KEYS}
     for key in POINT_RATIOS:
         row[key] = np.nan if row[key] is None else float(row[key])
-    design = row_design(ctx, pd.Series(row), path.stem)
+    design = row_design(ctx, pd.Series(row), path.stem, row.get("control"))
     design = Design(**{**design.__dict__, "description": f"what-if from study {ctx.spec.name}",
                        "vehicle": str(Path(design.vehicle).resolve())
                        if design.vehicle and Path(design.vehicle).suffix else design.vehicle})

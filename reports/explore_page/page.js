@@ -259,6 +259,9 @@ async function score(change) {
 function currentChange() {
   const d = state.selected, ch = changeOf(d);
   ch.unit1 = $("wi-unit1").value; ch.unit2 = $("wi-unit2").value; ch.name = "what-if";
+  ch.control = $("wi-control").value;
+  const t = state.teeth;
+  if (t && ch.planetary_ratio === t.planetary_ratio) Object.assign(ch, {sun_teeth: t.sun_teeth, planet_teeth: t.planet_teeth, ring_teeth: t.ring_teeth});
   for (const e of document.querySelectorAll("input[data-var]")) ch[e.dataset.var] = parseFloat(e.value);
   return ch;
 }
@@ -293,11 +296,22 @@ function buildWhatif(d) {
     h += `<div class="slider-row"><label>${esc(RATIO_LABELS[v] || v)} <input type="range" data-var="${v}" id="wi-${v}" min="${iv.study_low}" max="${iv.study_high}" step="${step}" value="${d.ratios[v]}"> <output id="wi-${v}-value">${fmt(d.ratios[v], 6)}</output></label>`
       + `<div class="interval" data-var="${v}"><span></span></div></div>`;
   }
+  const ctl = (c) => `<option ${c === (d.control || "paper") ? "selected" : ""}>${c}</option>`;
+  h += `<div><label>engine-speed control <select id="wi-control">${["paper", "best-speed", "dp"].map(ctl).join("")}</select></label></div>`;
+  if ((d.tooth_choices || []).length) h += `<div><label>tooth set (z_S/z_P/z_R: i_o) <select id="wi-teeth"><option value="">as the slider</option>`
+    + d.tooth_choices.map((t, k) => `<option value="${k}">${t.sun_teeth}/${t.planet_teeth}/${t.ring_teeth}: ${fmt(t.planetary_ratio, 6)} (${esc(t.arrangement)})</option>`).join("")
+    + "</select></label></div>";
   h += `<p id="whatif-status" class="hint"></p><label>save as <input id="wi-path" size="40" placeholder="path/NAME.toml"></label> <button id="wi-save">save design file</button> <span id="wi-saved"></span><div id="whatif-result"></div>`;
   box.innerHTML = h;
   showIntervals(d);
   for (const e of box.querySelectorAll("input[data-var]")) e.addEventListener("change", () => { $(`${e.id}-value`).textContent = fmt(parseFloat(e.value), 6); rescore(); });
-  for (const e of box.querySelectorAll("select")) e.addEventListener("change", rescore);
+  for (const e of box.querySelectorAll("select:not(#wi-teeth)")) e.addEventListener("change", rescore);
+  if ($("wi-teeth")) $("wi-teeth").addEventListener("change", (e) => {
+    const t = d.tooth_choices[e.target.value], io = $("wi-planetary_ratio");
+    if (!t || !io) return;
+    io.value = t.planetary_ratio; $("wi-planetary_ratio-value").textContent = fmt(t.planetary_ratio, 6);
+    state.teeth = t; rescore();
+  });
   $("wi-save").onclick = async () => {
     const r = await fetch("/api/save", {method: "POST", headers: {"Content-Type": "application/json"}, body: JSON.stringify({design: currentChange(), path: $("wi-path").value})});
     const out = await r.json();
