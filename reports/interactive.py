@@ -179,31 +179,40 @@ def _trace_table(trace: pd.DataFrame) -> dict:
     return {c: _rounded(part[c], 6) for c in TRACE_COLUMNS if c in part}
 
 
-def score_cycles(ctx: StudyContext, design: Design, traces: bool = True) -> dict:
-    """A design on each of the study's cycles through :func:`simulate_designs` (as
-    ``pstopt simulate --cycle``), and the weighted sums over them (the study's objective).
+def score_designs(ctx: StudyContext, designs: list[Design], traces: bool = True) -> list[dict]:
+    """Designs on each of the study's cycles through :func:`simulate_designs` (one call per
+    cycle for all of them, as ``pstopt simulate --cycle``), and the weighted sums over the
+    cycles with the study's weights (the study's objective).
 
-    Returns ``{"cycles": [{"cycle", "weight", <result columns>}], "weighted": {column:
-    value}, "traces": {cycle: {column: list}}}``; energies [kJ], fuel [kg].
+    Returns per design ``{"cycles": [{"cycle", "weight", <result columns>, "reasons"}],
+    "weighted": {column: value}, "traces": {cycle: {column: list}}}``; energies [kJ], fuel
+    [kg].
     """
     from pstopt.simulate.designs import simulate_designs
 
-    cycles, weighted, out_traces = [], {}, {}
+    out = [{"cycles": [], "weighted": {}, "traces": {}} for _ in designs]
+    if not designs:
+        return out
     for name, weight in ctx.spec.cycles:
-        results, tr = simulate_designs([design], ctx.catalog, ctx.spec.locate(name, ".csv"),
+        results, tr = simulate_designs(designs, ctx.catalog, ctx.spec.locate(name, ".csv"),
                                        traces=traces)
-        row = results.iloc[0]
-        values = {c: float(row[c]) for c in results.columns
-                  if isinstance(row[c], (float, int, np.floating, np.integer))
-                  and not isinstance(row[c], bool)}
-        cycles.append({"cycle": name, "weight": float(weight), **values,
-                       "reasons": list(row["reasons"]) if "reasons" in row else []})
-        for c, v in values.items():
-            if c.endswith("_kj") or c in ("fuel_kg", "fuel_l"):
-                weighted[c] = weighted.get(c, 0.0) + float(weight) * v
-        if traces and design.name in tr:
-            out_traces[name] = _trace_table(tr[design.name])
-    return {"cycles": cycles, "weighted": weighted, "traces": out_traces}
+        numbers = [c for c in results.columns if results[c].dtype.kind in "fiu"]
+        for k, (design, (_, row)) in enumerate(zip(designs, results.iterrows())):
+            values = {c: float(row[c]) for c in numbers}
+            out[k]["cycles"].append({"cycle": name, "weight": float(weight), **values,
+                                     "reasons": list(row.get("reasons", []))})
+            weighted = out[k]["weighted"]
+            for c, v in values.items():
+                if c.endswith("_kj") or c in ("fuel_kg", "fuel_l"):
+                    weighted[c] = weighted.get(c, 0.0) + float(weight) * v
+            if traces and design.name in tr:
+                out[k]["traces"][name] = _trace_table(tr[design.name])
+    return out
+
+
+def score_cycles(ctx: StudyContext, design: Design, traces: bool = True) -> dict:
+    """One design's :func:`score_designs`."""
+    return score_designs(ctx, [design], traces)[0]
 
 
 def _sizing_inputs(ctx: StudyContext, row):
@@ -354,12 +363,14 @@ def tooth_choices(ctx: StudyContext, planetary_ratio) -> list[dict]:
             for a in check.arrangements for t in a.nearest]
 
 
-def design_detail(ctx: StudyContext, row, name: str, traces: bool = True) -> dict:
+def design_detail(ctx: StudyContext, row, name: str, traces: bool = True,
+                  scored: dict | None = None) -> dict:
     """What the detail panel shows of one design: units, ratios, teeth, binding norms, every
     norm's margin, the intervals of the free variables, the score on each cycle with its
-    losses, traces and the tractive-force diagram."""
+    losses (``scored``: :func:`score_designs` of it, when already run), traces and the
+    tractive-force diagram."""
     design = row_design(ctx, row, name, _value(row, "control"))
-    scored = score_cycles(ctx, design, traces)
+    scored = scored or score_cycles(ctx, design, traces)
     ratios = {c: _value(row, c) for c in POINT_RATIOS}
     units = ctx.space.unit_data
     return {"name": name, "architecture": design.architecture,
@@ -443,8 +454,11 @@ def build_payload(results_dir=None, *, ctx: StudyContext | None = None) -> dict:
     front = with_unit_columns(ctx, ctx.pareto)
     knee = knee_index(front[cols].to_numpy(float)) if len(cols) > 1 else (
         int(np.argmin(front[cols[0]].to_numpy(float))) if len(front) else None)
-    details = [design_detail(ctx, r, f"front-{k + 1}")
-               for k, (_, r) in enumerate(front.head(DETAILED_FRONT).iterrows())]
+    detailed = list(front.head(DETAILED_FRONT).iterrows())
+    names = [f"front-{k + 1}" for k in range(len(detailed))]
+    scored = score_designs(ctx, [row_design(ctx, r, n) for n, (_, r) in zip(names, detailed)])
+    details = [design_detail(ctx, r, n, scored=sc)
+               for n, (_, r), sc in zip(names, detailed, scored)]
     missing = [c for c in ("family", "sun_teeth", "binds") if c not in ctx.trials]
     notes = list(ctx.meta.get("rebuilt", [])) + ([ctx.meta["format_note"]]
                                                  if "format_note" in ctx.meta else [])

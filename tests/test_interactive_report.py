@@ -243,6 +243,7 @@ def test_explore_what_if_scores_as_simulate_and_the_study(browser, study, explor
     page.wait_for_function("document.getElementById('wi-saved').textContent.startsWith('wrote')",
                            timeout=30_000)
     if SCREENSHOTS:
+        page.locator("#panels").scroll_into_view_if_needed()
         page.screenshot(path=str(Path(SCREENSHOTS) / "explore-whatif.png"), full_page=False)
     assert f"gearbox_ratios = [20.0, {moved!r}]" in target.read_text()
     assert set(per_cycle) == {c for c, _ in ctx.spec.cycles}

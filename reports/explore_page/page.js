@@ -293,7 +293,7 @@ function buildWhatif(d) {
     + `<label>Unit 2 <select id="wi-unit2">${opts(d.unit2)}</select></label>`;
   for (const [v, iv] of Object.entries(d.intervals || {})) {
     const step = iv.step || "any";   // "any": the design's own value, not snapped
-    h += `<div class="slider-row"><label>${esc(RATIO_LABELS[v] || v)} <input type="range" data-var="${v}" id="wi-${v}" min="${iv.study_low}" max="${iv.study_high}" step="${step}" value="${d.ratios[v]}"> <output id="wi-${v}-value">${fmt(d.ratios[v], 6)}</output></label>`
+    h += `<div class="slider-row"><label>${esc(RATIO_LABELS[v] || v)} <output id="wi-${v}-value">${fmt(d.ratios[v], 6)}</output> (study bounds ${fmt(iv.study_low)} to ${fmt(iv.study_high)}; green: every norm holds)<input type="range" data-var="${v}" id="wi-${v}" min="${iv.study_low}" max="${iv.study_high}" step="${step}" value="${d.ratios[v]}"></label>`
       + `<div class="interval" data-var="${v}"><span></span></div></div>`;
   }
   const ctl = (c) => `<option ${c === (d.control || "paper") ? "selected" : ""}>${c}</option>`;
