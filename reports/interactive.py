@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -593,9 +593,10 @@ def save_design(ctx: StudyContext, change: dict, path) -> Path:
     for key in POINT_RATIOS:
         row[key] = np.nan if row[key] is None else float(row[key])
     design = row_design(ctx, pd.Series(row), path.stem, row.get("control"))
-    design = Design(**{**design.__dict__, "description": f"what-if from study {ctx.spec.name}",
-                       "vehicle": str(Path(design.vehicle).resolve())
-                       if design.vehicle and Path(design.vehicle).suffix else design.vehicle})
+    vehicle = design.vehicle      # a vehicle file (not a catalogue name): its absolute path
+    design = replace(design, description=f"what-if from study {ctx.spec.name}",
+                     vehicle=str(Path(vehicle).resolve()) if vehicle and Path(vehicle).suffix
+                     else vehicle)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(design_toml(design, {k: row.get(k) for k in ("sun_teeth", "planet_teeth",
                                                                  "ring_teeth")}),
