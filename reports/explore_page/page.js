@@ -260,6 +260,11 @@ function currentChange() {
   const d = state.selected, ch = changeOf(d);
   ch.unit1 = $("wi-unit1").value; ch.unit2 = $("wi-unit2").value; ch.name = "what-if";
   ch.control = $("wi-control").value;
+  const own = (d.teeth || {}).planetary;   // the design's own tooth set while i_o is its own
+  if (own && ch.planetary_ratio === d.ratios.planetary_ratio) {
+    const [zs, zp, zr] = own.split("/").map(Number);
+    Object.assign(ch, {topology: d.topology, sun_teeth: zs, planet_teeth: zp, ring_teeth: zr});
+  }
   const t = state.teeth;
   if (t && ch.planetary_ratio === t.planetary_ratio) Object.assign(ch, {sun_teeth: t.sun_teeth, planet_teeth: t.planet_teeth, ring_teeth: t.ring_teeth});
   for (const e of document.querySelectorAll("input[data-var]")) ch[e.dataset.var] = parseFloat(e.value);
