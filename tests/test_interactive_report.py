@@ -310,3 +310,27 @@ def test_an_older_results_folder_builds_and_says_what_it_is(study, tmp_path):
     payload = interactive.build_payload(old)
     assert payload["feasible_count"] == int(ctx.trials["feasible"].sum())
     assert any("results format 1" in n for n in payload["notes"])
+
+
+def test_the_tractive_diagram_meets_the_table_2_load_where_the_torque_norm_binds(study):
+    """A front design held by a Table 2 torque norm in low gear (its binding rule): its low-gear
+    tractive force at crawling speed is the low gear's Table 2 load M_III / r (scenario II or
+    III, the larger, Eq. 1), to the decoder's binding tolerance; at speed the force is the
+    engine's power hyperbola, F v = P_rated eta_gearbox eta_axle."""
+    from pstopt.sizing.decode import BIND_RTOL
+
+    root, ctx, _ = study
+    held = ctx.pareto[ctx.pareto["binds"].str.contains("torque norm", na=False)]
+    assert len(held)
+    row = held.iloc[0]
+    margins = {n["norm"]: n["margin"] for n in interactive.norm_margins(ctx, row)}
+    low = min(m for k, m in margins.items() if k.endswith("torque (Table 2), gear 1"))
+    diagram = interactive.tractive_diagram(ctx, row, {})
+    scenarios = {s["name"]: s["force_kn"] for s in diagram["scenarios"]}
+    force = diagram["gears"][0]["force_kn"][0]
+    assert abs(low) < BIND_RTOL and force == pytest.approx(
+        max(scenarios["II"], scenarios["III"]) / (1 - low), rel=1e-4)
+    v = ctx.space.vehicle
+    power_kw = v.rated_power_kw * v.efficiency.gearbox * v.efficiency.axle
+    top = diagram["gears"][-1]
+    assert top["force_kn"][-1] * top["speed_kmh"][-1] / 3.6 == pytest.approx(power_kw, rel=1e-4)
