@@ -4,7 +4,9 @@
 
 RESULTS is a folder written by ``pstopt study run`` (or ``grid``); its trials are read from
 ``trials.parquet``, or ``trials.csv`` when there is no Parquet file. Writes a self-contained
-``index.html`` (figures embedded) and ``report.md`` with its PNG figures into DIR (default
+``index.html`` (figures embedded), ``explore.html`` (the interactive report, Plotly
+inlined: open it offline; ``pstopt explore RESULTS`` serves it with a what-if panel) and
+``report.md`` with its PNG figures into DIR (default
 ``RESULTS/report/``). With ``--grid`` (a grid results folder of the same study) the report
 compares the search with the exhaustive grid.
 """
@@ -25,9 +27,14 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
+    from pathlib import Path
+
+    from pstopt.reports.interactive import write_interactive
     from pstopt.reports.report import build_report
 
     numbers = build_report(args.results, args.out, grid_dir=args.grid)
+    numbers["explore"] = write_interactive(args.results,
+                                           Path(numbers["html"]).with_name("explore.html"))
     if "best_pst_saving" in numbers:
         reference = numbers.get("best_pst_saving_reference", "paper-pst")
         print(f"best feasible PST: {numbers['best_pst_energy_kj']:.1f} kJ, "
@@ -49,5 +56,6 @@ def run(args) -> int:
               "(paper: constant speed; best-speed: the free-speed bound; dp: with inertia):")
         print(wide.to_string(index=False, float_format=lambda v: f"{v:.4g}", na_rep="-"))
     print(f"wrote {numbers['markdown']}")
+    print(f"interactive report: {numbers['explore']}")
     print(f"report: {numbers['html']}")
     return 0
