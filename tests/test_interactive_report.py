@@ -181,7 +181,7 @@ def test_the_page_marks_the_knee_of_a_front_built_for_the_test(report_page):
              "knee": interactive.knee_index(front[["engine_energy_kj", "cost"]].to_numpy()),
              "knee_rule": interactive.KNEE_RULE}
     old = page.evaluate("pstopt.payload.front")
-    page.evaluate(f"(f) => {{ pstopt.payload.front = f; return pstopt.redraw(); }}", built)
+    page.evaluate("(f) => { pstopt.payload.front = f; return pstopt.redraw(); }", built)
     knee = page.evaluate("document.getElementById('front').data.find(t => t.meta && "
                          "t.meta.kind === 'knee')")
     assert (knee["x"], knee["y"]) == ([2.0], [4400.0])
