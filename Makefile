@@ -25,7 +25,7 @@ demo: $(STAMP)
 	$(BIN)/pstopt study run paper-wheel-loader --out results/paper-wheel-loader
 	$(BIN)/pstopt report results/paper-wheel-loader
 
-# The second demo: every shipped architecture (catalog/architectures) in one study on the paper's
+# The second demo: every shipped architecture (catalog/data/architectures) in one study on the paper's
 # cycle and the short loading cycle, and its report (about 45 s on 2 cores from scratch).
 demo-architectures: $(STAMP)
 	mkdir -p results

@@ -1,8 +1,9 @@
 """The catalogue: hydraulic units, engines, loss models, vehicles, cycles (and their segments
 files), reference designs, dynamic-model parameter sets and planetary rules.
 
-Data files live beside this module (CSV and TOML); a user's own catalogue is a folder with the
-same layout. Everything is validated on load (:mod:`pstopt.catalog.validate`, the rules in
+The shipped data files (CSV and TOML) live in ``catalog/data/`` (:data:`DEFAULT_CATALOG_DIR`),
+apart from the loader's modules; a user's own catalogue is a folder with the same layout, or a
+workspace's overlay that adds to or replaces shipped items by name (:mod:`pstopt.catalog.workspace`). Everything is validated on load (:mod:`pstopt.catalog.validate`, the rules in
 :mod:`pstopt.catalog.schemas`); bad input raises :class:`pstopt.errors.InputError` listing every
 problem by file, line and column. ``pstopt catalog check DIR`` reports them. Items are asked
 for by name or by path (:func:`pstopt.catalog.loader.resolve`).

@@ -22,7 +22,8 @@ from pstopt.domain import (Architecture, Design, DrivelineInertias, DynamicParam
 from pstopt.errors import InputError, Problem
 from pstopt.units import BAR_TO_PA, KMH_TO_MPS, KW_TO_W, L_TO_M3, RPM_TO_RADPS
 
-DEFAULT_CATALOG_DIR = Path(__file__).resolve().parent
+#: The shipped catalogue's data files (CSV and TOML), apart from the loader's modules.
+DEFAULT_CATALOG_DIR = Path(__file__).resolve().parent / "data"
 
 
 def _kind(kind: str) -> str:
@@ -132,7 +133,7 @@ def _segments(data: dict) -> pd.DataFrame:
 
 
 def _dynamic(data: dict) -> DynamicParams:
-    """From the validated keys of a parameter file (``catalog/dynamic/*.toml``, units as
+    """From the validated keys of a parameter file (``catalog/data/dynamic/*.toml``, units as
     in its key names: l, bar, km/h), converted to SI. (Its inertias are hardware: the vehicle
     file's, :class:`~pstopt.domain.DrivelineInertias`.)"""
     e, c, s = data["engine_controller"], data["circuit"], data["speed_controller"]

@@ -653,7 +653,7 @@ CONTROL = TomlSpec(
     rules=(below("fine_speed_step_rpm", "speed_step_rpm"),),
 )
 
-# --- dynamic-model parameter sets (catalog/dynamic/*.toml) ----------------------------------
+# --- dynamic-model parameter sets (catalog/data/dynamic/*.toml) ----------------------------------
 
 def _table(description: str, keys: dict[str, Key]) -> Key:
     return Key("table", description, keys=keys)
@@ -748,7 +748,7 @@ DYNAMIC = TomlSpec(
 )
 
 
-# --- drive-cycle segments (catalog/cycles/*.segments.toml) ---------------------------------
+# --- drive-cycle segments (catalog/data/cycles/*.segments.toml) ---------------------------------
 
 def starts_at_zero(points) -> str | None:
     return None if points and points[0][0] == 0 else "the first point's time must be 0"
@@ -806,7 +806,7 @@ SEGMENTS = TomlSpec(
 )
 
 
-# --- architectures (catalog/architectures/*.toml) ------------------------------------------
+# --- architectures (catalog/data/architectures/*.toml) ------------------------------------------
 
 FAMILIES = ("hst", "output-coupled", "input-coupled", "multi-mode", "compound", "torque-converter")
 #: The family without hydraulic units (a converter design's keys: TC_DESIGN).

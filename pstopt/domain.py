@@ -145,7 +145,7 @@ class Layout:
 
 @dataclass(frozen=True)
 class Architecture:
-    """A transmission architecture (``catalog/architectures/NAME.toml``).
+    """A transmission architecture (``catalog/data/architectures/NAME.toml``).
 
     ``layouts`` holds one layout per gearbox range (multi-mode: a clutch per range selects the
     layout; otherwise the same layout in every range, ``modes`` empty). ``family`` is one of
@@ -302,7 +302,7 @@ class LossModelSpec:
 class DynamicParams:
     """Parameters of the dynamic model (paper Section 4) that the paper leaves out, SI units.
 
-    Read from a catalogue parameter set (``Catalog.dynamic``, ``catalog/dynamic/default.toml``).
+    Read from a catalogue parameter set (``Catalog.dynamic``, ``catalog/data/dynamic/default.toml``).
     Hardware is not among them (the quasi-static model reads the same): the inertias are the
     batch's units' and the vehicle's :class:`DrivelineInertias`, the engine's its own.
     """

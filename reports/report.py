@@ -461,7 +461,7 @@ def sources(space) -> list[str]:
     for name, weight, _ in space.scenarios:      # a bundled cycle's source: its segments file
         text = cat.items.get("segments", {}).get(name, {}).get("source", "")
         items.append(f"cycle {name} (weight {weight:g}): {text or 'see the cycle file'}")
-    items.append(f"planetary rules: {cat.planetary_rules.get('source', 'catalog/planetary.toml')}")
+    items.append(f"planetary rules: {cat.planetary_rules.get('source', 'catalog/data/planetary.toml')}")
     items.append("simulation: quasi-static backward model: wheel demand "
                  "of Eq. (24) carried back through gears (mesh efficiencies of Table 1), "
                  "planetary (Eqs. 6, 22-23) and the closed circuit with the loss model above; "
@@ -722,7 +722,7 @@ def architectures_section(data: ReportData) -> Section | None:
         rows.append(row)
     s = Section("Architectures: which layout")
     s.para(f"{trials['family'].nunique()} families, {trials['architecture'].nunique()} "
-           "architectures (catalog/architectures/*.toml) searched in one study. The best feasible "
+           "architectures (catalog/data/architectures/*.toml) searched in one study. The best feasible "
            "design of each family (first objective), its difference against "
            f"{data.reference or 'a baseline (none named)'} scored the same way, and the rules "
            "holding its family's front:")

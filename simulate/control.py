@@ -6,7 +6,7 @@ Three strategies (``control``), each scored by the quasi-static engine
 * ``paper`` -- the paper's: the design's constant engine speed, Section 4.4's sequential
   displacement control (:func:`~pstopt.simulate.quasistatic.simulate_batch`).
 * ``best-speed`` -- at every interval k, among the candidate speeds Omega (low idle to rated,
-  every ``speed_step_rpm`` of ``catalog/control.toml``, plus the design's own speed), the one
+  every ``speed_step_rpm`` of ``catalog/data/control.toml``, plus the design's own speed), the one
   with the least fuel rate m_f(w, T_E(w)) at which no limit is broken: dp <= max_dp, unit
   speeds <= their maxima (a PST's planetary speeds through Unit 1's, Eq. 23), engine torque <=
   its full-load curve T_E,100%(w) (Eq. 13), a displacement setting that follows the demand. The
@@ -93,7 +93,7 @@ RATE_SLACK = 1e-9
 
 @dataclass(frozen=True)
 class ControlSettings:
-    """``catalog/control.toml``: candidate-speed spacing [rpm], the finer spacing it is checked
+    """``catalog/data/control.toml``: candidate-speed spacing [rpm], the finer spacing it is checked
     against [rpm], dp's speed-rate limit [rpm/s], and the torque reserve dp keeps where it can
     (:func:`with_reserve`; best-speed, the bound, keeps none): the fraction of the full-load
     curve kept free [-], taken from the curve at a speed ``reserve_droop`` lower [-], with the

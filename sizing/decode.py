@@ -24,7 +24,7 @@ Norms as intervals (SI inside; i_low = i_I i_axle, i_high = i_II i_axle, Eq. 2):
   the ring reversed. Speed norms use the design's engine speed, torque norms the rated power
   and speed (as the paper).
 
-Architectures are catalogue names (``catalog/architectures``). :func:`decode` runs the paper's
+Architectures are catalogue names (``catalog/data/architectures``). :func:`decode` runs the paper's
 decoders for ``hst`` and ``pst-oc-paper`` (``_decode_hst``, ``_decode_pst``: the paper's
 Eqs. 3-11, as above) and ``_decode_general`` for every other one: the general norms of
 :mod:`pstopt.sizing.general` (each unit within its speed limit at the envelope's corners and

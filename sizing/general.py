@@ -1,7 +1,7 @@
 """Sizing norms for any architecture: every unit's speed and torque over the operating envelope.
 
 The paper sizes its two layouts with Eqs. (3)-(11); with the kinematics of
-:mod:`pstopt.kinematics` the same norms hold for every layout of ``catalog/architectures``:
+:mod:`pstopt.kinematics` the same norms hold for every layout of ``catalog/data/architectures``:
 
 - **Speed norm** (Eqs. 3, 8, 10): a unit turns at ``n_u = s_u (alpha_u n_E + beta_u n_O)``,
   ``s_u`` its link factor (the split ratio, its inverse, or 1) and ``(alpha_u, beta_u)`` its

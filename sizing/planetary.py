@@ -6,7 +6,7 @@ and since z_R = z_S + 2 z_P that is always above 1. Dividing Eq. (6) by i_o show
 the shafts of sun and ring (ring on the S shaft, sun on the R shaft) gives i_o = z_S / z_R, so an
 i_o below 1 needs z_R / z_S = 1 / i_o.
 
-The tooth sets are enumerated at once with numpy under the rules of ``catalog/planetary.toml``:
+The tooth sets are enumerated at once with numpy under the rules of ``catalog/data/planetary.toml``:
 integer teeth of at least ``min_teeth``, coaxial z_R = z_S + 2 z_P <= ``max_ring_teeth``, the
 assembly condition (z_S + z_R) / N integer for N equally spaced planets, planet adjacency
 (z_S + z_P) sin(pi / N) > z_P + ``tip_clearance_teeth`` and the practical range

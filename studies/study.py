@@ -1,12 +1,12 @@
 """Study files: what to optimise, over which design space, how to search, where to store.
 
-A study file is TOML (see ``studies/paper-wheel-loader.toml`` for an annotated example). It is
+A study file is TOML (see ``studies/data/paper-wheel-loader.toml`` for an annotated example). It is
 validated as a whole on load against :data:`STUDY`, a key spec of the catalogue's framework
 (:mod:`pstopt.catalog.schemas`): every problem is a :class:`pstopt.errors.Problem` naming the
 file, the line and the dotted key, collected into one :class:`pstopt.errors.InputError`.
 
     >>> from pstopt.studies.study import load_study
-    >>> spec = load_study("studies/paper-wheel-loader.toml")     # doctest: +SKIP
+    >>> spec = load_study("studies/data/paper-wheel-loader.toml")     # doctest: +SKIP
     >>> spec.architectures, spec.objectives                       # doctest: +SKIP
     (('hst', 'pst-oc-paper'), ('engine_energy', 'cost'))
 
@@ -37,11 +37,11 @@ from pstopt.catalog.validate import (SINGULAR, SUFFIX, check_toml, item_paths, k
                                      read_text, unknown_name)
 from pstopt.errors import InputError, Problem
 
-#: The architectures of a study that names none: the paper's two (catalog/architectures).
+#: The architectures of a study that names none: the paper's two (catalog/data/architectures).
 ARCHITECTURES = ("hst", "pst-oc-paper")
 
 #: The baselines of a study on the paper's vehicle that names none: the paper's HST and PST
-#: and the torque-converter machine of today's loaders (catalog/designs).
+#: and the torque-converter machine of today's loaders (catalog/data/designs).
 PAPER_BASELINES = ("paper-hst", "paper-pst", "paper-tc")
 
 #: Objective name -> (results column, display label with unit). All are minimised.
@@ -243,7 +243,7 @@ STUDY = TomlSpec(
         "vehicle": _text(f"catalogue vehicle or a vehicle TOML file (default: {DEFAULTS['vehicle']})"),
         "engine": _text(f"catalogue engine or an engine TOML file (default: {DEFAULTS['engine']})"),
         "architectures": Key("strings", "architectures: catalogue architecture names "
-                             "(catalog/architectures) or families (" + ", ".join(FAMILIES)
+                             "(catalog/data/architectures) or families (" + ", ".join(FAMILIES)
                              + f"; default: {', '.join(ARCHITECTURES)})", required=False,
                              checks=(non_empty, distinct)),
         "units": Key("strings", "catalogue subset by unit id (default: every unit)",
@@ -413,7 +413,7 @@ def baseline_names(spec: StudySpec, vehicle_name: str, catalog) -> tuple[str, ..
 
 
 #: Folder of the bundled study files.
-STUDIES_DIR = Path(__file__).resolve().parent
+STUDIES_DIR = Path(__file__).resolve().parent / "data"
 
 
 def study_path(name_or_path: str | Path) -> Path:

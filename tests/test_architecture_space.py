@@ -264,7 +264,7 @@ TEETH = {"planetary_ratio": ("sun_teeth", "planet_teeth", "ring_teeth"),
 
 
 def _buildable(sun, planet, ring, rules):
-    """Whether each tooth set meets catalog/planetary.toml's rules, written out here from
+    """Whether each tooth set meets catalog/data/planetary.toml's rules, written out here from
     sizing/planetary.py's text: teeth of at least min_teeth, coaxial z_R = z_S + 2 z_P up to
     max_ring_teeth, z_R / z_S within [min_ratio, max_ratio], and some planet count N with
     (z_S + z_R) / N whole and neighbouring planets clear, (z_S + z_P) sin(pi / N) > z_P +

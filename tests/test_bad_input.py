@@ -42,7 +42,7 @@ SEGMENTS = "cycles/paper-120s.segments.toml"
 DYNAMIC = "dynamic/default.toml"
 ARCH = "architectures/pst-oc-paper.toml"
 MULTI = "architectures/mm-hst-oc.toml"
-STUDY = "study.toml"   # a copy of studies/small-pst.toml beside the catalogue copy
+STUDY = "study.toml"   # a copy of studies/data/small-pst.toml beside the catalogue copy
 
 
 # --- breaking files --------------------------------------------------------------------------

@@ -259,7 +259,7 @@ def load_carry():
 
 def test_the_dp_schedule_carries_the_load_carry_cycle(load_carry):
     """With the reserve taken from the full-load curve 8 % below the planned speed and the work
-    hydraulics' power planned 0.3 s ahead (catalog/control.toml), every design follows its dp
+    hydraulics' power planned 0.3 s ahead (catalog/data/control.toml), every design follows its dp
     schedule over all of load-carry-90m, within 3 % of the schedule's fuel with the engine's
     flywheel counted both ways (measured: paper-hst -0.25 %, paper-pst +0.87 %, good-oc-paper
     -0.99 %)."""

@@ -26,7 +26,7 @@ TABLE = engine_fuel_table(ENGINE)
 MAP_CSV = DEFAULT_CATALOG_DIR / "engines" / "heywood-fc-ci119-scaled-90kw.csv"
 
 # Heywood, Internal Combustion Engine Fundamentals (1988), Fig. 15-21, as tabulated in NREL's
-# ADVISOR (data file FC_CI119; the header of catalog/engines/heywood-fc-ci119-scaled-90kw.csv
+# ADVISOR (data file FC_CI119; the header of catalog/data/engines/heywood-fc-ci119-scaled-90kw.csv
 # says how it is scaled): BSFC [g/kWh].
 SOURCE_RPM = [1000, 1500, 2000, 2500, 3000, 3500]
 SOURCE_NM = [120, 140, 180, 220, 260, 300, 340, 380, 420]

@@ -57,7 +57,7 @@ def random_designs(n, seed=1):
 
 def test_wilson_model_matches_published_efficiencies():
     """Wilson form with the coefficients of Pourmovahed, Beachley & Fronczak, ASME J. Dyn. Syst.
-    Meas. Control 114 (1992) (catalog/loss_models/pourmovahed-1992.toml and its source), scaled
+    Meas. Control 114 (1992) (catalog/data/loss_models/pourmovahed-1992.toml and its source), scaled
     to a 100 cc pump at 2200 rpm, 300 bar, full stroke: volumetric 0.96, mechanical 0.92, and the
     total-efficiency bands below, as recorded when the model was chosen."""
     lm = CAT.loss_model("pourmovahed-1992")

@@ -1,4 +1,4 @@
-"""Planetary realisability of i_o (Willis form, Eq. 6) under the rules of catalog/planetary.toml."""
+"""Planetary realisability of i_o (Willis form, Eq. 6) under the rules of catalog/data/planetary.toml."""
 
 import numpy as np
 import pytest

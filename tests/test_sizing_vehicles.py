@@ -1,6 +1,6 @@
 """Sizing over a suite of vehicles (5-25 t, 50-200 kW): every proposal lies in its interval.
 
-The vehicles are the paper's 10 t loader file (catalog/vehicles/paper-10t.toml) with mass,
+The vehicles are the paper's 10 t loader file (catalog/data/vehicles/paper-10t.toml) with mass,
 payload, engine, tyre, top speed and pull changed, written as TOML and read by path, so that
 they pass the vehicle file's validation as a user's would.
 """

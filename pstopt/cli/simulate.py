@@ -25,12 +25,12 @@ def register(sub) -> None:
                    help="engine-speed control for every design (quasi-static default: each design's "
                         "own 'control', else paper): paper = constant engine_speed_rpm (Section 4.4); "
                         "best-speed = least-fuel speed per interval; dp = dynamic programming with "
-                        "the engine's inertia and a speed-rate limit (catalog/control.toml). With "
+                        "the engine's inertia and a speed-rate limit (catalog/data/control.toml). With "
                         "--model dynamic: the dynamic model takes that control's quasi-static "
                         "engine-speed schedule as its engine set speed and reports the quasi-static "
                         "fuel beside its own (fuel_kg_quasistatic, fuel_vs_quasistatic)")
     p.add_argument("--params", metavar="NAME|PATH",
-                   help="dynamic model: parameter set (catalog/dynamic/NAME.toml or a file; default 'default')")
+                   help="dynamic model: parameter set (catalog/data/dynamic/NAME.toml or a file; default 'default')")
     # A string, checked in the handler: a bad step is bad input (one line, exit 1), not a usage error.
     p.add_argument("--dt", metavar="S", help="dynamic model: time step [s] (default: the parameter set's)")
     p.add_argument("--json", action="store_true", help="print the results as JSON")

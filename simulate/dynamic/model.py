@@ -21,7 +21,7 @@ the two swash plates, the throttle and the controller states. Everything else is
   orifice between the charge circuit at p_c and the low line (the check valve feeding it and the
   loop flushing taking excess back), plus the check valve of the high line should it fall
   below p_c.
-* Gears, Eqs. (6), (20)-(23), one description for every architecture (``catalog/architectures``):
+* Gears, Eqs. (6), (20)-(23), one description for every architecture (``catalog/data/architectures``):
   two mechanical degrees of freedom, the engine speed omega_E and the output (gearbox input)
   speed omega_O; every unit and every planetary member carrying a unit turns at
   n = a omega_E + b omega_O (:mod:`pstopt.kinematics`, per gear: a multi-mode layout changes

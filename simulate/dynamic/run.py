@@ -79,7 +79,7 @@ def run_dynamic(batch: DesignBatch, scenario: DynamicScenario, params: DynamicPa
         gives the shafts', planetary members' and wheels' inertias (its file's ``[inertias]``),
         the same the quasi-static model counts.
     params : DynamicParams, optional
-        The model's parameter set (default: ``catalog/dynamic/default.toml``); no hardware.
+        The model's parameter set (default: ``catalog/data/dynamic/default.toml``); no hardware.
     dt : float, optional
         Fixed time step; default the parameter set's ``time_step_s``. Must divide the cycle's
         sample intervals. [s]
