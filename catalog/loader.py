@@ -9,21 +9,25 @@ references (unit ids, engine and vehicle names, ...) resolved against the catalo
 from __future__ import annotations
 
 import difflib
+import logging
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import pandas as pd
 
 from pstopt.catalog.schemas import TC_ARCHITECTURE, layout_of
-from pstopt.catalog.validate import (FOLDER, ITEM_KINDS, SINGULAR, SUFFIX, design_ratio_problems,
-                                     item_paths, read_catalog, read_item)
+from pstopt.catalog.validate import (ITEM_KINDS, SINGULAR, SUFFIX, catalog_paths,
+                                     design_ratio_problems, read_catalog, read_item)
+from pstopt.catalog.workspace import SHIPPED_CATALOG_DIR, catalog_folders
 from pstopt.domain import (Architecture, Design, DrivelineInertias, DynamicParams, Engine, FuelMap,
                            LossModelSpec, Scenarios, SizingEfficiencies, TorqueConverter, Vehicle)
 from pstopt.errors import InputError, Problem
 from pstopt.units import BAR_TO_PA, KMH_TO_MPS, KW_TO_W, L_TO_M3, RPM_TO_RADPS
 
 #: The shipped catalogue's data files (CSV and TOML), apart from the loader's modules.
-DEFAULT_CATALOG_DIR = Path(__file__).resolve().parent / "data"
+DEFAULT_CATALOG_DIR = SHIPPED_CATALOG_DIR
+#: Where the loader says what a workspace's overlay replaced (INFO; the command line prints it).
+log = logging.getLogger("pstopt.catalog")
 
 
 def _kind(kind: str) -> str:
@@ -184,7 +188,9 @@ class Catalog:
     """A loaded catalogue folder. ``units`` is indexed by unit id, columns as in ``units.csv``.
 
     ``items`` holds the validated data of every bundled item by kind and name (filled by
-    :func:`load_catalog`); items not in it are read and validated on request.
+    :func:`load_catalog`); items not in it are read and validated on request. ``overlay`` is
+    a workspace's catalogue folder over ``root`` (None: ``root`` alone); ``origins`` gives each
+    item's file by kind and name (a unit's as ``(file, line)``).
     """
 
     root: Path
@@ -193,6 +199,25 @@ class Catalog:
     #: Engine-speed control settings (``control.toml``; {}: the embedded catalogue's).
     control_settings: dict = field(default_factory=dict)
     items: dict[str, dict[str, object]] = field(default_factory=dict, repr=False)
+    overlay: Path | None = None
+    origins: dict[str, dict[str, object]] = field(default_factory=dict, repr=False)
+    #: What the overlay replaced, one line each.
+    notices: list[str] = field(default_factory=list, repr=False)
+
+    def paths(self, kind: str) -> dict[str, Path]:
+        """The item files of a kind by name: the folder's, with the overlay's added or
+        replacing them by name."""
+        return catalog_paths(self.root, self.overlay)[0][_kind(kind)]
+
+    def origin(self, kind: str, name: str) -> tuple[str, str]:
+        """Where an item comes from: (``shipped`` or ``user``, its file; a unit's
+        ``file:line``)."""
+        found = self.origins.get(_kind(kind), {}).get(name)
+        if found is None:
+            found = self.paths(kind).get(name)
+        path, line = found if isinstance(found, tuple) else (found, None)
+        shipped = Path(path).resolve().is_relative_to(DEFAULT_CATALOG_DIR)
+        return ("shipped" if shipped else "user"), f"{path}" + (f":{line}" if line else "")
 
     # --- named resources -------------------------------------------------------------------
     def names(self, kind: str) -> list[str]:
@@ -203,7 +228,7 @@ class Catalog:
             return list(self.units.index)
         if kind not in SUFFIX:
             raise ValueError(f"unknown kind {kind!r}; kinds: units, {', '.join(ITEM_KINDS)}")
-        return sorted(item_paths(self.root, kind))
+        return sorted(self.paths(kind))
 
     def references(self) -> dict[str, set[str]]:
         """The names other files may refer to, by kind."""
@@ -213,10 +238,10 @@ class Catalog:
     def _item(self, kind: str, name_or_path: str | Path):
         data = self.items.get(kind, {}).get(name_or_path) if isinstance(name_or_path, str) else None
         if data is None:
-            known = item_paths(self.root, kind)
+            known = self.paths(kind)
             path = resolve(name_or_path, known, SINGULAR[kind], SUFFIX[kind])
             stem = path.name[:-len(SUFFIX[kind])] if path.name.endswith(SUFFIX[kind]) else path.stem
-            bundled = path.parent.resolve() == (self.root / FOLDER[kind]).resolve()
+            bundled = known.get(stem) is not None and known[stem].resolve() == path.resolve()
             data, problems = read_item(kind, path, self.references(), stem if bundled else None)
             if kind == "designs" and data is not None:
                 problems += design_ratio_problems(str(path), path.read_text(), data,
@@ -231,7 +256,7 @@ class Catalog:
         """The validated data of every bundled architecture, by name."""
         if "architectures" not in self.items:
             self.items["architectures"] = {}
-            for name, path in item_paths(self.root, "architectures").items():
+            for name, path in self.paths("architectures").items():
                 data, problems = read_item("architectures", path, self.references(), name)
                 if problems:
                     raise InputError(problems)
@@ -245,7 +270,7 @@ class Catalog:
         data = self.items.get("architectures", {}).get(name_or_path) \
             if isinstance(name_or_path, str) else None
         if data is None:
-            known = item_paths(self.root, "architectures")
+            known = self.paths("architectures")
             path = resolve(name_or_path, known, "architecture", ".toml")
             data, problems = read_item("architectures", path, self.references())
             if problems:
@@ -294,18 +319,23 @@ class Catalog:
 
 
 def load_catalog(root: str | Path | None = None) -> Catalog:
-    """Load and validate a catalogue folder; the embedded default when ``root`` is None.
+    """Load and validate a catalogue folder; the embedded default when ``root`` is None; a
+    workspace (a folder with ``pstopt.toml``, :mod:`pstopt.catalog.workspace`) as its
+    catalogue overlay over the embedded one.
 
-    Raises :class:`InputError` with every problem found in the folder.
+    Raises :class:`InputError` with every problem found in the folder (and the overlay).
     """
-    contents = read_catalog(DEFAULT_CATALOG_DIR if root is None else Path(root))
+    folder, overlay = catalog_folders(root)
+    contents = read_catalog(folder, overlay)
     if contents.problems:
         raise InputError(contents.problems)
     for kind, items in contents.items.items():
         for name, data in items.items():
             if kind != "cycles":
                 data.setdefault("name", name)
+    for notice in contents.notices:
+        log.info(notice)
     units = contents.units.set_index("id", drop=False)
     return Catalog(root=contents.root, units=units, planetary_rules=contents.planetary,
-                   control_settings=contents.control,
-                   items=contents.items)
+                   control_settings=contents.control, items=contents.items,
+                   overlay=contents.overlay, origins=contents.origins, notices=contents.notices)

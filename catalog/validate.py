@@ -664,7 +664,9 @@ def item_paths(root: Path, kind: str) -> dict[str, Path]:
 
 @dataclass
 class CatalogContents:
-    """Everything read from a catalogue folder; items with problems are left out of ``items``."""
+    """Everything read from a catalogue folder (and its overlay); items with problems are left
+    out of ``items``. ``origins`` gives each item's file by kind and name (a unit's as
+    ``(file, line)``); ``notices`` says what the overlay replaced."""
 
     root: Path
     units: pd.DataFrame | None
@@ -672,6 +674,9 @@ class CatalogContents:
     control: dict = field(default_factory=dict)
     items: dict[str, dict[str, object]] = field(default_factory=dict)
     problems: list[Problem] = field(default_factory=list)
+    overlay: Path | None = None
+    origins: dict[str, dict[str, object]] = field(default_factory=dict)
+    notices: list[str] = field(default_factory=list)
 
     def count(self, kind: str) -> int:
         if kind == "units":
@@ -679,17 +684,117 @@ class CatalogContents:
         return len(self.items.get(kind, {}))
 
 
-def read_catalog(root: str | Path) -> CatalogContents:
-    """Read and validate a whole catalogue folder, collecting every problem."""
-    root = Path(root)
-    if not root.is_dir():
-        return CatalogContents(root, None, {}, problems=[Problem(str(root), None, None,
-                                                                 "catalogue folder not found")])
+#: What an overlay folder may hold besides the kinds' folders (other files, e.g. a README,
+#: are left alone; a folder or a CSV/TOML file of another name is reported).
+OVERLAY_FILES = ("units.csv", "planetary.toml", "control.toml")
+
+
+def overlay_entry_problems(overlay: Path) -> list[Problem]:
+    """Folders, CSV and TOML files in an overlay that are no catalogue kind's (a typo such as
+    ``vehicle/`` would otherwise leave the user's items unread without a word)."""
+    known = sorted(set(FOLDER.values())) + list(OVERLAY_FILES)
+    problems = []
+    for entry in sorted(overlay.iterdir()):
+        is_data = entry.is_dir() or entry.suffix in (".csv", ".toml")
+        if entry.name.startswith(".") or not is_data or entry.name in known:
+            continue
+        close = difflib.get_close_matches(entry.name, known, n=1)
+        hint = f"; did you mean {close[0]}?" if close else f"; known: {', '.join(known)}"
+        problems.append(Problem(str(entry), None, None,
+                                "not a catalogue folder or file of an overlay" + hint))
+    return problems
+
+
+def _partial(spec: TomlSpec) -> TomlSpec:
+    """``spec`` with every top-level key optional: an overlay's settings file gives only the
+    keys it changes (the rules are checked on the merged settings)."""
+    from dataclasses import replace
+    return TomlSpec(keys={k: replace(key, required=False) for k, key in spec.keys.items()})
+
+
+def _settings(root: Path, overlay: Path | None, name: str, spec: TomlSpec, required: bool
+              ) -> tuple[dict, list[Problem], list[str]]:
+    """A settings file (planetary.toml, control.toml): the shipped one's keys, those of the
+    overlay's file of that name replacing them one by one; problems and notices."""
+    settings, problems, notices = {}, [], []
+    if required or (root / name).is_file():
+        settings, problems = read_toml(root / name, spec)
+        settings = settings or {}
+    mine_path = None if overlay is None else overlay / name
+    if mine_path is None or not mine_path.is_file():
+        return settings, problems, notices
+    mine, more = read_toml(mine_path, _partial(spec))
+    problems += more
+    changed = sorted(k for k in (mine or {}) if k not in ("source", "description"))
+    if changed:
+        notices.append(f"{mine_path}: replaces the shipped {name} settings "
+                       f"{', '.join(changed)}")
+    settings = {**settings, **(mine or {})}
+    for rule in spec.rules:
+        for key, message, found in rule(settings):
+            where = mine_path if key in (mine or {}) else root / name
+            lines = key_lines(where.read_text(encoding="utf-8-sig"))
+            problems.append(Problem(str(where), line_of(lines, key), key, message, found))
+    return settings, problems, notices
+
+
+def _overlay_units(overlay: Path, shipped: pd.DataFrame | None, shipped_file: Path,
+                   references: References) -> tuple[pd.DataFrame | None, list[Problem]]:
+    """The overlay's own units.csv rows; a unit id that is shipped too is a clash (an error:
+    designs and studies pick units by id, so one id must mean one unit everywhere)."""
+    mine, problems = read_table(overlay / "units.csv", UnitsTable, references)
+    if mine is None or shipped is None:
+        return mine, problems
+    shipped_line = {unit: int(line) for line, unit in shipped["id"].items()}
+    for line, unit in mine["id"].items():
+        if unit in shipped_line:
+            problems.append(Problem(
+                str(overlay / "units.csv"), int(line), "id",
+                f"clashes with the shipped unit of this id ({shipped_file}:"
+                f"{shipped_line[unit]}): give yours an id of its own", unit))
+    return mine, problems
+
+
+def catalog_paths(root: Path, overlay: Path | None) -> tuple[dict[str, dict[str, Path]], list[str]]:
+    """The item files of every kind by name: the folder's, the overlay's added to them or
+    replacing them by name; a notice for each replaced one."""
     paths = {kind: item_paths(root, kind) for kind in ITEM_KINDS}
+    notices = []
+    for kind in ITEM_KINDS if overlay is not None else ():
+        mine = item_paths(overlay, kind)
+        notices += [f"{mine[name]}: replaces the shipped {SINGULAR[kind]} {name}"
+                    for name in sorted(set(mine) & set(paths[kind]))]
+        paths[kind].update(mine)
+    return paths, notices
+
+
+def read_catalog(root: str | Path, overlay: str | Path | None = None) -> CatalogContents:
+    """Read and validate a whole catalogue folder, collecting every problem; with ``overlay``
+    (a workspace's catalogue folder) its items added to the folder's or replacing them by name
+    (a unit id both have is a clash, reported), its settings files replacing key by key."""
+    root, overlay = Path(root), None if overlay is None else Path(overlay)
+    for folder in (root, overlay):
+        if folder is not None and not folder.is_dir():
+            return CatalogContents(root, None, {}, overlay=overlay, problems=[
+                Problem(str(folder), None, None, "catalogue folder not found")])
+    paths, notices = catalog_paths(root, overlay)
     references: References = {kind: set(found) for kind, found in paths.items()}
     units, problems = read_table(root / "units.csv", UnitsTable, references)
+    origins = {"units": {} if units is None else
+               {unit: (root / "units.csv", int(line)) for line, unit in units["id"].items()}}
+    if overlay is not None:
+        problems += overlay_entry_problems(overlay)
+    if overlay is not None and (overlay / "units.csv").is_file():
+        mine, more = _overlay_units(overlay, units, root / "units.csv", references)
+        problems += more
+        if mine is not None:
+            origins["units"].update({unit: (overlay / "units.csv", int(line))
+                                     for line, unit in mine["id"].items()})
+            units = mine if units is None else pd.concat([units, mine])
     references["units"] = None if units is None else set(units["id"].dropna())
-    contents = CatalogContents(root, units, {}, problems=problems)
+    contents = CatalogContents(root, units, {}, problems=problems, overlay=overlay,
+                               notices=notices)
+    contents.origins = {**origins, **{kind: dict(found) for kind, found in paths.items()}}
     for kind in ITEM_KINDS:
         contents.items[kind] = {}
         for name, path in paths[kind].items():
@@ -701,13 +806,13 @@ def read_catalog(root: str | Path) -> CatalogContents:
             contents.problems += problems
             if data is not None:
                 contents.items[kind][name] = data
-    rules, problems = read_toml(root / "planetary.toml", schemas.PLANETARY)
-    contents.problems += problems
-    contents.planetary = rules or {}
-    if (root / "control.toml").is_file():   # optional: the embedded one's otherwise
-        settings, problems = read_toml(root / "control.toml", schemas.CONTROL)
+    for name, spec, required in (("planetary.toml", schemas.PLANETARY, True),
+                                 ("control.toml", schemas.CONTROL, False)):
+        # control.toml is optional: the embedded one's otherwise
+        settings, problems, notices = _settings(root, overlay, name, spec, required)
         contents.problems += problems
-        contents.control = settings or {}
+        contents.notices += notices
+        setattr(contents, "planetary" if name == "planetary.toml" else "control", settings)
     return contents
 
 

@@ -294,7 +294,9 @@ class TrialsWriter:
         files = names + [PARETO_CSV, STUDY_COPY, *(extra or {})]
         meta = {"format": RESULTS_FORMAT, "study": spec.name, "objectives": list(spec.objectives),
                 "study_dir": str(spec.path.resolve().parent), "rows": self.rows,
-                "pareto_rows": len(pareto), "tables": names, "files": files, **meta}
+                "pareto_rows": len(pareto), "tables": names, "files": files,
+                **({} if spec.catalog is None else {"catalog": str(Path(spec.catalog).resolve())}),
+                **meta}
         tmp = out / (PENDING + ".tmp")
         tmp.write_text(json.dumps(meta, indent=2, default=str) + "\n", encoding="utf-8")
         _file_op()
@@ -617,6 +619,7 @@ def _read_trials(path: Path, spec: StudySpec, rows: int | None, mode: str | None
 
 #: What ``run.json`` may hold that the reader uses, by type (anything else is kept as it is).
 META_TYPES = {"mode": (str, "text"), "study_dir": (str, "text"), "storage": (str, "text"),
+              "catalog": (str, "text"),
               "rows": (int, "a whole number"), "pareto_rows": (int, "a whole number")}
 
 
@@ -705,7 +708,9 @@ def read_results(folder: Path):
     text, problems = read_text(copy)
     if text is None or problems:
         raise InputError(problems)
-    spec = parse_study(text, str(copy), base=base, path=copy)
+    catalog = meta.get("catalog")                # the catalogue the run used (a workspace's)
+    spec = parse_study(text, str(copy), base=base, path=copy,
+                       catalog=None if not catalog else Path(catalog))
     rows = meta.get("rows")                      # an int or None (_read_meta checked it)
     problems, trials = _read_trials(source, spec, rows, meta.get("mode"))
     notes = []

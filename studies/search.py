@@ -372,6 +372,9 @@ class WorkerTask:
     targets: tuple[tuple[str, int, int], ...]
     worker: int
     salt: str = ""
+    #: the study's catalogue folder or workspace as the parent resolved it (``--catalog``, the
+    #: current workspace); None: the file's own
+    catalog: str | None = None
 
 
 _SPACES: dict = {}
@@ -391,7 +394,8 @@ def _load(task: WorkerTask) -> tuple[StudySpec, Space]:
     from pathlib import Path
 
     path = Path(task.study_path)
-    spec = parse_study(task.study_text, task.study_path, base=path.parent, path=path)
+    spec = parse_study(task.study_text, task.study_path, base=path.parent, path=path,
+                       catalog=None if task.catalog is None else Path(task.catalog))
     return spec, build_space(spec)
 
 
@@ -823,7 +827,8 @@ def _plan(spec: StudySpec, storage_url: str, targets: dict, done: dict, workers:
         for a, target in targets.items():
             missing = max(target - done.get(a, 0), 0)
             plan.append((a, target, missing // n_workers + (1 if w < missing % n_workers else 0)))
-        tasks.append(WorkerTask(spec.text, str(spec.path), storage_url, tuple(plan), w, salt))
+        tasks.append(WorkerTask(spec.text, str(spec.path), storage_url, tuple(plan), w, salt,
+                                None if spec.catalog is None else str(spec.catalog)))
     return tasks
 
 

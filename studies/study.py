@@ -33,7 +33,7 @@ from pstopt.catalog.loader import resolve
 from pstopt.catalog.schemas import (CONTROLS, FAMILIES, PLANETARY, PLANETARY_RULE_KEYS, Key,
                                     TomlSpec, at_least, below, distinct, each, get, non_empty,
                                     one_of, positive)
-from pstopt.catalog.validate import (SINGULAR, SUFFIX, check_toml, item_paths, key_lines, line_of,
+from pstopt.catalog.validate import (SINGULAR, SUFFIX, check_toml, key_lines, line_of,
                                      read_text, unknown_name)
 from pstopt.errors import InputError, Problem
 
@@ -239,7 +239,9 @@ STUDY = TomlSpec(
         "name": Key("string", "name of the study (names its results folder)",
                     checks=(non_empty, _folder_name)),
         "description": _text("one-line description"),
-        "catalog": _text("catalogue folder, relative to the study file (default: the embedded)"),
+        "catalog": _text("catalogue folder or workspace, relative to the study file (default: "
+                         "--catalog, else the current folder when it is a workspace, else the "
+                         "embedded catalogue)"),
         "vehicle": _text(f"catalogue vehicle or a vehicle TOML file (default: {DEFAULTS['vehicle']})"),
         "engine": _text(f"catalogue engine or an engine TOML file (default: {DEFAULTS['engine']})"),
         "architectures": Key("strings", "architectures: catalogue architecture names "
@@ -300,10 +302,11 @@ STUDY = TomlSpec(
 
 
 def parse_study(text: str, where: str = "<study>", base: Path | None = None,
-                path: Path | None = None) -> StudySpec:
+                path: Path | None = None, catalog: Path | None = None) -> StudySpec:
     """Validate the text of a study file; raise :class:`InputError` with every problem.
 
-    ``base`` is the folder that relative paths (catalogue, cycle files) are taken from.
+    ``base`` is the folder that relative paths (catalogue, cycle files) are taken from;
+    ``catalog`` (a catalogue folder or workspace), when given, replaces the file's.
     """
     base = base or Path(".")
     data, problems = check_toml(text, where, STUDY)
@@ -320,14 +323,14 @@ def parse_study(text: str, where: str = "<study>", base: Path | None = None,
         elif default is not None:
             variables[name] = Variable(name, *default)
     planetary = data.get("planetary", {})
-    catalog = data.get("catalog")
+    if catalog is None and data.get("catalog") is not None:
+        catalog = base / data["catalog"]
     data = {**DEFAULTS, **data}
     return StudySpec(
         name=data["name"], path=path or Path(where), text=text, description=data["description"],
-        catalog=None if catalog is None else (base / catalog),
+        catalog=catalog,
         vehicle=data["vehicle"], engine=data["engine"],
-        architectures=architecture_names(data["architectures"], text, where,
-                                         None if catalog is None else base / catalog),
+        architectures=architecture_names(data["architectures"], text, where, catalog),
         units=data.get("units"), cycles=tuple(data["cycles"].items()),
         objectives=data["objectives"], constraints=data["constraints"], variables=variables,
         control=data.get("control", "paper"),
@@ -379,7 +382,7 @@ def check_references(spec: StudySpec, catalog) -> None:
 
     def named(kind: str, key: str, name: str) -> None:
         try:
-            resolve(spec.locate(name, SUFFIX[kind]), item_paths(catalog.root, kind), SINGULAR[kind],
+            resolve(spec.locate(name, SUFFIX[kind]), catalog.paths(kind), SINGULAR[kind],
                     SUFFIX[kind])
         except InputError as exc:
             problems.append(Problem(where, line_of(lines, key), key, exc.problems[0].message, name))
@@ -422,14 +425,19 @@ def study_path(name_or_path: str | Path) -> Path:
     return resolve(name_or_path, bundled, "study", ".toml")
 
 
-def load_study(name_or_path: str | Path) -> StudySpec:
-    """Read and validate a study file (a path, or the name of a bundled study)."""
+def load_study(name_or_path: str | Path, catalog: str | Path | None = None) -> StudySpec:
+    """Read and validate a study file (a path, or the name of a bundled study); ``catalog``
+    (a catalogue folder or a workspace, e.g. ``--catalog``), when given, replaces the file's."""
     path = study_path(name_or_path)
     text, problems = read_text(path)
     if text is None:
         raise InputError(problems)
-    spec = parse_study(text, str(path), base=path.parent, path=path)
-    if spec.catalog is not None and not spec.catalog.is_dir():
+    if catalog is not None and not Path(catalog).is_dir():
+        raise InputError(Problem("--catalog", None, None, "catalogue folder not found",
+                                 str(catalog)))
+    spec = parse_study(text, str(path), base=path.parent, path=path,
+                       catalog=None if catalog is None else Path(catalog))
+    if catalog is None and spec.catalog is not None and not spec.catalog.is_dir():
         raise InputError(Problem(str(path), line_of(key_lines(text), "catalog"), "catalog",
                                  "catalogue folder not found", str(spec.catalog)))
     return spec
@@ -490,7 +498,7 @@ def input_files(spec: StudySpec, catalog) -> dict[str, Path]:
               *(("loss_models", m) for m in sorted(set(catalog.units.loc[list(ids), "loss_model"])))]
     files = {"study file": Path(spec.path)}
     for kind, name in wanted:
-        path = resolve(spec.locate(name, SUFFIX[kind]), item_paths(root, kind), SINGULAR[kind],
+        path = resolve(spec.locate(name, SUFFIX[kind]), catalog.paths(kind), SINGULAR[kind],
                        SUFFIX[kind])
         label = f"{SINGULAR[kind]} {name}"
         files[label] = path
@@ -499,6 +507,10 @@ def input_files(spec: StudySpec, catalog) -> dict[str, Path]:
     files["planetary.toml"] = root / "planetary.toml"
     control = root / "control.toml"
     files["control.toml"] = control if control.is_file() else DEFAULT_CATALOG_DIR / "control.toml"
+    overlay = getattr(catalog, "overlay", None)
+    for name in ("planetary.toml", "control.toml"):    # a workspace's settings over them
+        if overlay is not None and (overlay / name).is_file():
+            files[f"workspace {name}"] = overlay / name
     return files
 
 

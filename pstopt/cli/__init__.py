@@ -1,23 +1,57 @@
 """The ``pstopt`` command: the top layer, one module per command group.
 
-Every argparse parser and handler lives here (``size``, ``simulate``, ``study``, ``report``,
-``catalog``, ``bench``); each module has a ``register(subparsers)`` function, and its handlers
+Every argparse parser and handler lives here (``init``, ``size``, ``simulate``, ``study``,
+``report``, ``catalog``, ``bench``); each module has a ``register(subparsers)`` function, and its handlers
 call the layers' Python API and format what it returns. Handlers return an exit code. Bad input
 is reported as one line per problem (``file:line: column: what is wrong (found X)``) and exit
 code 1; a bug is one line and exit code 2; tracebacks only with ``--debug``.
+
+A command's catalogue is its ``--catalog DIR``, else the current folder when it is a workspace
+(:func:`pstopt.catalog.workspace.current_workspace`), else the shipped one; what a workspace's
+overlay replaces is said on stderr, one ``note:`` line each.
 """
 
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 
 from pstopt import __version__
-from pstopt.cli import bench, catalog, report, simulate, size, study
+from pstopt.cli import bench, catalog, init, report, simulate, size, study
 from pstopt.errors import InputError
 
 #: Command groups, in the order they appear in --help.
-COMMANDS = (size, simulate, study, report, catalog, bench)
+COMMANDS = (init, size, simulate, study, report, catalog, bench)
+
+
+class _Notices(logging.Handler):
+    """Prints the catalogue's notices (what an overlay replaced) once each on stderr."""
+
+    def __init__(self):
+        super().__init__(logging.INFO)
+        self.seen: set[str] = set()
+
+    def emit(self, record: logging.LogRecord) -> None:
+        message = record.getMessage()
+        if message not in self.seen:
+            self.seen.add(message)
+            print(f"note: {message}", file=sys.stderr)
+
+
+def _workspace_defaults(args: argparse.Namespace) -> None:
+    """``--catalog`` (and ``catalog check``'s DIR) default to the current folder when it is a
+    workspace; ``args.catalog_given`` says whether the user gave one."""
+    from pstopt.catalog.workspace import current_workspace
+
+    args.catalog_given = getattr(args, "catalog", None) is not None
+    here = current_workspace()
+    if here is None:
+        return
+    for option in ("catalog", "dir"):
+        if option in vars(args) and getattr(args, option) is None \
+                and getattr(args, "handler", None) is not init.run:
+            setattr(args, option, str(here))
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -43,7 +77,11 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "handler", None):
         parser.print_help()
         return 2
+    notices = _Notices()
+    logging.getLogger("pstopt.catalog").addHandler(notices)
+    logging.getLogger("pstopt.catalog").setLevel(logging.INFO)
     try:
+        _workspace_defaults(args)
         return int(args.handler(args) or 0)
     except InputError as exc:
         if args.debug:
@@ -71,3 +109,5 @@ def main(argv: list[str] | None = None) -> int:
         print(f"internal error: {type(exc).__name__}: {exc} (rerun with --debug for a traceback)",
               file=sys.stderr)
         return 2
+    finally:
+        logging.getLogger("pstopt.catalog").removeHandler(notices)

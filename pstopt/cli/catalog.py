@@ -16,10 +16,14 @@ import sys
 from pathlib import Path
 from typing import Callable
 
+from pstopt.cli.output import CATALOG_HELP
 
-def _root(path: str | None) -> Path:
-    from pstopt.catalog.loader import DEFAULT_CATALOG_DIR
-    return DEFAULT_CATALOG_DIR if path is None else Path(path)
+
+def _within(file: str, folder: Path | None) -> str:
+    """``file`` relative to ``folder`` where it is inside (a workspace's overlay)."""
+    if folder is not None and Path(file.rsplit(":", 1)[0]).is_relative_to(folder):
+        return str(Path(file).relative_to(folder))
+    return file
 
 
 def _plural(count: int, word: str) -> str:
@@ -39,17 +43,21 @@ def _relative(problem, root: Path):
 def check(args: argparse.Namespace) -> int:
     """Validate a catalogue folder: every problem one per line and exit code 1, or a summary."""
     from pstopt.catalog.validate import SINGULAR, read_catalog
+    from pstopt.catalog.workspace import catalog_folders
 
-    root = _root(args.dir)
-    contents = read_catalog(root)
+    root, overlay = catalog_folders(args.dir)
+    contents = read_catalog(root, overlay)
     problems = contents.problems
+    where = root if overlay is None else f"{root} with the workspace's {overlay} over it"
     if problems:
         for problem in problems:
-            print(_relative(problem, root))
-        print(f"{_plural(len(problems), 'problem')} in catalog {root}", file=sys.stderr)
+            print(_relative(problem, overlay or root))
+        print(f"{_plural(len(problems), 'problem')} in catalog {where}", file=sys.stderr)
         return 1
+    for notice in contents.notices:
+        print(f"note: {notice}", file=sys.stderr)
     counts = [_plural(contents.count(kind), word) for kind, word in SINGULAR.items()]
-    print(f"catalog OK: {', '.join(counts)} ({root})")
+    print(f"catalog OK: {', '.join(counts)} ({where})")
     return 0
 
 
@@ -60,7 +68,8 @@ def add_check(subparsers) -> None:
                     "'file:line: column: what is wrong (found X)' and exits 1, "
                     "or a summary and exits 0.")
     parser.add_argument("dir", nargs="?", metavar="DIR",
-                        help="catalogue folder (default: the embedded one)")
+                        help="catalogue folder or workspace (default: the current folder when "
+                             "it is a workspace, else the embedded one)")
     parser.set_defaults(handler=check)
 
 
@@ -183,28 +192,38 @@ def list_items(args: argparse.Namespace) -> int:
     from rich.table import Table
 
     from pstopt.catalog.loader import load_catalog
-    catalog = load_catalog(_root(args.catalog))
+    catalog = load_catalog(args.catalog)
+    where = catalog.root if catalog.overlay is None else \
+        f"{catalog.root} + workspace {catalog.overlay}"
     if args.kind is None:
         names = {kind: catalog.names(kind) for kind in LIST_KINDS}
         if args.json:
             print(json.dumps(names, indent=2))
             return 0
-        table = Table(title=escape(f"catalog {catalog.root}"))
+        table = Table(title=escape(f"catalog {where}"),
+                      caption=None if catalog.overlay is None else "(user): from the workspace")
         for column in ("kind", "count", "names"):
             table.add_column(column)
         for kind, found in names.items():
-            table.add_row(kind, str(len(found)), escape(", ".join(found) or "-"))
+            shown = [name + (" (user)" if catalog.origin(kind, name)[0] == "user"
+                             and catalog.overlay is not None else "") for name in found]
+            table.add_row(kind, str(len(found)), escape(", ".join(shown) or "-"))
     else:
         kind = LIST_KINDS[args.kind]
         rows = kind.rows(catalog, args.kind)
+        for row in rows:       # where each comes from: shipped, or the user's file
+            row["origin"], row["file"] = catalog.origin(args.kind, row.get("id", row.get("name")))
         if args.json:
             print(json.dumps(rows, indent=2, default=str))
             return 0
-        table = Table(title=escape(f"{args.kind} in {catalog.root}"))
-        for name, header in kind.columns:
+        table = Table(title=escape(f"{args.kind} in {where}"))
+        columns = (*kind.columns, ("from", "from"))
+        for name, header in columns:
             table.add_column(escape(header), overflow="fold", no_wrap=name in ("id", "name"))
         for row in rows:
-            table.add_row(*(escape(_cell(row.get(name))) for name, _ in kind.columns))
+            row["from"] = "shipped" if row["origin"] == "shipped" else \
+                f"user: {_within(row['file'], catalog.overlay)}"
+            table.add_row(*(escape(_cell(row.get(name))) for name, _ in columns))
     Console().print(table)
     return 0
 
@@ -215,7 +234,7 @@ def add_list(subparsers) -> None:
         description="List the items of a catalogue (of every kind when none is given).")
     parser.add_argument("kind", nargs="?", choices=list(LIST_KINDS), help="what to list")
     parser.add_argument("--catalog", metavar="DIR",
-                        help="catalogue folder (default: the embedded one)")
+                        help=CATALOG_HELP)
     parser.add_argument("--json", action="store_true",
                         help="machine-readable JSON instead of a table")
     parser.set_defaults(handler=list_items)
@@ -241,7 +260,7 @@ def add_plot_unit(subparsers) -> None:
     parser.add_argument("id", help="unit id, e.g. S90-075")
     parser.add_argument("--out", required=True, metavar="MAP.png", help="where to write the figure")
     parser.add_argument("--motor", action="store_true", help="motor efficiency instead of pump")
-    parser.add_argument("--catalog", metavar="DIR", help="catalogue folder (default: the embedded one)")
+    parser.add_argument("--catalog", metavar="DIR", help=CATALOG_HELP)
     parser.set_defaults(handler=plot_unit)
 
 
@@ -288,7 +307,7 @@ def add_plot_engine(subparsers) -> None:
                              "for several)")
     parser.add_argument("--cycle", metavar="NAME|PATH",
                         help="drive cycle of the operating points (default paper-120s)")
-    parser.add_argument("--catalog", metavar="DIR", help="catalogue folder (default: the embedded one)")
+    parser.add_argument("--catalog", metavar="DIR", help=CATALOG_HELP)
     parser.set_defaults(handler=plot_engine)
 
 

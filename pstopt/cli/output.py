@@ -30,3 +30,8 @@ def figure_file(value: str, option: str) -> Path:
 
     formats = tuple(f".{f}" for f in Figure().canvas.get_supported_filetypes())
     return output_file(value, option, formats)
+
+
+#: The help of every ``--catalog`` option.
+CATALOG_HELP = ("catalogue folder or workspace (default: the current folder when it is a "
+                "workspace, else the embedded one)")

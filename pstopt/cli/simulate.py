@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 import sys
 
+from pstopt.cli.output import CATALOG_HELP
+
 
 def register(sub) -> None:
     p = sub.add_parser(
@@ -19,7 +21,7 @@ def register(sub) -> None:
     p.add_argument("--cycle", default="paper-120s", metavar="NAME|PATH", help="drive cycle (default paper-120s)")
     p.add_argument("--vehicle", metavar="NAME|PATH",
                    help="vehicle for every design (default: each design's own, else paper-10t)")
-    p.add_argument("--catalog", metavar="DIR", help="catalogue folder (default: the embedded one)")
+    p.add_argument("--catalog", metavar="DIR", help=CATALOG_HELP)
     p.add_argument("--model", choices=["quasistatic", "dynamic"], default="quasistatic", help="simulation model")
     p.add_argument("--control", choices=["paper", "best-speed", "dp"],
                    help="engine-speed control for every design (quasi-static default: each design's "

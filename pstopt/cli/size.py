@@ -24,6 +24,7 @@ from rich.table import Table
 from rich.text import Text
 
 from pstopt.catalog import DEFAULT_VEHICLE
+from pstopt.cli.output import CATALOG_HELP
 from pstopt.sizing.select import OBJECTIVES
 
 
@@ -35,7 +36,7 @@ def register(subparsers) -> None:
                         help="vehicle by catalogue name or path to a vehicle TOML file "
                              "(default: paper-10t)")
     parser.add_argument("--catalog", default=None, metavar="DIR",
-                        help="catalogue folder (default: the embedded catalogue)")
+                        help=CATALOG_HELP)
     parser.add_argument("--objective", default="displacement", choices=list(OBJECTIVES),
                         help="selection objective: least total displacement [cc], cost "
                              "[relative] or mass [kg] of Unit 1 + Unit 2 (default: displacement)")

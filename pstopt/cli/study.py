@@ -6,7 +6,9 @@
     pstopt study grid STUDY [--out DIR] [--csv|--no-csv]
     pstopt study check STUDY
 
-STUDY is a study file (TOML) or the name of a bundled one (``paper-wheel-loader``). ``run``
+STUDY is a study file (TOML) or the name of a bundled one (``paper-wheel-loader``) or, in a
+workspace, of one of its ``studies/NAME.toml``. Its catalogue is ``--catalog DIR``, else the
+file's ``catalog``, else the current folder when it is a workspace, else the shipped one. ``run``
 searches with optuna until the study holds N finished trials (counting those of earlier runs:
 a killed run resumes where it stopped; N is the total over the architectures), then writes
 ``trials.parquet`` (and ``trials.csv`` up to 200 000 rows; ``--csv`` always, ``--no-csv``
@@ -72,6 +74,28 @@ def register(subparsers) -> None:
     check = sub.add_parser("check", help="validate a study file and describe its design space")
     check.add_argument("study", metavar="STUDY", help="study file or bundled study name")
     check.set_defaults(handler=check_cmd)
+    for parser in (run, grid, check):
+        parser.add_argument("--catalog", metavar="DIR",
+                            help="catalogue folder or workspace, in place of the study file's "
+                                 "(default: the file's catalog, else the current folder when "
+                                 "it is a workspace, else the shipped one)")
+
+
+def _load_study(args):
+    """The study of ``args.study``: a file, a bundled study's name or, in a workspace, the name
+    of one of its ``studies/NAME.toml``; its catalogue ``--catalog``, else the file's, else the
+    current workspace (``args.catalog`` as :func:`pstopt.cli.main` defaulted it)."""
+    from pstopt.studies.study import load_study
+
+    study, given = args.study, args.catalog if getattr(args, "catalog_given", False) else None
+    workspace = None if given or not args.catalog else Path(args.catalog)
+    if workspace is not None and not study.endswith(".toml") and len(Path(study).parts) == 1 \
+            and (workspace / "studies" / f"{study}.toml").is_file():
+        study = str(workspace / "studies" / f"{study}.toml")
+    spec = load_study(study, catalog=given)
+    if spec.catalog is None and workspace is not None:    # the current workspace's catalogue
+        spec = load_study(study, catalog=workspace)
+    return spec
 
 
 def _versions() -> dict:
@@ -91,7 +115,7 @@ def run_cmd(args) -> int:
     from pstopt.studies import storage as st
     from pstopt.studies.study import load_study
 
-    spec = load_study(args.study)
+    spec = _load_study(args)
     if args.trials is not None and args.trials < 1:
         raise InputError(Problem("--trials", None, None, "must be >= 1", args.trials))
     if args.workers is not None and args.workers < 1:
@@ -139,7 +163,7 @@ def grid_cmd(args) -> int:
     from pstopt.studies.space import Space
     from pstopt.studies.study import load_study
 
-    spec = load_study(args.study)
+    spec = _load_study(args)
     out = Path(args.out) if args.out else Path("results") / f"{spec.name}-grid"
     space = Space.build(spec)
     console = Console(stderr=True)
@@ -201,7 +225,7 @@ def check_cmd(args) -> int:
     from pstopt.studies.space import Space
     from pstopt.studies.study import OBJECTIVES, load_study
 
-    spec = load_study(args.study)
+    spec = _load_study(args)
     space = Space.build(spec)
     console = Console(highlight=False)
     esc = escape
