@@ -559,7 +559,7 @@ def whatif(ctx: StudyContext, change: dict) -> dict:
 
 
 def design_toml(design: Design, teeth: dict | None = None) -> str:
-    """A design file (``catalog/designs/*.toml`` layout) of a :class:`Design`; ``teeth`` (the
+    """A design file (``catalog/data/designs/*.toml`` layout) of a :class:`Design`; ``teeth`` (the
     planetary's ``sun_teeth``, ...) as comments until design files take tooth keys."""
     def text(v):
         return json.dumps(v)

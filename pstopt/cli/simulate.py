@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 import sys
 
+from pstopt.cli.output import CATALOG_HELP
+
 
 def register(sub) -> None:
     p = sub.add_parser(
@@ -19,18 +21,18 @@ def register(sub) -> None:
     p.add_argument("--cycle", default="paper-120s", metavar="NAME|PATH", help="drive cycle (default paper-120s)")
     p.add_argument("--vehicle", metavar="NAME|PATH",
                    help="vehicle for every design (default: each design's own, else paper-10t)")
-    p.add_argument("--catalog", metavar="DIR", help="catalogue folder (default: the embedded one)")
+    p.add_argument("--catalog", metavar="DIR", help=CATALOG_HELP)
     p.add_argument("--model", choices=["quasistatic", "dynamic"], default="quasistatic", help="simulation model")
     p.add_argument("--control", choices=["paper", "best-speed", "dp"],
                    help="engine-speed control for every design (quasi-static default: each design's "
                         "own 'control', else paper): paper = constant engine_speed_rpm (Section 4.4); "
                         "best-speed = least-fuel speed per interval; dp = dynamic programming with "
-                        "the engine's inertia and a speed-rate limit (catalog/control.toml). With "
+                        "the engine's inertia and a speed-rate limit (catalog/data/control.toml). With "
                         "--model dynamic: the dynamic model takes that control's quasi-static "
                         "engine-speed schedule as its engine set speed and reports the quasi-static "
                         "fuel beside its own (fuel_kg_quasistatic, fuel_vs_quasistatic)")
     p.add_argument("--params", metavar="NAME|PATH",
-                   help="dynamic model: parameter set (catalog/dynamic/NAME.toml or a file; default 'default')")
+                   help="dynamic model: parameter set (catalog/data/dynamic/NAME.toml or a file; default 'default')")
     # A string, checked in the handler: a bad step is bad input (one line, exit 1), not a usage error.
     p.add_argument("--dt", metavar="S", help="dynamic model: time step [s] (default: the parameter set's)")
     p.add_argument("--json", action="store_true", help="print the results as JSON")
