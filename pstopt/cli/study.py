@@ -113,7 +113,6 @@ def run_cmd(args) -> int:
     from pstopt.errors import InputError, Problem
     from pstopt.studies import results, search
     from pstopt.studies import storage as st
-    from pstopt.studies.study import load_study
 
     spec = _load_study(args)
     if args.trials is not None and args.trials < 1:
@@ -161,7 +160,6 @@ def grid_cmd(args) -> int:
 
     from pstopt.studies.grid import grid_size, write_grid
     from pstopt.studies.space import Space
-    from pstopt.studies.study import load_study
 
     spec = _load_study(args)
     out = Path(args.out) if args.out else Path("results") / f"{spec.name}-grid"
@@ -223,7 +221,7 @@ def check_cmd(args) -> int:
     from pstopt.studies import search
     from pstopt.studies.grid import grid_size
     from pstopt.studies.space import Space
-    from pstopt.studies.study import OBJECTIVES, load_study
+    from pstopt.studies.study import OBJECTIVES
 
     spec = _load_study(args)
     space = Space.build(spec)
