@@ -19,7 +19,7 @@ import numpy as np
 
 from pstopt.simulate.engine import engine_arguments, make_numba_engine
 from pstopt.simulate.losses import wilson_local
-from pstopt.simulate.pointsolve import make_point_solver
+from pstopt.simulate.pointsolve import make_point_relations
 
 #: The limit flags :func:`evaluate_point` returns (dp above max, Unit 1 and Unit 2 overspeed,
 #: engine torque above its full-load curve, displacement saturated while moving), in the order
@@ -38,9 +38,14 @@ def _where(cond, a, b):
     return a if cond else b
 
 
-solve_point = make_point_solver(_where, math.sqrt, jit_fast(wilson_local), jit=jit_fast,
-                                branching=True)
-ENGINE = make_numba_engine(jit_fast)
+#: The closed form's relations (:func:`~pstopt.simulate.pointsolve.make_point_relations`),
+#: compiled; :mod:`.profile` times them one by one.
+RELATIONS = make_point_relations(_where, math.sqrt, jit_inline(wilson_local), jit=jit_fast,
+                                 branching=True, inline=jit_inline)
+solve_point = RELATIONS.solve_point
+#: Inlined: a call would pass the fuel map's four arrays, each with its reference count, per
+#: point.
+ENGINE = make_numba_engine(jit_inline)
 _fuel_rate_at = ENGINE.fuel_rate_at
 _friction_torque = ENGINE.friction_torque
 
@@ -54,6 +59,40 @@ def unit_terms(terms, j):
 
 
 @jit_inline
+def point_inputs(design, drive, engine, load, j, k, w):
+    """What ``solve_point`` takes for design ``j`` at step ``k`` of ``load`` with the engine at
+    ``w`` [rad/s], but the units' loss terms and the three guesses, and what the engine adds,
+    as one flat tuple of scalars (:data:`INPUTS` names them): wheel torque [N m], wheel speed
+    [rad/s], i_g i_axle [-], w_E [rad/s], a1, b1, a2, b2 [-], D1, D2 [m^3/rad], the link and
+    planetary efficiencies [-], eta_gear, eta_axle [-], the engine's drag T_f + extra [N m],
+    the spin torque at the output shaft J_OO dw/dt [N m], the engine's friction T_f (Eq. 14)
+    [N m], the extra torque the work hydraulics and the spin at the engine shaft add to its
+    load, P_work / w + J_EO dw/dt [N m], and that spin torque J_EO dw/dt [N m]."""
+    # The tuples are indexed, not unpacked: each unpacked array would take a reference count
+    # at every point. design: d1 0, d2 1, terms 2-3, gear ratios 4, axle 5, speed
+    # coefficients 6, link and planetary efficiencies 7-8, max speeds 9-10, spin inertias
+    # 11-12; load: wheel torque 0, wheel speed 1, gear 2, moving 3, work power 4, accel 5.
+    # (Flat, of scalars: numba's parallel array analysis fails on nested tuples here.)
+    g = load[2][k]
+    friction = _friction_torque(engine[2], w)
+    accel = load[5][k]
+    spin_shaft = design[11][j, g] * accel
+    spin_engine = design[12][j, g] * accel
+    extra = load[4][k] / w + spin_engine
+    c = design[6]
+    return (load[0][k], load[1][k], design[4][j, g] * design[5][j], w, c[j, g, 0], c[j, g, 1],
+            c[j, g, 2], c[j, g, 3], design[0][j], design[1][j], design[7][j, g, 0],
+            design[7][j, g, 1], design[8][j, g, 0], design[8][j, g, 1], drive[0], drive[1],
+            friction + extra, spin_shaft, friction, extra, spin_engine)
+
+
+#: The names of :func:`point_inputs`' tuple, in order.
+INPUTS = ("wheel_torque", "wheel_speed", "total_ratio", "engine_speed", "a1", "b1", "a2", "b2",
+          "d1", "d2", "eta_link1", "eta_link2", "eta_planet1", "eta_planet2", "eta_gear",
+          "eta_axle", "engine_drag", "shaft_spin", "friction", "extra", "spin_engine")
+
+
+@jit_inline
 def evaluate_point(design, drive, engine, load, j, k, w, max_torque, cell, t1, t2):
     """Design ``j`` at step ``k`` of ``load`` with the engine at ``w`` [rad/s], its full-load
     torque there ``max_torque`` [N m] and the fuel map's speed cell there ``cell``
@@ -64,31 +103,16 @@ def evaluate_point(design, drive, engine, load, j, k, w, max_torque, cell, t1, t
     the point solver's tuple, the engine's brake torque with the work hydraulics' P / w and
     the spin torque at the engine shaft [N m], the spin torques at the output and engine
     shafts [N m], i_g i_axle [-], the fuel rate [kg/s] and the :data:`N_LIMITS` limit flags."""
-    # The tuples are indexed, not unpacked: each unpacked array would take a reference count
-    # at every point. design: d1 0, d2 1, terms 2-3, gear ratios 4, axle 5, speed
-    # coefficients 6, link and planetary efficiencies 7-8, max speeds 9-10, spin inertias
-    # 11-12; load: wheel torque 0, wheel speed 1, gear 2, moving 3, work power 4, accel 5.
-    g = load[2][k]
-    friction = _friction_torque(engine[2], w)
-    # torques that spin up the rotating parts, at the output and at the engine shaft
-    accel = load[5][k]
-    spin_shaft = design[11][j, g] * accel
-    spin_engine = design[12][j, g] * accel
-    extra = load[4][k] / w + spin_engine
-    total_ratio = design[4][j, g] * design[5][j]
-    c = design[6]
-    out = solve_point(load[0][k], load[1][k], total_ratio, w, c[j, g, 0], c[j, g, 1],
-                      c[j, g, 2], c[j, g, 3], design[0][j], design[1][j], t1, t2,
-                      design[7][j, g, 0], design[7][j, g, 1], design[8][j, g, 0],
-                      design[8][j, g, 1], drive[0], drive[1], friction + extra, spin_shaft,
-                      0.0, 0.0, 0.0)
+    i = point_inputs(design, drive, engine, load, j, k, w)
+    out = solve_point(i[0], i[1], i[2], i[3], i[4], i[5], i[6], i[7], i[8], i[9], t1, t2, i[10],
+                      i[11], i[12], i[13], i[14], i[15], i[16], i[17], 0.0, 0.0, 0.0)
     p, w1, w2, valid = out[0], out[3], out[4], out[18]
-    engine_torque = out[7] + extra
+    engine_torque = out[7] + i[19]
     rate = _fuel_rate_at(engine[0], engine[4], engine[5], engine[6], engine[7], cell, engine[1],
-                         friction, w, engine_torque)
+                         i[18], w, engine_torque)
     flags = (p > drive[2], abs(w1) > design[9][j], abs(w2) > design[10][j],
              engine_torque > max_torque, (not valid) and load[3][k])
-    return out, engine_torque, spin_shaft, spin_engine, total_ratio, rate, flags
+    return out, engine_torque, i[17], i[20], i[2], rate, flags
 
 
 def _f(v):

@@ -533,10 +533,41 @@ def _make_loss_relations(where, jit):
     return unit_torques, mesh_losses, gearbox_losses
 
 
+def _make_point_state(where, jit, local_losses, shaft_demand, balance_coefficients):
+    """``point_state``: what every candidate of a point shares (the demand, the unit speeds,
+    the local losses, the balance coefficients)."""
+
+    @jit
+    def point_state(wheel_torque, wheel_speed, total_ratio, engine_speed, a1, b1, a2, b2,
+                    loss1, loss2, eta_link1, eta_link2, eta_planet1, eta_planet2, eta_gear,
+                    eta_axle, shaft_spin, dp_guess, x1_guess, x2_guess):
+        """The output shaft's speed [rad/s] and demand (:func:`shaft_demand`), the units'
+        speeds w_i = a_i w_E + b_i w_O [rad/s] and their signs, whether one runs beyond a
+        mechanical point, the local loss coefficients of each (``local_losses``, Eq. 19) and
+        the balance coefficients (Eq. 22, :func:`balance_coefficients`), as ``solve_point``
+        takes its arguments: ``(shaft_speed, demand_shaft_torque, braking,
+        brake_shaft_torque, w1, w2, s1, s2, beyond, l1, l2, coefficients)``."""
+        shaft_speed = total_ratio * wheel_speed  # gearbox input (output of the transmission)
+        demand_shaft_torque, braking, brake_shaft_torque = shaft_demand(
+            wheel_torque, total_ratio, eta_gear, eta_axle, shaft_spin)
+        w1 = a1 * engine_speed + b1 * shaft_speed
+        w2 = a2 * engine_speed + b2 * shaft_speed
+        s1 = where(w1 < 0.0, -1.0, 1.0)
+        s2 = where(w2 < 0.0, -1.0, 1.0)
+        beyond = ((a1 * w1 < 0.0) & (b1 != 0.0)) | ((a2 * w2 < 0.0) & (b2 != 0.0))
+        l1 = local_losses(loss1, s1 * w1, dp_guess, x1_guess)
+        l2 = local_losses(loss2, s2 * w2, dp_guess, x2_guess)
+        coefficients = balance_coefficients(a1, b1, a2, b2, s1, s2, eta_link1, eta_link2,
+                                            eta_planet1, eta_planet2)
+        return (shaft_speed, demand_shaft_torque, braking, brake_shaft_torque, w1, w2, s1, s2,
+                beyond, l1, l2, coefficients)
+
+    return point_state
+
+
 def _make_solve_point(where, jit, branching, local_losses, r):
     """``solve_point`` composed of the relations of ``r`` (:func:`make_point_relations`)."""
-    shaft_demand, balance_coefficients = r.shaft_demand, r.balance_coefficients
-    setting_for_demand = r.setting_for_demand
+    point_state, setting_for_demand = r.point_state, r.setting_for_demand
     unit_torques, mesh_losses, gearbox_losses = r.unit_torques, r.mesh_losses, r.gearbox_losses
 
     @jit
@@ -578,21 +609,14 @@ def _make_solve_point(where, jit, branching, local_losses, r):
             a flag that a unit runs beyond a mechanical point (its speed reversed from its
             standstill direction: the paper PST's ring running backwards).
         """
-        shaft_speed = total_ratio * wheel_speed  # gearbox input (output of the transmission)
-        demand_shaft_torque, braking, brake_shaft_torque = shaft_demand(
-            wheel_torque, total_ratio, eta_gear, eta_axle, shaft_spin)
-        w1 = a1 * engine_speed + b1 * shaft_speed
-        w2 = a2 * engine_speed + b2 * shaft_speed
-        s1 = where(w1 < 0.0, -1.0, 1.0)
-        s2 = where(w2 < 0.0, -1.0, 1.0)
-        beyond = ((a1 * w1 < 0.0) & (b1 != 0.0)) | ((a2 * w2 < 0.0) & (b2 != 0.0))
-        l1 = local_losses(loss1, s1 * w1, dp_guess, x1_guess)
-        l2 = local_losses(loss2, s2 * w2, dp_guess, x2_guess)
-        o1a, o1d, o2a, o2d, e1a, e1d, e2a, e2d = balance_coefficients(
-            a1, b1, a2, b2, s1, s2, eta_link1, eta_link2, eta_planet1, eta_planet2)
+        (shaft_speed, demand_shaft_torque, braking, brake_shaft_torque, w1, w2, s1, s2, beyond,
+         l1, l2, coefficients) = point_state(
+            wheel_torque, wheel_speed, total_ratio, engine_speed, a1, b1, a2, b2, loss1, loss2,
+            eta_link1, eta_link2, eta_planet1, eta_planet2, eta_gear, eta_axle, shaft_spin,
+            dp_guess, x1_guess, x2_guess)
         p, x1, x2, absorb1, absorb2, delivered_shaft, valid = setting_for_demand(
-            demand_shaft_torque, braking, brake_shaft_torque, engine_drag,
-            (o1a, o1d, o2a, o2d, e1a, e1d, e2a, e2d), d1, d2, w1, w2, s1, s2, l1, l2)
+            demand_shaft_torque, braking, brake_shaft_torque, engine_drag, coefficients,
+            d1, d2, w1, w2, s1, s2, l1, l2)
 
         # Torques and losses at the solution.
         t1, t2, torque_loss1, torque_loss2, flow_loss1, flow_loss2 = unit_torques(
@@ -611,7 +635,8 @@ def _make_solve_point(where, jit, branching, local_losses, r):
     return solve_point
 
 
-def make_point_relations(where, sqrt, local_losses, jit=lambda f: f, branching=False):
+def make_point_relations(where, sqrt, local_losses, jit=lambda f: f, branching=False,
+                         inline=None):
     """The closed form's relations and ``solve_point`` composed of them, built from
     element-wise ``where(cond, a, b)`` and ``sqrt``, as a namespace.
 
@@ -621,25 +646,33 @@ def make_point_relations(where, sqrt, local_losses, jit=lambda f: f, branching=F
     polynomial (solve again from the new point until dp settles). ``jit`` compiles each inner
     function (numba's ``njit`` for the kernel, identity for numpy). ``branching`` (scalar use
     only) skips the braking solves at points that do not brake; the answer is the same.
+    ``inline`` (default ``jit``) compiles every relation but ``solve_balance`` and
+    ``solve_point``: numba's ``inline="always"`` puts them in their callers' bodies (the
+    candidates and their screening in ``solve_balance``, the drive relations, the setting and
+    the losses in ``solve_point``), while those two stay calls (inlining them too makes the
+    kernel take over ten minutes to compile).
     """
+    inline = jit if inline is None else inline
     r = SimpleNamespace()
-    r.quadratic_mode, r.torque, r.torque_span = _make_unit_relations(where, sqrt, jit)
-    r.candidate = _make_candidate(where, jit, r.quadratic_mode)
-    r.may_hold, r.predicted = _make_screening(jit, r.torque_span)
+    r.quadratic_mode, r.torque, r.torque_span = _make_unit_relations(where, sqrt, inline)
+    r.candidate = _make_candidate(where, inline, r.quadratic_mode)
+    r.may_hold, r.predicted = _make_screening(inline, r.torque_span)
     r.solve_balance = _make_balance_solver(where, jit, branching, r.candidate, r.torque,
                                            r.may_hold, r.predicted)
     r.shaft_demand, r.balance_coefficients, r.least_output_torque = _make_drive_relations(
-        where, jit)
-    r.braking_point, r.setting_for_demand = _make_setting(where, jit, branching, r.solve_balance,
+        where, inline)
+    r.braking_point, r.setting_for_demand = _make_setting(where, inline, branching, r.solve_balance,
                                                           r.torque, r.least_output_torque)
-    r.unit_torques, r.mesh_losses, r.gearbox_losses = _make_loss_relations(where, jit)
+    r.unit_torques, r.mesh_losses, r.gearbox_losses = _make_loss_relations(where, inline)
+    r.point_state = _make_point_state(where, inline, local_losses, r.shaft_demand,
+                                      r.balance_coefficients)
     r.solve_point = _make_solve_point(where, jit, branching, local_losses, r)
     return r
 
 
-def make_point_solver(where, sqrt, local_losses, jit=lambda f: f, branching=False):
+def make_point_solver(where, sqrt, local_losses, jit=lambda f: f, branching=False, inline=None):
     """``solve_point`` of :func:`make_point_relations` (the same arguments)."""
-    return make_point_relations(where, sqrt, local_losses, jit, branching).solve_point
+    return make_point_relations(where, sqrt, local_losses, jit, branching, inline).solve_point
 
 
 #: Names of the loss powers returned by ``solve_point``, in order. [W]
