@@ -45,7 +45,8 @@ def feasible_pst_designs(catalog, n: int, seed: int, study: str = "paper-wheel-l
             for k, r in enumerate(rows.itertuples())]  # building inputs, not simulating
 
 
-def measure(n_designs: int = 10_000, seed: int = 0) -> dict:
+def measure(n_designs: int = 10_000, seed: int = 0, profile_designs: int = 256) -> dict:
+    """Every figure of ``pstopt bench``, each section with :func:`machine_record` beside it."""
     import numba
 
     from pstopt.catalog import load_catalog
@@ -54,7 +55,8 @@ def measure(n_designs: int = 10_000, seed: int = 0) -> dict:
 
     catalog = load_catalog()
     vehicle = catalog.vehicle("paper-10t")
-    scenario = Scenario.build(catalog.cycle("paper-120s"), vehicle, catalog.engine("jd-4045-90kw"))
+    scenario = Scenario.build(catalog.cycle("paper-120s"), vehicle, catalog.engine("jd-4045-90kw"),
+                              cycle_name="paper-120s")
     designs = feasible_pst_designs(catalog, max(n_designs, 64), seed)  # the dynamic batch too
     batch = batch_from_designs(designs[:n_designs], catalog)
     steps = scenario.load.steps
@@ -66,6 +68,7 @@ def measure(n_designs: int = 10_000, seed: int = 0) -> dict:
     t0 = time.perf_counter()
     results = simulate_batch(batch, scenario, backend="numba")
     seconds = time.perf_counter() - t0
+    cpu_s = one_thread_cpu_seconds(lambda: simulate_batch(batch, scenario, backend="numba"))
 
     n_ref = max(1, n_designs // 10)
     ref_batch = batch_from_designs(designs[:n_ref], catalog)
@@ -77,29 +80,142 @@ def measure(n_designs: int = 10_000, seed: int = 0) -> dict:
     mode_batch = batch_from_designs(designs[:min(n_designs, 4000)], catalog)
     modes = measure_modes(mode_batch, catalog)
     loss_terms = measure_loss_terms(mode_batch, scenario)
+    profile = measure_profile(batch_from_designs(designs[:min(n_designs, profile_designs)], catalog),
+                              catalog, scenario)
     dynamic = measure_dynamic(designs[:64])
-    return {
-        "quasistatic": {
-            "designs": n_designs,
-            "steps": steps,
-            "seconds": round(seconds, 4),
-            "design_steps_per_s": n_designs * steps / seconds,
-            "threads": numba.get_num_threads(),
-            "compile_seconds": round(compile_s, 3),
-            "feasible_share": float(results["feasible"].mean()),
-        },
+    quasistatic = {
+        "designs": n_designs, "steps": steps, "seconds": round(seconds, 4),
+        "design_steps_per_s": n_designs * steps / seconds,
+        "threads": numba.get_num_threads(),
+        "one_thread_cpu_seconds": round(cpu_s, 4),
+        "one_thread_design_steps_per_s": n_designs * steps / cpu_s,
+        "compile_seconds": round(compile_s, 3),
+        "feasible_share": float(results["feasible"].mean()),
+    }
+    figures = {
+        "quasistatic": quasistatic,
         "quasistatic_numpy_reference": {
             "designs": n_ref, "steps": steps, "seconds": round(ref_seconds, 4),
             "design_steps_per_s": n_ref * steps / ref_seconds,
         },
-        "control": control,
-        "modes": modes,
-        "loss_terms_ns_per_point_per_core": loss_terms,
-        "dynamic": dynamic,
+        "control": control, "modes": modes, "loss_terms_ns_per_point_per_core": loss_terms,
+        "profile": profile, "target": target_budget(quasistatic, scenario, 1e8),
+        "fastsim": measure_fastsim(quasistatic), "dynamic": dynamic,
         "peak_memory_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-        "machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
-                    "python": platform.python_version()},
     }
+    return with_machine(figures)
+
+
+def measure_profile_only(profile_designs: int = 256, seed: int = 0) -> dict:
+    """:func:`measure_profile` alone (``pstopt bench --profile``), with :func:`machine_record`."""
+    from pstopt.catalog import load_catalog
+    from pstopt.simulate.batch import batch_from_designs
+    from pstopt.simulate.quasistatic import Scenario
+
+    catalog = load_catalog()
+    scenario = Scenario.build(catalog.cycle("paper-120s"), catalog.vehicle("paper-10t"),
+                              catalog.engine("jd-4045-90kw"), cycle_name="paper-120s")
+    batch = batch_from_designs(feasible_pst_designs(catalog, profile_designs, seed), catalog)
+    return dict(measure_profile(batch, catalog, scenario), machine=machine_record())
+
+
+def one_thread_cpu_seconds(run, repeats: int = 3) -> float:
+    """CPU time of ``run()`` with numba on one thread, best of ``repeats``. [s]"""
+    import numba
+
+    threads = numba.get_num_threads()
+    numba.set_num_threads(1)
+    best = np.inf
+    try:
+        for _ in range(repeats):
+            t0 = time.process_time()
+            run()
+            best = min(best, time.process_time() - t0)
+    finally:
+        numba.set_num_threads(threads)
+    return best
+
+
+def cpu_model() -> str:
+    """The CPU's model name (``/proc/cpuinfo``, else :func:`platform.processor`)."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def machine_record() -> dict:
+    """What a figure was measured on and when: CPU model and count, numba's thread count,
+    numba's, numpy's and Python's versions, the platform and the date (UTC)."""
+    import datetime
+
+    import numba
+
+    return {"cpu_model": cpu_model(), "cpus": os.cpu_count(), "threads": numba.get_num_threads(),
+            "numba": numba.__version__, "numpy": np.__version__,
+            "python": platform.python_version(), "platform": platform.platform(),
+            "date_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")}
+
+
+def with_machine(figures: dict) -> dict:
+    """``figures`` with :func:`machine_record` under ``"machine"`` in each section (a dict)
+    and at the top."""
+    record = machine_record()
+    out = {k: (dict(v, machine=record) if isinstance(v, dict) else v) for k, v in figures.items()}
+    out["machine"] = record
+    return out
+
+
+def target_budget(quasistatic: dict, scenario, rate: float) -> dict:
+    """What ``rate`` design-steps/s asks of each core, against the measured: ns per design-step
+    and per distinct point of the cycle (the kernel solves those) on this machine's threads."""
+    from pstopt.simulate.kernel import distinct_steps
+
+    threads = quasistatic["threads"]
+    steps, points = scenario.load.steps, len(distinct_steps(scenario.load)[0])
+    per_step = 1e9 * threads / rate
+    measured = 1e9 / quasistatic["one_thread_design_steps_per_s"]
+    return {"design_steps_per_s": rate, "threads": threads,
+            "ns_per_design_step_per_core": per_step,
+            "ns_per_distinct_point_per_core": per_step * steps / points,
+            "measured_ns_per_design_step_one_thread": measured,
+            "speed_up_needed_per_core": measured / per_step}
+
+
+#: FASTSim's own example: a vehicle and a cycle of its bundled resources.
+FASTSIM_EXAMPLE = ("2012_Ford_Fusion.yaml", "udds.csv")
+
+
+def measure_fastsim(quasistatic: dict | None = None, repeats: int = 5) -> dict | None:
+    """FASTSim's steps/s on its own example (:data:`FASTSIM_EXAMPLE`, one thread's CPU time,
+    best of ``repeats``) and pstopt's design-steps/s over it (1 thread, and on the
+    kernel's threads by the wall), where FASTSim is installed (``pip install
+    pstopt[fastsim]``); else None."""
+    try:
+        import fastsim
+    except ImportError:
+        return None
+    from importlib.metadata import version
+    vehicle = fastsim.Vehicle.from_resource(FASTSIM_EXAMPLE[0])
+    cycle = fastsim.Cycle.from_resource(FASTSIM_EXAMPLE[1])
+    best = np.inf
+    for _ in range(repeats):
+        drive = fastsim.SimDrive(vehicle, cycle)
+        t0 = time.process_time()
+        drive.run()
+        best = min(best, time.process_time() - t0)
+    steps = int(cycle.len())
+    out = {"version": version("fastsim"),
+           "vehicle": FASTSIM_EXAMPLE[0], "cycle": FASTSIM_EXAMPLE[1], "steps": steps,
+           "seconds": best, "steps_per_s": steps / best}
+    if quasistatic is not None:
+        out["ratio_one_thread"] = quasistatic["one_thread_design_steps_per_s"] / out["steps_per_s"]
+        out["ratio_wall"] = quasistatic["design_steps_per_s"] / out["steps_per_s"]
+    return out
 
 
 #: One-mode cycles for :func:`measure_modes`: (name, gear, speed [km/h] as a function of time
@@ -112,38 +228,138 @@ MODE_CYCLES = (
 MODE_INTERVALS = 2000
 
 
-def measure_modes(batch, catalog, seed: int = 1) -> dict:
-    """Where the kernel's time goes: ns per solved operating point per core on cycles of one
-    mode each (:data:`MODE_CYCLES`, every interval distinct), and the per-design set-up (a
-    cycle of one standstill point). The kernel is the one ``simulate_batch`` uses."""
-    import numba
+def mode_scenarios(catalog, seed: int = 1) -> list:
+    """The one-mode cycles of :data:`MODE_CYCLES` as scenarios (every interval distinct), after
+    a cycle of one standstill point (the per-design set-up): ``[(name, scenario), ...]``."""
     import pandas as pd
 
-    from pstopt.simulate.kernel import distinct_steps, run_kernel
-    from pstopt.simulate.quasistatic import PEAK_EFFICIENCY_MIN_POWER_W, Scenario, design_arrays
+    from pstopt.simulate.quasistatic import Scenario
 
     vehicle, engine = catalog.vehicle("paper-10t"), catalog.engine("jd-4045-90kw")
     t = np.round(np.arange(MODE_INTERVALS + 1) * 0.1, 10)
     rng = np.random.default_rng(seed)
     cycles = [("set-up per design (one standstill point)", 1, lambda t: 0.0 * t, 0.0), *MODE_CYCLES]
-    threads = numba.get_num_threads()
-    out = {}
+    out = []
     for name, gear, speed, pull in cycles:
         v = speed(t) + (1e-3 * rng.random(len(t)) if name.startswith(("cruise", "pull", "brak")) else 0.0)
         cycle = pd.DataFrame({"time_s": t, "speed_kmh": v, "gear": gear, "rolling_resistance": 0.015,
                               "slope": 0.0, "pull_n": pull, "cargo_kg": 0.0})
-        scenario = Scenario.build(cycle, vehicle, engine, cycle_name=name)
-        arrays = design_arrays(batch, scenario)
-        run_kernel(arrays, scenario, PEAK_EFFICIENCY_MIN_POWER_W)       # warm (compiled or cached)
-        best = np.inf
-        for _ in range(3):
-            t0 = time.perf_counter()
+        out.append((name, Scenario.build(cycle, vehicle, engine, cycle_name=name)))
+    return out
+
+
+def kernel_cpu_seconds(arrays: dict, scenario, repeats: int = 3) -> float:
+    """CPU time of the scoring kernel (``run_kernel``) on one thread, best of ``repeats``
+    (after a run that compiles or loads it). [s]"""
+    import numba
+
+    from pstopt.simulate.kernel import run_kernel
+    from pstopt.simulate.quasistatic import PEAK_EFFICIENCY_MIN_POWER_W
+
+    run_kernel(arrays, scenario, PEAK_EFFICIENCY_MIN_POWER_W)
+    threads = numba.get_num_threads()
+    numba.set_num_threads(1)
+    best = np.inf
+    try:
+        for _ in range(repeats):
+            t0 = time.process_time()
             run_kernel(arrays, scenario, PEAK_EFFICIENCY_MIN_POWER_W)
-            best = min(best, time.perf_counter() - t0)
+            best = min(best, time.process_time() - t0)
+    finally:
+        numba.set_num_threads(threads)
+    return best
+
+
+def measure_modes(batch, catalog, seed: int = 1) -> dict:
+    """Where the kernel's time goes: ns per solved operating point of one thread's CPU time on
+    cycles of one mode each (:data:`MODE_CYCLES`, every interval distinct), and the per-design
+    set-up (a cycle of one standstill point). The kernel is the one ``simulate_batch`` uses."""
+    from pstopt.simulate.kernel import distinct_steps
+    from pstopt.simulate.quasistatic import design_arrays
+
+    out = {}
+    for name, scenario in mode_scenarios(catalog, seed):
+        seconds = kernel_cpu_seconds(design_arrays(batch, scenario), scenario)
         points = len(distinct_steps(scenario.load)[0])
         out[name] = {"designs": len(batch), "points": points,
-                     "ns_per_point_per_core": 1e9 * best * threads / (len(batch) * points)}
+                     "ns_per_point_per_core": 1e9 * seconds / (len(batch) * points)}
     return out
+
+
+def candidate_label(index: int) -> str:
+    """Which unit is full and each unit's role in candidate ``index`` of
+    :data:`pstopt.simulate.pointsolve.CANDIDATES`."""
+    from pstopt.simulate.pointsolve import CANDIDATES
+
+    full2, role, side = CANDIDATES[index]
+    full, free = (2, 1) if full2 else (1, 2)
+    act = lambda sign: "pumping" if sign > 0 else "motoring"  # noqa: E731
+    return f"candidate {index}: unit {full} full {act(role)}, unit {free} {act(side)}"
+
+
+def profile_table(arrays: dict, scenario, repeats: int = 3) -> dict:
+    """The evaluator's cost per piece on ``scenario`` (:mod:`pstopt.simulate.profile`: one
+    thread's CPU time per design and distinct point [ns], pruning held fixed): the set-up and
+    the whole ``evaluate_point`` as they are, every other piece as its prefix less the
+    set-up (the losses, fuel and limits as the next prefix less the previous)."""
+    from pstopt.simulate.pointsolve import N_CANDIDATES
+    from pstopt.simulate.profile import STAGES, profile_points
+
+    def t(stage, index=0):
+        return profile_points(arrays, scenario, stage, index, repeats)
+
+    base = t(0)
+    setting, whole, evaluated = t(6), t(7), t(8)
+    out = {STAGES[0]: base, STAGES[1]: t(1) - base}
+    out |= {f"{candidate_label(c)}, pass 1 (the closed form alone)": t(2, c) - base
+            for c in range(N_CANDIDATES)}
+    out[STAGES[3] + " (no pruning)"] = t(3) - base
+    out |= {f"screening {candidate_label(c)}": t(4, c) - base for c in range(N_CANDIDATES)}
+    out[STAGES[5]] = t(5) - base
+    out[STAGES[6]] = setting - base
+    out["losses at the point (solve_point less the setting)"] = whole - setting
+    out["fuel and limits (evaluate_point less solve_point)"] = evaluated - whole
+    out[STAGES[8]] = evaluated
+    return out
+
+
+def measure_profile(batch, catalog, scenario, seed: int = 1) -> dict:
+    """:func:`profile_table` on each one-mode cycle (:func:`mode_scenarios`) and on the bench's
+    cycle, the scoring kernel's own cost per point alongside (one thread, CPU time); and the
+    six candidates' pass 1 without pruning on the bench's cycle with each Wilson loss term
+    set to zero in turn (the same work whatever the data: what a term costs)."""
+    from pstopt.simulate.kernel import distinct_steps
+    from pstopt.simulate.pointsolve import N_CANDIDATES
+    from pstopt.simulate.profile import profile_points
+    from pstopt.simulate.quasistatic import design_arrays
+
+    modes = {}
+    named = [*mode_scenarios(catalog, seed)[1:], (scenario.cycle_name, scenario)]
+    for name, sc in named:
+        arrays = design_arrays(batch, sc)
+        table = profile_table(arrays, sc)
+        points = len(distinct_steps(sc.load)[0])
+        table["scoring kernel (evaluate_point, sums, maxima, flags)"] = (
+            1e9 * kernel_cpu_seconds(arrays, sc) / (len(batch) * points))
+        modes[name] = table
+    base = design_arrays(batch, scenario)
+    terms = {}
+    for label, zero in loss_term_variants().items():
+        arrays = dict(base, terms1=base["terms1"].copy(), terms2=base["terms2"].copy())
+        for k in zero:
+            arrays["terms1"][:, k] = 0.0
+            arrays["terms2"][:, k] = 0.0
+        terms[label] = profile_points(arrays, scenario, 3) - profile_points(arrays, scenario, 0)
+    return {"designs": len(batch), "clock": "CPU time of one thread, best of 3",
+            "unit": "ns per design and distinct point", "candidates": N_CANDIDATES,
+            "modes": modes, "six_candidates_by_loss_term": terms}
+
+
+def loss_term_variants() -> dict:
+    """Which Wilson terms (:data:`LOSS_TERMS`' indices) each variant sets to zero."""
+    variants = {"every term": ()} | {f"without {name}": (k,) for k, name in enumerate(LOSS_TERMS)}
+    variants["no loss at all"] = tuple(range(len(LOSS_TERMS)))
+    return variants
 
 
 #: The Wilson loss terms as :func:`pstopt.simulate.losses.wilson_terms` orders them.
@@ -154,29 +370,19 @@ def measure_loss_terms(batch, scenario) -> dict:
     """The kernel's time per solved point per core on the scenario with each Wilson loss term
     set to zero in turn, and with all of them: what each term costs (the closed form is the
     same code either way, so a term's cost is only what it changes in which candidates the
-    pruning keeps). [ns]"""
-    import numba
-
-    from pstopt.simulate.kernel import distinct_steps, run_kernel
-    from pstopt.simulate.quasistatic import PEAK_EFFICIENCY_MIN_POWER_W, design_arrays
+    pruning keeps; one thread's CPU time). [ns]"""
+    from pstopt.simulate.kernel import distinct_steps
+    from pstopt.simulate.quasistatic import design_arrays
 
     base = design_arrays(batch, scenario)
     points = len(distinct_steps(scenario.load)[0])
-    variants = {"every term": ()} | {f"without {name}": (k,) for k, name in enumerate(LOSS_TERMS)}
-    variants["no loss at all"] = tuple(range(len(LOSS_TERMS)))
     out = {}
-    for label, zero in variants.items():
+    for label, zero in loss_term_variants().items():
         arrays = dict(base, terms1=base["terms1"].copy(), terms2=base["terms2"].copy())
         for k in zero:
             arrays["terms1"][:, k] = 0.0
             arrays["terms2"][:, k] = 0.0
-        run_kernel(arrays, scenario, PEAK_EFFICIENCY_MIN_POWER_W)
-        best = np.inf
-        for _ in range(3):
-            t0 = time.perf_counter()
-            run_kernel(arrays, scenario, PEAK_EFFICIENCY_MIN_POWER_W)
-            best = min(best, time.perf_counter() - t0)
-        out[label] = 1e9 * best * numba.get_num_threads() / (len(batch) * points)
+        out[label] = 1e9 * kernel_cpu_seconds(arrays, scenario) / (len(batch) * points)
     return out
 
 

@@ -466,3 +466,46 @@ def test_bench_loss_terms_zero_each_wilson_term(scenarios):
     assert wilson_terms(batch.displacement1_m3rad, batch.loss1).shape[1] == len(LOSS_TERMS)
     assert list(out) == ["every term", *(f"without {t}" for t in LOSS_TERMS), "no loss at all"]
     assert all(v > 0 for v in out.values())
+
+
+def test_bench_profile_times_every_piece_with_the_pruning_fixed(scenarios):
+    """``pstopt bench``'s profile: a row per piece (every candidate solved and screened on its
+    own, the set-up, the balance, the setting, the losses, the fuel), finite, and the whole
+    evaluation costing more than the set-up every candidate shares."""
+    from pstopt.simulate.pointsolve import N_CANDIDATES
+    from pstopt.simulate.quasistatic import design_arrays
+    from pstopt.studies.bench import candidate_label, profile_table
+
+    scenario = scenarios["paper-120s"]
+    arrays = design_arrays(batch_from_designs([CAT.design("paper-pst")], CAT), scenario)
+    table = profile_table(arrays, scenario, repeats=1)
+    assert sum(candidate_label(c) in row for row in table for c in range(N_CANDIDATES)) == 2 * N_CANDIDATES
+    assert all(np.isfinite(v) for v in table.values())
+    first, *_, last = table.values()
+    assert last > first > 0
+
+
+def test_bench_records_the_machine_beside_every_figure():
+    """``pstopt bench --json``: each section carries the CPU model, thread count, numba's
+    version and the date."""
+    import numba
+
+    from pstopt.studies.bench import machine_record, with_machine
+
+    out = with_machine({"quasistatic": {"seconds": 1.0}, "peak_memory_mib": 3.0})
+    record = machine_record()
+    assert out["quasistatic"]["machine"].keys() == record.keys() == out["machine"].keys()
+    assert record["numba"] == numba.__version__ and record["threads"] == numba.get_num_threads()
+    assert record["cpu_model"] and record["date_utc"].startswith("20")
+
+
+def test_bench_times_fastsim_example_when_installed():
+    """With the optional ``fastsim`` extra, the bench runs FASTSim's own example (UDDS, 1370
+    one-second steps) and reports its steps/s and the ratio; skipped without it."""
+    pytest.importorskip("fastsim")
+    from pstopt.studies.bench import measure_fastsim
+
+    out = measure_fastsim({"one_thread_design_steps_per_s": 1e6, "design_steps_per_s": 2e6},
+                          repeats=1)
+    assert out["steps"] == 1370 and out["steps_per_s"] > 0
+    assert out["ratio_wall"] == pytest.approx(2 * out["ratio_one_thread"])

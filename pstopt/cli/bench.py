@@ -14,7 +14,14 @@ def register(sub) -> None:
                                    "reference on a smaller batch. Compile time is reported apart.")
     p.add_argument("--designs", type=int, default=10_000, help="designs in the timed batch (default 10000)")
     p.add_argument("--seed", type=int, default=0, help="seed of the random designs")
-    p.add_argument("--json", action="store_true", help="print the figures as JSON")
+    p.add_argument("--json", action="store_true",
+                   help="print the figures as JSON (each section with the CPU model, thread count, "
+                        "numba version and date)")
+    p.add_argument("--profile", action="store_true",
+                   help="instead: only where the evaluator's time goes, per mode, per candidate and "
+                        "per loss term with the pruning held fixed (one thread, CPU time)")
+    p.add_argument("--profile-designs", type=int, default=256,
+                   help="designs in the profile's batch (default 256)")
     p.add_argument("--study", metavar="STUDY",
                    help="instead: the search against the exhaustive grid on a study (file or bundled "
                         "name, e.g. paper-wheel-loader): best energy gap, share of the grid's "
@@ -73,6 +80,21 @@ def print_budget(f: dict) -> None:
                   f"({100 * c['best_gap']:+.3f} %){hv}")
 
 
+def print_profile(f: dict) -> None:
+    """The profile's table: a row per piece, a column per cycle. [ns]"""
+    modes = f["modes"]
+    names = list(modes)
+    print(f"where the evaluator's time goes, {f['unit']} ({f['clock']}, {f['designs']} designs; "
+          "pruning held fixed: each piece timed on every point):")
+    short = [n.replace(" in gear", "").replace("braking", "brake")[:12] for n in names]
+    print(f"  {'':72} " + " ".join(f"{n:>12}" for n in short))
+    for row in next(iter(modes.values())):
+        print(f"  {row[:72]:72} " + " ".join(f"{modes[n][row]:12.1f}" for n in names))
+    terms = f["six_candidates_by_loss_term"]
+    print("  six candidates' pass 1 (no pruning) on the bench's cycle, by loss term: "
+          + "; ".join(f"{k} {v:.1f}" for k, v in terms.items()))
+
+
 def run(args) -> int:
     from pstopt.studies.bench import measure, measure_study
 
@@ -109,14 +131,25 @@ def run(args) -> int:
         else:
             print_study(figures)
         return 0
-    figures = measure(args.designs, args.seed)
+    if args.profile:
+        from pstopt.studies.bench import measure_profile_only
+
+        f = measure_profile_only(args.profile_designs, args.seed)
+        if args.json:
+            json.dump(f, sys.stdout, indent=2)
+            print()
+        else:
+            print_profile(f)
+        return 0
+    figures = measure(args.designs, args.seed, args.profile_designs)
     if args.json:
         json.dump(figures, sys.stdout, indent=2)
         print()
         return 0
     q, r = figures["quasistatic"], figures["quasistatic_numpy_reference"]
     print(f"quasi-static kernel: {q['designs']} designs x {q['steps']} steps in {q['seconds']:.3f} s "
-          f"= {q['design_steps_per_s']:.3g} design-steps/s on {q['threads']} threads "
+          f"= {q['design_steps_per_s']:.3g} design-steps/s on {q['threads']} threads (wall); "
+          f"{q['one_thread_design_steps_per_s']:.3g} on one thread (CPU time) "
           f"(compile {q['compile_seconds']:.1f} s, {100 * q['feasible_share']:.0f} % feasible)")
     print(f"numpy reference:     {r['designs']} designs x {r['steps']} steps in {r['seconds']:.3f} s "
           f"= {r['design_steps_per_s']:.3g} design-steps/s")
@@ -132,6 +165,20 @@ def run(args) -> int:
     lt = figures["loss_terms_ns_per_point_per_core"]
     print("per loss term, ns per solved point per core on the cycle (each set to zero in turn): "
           + "; ".join(f"{k} {v:.0f}" for k, v in lt.items()))
+    print_profile(figures["profile"])
+    t = figures["target"]
+    print(f"{t['design_steps_per_s']:.0e} design-steps/s on {t['threads']} threads would need "
+          f"{t['ns_per_design_step_per_core']:.1f} ns per design-step per core "
+          f"({t['ns_per_distinct_point_per_core']:.1f} ns per distinct point); measured "
+          f"{t['measured_ns_per_design_step_one_thread']:.1f} ns on one thread: "
+          f"{t['speed_up_needed_per_core']:.1f} times faster per core")
+    fs = figures["fastsim"]
+    if fs is None:
+        print("FASTSim: not installed (pip install pstopt[fastsim]): no ratio measured")
+    else:
+        print(f"FASTSim {fs['version']} ({fs['vehicle']} on {fs['cycle']}, {fs['steps']} steps): "
+              f"{fs['steps_per_s']:.3g} steps/s on one thread; pstopt {fs['ratio_one_thread']:.0f} "
+              f"times it on one thread, {fs['ratio_wall']:.0f} times on {q['threads']} threads")
     d = figures["dynamic"]
     print(f"dynamic model:       one design x {d['cycle_seconds']:g} s at dt = {1e3 * d['dt_s']:g} ms in "
           f"{d['one_design']['seconds']:.3f} s = {d['realtime_factor']:.0f}x real time; "
@@ -141,6 +188,7 @@ def run(args) -> int:
     print(f"dynamic numpy ref.:  {d['numpy_reference']['designs']} designs x "
           f"{d['numpy_reference']['simulated_seconds']:g} s in {d['numpy_reference']['seconds']:.2f} s = "
           f"{d['numpy_reference']['realtime_factor']:.2f}x real time")
-    print(f"peak memory: {figures['peak_memory_mib']:.0f} MiB; machine: {figures['machine']['cpus']} CPUs, "
-          f"{figures['machine']['platform']}")
+    mc = figures["machine"]
+    print(f"peak memory: {figures['peak_memory_mib']:.0f} MiB; machine: {mc['cpu_model']}, {mc['cpus']} CPUs, "
+          f"{mc['threads']} threads, numba {mc['numba']}, {mc['platform']}, {mc['date_utc']}")
     return 0

@@ -1,0 +1,141 @@
+"""Where the one evaluator's time goes, with the pruning held fixed (``pstopt bench``).
+
+One compiled loop over every design and distinct operating point of a cycle, on one thread,
+runs a prefix of the evaluator's relations (:data:`STAGES`): the set-up every candidate
+shares (``point_inputs`` and ``point_state``: the demand, unit speeds, local losses and
+balance coefficients), then one more piece: the least output torque, one candidate of
+:data:`~pstopt.simulate.pointsolve.CANDIDATES` solved with its roles' power directions (the
+closed form's arithmetic on its own: a quadratic in dp and its admissible root), all six so
+(no pruning: the same work whatever the data), the screening of one candidate
+(``may_hold``), the balance as the kernel solves it (predicted candidate first, the others
+screened), the whole setting (braking too), ``solve_point`` and ``evaluate_point``. A piece's
+cost is its prefix's time less the set-up's. Every result is summed into the output so that
+the compiler keeps it. The relations are the kernel's own (:data:`pstopt.simulate.point.RELATIONS`).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numba
+import numpy as np
+
+from pstopt.simulate import engine, fuel, losses, point, pointsolve
+from pstopt.simulate.compiled import source_hash
+from pstopt.simulate.point import (FASTMATH, RELATIONS, evaluate_point, kernel_arguments,
+                                   point_inputs, unit_terms)
+from pstopt.simulate.pointsolve import CANDIDATES, N_CANDIDATES
+
+#: The prefixes :func:`profile_points` times, by name (the stage number is the index).
+STAGES = ("set-up (inputs, demand, unit speeds, local losses, coefficients)",
+          "least output torque", "one candidate, pass 1", "all six candidates, pass 1",
+          "screening of one candidate (may_hold)", "balance as the kernel solves it",
+          "setting (balance, braking, idling)", "solve_point (setting and losses)",
+          "evaluate_point (solve_point, fuel, limits)")
+(_candidate, _torque, _point_state, _least_output_torque, _may_hold, _solve_balance,
+ _setting_for_demand, _solve_point) = (
+    RELATIONS.candidate, RELATIONS.torque, RELATIONS.point_state,
+    RELATIONS.least_output_torque, RELATIONS.may_hold, RELATIONS.solve_balance,
+    RELATIONS.setting_for_demand, RELATIONS.solve_point)
+_speed_cell = point.ENGINE.speed_cell
+
+
+@point.jit_inline
+def _candidate_sum(index, rhs, co, d1, d2, w1, w2, s1, s2, l1, l2):
+    """One candidate's pass-1 root (:data:`CANDIDATES`' ``index``, the roles' power
+    directions) and its unit torques, summed."""
+    full2, role, side = CANDIDATES[index]
+    absorb1 = (side > 0.0) if full2 else (role > 0.0)
+    absorb2 = (role > 0.0) if full2 else (side > 0.0)
+    p, x1, x2, ok = _candidate(full2, role, side, absorb1, absorb2, co[0], co[1], co[2],
+                                 co[3], rhs, d1, d2, w1, w2, s1, s2, l1, l2)
+    t1 = _torque(x1, d1, p, s1, l1)
+    t2 = _torque(x2, d2, p, s2, l2)
+    return (p + x1 + x2 + t1 + t2) if ok else 0.0
+
+
+@point.jit_fast
+def _stage(stage, index, i, t1, t2):
+    """The prefix ``stage`` < 8 of :data:`STAGES` (candidate ``index`` where it takes one) at
+    the point of :func:`~pstopt.simulate.point.point_inputs`' tuple ``i`` with the units'
+    Wilson terms ``t1``, ``t2``, its results summed into one number. (A call of scalars only,
+    as ``solve_point`` is in the kernel: numba's parallel array analysis fails on the
+    relations' tuples inlined in a prange body.)"""
+    st = _point_state(i[0], i[1], i[2], i[3], i[4], i[5], i[6], i[7], t1, t2, i[10], i[11],
+                      i[12], i[13], i[14], i[15], i[17], 0.0, 0.0, 0.0)
+    demand, braking, brake, w1, w2, s1, s2 = st[1], st[2], st[3], st[4], st[5], st[6], st[7]
+    l1, l2, co = st[9], st[10], st[11]
+    d1, d2 = i[8], i[9]
+    acc = demand + brake + w1 + w2 + l1[0] + l2[0] + co[0] + co[7] + st[0]
+    if stage == 1:
+        acc += _least_output_torque(d1, d2, w1, w2, s1, s2, l1, l2, co[0], co[2])[0]
+    elif stage == 2:
+        acc += _candidate_sum(index, -demand, co, d1, d2, w1, w2, s1, s2, l1, l2)
+    elif stage == 3:
+        for c in range(N_CANDIDATES):
+            acc += _candidate_sum(c, -demand, co, d1, d2, w1, w2, s1, s2, l1, l2)
+    elif stage == 4:
+        full2, role, side = CANDIDATES[index]
+        acc += _may_hold(full2, role, side, 3e7, co[0], co[1], co[2], co[3], -demand, d1, d2,
+                         w1, w2, s1, s2, l1, l2)
+    elif stage == 5:
+        acc += _solve_balance(co[0], co[1], co[2], co[3], -demand, d1, d2, w1, w2, s1, s2,
+                              l1, l2)[0]
+    elif stage == 6:
+        acc += _setting_for_demand(demand, braking, brake, i[16], co, d1, d2, w1, w2, s1, s2,
+                                   l1, l2)[0]
+    elif stage == 7:
+        acc += _solve_point(i[0], i[1], i[2], i[3], i[4], i[5], i[6], i[7], i[8], i[9], t1, t2,
+                            i[10], i[11], i[12], i[13], i[14], i[15], i[16], i[17], 0.0, 0.0,
+                            0.0)[7]
+    return acc
+
+
+def _compile(sources: str):
+    """The profiling loop, cached on disk, keyed by ``sources`` (:mod:`.compiled`)."""
+
+    # parallel (run on one thread), as the kernel: in a prange body numba takes no reference
+    # counts of the tuples' arrays at each point, which a plain loop does (some 400 ns a point)
+    @numba.njit(parallel=True, error_model="numpy", fastmath=FASTMATH, cache=True)
+    def _profile(stage, index, design, drive, engine_args, load, w_e):
+        sources  # noqa: B018 -- in the closure: keys the on-disk cache (simulate/compiled.py)
+        total = 0.0
+        for j in numba.prange(w_e.shape[0]):
+            t1, t2 = unit_terms(design[2], j), unit_terms(design[3], j)
+            for k in range(load[0].shape[0]):
+                w = w_e[j, 0]
+                if stage < 8:
+                    total += _stage(stage, index, point_inputs(design, drive, engine_args, load,
+                                                               j, k, w), t1, t2)
+                else:
+                    cell = _speed_cell(engine_args[3], w)
+                    total += evaluate_point(design, drive, engine_args, load, j, k, w, 1e9, cell,
+                                            t1, t2)[5]
+        return total
+
+    return _profile
+
+
+_profile = _compile(source_hash(pointsolve, losses, fuel, engine, point))
+
+
+def profile_points(arrays: dict, scenario, stage: int, index: int = 0, repeats: int = 3
+                   ) -> float:
+    """CPU time of one thread per design and distinct point of ``scenario`` of the prefix
+    ``stage`` of :data:`STAGES` (candidate ``index`` where it takes one), best of
+    ``repeats``. [ns]"""
+    steps = point.distinct_steps(scenario.load)[0]
+    args = kernel_arguments(arrays, scenario, steps)
+    w_e = np.ascontiguousarray(np.asarray(arrays["w_e"], float).reshape(len(arrays["d1"]), -1))
+    _profile(stage, index, *args, w_e[:1])                      # compile or load
+    threads = numba.get_num_threads()
+    numba.set_num_threads(1)
+    best = np.inf
+    try:
+        for _ in range(repeats):
+            t0 = time.process_time()
+            _profile(stage, index, *args, w_e)
+            best = min(best, time.process_time() - t0)
+    finally:
+        numba.set_num_threads(threads)
+    return 1e9 * best / (len(w_e) * len(steps))
