@@ -297,7 +297,7 @@ def candidate_label(index: int) -> str:
     return f"candidate {index}: unit {full} full {act(role)}, unit {free} {act(side)}"
 
 
-def profile_table(arrays: dict, scenario, repeats: int = 3) -> dict:
+def profile_table(arrays: dict, scenario, repeats: int = 5) -> dict:
     """The evaluator's cost per piece on ``scenario`` (:mod:`pstopt.simulate.profile`: one
     thread's CPU time per design and distinct point [ns], pruning held fixed): the set-up and
     the whole ``evaluate_point`` as they are, every other piece as its prefix less the
@@ -311,7 +311,7 @@ def profile_table(arrays: dict, scenario, repeats: int = 3) -> dict:
     base = t(0)
     setting, whole, evaluated = t(6), t(7), t(8)
     out = {STAGES[0]: base, STAGES[1]: t(1) - base}
-    out |= {f"{candidate_label(c)}, pass 1 (the closed form alone)": t(2, c) - base
+    out |= {f"{candidate_label(c)}, pass 1 (closed form alone)": t(2, c) - base
             for c in range(N_CANDIDATES)}
     out[STAGES[3] + " (no pruning)"] = t(3) - base
     out |= {f"screening {candidate_label(c)}": t(4, c) - base for c in range(N_CANDIDATES)}
@@ -350,7 +350,7 @@ def measure_profile(batch, catalog, scenario, seed: int = 1) -> dict:
             arrays["terms1"][:, k] = 0.0
             arrays["terms2"][:, k] = 0.0
         terms[label] = profile_points(arrays, scenario, 3) - profile_points(arrays, scenario, 0)
-    return {"designs": len(batch), "clock": "CPU time of one thread, best of 3",
+    return {"designs": len(batch), "clock": "CPU time of one thread, best of 5",
             "unit": "ns per design and distinct point", "candidates": N_CANDIDATES,
             "modes": modes, "six_candidates_by_loss_term": terms}
 

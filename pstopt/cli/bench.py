@@ -87,9 +87,11 @@ def print_profile(f: dict) -> None:
     print(f"where the evaluator's time goes, {f['unit']} ({f['clock']}, {f['designs']} designs; "
           "pruning held fixed: each piece timed on every point):")
     short = [n.replace(" in gear", "").replace("braking", "brake")[:12] for n in names]
-    print(f"  {'':72} " + " ".join(f"{n:>12}" for n in short))
+    print(f"  {'':80} " + " ".join(f"{n:>12}" for n in short))
     for row in next(iter(modes.values())):
-        print(f"  {row[:72]:72} " + " ".join(f"{modes[n][row]:12.1f}" for n in names))
+        print(f"  {row[:80]:80} " + " ".join(f"{modes[n][row]:12.1f}" for n in names))
+    print("  (a piece is its prefix's time less the set-up's: on a shared machine a small one can "
+          "come out negative; only the set-up, evaluate_point and the kernel are whole times)")
     terms = f["six_candidates_by_loss_term"]
     print("  six candidates' pass 1 (no pruning) on the bench's cycle, by loss term: "
           + "; ".join(f"{k} {v:.1f}" for k, v in terms.items()))
