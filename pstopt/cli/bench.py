@@ -160,11 +160,11 @@ def run(args) -> int:
           f"{c['candidate_speeds']} candidate engine speeds: "
           + ", ".join(f"{k} {c[k]['ns_per_design_step']:.0f} ns" for k in ("paper", "best-speed", "dp"))
           + " per design-step (candidate speeds and the chosen schedule by the compiled kernels)")
-    m = figures["modes"]
+    m = {k: v for k, v in figures["modes"].items() if k != "machine"}
     print("where the kernel's time goes, ns per solved point per core ("
           f"{next(iter(m.values()))['designs']} designs, one-mode cycles): "
           + "; ".join(f"{k} {v['ns_per_point_per_core']:.0f}" for k, v in m.items()))
-    lt = figures["loss_terms_ns_per_point_per_core"]
+    lt = {k: v for k, v in figures["loss_terms_ns_per_point_per_core"].items() if k != "machine"}
     print("per loss term, ns per solved point per core on the cycle (each set to zero in turn): "
           + "; ".join(f"{k} {v:.0f}" for k, v in lt.items()))
     print_profile(figures["profile"])
