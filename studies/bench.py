@@ -158,7 +158,7 @@ def machine_record() -> dict:
     return {"cpu_model": cpu_model(), "cpus": os.cpu_count(), "threads": numba.get_num_threads(),
             "numba": numba.__version__, "numpy": np.__version__,
             "python": platform.python_version(), "platform": platform.platform(),
-            "date_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")}
+            "date_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")}
 
 
 def with_machine(figures: dict) -> dict:
