@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from pstopt.catalog.schemas import TC_ARCHITECTURE, layout_of
+from pstopt.catalog.schemas import layout_of
 from pstopt.catalog.validate import (FOLDER, ITEM_KINDS, SINGULAR, SUFFIX, design_ratio_problems,
                                      item_paths, read_catalog, read_item)
 from pstopt.domain import (Architecture, Design, DrivelineInertias, DynamicParams, Engine, FuelMap,
@@ -63,7 +63,7 @@ def _vehicle(data: dict) -> Vehicle:
 
 
 def _design(data: dict) -> Design:
-    if data.get("architecture") == TC_ARCHITECTURE:
+    if "torque_converter" in data:
         return _tc_design(data)
     return Design(**data)
 

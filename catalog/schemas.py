@@ -478,6 +478,35 @@ VEHICLE = TomlSpec(
 
 #: Ratio variables a design may set; its architecture says which it needs.
 RATIO_KEYS = ("planetary_ratio", "planetary_ratio_2", "split_ratio_1", "split_ratio_2")
+#: Planetary arrangements: which shaft the sun and the ring drive (``sizing/planetary.py``).
+TOPOLOGIES = {
+    "sun-on-s": "sun on the S shaft (gearbox side), ring on the R shaft (Unit 1): i_o = z_R/z_S",
+    "ring-on-s": "ring on the S shaft, sun on the R shaft (sun and ring swapped): i_o = z_S/z_R",
+}
+#: The tooth counts z_S, z_P, z_R [teeth] of the planetary of each planetary ratio variable: a
+#: design file's optional keys and the designs table's columns (:mod:`pstopt.sizing.teeth`).
+TEETH_KEYS = {"planetary_ratio": ("sun_teeth", "planet_teeth", "ring_teeth"),
+              "planetary_ratio_2": ("sun_teeth_2", "planet_teeth_2", "ring_teeth_2")}
+
+
+def _teeth_complete(data: dict) -> Iterator[tuple[str, str, object]]:
+    """Rule: a planetary's tooth counts come all three or none, with its ratio and a topology."""
+    for ratio, keys in TEETH_KEYS.items():
+        given = [k for k in keys if k in data]
+        if not given:
+            continue
+        for k in keys:
+            if k not in data:
+                yield (k, f"missing: give all of {', '.join(keys)} or none", None)
+        if ratio not in data:
+            yield (given[0], f"tooth counts without {ratio}", data[given[0]])
+        if "topology" not in data:
+            yield (given[0], "tooth counts need a topology (" + ", ".join(TOPOLOGIES) + ")",
+                   data[given[0]])
+
+
+_TOOTH_TEXT = {"sun": "sun gear z_S", "planet": "planet gear z_P", "ring": "ring gear z_R"}
+
 #: Engine-speed control strategies (:mod:`pstopt.simulate.control`): the paper's constant speed
 #: with the sequential displacement control of Section 4.4, the fuel-optimal speed at every
 #: interval, dynamic programming over engine speed with inertia and a speed-rate limit.
@@ -506,11 +535,19 @@ DESIGN = TomlSpec(
         "control": Key("string", "engine-speed control strategy (default paper): "
                                  + ", ".join(CONTROLS), required=False,
                        checks=(one_of(*CONTROLS),)),
+        "topology": Key("string", "planetary arrangement as built (optional): "
+                                  + ", ".join(TOPOLOGIES), required=False,
+                        checks=(one_of(*TOPOLOGIES),)),
+        **{key: Key("integer", f"teeth of the {_TOOTH_TEXT[key.split('_')[0]]} of the "
+                               f"{'second ' if key.endswith('_2') else ''}planetary as built "
+                               "(optional; all three or none) [teeth]", required=False,
+                    checks=(positive,))
+           for keys in TEETH_KEYS.values() for key in keys},
         "extra": Key("any table", "free-form data, kept in Design.extra", required=False),
     },
+    rules=(_teeth_complete,),
 )  # which ratio keys a design needs depends on its architecture: checked by the loader
 
-TC_ARCHITECTURE = "tc-powershift"
 
 
 def _increasing(values) -> str | None:
@@ -526,11 +563,13 @@ def _shift_speeds_match(data: dict) -> Iterator[tuple[str, str, object]]:
                f"{len(gears)} gearbox_ratios", len(speeds))
 
 
-#: A torque-converter / powershift design (architecture "tc-powershift"): its own keys.
+#: A torque-converter / powershift design (one that names a ``torque_converter``; its
+#: architecture is of the :data:`CONVERTER_FAMILY`, as ``tc-powershift``): its own keys.
 TC_DESIGN = TomlSpec(
     keys={
         **HEADER,
-        "architecture": Key("string", TC_ARCHITECTURE, checks=(one_of(TC_ARCHITECTURE),)),
+        "architecture": Key("string", "name of an architecture of the torque-converter family "
+                                      "(architectures/*.toml)", ref="architectures"),
         "vehicle": Key("string", "the vehicle the design is for", required=False, ref="vehicles"),
         "torque_converter": Key("string", "name of the torque converter (torque_converters/*.toml)",
                                 ref="torque_converters"),
@@ -808,7 +847,9 @@ SEGMENTS = TomlSpec(
 
 # --- architectures (catalog/architectures/*.toml) ------------------------------------------
 
-FAMILIES = ("hst", "output-coupled", "input-coupled", "multi-mode", "compound", "torque-converter")
+#: The family of the architectures without hydraulic units: engine, torque converter, gearbox.
+CONVERTER_FAMILY = "torque-converter"
+FAMILIES = ("hst", "output-coupled", "input-coupled", "multi-mode", "compound", CONVERTER_FAMILY)
 #: The family without hydraulic units (a converter design's keys: TC_DESIGN).
 CONVERTER_FAMILY = "torque-converter"
 #: Ratio variables a unit's fixed gear may use.

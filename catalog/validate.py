@@ -563,7 +563,7 @@ def architecture_ratios(data: dict, architectures: dict[str, dict]) -> tuple[str
     None where a mode is unknown or itself multi-mode."""
     from pstopt.catalog.schemas import RATIO_KEYS, layout_of
 
-    if data.get("family") == "torque-converter":
+    if data.get("family") == schemas.CONVERTER_FAMILY:
         return ()
     layouts = []
     for name in (data.get("modes") or {}).values():
@@ -588,6 +588,13 @@ def design_ratio_problems(where: str, text: str, data: dict,
     arch = architectures.get(data.get("architecture"))
     if arch is None:
         return []
+    converter = arch.get("family") == schemas.CONVERTER_FAMILY
+    if converter != ("torque_converter" in data):
+        return [Problem(where, line_of(key_lines(text), "architecture"), "architecture",
+                        f"a {arch.get('family')} architecture: " + (
+                            "the design must name its torque_converter" if converter else
+                            f"a design with a torque_converter needs one of the "
+                            f"{schemas.CONVERTER_FAMILY} family"), data["architecture"])]
     wanted = architecture_ratios(arch, architectures)
     if wanted is None:
         return [Problem(where, line_of(key_lines(text), "architecture"), "architecture",
@@ -605,14 +612,14 @@ def design_ratio_problems(where: str, text: str, data: dict,
 
 
 def _design_spec(path: Path) -> TomlSpec:
-    """The key spec of a design file: :data:`~pstopt.catalog.schemas.TC_DESIGN` for a
-    ``tc-powershift`` design, else the HST/PST one (a file that cannot be read gets the latter,
-    which then reports why)."""
+    """The key spec of a design file: :data:`~pstopt.catalog.schemas.TC_DESIGN` for a design
+    that names a ``torque_converter``, else the HST/PST one (a file that cannot be read gets
+    the latter, which then reports why)."""
     try:
-        architecture = tomllib.loads(path.read_text(encoding="utf-8-sig")).get("architecture")
+        converter = "torque_converter" in tomllib.loads(path.read_text(encoding="utf-8-sig"))
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
-        architecture = None
-    return schemas.TC_DESIGN if architecture == schemas.TC_ARCHITECTURE else schemas.DESIGN
+        converter = False
+    return schemas.TC_DESIGN if converter else schemas.DESIGN
 
 
 def _converter_table(path: Path, name: str) -> tuple[pd.DataFrame | None, list[Problem]]:

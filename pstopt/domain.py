@@ -185,7 +185,8 @@ class Design:
     """One transmission design: architecture, catalogue units and ratios (paper Tables 4 and 7).
 
     ``architecture`` names an architecture file (``hst``, ``pst-oc-paper``, ...).
-    ``gearbox_ratios`` lists the two-stage gearbox ratios low gear first (i_I, i_II). The ratio
+    ``gearbox_ratios`` lists the gearbox ratios low gear first (i_I, i_II, ...). Many designs
+    as one table: :mod:`pstopt.sizing.design_table` (the one converter each way). The ratio
     variables its architecture uses are set, the others ``None``: for the paper's PST
     ``planetary_ratio`` is i_o of the Willis form Eq. (6), ``split_ratio_1`` is i1 = |n_R/n_1|
     and ``split_ratio_2`` is i2 = |n_2/n_S|.
@@ -208,10 +209,21 @@ class Design:
     description: str = ""
     source: str = ""
     extra: dict = field(default_factory=dict, compare=False, repr=False)
-    #: "tc-powershift" only: the torque converter's name and the upshift speeds [km/h] (the
-    #: design has no hydraulic units, ``unit1 = unit2 = ""``, and no fixed engine speed, nan).
+    #: A torque-converter machine only (an architecture of the ``torque-converter`` family):
+    #: the converter's name and the upshift speeds [km/h] (the design has no hydraulic units,
+    #: ``unit1 = unit2 = ""``, and no fixed engine speed, nan).
     torque_converter: str | None = None
     shift_speeds_kmh: tuple[float, ...] = ()
+    #: Its planetaries as built, where the file (or a decoded design) gives them: the topology
+    #: (which shaft the sun and the ring drive) and the tooth counts z_S, z_P, z_R of the first
+    #: and second planetary [teeth] (None: not given; the ratio variables alone define the design).
+    topology: str = ""
+    sun_teeth: int | None = None
+    planet_teeth: int | None = None
+    ring_teeth: int | None = None
+    sun_teeth_2: int | None = None
+    planet_teeth_2: int | None = None
+    ring_teeth_2: int | None = None
 
     @property
     def has_converter(self) -> bool:

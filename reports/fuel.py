@@ -27,36 +27,30 @@ def fuel_control_table(space, designs: pd.DataFrame | None = None,
                        labels: list[str] | None = None) -> pd.DataFrame:
     """Fuel of the study's baseline designs and of ``designs`` (decoded design rows of the study, e.g.
     its front, named by ``labels``) on every cycle of the study, under each strategy that
-    applies (see the module docstring)."""
-    from pstopt.simulate.batch import batch_from_designs
-    from pstopt.simulate.control import ControlSettings, run_control
+    applies (see the module docstring); every run is one call of the entry point
+    :func:`pstopt.simulate.designs.simulate_designs`."""
     from pstopt.simulate.designs import simulate_designs
-    from pstopt.studies.scoring import design_batch
-
-    catalog = space.catalog
-    settings = ControlSettings.of(catalog)       # the study catalogue's control.toml
     from pstopt.studies.study import baseline_names
 
+    catalog = space.catalog
     references = [catalog.design(n) for n in
                   baseline_names(space.spec, space.vehicle.name, catalog)]
     rows: list[dict] = []
     for cycle, _, scenario in space.scenarios:
         for d in references:
-            if d.has_converter:
+            if d.has_converter:   # its engine speed follows the converter: one strategy
                 res, _ = simulate_designs([d], catalog, space.spec.locate(cycle, ".csv"),
                                           vehicle=space.spec.locate(space.spec.vehicle, ".toml"))
                 rows += _rows(d.name, cycle, res, "converter")
                 continue
-            batch = batch_from_designs([d], catalog)
             for control in ("paper", "best-speed"):
-                rows += _rows(d.name, cycle, run_control(batch, scenario, control,
-                                                        settings=settings).results,
-                              control)
+                res, _ = simulate_designs([d], catalog, scenario=scenario, control=control)
+                rows += _rows(d.name, cycle, res, control)
         if designs is not None and len(designs):
-            batch = design_batch(space, designs.reset_index(drop=True))
+            front = designs.reset_index(drop=True)
             for control in ("paper", "best-speed", "dp"):
-                res = run_control(batch, scenario, control,
-                                  settings=settings).results.reset_index(drop=True)
+                res, _ = simulate_designs(front, catalog, scenario=scenario, units=space,
+                                          control=control)
                 for k, label in enumerate(labels or [f"design {j + 1}" for j in range(len(res))]):
                     rows += _rows(label, cycle, res.iloc[[k]], control)
     return pd.DataFrame(rows, columns=list(COLUMNS))

@@ -32,13 +32,10 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
-from pstopt.sizing.decode import DESIGN_COLUMNS
+from pstopt.sizing.design_table import DESIGN_COLUMNS
 from pstopt.studies.results import pareto_front
-from pstopt.studies.study import OBJECTIVES
+from pstopt.studies.study import OBJECTIVES, PAPER_BASELINES
 
-#: The paper's designs in the catalogue: the default baselines of a study on the paper's vehicle
-#: (:func:`pstopt.studies.study.baseline_names`) that the quasi-static front is compared with.
-PAPER_DESIGNS = ("paper-hst", "paper-pst")
 #: Designs of the front whose time traces are drawn (best first objective first).
 TRACED = 3
 
@@ -93,14 +90,15 @@ def reference_baseline(space) -> str | None:
     """The baseline every saving is measured against: the first power split among the
     hydraulic baselines (like for like with the best PST), else the first; None without."""
     names = hydraulic_baselines(space)
-    split = [n for n in names if space.catalog.design(n).architecture != "hst"]
+    catalog = space.catalog
+    split = [n for n in names if catalog.architecture(catalog.design(n).architecture).is_split]
     return (split or list(names) or [None])[0]
 
 
 def baseline_words(space) -> str:
     """How the text names the baselines: the paper's designs, or the study's."""
     names = hydraulic_baselines(space)
-    return "the paper's designs" if set(names) <= set(PAPER_DESIGNS) and names \
+    return "the paper's designs" if set(names) <= set(PAPER_BASELINES) and names \
         else "the study's baseline designs"
 
 
@@ -112,14 +110,17 @@ def score_paper_designs(space) -> pd.DataFrame:
     extended with their units); rows in the layout of ``trials.csv`` plus ``name`` (designs
     missing from the catalogue are left out).
     """
-    from pstopt.studies.scoring import designs_frame, evaluate
+    from pstopt.sizing.design_table import designs_table
+    from pstopt.studies.scoring import evaluate
 
     catalog = space.catalog
     designs = [catalog.design(n) for n in hydraulic_baselines(space)]
     if not designs:
         return pd.DataFrame()
     units = [u for d in designs for u in (d.unit1, d.unit2)]
-    return evaluate(space.with_units(units), designs_frame(designs, catalog)).reset_index()
+    rows = designs_table(designs, catalog)[list(DESIGN_COLUMNS)].assign(
+        norm_violation=0.0, norm_reason="", binds="")     # not decoded: simulated as given
+    return evaluate(space.with_units(units), rows).reset_index()
 
 
 def rescore(space, rows: pd.DataFrame) -> pd.DataFrame:
@@ -138,12 +139,12 @@ def dynamic_run(space, rows: pd.DataFrame, labels: list[str], cycle_name: str):
     """``rows`` through the dynamic model (``simulate/dynamic/``, paper Section 4) on one
     cycle, every design traced; its ``results`` say which follow the cycle within the limits."""
     from pstopt.simulate.dynamic import DynamicScenario, run_dynamic
-    from pstopt.studies.scoring import design_batch
+    from pstopt.simulate.batch import batch_from_table
 
     scenario = DynamicScenario.build(space.catalog.cycle(space.spec.locate(cycle_name, ".csv")),
                                      space.vehicle,
                                      space.engine, name=cycle_name)
-    batch = replace(design_batch(space, rows), names=tuple(labels))
+    batch = replace(batch_from_table(rows, space, space.architecture), names=tuple(labels))
     return run_dynamic(batch, scenario, space.catalog.dynamic("default"),
                        trace=tuple(range(len(rows))))
 
@@ -297,7 +298,7 @@ def convergence_figure(spec, trials, grid_best=None, refs=None) -> bytes:
         ax.axhline(grid_best, color="0.4", ls="--", label="grid optimum")
         ax.axhspan(grid_best, grid_best * 1.005, color="0.8", alpha=0.5, label="within 0.5 %")
     for _, r in (refs if refs is not None else pd.DataFrame()).iterrows():
-        ax.axhline(r[col], ls=":", lw=1, color="tab:red" if r["architecture"] != "hst"
+        ax.axhline(r[col], ls=":", lw=1, color="tab:red" if np.isfinite(r["planetary_ratio"])
                    else "tab:purple", label=r["name"])
     finite = values[np.isfinite(values)]
     if len(finite):
@@ -383,10 +384,9 @@ def saving_text(value: float, reference: float, name: str) -> str:
 
 
 def _is_split(rows: pd.DataFrame) -> np.ndarray:
-    """Rows of a power split (any family but the HST; ``family`` missing in older results)."""
-    if "family" in rows:
-        return (rows["family"] != "hst").to_numpy()
-    return (rows["architecture"] != "hst").to_numpy()
+    """Rows of a power split: its architecture has a planetary, so the row a planetary ratio
+    (:attr:`pstopt.domain.Architecture.is_split`; NaN where the architecture has none)."""
+    return np.isfinite(rows["planetary_ratio"].to_numpy(float))
 
 
 def _teeth_text(rows: pd.DataFrame, ratio: str) -> list[str]:
@@ -631,13 +631,13 @@ def dynamic_table(data: ReportData) -> pd.DataFrame:
 def traces_section(data: ReportData) -> Section:
     """Quasi-static and dynamic traces of the reference baseline and the front's best designs."""
     from pstopt.simulate.quasistatic import trace
-    from pstopt.studies.scoring import design_batch
+    from pstopt.simulate.batch import batch_from_table
 
     s = Section("Time traces of the best designs")
     if not len(data.traced):
         return s.para("No designs to trace.")
     cycle_name, _, scenario = data.scoring.scenarios[0]
-    batch = design_batch(data.scoring, data.traced)
+    batch = batch_from_table(data.traced, data.scoring, data.scoring.architecture)
     traces = {label: trace(batch, scenario, k) for k, label in enumerate(data.labels)}
     s.figure("traces-quasistatic.png", traces_figure(traces, f"quasi-static, {cycle_name}"),
              f"Quasi-static traces on {cycle_name} (the paper's Figs. 10-14).")

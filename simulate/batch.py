@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
+import pandas as pd
 
 from pstopt.catalog.schemas import RATIO_KEYS
 from pstopt.domain import WILSON_KEYS, Design, DesignBatch
 from pstopt.kinematics import batch_kinematics
 from pstopt.simulate import polynomial
+from pstopt.sizing.design_table import designs_table, gear_ratios
 from pstopt.errors import InputError, Problem
 from pstopt.units import RPM_TO_RADPS, cc_per_rev_to_m3_per_rad
 
@@ -89,33 +93,96 @@ def make_batch(names, architectures, *, displacement1, displacement2, max_speed1
         poly1=poly1, poly2=poly2, poly_degree=poly_degree)
 
 
-def batch_from_designs(designs: list[Design], catalog) -> DesignBatch:
-    """Arrays for a list of catalogue designs (:meth:`Catalog.design`)."""
-    units = unit_table(catalog)
-    n_gears = max(len(d.gearbox_ratios) for d in designs)
-    for d in designs:
-        for uid in (d.unit1, d.unit2):
-            if uid not in units:
-                raise InputError(Problem(d.name, None, "unit", "unknown unit id", uid))
-    u1 = [units[d.unit1] for d in designs]
-    u2 = [units[d.unit2] for d in designs]
-    degree = poly_degree(u1 + u2)
-    known = {}
-    for d in designs:  # one architecture object per name
-        if d.architecture not in known:
-            known[d.architecture] = catalog.architecture(d.architecture)
-    nan = lambda v: np.nan if v is None else v  # noqa: E731
-    inertia = catalog.units["inertia_kgm2"]
+@dataclass(frozen=True)
+class UnitArrays:
+    """Catalogue data of units ``unit_ids`` as arrays, one row per unit, SI: displacement
+    [m^3/rad], max speed [rad/s], rotating-group inertia [kg m^2], Wilson coefficients
+    ``loss`` (units, 7) and Eq. (19) polynomial coefficients ``poly`` (units, terms, 2; None
+    when no unit is polynomial) of degree ``poly_degree``. A study's
+    :class:`~pstopt.studies.space.Space` carries the same fields."""
+
+    unit_ids: tuple[str, ...]
+    unit_data: pd.DataFrame
+    displacement: np.ndarray
+    max_speed: np.ndarray
+    inertia: np.ndarray
+    loss: np.ndarray
+    poly: np.ndarray | None
+    poly_degree: int
+
+
+def unit_arrays(catalog, ids) -> UnitArrays:
+    """The :class:`UnitArrays` of units ``ids`` of ``catalog``."""
+    table = unit_table(catalog)
+    rows = [table[u] for u in ids]
+    degree = poly_degree(rows)
+    return UnitArrays(unit_ids=tuple(ids), unit_data=catalog.units.loc[list(ids)],
+                      inertia=catalog.units.loc[list(ids), "inertia_kgm2"].to_numpy(float),
+                      displacement=np.array([r[0] for r in rows]),
+                      max_speed=np.array([r[1] for r in rows]),
+                      loss=np.array([r[2] for r in rows]),
+                      poly=poly_array(rows, degree), poly_degree=degree)
+
+
+def _unit_index(table: pd.DataFrame, units, role: str) -> np.ndarray:
+    """Each row's index into ``units.unit_ids`` for ``role`` (``unit1``/``unit2``); an unknown
+    id raises :class:`InputError` naming the design."""
+    index = pd.Series(np.arange(len(units.unit_ids)), index=pd.Index(units.unit_ids))
+    k = table[role].map(index)
+    if k.isna().any():
+        where = int(np.flatnonzero(k.isna().to_numpy())[0])
+        raise InputError(Problem(str(table.index[where]), None, "unit", "unknown unit id",
+                                 table[role].iloc[where]))
+    return k.to_numpy(int)
+
+
+def batch_from_table(table: pd.DataFrame, units, architecture) -> DesignBatch:
+    """The one builder of a :class:`DesignBatch`: rows of a designs table
+    (:mod:`pstopt.sizing.design_table`) with the unit data ``units`` (:class:`UnitArrays` or a
+    study's :class:`~pstopt.studies.space.Space`) and ``architecture(name)`` giving each
+    :class:`~pstopt.domain.Architecture`. Vectorised over the rows; a ratio variable a row's
+    architecture does not use is NaN; names are the index's strings."""
+    k1, k2 = _unit_index(table, units, "unit1"), _unit_index(table, units, "unit2")
+    names = table["architecture"].to_numpy()
+    archs = {name: architecture(name) for name in pd.unique(names)}
+
+    def ratio(col):   # NaN where a design's architecture does not use the variable
+        mine = np.zeros(len(names), bool)
+        for name, arch in archs.items():
+            if col in arch.ratio_variables:
+                mine |= names == name
+        values = table[col].to_numpy(float) if col in table else np.full(len(names), np.nan)
+        return np.where(mine, values, np.nan)
+
     return make_batch(
-        [d.name for d in designs], [known[d.architecture] for d in designs],
-        displacement1=[u[0] for u in u1], displacement2=[u[0] for u in u2],
-        max_speed1=[u[1] for u in u1], max_speed2=[u[1] for u in u2],
-        loss1=[u[2] for u in u1], loss2=[u[2] for u in u2],
-        gear_ratios=[list(d.gearbox_ratios) + [d.gearbox_ratios[-1]] * (n_gears - len(d.gearbox_ratios))
-                     for d in designs],
-        axle_ratio=[d.axle_ratio for d in designs],
-        engine_speed_radps=[d.engine_speed_rpm * RPM_TO_RADPS for d in designs],
-        ratios={k: [nan(getattr(d, k)) for d in designs] for k in RATIO_KEYS},
-        inertia1=[float(inertia[d.unit1]) for d in designs],
-        inertia2=[float(inertia[d.unit2]) for d in designs],
-        poly1=poly_array(u1, degree), poly2=poly_array(u2, degree), poly_degree=degree)
+        [str(i) for i in table.index], [archs[a] for a in names],
+        displacement1=units.displacement[k1], displacement2=units.displacement[k2],
+        max_speed1=units.max_speed[k1], max_speed2=units.max_speed[k2],
+        loss1=units.loss[k1], loss2=units.loss[k2], gear_ratios=gear_ratios(table),
+        axle_ratio=table["axle_ratio"].to_numpy(float),
+        engine_speed_radps=table["engine_speed_rpm"].to_numpy(float) * RPM_TO_RADPS,
+        ratios={k: ratio(k) for k in RATIO_KEYS},
+        inertia1=units.inertia[k1], inertia2=units.inertia[k2],
+        poly1=None if units.poly is None else units.poly[k1],
+        poly2=None if units.poly is None else units.poly[k2], poly_degree=units.poly_degree)
+
+
+def table_units(table: pd.DataFrame, catalog) -> UnitArrays:
+    """The :class:`UnitArrays` of the units a designs table uses (in order of appearance)."""
+    ids = pd.unique(np.concatenate([table["unit1"].to_numpy(object),
+                                    table["unit2"].to_numpy(object)]))
+    known = set(catalog.units.index)
+    for role in ("unit1", "unit2"):
+        unknown = ~table[role].isin(known).to_numpy()
+        if unknown.any():
+            where = int(np.flatnonzero(unknown)[0])
+            raise InputError(Problem(str(table.index[where]), None, "unit", "unknown unit id",
+                                     table[role].iloc[where]))
+    return unit_arrays(catalog, [u for u in ids])
+
+
+def batch_from_designs(designs: list[Design], catalog) -> DesignBatch:
+    """Arrays for a list of catalogue designs (:meth:`Catalog.design`): their designs table
+    (:func:`pstopt.sizing.design_table.designs_table`) through :func:`batch_from_table`."""
+    table = designs_table(designs, catalog)
+    return batch_from_table(table, table_units(table, catalog), catalog.architecture)

@@ -1,11 +1,20 @@
-"""Catalogue designs on a drive cycle, each with its own vehicle and engine.
+"""The one entry point for simulating designs: :func:`simulate_designs`.
 
-:func:`simulate_designs` scores designs that may name different vehicles or engines: the
-designs are grouped by (vehicle, engine), each group is one batch on its own scenario (the
-cycle's road load, Eq. 24, depends on the vehicle; the full-load curve and the fuel map or
-Willans line on the engine), and the rows come back in the order the designs were given. The quasi-static engine
-(:mod:`pstopt.simulate.quasistatic`) or the forward model of the paper's Section 4
-(:mod:`pstopt.simulate.dynamic`) does the work.
+The command line (``pstopt simulate``), the study's scoring
+(:func:`pstopt.studies.scoring.evaluate`), the report and its fuel table call it. It takes
+designs as a list of :class:`~pstopt.domain.Design` or as a designs table
+(:mod:`pstopt.sizing.design_table`, whose columns it documents) and either a cycle (each
+design then runs on the scenario of its own vehicle and engine: the designs are grouped by
+(vehicle, engine), the cycle's road load, Eq. 24, depends on the vehicle, the full-load curve
+and the fuel map or Willans line on the engine) or a prebuilt quasi-static scenario (a study's
+``space.scenarios``: every design on it). It returns the results table, one row per design in
+the order given, the columns of :func:`pstopt.simulate.results.result_columns` (name, unit and
+meaning there). The quasi-static model (:mod:`pstopt.simulate.quasistatic`, under a control
+strategy :mod:`pstopt.simulate.control`), the torque-converter machine
+(:mod:`pstopt.simulate.torque_converter`) or the forward model of the paper's Section 4
+(:mod:`pstopt.simulate.dynamic`) does the work; the arrays come from the table through the one
+builder each (:func:`pstopt.simulate.batch.batch_from_table`,
+:func:`pstopt.simulate.torque_converter.tc_batch_from_table`).
 """
 
 from __future__ import annotations
@@ -14,44 +23,67 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from pstopt.catalog import DEFAULT_VEHICLE
+from pstopt.catalog import DEFAULT_ENGINE, DEFAULT_VEHICLE
 from pstopt.domain import Design
+from pstopt.sizing.design_table import designs_table
 
 MODELS = ("quasistatic", "dynamic")
 
 
-def design_groups(designs: list[Design], vehicle: str | None = None) -> dict[tuple[str, str], list[int]]:
-    """Indices of the designs by (vehicle, engine) name, in the order each group first appears.
+def _column(table: pd.DataFrame, name: str, default) -> np.ndarray:
+    """A column of the table as objects, ``default`` where it is absent or None."""
+    if name not in table:
+        return np.full(len(table), default, dtype=object)
+    values = table[name].to_numpy(object)
+    return np.where(pd.isna(values), default, values).astype(object)
+
+
+def design_groups(table: pd.DataFrame, vehicle: str | None = None
+                  ) -> dict[tuple[str, str], list[int]]:
+    """Row positions of a designs table by (vehicle, engine) name, in the order each group
+    first appears.
 
     ``vehicle`` (a name or path) overrides every design's own; a design without one gets
-    :data:`DEFAULT_VEHICLE`.
+    :data:`DEFAULT_VEHICLE` (without an engine, :data:`DEFAULT_ENGINE`).
     """
-    groups: dict[tuple[str, str], list[int]] = {}
-    for k, d in enumerate(designs):
-        key = (str(vehicle or d.vehicle or DEFAULT_VEHICLE), str(d.engine))
-        groups.setdefault(key, []).append(k)
-    return groups
+    vehicles = (np.full(len(table), str(vehicle), dtype=object) if vehicle
+                else _column(table, "vehicle", DEFAULT_VEHICLE))
+    engines = _column(table, "engine", DEFAULT_ENGINE)
+    codes, keys = pd.factorize(pd.MultiIndex.from_arrays([vehicles.astype(str),
+                                                          engines.astype(str)]))
+    return {tuple(key): np.flatnonzero(codes == g).tolist() for g, key in enumerate(keys)}
 
 
-def simulate_designs(designs: list[Design], catalog, cycle: str, *, vehicle: str | None = None,
+def simulate_designs(designs: list[Design] | pd.DataFrame, catalog, cycle: str | None = None, *,
+                     scenario=None, units=None, vehicle: str | None = None,
                      model: str = "quasistatic", params=None, dt: float | None = None,
-                     traces: bool = False, control: str | None = None
+                     traces: bool = False, control: str | None = None, backend: str = "auto"
                      ) -> tuple[pd.DataFrame, dict[str, pd.DataFrame]]:
-    """Score catalogue designs on a cycle: the one entry point for designs given as
-    :class:`~pstopt.domain.Design` (the command line, the report's fuel table).
+    """Score designs on a cycle or a prebuilt scenario: the one entry point.
 
-    Each group of (vehicle, engine) runs on its own scenario; a torque-converter machine
-    (:attr:`Design.has_converter`) on its own scorer, whose engine speed follows the converter
-    (``control`` = ``"converter"`` where the others have a control column).
+    A torque-converter machine (a row naming a ``torque_converter``) runs on its own scorer,
+    whose engine speed follows the converter (``control`` = ``"converter"`` where the others
+    have a control column).
 
     Parameters
     ----------
-    designs : list of Design
-        The designs (:meth:`Catalog.design`), in the order the rows are wanted.
+    designs : list of Design or pandas.DataFrame
+        The designs (:meth:`Catalog.design`) or a designs table
+        (:mod:`pstopt.sizing.design_table`; a decoded one too), in the order the rows are wanted.
+        Names: the designs' or the table index's strings.
     catalog : Catalog
-        Where units, vehicles, engines and the cycle are looked up.
-    cycle : str
-        Cycle name or path.
+        Where units, architectures, converters, vehicles, engines, the cycle and the control
+        settings (``control.toml``) are looked up.
+    cycle : str, optional
+        Cycle name or path (needed unless ``scenario`` is given).
+    scenario : Scenario, optional
+        A prebuilt quasi-static scenario (:class:`pstopt.simulate.quasistatic.Scenario`, e.g. one
+        of a study's ``space.scenarios``): every design runs on it, whatever vehicle and engine
+        it names; quasi-static model only.
+    units : UnitArrays or Space, optional
+        The unit data of the designs' units (:class:`pstopt.simulate.batch.UnitArrays`, or a
+        study's :class:`~pstopt.studies.space.Space` / ``Space.with_units``); default: read
+        from ``catalog`` for the units the designs use.
     vehicle : str, optional
         Vehicle name or path for every design (default: each design's own, else paper-10t).
     model : {"quasistatic", "dynamic"}
@@ -73,6 +105,8 @@ def simulate_designs(designs: list[Design], catalog, cycle: str, *, vehicle: str
         fuel along the same schedule, the engine's flywheel counted both ways) and
         ``fuel_vs_quasistatic`` (dynamic over quasi-static fuel, minus 1; NaN where the dynamic
         run ended early).
+    backend : {"auto", "numba", "numpy"}
+        The quasi-static kernel's backend.
 
     Returns
     -------
@@ -82,46 +116,64 @@ def simulate_designs(designs: list[Design], catalog, cycle: str, *, vehicle: str
     """
     if model not in MODELS:
         raise ValueError(f"unknown model {model!r}; use one of {', '.join(MODELS)}")
-    table = catalog.cycle(cycle)
+    if scenario is not None and model != "quasistatic":
+        raise ValueError("a prebuilt scenario is quasi-static; give a cycle for the dynamic model")
+    table = designs if isinstance(designs, pd.DataFrame) else designs_table(designs, catalog)
+    cycle_table = catalog.cycle(cycle) if scenario is None else None
     if model == "dynamic" and params is None:
         params = catalog.dynamic("default")
+    converter = _column(table, "torque_converter", None) != None  # noqa: E711
+    if units is None and not converter.all():
+        from pstopt.simulate.batch import table_units
+        units = table_units(table.loc[~converter], catalog)
     controlled = model == "quasistatic" and (control is not None
-                                              or any(d.control for d in designs))
+                                              or (_column(table, "control", None) != None).any())  # noqa: E711
+    run = dict(catalog=catalog, units=units, model=model, params=params, dt=dt, traces=traces,
+               control=control, backend=backend, cycle_name=str(cycle))
+    groups = ({(None, None): np.arange(len(table))} if scenario is not None
+              else design_groups(table, vehicle))
     frames, order, out_traces = [], [], {}
-    for (vehicle_name, engine_name), rows in design_groups(designs, vehicle).items():
-        v, e = catalog.vehicle(vehicle_name), catalog.engine(engine_name)
-        for kind, members in _kinds(designs, rows, control, controlled).items():
-            group = [designs[k] for k in members]
-            if kind == "converter":   # the torque-converter machine has its own scorer
-                results, group_traces = _simulate_tc(group, catalog, table, v, e, str(cycle),
-                                                     model, traces)
-                if controlled:
-                    results.insert(2, "control", "converter")
-            elif model == "dynamic":
-                results, group_traces = _simulate_dynamic(group, catalog, table, v, e,
-                                                          str(cycle), params, dt, traces, control)
-            else:
-                results, group_traces = _simulate_quasistatic(group, catalog, table, v, e,
-                                                              str(cycle), traces, kind)
+    for (vehicle_name, engine_name), rows in groups.items():
+        rows = np.asarray(rows, int)
+        on = scenario if scenario is not None else (
+            cycle_table, catalog.vehicle(vehicle_name), catalog.engine(engine_name))
+        for kind, members in _kinds(table, rows, converter, control, controlled).items():
+            results, group_traces = _simulate_group(table.iloc[members], kind, on, run)
+            if kind == "converter" and controlled:
+                results.insert(2, "control", "converter")
             frames.append(results.reset_index(drop=True))
-            order += members
+            order.append(members)
             out_traces.update(group_traces)
-    return _in_order(frames, order, designs, out_traces)
+    return _in_order(frames, np.concatenate(order) if order else np.zeros(0, int), table,
+                     out_traces)
 
 
-def _kinds(designs, rows, control, controlled) -> dict[str | None, list[int]]:
+def _kinds(table, rows, converter, control, controlled) -> dict[str | None, np.ndarray]:
     """The rows of one group by how they are scored: ``"converter"``, a control strategy
     (quasi-static under control), or None (at the design's constant speed / dynamic)."""
-    kinds: dict[str | None, list[int]] = {}
-    for k in rows:
-        d = designs[k]
-        kind = ("converter" if d.has_converter
-                else (control or d.control or "paper") if controlled else None)
-        kinds.setdefault(kind, []).append(k)
-    return kinds
+    own = _column(table, "control", "paper")[rows]
+    kind = np.where(converter[rows], "converter",
+                    (control or own) if controlled else "").astype(object)
+    codes, kinds = pd.factorize(kind)
+    return {(k or None): rows[codes == g] for g, k in enumerate(kinds)}
 
 
-def _in_order(frames, order, designs, out_traces):
+def _simulate_group(group: pd.DataFrame, kind, on, run: dict):
+    """One group of rows scored one way (``kind``: ``"converter"``, a control strategy, None)
+    on ``on``: a prebuilt Scenario or (cycle table, vehicle, engine)."""
+    from pstopt.simulate.quasistatic import Scenario
+
+    scenario = on if not isinstance(on, tuple) else None
+    if run["model"] == "dynamic" and kind != "converter":
+        return _simulate_dynamic(group, *on, run)
+    if scenario is None:
+        scenario = Scenario.build(*on, cycle_name=run["cycle_name"])
+    if kind == "converter":   # the torque-converter machine has its own scorer
+        return _simulate_tc(group, scenario, run)
+    return _simulate_quasistatic(group, scenario, kind, run)
+
+
+def _in_order(frames, order, table, out_traces):
     """The groups' results as one table in the designs' order (converter losses 0 for the
     designs without one), and their traces."""
     if len(frames) == 1:
@@ -131,38 +183,41 @@ def _in_order(frames, order, designs, out_traces):
         if column in results:
             results[column] = results[column].fillna(0.0)
     results = results.iloc[np.argsort(order, kind="stable")].reset_index(drop=True)
-    names = [d.name for d in designs]
+    names = [str(n) for n in table.index]
     return results, {n: out_traces[n] for n in names if n in out_traces}
 
 
-def _simulate_quasistatic(group, catalog, table, v, e, cycle_name, traces, strategy):
-    """One (vehicle, engine) group on the quasi-static model: at the designs' constant engine
-    speed (``strategy`` None) or under a control strategy (:mod:`pstopt.simulate.control`)."""
-    from pstopt.simulate.batch import batch_from_designs
+def _simulate_quasistatic(group, scenario, strategy, run):
+    """Rows on the quasi-static model: at the designs' constant engine speed (``strategy``
+    None) or under a control strategy (:mod:`pstopt.simulate.control`)."""
+    from pstopt.simulate.batch import batch_from_table
     from pstopt.simulate.control import ControlSettings, control_trace, run_control
-    from pstopt.simulate.quasistatic import Scenario, simulate_batch, trace
+    from pstopt.simulate.quasistatic import simulate_batch, trace
 
-    scenario = Scenario.build(table, v, e, cycle_name=cycle_name)
-    batch = batch_from_designs(group, catalog)
+    catalog, backend = run["catalog"], run["backend"]
+    batch = batch_from_table(group, run["units"], catalog.architecture)
+    names = batch.names
     if strategy is None:
-        results = simulate_batch(batch, scenario)
-        out = {d.name: trace(batch, scenario, k) for k, d in enumerate(group)} if traces else {}
+        results = simulate_batch(batch, scenario, backend=backend)
+        out = ({n: trace(batch, scenario, k) for k, n in enumerate(names)} if run["traces"]
+               else {})
         return results, out
-    run = run_control(batch, scenario, strategy, settings=ControlSettings.of(catalog))
-    out = ({d.name: control_trace(batch, scenario, run.engine_speed_radps, k)
-            for k, d in enumerate(group)} if traces else {})
-    return run.results, out
+    control = run_control(batch, scenario, strategy, backend=backend,
+                          settings=ControlSettings.of(catalog))
+    out = ({n: control_trace(batch, scenario, control.engine_speed_radps, k)
+            for k, n in enumerate(names)} if run["traces"] else {})
+    return control.results, out
 
 
-def _simulate_dynamic(group, catalog, table, v, e, cycle_name, params, dt, traces, control):
-    """One (vehicle, engine) group on the dynamic model, at the designs' constant speed or, with
-    ``control``, at that control's quasi-static engine-speed schedule."""
-    from pstopt.simulate.batch import batch_from_designs
+def _simulate_dynamic(group, cycle_table, v, e, run):
+    """Rows on the dynamic model, at the designs' constant speed or, with ``control``, at that
+    control's quasi-static engine-speed schedule."""
+    from pstopt.simulate.batch import batch_from_table
     from pstopt.simulate.dynamic import DynamicScenario, run_dynamic
 
-    batch = batch_from_designs(group, catalog)
-
-    scenario = DynamicScenario.build(table, v, e, name=cycle_name)
+    catalog, control = run["catalog"], run["control"]
+    batch = batch_from_table(group, run["units"], catalog.architecture)
+    scenario = DynamicScenario.build(cycle_table, v, e, name=run["cycle_name"])
     schedule = quasistatic = None
     if control is not None:
         from pstopt.simulate.control import ControlSettings, run_control
@@ -170,32 +225,30 @@ def _simulate_dynamic(group, catalog, table, v, e, cycle_name, params, dt, trace
                          settings=ControlSettings.of(catalog))
         # its fuel with the engine's flywheel both ways, as the forward model burns it
         schedule, quasistatic = qs.engine_speed_radps, qs.results["fuel_kg_flywheel"].to_numpy()
-    run = run_dynamic(batch, scenario, params, dt=dt, trace=range(len(group)) if traces else (),
-                      engine_speed_schedule=schedule)
-    results = run.results
+    dynamic = run_dynamic(batch, scenario, run["params"], dt=run["dt"],
+                          trace=range(len(group)) if run["traces"] else (),
+                          engine_speed_schedule=schedule)
+    results = dynamic.results
     if control is not None:
         results.insert(2, "control", control)
         results["fuel_kg_quasistatic"] = quasistatic
         # NaN where the dynamic run ended early (its fuel is then only up to the end)
         results["fuel_vs_quasistatic"] = np.where(results["completed"],
                                                   results["fuel_kg"] / quasistatic - 1.0, np.nan)
-    return results, run.traces
+    return results, dynamic.traces
 
 
-def _simulate_tc(group: list[Design], catalog, table, v, e, cycle_name: str, model: str,
-                 traces: bool) -> tuple[pd.DataFrame, dict[str, pd.DataFrame]]:
-    """Torque-converter designs of one (vehicle, engine) group, quasi-static only
-    (:mod:`pstopt.simulate.torque_converter`)."""
+def _simulate_tc(group: pd.DataFrame, scenario, run) -> tuple[pd.DataFrame, dict]:
+    """Torque-converter rows, quasi-static only (:mod:`pstopt.simulate.torque_converter`)."""
     from pstopt.errors import InputError, Problem
-    from pstopt.simulate.quasistatic import Scenario
-    from pstopt.simulate.torque_converter import simulate_tc, tc_batch, trace
+    from pstopt.simulate.torque_converter import simulate_tc, tc_batch_from_table, trace
 
-    if model != "quasistatic":
-        raise InputError(Problem(group[0].name, None, "architecture", "the dynamic model has no "
-                                 "torque converter yet; use the quasi-static model",
-                                 group[0].architecture))
-    scenario = Scenario.build(table, v, e, cycle_name=cycle_name)
-    batch = tc_batch(group, catalog)
+    if run["model"] != "quasistatic":
+        raise InputError(Problem(str(group.index[0]), None, "architecture", "the dynamic model "
+                                 "has no torque converter yet; use the quasi-static model",
+                                 group["architecture"].iloc[0]))
+    batch = tc_batch_from_table(group, run["catalog"])
     results = simulate_tc(batch, scenario).reset_index(drop=True)
-    out = {d.name: trace(batch, scenario, k) for k, d in enumerate(group)} if traces else {}
+    out = ({n: trace(batch, scenario, k) for k, n in enumerate(batch.names)} if run["traces"]
+           else {})
     return results, out

@@ -1,6 +1,6 @@
 """Today's machine as the baseline: engine, torque converter, powershift gearbox and axle, scored
 by the quasi-static (backward) method on the same cycles and with the same results columns as
-:func:`pstopt.simulate.quasistatic.simulate_batch` (``architecture = "tc-powershift"``).
+:func:`pstopt.simulate.quasistatic.simulate_batch` (architectures of the ``torque-converter`` family, such as ``tc-powershift``).
 
 Per design and interval of the cycle, vectorised over ``(designs, steps)``:
 
@@ -66,7 +66,6 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from pstopt.catalog.schemas import TC_ARCHITECTURE
 from pstopt.domain import Design, TorqueConverter
 from pstopt.errors import InputError, Problem
 from pstopt.simulate.cycles import work_energy_kj
@@ -75,6 +74,7 @@ from pstopt.simulate.pointsolve import LOSS_NAMES
 from pstopt.simulate.results import (CycleTotals, instant_efficiency,
                                      reasons_text)
 from pstopt.simulate.results import results_frame as build_results
+from pstopt.sizing.design_table import designs_table, gear_ratios, shift_columns
 from pstopt.units import RPM_TO_RADPS
 
 #: Points of the speed-ratio grid the capacity relation is inverted on (0 to the no-load point).
@@ -155,9 +155,9 @@ class ConverterCurves:
 
 @dataclass(frozen=True)
 class TcBatch:
-    """tc-powershift designs as arrays: ``gear_ratios`` (n, G) (shorter gearboxes repeat their
+    """Torque-converter designs as arrays: ``gear_ratios`` (n, G) (shorter gearboxes repeat their
     last ratio), ``shift_speeds_kmh`` (n, G - 1) (padded with inf: never shifts up), ``axle``
-    (n,), the converters and each design's index into them."""
+    (n,), the converters and each design's index into them, each design's ``architecture``."""
 
     names: tuple[str, ...]
     gear_ratios: np.ndarray
@@ -165,27 +165,41 @@ class TcBatch:
     axle: np.ndarray
     converters: tuple[ConverterCurves, ...]
     converter_index: np.ndarray
+    architecture: tuple[str, ...] = ()
 
     def __len__(self) -> int:
         return len(self.names)
 
 
-def tc_batch(designs: list[Design], catalog) -> TcBatch:
-    """Arrays for a list of tc-powershift designs; converters looked up in ``catalog``."""
-    for d in designs:
-        if d.architecture != TC_ARCHITECTURE or d.torque_converter is None:
-            raise InputError(Problem(d.name, None, "architecture",
-                                     f"not a {TC_ARCHITECTURE} design", d.architecture))
-    names = sorted({d.torque_converter for d in designs})
+def tc_batch_from_table(table: pd.DataFrame, catalog) -> TcBatch:
+    """The one builder of a :class:`TcBatch`: rows of a designs table
+    (:mod:`pstopt.sizing.design_table`) that name a ``torque_converter``; the converters are
+    looked up in ``catalog``. Vectorised over the rows."""
+    converter = table["torque_converter"] if "torque_converter" in table else None
+    missing = (np.ones(len(table), bool) if converter is None
+               else converter.isna().to_numpy())
+    if missing.any():
+        where = int(np.flatnonzero(missing)[0])
+        raise InputError(Problem(str(table.index[where]), None, "torque_converter",
+                                 "not a torque-converter design (it names no converter)",
+                                 table["architecture"].iloc[where]))
+    names = sorted(set(converter))
     converters = tuple(ConverterCurves.of(catalog.torque_converter(n)) for n in names)
-    g = max(len(d.gearbox_ratios) for d in designs)
-    ratios = np.array([list(d.gearbox_ratios) + [d.gearbox_ratios[-1]] * (g - len(d.gearbox_ratios))
-                       for d in designs], float)
-    shifts = np.array([list(d.shift_speeds_kmh) + [np.inf] * (g - 1 - len(d.shift_speeds_kmh))
-                       for d in designs], float).reshape(len(designs), g - 1)
-    return TcBatch(tuple(d.name for d in designs), ratios, shifts,
-                   np.array([d.axle_ratio for d in designs], float), converters,
-                   np.array([names.index(d.torque_converter) for d in designs]))
+    ratios = gear_ratios(table)
+    shifts = table[shift_columns(table)].to_numpy(float)[:, :ratios.shape[1] - 1]
+    shifts = np.where(np.isnan(shifts), np.inf, shifts)
+    shifts = np.pad(shifts, ((0, 0), (0, ratios.shape[1] - 1 - shifts.shape[1])),
+                    constant_values=np.inf)
+    return TcBatch(tuple(str(i) for i in table.index), ratios, shifts,
+                   table["axle_ratio"].to_numpy(float), converters,
+                   converter.map({n: k for k, n in enumerate(names)}).to_numpy(int),
+                   tuple(table["architecture"]))
+
+
+def tc_batch(designs: list[Design], catalog) -> TcBatch:
+    """Arrays for a list of torque-converter designs: their designs table
+    (:func:`pstopt.sizing.design_table.designs_table`) through :func:`tc_batch_from_table`."""
+    return tc_batch_from_table(designs_table(designs, catalog), catalog)
 
 
 def gear_index(shift_speeds_kmh: np.ndarray, speed_kmh: np.ndarray) -> np.ndarray:
@@ -346,7 +360,7 @@ def results_frame(batch: TcBatch, scenario, sums, first, maxima) -> pd.DataFrame
         max_speed1_radps=np.nan, max_speed2_radps=np.nan, peak_efficiency=maxima[:, 0],
         max_engine_load=maxima[:, 1])
     reasons = reasons_text(first, scenario.load.time_s, REASON_TEXT, REASONS)
-    return build_results(batch.names, TC_ARCHITECTURE, totals, reasons, scenario.engine,
+    return build_results(batch.names, batch.architecture, totals, reasons, scenario.engine,
                          float(scenario.load.dt_s.sum()))
 
 
@@ -377,5 +391,5 @@ def trace(batch: TcBatch, scenario, index: int = 0) -> pd.DataFrame:
     })
 
 
-__all__ = ["TC_ARCHITECTURE", "ConverterCurves", "TcBatch", "tc_batch", "gear_index",
+__all__ = ["ConverterCurves", "TcBatch", "tc_batch", "tc_batch_from_table", "gear_index",
            "evaluate_points", "simulate_tc", "trace"]

@@ -55,6 +55,7 @@ import pandas as pd
 
 from pstopt.kinematics import on_planetary
 from pstopt.sizing import general, intervals
+from pstopt.sizing.design_table import DESIGN_COLUMNS, RATIO_VARIABLES
 from pstopt.sizing.teeth import ALL_TEETH, teeth_at
 from pstopt.units import RPM_TO_RADPS
 
@@ -62,13 +63,7 @@ from pstopt.units import RPM_TO_RADPS
 #: uses (:attr:`pstopt.domain.Architecture.ratio_variables`).
 CONTINUOUS = ("axle_ratio", "engine_speed_rpm", "gear_ratio_1", "gear_ratio_2", "planetary_ratio",
               "planetary_ratio_2", "split_ratio_1", "split_ratio_2")
-#: The ratio variables an architecture may use (NaN in a design that does not).
-RATIO_VARIABLES = ("planetary_ratio", "planetary_ratio_2", "split_ratio_1", "split_ratio_2")
-
-#: Columns of a decoded design table that describe the design (``trials.csv`` order).
-DESIGN_COLUMNS = ("architecture", "family", "unit1", "unit2", "gear_ratio_1", "gear_ratio_2",
-                  "axle_ratio", "engine_speed_rpm", "topology", *ALL_TEETH, "planetary_ratio",
-                  "planetary_ratio_2", "split_ratio_1", "split_ratio_2")
+# The ratio variables and the columns of a decoded table: those of the one designs table.
 
 #: The architectures decoded by the paper's own norms (Eqs. 3-11, :mod:`pstopt.sizing.intervals`);
 #: every other one by the general norms (:mod:`pstopt.sizing.general`), which reduce to them.

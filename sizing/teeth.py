@@ -12,13 +12,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pstopt.catalog.schemas import TEETH_KEYS
 from pstopt.sizing.planetary import tooth_sets
 
 #: The tooth counts z_S, z_P, z_R [-] of the planetary of each planetary ratio variable (NaN
 #: in a design without that planetary); both planetaries take their sets from the design's
 #: topology table (:func:`tooth_table`).
-TEETH_COLUMNS = {"planetary_ratio": ("sun_teeth", "planet_teeth", "ring_teeth"),
-                 "planetary_ratio_2": ("sun_teeth_2", "planet_teeth_2", "ring_teeth_2")}
+TEETH_COLUMNS = TEETH_KEYS   # the design files' keys (:data:`pstopt.catalog.schemas.TEETH_KEYS`)
 ALL_TEETH = tuple(c for cols in TEETH_COLUMNS.values() for c in cols)
 
 

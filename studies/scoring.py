@@ -5,8 +5,10 @@ objectives and constraints.
 (:func:`pstopt.sizing.decode.decode`) on every cycle of the space (the paper's control or the study's
 ``control``), weights the energies over the cycles and adds the constraint values
 ``c_norms``, ``c_simulation`` and ``feasible``; :func:`objective_values` reads the study's
-objectives from it. :func:`designs_frame` turns catalogue designs into rows of such a table,
-:func:`design_batch` a table into the simulator's :class:`~pstopt.domain.DesignBatch`.
+objectives from it. Catalogue designs are scored the same way as rows of their designs table
+(:func:`pstopt.sizing.design_table.designs_table`, with ``norm_violation`` 0: not decoded, so
+not placed inside the norms) in :meth:`Space.with_units` of their units. Each cycle is one call
+of the one entry point :func:`pstopt.simulate.designs.simulate_designs` on the space's scenario.
 """
 
 from __future__ import annotations
@@ -14,69 +16,9 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from pstopt.domain import DesignBatch
 from pstopt.simulate.results import cycle_efficiency
-from pstopt.sizing.decode import DESIGN_COLUMNS, RATIO_VARIABLES
-from pstopt.sizing.teeth import ALL_TEETH
 from pstopt.studies.space import Space
 from pstopt.studies.study import OBJECTIVES
-from pstopt.units import RPM_TO_RADPS
-
-
-def designs_frame(designs, catalog=None) -> pd.DataFrame:
-    """Catalogue designs (:class:`pstopt.domain.Design`) as rows of a decoded table, to score
-    them with :func:`evaluate` as the study scores its trials.
-
-    Not decoded, so not placed inside the norms: ``norm_violation`` is 0 and every design is
-    simulated as given (its i_o need not be buildable: topology "" and no teeth). The index is
-    the designs' names; ``family`` from ``catalog``'s architectures (default: the bundled
-    catalogue). Score them in :meth:`Space.with_units` of their units.
-    """
-    if catalog is None:
-        from pstopt.catalog import load_catalog
-
-        catalog = load_catalog()
-    family = {a: catalog.architecture(a).family for a in {d.architecture for d in designs}}
-    nan = lambda v: np.nan if v is None else float(v)  # noqa: E731
-    rows = [{"architecture": d.architecture, "family": family[d.architecture],
-             "unit1": d.unit1, "unit2": d.unit2,
-             "gear_ratio_1": d.gearbox_ratios[0], "gear_ratio_2": d.gearbox_ratios[-1],
-             "axle_ratio": d.axle_ratio, "engine_speed_rpm": d.engine_speed_rpm, "topology": "",
-             **{col: np.nan for col in ALL_TEETH},
-             **{col: nan(getattr(d, col)) for col in RATIO_VARIABLES},
-             "norm_violation": 0.0, "norm_reason": "", "binds": ""} for d in designs]
-    return pd.DataFrame(rows, columns=[*DESIGN_COLUMNS, "norm_violation", "norm_reason", "binds"],
-                        index=pd.Index([d.name for d in designs], name="name"))
-
-
-def design_batch(space: Space, designs: pd.DataFrame) -> DesignBatch:
-    """The :class:`DesignBatch` of decoded designs (SI arrays, through ``make_batch``)."""
-    from pstopt.simulate.batch import make_batch
-
-    index = {u: k for k, u in enumerate(space.unit_ids)}
-    k1 = designs["unit1"].map(index).to_numpy(int)
-    k2 = designs["unit2"].map(index).to_numpy(int)
-    archs = {name: space.architecture(name) for name in designs["architecture"].unique()}
-    used = {name: set(a.ratio_variables) for name, a in archs.items()}
-    names = designs["architecture"].to_numpy()
-
-    def ratio(col):   # NaN where a design's architecture does not use the variable
-        mine = np.array([col in used[a] for a in names], bool) if len(names) else np.zeros(0, bool)
-        values = designs[col].to_numpy(float) if col in designs else np.full(len(names), np.nan)
-        return np.where(mine, values, np.nan)
-
-    return make_batch(
-        [str(i) for i in designs.index], [archs[a] for a in names],
-        displacement1=space.displacement[k1], displacement2=space.displacement[k2],
-        max_speed1=space.max_speed[k1], max_speed2=space.max_speed[k2],
-        loss1=space.loss[k1], loss2=space.loss[k2],
-        gear_ratios=designs[["gear_ratio_1", "gear_ratio_2"]].to_numpy(float),
-        axle_ratio=designs["axle_ratio"].to_numpy(float),
-        engine_speed_radps=designs["engine_speed_rpm"].to_numpy(float) * RPM_TO_RADPS,
-        ratios={k: ratio(k) for k in RATIO_VARIABLES},
-        inertia1=space.inertia[k1], inertia2=space.inertia[k2],
-        poly1=None if space.poly is None else space.poly[k1],
-        poly2=None if space.poly is None else space.poly[k2], poly_degree=space.poly_degree)
 
 
 #: Simulation results kept per design (weighted over the cycles where they are energies).
@@ -118,7 +60,7 @@ def evaluate(space: Space, designs: pd.DataFrame, *, backend: str = "auto") -> p
     values ``c_norms`` and ``c_simulation`` (<= 0 met); ``feasible`` and ``reason``.
     Norm-infeasible designs keep NaN results and are not simulated.
     """
-    from pstopt.simulate.quasistatic import simulate_batch
+    from pstopt.simulate.designs import simulate_designs
 
     out = designs.copy()
     units = space.unit_data
@@ -134,14 +76,12 @@ def evaluate(space: Space, designs: pd.DataFrame, *, backend: str = "auto") -> p
     reasons = [[] for _ in range(len(sub))]
     work_kj = np.zeros(len(sub))       # the work hydraulics' weighted energy, out of Eq. (26)
     if len(sub):
-        batch = design_batch(space, sub)
+        # the paper's control: at the designs' constant speed; else hardware and engine-speed
+        # control together
+        control = None if space.spec.control == "paper" else space.spec.control
         for name, weight, scenario in space.scenarios:
-            if space.spec.control == "paper":
-                res = simulate_batch(batch, scenario, backend=backend)
-            else:   # hardware and engine-speed control together
-                from pstopt.simulate.control import ControlSettings, run_control
-                res = run_control(batch, scenario, space.spec.control, backend=backend,
-                                  settings=ControlSettings.of(space.catalog)).results
+            res, _ = simulate_designs(sub, space.catalog, scenario=scenario, units=space,
+                                      control=control, backend=backend)
             loss_cols = [c for c in res.columns if c.startswith("loss_")]
             for col in (*ENERGY_COLUMNS, *loss_cols):
                 sums[col] = sums.get(col, 0.0) + weight * res[col].to_numpy(float)

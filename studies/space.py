@@ -13,7 +13,7 @@ values per coordinate. Scoring decoded designs is :mod:`pstopt.studies.scoring`.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 import pandas as pd
@@ -166,18 +166,12 @@ def grid_size(space: Space) -> dict[str, int]:
 
 
 def _unit_arrays(catalog, ids) -> dict:
-    """The :class:`Space` fields holding the catalogue data of units ``ids`` (SI)."""
-    from pstopt.simulate.batch import poly_array, poly_degree, unit_table
+    """The :class:`Space` fields holding the catalogue data of units ``ids`` (SI): those of
+    :class:`pstopt.simulate.batch.UnitArrays`."""
+    from pstopt.simulate.batch import unit_arrays
 
-    table = unit_table(catalog)
-    rows = [table[u] for u in ids]
-    degree = poly_degree(rows)
-    return dict(unit_ids=tuple(ids), unit_data=catalog.units.loc[list(ids)],
-                inertia=catalog.units.loc[list(ids), "inertia_kgm2"].to_numpy(float),
-                displacement=np.array([r[0] for r in rows]),
-                max_speed=np.array([r[1] for r in rows]),
-                loss=np.array([r[2] for r in rows]),
-                poly=poly_array(rows, degree), poly_degree=degree)
+    units = unit_arrays(catalog, ids)
+    return {f.name: getattr(units, f.name) for f in fields(units)}
 
 
 def _unit_choices(space: Space, arch: str):

@@ -30,15 +30,18 @@ from pathlib import Path
 
 from pstopt.catalog import DEFAULT_ENGINE, DEFAULT_VEHICLE, PAPER_VEHICLE
 from pstopt.catalog.loader import resolve
-from pstopt.catalog.schemas import (CONTROLS, FAMILIES, PLANETARY, PLANETARY_RULE_KEYS, Key,
+from pstopt.catalog.schemas import (CONTROLS, FAMILIES, PLANETARY, PLANETARY_RULE_KEYS,
+                                    TOPOLOGIES, Key,
                                     TomlSpec, at_least, below, distinct, each, get, non_empty,
                                     one_of, positive)
 from pstopt.catalog.validate import (SINGULAR, SUFFIX, check_toml, item_paths, key_lines, line_of,
                                      read_text, unknown_name)
 from pstopt.errors import InputError, Problem
+from pstopt.sizing.decode import PAPER_HST, PAPER_PST
 
-#: The architectures of a study that names none: the paper's two (catalog/architectures).
-ARCHITECTURES = ("hst", "pst-oc-paper")
+#: The architectures of a study that names none: the paper's two (catalog/architectures), the
+#: ones the paper's own decoders size (:data:`pstopt.sizing.decode.PAPER_HST`, ``PAPER_PST``).
+ARCHITECTURES = (PAPER_HST, PAPER_PST)
 
 #: The baselines of a study on the paper's vehicle that names none: the paper's HST and PST
 #: and the torque-converter machine of today's loaders (catalog/designs).
@@ -59,11 +62,6 @@ OBJECTIVES = {
 #: simulation's feasibility (pressure, speeds, engine curve, following the cycle).
 CONSTRAINTS = ("norms", "mechanical_point", "simulation")
 
-#: Planetary arrangements: which shaft the sun and the ring drive (``sizing/planetary.py``).
-TOPOLOGIES = {
-    "sun-on-s": "sun on the S shaft (gearbox side), ring on the R shaft (Unit 1): i_o = z_R/z_S",
-    "ring-on-s": "ring on the S shaft, sun on the R shaft (sun and ring swapped): i_o = z_S/z_R",
-}
 
 SAMPLERS = ("tpe", "nsga2", "random", "qmc", "gp")
 

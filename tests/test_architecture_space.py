@@ -365,13 +365,14 @@ def test_paper_architectures_decode_as_before(space):
 
 @pytest.mark.parametrize("name", ["pst-ic-carrier-engine", "mm-hst-oc", "cpd-two-ring"])
 def test_design_batch_of_every_architecture_simulates(space, name):
-    """Decoded designs of the general architectures go through design_batch and the
+    """Decoded designs of the general architectures go through batch_from_table and the
     quasi-static engine: the batch carries each design's architecture and ratios."""
-    from pstopt.studies.scoring import design_batch, evaluate
+    from pstopt.simulate.batch import batch_from_table
+    from pstopt.studies.scoring import evaluate
 
     d = _decoded(space, name, 12, seed=5)
     d = d[d["norm_violation"] <= 0].reset_index(drop=True)
-    batch = design_batch(space, d)
+    batch = batch_from_table(d, space, space.architecture)
     assert batch.architecture == (name,) * len(d)
     for col in CAT.architecture(name).ratio_variables:
         np.testing.assert_array_equal(getattr(batch, col), d[col].to_numpy())

@@ -399,3 +399,24 @@ def test_check_covers_the_dynamic_parameter_sets(catalog_copy, capsys):
     path.write_text(path.read_text().replace('name = "default"', 'name = "other"', 1))
     assert main(["catalog", "check", str(catalog_copy)]) == 1
     assert "dynamic/default.toml:" in capsys.readouterr().out
+
+
+def test_design_tooth_keys_are_validated(catalog_copy, capsys):
+    """A design file may give its planetary as built (topology and z_S, z_P, z_R, all three or
+    none); a bad one is named by file, line and field, a good one reaches the Design."""
+    pst = catalog_copy / "designs" / "paper-pst.toml"
+    edit(pst, "split_ratio_2 = 1.0", 'split_ratio_2 = 1.0\ntopology = "sun-on-s"\n'
+         "sun_teeth = 30\nplanet_teeth = 20\nring_teeth = 70")
+    d = load_catalog(catalog_copy).design("paper-pst")
+    assert (d.topology, d.sun_teeth, d.planet_teeth, d.ring_teeth) == ("sun-on-s", 30, 20, 70)
+    assert d.sun_teeth_2 is None
+    edit(pst, "planet_teeth = 20", "planet_teeth = -2")
+    edit(pst, 'topology = "sun-on-s"', 'topology = "sun-on-r"')
+    code, lines = check(catalog_copy, capsys)
+    assert any(line.startswith("designs/paper-pst.toml:16: planet_teeth: ") and "-2" in line
+               for line in lines), lines
+    assert any(line.startswith("designs/paper-pst.toml:14: topology: ") for line in lines), lines
+    edit(pst, "planet_teeth = -2\n", "")
+    code, lines = check(catalog_copy, capsys)
+    assert any("planet_teeth: missing: give all of sun_teeth, planet_teeth, ring_teeth or none"
+               in line for line in lines), lines

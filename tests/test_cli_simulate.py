@@ -10,6 +10,7 @@ from pstopt.catalog import load_catalog
 from pstopt.cli import main
 from pstopt.simulate.batch import batch_from_designs
 from pstopt.simulate.designs import design_groups
+from pstopt.sizing.design_table import designs_table
 from pstopt.simulate.quasistatic import Scenario, simulate_batch
 
 NUMBERS = ("engine_energy_kj", "wheel_energy_kj", "fuel_kg", "efficiency", "max_dp_bar")
@@ -45,7 +46,9 @@ def run_json(capsys, *args):
 def test_each_design_runs_with_its_own_vehicle_and_engine(other_catalog, capsys):
     catalog, path = other_catalog
     heavy = catalog.design(path)
-    assert design_groups([catalog.design("paper-pst"), heavy, catalog.design("paper-hst")]) == {
+    table = designs_table([catalog.design("paper-pst"), heavy, catalog.design("paper-hst")],
+                          catalog)
+    assert design_groups(table) == {
         ("paper-10t", "jd-4045-90kw"): [0, 2], ("heavy-14t", "thirsty"): [1]}
     rows = run_json(capsys, "--catalog", str(catalog.root), "--design", "paper-pst",
                     "--design", str(path), "--design", "paper-hst")

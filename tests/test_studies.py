@@ -977,7 +977,7 @@ def test_a_study_scores_with_its_own_catalogues_control_settings(catalog_copy):
     control.toml: candidate speeds 450 rpm apart instead of 50 give other fuel (the coarser grid
     burns at least as much), and exactly what run_control gives with those settings."""
     from pstopt.simulate.control import ControlSettings, run_control
-    from pstopt.studies.scoring import design_batch
+    from pstopt.simulate.batch import batch_from_table
 
     path = catalog_copy / "control.toml"
     path.write_text(path.read_text().replace("speed_step_rpm = 50.0", "speed_step_rpm = 450.0"))
@@ -996,7 +996,7 @@ def test_a_study_scores_with_its_own_catalogues_control_settings(catalog_copy):
     settings = ControlSettings.of(own.catalog)
     assert settings.speed_step_rpm == 450.0
     _, _, scenario = own.scenarios[0]
-    direct = run_control(design_batch(own, designs), scenario, "best-speed",
+    direct = run_control(batch_from_table(designs, own, own.architecture), scenario, "best-speed",
                          settings=settings).results["fuel_kg"].to_numpy()
     assert_allclose(coarse, direct, rtol=1e-12)
     assert np.all(coarse >= fine * (1 - 1e-12)) and np.any(coarse > fine * (1 + 1e-6))
