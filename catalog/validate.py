@@ -588,13 +588,6 @@ def design_ratio_problems(where: str, text: str, data: dict,
     arch = architectures.get(data.get("architecture"))
     if arch is None:
         return []
-    converter = arch.get("family") == schemas.CONVERTER_FAMILY
-    if converter != ("torque_converter" in data):
-        return [Problem(where, line_of(key_lines(text), "architecture"), "architecture",
-                        f"a {arch.get('family')} architecture: " + (
-                            "the design must name its torque_converter" if converter else
-                            f"a design with a torque_converter needs one of the "
-                            f"{schemas.CONVERTER_FAMILY} family"), data["architecture"])]
     wanted = architecture_ratios(arch, architectures)
     if wanted is None:
         return [Problem(where, line_of(key_lines(text), "architecture"), "architecture",
@@ -613,12 +606,20 @@ def design_ratio_problems(where: str, text: str, data: dict,
 
 def _design_spec(path: Path) -> TomlSpec:
     """The key spec of a design file: :data:`~pstopt.catalog.schemas.TC_DESIGN` for a design
-    that names a ``torque_converter``, else the HST/PST one (a file that cannot be read gets
-    the latter, which then reports why)."""
-    try:
-        converter = "torque_converter" in tomllib.loads(path.read_text(encoding="utf-8-sig"))
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
-        converter = False
+    whose architecture (``architectures/NAME.toml`` of its catalogue) is of the
+    :data:`~pstopt.catalog.schemas.CONVERTER_FAMILY` (where that file cannot be read: for a
+    design that names a ``torque_converter``), else the HST/PST one (a file that cannot be read
+    gets the latter, which then reports why)."""
+    def toml(file: Path) -> dict:
+        try:
+            return tomllib.loads(file.read_text(encoding="utf-8-sig"))
+        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+            return {}
+
+    data = toml(path)
+    arch = toml(path.parent.parent / "architectures" / f"{data.get('architecture')}.toml")
+    converter = (arch.get("family") == schemas.CONVERTER_FAMILY if "family" in arch
+                 else "torque_converter" in data)
     return schemas.TC_DESIGN if converter else schemas.DESIGN
 
 
