@@ -152,3 +152,21 @@ def test_converting_a_large_table_is_vectorised():
     start = time.perf_counter()
     batch = batch_from_table(big, units, CAT.architecture)
     assert len(batch) == 10_000 and time.perf_counter() - start < 2.0
+
+
+def test_the_entry_point_takes_a_table_and_a_prebuilt_scenario():
+    """Designs on a cycle, or their table on the scenario a study builds for that cycle: the
+    same results, bit for bit (the study's scorer and the command line share this path)."""
+    from pstopt.simulate.designs import simulate_designs
+    from pstopt.simulate.quasistatic import Scenario
+
+    designs = [CAT.design("paper-hst"), CAT.design("paper-pst")]
+    by_cycle, _ = simulate_designs(designs, CAT, "paper-120s")
+    scenario = Scenario.build(CAT.cycle("paper-120s"), CAT.vehicle("paper-10t"),
+                              CAT.engine("jd-4045-90kw"))
+    table = designs_table(designs, CAT)
+    on_scenario, _ = simulate_designs(table, CAT, scenario=scenario)
+    pd.testing.assert_frame_equal(by_cycle, on_scenario, check_exact=True)
+    assert list(on_scenario["name"]) == ["paper-hst", "paper-pst"]
+    with pytest.raises(ValueError, match="quasi-static"):
+        simulate_designs(table, CAT, scenario=scenario, model="dynamic")
