@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from pstopt.catalog.schemas import TC_ARCHITECTURE, layout_of
+from pstopt.catalog.schemas import layout_of
 from pstopt.catalog.validate import (ITEM_KINDS, SINGULAR, SUFFIX, catalog_paths,
                                      design_ratio_problems, read_catalog, read_item)
 from pstopt.catalog.workspace import SHIPPED_CATALOG_DIR, catalog_folders
@@ -68,7 +68,7 @@ def _vehicle(data: dict) -> Vehicle:
 
 
 def _design(data: dict) -> Design:
-    if data.get("architecture") == TC_ARCHITECTURE:
+    if "torque_converter" in data:
         return _tc_design(data)
     return Design(**data)
 

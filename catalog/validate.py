@@ -563,7 +563,7 @@ def architecture_ratios(data: dict, architectures: dict[str, dict]) -> tuple[str
     None where a mode is unknown or itself multi-mode."""
     from pstopt.catalog.schemas import RATIO_KEYS, layout_of
 
-    if data.get("family") == "torque-converter":
+    if data.get("family") == schemas.CONVERTER_FAMILY:
         return ()
     layouts = []
     for name in (data.get("modes") or {}).values():
@@ -605,14 +605,22 @@ def design_ratio_problems(where: str, text: str, data: dict,
 
 
 def _design_spec(path: Path) -> TomlSpec:
-    """The key spec of a design file: :data:`~pstopt.catalog.schemas.TC_DESIGN` for a
-    ``tc-powershift`` design, else the HST/PST one (a file that cannot be read gets the latter,
-    which then reports why)."""
-    try:
-        architecture = tomllib.loads(path.read_text(encoding="utf-8-sig")).get("architecture")
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
-        architecture = None
-    return schemas.TC_DESIGN if architecture == schemas.TC_ARCHITECTURE else schemas.DESIGN
+    """The key spec of a design file: :data:`~pstopt.catalog.schemas.TC_DESIGN` for a design
+    whose architecture (``architectures/NAME.toml`` of its catalogue) is of the
+    :data:`~pstopt.catalog.schemas.CONVERTER_FAMILY` (where that file cannot be read: for a
+    design that names a ``torque_converter``), else the HST/PST one (a file that cannot be read
+    gets the latter, which then reports why)."""
+    def toml(file: Path) -> dict:
+        try:
+            return tomllib.loads(file.read_text(encoding="utf-8-sig"))
+        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+            return {}
+
+    data = toml(path)
+    arch = toml(path.parent.parent / "architectures" / f"{data.get('architecture')}.toml")
+    converter = (arch.get("family") == schemas.CONVERTER_FAMILY if "family" in arch
+                 else "torque_converter" in data)
+    return schemas.TC_DESIGN if converter else schemas.DESIGN
 
 
 def _converter_table(path: Path, name: str) -> tuple[pd.DataFrame | None, list[Problem]]:
