@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from pstopt.catalog.schemas import TEETH_KEYS
 from pstopt.domain import Design
 from pstopt.sizing.decode import RATIO_VARIABLES
 from pstopt.studies.study import OBJECTIVES
@@ -558,9 +559,10 @@ def whatif(ctx: StudyContext, change: dict) -> dict:
     return detail
 
 
-def design_toml(design: Design, teeth: dict | None = None) -> str:
-    """A design file (``catalog/data/designs/*.toml`` layout) of a :class:`Design`; ``teeth`` (the
-    planetary's ``sun_teeth``, ...) as comments until design files take tooth keys."""
+def design_toml(design: Design) -> str:
+    """A design file (``catalog/data/designs/*.toml`` layout) of a :class:`Design`, with its
+    planetaries' ``topology`` and tooth counts where it has them (the optional keys of
+    :data:`pstopt.catalog.schemas.TEETH_KEYS`)."""
     def text(v):
         return json.dumps(v)
     lines = [f"name = {text(design.name)}", f"architecture = {text(design.architecture)}"]
@@ -579,10 +581,21 @@ def design_toml(design: Design, teeth: dict | None = None) -> str:
               f"engine_speed_rpm = {float(design.engine_speed_rpm)!r}"]
     if design.control:
         lines.append(f"control = {text(design.control)}")
-    for k, v in (teeth or {}).items():
-        if v is not None and math.isfinite(float(v)):
-            lines.append(f"# {k} = {int(v)}")
+    teeth = [f"{k} = {int(getattr(design, k))}" for ratio, keys in TEETH_KEYS.items()
+             if getattr(design, ratio) is not None for k in keys
+             if getattr(design, k) is not None]
+    if design.topology and teeth:
+        lines += [f"topology = {text(design.topology)}", *teeth]
     return "\n".join(lines) + "\n"
+
+
+def _teeth_give(teeth: dict, topology, ratio: float) -> bool:
+    """Whether the tooth set gives the planetary ratio i_o (z_R/z_S with the sun on the S
+    shaft, z_S/z_R with the ring there, Eq. 6) to 1e-9: a set the ratio slider has since
+    left is not written."""
+    ring_over_sun = teeth["ring_teeth"] / teeth["sun_teeth"]
+    i_o = {"sun-on-s": ring_over_sun, "ring-on-s": 1.0 / ring_over_sun}.get(topology)
+    return i_o is not None and abs(i_o - ratio) <= 1e-9 * abs(ratio)
 
 
 def save_design(ctx: StudyContext, change: dict, path) -> Path:
@@ -598,7 +611,10 @@ def save_design(ctx: StudyContext, change: dict, path) -> Path:
                      vehicle=str(Path(vehicle).resolve()) if vehicle and Path(vehicle).suffix
                      else vehicle)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(design_toml(design, {k: row.get(k) for k in ("sun_teeth", "planet_teeth",
-                                                                 "ring_teeth")}),
-                    encoding="utf-8")
+    teeth = {k: int(row[k]) for k in TEETH_KEYS["planetary_ratio"]
+             if _value(row, k) is not None and math.isfinite(float(row[k]))}
+    if design.planetary_ratio is not None and len(teeth) == 3 and _teeth_give(
+            teeth, row.get("topology"), design.planetary_ratio):
+        design = replace(design, topology=str(row["topology"]), **teeth)
+    path.write_text(design_toml(design), encoding="utf-8")
     return path

@@ -221,7 +221,9 @@ def _simulate(design: Path, cycle: str) -> dict:
 
 
 def test_explore_what_if_scores_as_simulate_and_the_study(browser, study, explorer, tmp_path):
-    from pstopt.studies.scoring import designs_frame, evaluate
+    from pstopt.sizing.decode import DESIGN_COLUMNS
+    from pstopt.sizing.design_table import designs_table
+    from pstopt.studies.scoring import evaluate
 
     root, ctx, _ = study
     page, requests, errors = _open(browser, explorer)
@@ -245,7 +247,9 @@ def test_explore_what_if_scores_as_simulate_and_the_study(browser, study, explor
     if SCREENSHOTS:
         page.locator("#panels").scroll_into_view_if_needed()
         page.screenshot(path=str(Path(SCREENSHOTS) / "explore-whatif.png"), full_page=False)
-    assert f"gearbox_ratios = [20.0, {moved!r}]" in target.read_text()
+    saved = target.read_text()
+    assert f"gearbox_ratios = [20.0, {moved!r}]" in saved
+    assert 'topology = "' in saved and "sun_teeth = " in saved    # its tooth set, as keys
     assert set(per_cycle) == {c for c, _ in ctx.spec.cycles}
     total = 0.0
     for cycle, weight in ctx.spec.cycles:
@@ -255,7 +259,9 @@ def test_explore_what_if_scores_as_simulate_and_the_study(browser, study, explor
     assert weighted == pytest.approx(total, rel=1e-9)
     # The study's own scoring of the saved design: its objective is the weighted sum shown.
     design = ctx.catalog.design(target)
-    study_row = evaluate(ctx.space, designs_frame([design], ctx.catalog))
+    table = designs_table([design], ctx.catalog)[list(DESIGN_COLUMNS)].assign(
+        norm_violation=0.0, norm_reason="", binds="")     # not decoded: simulated as given
+    study_row = evaluate(ctx.space.with_units([design.unit1, design.unit2]), table)
     assert weighted == pytest.approx(float(study_row["engine_energy_kj"].iloc[0]), rel=1e-9)
     assert not errors
     assert all(u.startswith(explorer) for u in requests), requests
