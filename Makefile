@@ -33,8 +33,10 @@ demo-architectures: $(STAMP)
 	$(BIN)/pstopt study run architectures --out results/architectures
 	$(BIN)/pstopt report results/architectures
 
+# The suite on the machine's two cores (pytest-xdist, one test file per worker at a time: a
+# file's fixtures are built once), with the slowest tests listed at its end.
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n 2 --dist loadfile --durations=20
 
 # The documentation site into build/site/ (warnings, broken links and unknown generated blocks
 # fail it; docs/hooks.py generates the reference, validation and performance parts).

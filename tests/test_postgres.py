@@ -127,8 +127,8 @@ def test_two_hosts_one_killed_and_restarted(pg_url, tmp_path):
         deepcopy=True, states=(TrialState.COMPLETE, TrialState.PRUNED))}
     assert 64 <= len(before) < total
     b2 = subprocess.run(_cmd(pg_url, tmp_path / "host-b", total), env=env, capture_output=True,
-                        text=True, timeout=170)
-    out_a, err_a = a.communicate(timeout=170)
+                        text=True, timeout=400)
+    out_a, err_a = a.communicate(timeout=400)
     seconds = time.perf_counter() - t0
     assert a.returncode == 0, err_a
     assert b2.returncode == 0, b2.stderr
@@ -181,5 +181,5 @@ def test_hosts_opening_a_new_database_at_once_do_not_collide(pg_url):
         procs = [subprocess.Popen([sys.executable, "-c", code, f"{base}/fresh{k}"],
                                   stderr=subprocess.PIPE, text=True) for _ in range(3)]
         for p in procs:
-            _, err = p.communicate(timeout=120)
+            _, err = p.communicate(timeout=300)
             assert p.returncode == 0, err[-2000:]
