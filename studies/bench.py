@@ -20,19 +20,19 @@ def feasible_pst_designs(catalog, n: int, seed: int, study: str = "paper-wheel-l
     import numpy as np
     import pandas as pd
 
-    from pstopt.sizing.decode import decode
+    from pstopt.sizing.decode import PAPER_PST, decode
     from pstopt.studies.space import Space
     from pstopt.studies.study import load_study
 
     space = Space.build(load_study(study), catalog)
     rng = np.random.default_rng(seed)
-    params = space.params("pst-oc-paper")
+    params = space.params(PAPER_PST)
     kept, count = [], 0
     while count < n:  # a share of the random positions meets every norm: a round or two
         m = 2 * (n - count) + 16
         coords = {p.name: rng.integers(len(p.choices), size=m) if p.kind == "choice" else rng.random(m)
                   for p in params}
-        designs = decode(space, "pst-oc-paper", coords)
+        designs = decode(space, PAPER_PST, coords)
         designs = designs[designs["norm_violation"] <= 0]
         kept.append(designs)
         count += len(designs)
@@ -69,6 +69,7 @@ def measure(n_designs: int = 10_000, seed: int = 0, profile_designs: int = 256) 
     results = simulate_batch(batch, scenario, backend="numba")
     seconds = time.perf_counter() - t0
     cpu_s = one_thread_cpu_seconds(lambda: simulate_batch(batch, scenario, backend="numba"))
+    entry = measure_entry_point(designs[:n_designs], catalog, scenario)
 
     n_ref = max(1, n_designs // 10)
     ref_batch = batch_from_designs(designs[:n_ref], catalog)
@@ -91,6 +92,7 @@ def measure(n_designs: int = 10_000, seed: int = 0, profile_designs: int = 256) 
         "one_thread_design_steps_per_s": n_designs * steps / cpu_s,
         "compile_seconds": round(compile_s, 3),
         "feasible_share": float(results["feasible"].mean()),
+        "entry_point": entry,
     }
     figures = {
         "quasistatic": quasistatic,
@@ -104,6 +106,25 @@ def measure(n_designs: int = 10_000, seed: int = 0, profile_designs: int = 256) 
         "peak_memory_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
     }
     return with_machine(figures)
+
+
+def measure_entry_point(designs: list, catalog, scenario) -> dict:
+    """The same designs through the one entry point, :func:`pstopt.simulate.designs.simulate_designs`,
+    from their designs table (:func:`pstopt.sizing.design_table.designs_table`, built before the
+    clock starts) on the prebuilt scenario, as the study scores them: the kernel plus building
+    its batch from the table, best of 3 [s]."""
+    from pstopt.simulate.designs import simulate_designs
+    from pstopt.sizing.design_table import designs_table
+
+    table = designs_table(designs, catalog)
+    best = np.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        simulate_designs(table, catalog, scenario=scenario, backend="numba")
+        best = min(best, time.perf_counter() - t0)
+    steps = scenario.load.steps
+    return {"designs": len(designs), "seconds": round(best, 4),
+            "design_steps_per_s": len(designs) * steps / best}
 
 
 def measure_profile_only(profile_designs: int = 256, seed: int = 0) -> dict:
