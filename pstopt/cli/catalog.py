@@ -1,5 +1,6 @@
 """``pstopt catalog``: check a catalogue folder, list what it holds, draw a unit's efficiency map
-or an engine's fuel map, fit the paper's Eq. (19) loss model to measurements.
+or an engine's fuel map, fit the paper's Eq. (19) loss model to measurements, import a
+measured log as a cycle.
 
 Each subcommand is an ``add_*`` function in :data:`SUBCOMMANDS`; to add one, write a function
 that adds its parser to the ``catalog`` subparsers (with ``set_defaults(handler=...)``, the
@@ -338,9 +339,47 @@ def add_fit_loss(subparsers) -> None:
     parser.set_defaults(handler=fit_loss)
 
 
+def import_cycle(args: argparse.Namespace) -> int:
+    """Import a measured log as a cycle file; print where each column came from."""
+    from pstopt.catalog.import_log import import_cycle as build, write_cycle
+
+    radius = None
+    if args.vehicle:
+        from pstopt.catalog import load_catalog
+        radius = load_catalog(args.catalog).vehicle(args.vehicle).rolling_radius_m
+    cycle = build(args.log, args.mapping, rolling_radius_m=radius, step_s=args.step)
+    out = write_cycle(cycle, args.out)
+    for line in cycle.header():
+        print(line)
+    print(f"wrote {out}: {len(cycle.table)} samples, "
+          f"{float(cycle.table['time_s'].iloc[-1]):g} s")
+    return 0
+
+
+def add_import_cycle(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "import-cycle", help="turn a measured log (CSV) into a cycle file",
+        description="Read a machine's log with a column mapping (TOML: time, speed, optional "
+                    "direction, gear, pump pressure and flow; a load profile for the rest), sort "
+                    "it by time, drop repeated stamps, refuse or bridge gaps, low-pass filter and "
+                    "resample it to the cycle step, and write a cycle CSV whose header says "
+                    "where each column came from.")
+    parser.add_argument("log", metavar="LOG.csv", help="the measured log")
+    parser.add_argument("--mapping", required=True, metavar="MAP.toml",
+                        help="column mapping and load profile")
+    parser.add_argument("--out", required=True, metavar="CYCLE.csv", help="cycle file to write")
+    parser.add_argument("--step", type=float, metavar="S",
+                        help="cycle step [s] (default: the mapping's clean.step_s, else 0.1)")
+    parser.add_argument("--vehicle", metavar="NAME|PATH",
+                        help="vehicle whose rolling radius converts wheel rpm to speed")
+    parser.add_argument("--catalog", metavar="DIR", help=CATALOG_HELP)
+    parser.set_defaults(handler=import_cycle)
+
+
 # --- registration ----------------------------------------------------------------------------
 
-SUBCOMMANDS = [add_check, add_list, add_plot_unit, add_plot_engine, add_fit_loss]
+SUBCOMMANDS = [add_check, add_list, add_plot_unit, add_plot_engine, add_fit_loss,
+               add_import_cycle]
 
 
 def register(subparsers) -> None:
