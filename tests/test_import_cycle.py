@@ -102,8 +102,8 @@ def test_imported_speed_and_work_follow_the_clean_cycle(imported, clean_cycle):
     table, _ = read_table(imported, CycleTable)
     n = min(len(table), len(clean_cycle))
     error = table["speed_kmh"].to_numpy()[:n] - clean_cycle["speed_kmh"].to_numpy()[:n]
-    assert np.sqrt(np.mean(error ** 2)) < 0.15      # [km/h]; measured 0.066
-    assert np.max(np.abs(error)) < 0.8              # at the ramps' corners; measured 0.40
+    assert np.sqrt(np.mean(error ** 2)) < 0.15      # [km/h]; measured 0.064
+    assert np.max(np.abs(error)) < 0.8              # at the ramps' corners; measured 0.34
     # the noise does not make the machine creep: standstills stay standstill
     still = clean_cycle["speed_kmh"].to_numpy()[:n] == 0
     assert np.mean(table["speed_kmh"].to_numpy()[:n][still] == 0) > 0.8     # measured 1.0
@@ -123,7 +123,7 @@ def test_header_says_where_each_column_came_from(imported):
     assert 'work_power_kw: derived: p Q / 600 from "p_pump_bar"' in text
     assert "pull_n: load profile of map.toml" in text
     assert "slope: load profile of map.toml [load] slope (default, *assumed*)" in text
-    assert "Butterworth low-pass of order 2 at 2 Hz" in text
+    assert "Butterworth low-pass of order 2 at 1 Hz" in text
 
 
 def test_cli_prints_the_sources_and_writes_the_file(files, capsys):
@@ -197,3 +197,83 @@ def test_wheel_rpm_needs_a_rolling_radius(files):
     assert "speed.unit: wheel rpm needs the vehicle's rolling radius" in _error(log, mapping)
     cycle = import_cycle(log, mapping, rolling_radius_m=0.617)
     assert "x rolling radius 0.617 m" in cycle.sources["speed_kmh"]
+
+
+# --- a second log: paper-120s with a gear signal and wheel rpm, its load profile verbatim ----
+
+PAPER_GAP = (61.0, 62.6)   # during the stop before loading [s]
+
+
+def build_rpm_log(clean: pd.DataFrame, radius_m: float, seed: int = 1) -> pd.DataFrame:
+    """paper-120s as a 20 Hz log in seconds: noisy wheel rpm, the gear, a joystick, repeated
+    and swapped stamps and a 1.6 s gap."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(0.0, clean["time_s"].iloc[-1] + 1e-9, 1.0 / LOG_RATE_HZ)
+    t[1:-1] += rng.normal(0.0, JITTER_S, len(t) - 2)
+    t = t[(t < PAPER_GAP[0]) | (t > PAPER_GAP[1])]
+    kmh = np.interp(t, clean["time_s"], clean["speed_kmh"]) + rng.normal(0, SPEED_NOISE_KMH,
+                                                                          len(t))
+    gear = clean["gear"].to_numpy()[np.searchsorted(clean["time_s"], t, side="right") - 1]
+    log = pd.DataFrame({"time": np.round(t, 4),
+                        "wheel_rpm": np.abs(kmh) / 3.6 / radius_m * 60 / (2 * np.pi),
+                        "gear": gear, "joystick": rng.uniform(size=len(t))})
+    log = pd.concat([log, log.iloc[[10, 500]]]).sort_index(kind="stable")
+    rows = np.arange(len(log))
+    rows[[700, 701]] = rows[[701, 700]]
+    return log.iloc[rows].reset_index(drop=True)
+
+
+def paper_mapping() -> str:
+    """The mapping of the rpm log: its [load] the segments file's lists as they are."""
+    import tomllib
+
+    from pstopt.catalog.loader import DEFAULT_CATALOG_DIR
+
+    segments = tomllib.loads((DEFAULT_CATALOG_DIR / "cycles" / "paper-120s.segments.toml")
+                             .read_text())
+    load = "\n".join(f"{key} = {segments[key]}" for key in
+                     ("rolling_resistance", "slope", "pull_n", "cargo_kg"))
+    return ('[time]\ncolumn = "time"\nunit = "s"\n[speed]\ncolumn = "wheel_rpm"\nunit = "rpm"\n'
+            '[gear]\ncolumn = "gear"\n[clean]\ngaps = "bridge"\n[load]\n' + load + "\n")
+
+
+#: Engine energy on the imported cycle over that on the clean one, minus 1 [%], as measured
+#: (seeded logs, the default 1 Hz filter): (cycle, design) -> shift.
+ENGINE_ENERGY_SHIFT_PCT = {("v-loading-27s", "paper-hst"): -0.700,
+                           ("v-loading-27s", "paper-pst"): -0.794,
+                           ("paper-120s", "paper-hst"): -0.296,
+                           ("paper-120s", "paper-pst"): -0.316}
+#: Peak engine load, (clean, imported) [-]: the net energy hardly moves, the peak does. The
+#: filter rounds v-loading-27s's accelerations (paper-hst, just over its full-load curve on the
+#: clean cycle, is under it imported) and lets some noise through at 40 km/h on paper-120s.
+MAX_ENGINE_LOAD = {("v-loading-27s", "paper-hst"): (1.013, 0.911),
+                   ("v-loading-27s", "paper-pst"): (0.908, 0.825),
+                   ("paper-120s", "paper-hst"): (1.013, 1.078),
+                   ("paper-120s", "paper-pst"): (0.914, 0.950)}
+
+
+def test_the_filter_moves_the_engine_energy_of_the_paper_designs_by_under_1_percent(tmp_path):
+    from pstopt.simulate.designs import simulate_designs
+
+    catalog = load_catalog()
+    designs = [catalog.design("paper-hst"), catalog.design("paper-pst")]
+    radius = catalog.vehicle("paper-10t").rolling_radius_m
+    logs = {"v-loading-27s": (build_log(catalog.cycle("v-loading-27s")), MAPPING),
+            "paper-120s": (build_rpm_log(catalog.cycle("paper-120s"), radius), paper_mapping())}
+    measured, loads = {}, {}
+    for cycle, (log, mapping) in logs.items():
+        log.to_csv(tmp_path / "log.csv", index=False)
+        (tmp_path / "map.toml").write_text(mapping)
+        out = write_cycle(import_cycle(tmp_path / "log.csv", tmp_path / "map.toml",
+                                       rolling_radius_m=radius), tmp_path / f"{cycle}.csv")
+        clean, _ = simulate_designs(designs, catalog, cycle)
+        imported, _ = simulate_designs(designs, catalog, str(out))
+        for c, i in zip(clean.itertuples(), imported.itertuples()):
+            measured[cycle, c.name] = 100 * (i.engine_energy_kj / c.engine_energy_kj - 1)
+            loads[cycle, c.name] = (c.max_engine_load, i.max_engine_load)
+    print(measured, loads)
+    for key, shift in measured.items():
+        assert abs(shift) < 1.0
+        assert shift == pytest.approx(ENGINE_ENERGY_SHIFT_PCT[key], abs=0.02)
+    for key, peaks in MAX_ENGINE_LOAD.items():
+        assert loads[key] == pytest.approx(peaks, abs=1e-3)
