@@ -74,6 +74,7 @@ nav:
       - Fit a loss model to measured data: how-to/loss-model.md
       - Write an architecture: how-to/architecture.md
       - Choose the control: how-to/control.md
+      - Import a measured log as a cycle: how-to/import-log.md
       - Run a study on PostgreSQL and Dask: how-to/scale-out.md
       - Your own catalogue (workspace): workspace.md
       - Explore a study's results: explore.md

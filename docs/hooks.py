@@ -289,6 +289,18 @@ def gen_bench_value(args: str) -> str:
     return _num(value) if isinstance(value, float) else str(value)
 
 
+def gen_import_log_shift(_args: str) -> str:
+    """``import-log-shift``: what the import filter moves on the paper's designs, from the
+    numbers tests/test_import_cycle.py records (and checks)."""
+    module = _tests_module("test_import_cycle")
+    rows = [[f"`{cycle}`", f"`{design}`", f"{shift:+.2f} %",
+             f"{module.MAX_ENGINE_LOAD[cycle, design][0]:.3f}",
+             f"{module.MAX_ENGINE_LOAD[cycle, design][1]:.3f}"]
+            for (cycle, design), shift in module.ENGINE_ENERGY_SHIFT_PCT.items()]
+    return _table(["cycle", "design", "engine energy, imported vs clean",
+                   "peak engine load, clean [-]", "imported [-]"], rows)
+
+
 # --- includes ---------------------------------------------------------------------------------
 
 def gen_include(args: str) -> str:
@@ -312,6 +324,7 @@ GENERATORS = {
     "result-columns": gen_result_columns, "paper-check": gen_paper_check,
     "paper-remarks": gen_paper_remarks, "table8": gen_table8,
     "bench": gen_bench, "bench-value": gen_bench_value, "include": gen_include, "file": gen_file,
+    "import-log-shift": gen_import_log_shift,
 }
 
 INLINE = re.compile(r"<!-- pstopt:bench-value (?P<key>[^ >]+) -->")

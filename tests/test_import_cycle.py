@@ -106,7 +106,7 @@ def test_imported_speed_and_work_follow_the_clean_cycle(imported, clean_cycle):
     assert np.max(np.abs(error)) < 0.8              # at the ramps' corners; measured 0.34
     # the noise does not make the machine creep: standstills stay standstill
     still = clean_cycle["speed_kmh"].to_numpy()[:n] == 0
-    assert np.mean(table["speed_kmh"].to_numpy()[:n][still] == 0) > 0.8     # measured 1.0
+    assert np.mean(table["speed_kmh"].to_numpy()[:n][still] == 0) > 0.8     # measured 0.99
     # reversing legs are signed by the direction signal
     assert table["speed_kmh"].min() == pytest.approx(-8.0, abs=0.5)
     work = table["work_power_kw"].to_numpy()[:n] - clean_cycle["work_power_kw"].to_numpy()[:n]
