@@ -33,7 +33,7 @@ import numpy as np
 import pandas as pd
 
 from pstopt.catalog import schemas
-from pstopt.catalog.schemas import CycleTable, Key, TomlSpec, each, one_of, positive
+from pstopt.catalog.schemas import CycleTable, Key, TomlSpec, one_of, positive
 from pstopt.catalog.segments import sample_points
 from pstopt.catalog.validate import (_parse_csv, check_toml, key_lines, line_of, read_text,
                                      validate_frame)
@@ -212,7 +212,7 @@ def clean_times(where: str, time_s: np.ndarray, lines: np.ndarray, clean: dict,
     gaps = np.flatnonzero(step > clean["gap_s"])
     for g in gaps[:1] if clean["gaps"] == "refuse" else ():
         raise InputError(Problem(where, int(lines[keep[g + 1]]), time_column,
-                                 f"gap of {step[g]:.3g} s after t = {time_s[keep[g]]:g} "
+                                 f"gap of {step[g]:.3g} s after t = {time_s[keep[g]]:g} s "
                                  f"(longer than clean.gap_s = {clean['gap_s']:g} s; set "
                                  f"clean.gaps = \"bridge\" to interpolate across)"))
     shown = ", ".join(f"{step[g]:.3g} s before line {int(lines[keep[g + 1]])}" for g in gaps)
@@ -241,6 +241,15 @@ def low_pass(time_s: np.ndarray, signals: dict[str, np.ndarray], grid_s: np.ndar
             f"of order {order} at {hz:g} Hz run forward and backward (scipy filtfilt, no lag), "
             f"then linear onto the cycle step")
     return out, note
+
+
+def check_gears(where: str, gears: np.ndarray, lines: np.ndarray, column: str) -> None:
+    """A logged gear is a whole number >= 1; raises :class:`InputError` at the first row that
+    is not (its line and column)."""
+    bad = np.flatnonzero((gears < 1) | (gears != np.round(gears)))
+    if len(bad):
+        raise InputError(Problem(where, int(lines[bad[0]]), column,
+                                 "a gear must be a whole number >= 1", float(gears[bad[0]])))
 
 
 def _hold(time_s: np.ndarray, values: np.ndarray, grid_s: np.ndarray) -> np.ndarray:
@@ -305,6 +314,8 @@ def import_cycle(log: str | Path, mapping_path: str | Path,
     mapping, lines = read_mapping(mapping_path, step_s)
     clean = mapping["clean"]
     raw, rows = read_log(log, _columns(mapping))
+    if "gear" in mapping:
+        check_gears(where, raw["gear.column"], rows, mapping["gear"]["column"])
     time_s = raw["time.column"] * TIME_UNITS_S[mapping["time"]["unit"]]
     keep, notes = clean_times(where, time_s, rows, clean, mapping["time"]["column"])
     raw = {key: values[keep] for key, values in raw.items()}

@@ -15,7 +15,7 @@ import pytest
 from pstopt.catalog import load_catalog
 from pstopt.catalog.import_log import BAR_LPM_PER_KW, import_cycle, write_cycle
 from pstopt.catalog.schemas import CycleTable
-from pstopt.catalog.validate import read_table
+from pstopt.catalog.validate import read_item, read_table
 from pstopt.cli import main
 from pstopt.errors import InputError
 
@@ -92,8 +92,8 @@ def imported(files):
 
 
 def test_imported_cycle_passes_the_catalogue_check(imported):
-    table, problems = read_table(imported, CycleTable)
-    assert problems == []
+    table, problems = read_item("cycles", imported)     # as the catalogue reads a cycle file
+    assert problems == [] and len(table) == 271
     assert table["time_s"].iloc[1] == pytest.approx(0.1)
     assert "gear" not in table        # the vehicle's shift rule gives it
 
@@ -189,6 +189,17 @@ def test_a_wrong_mapping_key_is_named_by_line(files, change, key):
     assert where == str(mapping) and field.strip() == key
     shown = text.splitlines()[int(line) - 1]
     assert key.rpartition(".")[2] in shown or shown.startswith(f"[{key}")
+
+
+def test_a_logged_gear_must_be_whole(tmp_path):
+    catalog = load_catalog()
+    log = build_rpm_log(catalog.cycle("paper-120s"), 0.617)
+    log["gear"] = log["gear"].astype(float)
+    log.loc[30, "gear"] = 1.5
+    log.to_csv(tmp_path / "log.csv", index=False)
+    (tmp_path / "map.toml").write_text(paper_mapping())
+    assert _error(tmp_path / "log.csv", tmp_path / "map.toml", rolling_radius_m=0.617) == (
+        f"{tmp_path / 'log.csv'}:32: gear: a gear must be a whole number >= 1 (found 1.5)")
 
 
 def test_wheel_rpm_needs_a_rolling_radius(files):
