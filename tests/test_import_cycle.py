@@ -288,3 +288,14 @@ def test_the_filter_moves_the_engine_energy_of_the_paper_designs_by_under_1_perc
         assert shift == pytest.approx(ENGINE_ENERGY_SHIFT_PCT[key], abs=0.02)
     for key, peaks in MAX_ENGINE_LOAD.items():
         assert loads[key] == pytest.approx(peaks, abs=1e-3)
+
+
+def test_catalog_check_accepts_the_imported_cycle_in_a_workspace(imported, tmp_path, capsys):
+    workspace = tmp_path / "ws"
+    assert main(["init", str(workspace)]) == 0
+    (workspace / "catalog" / "cycles").mkdir(exist_ok=True)
+    (workspace / "catalog" / "cycles" / "my-log.csv").write_text(imported.read_text())
+    capsys.readouterr()
+    assert main(["catalog", "check", str(workspace)]) == 0
+    assert "catalog OK" in capsys.readouterr().out
+    assert "my-log" in load_catalog(workspace).names("cycles")
