@@ -152,12 +152,30 @@ def read_mapping(path: str | Path, step_s: float | None = None) -> tuple[dict, d
                 data[table][key] = value
                 data["defaulted"].append(f"{table}.{key}")
     if step_s is not None:
+        if not step_s > 0:
+            raise InputError(Problem("--step", None, None, "must be > 0 [s]", step_s))
         data["clean"]["step_s"] = step_s
+        if "clean.step_s" in data["defaulted"]:
+            data["defaulted"].remove("clean.step_s")
     nyquist = list(_filter_below_nyquist(data))
     if nyquist:
         key, message, found = nyquist[0]
         raise InputError(Problem(where, line_of(key_lines(text), key), key, message, found))
     return data, key_lines(text)
+
+
+def _first_per_column(problems: list[Problem], shown: int = 5) -> list[Problem]:
+    """At most ``shown`` problems per column, then one saying how many more there are."""
+    out, counts = [], {}
+    for problem in problems:
+        counts[problem.column] = counts.get(problem.column, 0) + 1
+        if counts[problem.column] <= shown:
+            out.append(problem)
+    for column, count in counts.items():
+        if count > shown:
+            out.append(Problem(problems[0].file, None, column,
+                               f"and {count - shown} more cells that are not numbers"))
+    return out
 
 
 def read_log(path: str | Path, columns: dict[str, str]) -> tuple[dict[str, np.ndarray],
@@ -192,7 +210,7 @@ def read_log(path: str | Path, columns: dict[str, str]) -> tuple[dict[str, np.nd
                                     found))
         out[key] = values
     if problems:
-        raise InputError(problems)
+        raise InputError(_first_per_column(problems))
     return out, lines
 
 
@@ -210,7 +228,8 @@ def clean_times(where: str, time_s: np.ndarray, lines: np.ndarray, clean: dict,
              f"repeated time stamps: {int(np.sum(~first))} rows dropped (the first kept)"]
     step = np.diff(time_s[keep])
     gaps = np.flatnonzero(step > clean["gap_s"])
-    for g in gaps[:1] if clean["gaps"] == "refuse" else ():
+    if len(gaps) and clean["gaps"] == "refuse":
+        g = gaps[0]
         raise InputError(Problem(where, int(lines[keep[g + 1]]), time_column,
                                  f"gap of {step[g]:.3g} s after t = {time_s[keep[g]]:g} s "
                                  f"(longer than clean.gap_s = {clean['gap_s']:g} s; set "
@@ -235,6 +254,10 @@ def low_pass(time_s: np.ndarray, signals: dict[str, np.ndarray], grid_s: np.ndar
         raise InputError(Problem(mapping_file, None, "clean.filter_hz", f"must be below the log's "
                                  f"Nyquist frequency {0.5 / log_step:g} Hz", hz))
     b, a = butter(order, hz, fs=1.0 / log_step)
+    if len(fine) <= 3 * max(len(a), len(b)):        # filtfilt's padding needs more samples
+        raise InputError(Problem(mapping_file, None, "clean.filter_order", f"the log is too "
+                                 f"short ({len(fine)} samples) for a filter of this order",
+                                 order))
     out = {key: np.interp(grid_s, fine, filtfilt(b, a, np.interp(fine, time_s, values)))
            for key, values in signals.items()}
     note = (f"filter: linear onto the log's median step {log_step:g} s, Butterworth low-pass "

@@ -299,3 +299,15 @@ def test_catalog_check_accepts_the_imported_cycle_in_a_workspace(imported, tmp_p
     assert main(["catalog", "check", str(workspace)]) == 0
     assert "catalog OK" in capsys.readouterr().out
     assert "my-log" in load_catalog(workspace).names("cycles")
+
+
+def test_a_wrongly_mapped_text_column_is_named_briefly(files):
+    log, mapping, _ = files
+    text = log.read_text().splitlines()
+    text = [text[0]] + [",".join(["x", *line.split(",")[1:]]) for line in text[1:]]
+    log.write_text("\n".join(text) + "\n")
+    with pytest.raises(InputError) as exc:
+        import_cycle(log, mapping)
+    problems = exc.value.problems
+    assert len(problems) == 6 and str(problems[0]) == f"{log}:2: t_ms: must be a number (found 'x')"
+    assert problems[-1].message.startswith(f"and {len(text) - 1 - 5} more")
