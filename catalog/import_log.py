@@ -38,7 +38,7 @@ from pstopt.catalog.segments import sample_points
 from pstopt.catalog.validate import (_parse_csv, check_toml, key_lines, line_of, read_text,
                                      validate_frame)
 from pstopt.errors import InputError, Problem
-from pstopt.units import KMH_TO_MPS
+from pstopt.units import KMH_TO_MPS, RPM_TO_RADPS
 
 #: The defaults of a mapping (every one *assumed*; a mapping states its own).
 DEFAULTS_FILE = Path(__file__).parent / "data" / "import" / "log-defaults.toml"
@@ -48,6 +48,8 @@ TIME_UNITS_S = {"s": 1.0, "ms": 1e-3}
 SPEED_UNITS = ("km/h", "m/s", "rpm")
 #: p [bar] x Q [L/min] / this = hydraulic power [kW] (1e5 Pa x 1e-3/60 m^3/s = 1/600 kW).
 BAR_LPM_PER_KW = 600.0
+#: A log ending within this fraction of a step of the next cycle sample still has it. [-]
+GRID_ROUNDING = 1e-9
 LOAD_COLUMNS = ("rolling_resistance", "slope", "pull_n", "cargo_kg")
 
 
@@ -302,7 +304,7 @@ def _speed_kmh(mapping: dict, raw: dict, rolling_radius_m: float | None, where: 
             raise InputError(Problem(where, line_of(lines, "speed.unit"), "speed.unit",
                                      "wheel rpm needs the vehicle's rolling radius: give "
                                      "--vehicle", unit))
-        speed = speed * 2.0 * np.pi / 60.0 * rolling_radius_m / KMH_TO_MPS
+        speed = speed * RPM_TO_RADPS * rolling_radius_m / KMH_TO_MPS
     source = f'log column "{name}" [{unit}]'
     if unit == "rpm":
         source += f" x rolling radius {rolling_radius_m:g} m"
@@ -347,7 +349,8 @@ def import_cycle(log: str | Path, mapping_path: str | Path,
         raise InputError(Problem(where, None, mapping["time"]["column"],
                                  "needs at least two distinct time stamps"))
     step = clean["step_s"]
-    grid = np.round(np.arange(int(np.floor(time_s[-1] / step + 1e-9)) + 1) * step, 10)
+    steps = int(np.floor(time_s[-1] / step + GRID_ROUNDING))
+    grid = np.round(np.arange(steps + 1) * step, 10)     # as the segments files' sampling
     speed, speed_source = _speed_kmh(mapping, raw, rolling_radius_m, map_where, lines)
     signals = {"speed_kmh": speed}
     work = _work_kw(mapping, raw)
