@@ -163,11 +163,13 @@ def _simulate_group(group: pd.DataFrame, kind, on, run: dict):
     on ``on``: a prebuilt Scenario or (cycle table, vehicle, engine)."""
     from pstopt.simulate.quasistatic import Scenario
 
-    scenario = on if not isinstance(on, tuple) else None
-    if run["model"] == "dynamic" and kind != "converter":
-        return _simulate_dynamic(group, *on, run)
-    if scenario is None:
-        scenario = Scenario.build(*on, cycle_name=run["cycle_name"])
+    if isinstance(on, tuple):
+        cycle_table, vehicle, engine = on
+        if run["model"] == "dynamic" and kind != "converter":
+            return _simulate_dynamic(group, cycle_table, vehicle, engine, run)
+        scenario = Scenario.build(cycle_table, vehicle, engine, cycle_name=run["cycle_name"])
+    else:
+        scenario = on
     if kind == "converter":   # the torque-converter machine has its own scorer
         return _simulate_tc(group, scenario, run)
     return _simulate_quasistatic(group, scenario, kind, run)
