@@ -54,8 +54,10 @@ def shaft_speeds(layout: Layout, ratios: dict) -> dict[str, tuple[np.ndarray, np
     # the system (..., m, m) filled in place: each entry 0 + its coefficient, one row each
     a = np.zeros(shape + (m, m))
     rhs = np.zeros((m, 2))
-    a[..., 0, 0] += 1.0; rhs[0] = (1.0, 0.0)                  # n_engine = n_E
-    a[..., 1, 1] += 1.0; rhs[1] = (0.0, 1.0)                  # n_output = n_O
+    a[..., 0, 0] += 1.0                                       # n_engine = n_E
+    rhs[0] = (1.0, 0.0)
+    a[..., 1, 1] += 1.0                                       # n_output = n_O
+    rhs[1] = (0.0, 1.0)
     eq = 2
     for name, ties in layout.planetaries:
         i_o = np.asarray(ratios[PLANETARY_RATIO[name]], float)

@@ -250,7 +250,7 @@ def front_figure(spec, trials, pareto, refs, grid_pareto=None) -> bytes:
     x, y = cols[1], cols[0]
     fig = Figure(figsize=(12, 5.5), layout="constrained")
     axes = fig.subplots(1, 2)
-    for k, ax in enumerate(axes):
+    for ax in axes:
         for arch, marker in zip(sorted(feasible["architecture"].unique()), "so^vD<>ph*"):
             group = feasible[feasible["architecture"] == arch]
             if len(group):

@@ -71,8 +71,7 @@ from pstopt.simulate.engine import engine_arguments, engine_fuel_rate, make_numb
 from pstopt.simulate.results import fuel_columns
 from pstopt.simulate.point import (ENGINE, FASTMATH, distinct_steps, evaluate_point,
                                    kernel_arguments, unit_terms)
-from pstopt.simulate.quasistatic import (AUTO_NUMBA_MIN_DESIGN_STEPS, PEAK_EFFICIENCY_MIN_POWER_W,
-                                         Scenario, design_arrays,
+from pstopt.simulate.quasistatic import (AUTO_NUMBA_MIN_DESIGN_STEPS, Scenario, design_arrays,
                                          evaluate_points, reduce_points, results_frame,
                                          simulate_batch, trace)
 from pstopt.units import RPM_TO_RADPS

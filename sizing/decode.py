@@ -1031,7 +1031,7 @@ def _general_planetaries(space: DecodingSpace, ctx: _General, coords: dict, topo
               if p == "planetary_ratio" and len(planetaries) == 2 else None)
 
         def good_rows(_, rows, t, p=p, values=values, inside=inside, c2=c2,
-                      chosen=dict(planetary)):
+                      chosen=dict(planetary)):  # noqa: B006 (bound per loop, read only)
             row = values[first_of[t]][0]
             cols = np.flatnonzero(inside[first_of[t]][0] & np.isfinite(row))  # the rest: False
             out = np.zeros((len(rows), len(row)), bool)

@@ -485,7 +485,7 @@ def measure_study(study: str) -> dict:
     the search's PRUNED share and trials per architecture and the peak memory of each part."""
     import tempfile
 
-    from pstopt.studies import results, search
+    from pstopt.studies import search
     from pstopt.studies.grid import write_grid
     from pstopt.studies.space import Space
     from pstopt.studies.study import load_study
@@ -563,7 +563,7 @@ def measure_decode(study: str, n: int = 2000, seed: int = 0, repeats: int = 3) -
     for arch in spec.architectures:
         params = scratch.params(arch)
 
-        def coords(k, m=n):
+        def coords(k, m=n, params=params):
             rng = np.random.default_rng([seed, k])
             return {p.name: rng.integers(len(p.choices), size=m) if p.kind == "choice"
                     else rng.random(m) for p in params}

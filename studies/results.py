@@ -23,7 +23,6 @@ import io
 import json
 import logging
 import os
-import shutil
 from pathlib import Path
 
 import numpy as np

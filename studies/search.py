@@ -113,8 +113,6 @@ _CELLS: dict = {}
 
 def space_cells(space: Space, arch: str) -> list:
     """The non-empty cells of an architecture (:func:`inner.cells`), computed once per space."""
-    from pstopt.studies import inner
-
     key = (id(space), arch)
     if key not in _CELLS or _CELLS[key][0] is not space:
         _CELLS[key] = (space, inner.cells(space, arch))
@@ -221,8 +219,6 @@ def score(space: Space, arch: str, params: list[dict]) -> pd.DataFrame:
 def score_cells(space: Space, arch: str, params: list[dict], seeds: list[int]) -> list:
     """Run the inner search of each trial's cell with its seed (all cells in one batch per
     generation); returns per trial every design it evaluated."""
-    from pstopt.studies import inner
-
     by_label = {c.label: c for c in space_cells(space, arch)}
     return inner.run_cells(space, arch, [by_label[q[CELL_PARAM]] for q in params], seeds,
                            space.spec.search.inner_generations)
@@ -904,7 +900,6 @@ def designs_frame(spec: StudySpec, storage_url: str) -> pd.DataFrame:
     import optuna
     from optuna.trial import TrialState
 
-    from pstopt.studies import inner
     from pstopt.sizing.teeth import teeth_of_ratio
     from pstopt.sizing.decode import DESIGN_COLUMNS
 
