@@ -153,10 +153,8 @@ def run(args) -> int:
           f"= {q['design_steps_per_s']:.3g} design-steps/s on {q['threads']} threads (wall); "
           f"{q['one_thread_design_steps_per_s']:.3g} on one thread (CPU time) "
           f"(compile {q['compile_seconds']:.1f} s, {100 * q['feasible_share']:.0f} % feasible)")
-    ep = q["entry_point"]
-    print(f"entry point:         the same designs through simulate_designs from their designs "
-          f"table in {ep['seconds']:.3f} s = {ep['design_steps_per_s']:.3g} design-steps/s "
-          f"(the kernel and building its batch)")
+    print("entry point:         the same through simulate_designs from their designs table in "
+          "{seconds:.3f} s = {design_steps_per_s:.3g} design-steps/s".format(**q["entry_point"]))
     print(f"numpy reference:     {r['designs']} designs x {r['steps']} steps in {r['seconds']:.3f} s "
           f"= {r['design_steps_per_s']:.3g} design-steps/s")
     c = figures["control"]
