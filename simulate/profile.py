@@ -128,14 +128,20 @@ def profile_points(arrays: dict, scenario, stage: int, index: int = 0, repeats: 
     args = kernel_arguments(arrays, scenario, steps)
     w_e = np.ascontiguousarray(np.asarray(arrays["w_e"], float).reshape(len(arrays["d1"]), -1))
     _profile(stage, index, *args, w_e[:1])                      # compile or load
+    best = one_thread_cpu_seconds(lambda: _profile(stage, index, *args, w_e), repeats)
+    return 1e9 * best / (len(w_e) * len(steps))
+
+
+def one_thread_cpu_seconds(run, repeats: int = 3) -> float:
+    """CPU time of ``run()`` with numba on one thread, best of ``repeats``. [s]"""
     threads = numba.get_num_threads()
     numba.set_num_threads(1)
     best = np.inf
     try:
         for _ in range(repeats):
             t0 = time.process_time()
-            _profile(stage, index, *args, w_e)
+            run()
             best = min(best, time.process_time() - t0)
     finally:
         numba.set_num_threads(threads)
-    return 1e9 * best / (len(w_e) * len(steps))
+    return best

@@ -51,6 +51,7 @@ def measure(n_designs: int = 10_000, seed: int = 0, profile_designs: int = 256) 
 
     from pstopt.catalog import load_catalog
     from pstopt.simulate.batch import batch_from_designs
+    from pstopt.simulate.profile import one_thread_cpu_seconds
     from pstopt.simulate.quasistatic import Scenario, simulate_batch
 
     catalog = load_catalog()
@@ -138,23 +139,6 @@ def measure_profile_only(profile_designs: int = 256, seed: int = 0) -> dict:
                               catalog.engine("jd-4045-90kw"), cycle_name="paper-120s")
     batch = batch_from_designs(feasible_pst_designs(catalog, profile_designs, seed), catalog)
     return dict(measure_profile(batch, catalog, scenario), machine=machine_record())
-
-
-def one_thread_cpu_seconds(run, repeats: int = 3) -> float:
-    """CPU time of ``run()`` with numba on one thread, best of ``repeats``. [s]"""
-    import numba
-
-    threads = numba.get_num_threads()
-    numba.set_num_threads(1)
-    best = np.inf
-    try:
-        for _ in range(repeats):
-            t0 = time.process_time()
-            run()
-            best = min(best, time.process_time() - t0)
-    finally:
-        numba.set_num_threads(threads)
-    return best
 
 
 def cpu_model() -> str:
@@ -272,23 +256,13 @@ def mode_scenarios(catalog, seed: int = 1) -> list:
 def kernel_cpu_seconds(arrays: dict, scenario, repeats: int = 3) -> float:
     """CPU time of the scoring kernel (``run_kernel``) on one thread, best of ``repeats``
     (after a run that compiles or loads it). [s]"""
-    import numba
-
     from pstopt.simulate.kernel import run_kernel
+    from pstopt.simulate.profile import one_thread_cpu_seconds
     from pstopt.simulate.quasistatic import PEAK_EFFICIENCY_MIN_POWER_W
 
     run_kernel(arrays, scenario, PEAK_EFFICIENCY_MIN_POWER_W)
-    threads = numba.get_num_threads()
-    numba.set_num_threads(1)
-    best = np.inf
-    try:
-        for _ in range(repeats):
-            t0 = time.process_time()
-            run_kernel(arrays, scenario, PEAK_EFFICIENCY_MIN_POWER_W)
-            best = min(best, time.process_time() - t0)
-    finally:
-        numba.set_num_threads(threads)
-    return best
+    return one_thread_cpu_seconds(
+        lambda: run_kernel(arrays, scenario, PEAK_EFFICIENCY_MIN_POWER_W), repeats)
 
 
 def measure_modes(batch, catalog, seed: int = 1) -> dict:
