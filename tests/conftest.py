@@ -17,6 +17,16 @@ if os.environ.get("CI") == "true":
 
 from pstopt.catalog import DEFAULT_CATALOG_DIR
 
+#: Under CI (``CI=true``) what a test needs is installed by ``.ci/run``: its absence fails.
+IN_CI = os.environ.get("CI", "").lower() == "true"
+
+
+def skip_or_fail(why: str):
+    """Skip the test for want of ``why``; under CI fail instead (``.ci/run`` installs it)."""
+    if IN_CI:
+        pytest.fail(why)
+    pytest.skip(why)
+
 
 @pytest.fixture
 def catalog_copy(tmp_path):

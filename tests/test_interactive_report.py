@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import skip_or_fail
 
 from pstopt.reports import interactive
 from pstopt.studies import results, search
@@ -42,9 +43,7 @@ def _browser_or_fail():
     if missing is None and not CHROMIUM.exists():
         missing = f"no {CHROMIUM} (.ci/run installs it with apt)"
     if missing:
-        if os.environ.get("CI") == "true":
-            pytest.fail(missing)
-        pytest.skip(missing)
+        skip_or_fail(missing)
     return sync_playwright
 
 

@@ -17,18 +17,14 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import skip_or_fail
 
 from pstopt.studies.study import STUDIES_DIR
 
 SMALL = STUDIES_DIR / "small-pst.toml"
 PG_BIN_DIRS = sorted(Path("/usr/lib/postgresql").glob("*/bin"), reverse=True)
-IN_CI = os.environ.get("CI", "").lower() == "true"
-
-
 def _unavailable(why: str):
-    if IN_CI:
-        pytest.fail(f"PostgreSQL server needed in CI: {why}")
-    pytest.skip(why)
+    skip_or_fail(f"PostgreSQL server needed: {why}")
 
 
 def _pg_tool(name: str) -> str | None:

@@ -16,6 +16,7 @@ from types import SimpleNamespace
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import skip_or_fail
 
 from pstopt.catalog import load_catalog
 from pstopt.reports.report import build_report, dynamic_table
@@ -190,9 +191,7 @@ def test_cli_prints_where_the_report_is(report, tmp_path):
 
 def test_report_renders_in_headless_chromium(report, tmp_path):
     if not CHROMIUM.exists():
-        if os.environ.get("CI") == "true":   # .ci/run installs it: a missing browser fails CI
-            pytest.fail("no /usr/bin/chromium under CI (.ci/run installs it with apt)")
-        pytest.skip("no /usr/bin/chromium")
+        skip_or_fail("no /usr/bin/chromium (.ci/run installs it with apt)")
     out, _ = report
     shot = tmp_path / "page.png"
     profile = tempfile.mkdtemp()
