@@ -41,6 +41,7 @@ import threading
 import time
 import warnings
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -50,7 +51,7 @@ from pstopt.studies import inner
 from pstopt.studies import storage as st
 from pstopt.studies.scoring import evaluate
 from pstopt.studies.space import SEED_LABEL, Space
-from pstopt.studies.study import StudySpec, input_digests, parse_study
+from pstopt.studies.study import StudySpec, input_digests, input_files, parse_study
 
 #: Results stored on each trial (``user_attrs["design"]``) and written to ``trials.csv``.
 STORED_COLUMNS = (
@@ -373,22 +374,45 @@ class WorkerTask:
     catalog: str | None = None
 
 
+#: The last space built in this process: its key, the files it was built from and their stamps.
 _SPACES: dict = {}
 
 
+def _stamps(files: list) -> tuple:
+    """(modification time [ns], size [B]) of each file, None where it is gone."""
+    out = []
+    for f in files:
+        try:
+            stat = Path(f).stat()
+            out.append((stat.st_mtime_ns, stat.st_size))
+        except OSError:
+            out.append(None)
+    return tuple(out)
+
+
+def _space_files(spec: StudySpec, catalog) -> list:
+    """The files a space is built from: the study's inputs and the catalogue's units tables."""
+    files = list(input_files(spec, catalog).values())
+    files += [folder / "units.csv" for folder in (Path(catalog.root), catalog.overlay)
+              if folder is not None]
+    return files
+
+
 def build_space(spec: StudySpec) -> Space:
-    """``Space.build(spec)``, once per study text, path and search in a process (the parent and a
-    worker run in the same process share it)."""
-    key = (spec.text, str(spec.path), spec.search)
-    if key not in _SPACES:
+    """``Space.build(spec)``, once per study text, path, search and catalogue folder in a
+    process (the parent and a worker run in the same process share it), and again where one of
+    the files it was built from has changed since (a units row edited between two runs)."""
+    key = (spec.text, str(spec.path), spec.search, str(spec.catalog))
+    held = _SPACES.get(key)
+    if held is None or _stamps(held[1]) != held[2]:
         _SPACES.clear()
-        _SPACES[key] = Space.build(spec)
-    return _SPACES[key]
+        space = Space.build(spec)
+        files = _space_files(spec, space.catalog)
+        _SPACES[key] = (space, files, _stamps(files))
+    return _SPACES[key][0]
 
 
 def _load(task: WorkerTask) -> tuple[StudySpec, Space]:
-    from pathlib import Path
-
     path = Path(task.study_path)
     spec = parse_study(task.study_text, task.study_path, base=path.parent, path=path,
                        catalog=None if task.catalog is None else Path(task.catalog))

@@ -438,13 +438,19 @@ def study_name(spec, arch: str) -> str:
     return f"{spec.name}:{arch}"
 
 
-def space_digest(spec) -> str:
-    """Hash of everything that defines the trials (not their number, workers or storage)."""
+def space_digest(spec, *, catalog_path: bool = False) -> str:
+    """Hash of everything that defines the trials (not their number, workers or storage).
+
+    The catalogue enters by the contents of the files the study uses (``input_digests``),
+    not by how its folder was spelled: a workspace's study resumes whether it is given as
+    ``--catalog ws``, ``--catalog /abs/ws`` or found as the current folder. ``catalog_path``:
+    the digest of a store written before that, which hashed the spelling too."""
     import hashlib
 
     s = spec.search
     data = {
-        "vehicle": spec.vehicle, "engine": spec.engine, "catalog": str(spec.catalog or ""),
+        "vehicle": spec.vehicle, "engine": spec.engine,
+        "catalog": str(spec.catalog or "") if catalog_path else "",
         "architectures": spec.architectures, "units": spec.units, "cycles": spec.cycles,
         "objectives": spec.objectives, "constraints": spec.constraints,
         "variables": {k: [v.low, v.high, v.step] for k, v in sorted(spec.variables.items())},
@@ -495,7 +501,7 @@ def create_studies(spec, storage, *, inputs: dict | None = None, notices: list |
             study.set_user_attr("objectives", list(spec.objectives))
             study.set_user_attr("architecture", arch)
             study.set_user_attr("study_file", spec.text)
-        elif stored != digest:
+        elif stored not in (digest, space_digest(spec, catalog_path=True)):
             raise InputError(Problem(str(spec.path), None, None,
                                      f"the storage already holds study {study.study_name!r} with "
                                      "a different design space, objectives or sampler; use a new "

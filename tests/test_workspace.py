@@ -166,3 +166,31 @@ def test_missing_catalogue_folder_is_one_line(tmp_path, capsys):
     assert main(["study", "check", "small-pst", "--catalog", str(missing)]) == 1
     assert errors(capsys) == [f"error: --catalog: catalogue folder not found (found "
                               f"'{missing}')"]
+
+
+def test_a_workspace_study_resumes_however_its_folder_is_spelled(workspace, tmp_path, capsys,
+                                                                 monkeypatch):
+    """The store knows the catalogue by the contents it scored on, not by the folder's
+    spelling: started with --catalog (relative), resumed from inside the workspace with no
+    --catalog and again with its absolute path; a changed unit row is still refused."""
+    out_dir = tmp_path / "results"
+    monkeypatch.chdir(workspace.parent)
+    study = str(Path(workspace.name) / "studies" / "my-study.toml")
+    assert main(["study", "run", study, "--catalog", workspace.name, "--trials", "4",
+                 "--no-progress", "--out", str(out_dir)]) == 0
+    monkeypatch.chdir(workspace)
+    assert main(["study", "run", "my-study", "--trials", "6", "--no-progress",
+                 "--out", str(out_dir)]) == 0
+    assert main(["study", "run", str(workspace / "studies" / "my-study.toml"), "--catalog",
+                 str(workspace.resolve()), "--trials", "8", "--no-progress",
+                 "--out", str(out_dir)]) == 0
+    capsys.readouterr()
+    assert len(pd.read_parquet(out_dir / "trials.parquet")) == 8
+    units = workspace / "catalog" / "units.csv"
+    text = units.read_text()
+    assert "MY-090,Example maker,90,3800," in text
+    units.write_text(text.replace("MY-090,Example maker,90,3800,", "MY-090,Example maker,90,3900,"))
+    assert main(["study", "run", "my-study", "--trials", "10", "--no-progress",
+                 "--out", str(out_dir)]) == 1
+    err = capsys.readouterr().err
+    assert "other contents of: units.csv rows" in err, err
