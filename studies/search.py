@@ -286,13 +286,13 @@ def tell_results(study, space: Space, trials: list, results) -> None:
     for trial, result in zip(trials, results):
         attrs, constraints, simulated, values = _outcome(space, result)
         for key, value in attrs.items():        # in the order they were always set
-            trial.set_user_attr(key, value)
+            st.retry_transient(trial.set_user_attr, key, value)
         for key, value in constraints.items():
-            trial.set_constraint(key, value)
+            st.retry_transient(trial.set_constraint, key, value)
         if simulated:
-            study.tell(trial, values)
+            st.retry_transient(study.tell, trial, values)
         else:
-            study.tell(trial, state=TrialState.PRUNED)
+            st.retry_transient(study.tell, trial, state=TrialState.PRUNED)
 
 
 def _outcome(space: Space, result) -> tuple[dict, dict, bool, list | None]:
@@ -482,11 +482,11 @@ def run_worker(task: WorkerTask) -> int:
         trials = []
         for k in range(n):
             trial = study.ask()
-            trial.set_user_attr("worker", mark)
-            if k == 0:
-                trial.set_user_attr(BATCH_ATTR, n)    # how many trials follow, see finish_stale
+            st.retry_transient(trial.set_user_attr, "worker", mark)
+            if k == 0:                                # how many trials follow, see finish_stale
+                st.retry_transient(trial.set_user_attr, BATCH_ATTR, n)
             if cells:                                 # the inner search's seed, for a re-run
-                trial.set_user_attr(SEED_ATTR, derived_seed(seed, "inner", k))
+                st.retry_transient(trial.set_user_attr, SEED_ATTR, derived_seed(seed, "inner", k))
             trials.append(trial)
         asked = len(trials)
         if task.salt:      # a shared storage: other hosts may have asked at the same time
@@ -543,8 +543,8 @@ def drop_surplus(study, trials: list, target: int) -> list:
         if bisect.bisect_left(counted, trial.number) < target:
             keep.append(trial)
         else:
-            trial.set_user_attr("surplus", True)
-            study.tell(trial, state=TrialState.FAIL)
+            st.retry_transient(trial.set_user_attr, "surplus", True)
+            st.retry_transient(study.tell, trial, state=TrialState.FAIL)
     return keep
 
 
@@ -606,7 +606,8 @@ def finish_stale(spec: StudySpec, space: Space, studies: dict, room: dict | None
             complete = complete[:max(room.get(arch, 0), 0)]
         for t in stale:
             if t not in complete:
-                study.tell(t.number, state=TrialState.FAIL, skip_if_finished=True)
+                st.retry_transient(study.tell, t.number, state=TrialState.FAIL,
+                                   skip_if_finished=True)
         if complete:
             import optuna
 

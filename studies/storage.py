@@ -525,6 +525,41 @@ def create_studies(spec, storage, *, inputs: dict | None = None, notices: list |
     return studies
 
 
+#: Attempts at one storage write that the database server aborted (optuna tries its own trial
+#: creation as often, for the same reason: deadlocks between hosts).
+TRANSIENT_ATTEMPTS = 5
+#: The longest pause before the next attempt, drawn uniformly from [0, this]. [s]
+TRANSIENT_PAUSE_S = 1.0
+
+
+def retry_transient(write, *args, **kwargs):
+    """``write(*args, **kwargs)``, done again (at most :data:`TRANSIENT_ATTEMPTS` times in all,
+    after a random pause) where a database server aborted its transaction: optuna's
+    ``StorageInternalError`` raised over an SQLAlchemy ``OperationalError`` (a deadlock between
+    hosts, a lock timeout, a dropped connection). optuna rolled the transaction back, so the
+    write is done once. Anything else is raised at once."""
+    import random
+
+    from optuna.exceptions import StorageInternalError
+
+    for attempt in range(1, TRANSIENT_ATTEMPTS + 1):
+        try:
+            return write(*args, **kwargs)
+        except StorageInternalError as exc:
+            if attempt == TRANSIENT_ATTEMPTS or not _operational(exc.__cause__):
+                raise
+            time.sleep(random.random() * TRANSIENT_PAUSE_S)
+    raise AssertionError("not reached")
+
+
+def _operational(cause) -> bool:
+    try:
+        from sqlalchemy.exc import OperationalError
+    except ImportError:           # no RDB storage in this process
+        return False
+    return isinstance(cause, OperationalError)
+
+
 def worker_mark() -> str:
     """``host:pid`` of this process, stored on each trial when it is asked."""
     return f"{socket.gethostname()}:{os.getpid()}"

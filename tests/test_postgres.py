@@ -40,6 +40,21 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+#: The throw-away server's log, by URL: its errors are added to a failed test's message.
+SERVER_LOGS: dict[str, Path] = {}
+
+
+def server_errors(url: str) -> str:
+    """The server log's ERROR, DETAIL and STATEMENT lines (the last 30): what a client's
+    "An exception is raised during the commit" was on the server's side."""
+    log = SERVER_LOGS.get(url)
+    if log is None or not log.exists():
+        return ""
+    lines = [line for line in log.read_text(errors="replace").splitlines()
+             if any(tag in line for tag in ("ERROR:", "DETAIL:", "STATEMENT:", "HINT:"))]
+    return "\nserver log:\n" + "\n".join(lines[-30:]) if lines else ""
+
+
 @pytest.fixture(scope="module")
 def pg_url():
     """``postgresql+psycopg://`` URL of a fresh database on a throw-away local server."""
@@ -76,7 +91,9 @@ def pg_url():
         with psycopg.connect(f"host=127.0.0.1 port={port} user=pstopt dbname=postgres",
                              autocommit=True) as conn:
             conn.execute("CREATE DATABASE pstopt")
-        yield f"postgresql+psycopg://pstopt@127.0.0.1:{port}/pstopt"
+        url = f"postgresql+psycopg://pstopt@127.0.0.1:{port}/pstopt"
+        SERVER_LOGS[url] = root / "server.log"
+        yield url
     finally:
         run(pg_ctl, "-D", str(data), "-m", "immediate", "-w", "stop")
         shutil.rmtree(root, ignore_errors=True)
@@ -114,7 +131,7 @@ def test_two_hosts_one_killed_and_restarted(pg_url, tmp_path):
                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 120
     while _finished(pg_url) < 64 and time.time() < deadline:
-        assert b.poll() is None, b.stderr.read()
+        assert b.poll() is None, b.stderr.read() + server_errors(pg_url)
         time.sleep(0.1)
     os.kill(b.pid, signal.SIGKILL)         # host B dies mid-run
     b.wait()
@@ -126,8 +143,8 @@ def test_two_hosts_one_killed_and_restarted(pg_url, tmp_path):
                         text=True, timeout=400)
     out_a, err_a = a.communicate(timeout=400)
     seconds = time.perf_counter() - t0
-    assert a.returncode == 0, err_a
-    assert b2.returncode == 0, b2.stderr
+    assert a.returncode == 0, err_a + server_errors(pg_url)
+    assert b2.returncode == 0, b2.stderr + server_errors(pg_url)
 
     study = optuna.load_study(study_name="small-pst:pst-oc-paper", storage=pg_url)
     trials = study.get_trials(deepcopy=True)
@@ -146,6 +163,70 @@ def test_two_hosts_one_killed_and_restarted(pg_url, tmp_path):
         assert len(frame) == total and frame["trial"].is_unique
     print(f"\ntwo hosts on PostgreSQL: {total} trials in {seconds:.1f} s "
           f"({total / seconds:.1f} trials/s, one host killed and restarted)")
+
+
+def test_a_write_the_server_aborted_is_done_again_and_anything_else_raised(monkeypatch):
+    """storage.retry_transient: a deadlock (optuna's StorageInternalError over SQLAlchemy's
+    OperationalError) is tried again, at most TRANSIENT_ATTEMPTS times in all; another error
+    at once."""
+    from optuna.exceptions import StorageInternalError
+    from sqlalchemy.exc import IntegrityError, OperationalError
+
+    from pstopt.studies import storage as st
+
+    monkeypatch.setattr(st, "TRANSIENT_PAUSE_S", 0.0)
+
+    def aborted(cause_type):
+        try:
+            raise cause_type("UPDATE trials ...", {}, Exception("deadlock detected"))
+        except cause_type as cause:
+            try:
+                raise StorageInternalError("An exception is raised during the commit") from cause
+            except StorageInternalError as exc:
+                return exc
+
+    calls = []
+
+    def write(value, fail):
+        calls.append(value)
+        if len(calls) <= fail:
+            raise aborted(OperationalError)
+        return value
+
+    assert st.retry_transient(write, 7, fail=st.TRANSIENT_ATTEMPTS - 1) == 7
+    assert calls == [7] * st.TRANSIENT_ATTEMPTS
+    calls.clear()
+    with pytest.raises(StorageInternalError):
+        st.retry_transient(write, 7, fail=st.TRANSIENT_ATTEMPTS)
+    assert len(calls) == st.TRANSIENT_ATTEMPTS
+    calls.clear()
+
+    def other():
+        calls.append(1)
+        raise aborted(IntegrityError)
+
+    with pytest.raises(StorageInternalError):
+        st.retry_transient(other)
+    assert calls == [1]
+
+
+def test_an_internal_error_names_its_cause_in_its_one_line(monkeypatch, capsys):
+    """A bug's one line says what raised beneath it (an optuna storage error says little)."""
+    from pstopt import cli
+    from pstopt.cli import main
+
+    def broken(args):
+        try:
+            raise ValueError("deadlock detected\nDETAIL: Process 1 waits for ShareLock")
+        except ValueError as cause:
+            raise RuntimeError("An exception is raised during the commit") from cause
+
+    module = next(m for m in cli.COMMANDS if m.__name__.endswith(".size"))
+    monkeypatch.setattr(module, "run", broken)
+    assert main(["size"]) == 2
+    line, = capsys.readouterr().err.strip().splitlines()
+    assert line == ("internal error: RuntimeError: An exception is raised during the commit; "
+                    "caused by ValueError: deadlock detected (rerun with --debug for a traceback)")
 
 
 def test_without_the_driver_a_postgresql_url_says_what_to_install(tmp_path):

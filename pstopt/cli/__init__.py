@@ -106,8 +106,11 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as exc:  # a bug: say so in one line unless debugging
         if args.debug:
             raise
-        print(f"internal error: {type(exc).__name__}: {exc} (rerun with --debug for a traceback)",
-              file=sys.stderr)
+        cause = exc.__cause__ or exc.__context__
+        because = ("" if cause is None else
+                   f"; caused by {type(cause).__name__}: {str(cause).splitlines()[0] if str(cause) else ''}")
+        print(f"internal error: {type(exc).__name__}: {exc}{because} (rerun with --debug for a "
+              "traceback)", file=sys.stderr)
         return 2
     finally:
         logging.getLogger("pstopt.catalog").removeHandler(notices)
