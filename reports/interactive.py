@@ -5,10 +5,13 @@ Plotly (its ``plotly.min.js`` inlined: no CDN, no server) every feasible design 
 (WebGL ``scattergl``, fluid at 10^5 points), the Pareto front, the knee point
 (:func:`knee_index`), the study's baselines, and for each of the front's designs a detail
 panel: units, ratios, teeth, every sizing norm with its margin (:func:`norm_margins`), the
-losses by component and the score on each cycle, the traces over each cycle and the
-tractive-force diagram (:func:`tractive_diagram`). All of it is one JSON payload
-(:func:`build_payload`) embedded in the page; ``pstopt explore`` serves the same page with
-``live`` set and answers the what-if panel through :func:`whatif`.
+losses by component and the score on each cycle, the fuel under each engine-speed control
+(:func:`control_fuels`), the dynamic model's verdict where the study's report holds one
+(:func:`report_verdicts`), the traces over each cycle (the units' speeds against their
+``max_speed_rpm`` among them) and the tractive-force diagram (:func:`tractive_diagram`). All
+of it is one JSON payload (:func:`build_payload`) embedded in the page; ``pstopt explore``
+serves the same page with ``live`` set and answers the what-if panel through :func:`whatif`
+and the dynamic re-run through :func:`dynamic_verdict`.
 
 Every design is scored by :func:`pstopt.simulate.designs.simulate_designs`, the entry point
 ``pstopt simulate`` uses, once per cycle of the study; the weighted sum over the cycles with
@@ -38,9 +41,12 @@ PAGE_DIR = Path(__file__).with_name("explore_page")
 MAX_POINTS = 100_000
 #: Seed of that sample (the page states it).
 SAMPLE_SEED = 0
-#: The front's designs scored and traced when the page is built, at most (*assumed*: the
-#: payload stays a few MB; the explorer scores any other on demand).
-DETAILED_FRONT = 40
+#: The front's designs given full details (scored, traced, scored under every control) when
+#: the page is built, at most: measured (docs/explore.md) at 0.08 MB of payload and 0.8 s of
+#: one-thread CPU per design and cycle (0.7 s of it the best-speed and dp controls), so 50
+#: designs of a two-cycle study add some 8 MB and 80 s. The page names the rest, which
+#: ``pstopt explore`` scores on demand.
+DETAILED_FRONT = 50
 #: Samples kept of each trace, at most (*assumed*: enough to draw a 120 s cycle).
 TRACE_SAMPLES = 600
 #: Vehicle speeds per gear on the tractive-force diagram (*assumed*: a smooth curve).
@@ -54,6 +60,9 @@ DIGITS = 8
 TRACE_COLUMNS = ("time_s", "speed_kmh", "speed_cmd_kmh", "gear", "dp_bar", "beta1", "beta2",
                  "engine_speed_rpm", "engine_torque_nm", "engine_power_kw", "wheel_power_kw",
                  "efficiency", "unit1_speed_rpm", "unit2_speed_rpm")
+#: Engine-speed controls the detail panel scores and the what-if panel offers (``pstopt
+#: simulate --control``, :mod:`pstopt.simulate.control`).
+CONTROLS = ("paper", "best-speed", "dp")
 #: Design variables a point carries (the categorical ones as codes).
 POINT_RATIOS = ("gear_ratio_1", "gear_ratio_2", "axle_ratio", "engine_speed_rpm",
                 *RATIO_VARIABLES)
@@ -216,6 +225,127 @@ def score_cycles(ctx: StudyContext, design: Design, traces: bool = True) -> dict
     return score_designs(ctx, [design], traces)[0]
 
 
+def _number(value) -> float | None:
+    """A result as a float, None where it is NaN or missing (JSON has no NaN)."""
+    if value is None:
+        return None
+    v = float(value)
+    return v if math.isfinite(v) else None
+
+
+def control_fuels(ctx: StudyContext, designs: list[Design]) -> list[dict]:
+    """Fuel of designs under each engine-speed control of :data:`CONTROLS` on each of the
+    study's cycles, as ``pstopt simulate --control X --cycle C`` scores it: one
+    :func:`simulate_designs` call per control and cycle for all of them (``control`` there
+    overrides each design's own).
+
+    Returns per design ``{"rows": [{"control", "cycle", "weight", "fuel_kg", "fuel_l",
+    "fuel_l_per_h", "mean_engine_speed_rpm", "feasible", "reasons"}], "weighted": {control:
+    weighted fuel [kg]}}``; fuel [kg], [L], [L/h], speed [rpm].
+    """
+    from pstopt.simulate.designs import simulate_designs
+
+    out: list[dict] = [{"rows": [], "weighted": {}} for _ in designs]
+    if not designs:
+        return out
+    for control in CONTROLS:
+        for name, weight in ctx.spec.cycles:
+            results, _ = simulate_designs(designs, ctx.catalog, ctx.spec.locate(name, ".csv"),
+                                          control=control)
+            for k, (_, row) in enumerate(results.iterrows()):
+                fuel = _number(row["fuel_kg"])
+                out[k]["rows"].append({
+                    "control": control, "cycle": name, "weight": float(weight),
+                    "fuel_kg": fuel, "fuel_l": _number(row.get("fuel_l")),
+                    "fuel_l_per_h": _number(row.get("fuel_l_per_h")),
+                    "mean_engine_speed_rpm": _number(row.get("mean_engine_speed_rpm")),
+                    "feasible": bool(row["feasible"]), "reasons": list(row.get("reasons", []))})
+                weighted = out[k]["weighted"]
+                weighted[control] = (None if fuel is None or weighted.get(control, 0.0) is None
+                                     else weighted.get(control, 0.0) + float(weight) * fuel)
+    return out
+
+
+def dynamic_verdict(ctx: StudyContext, change: dict) -> dict:
+    """A design re-run through the dynamic model (the paper's Section 4, ``pstopt simulate
+    --model dynamic``) on each of the study's cycles through :func:`simulate_designs`, beside
+    its quasi-static score under the same control: per cycle the verdict (``feasible``, the
+    limits broken: ``reasons``; ``completed``: False where the run ended early), the engine
+    energy E_CE of both [kJ] and their difference (dynamic over quasi-static minus 1, None
+    where the run ended early) and both fuels [kg].
+
+    ``change`` holds the design as :func:`whatif` takes it; its ``control`` (default the
+    study's) sets the dynamic model's engine speed (paper: the constant ``engine_speed_rpm``,
+    else that control's quasi-static schedule, as ``--model dynamic --control``).
+    """
+    from pstopt.simulate.designs import simulate_designs
+
+    row = checked_change(ctx, change)
+    design = row_design(ctx, pd.Series(row), str(change.get("name") or "what-if"),
+                        row.get("control"))
+    control = design.control       # None: the paper's constant engine speed
+    cycles = []
+    for name, weight in ctx.spec.cycles:
+        cycle = ctx.spec.locate(name, ".csv")
+        dyn, _ = simulate_designs([design], ctx.catalog, cycle, model="dynamic", control=control)
+        qs, _ = simulate_designs([design], ctx.catalog, cycle)
+        d, q = dyn.iloc[0], qs.iloc[0]
+        completed = bool(d.get("completed", True))
+        e_dyn, e_qs = float(d["engine_energy_kj"]), float(q["engine_energy_kj"])
+        cycles.append({"cycle": name, "weight": float(weight), "feasible": bool(d["feasible"]),
+                       "completed": completed, "reasons": list(d.get("reasons", [])),
+                       "engine_energy_kj": _number(e_dyn), "quasistatic_energy_kj": _number(e_qs),
+                       "difference": _number(e_dyn / e_qs - 1.0) if completed else None,
+                       "fuel_kg": _number(d["fuel_kg"]),
+                       "quasistatic_fuel_kg": _number(q["fuel_kg"])})
+    return {"name": design.name, "control": control or "paper", "cycles": cycles,
+            "feasible": all(c["feasible"] for c in cycles),
+            "source": "re-run now, as pstopt simulate --model dynamic"}
+
+
+def report_verdicts(ctx: StudyContext, numbers: dict | None) -> dict[int, dict]:
+    """The dynamic model's verdicts the study's report already holds (``numbers.json``'s
+    ``dynamic`` rows, :func:`pstopt.reports.report.dynamic_table`: the report's first
+    ``TRACED`` front designs by the first objective, on the study's first cycle), by the
+    design's row position in the front; {} where there are none."""
+    import re
+
+    from pstopt.reports.report import TRACED
+
+    rows = (numbers or {}).get("dynamic") or []
+    if not rows or not len(ctx.pareto):
+        return {}
+    first = ctx.spec.objective_columns[0]
+    chosen = ctx.pareto.reset_index(drop=True).sort_values(first).head(TRACED)
+    cycle = ctx.spec.cycles[0][0]
+    out = {}
+    for r in rows:
+        m = re.match(r"front #(\d+) \((\S+) (\S+)/(\S+)\)$", str(r.get("design", "")))
+        if not m or int(m.group(1)) > len(chosen):
+            continue
+        at = int(chosen.index[int(m.group(1)) - 1])
+        front = ctx.pareto.iloc[at]
+        if (str(front["architecture"]).upper(), str(front["unit1"]), str(front["unit2"])) != (
+                m.group(2), m.group(3), m.group(4)):
+            continue        # a report of other results: not this design's verdict
+        verdict = str(r.get("dynamic verdict", ""))
+        out[at] = {"source": "the study's report (report/numbers.json), run when it was built",
+                   "control": ctx.spec.control, "feasible": verdict == "feasible",
+                   "cycles": [{"cycle": cycle, "verdict": verdict,
+                               "engine_energy_text": str(r.get("dynamic E_CE [kJ]", "")),
+                               "quasistatic_text": str(r.get("quasi-static E_CE [kJ]", "")),
+                               "difference_text": str(r.get("difference", ""))}]}
+    return out
+
+
+def read_report_numbers(*folders) -> dict | None:
+    """The first ``numbers.json`` (written by ``pstopt report``) found in ``folders``."""
+    for folder in folders:
+        if folder is not None and (Path(folder) / "numbers.json").is_file():
+            return json.loads((Path(folder) / "numbers.json").read_text(encoding="utf-8"))
+    return None
+
+
 def _sizing_inputs(ctx: StudyContext, row):
     """(architecture, ratios, overall gear ratios [-], engine speed [rad/s], displacement
     [m^3/rad], max speed [rad/s]) of a design row, as :func:`pstopt.sizing.general.check`
@@ -365,13 +495,17 @@ def tooth_choices(ctx: StudyContext, planetary_ratio) -> list[dict]:
 
 
 def design_detail(ctx: StudyContext, row, name: str, traces: bool = True,
-                  scored: dict | None = None) -> dict:
+                  scored: dict | None = None, controls: dict | None = None,
+                  dynamic: dict | None = None) -> dict:
     """What the detail panel shows of one design: units, ratios, teeth, binding norms, every
     norm's margin, the intervals of the free variables, the score on each cycle with its
-    losses (``scored``: :func:`score_designs` of it, when already run), traces and the
-    tractive-force diagram."""
+    losses (``scored``: :func:`score_designs` of it, when already run), the fuel under each
+    control (``controls``: :func:`control_fuels` of it, when already run), the dynamic
+    verdict (``dynamic``, None: not re-run), traces, the units' speed limits
+    (``max_speed_rpm`` [rpm]) and the tractive-force diagram."""
     design = row_design(ctx, row, name, _value(row, "control"))
     scored = scored or score_cycles(ctx, design, traces)
+    controls = controls or control_fuels(ctx, [design])[0]
     ratios = {c: _value(row, c) for c in POINT_RATIOS}
     units = ctx.space.unit_data
     return {"name": name, "architecture": design.architecture,
@@ -387,6 +521,9 @@ def design_detail(ctx: StudyContext, row, name: str, traces: bool = True,
             "binds": str(_value(row, "binds") or ""), "norms": norm_margins(ctx, row),
             "intervals": ratio_intervals(ctx, row), "control": design.control or "paper",
             "tooth_choices": tooth_choices(ctx, ratios.get("planetary_ratio")), **scored,
+            "controls": controls, "dynamic": dynamic,
+            "unit_limits": {"unit1_max_speed_rpm": float(units.loc[design.unit1, "max_speed_rpm"]),
+                            "unit2_max_speed_rpm": float(units.loc[design.unit2, "max_speed_rpm"])},
             "tractive": tractive_diagram(ctx, row, scored["traces"])}
 
 
@@ -445,9 +582,15 @@ def baselines_payload(ctx: StudyContext) -> list[dict]:
     return out
 
 
-def build_payload(results_dir=None, *, ctx: StudyContext | None = None) -> dict:
-    """Everything the page shows of a results folder, as one JSON-ready dict."""
+def build_payload(results_dir=None, *, ctx: StudyContext | None = None,
+                  numbers: dict | None = None) -> dict:
+    """Everything the page shows of a results folder, as one JSON-ready dict.
+
+    ``numbers``: the study report's ``numbers.json`` (its dynamic verdicts, :func:`report_verdicts`);
+    default: ``RESULTS/report/numbers.json`` where it exists."""
     ctx = ctx or load_context(results_dir)
+    if numbers is None:
+        numbers = read_report_numbers(ctx.folder / "report")
     objectives = objective_columns(ctx)
     cols = [c for _, c, _ in objectives]
     feasible, source = feasible_designs(ctx)
@@ -457,9 +600,11 @@ def build_payload(results_dir=None, *, ctx: StudyContext | None = None) -> dict:
         int(np.argmin(front[cols[0]].to_numpy(float))) if len(front) else None)
     detailed = list(front.head(DETAILED_FRONT).iterrows())
     names = [f"front-{k + 1}" for k in range(len(detailed))]
-    scored = score_designs(ctx, [row_design(ctx, r, n) for n, (_, r) in zip(names, detailed)])
-    details = [design_detail(ctx, r, n, scored=sc)
-               for n, (_, r), sc in zip(names, detailed, scored)]
+    designs = [row_design(ctx, r, n) for n, (_, r) in zip(names, detailed)]
+    scored, controls = score_designs(ctx, designs), control_fuels(ctx, designs)
+    verdicts = report_verdicts(ctx, numbers)
+    details = [design_detail(ctx, r, n, scored=sc, controls=cf, dynamic=verdicts.get(k))
+               for k, (n, (_, r), sc, cf) in enumerate(zip(names, detailed, scored, controls))]
     missing = [c for c in ("family", "sun_teeth", "binds") if c not in ctx.trials]
     notes = list(ctx.meta.get("rebuilt", [])) + ([ctx.meta["format_note"]]
                                                  if "format_note" in ctx.meta else [])
@@ -467,8 +612,11 @@ def build_payload(results_dir=None, *, ctx: StudyContext | None = None) -> dict:
         notes.append("this results folder predates the column(s) " + ", ".join(missing)
                      + ": the page leaves them out")
     if len(front) > DETAILED_FRONT:
-        notes.append(f"details of the first {DETAILED_FRONT} of the front's {len(front)} "
-                     "designs (by the first objective); `pstopt explore` scores any other")
+        notes.append(f"full details (scores, fuel under each control, traces) of the first "
+                     f"{DETAILED_FRONT} of the front's {len(front)} designs (by the first "
+                     "objective) only: each costs some 0.8 s of CPU (mostly the best-speed and "
+                     "dp controls) and 0.08 MB per cycle; `pstopt explore` scores any other on "
+                     "demand")
     return {"study": {"name": ctx.spec.name, "description": ctx.spec.description,
                       "objectives": [{"key": o, "column": c, "label": lab}
                                      for o, c, lab in objectives],
@@ -481,7 +629,8 @@ def build_payload(results_dir=None, *, ctx: StudyContext | None = None) -> dict:
                                                     "engine_energy_kj", "fuel_kg"]),
             "front": {**points_payload(front, cols + ["cost", "engine_energy_kj"]),
                       "knee": knee, "knee_rule": KNEE_RULE},
-            "details": details, "baselines": baselines_payload(ctx), "notes": notes,
+            "details": details, "detail_limit": DETAILED_FRONT,
+            "baselines": baselines_payload(ctx), "notes": notes,
             "live": False}
 
 
@@ -512,11 +661,18 @@ def render_page(payload: dict, *, live: bool = False) -> str:
     return out
 
 
-def write_interactive(results_dir, out_path=None, *, ctx: StudyContext | None = None) -> Path:
-    """Write ``explore.html`` (default ``RESULTS/report/explore.html``); returns its path."""
+def write_interactive(results_dir, out_path=None, *, ctx: StudyContext | None = None,
+                      numbers: dict | None = None) -> Path:
+    """Write ``explore.html`` (default ``RESULTS/report/explore.html``); returns its path.
+
+    ``numbers``: the report's ``numbers.json`` (default: the one beside ``out_path``, else
+    ``RESULTS/report/``'s)."""
     out = Path(out_path) if out_path else Path(results_dir) / "report" / "explore.html"
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(render_page(build_payload(results_dir, ctx=ctx)), encoding="utf-8")
+    if numbers is None:
+        numbers = read_report_numbers(out.parent, Path(results_dir) / "report")
+    out.write_text(render_page(build_payload(results_dir, ctx=ctx, numbers=numbers)),
+                   encoding="utf-8")
     return out
 
 
@@ -524,18 +680,12 @@ def write_interactive(results_dir, out_path=None, *, ctx: StudyContext | None = 
 
 CHANGE_KEYS = ("architecture", "unit1", "unit2", *POINT_RATIOS, "topology", "sun_teeth",
                "planet_teeth", "ring_teeth", "control")
-#: Engine-speed controls the what-if panel offers (``pstopt simulate --control``).
-CONTROLS = ("paper", "best-speed", "dp")
 
 
-def whatif(ctx: StudyContext, change: dict) -> dict:
-    """A changed design re-sized and re-scored: every norm with its margin, the intervals of
-    the free variables, the score on each cycle through :func:`simulate_designs` and the
-    weighted sums (the study's objectives: ``objectives``), traces and tractive forces.
-
-    ``change`` holds the design's variables (:data:`CHANGE_KEYS`); a unit or architecture
-    the study does not have is an :class:`InputError`.
-    """
+def checked_change(ctx: StudyContext, change: dict) -> dict:
+    """A changed design's variables (:data:`CHANGE_KEYS`) as a design row, the ratios as
+    floats (NaN where absent); a unit, architecture or control the study does not have is an
+    :class:`InputError`."""
     from pstopt.errors import InputError, Problem
 
     row = {k: change.get(k) for k in CHANGE_KEYS}
@@ -550,6 +700,18 @@ def whatif(ctx: StudyContext, change: dict) -> dict:
                                  row["control"]))
     for key in POINT_RATIOS:
         row[key] = np.nan if row[key] is None else float(row[key])
+    return row
+
+
+def whatif(ctx: StudyContext, change: dict) -> dict:
+    """A changed design re-sized and re-scored: every norm with its margin, the intervals of
+    the free variables, the score on each cycle through :func:`simulate_designs` and the
+    weighted sums (the study's objectives: ``objectives``), the fuel under each control,
+    traces and tractive forces.
+
+    ``change`` holds the design's variables (:data:`CHANGE_KEYS`, :func:`checked_change`).
+    """
+    row = checked_change(ctx, change)
     detail = design_detail(ctx, pd.Series(row), str(change.get("name") or "what-if"))
     values = {"cost": detail["cost"], "displacement_cc": detail["displacement_cc"],
               "mass_kg": detail["mass_kg"], **detail["weighted"]}

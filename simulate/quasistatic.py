@@ -344,8 +344,11 @@ def trace(batch: DesignBatch, scenario: Scenario, index: int = 0,
 
     Columns: ``time_s, speed_cmd_kmh, speed_kmh, gear, beta1, beta2, dp_bar, engine_speed_rpm,
     engine_power_kw, wheel_power_kw, unit2_torque_nm, efficiency`` (instantaneous, Eq. 25),
-    ``engine_torque_nm`` (brake torque; negative where the transmission drives the engine) and
-    ``fuel_rate_g_per_h`` (the engine's fuel map, else its Willans line).
+    ``engine_torque_nm`` (brake torque; negative where the transmission drives the engine),
+    ``fuel_rate_g_per_h`` (the engine's fuel map, else its Willans line) and
+    ``unit1_speed_rpm, unit2_speed_rpm`` (the units' shaft speeds w_i = a_i w_E + b_i w_O of
+    the speed coefficients, :mod:`pstopt.kinematics`; signed: the overspeed check compares
+    their magnitude with the units' ``max_speed_rpm``). [rpm]
     """
     arrays = design_arrays(batch, scenario, engine_speed_radps)
     pts = {k: v[0] for k, v in evaluate_points(arrays, scenario, slice(index, index + 1)).items()}
@@ -368,4 +371,6 @@ def trace(batch: DesignBatch, scenario: Scenario, index: int = 0,
         "efficiency": instant_efficiency(pw, pe),
         "engine_torque_nm": pts["engine_torque_nm"],
         "fuel_rate_g_per_h": pts["fuel_rate_kgps"] * 3.6e6,
+        "unit1_speed_rpm": pts["speed1_radps"] / RPM_TO_RADPS,
+        "unit2_speed_rpm": pts["speed2_radps"] / RPM_TO_RADPS,
     })

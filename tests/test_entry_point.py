@@ -50,3 +50,22 @@ def test_cli_simulate_control_with_converter_machine():
     rows = json.loads(out.stdout)
     assert [r["control"] for r in rows] == ["converter", "paper"]
     assert rows[0]["fuel_l"] == pytest.approx(0.3962, abs=5e-5)   # README: paper-tc 0.3962 L
+
+
+@pytest.mark.parametrize("control", [None, "best-speed"])
+def test_the_trace_carries_the_unit_speeds_the_results_reduce(catalog, control):
+    """The quasi-static trace's ``unit1_speed_rpm``/``unit2_speed_rpm`` (at the design's
+    constant speed and along a control's schedule): their largest magnitude over the cycle is
+    the results' ``max_speed1_rpm``/``max_speed2_rpm`` (the kernel's own reduction, checked
+    against each unit's ``max_speed_rpm`` for overspeed); at standstill in gear I the
+    output-coupled PST's Unit 2 (on the output shaft) stands still."""
+    design = catalog.design("paper-pst")
+    results, traces = simulate_designs([design], catalog, "paper-120s", traces=True,
+                                       control=control)
+    trace = traces["paper-pst"]
+    for unit in (1, 2):
+        assert np.abs(trace[f"unit{unit}_speed_rpm"]).max() == pytest.approx(
+            results.loc[0, f"max_speed{unit}_rpm"], rel=1e-9)
+    still = trace["speed_kmh"] == 0.0
+    assert still.any() and np.all(trace.loc[still, "unit2_speed_rpm"] == 0.0)
+    assert np.abs(trace.loc[~still, "unit1_speed_rpm"]).min() > 0.0

@@ -1,8 +1,11 @@
 """The interactive report (``explore.html``) and ``pstopt explore`` in a real headless Chromium
 (Playwright driving the Debian ``/usr/bin/chromium``): every feasible design drawn, a click names
 the design's units and ratios, pin and compare, filters, the knee where the rule puts it, no
-network request; the explorer's what-if score equals ``pstopt simulate --cycle`` of the design
-file it saves and the study's own scoring (:func:`pstopt.studies.scoring.evaluate`).
+network request; the fuel under each control equals ``pstopt simulate --control X``; the unit
+speeds drawn against their limits; the explorer's what-if score equals ``pstopt simulate
+--cycle`` of the design file it saves and the study's own scoring
+(:func:`pstopt.studies.scoring.evaluate`); its dynamic re-run equals ``pstopt simulate --model
+dynamic``.
 
 Under ``CI=true`` a missing browser or Playwright fails these tests instead of skipping them.
 With ``PSTOPT_SCREENSHOTS=DIR`` the tests save screenshots of both pages into DIR (the ones in
@@ -206,8 +209,9 @@ def explorer(study, tmp_path):
         log.close()
 
 
-def _simulate(design: Path, cycle: str) -> dict:
-    """``pstopt simulate --design DESIGN --cycle CYCLE --json`` (its handler, in this process)."""
+def _simulate(design: Path, cycle: str, *options: str) -> dict:
+    """``pstopt simulate --design DESIGN --cycle CYCLE --json [OPTIONS]`` (its handler, in this
+    process)."""
     import contextlib
     import io
 
@@ -215,8 +219,63 @@ def _simulate(design: Path, cycle: str) -> dict:
 
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
-        assert main(["simulate", "--design", str(design), "--cycle", cycle, "--json"]) == 0
+        assert main(["simulate", "--design", str(design), "--cycle", cycle, "--json",
+                     *options]) == 0
     return json.loads(out.getvalue())
+
+
+def _front_design_file(ctx, k: int, path: Path) -> Path:
+    """Front design ``k`` of the study as the design file the explorer saves."""
+    row = ctx.pareto.iloc[k]
+    change = {c: (None if pd.isna(v) else v) for c, v in row.items()
+              if c in interactive.CHANGE_KEYS}
+    return interactive.save_design(ctx, change, path)
+
+
+def test_the_panel_shows_the_fuel_under_each_control_as_simulate_does(report_page, tmp_path):
+    """The detail panel's fuel under paper, best-speed and dp on each cycle equals ``pstopt
+    simulate --control X --cycle C --json`` of that design's file to 1e-9; best-speed (the
+    least-fuel speed in every interval, the bound) burns no more than the others."""
+    page, _, errors, ctx = report_page
+    last = len(ctx.pareto) - 1
+    _click_front(page, last)
+    shown = {(e.get_attribute("data-fuel-control"), e.get_attribute("data-cycle")):
+             float(e.get_attribute("data-value"))
+             for e in page.locator("#detail [data-fuel-control]").all()}
+    cycles = [c for c, _ in ctx.spec.cycles]
+    assert set(shown) == {(k, c) for k in interactive.CONTROLS for c in cycles}
+    design = _front_design_file(ctx, last, tmp_path / f"front-{last + 1}.toml")
+    for (control, cycle), fuel in shown.items():
+        simulated = _simulate(design, cycle, "--control", control)["fuel_kg"]
+        assert fuel == pytest.approx(simulated, rel=1e-9), (control, cycle)
+    for c in cycles:
+        assert shown[("best-speed", c)] <= min(shown[("paper", c)], shown[("dp", c)]) * (1 + 1e-9)
+    assert shown[("paper", cycles[0])] != shown[("dp", cycles[0])]
+    # The static file has no dynamic run of this design: it says so.
+    assert page.inner_text("#dynamic-verdict").startswith("not re-run")
+    assert not errors
+
+
+def test_the_traces_draw_the_unit_speeds_against_their_limits(report_page):
+    """The traces of a front design: both units' speeds over the cycle (the trace's
+    ``unit1_speed_rpm``/``unit2_speed_rpm``) and each unit's catalogue ``max_speed_rpm`` as
+    +/- lines; a feasible design stays inside them."""
+    page, _, errors, ctx = report_page
+    _click_front(page, 0)
+    row = ctx.pareto.iloc[0]
+    drawn = page.evaluate("document.getElementById('traces').data.filter(t => t.meta && "
+                          "t.meta.kind && t.meta.kind.startsWith('unit-'))"
+                          ".map(t => ({kind: t.meta.kind, unit: t.meta.unit, y: t.y}))")
+    units = ctx.space.unit_data
+    for unit in (1, 2):
+        speed = next(t["y"] for t in drawn if t["kind"] == "unit-speed" and t["unit"] == unit)
+        limit = next(t["y"] for t in drawn if t["kind"] == "unit-limit" and t["unit"] == unit)
+        max_rpm = float(units.loc[row[f"unit{unit}"], "max_speed_rpm"])
+        assert [v for v in limit if v is not None] == [max_rpm, max_rpm, -max_rpm, -max_rpm]
+        speed = np.array(speed, float)
+        assert 0.3 * max_rpm < np.abs(speed).max() <= max_rpm   # the cycle turns it fast
+    assert not errors
+
 
 
 def test_explore_what_if_scores_as_simulate_and_the_study(browser, study, explorer, tmp_path):
@@ -265,6 +324,61 @@ def test_explore_what_if_scores_as_simulate_and_the_study(browser, study, explor
     assert not errors
     assert all(u.startswith(explorer) for u in requests), requests
     page.close()
+
+
+def test_explore_reruns_the_dynamic_model_and_shows_its_verdict(browser, study, explorer,
+                                                                tmp_path):
+    """The button runs the dynamic model on the selected design: the verdict appears, and
+    its engine energy on each cycle is ``pstopt simulate --model dynamic`` of the design's
+    file, to 1e-9, beside the quasi-static score the panel shows."""
+    root, ctx, _ = study
+    page, requests, errors = _open(browser, explorer)
+    page.wait_for_selector("#dynamic-run")
+    k = int(page.evaluate("pstopt.state.selected.name").removeprefix("front-")) - 1
+    assert page.inner_text("#dynamic-verdict").startswith("not re-run")
+    page.click("#dynamic-run")
+    page.wait_for_function("document.getElementById('dynamic-status').textContent"
+                           ".startsWith('ran')", timeout=180_000)
+    verdict = page.inner_text("#dynamic-verdict")
+    assert "feasible" in verdict and "quasi-static E_CE" in verdict
+    design = _front_design_file(ctx, k, tmp_path / f"front-{k + 1}.toml")
+    feasible = True
+    for cycle, _ in ctx.spec.cycles:
+        shown = float(page.get_attribute(f"#dynamic-verdict [data-dynamic-energy='{cycle}']",
+                                         "data-value"))
+        dynamic = _simulate(design, cycle, "--model", "dynamic")
+        assert shown == pytest.approx(dynamic["engine_energy_kj"], rel=1e-9)
+        qs = _simulate(design, cycle)["engine_energy_kj"]
+        assert shown != qs and shown == pytest.approx(qs, rel=0.05)
+        feasible &= bool(dynamic["feasible"])
+    assert verdict.startswith("feasible" if feasible else "not feasible")
+    if SCREENSHOTS:
+        page.locator("#dynamic-box").scroll_into_view_if_needed()
+        page.screenshot(path=str(Path(SCREENSHOTS) / "explore-dynamic.png"), full_page=False)
+    assert not errors and all(u.startswith(explorer) for u in requests), requests
+    page.close()
+
+
+def test_the_report_shows_the_dynamic_verdict_its_study_report_holds(study):
+    """``numbers.json``'s dynamic rows (the report's front #k by the first objective) land on
+    that front design's detail; a row naming other units (another study's report) does not."""
+    root, ctx, _ = study
+    first = ctx.spec.objective_columns[0]
+    order = ctx.pareto.reset_index(drop=True).sort_values(first).index
+    r = ctx.pareto.iloc[order[0]]
+    label = f"front #1 ({r['architecture'].upper()} {r['unit1']}/{r['unit2']})"
+    numbers = {"dynamic": [
+        {"design": "paper-pst", "dynamic verdict": "feasible"},
+        {"design": label, "quasi-static E_CE [kJ]": "4300.0", "dynamic E_CE [kJ]": "4310.0",
+         "difference": "+0.23 %", "dynamic verdict": "infeasible: Unit 1 over its max speed"},
+        {"design": "front #2 (HST X/Y)", "dynamic verdict": "feasible"}]}
+    verdicts = interactive.report_verdicts(ctx, numbers)
+    assert list(verdicts) == [int(order[0])]
+    v = verdicts[int(order[0])]
+    assert not v["feasible"] and v["cycles"][0]["verdict"].startswith("infeasible: Unit 1")
+    payload = interactive.build_payload(ctx=ctx, numbers=numbers)
+    assert payload["details"][int(order[0])]["dynamic"] == v
+    assert interactive.report_verdicts(ctx, None) == {}
 
 
 def test_explore_refuses_to_save_into_the_results_folder(study):

@@ -305,7 +305,8 @@ def test_simulate_cli_json_trace_and_plot(tmp_path, capsys):
     tr = pd.read_csv(trace_csv)
     assert list(tr.columns) == ["time_s", "speed_cmd_kmh", "speed_kmh", "gear", "beta1", "beta2", "dp_bar",
                                 "engine_speed_rpm", "engine_power_kw", "wheel_power_kw", "unit2_torque_nm",
-                                "efficiency", "engine_torque_nm", "fuel_rate_g_per_h"]
+                                "efficiency", "engine_torque_nm", "fuel_rate_g_per_h",
+                                "unit1_speed_rpm", "unit2_speed_rpm"]
     assert len(tr) == 1200 and plot_png.stat().st_size > 10_000
     # the trace integrates to the reported energies and fuel (the engine energy is the
     # positive part: where the braking transmission drives the engine it does not count)

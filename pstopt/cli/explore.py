@@ -4,10 +4,12 @@ what-if panel.
     pstopt explore RESULTS [--port N] [--host 127.0.0.1] [--workspace DIR] [--write-results]
 
 Serves the page ``pstopt report`` writes as ``explore.html`` (the same page, built by
-:func:`pstopt.reports.interactive.render_page`) and two JSON endpoints: ``POST /api/score``
+:func:`pstopt.reports.interactive.render_page`) and three JSON endpoints: ``POST /api/score``
 re-sizes and re-scores a changed design on the study's cycles
 (:func:`pstopt.reports.interactive.whatif`, through ``simulate_designs`` as ``pstopt simulate``
-does), ``POST /api/save`` writes it as a design file (``{"design": ..., "path": "NAME.toml"}``:
+does), ``POST /api/dynamic`` re-runs a design through the dynamic model on them
+(:func:`pstopt.reports.interactive.dynamic_verdict`, as ``pstopt simulate --model dynamic``),
+``POST /api/save`` writes it as a design file (``{"design": ..., "path": "NAME.toml"}``:
 into ``DIR/designs/`` with ``--workspace``, else the path as given, relative to the current
 folder; never into RESULTS unless ``--write-results``). Binds 127.0.0.1 by default (port 0: a
 free one), prints its address and opens no browser. Standard library only (``http.server``).
@@ -76,7 +78,7 @@ def save_target(path_text: str, results: Path, workspace: str | None, allow_resu
 def make_handler(ctx, page: str, args):
     """The request handler class bound to one study context and its rendered page."""
     from pstopt.errors import InputError
-    from pstopt.reports.interactive import save_design, whatif
+    from pstopt.reports.interactive import dynamic_verdict, save_design, whatif
 
     body = page.encode("utf-8")
 
@@ -109,6 +111,8 @@ def make_handler(ctx, page: str, args):
                 request = json.loads(self.rfile.read(length) or b"{}")
                 if self.path == "/api/score":
                     return self._json(200, whatif(ctx, request))
+                if self.path == "/api/dynamic":
+                    return self._json(200, dynamic_verdict(ctx, request))
                 if self.path == "/api/save":
                     target = save_target(str(request.get("path", "")), ctx.folder,
                                          args.workspace, args.write_results)

@@ -34,7 +34,8 @@ def run(args) -> int:
 
     numbers = build_report(args.results, args.out, grid_dir=args.grid)
     numbers["explore"] = write_interactive(args.results,
-                                           Path(numbers["html"]).with_name("explore.html"))
+                                           Path(numbers["html"]).with_name("explore.html"),
+                                           numbers=numbers)
     if "best_pst_saving" in numbers:
         reference = numbers.get("best_pst_saving_reference", "paper-pst")
         print(f"best feasible PST: {numbers['best_pst_energy_kj']:.1f} kJ, "

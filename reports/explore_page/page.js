@@ -150,8 +150,52 @@ function detailHtml(d) {
     h += "<h3>Losses by component, weighted over the cycles [kJ]</h3>"
       + table(["component", "kJ"], lossColumns(d).map((c) => [esc(c.slice(5, -3).replace(/_/g, " ")), fmt(d.weighted[c], 5)]));
   } else h += `<p class="hint">${esc(d.note || "")}</p>`;
-  if (d.dynamic) h += `<p>dynamic verdict: ${esc(d.dynamic)}</p>`;
+  if (d.controls) h += controlsHtml(d.controls);
   return h;
+}
+// Fuel under each engine-speed control (pstopt simulate --control X): a column per control.
+function controlsHtml(c) {
+  const controls = [...new Set(c.rows.map((r) => r.control))], cycles = [...new Set(c.rows.map((r) => r.cycle))];
+  const cell = (r) => {
+    if (!r) return "-";
+    const v = `<span data-fuel-control="${esc(r.control)}" data-cycle="${esc(r.cycle)}" data-value="${r.fuel_kg}">${fmt(r.fuel_kg, 8)}</span>`
+      + (r.mean_engine_speed_rpm !== null ? ` <small>(${fmt(r.mean_engine_speed_rpm, 4)} rpm)</small>` : "");
+    return r.feasible ? v : `<span class="bad" title="${esc(r.reasons.join("; "))}">${v} infeasible</span>`;
+  };
+  const rows = cycles.map((cy) => [esc(cy), ...controls.map((k) => cell(c.rows.find((r) => r.cycle === cy && r.control === k)))]);
+  if (cycles.length > 1) rows.push(["weighted sum", ...controls.map((k) => fmt(c.weighted[k], 8))]);
+  return "<h3>Fuel under each engine-speed control [kg] (mean engine speed)</h3>"
+    + table(["cycle", ...controls], rows)
+    + '<p class="hint">paper: the constant engine_speed_rpm (Section 4.4); best-speed: the least-fuel speed in each interval; dp: dynamic programming with the engine\'s inertia and a speed-rate limit.</p>';
+}
+// The dynamic model's verdict: the study report's, one re-run here (pstopt explore), or none.
+function dynamicHtml(d) {
+  const v = d.dynamic;
+  let h = "<h3>Dynamic verdict (the paper's Section 4 model)</h3>";
+  if (!v) h += `<p id="dynamic-verdict">not re-run${P.live ? "" : " (the study's report ran the dynamic model on its first front designs only; `pstopt explore` re-runs any design)"}</p>`;
+  else {
+    const rows = v.cycles.map((c) => c.verdict !== undefined
+      ? [esc(c.cycle), esc(c.verdict), esc(c.engine_energy_text), esc(c.quasistatic_text), esc(c.difference_text)]
+      : [esc(c.cycle), c.feasible ? '<span class="ok">feasible</span>' : `<span class="bad">${c.completed ? "infeasible" : "run ended"}: ${esc(c.reasons.join("; "))}</span>`,
+        `<span data-dynamic-energy="${esc(c.cycle)}" data-value="${c.engine_energy_kj}">${fmt(c.engine_energy_kj, 8)}</span>`,
+        fmt(c.quasistatic_energy_kj, 8), c.difference === null ? "-" : `${(100 * c.difference).toFixed(2)} %`]);
+    h += `<div id="dynamic-verdict"><p>${v.feasible ? '<span class="ok">feasible</span>' : '<span class="bad">not feasible</span>'} (control ${esc(v.control)}; ${esc(v.source)})</p>`
+      + table(["cycle", "verdict", "dynamic E_CE [kJ]", "quasi-static E_CE [kJ]", "difference"], rows) + "</div>";
+  }
+  if (P.live) h += '<button id="dynamic-run">run the dynamic model on this design</button> <span id="dynamic-status" class="hint"></span>';
+  return h;
+}
+async function runDynamic(d) {
+  $("dynamic-status").textContent = "running the dynamic model...";
+  const t0 = performance.now();
+  const r = await fetch("/api/dynamic", {method: "POST", headers: {"Content-Type": "application/json"}, body: JSON.stringify({...changeOf(d), control: d.control})});
+  const out = await r.json();
+  if (!r.ok) { $("dynamic-status").textContent = out.error; return; }
+  d.dynamic = out;
+  if (state.selected !== d) return;
+  $("dynamic-box").innerHTML = dynamicHtml(d);
+  $("dynamic-run").onclick = () => runDynamic(d);
+  $("dynamic-status").textContent = `ran in ${(performance.now() - t0).toFixed(0)} ms`;
 }
 function rowDetail(set, k, name) {   // a point without a scored detail: what the table holds
   const ratios = {};
@@ -160,14 +204,17 @@ function rowDetail(set, k, name) {   // a point without a scored detail: what th
     unit1: category(set, "unit1", k), unit2: category(set, "unit2", k), ratios,
     cost: set.values.cost ? set.values.cost[k] : null, displacement_cc: set.values.displacement_cc ? set.values.displacement_cc[k] : null,
     mass_kg: set.values.mass_kg ? set.values.mass_kg[k] : null, teeth: {},
-    note: P.live ? "scoring..." : "Scored at build time for the front's designs only; `pstopt explore RESULTS` scores any design on demand."};
+    note: P.live ? "scoring..." : (set === P.front
+      ? `Beyond the first ${P.detail_limit} front designs this file details (its size); \`pstopt explore RESULTS\` scores it on demand.`
+      : "Scored at build time for the front's designs only; `pstopt explore RESULTS` scores any design on demand.")};
 }
 function changeOf(d) {
   return {name: d.name, architecture: d.architecture, unit1: d.unit1, unit2: d.unit2, ...d.ratios};
 }
 async function select(d) {
   state.selected = d;
-  $("detail").innerHTML = detailHtml(d);
+  $("detail").innerHTML = detailHtml(d) + (d.cycles ? `<div id="dynamic-box">${dynamicHtml(d)}</div>` : "");
+  if ($("dynamic-run")) $("dynamic-run").onclick = () => runDynamic(d);
   $("pin").onclick = () => { state.pinned = state.pinned && state.pinned.name === d.name ? null : d; select(d); };
   drawCompare(); drawTraces(); drawTractive();
   if (P.live) buildWhatif(d);
@@ -204,6 +251,11 @@ function drawCompare() {
     rows.push([esc(c.replace(/^loss_/, "loss ").replace(/_kj$/, " [kJ]")), fmt(va, 6), fmt(vb, 6),
       va != null && vb != null ? fmt(vb - va, 4) : "-"]);
   }
+  for (const k of ["paper", "best-speed", "dp"]) {
+    const va = a.controls ? a.controls.weighted[k] : null, vb = b.controls ? b.controls.weighted[k] : null;
+    if (va == null && vb == null) continue;
+    rows.push([esc(`fuel under ${k} [kg]`), fmt(va, 6), fmt(vb, 6), va != null && vb != null ? fmt(vb - va, 4) : "-"]);
+  }
   $("compare").innerHTML = `<h2>Compare: ${esc(a.name)} (pinned) and ${esc(b.name)}</h2>`
     + table(["", a.name, b.name, "difference (second - first)"], rows);
 }
@@ -214,10 +266,24 @@ function drawTraces() {
   if (!tr) { Plotly.purge("traces"); $("traces").innerHTML = '<p class="hint">No traces for this design.</p>'; return; }
   const t = tr.time_s, rows = [["speed_kmh", "speed [km/h]"], ["dp_bar", "line pressure [bar]"],
     ["beta1", "displacements [-]"], ["engine_speed_rpm", "engine speed [rpm]"], ["engine_torque_nm", "engine torque [N m]"]];
+  if (tr.unit1_speed_rpm) rows.push(["unit1_speed_rpm", "unit speeds [rpm]"]);
   const data = [], layout = {grid: {rows: rows.length, columns: 1, pattern: "independent"}, showlegend: true,
-    margin: {t: 20}, height: 900};
+    margin: {t: 20}, height: 180 * rows.length};
   rows.forEach(([c, label], i) => {
     const ax = i === 0 ? "" : String(i + 1);
+    if (c === "unit1_speed_rpm") {   // each unit's speed, its max_speed_rpm drawn as +/- lines
+      const lim = d.unit_limits || {}, ends = [t[0], t[t.length - 1]];
+      [1, 2].forEach((u) => {
+        const color = PALETTE[u === 1 ? 9 : 8], max = lim[`unit${u}_max_speed_rpm`];
+        data.push({type: "scatter", mode: "lines", x: t, y: tr[`unit${u}_speed_rpm`], name: `Unit ${u} speed (${esc(d[`unit${u}`])})`,
+          meta: {kind: "unit-speed", unit: u}, line: {color}, xaxis: "x" + ax, yaxis: "y" + ax});
+        if (max !== undefined) data.push({type: "scatter", mode: "lines", x: [...ends, null, ...ends], y: [max, max, null, -max, -max],
+          name: `Unit ${u} max speed (+/-${fmt(max)} rpm)`, meta: {kind: "unit-limit", unit: u, limit: max},
+          line: {color, dash: "dash", width: 1.5}, xaxis: "x" + ax, yaxis: "y" + ax});
+      });
+      layout["yaxis" + ax] = {title: {text: label, font: {size: 11}}};
+      return;
+    }
     data.push({type: "scatter", mode: "lines", x: t, y: tr[c], name: label, xaxis: "x" + ax, yaxis: "y" + ax});
     if (c === "beta1") data.push({type: "scatter", mode: "lines", x: t, y: tr.beta2, name: "Unit 2 displacement", xaxis: "x" + ax, yaxis: "y" + ax});
     if (c === "speed_kmh" && tr.speed_cmd_kmh) data.push({type: "scatter", mode: "lines", x: t, y: tr.speed_cmd_kmh, name: "command", line: {dash: "dot"}, xaxis: "x" + ax, yaxis: "y" + ax});
