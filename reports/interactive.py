@@ -306,8 +306,9 @@ def dynamic_verdict(ctx: StudyContext, change: dict) -> dict:
 def report_verdicts(ctx: StudyContext, numbers: dict | None) -> dict[int, dict]:
     """The dynamic model's verdicts the study's report already holds (``numbers.json``'s
     ``dynamic`` rows, :func:`pstopt.reports.report.dynamic_table`: the report's first
-    ``TRACED`` front designs by the first objective, on the study's first cycle), by the
-    design's row position in the front; {} where there are none."""
+    ``TRACED`` front designs by the first objective, on the study's first cycle at their
+    constant ``engine_speed_rpm``), by the design's row position in the front; {} where there
+    are none."""
     import re
 
     from pstopt.reports.report import TRACED
@@ -330,7 +331,7 @@ def report_verdicts(ctx: StudyContext, numbers: dict | None) -> dict[int, dict]:
             continue        # a report of other results: not this design's verdict
         verdict = str(r.get("dynamic verdict", ""))
         out[at] = {"source": "the study's report (report/numbers.json), run when it was built",
-                   "control": ctx.spec.control, "feasible": verdict == "feasible",
+                   "control": "paper", "feasible": verdict == "feasible",
                    "cycles": [{"cycle": cycle, "verdict": verdict,
                                "engine_energy_text": str(r.get("dynamic E_CE [kJ]", "")),
                                "quasistatic_text": str(r.get("quasi-static E_CE [kJ]", "")),
@@ -496,16 +497,18 @@ def tooth_choices(ctx: StudyContext, planetary_ratio) -> list[dict]:
 
 def design_detail(ctx: StudyContext, row, name: str, traces: bool = True,
                   scored: dict | None = None, controls: dict | None = None,
-                  dynamic: dict | None = None) -> dict:
+                  dynamic: dict | None = None, with_controls: bool = True) -> dict:
     """What the detail panel shows of one design: units, ratios, teeth, binding norms, every
     norm's margin, the intervals of the free variables, the score on each cycle with its
     losses (``scored``: :func:`score_designs` of it, when already run), the fuel under each
-    control (``controls``: :func:`control_fuels` of it, when already run), the dynamic
+    control (``controls``: :func:`control_fuels` of it, when already run; None without
+    ``with_controls``), the dynamic
     verdict (``dynamic``, None: not re-run), traces, the units' speed limits
     (``max_speed_rpm`` [rpm]) and the tractive-force diagram."""
     design = row_design(ctx, row, name, _value(row, "control"))
     scored = scored or score_cycles(ctx, design, traces)
-    controls = controls or control_fuels(ctx, [design])[0]
+    if controls is None and with_controls:
+        controls = control_fuels(ctx, [design])[0]
     ratios = {c: _value(row, c) for c in POINT_RATIOS}
     units = ctx.space.unit_data
     return {"name": name, "architecture": design.architecture,
@@ -709,10 +712,14 @@ def whatif(ctx: StudyContext, change: dict) -> dict:
     weighted sums (the study's objectives: ``objectives``), the fuel under each control,
     traces and tractive forces.
 
-    ``change`` holds the design's variables (:data:`CHANGE_KEYS`, :func:`checked_change`).
+    ``change`` holds the design's variables (:data:`CHANGE_KEYS`, :func:`checked_change`);
+    ``"controls": false`` in it leaves out the fuel under each control (``controls`` None:
+    its best-speed and dp runs are most of a re-score's time, so the what-if panel's sliders
+    skip them; a design scored on demand for the detail panel has them).
     """
     row = checked_change(ctx, change)
-    detail = design_detail(ctx, pd.Series(row), str(change.get("name") or "what-if"))
+    detail = design_detail(ctx, pd.Series(row), str(change.get("name") or "what-if"),
+                           with_controls=change.get("controls", True) is not False)
     values = {"cost": detail["cost"], "displacement_cc": detail["displacement_cc"],
               "mass_kg": detail["mass_kg"], **detail["weighted"]}
     detail["objectives"] = {c: values.get(c) for _, c, _ in objective_columns(ctx)}

@@ -5,7 +5,11 @@ click's response in headless Chromium (Playwright on /usr/bin/chromium, software
 
 Builds ``explore.html`` of RESULTS and, with ``--points N``, a second page whose cloud holds
 N designs (the study's feasible designs drawn again with a 1 % jitter of both objectives, to
-time the renderer at that size). Prints one JSON line per page. Not a test (not collected).
+time the renderer at that size). Prints one JSON line per page, then one with the cost of a
+front design's full details (``detail_cost``: one-thread CPU seconds of the quasi-static score
+with traces, of the fuel under the three controls and of the rest of the detail, per design
+and cycle, over the front's designs; payload bytes per design), the figure
+:data:`pstopt.reports.interactive.DETAILED_FRONT` is set by. Not a test (not collected).
 """
 
 from __future__ import annotations
@@ -73,6 +77,36 @@ def measure(path: Path) -> dict:
     return out
 
 
+def detail_cost(results) -> dict:
+    """One-thread CPU time [s] and payload [MB] of the front's full details, per design and
+    cycle (best of 2 runs after a warm-up; numba on one thread)."""
+    from pstopt.reports import interactive
+    from pstopt.simulate.profile import one_thread_cpu_seconds
+
+    ctx = interactive.load_context(results)
+    rows = list(ctx.pareto.iterrows())
+    designs = [interactive.row_design(ctx, r, f"front-{k + 1}") for k, (_, r) in enumerate(rows)]
+    per = len(designs) * len(ctx.spec.cycles)
+    interactive.control_fuels(ctx, designs[:1])          # warm: numba's cache, the files read
+    scored = interactive.score_designs(ctx, designs)
+    score_s = one_thread_cpu_seconds(lambda: interactive.score_designs(ctx, designs), 2)
+    controls_s = one_thread_cpu_seconds(lambda: interactive.control_fuels(ctx, designs), 2)
+    controls = interactive.control_fuels(ctx, designs)
+    out = {}
+
+    def details():
+        out["d"] = [interactive.design_detail(ctx, r, d.name, scored=s, controls=c)
+                    for (_, r), d, s, c in zip(rows, designs, scored, controls)]
+    rest_s = one_thread_cpu_seconds(details, 2)
+    mb = len(json.dumps(out["d"], allow_nan=False)) / 1e6
+    return {"detail_cost": {"front": len(designs), "cycles": len(ctx.spec.cycles),
+                            "score_traces_cpu_s": round(score_s / per, 3),
+                            "controls_cpu_s": round(controls_s / per, 3),
+                            "rest_cpu_s": round(rest_s / per, 3),
+                            "total_cpu_s": round((score_s + controls_s + rest_s) / per, 3),
+                            "mb": round(mb / per, 3)}}
+
+
 def main(argv=None) -> int:
     from pstopt.reports import interactive
 
@@ -93,6 +127,7 @@ def main(argv=None) -> int:
         big = out / f"explore-{args.points}.html"
         big.write_text(interactive.render_page(jittered(payload, args.points)), encoding="utf-8")
         print(json.dumps(measure(big)), flush=True)
+    print(json.dumps(detail_cost(args.results)), flush=True)
     return 0
 
 

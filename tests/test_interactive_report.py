@@ -275,6 +275,8 @@ def test_the_traces_draw_the_unit_speeds_against_their_limits(report_page):
         speed = np.array(speed, float)
         assert 0.3 * max_rpm < np.abs(speed).max() <= max_rpm   # the cycle turns it fast
     assert not errors
+    if SCREENSHOTS:
+        page.locator("#traces").screenshot(path=str(Path(SCREENSHOTS) / "explore-traces.png"))
 
 
 

@@ -172,7 +172,7 @@ function controlsHtml(c) {
 function dynamicHtml(d) {
   const v = d.dynamic;
   let h = "<h3>Dynamic verdict (the paper's Section 4 model)</h3>";
-  if (!v) h += `<p id="dynamic-verdict">not re-run${P.live ? "" : " (the study's report ran the dynamic model on its first front designs only; `pstopt explore` re-runs any design)"}</p>`;
+  if (!v) h += `<p id="dynamic-verdict">not re-run${P.live ? "" : " (pstopt report runs the dynamic model on the front's first designs only, and this file found no verdict of this one; pstopt explore re-runs any design)"}</p>`;
   else {
     const rows = v.cycles.map((c) => c.verdict !== undefined
       ? [esc(c.cycle), esc(c.verdict), esc(c.engine_energy_text), esc(c.quasistatic_text), esc(c.difference_text)]
@@ -339,7 +339,7 @@ function currentChange() {
 async function rescore() {
   $("whatif-status").textContent = "scoring...";
   const t0 = performance.now();
-  const w = await score(currentChange());
+  const w = await score({...currentChange(), controls: false});   // the sliders: no control runs
   state.whatif = w;
   $("whatif-status").textContent = `scored in ${(performance.now() - t0).toFixed(0)} ms; ${w.feasible ? "feasible" : "not feasible"}`;
   $("whatif-result").innerHTML = detailHtml(w);
