@@ -455,3 +455,26 @@ def test_the_tractive_diagram_meets_the_table_2_load_where_the_torque_norm_binds
     power_kw = v.rated_power_kw * v.efficiency.gearbox * v.efficiency.axle
     top = diagram["gears"][-1]
     assert top["force_kn"][-1] * top["speed_kmh"][-1] / 3.6 == pytest.approx(power_kw, rel=1e-4)
+
+
+def test_a_front_beyond_the_detail_limit_says_so_and_details_the_first(study, monkeypatch):
+    """With DETAILED_FRONT below the front's size the first designs (by the first objective)
+    have full details (fuel under each control and traces included), the page's notes name
+    the limit and why, and the explorer's score of another front design has them too."""
+    root, ctx, _ = study
+    assert len(ctx.pareto) >= 2
+    monkeypatch.setattr(interactive, "DETAILED_FRONT", 1)
+    payload = interactive.build_payload(ctx=ctx)
+    assert len(payload["details"]) == 1 and payload["detail_limit"] == 1
+    d = payload["details"][0]
+    assert d["name"] == "front-1" and d["controls"]["rows"] and d["traces"]
+    assert any(f"first 1 of the front's {len(ctx.pareto)} designs" in n and "0.8 s" in n
+               for n in payload["notes"])
+    row = ctx.pareto.iloc[1]
+    change = {c: (None if pd.isna(v) else v) for c, v in row.items()
+              if c in interactive.CHANGE_KEYS}
+    scored = interactive.whatif(ctx, {**change, "name": "front-2"})
+    assert {r["control"] for r in scored["controls"]["rows"]} == set(interactive.CONTROLS)
+    assert scored["weighted"]["engine_energy_kj"] == pytest.approx(
+        float(row["engine_energy_kj"]), rel=1e-9)
+    assert interactive.whatif(ctx, {**change, "controls": False})["controls"] is None
