@@ -1,7 +1,7 @@
 """Measure the interactive report (docs/explore.md): file size, build time, first render and a
 click's response in headless Chromium (Playwright on /usr/bin/chromium, software WebGL).
 
-    python tests/measure_explore.py RESULTS [--points N] [--out DIR]
+    python tests/measure_explore.py RESULTS [--points N] [--out DIR] [--live]
 
 Builds ``explore.html`` of RESULTS and, with ``--points N``, a second page whose cloud holds
 N designs (the study's feasible designs drawn again with a 1 % jitter of both objectives, to
@@ -9,7 +9,10 @@ time the renderer at that size). Prints one JSON line per page, then one with th
 front design's full details (``detail_cost``: one-thread CPU seconds of the quasi-static score
 with traces, of the fuel under the three controls and of the rest of the detail, per design
 and cycle, over the front's designs; payload bytes per design), the figure
-:data:`pstopt.reports.interactive.DETAILED_FRONT` is set by. Not a test (not collected).
+:data:`pstopt.reports.interactive.DETAILED_FRONT` is set by. With ``--live``, one more line
+(``live``): ``pstopt explore RESULTS`` started (seconds to its address), three what-if
+changes of one slider and two dynamic re-runs of the selected design, each round trip from
+the page. Not a test (not collected).
 """
 
 from __future__ import annotations
@@ -107,6 +110,53 @@ def detail_cost(results) -> dict:
                             "mb": round(mb / per, 3)}}
 
 
+def live(results) -> dict:
+    """``pstopt explore RESULTS --port 0`` in headless Chromium: wall seconds to the server's
+    address, of three what-if changes (the second gearbox ratio at 30, 50, 70 % of its
+    interval) and two dynamic re-runs, each from the page's request to its answer drawn."""
+    import re
+    import subprocess
+
+    from playwright.sync_api import sync_playwright
+
+    t0 = time.perf_counter()
+    proc = subprocess.Popen([sys.executable, "-m", "pstopt.cli", "explore", str(results),
+                             "--port", "0"], stdout=subprocess.PIPE,
+                            stderr=subprocess.DEVNULL, text=True)
+    try:
+        url = re.search(r"http://\S+/", proc.stdout.readline()).group(0)
+        out = {"server_up_s": round(time.perf_counter() - t0, 1), "whatif_s": [],
+               "dynamic_s": []}
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path="/usr/bin/chromium",
+                                        args=["--no-sandbox"])
+            page = browser.new_page(viewport={"width": 1300, "height": 1000})
+            page.goto(url, wait_until="commit")
+            page.wait_for_selector("#wi-gear_ratio_2", timeout=600_000)
+            status = "document.getElementById('{}').textContent"
+            for share in (0.3, 0.5, 0.7):
+                iv = page.evaluate("pstopt.state.selected.intervals.gear_ratio_2")
+                page.evaluate(status.format("whatif-status") + " = ''")
+                t = time.perf_counter()
+                page.fill("#wi-gear_ratio_2", str(round(iv["low"] + share * (iv["high"]
+                                                                             - iv["low"]), 3)))
+                page.wait_for_function(status.format("whatif-status") + ".startsWith('scored')",
+                                       timeout=120_000)
+                out["whatif_s"].append(round(time.perf_counter() - t, 2))
+            for _ in range(2):
+                page.evaluate(status.format("dynamic-status") + " = ''")
+                t = time.perf_counter()
+                page.click("#dynamic-run")
+                page.wait_for_function(status.format("dynamic-status") + ".startsWith('ran')",
+                                       timeout=300_000)
+                out["dynamic_s"].append(round(time.perf_counter() - t, 2))
+            browser.close()
+    finally:
+        proc.terminate()
+        proc.wait(timeout=30)
+    return {"live": out}
+
+
 def main(argv=None) -> int:
     from pstopt.reports import interactive
 
@@ -114,6 +164,7 @@ def main(argv=None) -> int:
     parser.add_argument("results")
     parser.add_argument("--points", type=int)
     parser.add_argument("--out", default="/tmp/explore-measure")
+    parser.add_argument("--live", action="store_true", help="also time pstopt explore")
     args = parser.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -128,6 +179,8 @@ def main(argv=None) -> int:
         big.write_text(interactive.render_page(jittered(payload, args.points)), encoding="utf-8")
         print(json.dumps(measure(big)), flush=True)
     print(json.dumps(detail_cost(args.results)), flush=True)
+    if args.live:
+        print(json.dumps(live(args.results)), flush=True)
     return 0
 
 
