@@ -283,10 +283,35 @@ def bench_value(key: str, path: str = "data/bench.json") -> object:
     return data
 
 
-def gen_bench_value(args: str) -> str:
-    """``bench-value KEY``: one figure of bench.json, inline (the marker's line is replaced)."""
-    value = bench_value(args)
+_SUPERSCRIPT = str.maketrans("-0123456789", "\u207b\u2070\u00b9\u00b2\u00b3\u2074\u2075\u2076\u2077\u2078\u2079")
+
+
+def _styled(value: object, style: str) -> str:
+    """A figure as prose wants it: ``sci`` 6.95 × 10⁶, ``pct`` 4.6 % (of a share), ``x`` 1.44×,
+    ``s`` 5.6 s, ``int`` 33 880; none: :func:`_num`."""
+    if not isinstance(value, (int, float)) or isinstance(value, bool):
+        return str(value)
+    if style == "sci":
+        mantissa, exponent = f"{value:.2e}".split("e")
+        return f"{mantissa} × 10{str(int(exponent)).translate(_SUPERSCRIPT)}"
+    if style == "pct":
+        return f"{100 * value:.3g} %"
+    if style == "x":
+        return f"{value:.3g}×"
+    if style == "s":
+        return f"{value:.3g} s"
+    if style == "int":
+        return f"{round(value):,}".replace(",", "\u202f")
     return _num(value) if isinstance(value, float) else str(value)
+
+
+def gen_bench_value(args: str) -> str:
+    """``bench-value [FILE:]KEY[|STYLE]``: one figure of a committed benchmark file (default
+    ``data/bench.json``), inline; STYLE as :func:`_styled`."""
+    where, _, style = args.partition("|")
+    path, _, key = where.rpartition(":")
+    value = bench_value(key, path or "data/bench.json")
+    return _styled(value, style)
 
 
 def gen_import_log_shift(_args: str) -> str:
@@ -342,12 +367,14 @@ def expand(markdown: str) -> str:
     return MARKER.sub(block, markdown)
 
 
-def on_config(config, **kwargs):
+def on_startup(command, dirty, **kwargs):
+    """Lay out the package tree griffe reads the API from (``build/pkgtree``) before any
+    plugin sees the configuration: mkdocstrings takes its search paths in its own
+    ``on_config``, which runs before a hook's, so a fresh clone's first build found no tree."""
     sys.path.insert(0, str(ROOT / "tools"))
     import pkgtree
 
-    pkgtree.lay_out(ROOT / "build" / "pkgtree")  # griffe reads the API from this tree
-    return config
+    pkgtree.lay_out(ROOT / "build" / "pkgtree")
 
 
 def on_page_markdown(markdown, page, config, files, **kwargs):

@@ -505,6 +505,7 @@ def measure_study(study: str) -> dict:
                               rows.get(arch, 0), n_arch)
         out[arch]["pruned_share"] = float((~mine["simulated"].astype(bool)).mean()) \
             if len(mine) else 0.0
+    out["machine"] = machine_record()
     return out
 
 
