@@ -327,6 +327,89 @@ GENERATORS = {
     "import-log-shift": gen_import_log_shift,
 }
 
+# --- validation: the dynamic verifier's recorded tables (tests/test_validation_records.py) ---
+
+_RECORDS = "test_validation_records"
+
+
+def _record(name: str, widths: tuple[int, ...]) -> tuple:
+    """A recorded table of tests/test_validation_records.py, its rows' shape checked."""
+    rows = getattr(_tests_module(_RECORDS), name)
+    if not rows or any(not isinstance(r, tuple) or len(r) not in widths for r in rows):
+        raise ValueError(f"tests/{_RECORDS}.py {name}: rows of {widths} fields expected")
+    return rows
+
+
+def _pct(fraction: float, digits: int = 2) -> str:
+    """A signed percentage as the page prints it: "+0.14 %", "−2.44 %"."""
+    return f"{fraction:+.{digits}%}".replace("%", " %").replace("-", "−")
+
+
+def _real(value: object, where: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value == value:
+        raise ValueError(f"tests/{_RECORDS}.py {where}: {value!r} is not a number")
+    return float(value)
+
+
+def gen_dynamic_paper(_args: str) -> str:
+    """``dynamic-paper``: the paper's designs, dynamic at their own speed against quasi-static
+    (``PAPER_DYNAMIC``)."""
+    rows = []
+    for row in _record("PAPER_DYNAMIC", (5,)):
+        name, rms, energy, quasi, residual = row[0], *(_real(v, f"PAPER_DYNAMIC {row[0]}")
+                                                       for v in row[1:])
+        rows.append([f"`{name}`", f"{rms:.2f}", f"{energy:.1f}", _pct(energy / quasi - 1),
+                     f"{residual:.1e}"])
+    return ("On `paper-120s` at each design's own engine speed: `pstopt simulate --model dynamic` "
+            "against `pstopt simulate` (the quasi-static engine energy: Table 8's *ours*), as "
+            f"`tests/{_RECORDS}.py` records and checks them (`PAPER_DYNAMIC`).\n\n"
+            + _table(["design", "speed-tracking RMS [km/h]", "engine energy, dynamic [kJ]",
+                      "vs quasi-static", "energy balance residual [-]"], rows))
+
+
+def gen_dynamic_dp(_args: str) -> str:
+    """``dynamic-dp``: the dp schedule in the dynamic model against quasi-static (``DYNAMIC_DP``)."""
+    module = _tests_module(_RECORDS)
+    rows, above = [], []
+    for row in _record("DYNAMIC_DP", (8,)):
+        cycle, name, flywheel, own, fuel, rms, dyn_reasons, qs_reasons = row
+        where = f"DYNAMIC_DP {cycle} {name}"
+        flywheel, own, rms = (_real(v, where) for v in (flywheel, own, rms))
+        if not (isinstance(dyn_reasons, tuple) and isinstance(qs_reasons, tuple)):
+            raise ValueError(f"tests/{_RECORDS}.py {where}: the reasons are tuples of strings")
+        if fuel is None and not dyn_reasons:
+            raise ValueError(f"tests/{_RECORDS}.py {where}: a run without fuel names its reason")
+        above.append(own / flywheel - 1)
+        run = "; ".join(dyn_reasons) if dyn_reasons else "completed"
+        if qs_reasons:
+            run += "; quasi-statically infeasible under dp: " + "; ".join(qs_reasons)
+        if fuel is None:
+            dynamic = gap = "–"
+        else:
+            fuel = _real(fuel, where)
+            dynamic, gap = f"{fuel:.1f}", _pct(fuel / flywheel - 1)
+        rows.append([f"`{cycle}`", f"`{name}`", f"{flywheel:.1f} ({own:.1f})", dynamic, gap,
+                     f"{rms:.0f}", run])
+    span = f"{min(above):.0%} to {max(above):.0%}".replace("%", " %")
+    return (f"Designs: `{'`, `'.join(module.DP_DESIGNS)}` (the GOOD ones: "
+            "`tests/test_dynamic_architectures.py`); recorded and checked by "
+            f"`tests/{_RECORDS}.py` (`DYNAMIC_DP`). dp's own figure lies {span} above the one "
+            "with the flywheel both ways.\n\n"
+            + _table(["cycle", "design", "quasi-static along the dp schedule (dp's own) [g]",
+                      "dynamic [g]", "vs quasi-static", "speed RMS [rpm]", "dynamic run"], rows))
+
+
+def gen_dynamic_dp_bound(args: str) -> str:
+    """``dynamic-dp-bound NAME``: a bound the test holds on the dp table (``DP_AGREEMENT``,
+    ``DP_AGREEMENT_BEYOND``), as a percentage, inline."""
+    value = _real(getattr(_tests_module(_RECORDS), args), args)
+    return f"{value:.0%}".replace("%", " %")
+
+
+GENERATORS.update({"dynamic-paper": gen_dynamic_paper, "dynamic-dp": gen_dynamic_dp,
+                   "dynamic-dp-bound": gen_dynamic_dp_bound})
+
+
 INLINE = re.compile(r"<!-- pstopt:bench-value (?P<key>[^ >]+) -->")
 
 
