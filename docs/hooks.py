@@ -341,7 +341,9 @@ def _record(name: str, widths: tuple[int, ...]) -> tuple:
 
 
 def _pct(fraction: float, digits: int = 2) -> str:
-    """A signed percentage as the page prints it: "+0.14 %", "−2.44 %"."""
+    """A signed percentage as the page prints it: "+0.14 %", "−2.44 %", "0 %"."""
+    if fraction == 0:
+        return "0 %"
     return f"{fraction:+.{digits}%}".replace("%", " %").replace("-", "−")
 
 
@@ -399,6 +401,39 @@ def gen_dynamic_dp(_args: str) -> str:
                       "dynamic [g]", "vs quasi-static", "speed RMS [rpm]", "dynamic run"], rows))
 
 
+def gen_dynamic_dp_ablation(_args: str) -> str:
+    """``dynamic-dp-ablation``: what each part of dp's torque reserve does (``DP_ABLATION``
+    against ``DYNAMIC_DP``'s plan with the whole reserve)."""
+    module = _tests_module(_RECORDS)
+    own = {(r[0], r[1]): _real(r[3], f"DYNAMIC_DP {r[0]} {r[1]}") for r in _record("DYNAMIC_DP", (8,))}
+    changes, stalls = {}, {}
+    for row in _record("DP_ABLATION", (5,)):
+        variant, cycle, name, fuel, reasons = row
+        where = f"DP_ABLATION {variant} {cycle} {name}"
+        if variant not in module.DP_VARIANTS or (cycle, name) not in own:
+            raise ValueError(f"tests/{_RECORDS}.py {where}: not a variant, cycle and design of the record")
+        if not isinstance(reasons, tuple):
+            raise ValueError(f"tests/{_RECORDS}.py {where}: the reasons are a tuple of strings")
+        changes.setdefault(variant, []).append(_real(fuel, where) / own[cycle, name] - 1)
+        for reason in reasons:
+            when = re.search(r"first at t = ([0-9.]+) s", reason)
+            what = reason.split(" (")[0]
+            stalls.setdefault(variant, []).append(
+                f"{name}: {what} at {when.group(1)} s of {cycle}" if when else f"{name}: {reason}")
+    rows = []
+    for variant, change in module.DP_VARIANTS.items():
+        setting = ", ".join(f"`{k} = {v}`" for k, v in change.items())
+        fuel = changes.get(variant, [])
+        span = f"{_pct(min(fuel), 1)} … {_pct(max(fuel), 1)}" if fuel else "–"
+        rows.append([f"{variant} ({setting})", span, "; ".join(stalls.get(variant, [])) or "none"])
+    rows.append(["all three (`catalog/data/control.toml`)", "–", "none (the table above)"])
+    cycles = "`, `".join(module.DP_ABLATION_CYCLES)
+    return (f"On `{cycles}`, the designs of the table above; recorded and checked by "
+            f"`tests/{_RECORDS}.py` (`DP_ABLATION`).\n\n"
+            + _table(["dp planned with", "its fuel against the default",
+                      "what the dynamic model's run at its schedule meets"], rows))
+
+
 def gen_dynamic_dp_bound(args: str) -> str:
     """``dynamic-dp-bound NAME``: a bound the test holds on the dp table (``DP_AGREEMENT``,
     ``DP_AGREEMENT_BEYOND``), as a percentage, inline."""
@@ -407,6 +442,7 @@ def gen_dynamic_dp_bound(args: str) -> str:
 
 
 GENERATORS.update({"dynamic-paper": gen_dynamic_paper, "dynamic-dp": gen_dynamic_dp,
+                   "dynamic-dp-ablation": gen_dynamic_dp_ablation,
                    "dynamic-dp-bound": gen_dynamic_dp_bound})
 
 

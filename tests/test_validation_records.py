@@ -2,8 +2,9 @@
 recorded here and recomputed through the pipeline's one entry point
 (:func:`pstopt.simulate.designs.simulate_designs`, as ``pstopt simulate`` runs it).
 
-Two records, rendered into the Validation page by ``docs/hooks.py`` (``gen_dynamic_paper``,
-``gen_dynamic_dp``; a record of the wrong shape fails the site's build):
+Three records, rendered into the Validation page by ``docs/hooks.py`` (``gen_dynamic_paper``,
+``gen_dynamic_dp``, ``gen_dynamic_dp_ablation``; a record of the wrong shape fails the site's
+build):
 
 - ``PAPER_DYNAMIC``: the paper's designs on paper-120s at their own constant engine speed
   (``pstopt simulate --model dynamic``) against the quasi-static model (``pstopt simulate``):
@@ -19,6 +20,10 @@ Two records, rendered into the Validation page by ``docs/hooks.py`` (``gen_dynam
   where the run ended early), the engine speed's RMS against the schedule over the trace's
   interval means (up to its end where it ended early), and the reasons of infeasibility of the dynamic run and of the quasi-static
   run under dp.
+- ``DP_ABLATION``: what each part of dp's torque reserve does (``catalog/data/control.toml``
+  ``full_load_reserve``, ``reserve_droop``, ``work_lead_s``, one switched off in turn): dp's
+  own fuel and where the dynamic model's run at that schedule stalls, on load-carry-90m only
+  (``DP_ABLATION_CYCLES`` says why).
 
 Tolerances. Both models are deterministic: the same inputs give the same figures to the last
 bits on one machine; what may move them across machines is floating-point order (numba, BLAS),
@@ -30,12 +35,16 @@ rpm), the balance residual (the scheme's O(dt) mismatch, about 1e-5) to 2 % of i
 reasons exactly. A change that moves a figure must update the record, with why, in the same
 commit (the page then shows the new figure).
 
-Run time: one whole run of the paper's designs and five designs on each of four cycles
-(272 s of cycles), dynamic at 1 ms and quasi-static dp: measured 17.5 s of one-thread CPU
-(31 s wall under load, load average about 4) with numba's on-disk cache warm; a first run in a
-fresh environment adds the dynamic loop's compilation (about 20 s of CPU, measured the same
-day in a fresh process).
+Run time: one whole run of the paper's designs, five designs on each of four cycles (272 s of
+cycles) and four variants of the reserve on load-carry-90m, dynamic at 1 ms and quasi-static
+dp. Measured with numba's on-disk cache warm, under load (load average about 5.7): the first
+two records 17.5 s of one-thread CPU (31 s wall); the whole file 31.5 s of CPU (59.5 s wall,
+load average 4.7-5.4 on 2 cores), where DP_ABLATION on two cycles made it 42 s (89 s wall),
+hence one cycle. A first run in a fresh environment adds the dynamic loop's compilation
+(about 20 s of CPU).
 """
+
+import copy
 
 import numpy as np
 import pytest
@@ -97,6 +106,49 @@ DP_AGREEMENT = 0.03
 DP_BEYOND_AGREEMENT = (("short-loading-40s", "good-oc-carrier-out"),
                        ("short-loading-40s", "good-cpd"))
 DP_AGREEMENT_BEYOND = 0.04
+
+#: What dp's torque reserve does (``catalog/data/control.toml``; each part switched off in turn,
+#: the catalogue's settings otherwise): dp planned with (a name the page shows) -> the change.
+DP_VARIANTS = {"no reserve": {"full_load_reserve": 0.0},
+               "10 % instead of 15 %": {"full_load_reserve": 0.10},
+               "no drooped curve": {"reserve_droop": 0.0},
+               "no work lead": {"work_lead_s": 0.0}}
+#: The cycle of DP_ABLATION: every kind of stall of 2026-12-20's hand-made table (all four
+#: cycles) happens on it (the pile at 3.2-3.6 s, the 21 s shift, the 26 kW lift at 41 s; on
+#: v-loading-27s the same pile at the same instants); the other cycles are left out to keep
+#: this file's run time short (each cycle costs about 5 s of CPU a variant).
+DP_ABLATION_CYCLES = ("load-carry-90m",)
+
+
+def _stall(t_s: float) -> str:
+    return f"engine stalled (speed more than 5 % below its low idle) (first at t = {t_s:.2f} s)"
+
+
+#: (dp planned with, cycle, design, dp's own fuel [g], reasons of the dynamic run at its
+#: schedule); the quasi-static run's reasons are those of DYNAMIC_DP (the reserve changes no
+#: design's feasibility).
+DP_ABLATION = (
+    ("no reserve", "load-carry-90m", "paper-hst", 82.4002, (_stall(21.15), "Unit 2 over its max_speed_rpm (first at t = 19.64 s)")),
+    ("no reserve", "load-carry-90m", "paper-pst", 79.4295, (_stall(3.55),)),
+    ("no reserve", "load-carry-90m", "good-oc-paper", 83.7957, (_stall(3.17),)),
+    ("no reserve", "load-carry-90m", "good-oc-carrier-out", 84.4711, (_stall(3.63),)),
+    ("no reserve", "load-carry-90m", "good-cpd", 83.3069, (_stall(3.62),)),
+    ("10 % instead of 15 %", "load-carry-90m", "paper-hst", 83.5644, ()),
+    ("10 % instead of 15 %", "load-carry-90m", "paper-pst", 79.9222, (_stall(21.18),)),
+    ("10 % instead of 15 %", "load-carry-90m", "good-oc-paper", 84.4736, (_stall(3.36),)),
+    ("10 % instead of 15 %", "load-carry-90m", "good-oc-carrier-out", 85.3652, ()),
+    ("10 % instead of 15 %", "load-carry-90m", "good-cpd", 84.0518, (_stall(21.16),)),
+    ("no drooped curve", "load-carry-90m", "paper-hst", 83.5715, ()),
+    ("no drooped curve", "load-carry-90m", "paper-pst", 80.0373, (_stall(21.18),)),
+    ("no drooped curve", "load-carry-90m", "good-oc-paper", 84.3026, (_stall(3.36),)),
+    ("no drooped curve", "load-carry-90m", "good-oc-carrier-out", 85.2455, ()),
+    ("no drooped curve", "load-carry-90m", "good-cpd", 84.1565, (_stall(21.16),)),
+    ("no work lead", "load-carry-90m", "paper-hst", 83.6786, (_stall(41.02),)),
+    ("no work lead", "load-carry-90m", "paper-pst", 79.9748, (_stall(41.02),)),
+    ("no work lead", "load-carry-90m", "good-oc-paper", 84.3514, (_stall(41.03),)),
+    ("no work lead", "load-carry-90m", "good-oc-carrier-out", 85.5887, (_stall(41.03),)),
+    ("no work lead", "load-carry-90m", "good-cpd", 84.2925, (_stall(41.03),)),
+)
 
 FUEL_RTOL = 1e-4
 GAP_ATOL = 1e-4
@@ -184,3 +236,40 @@ def test_what_the_page_says_of_the_dp_table():
             assert -DP_AGREEMENT_BEYOND < gap < -DP_AGREEMENT, (cycle, name, gap)
         else:
             assert abs(gap) < DP_AGREEMENT, (cycle, name, gap)
+
+
+@pytest.fixture(scope="module", params=list(DP_VARIANTS))
+def ablation_runs(request):
+    """One part of dp's reserve switched off: the quasi-static dp plan and the dynamic model at
+    its schedule on DP_ABLATION_CYCLES (the catalogue's control settings changed, nothing else)."""
+    catalog = copy.copy(CAT)
+    catalog.control_settings = dict(CAT.control_settings) | DP_VARIANTS[request.param]
+    runs = {}
+    for cycle in DP_ABLATION_CYCLES:
+        quasi, _ = simulate_designs(_designs(), catalog, cycle, control="dp")
+        dynamic, _ = simulate_designs(_designs(), catalog, cycle, model="dynamic", control="dp")
+        runs[cycle] = quasi.set_index("name"), dynamic.set_index("name")
+    return request.param, runs
+
+
+def test_the_ablation_record_has_its_shape():
+    assert [(v, c, d) for v, c, d, *_ in DP_ABLATION] == [
+        (v, c, d) for v in DP_VARIANTS for c in DP_ABLATION_CYCLES for d in DP_DESIGNS]
+
+
+def test_what_each_part_of_the_reserve_does_stays_as_recorded(ablation_runs):
+    """The plan's fuel and the dynamic run's reasons (the stalls, where and when) with one part
+    of the reserve off; the quasi-static feasibility as with the whole reserve."""
+    variant, runs = ablation_runs
+    default = {(c, d): qs for c, d, *_, qs in DYNAMIC_DP}
+    for v, cycle, name, fuel, reasons in DP_ABLATION:
+        if v != variant:
+            continue
+        quasi, dynamic = runs[cycle]
+        assert_allclose(quasi.loc[name, "fuel_kg"] * 1e3, fuel, rtol=FUEL_RTOL,
+                        err_msg=f"{variant} {cycle} {name}")
+        assert tuple(quasi.loc[name, "reasons"]) == default[cycle, name], (variant, cycle, name)
+        assert tuple(dynamic.loc[name, "reasons"]) == reasons, (variant, cycle, name)
+        assert bool(dynamic.loc[name, "completed"]) == (not any("stalled" in r for r in reasons))
+    # with the whole reserve nothing stalls (DYNAMIC_DP): each part is needed somewhere
+    assert any(r for v, *_, r in DP_ABLATION if v == variant)
