@@ -426,9 +426,9 @@ def gen_dynamic_dp_ablation(_args: str) -> str:
         fuel = changes.get(variant, [])
         span = f"{_pct(min(fuel), 1)} … {_pct(max(fuel), 1)}" if fuel else "–"
         rows.append([f"{variant} ({setting})", span, "; ".join(stalls.get(variant, [])) or "none"])
-    rows.append(["all three (`catalog/data/control.toml`)", "–", "none (the table above)"])
+    rows.append(["all three (`catalog/data/control.toml`)", "–", "none (the table below)"])
     cycles = "`, `".join(module.DP_ABLATION_CYCLES)
-    return (f"On `{cycles}`, the designs of the table above; recorded and checked by "
+    return (f"On `{cycles}`, the designs of the dp table below; recorded and checked by "
             f"`tests/{_RECORDS}.py` (`DP_ABLATION`).\n\n"
             + _table(["dp planned with", "its fuel against the default",
                       "what the dynamic model's run at its schedule meets"], rows))
