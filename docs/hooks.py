@@ -250,6 +250,32 @@ def gen_table8(_args: str) -> str:
                      rows))
 
 
+def gen_control_fuel(args: str) -> str:
+    """``control-fuel [CYCLE]``: the paper's designs' fuel under each engine-speed control, from
+    ``simulate_designs(control=...)`` (as ``pstopt simulate --control X``) at build time."""
+    from pstopt.catalog import load_catalog
+    from pstopt.simulate.designs import simulate_designs
+
+    cycle = args or "paper-120s"
+    catalog = load_catalog()
+    designs = [catalog.design(n) for n in ("paper-pst", "paper-hst")]
+    runs = {c: simulate_designs(designs, catalog, cycle, control=c)[0].set_index("name")
+            for c in ("paper", "best-speed", "dp")}
+    rows = []
+    for d in designs:
+        cells = [f"{r.loc[d.name, 'fuel_kg']:.4f} kg, {r.loc[d.name, 'fuel_l']:.4f} L, "
+                 f"{r.loc[d.name, 'fuel_l_per_h']:.2f} L/h" for r in runs.values()]
+        best = runs["best-speed"].loc[d.name]
+        rows.append([f"`{d.name}`", *cells, f"{best['mean_engine_speed_rpm']:.0f} rpm",
+                     f"{best['control_gap']:.3f}" if best["control_gap"] == best["control_gap"]
+                     else "– (infeasible)",
+                     "yes" if bool(runs["paper"].loc[d.name, "feasible"]) else "no"])
+    return (f"Cycle `{cycle}`, quasi-static, the engine's fuel map; computed when this page was "
+            "built (`pstopt simulate --design D --cycle C --control X`).\n\n"
+            + _table(["design", "paper", "best-speed", "dp", "mean engine speed (best-speed)",
+                      "control_gap (paper / best-speed)", "feasible (paper control)"], rows))
+
+
 # --- performance ------------------------------------------------------------------------------
 
 def _flatten(data, prefix: str = "") -> list[tuple[str, object]]:
@@ -349,7 +375,7 @@ GENERATORS = {
     "result-columns": gen_result_columns, "paper-check": gen_paper_check,
     "paper-remarks": gen_paper_remarks, "table8": gen_table8,
     "bench": gen_bench, "bench-value": gen_bench_value, "include": gen_include, "file": gen_file,
-    "import-log-shift": gen_import_log_shift,
+    "import-log-shift": gen_import_log_shift, "control-fuel": gen_control_fuel,
 }
 
 # --- validation: the dynamic verifier's recorded tables (tests/test_validation_records.py) ---
