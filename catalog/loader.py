@@ -16,11 +16,13 @@ from pathlib import Path
 import pandas as pd
 
 from pstopt.catalog.schemas import layout_of
-from pstopt.catalog.validate import (ITEM_KINDS, SINGULAR, SUFFIX, catalog_paths,
-                                     design_ratio_problems, read_catalog, read_item)
+from pstopt.catalog.validate import (ITEM_KINDS, SINGULAR, SUFFIX, ItemData, Origin, TomlData,
+                                     catalog_paths, design_ratio_problems, read_catalog,
+                                     read_item)
 from pstopt.catalog.workspace import SHIPPED_CATALOG_DIR, catalog_folders
 from pstopt.domain import (Architecture, Design, DrivelineInertias, DynamicParams, Engine, FuelMap,
-                           LossModelSpec, Scenarios, SizingEfficiencies, TorqueConverter, Vehicle)
+                           Layout, LossModelSpec, Scenarios, SizingEfficiencies, TorqueConverter,
+                           Vehicle)
 from pstopt.errors import InputError, Problem
 from pstopt.units import BAR_TO_PA, KMH_TO_MPS, KW_TO_W, L_TO_M3, RPM_TO_RADPS
 
@@ -198,9 +200,9 @@ class Catalog:
     planetary_rules: dict = field(default_factory=dict)
     #: Engine-speed control settings (``control.toml``; {}: the embedded catalogue's).
     control_settings: dict = field(default_factory=dict)
-    items: dict[str, dict[str, object]] = field(default_factory=dict, repr=False)
+    items: dict[str, dict[str, ItemData]] = field(default_factory=dict, repr=False)
     overlay: Path | None = None
-    origins: dict[str, dict[str, object]] = field(default_factory=dict, repr=False)
+    origins: dict[str, dict[str, Origin]] = field(default_factory=dict, repr=False)
     #: What the overlay replaced, one line each.
     notices: list[str] = field(default_factory=list, repr=False)
 
@@ -212,9 +214,11 @@ class Catalog:
     def origin(self, kind: str, name: str) -> tuple[str, str]:
         """Where an item comes from: (``shipped`` or ``user``, its file; a unit's
         ``file:line``)."""
-        found = self.origins.get(_kind(kind), {}).get(name)
+        found: Origin | None = self.origins.get(_kind(kind), {}).get(name)
         if found is None:
             found = self.paths(kind).get(name)
+        if found is None:
+            raise ValueError(f"no {kind} {name!r} in the catalogue")
         path, line = found if isinstance(found, tuple) else (found, None)
         shipped = Path(path).resolve().is_relative_to(DEFAULT_CATALOG_DIR)
         return ("shipped" if shipped else "user"), f"{path}" + (f":{line}" if line else "")
@@ -246,37 +250,39 @@ class Catalog:
             if kind == "designs" and data is not None:
                 problems += design_ratio_problems(str(path), path.read_text(), data,
                                                   self._architecture_data())
-            if problems:
+            if problems or data is None:   # data is None only with problems
                 raise InputError(problems)
-            if kind != "cycles":
+            if isinstance(data, dict):      # a TOML item (a cycle is a table: no name)
                 data.setdefault("name", stem)
         return _BUILD[kind](data)
 
-    def _architecture_data(self) -> dict[str, dict]:
+    def _architecture_data(self) -> dict[str, ItemData]:
         """The validated data of every bundled architecture, by name."""
         if "architectures" not in self.items:
             self.items["architectures"] = {}
             for name, path in self.paths("architectures").items():
-                data, problems = read_item("architectures", path, self.references(), name)
-                if problems:
-                    raise InputError(problems)
-                data.setdefault("name", name)
-                self.items["architectures"][name] = data
+                self.items["architectures"][name] = self._architecture_file(path, name)
         return self.items["architectures"]
+
+    def _architecture_file(self, path: Path, name: str | None = None) -> TomlData:
+        """An architecture file's validated data, ``name`` (or the file's stem) set."""
+        data, problems = read_item("architectures", path, self.references(), name)
+        if problems or not isinstance(data, dict):   # data is a dict when there are none
+            raise InputError(problems)
+        data.setdefault("name", name or path.stem)
+        return data
 
     def architecture(self, name_or_path: str | Path) -> Architecture:
         """A transmission architecture (``architectures/NAME.toml``); a multi-mode one with the
         layout of each gearbox range."""
-        data = self.items.get("architectures", {}).get(name_or_path) \
+        data: TomlData | None = self.items.get("architectures", {}).get(name_or_path) \
             if isinstance(name_or_path, str) else None
         if data is None:
             known = self.paths("architectures")
-            path = resolve(name_or_path, known, "architecture", ".toml")
-            data, problems = read_item("architectures", path, self.references())
-            if problems:
-                raise InputError(problems)
-            data.setdefault("name", path.stem)
+            data = self._architecture_file(resolve(name_or_path, known, "architecture", ".toml"))
         modes = data.get("modes")
+        names: tuple[str, ...]
+        layouts: tuple[Layout, ...]
         if data["family"] == "torque-converter":   # no hydraulic units: no layout
             names, layouts = (), ()
         elif modes:
@@ -335,6 +341,8 @@ def load_catalog(root: str | Path | None = None) -> Catalog:
                 data.setdefault("name", name)
     for notice in contents.notices:
         log.info(notice)
+    if contents.units is None:   # read_catalog reports why
+        raise InputError(contents.problems)
     units = contents.units.set_index("id", drop=False)
     return Catalog(root=contents.root, units=units, planetary_rules=contents.planetary,
                    control_settings=contents.control, items=contents.items,

@@ -22,6 +22,7 @@ import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, TypeAlias
 
 import numpy as np
 import pandas as pd
@@ -51,6 +52,12 @@ SUFFIX = {kind: suffix for kind, (_, suffix, _) in KINDS.items()}
 SINGULAR = {"units": "unit", **{kind: what for kind, (_, _, what) in KINDS.items()}}
 
 References = dict  # kind -> set of known names (None: not known, not checked)
+#: A validated TOML item's data: its keys as its schema reads them (numbers float, tables dicts).
+TomlData: TypeAlias = dict[str, Any]
+#: One validated catalogue item: a TOML file's data, or a cycle's table.
+ItemData: TypeAlias = TomlData | pd.DataFrame
+#: Where an item comes from: its file; a unit's as (file, line).
+Origin: TypeAlias = Path | tuple[Path, int]
 
 
 def unknown_name(kind: str, names) -> str:
@@ -419,7 +426,7 @@ def read_toml(path: Path, spec: TomlSpec, references: References | None = None,
 # --- items and whole catalogues --------------------------------------------------------------
 
 def read_item(kind: str, path: Path, references: References | None = None,
-              expect_name: str | None = None) -> tuple[dict | pd.DataFrame | None, list[Problem]]:
+              expect_name: str | None = None) -> tuple[ItemData | None, list[Problem]]:
     """Read and validate one catalogue item of ``kind`` (``designs``, ``cycles``, ...).
 
     A cycle is a DataFrame; an engine's ``full_load_curve`` is replaced by its validated table.
@@ -680,10 +687,10 @@ class CatalogContents:
     units: pd.DataFrame | None
     planetary: dict
     control: dict = field(default_factory=dict)
-    items: dict[str, dict[str, object]] = field(default_factory=dict)
+    items: dict[str, dict[str, ItemData]] = field(default_factory=dict)
     problems: list[Problem] = field(default_factory=list)
     overlay: Path | None = None
-    origins: dict[str, dict[str, object]] = field(default_factory=dict)
+    origins: dict[str, dict[str, Origin]] = field(default_factory=dict)
     notices: list[str] = field(default_factory=list)
 
     def count(self, kind: str) -> int:

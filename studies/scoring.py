@@ -71,9 +71,10 @@ def evaluate(space: Space, designs: pd.DataFrame, *, backend: str = "auto") -> p
     run = out["norm_violation"].to_numpy() <= 0
     out["simulated"] = run
     sub = out.loc[run]
-    sums, maxima = {}, {}
+    sums: dict[str, np.ndarray] = {}      # weighted sums over the cycles, by column
+    maxima: dict[str, np.ndarray] = {}    # maxima over the cycles, by column
     c_sim = np.zeros(len(sub))
-    reasons = [[] for _ in range(len(sub))]
+    reasons: list[list[str]] = [[] for _ in range(len(sub))]
     work_kj = np.zeros(len(sub))       # the work hydraulics' weighted energy, out of Eq. (26)
     if len(sub):
         # the paper's control: at the designs' constant speed; else hardware and engine-speed

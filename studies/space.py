@@ -18,6 +18,8 @@ from dataclasses import dataclass, field, fields, replace
 import numpy as np
 import pandas as pd
 
+from pstopt.catalog.loader import Catalog
+from pstopt.domain import Engine, Vehicle
 from pstopt.errors import InputError, Problem
 from pstopt.sizing.decode import CONTINUOUS, PAPER_HST, PAPER_PST, RATIO_VARIABLES, decode
 from pstopt.sizing.loads import gear_torques, load_scenarios
@@ -49,9 +51,9 @@ class Space:
     """
 
     spec: StudySpec
-    catalog: object
-    vehicle: object
-    engine: object
+    catalog: Catalog
+    vehicle: Vehicle
+    engine: Engine
     unit_ids: tuple[str, ...]
     unit_data: pd.DataFrame             # the catalogue rows of the study's units
     displacement: np.ndarray            # [m^3/rad] per unit
