@@ -138,3 +138,21 @@ def test_plot_engine_checks_its_output_before_any_work(tmp_path, capsys):
     out = tmp_path / "new" / "e.png"
     assert main(["catalog", "plot-engine", "jd-4045-90kw", "--out", str(out)]) == 0
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_catalog_help_names_every_subcommand(capsys):
+    # the description names each subcommand the parser has, the newest (import-cycle) included
+    import argparse
+
+    from pstopt.cli import build_parser
+
+    top = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    catalog = top.choices["catalog"]
+    sub = next(a for a in catalog._actions if isinstance(a, argparse._SubParsersAction))
+    assert "import-cycle" in sub.choices and len(sub.choices) >= 6
+    for name in sub.choices:
+        assert f"({name})" in catalog.description, name
+    with pytest.raises(SystemExit):
+        main(["catalog", "--help"])
+    shown = " ".join(capsys.readouterr().out.split())
+    assert "turn a measured log into a cycle file (import-cycle)" in shown

@@ -385,9 +385,10 @@ SUBCOMMANDS = [add_check, add_list, add_plot_unit, add_plot_engine, add_fit_loss
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
         "catalog", help="check and list the catalogue: units, engines, vehicles, cycles, designs",
-        description="Check a catalogue folder, list what it holds, draw a unit's efficiency map "
-                    "or an engine's fuel map, fit the paper's Eq. (19) loss model to "
-                    "measurements.")
+        description="Check a catalogue folder (check), list what it holds (list), draw a unit's "
+                    "efficiency map (plot-unit) or an engine's fuel map (plot-engine), fit "
+                    "the paper's Eq. (19) loss model to measurements (fit-loss), turn a "
+                    "measured log into a cycle file (import-cycle).")
 
     def usage(args: argparse.Namespace) -> int:
         parser.print_help()
