@@ -11,14 +11,14 @@ import shutil
 import pytest
 from hypothesis import settings
 
-settings.register_profile("ci", derandomize=True, print_blob=True)
-if os.environ.get("CI") == "true":
-    settings.load_profile("ci")
-
 from pstopt.catalog import DEFAULT_CATALOG_DIR
 
 #: Under CI (``CI=true``) what a test needs is installed by ``.ci/run``: its absence fails.
 IN_CI = os.environ.get("CI", "").lower() == "true"
+
+settings.register_profile("ci", derandomize=True, print_blob=True)
+if IN_CI:
+    settings.load_profile("ci")
 
 
 def skip_or_fail(why: str):

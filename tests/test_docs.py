@@ -3,7 +3,7 @@
 The site is built with ``mkdocs build --strict`` (a warning, a broken internal link, an unknown
 generated block fails it); ruff and mypy read their configuration from pyproject.toml. The
 tools come with the ``docs`` and ``lint`` extras (``make test`` installs them); without them the
-tests skip, except under CI, where they fail.
+tests skip, except under CI (``conftest.skip_or_fail``), where they fail.
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from conftest import skip_or_fail
 
 ROOT = Path(__file__).resolve().parent.parent
 BIN = Path(sys.executable).parent
@@ -28,9 +29,7 @@ def _tool(name: str) -> str:
         return str(path)
     found = shutil.which(name)
     if found is None:
-        if os.environ.get("CI"):
-            pytest.fail(f"{name} is not installed (pip install -e '.[docs,lint]')")
-        pytest.skip(f"{name} is not installed")
+        skip_or_fail(f"{name} is not installed (pip install -e '.[docs,lint]')")
     return found
 
 
