@@ -108,12 +108,7 @@ def run(args) -> int:
             json.dump(f, sys.stdout, indent=2)
             print()
             return 0
-        print(f"decoding {f['study']}: {f['designs']} random designs per architecture, best of "
-              f"{f['repeats']}, designs/s (cold: a fresh space; warm: the next {f['designs']})")
-        for name, c in f["architectures"].items():
-            print(f"  {name:>22}: cold {c['cold_designs_per_s']:9.0f}  warm "
-                  f"{c['warm_designs_per_s']:9.0f}  numpy reference "
-                  f"{c['reference_designs_per_s']:9.0f}")
+        print_decode(f)
         return 0
     if args.study and args.against == "budget":
         from pstopt.studies.bench import measure_budget
@@ -148,6 +143,22 @@ def run(args) -> int:
         json.dump(figures, sys.stdout, indent=2)
         print()
         return 0
+    print_figures(figures)
+    return 0
+
+
+def print_decode(f: dict) -> None:
+    """The decoders' speed per architecture (``--decode``). [designs/s]"""
+    print(f"decoding {f['study']}: {f['designs']} random designs per architecture, best of "
+          f"{f['repeats']}, designs/s (cold: a fresh space; warm: the next {f['designs']})")
+    for name, c in f["architectures"].items():
+        print(f"  {name:>22}: cold {c['cold_designs_per_s']:9.0f}  warm "
+              f"{c['warm_designs_per_s']:9.0f}  numpy reference "
+              f"{c['reference_designs_per_s']:9.0f}")
+
+
+def print_figures(figures: dict) -> None:
+    """The bench's figures (:func:`pstopt.studies.bench.measure`), a line or two each."""
     q, r = figures["quasistatic"], figures["quasistatic_numpy_reference"]
     print(f"quasi-static kernel: {q['designs']} designs x {q['steps']} steps in {q['seconds']:.3f} s "
           f"= {q['design_steps_per_s']:.3g} design-steps/s on {q['threads']} threads (wall); "
@@ -195,4 +206,3 @@ def run(args) -> int:
     mc = figures["machine"]
     print(f"peak memory: {figures['peak_memory_mib']:.0f} MiB; machine: {mc['cpu_model']}, {mc['cpus']} CPUs, "
           f"{mc['threads']} threads, numba {mc['numba']}, {mc['platform']}, {mc['date_utc']}")
-    return 0
