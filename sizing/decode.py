@@ -46,6 +46,7 @@ interval away) decodes with ``norm_violation > 0`` and a ``norm_reason``; it is 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Protocol
 
@@ -166,17 +167,23 @@ class _Placed:
     hi: np.ndarray
     hi_by: np.ndarray
     binds: np.ndarray        # per design, the rules holding the value at a bound ("; "-joined)
+    #: Design k -> why no value of a non-empty interval will do ("" : not known), e.g. the
+    #: failing bound of a look-ahead (:func:`_nearest_failure`); None: no such text.
+    explain: Callable[[int], str] | None = None
 
     def reason(self, k: int) -> str:
         """Why design ``k`` has no value: the bounds that cross, or, when its interval is not
         empty, that no value in it meets what the label's brackets ask (a look-ahead, a tooth
-        set, the step, a fixed value)."""
+        set, the step, a fixed value), and, where :attr:`explain` knows it, the bound that
+        fails with its numbers."""
         lo, hi = self.lo[k], self.hi[k]
         if lo > hi * (1 + 1e-12):
             return (f"{self.label}: needs >= {lo:.4g} ({self.lo_by[k]}) but <= {hi:.4g} "
                     f"({self.hi_by[k]})")
+        why = self.explain(k) if self.explain is not None else ""
         return (f"{self.label}: no value from {lo:.4g} ({self.lo_by[k]}) to {hi:.4g} "
-                f"({self.hi_by[k]}) will do, though that interval is not empty")
+                f"({self.hi_by[k]}) will do, though that interval is not empty"
+                + (f"; {why}" if why else ""))
 
 
 def _place(u, lo, hi, var: VariableBounds):
@@ -219,10 +226,11 @@ def _binds(name: str, var: VariableBounds, value, ok, lo, lo_by, hi, hi_by) -> n
     return text.astype(object)
 
 
-def _placed(name: str, var: VariableBounds, bounds, value, ok, label: str | None = None) -> _Placed:
+def _placed(name: str, var: VariableBounds, bounds, value, ok, label: str | None = None,
+            explain: Callable[[int], str] | None = None) -> _Placed:
     lo, lo_by, hi, hi_by = bounds
     return _Placed(name, label or name, value, ok, lo, lo_by, hi, hi_by,
-                   _binds(name, var, value, ok, lo, lo_by, hi, hi_by))
+                   _binds(name, var, value, ok, lo, lo_by, hi, hi_by), explain)
 
 
 def _position(coords: dict, name: str, n: int) -> np.ndarray:
@@ -949,16 +957,11 @@ def _general_drive(space: DecodingSpace, arch, units: _Units, coords: dict):
     return direct, axle, speed, unit_norms
 
 
-def _general_gears(space: DecodingSpace, ctx: _General, coords: dict, direct, axle: _Placed,
-                   groups: _Groups, n: int):
-    """The two gear ratios of the general decoder, low gear first: each within the bounds of
-    the units linked without ratio (Eqs. 3-4 generalised) and the study's, placed by
-    :func:`_place_lookahead` where some look-ahead i_o candidate (and, for gear 1, some
-    gear 2 on its grid) leaves every split ratio an interval. Returns both gear steps."""
-    use_norms = "norms" in space.spec.constraints
-    look = groups.look
-
-    def intervals_of(g):
+def _gear_intervals(space: DecodingSpace, direct, axle: _Placed, n: int):
+    """The intervals of both gear ratios before the look-ahead: the bounds of the units linked
+    without ratio (Eqs. 3-4 generalised, on i_g = gear ratio x axle ratio) and the study's;
+    gear 1 at least gear 2's low end (low gear first)."""
+    def interval_of(g):
         gi = _Interval.of(space, f"gear_ratio_{g + 1}", n)
         for value, text in direct.gear_lows[g]:
             gi = gi.low(value / axle.value, text)
@@ -966,52 +969,127 @@ def _general_gears(space: DecodingSpace, ctx: _General, coords: dict, direct, ax
             gi = gi.high(value / axle.value, text)
         return gi
 
-    g1i, g2i = intervals_of(0), intervals_of(1)
+    g1i, g2i = interval_of(0), interval_of(1)
     lo2, _, hi2, _ = g2i.bounds()
-    g1i = g1i.low(lo2, "low gear first", norm=False)
+    return g1i.low(lo2, "low gear first", norm=False), g2i
+
+
+def _gear2_grid(lo2, hi2, g1):
+    """Gear 2's look-ahead grid below each gear 1 ``g1`` (shape (r, m)): (r, m, M) values of
+    :data:`LOOKAHEAD_GEAR_POINTS` from gear 2's low end ``lo2`` to min(``hi2``, g1) (low gear
+    first), and where that range is not empty."""
+    t_ = np.linspace(0.0, 1.0, LOOKAHEAD_GEAR_POINTS)
+    top = np.minimum(hi2[:, None], g1)
+    g2 = lo2[:, None, None] + t_ * np.maximum(top - lo2[:, None], 0.0)[..., None]
+    inside = (lo2[:, None] <= top * (1 + 1e-12))[..., None] & np.ones(g2.shape, bool)
+    return g2, inside
+
+
+def _general_gears(space: DecodingSpace, ctx: _General, coords: dict, direct, axle: _Placed,
+                   groups: _Groups, n: int):
+    """The two gear ratios of the general decoder, low gear first: each within the bounds of
+    the units linked without ratio (Eqs. 3-4 generalised) and the study's, placed by
+    :func:`_place_lookahead` where some look-ahead i_o candidate (and, for gear 1, some
+    gear 2 on its grid) leaves every split ratio an interval. Returns both gear steps; where
+    no value will do, their reason names the bound that fails nearest
+    (:func:`_nearest_failure`)."""
+    use_norms = "norms" in space.spec.constraints
+    look = groups.look
+    g1i, g2i = _gear_intervals(space, direct, axle, n)
     b1 = g1i.bounds()
+    lo2, _, hi2, _ = g2i.bounds()
 
     def feasible_g1_rows(g1, rows, t):      # (r, m) -> any g2 in its grid and any i_o candidate
-        ax, lo, hi = axle.value[rows], lo2[rows], hi2[rows]
-        t_ = np.linspace(0.0, 1.0, LOOKAHEAD_GEAR_POINTS)
-        top = np.minimum(hi[:, None], g1)                                 # low gear first
-        g2 = lo[:, None, None] + t_ * np.maximum(top - lo[:, None], 0.0)[..., None]
-        inside = (lo[:, None] <= top * (1 + 1e-12))[..., None] & np.ones(g2.shape, bool)
+        g2, inside = _gear2_grid(lo2[rows], hi2[rows], g1)
         if not use_norms:
             return inside.any(-1)
-        gears = ((g1[..., None] * ax[:, None, None])[..., None],
-                 (g2 * ax[:, None, None])[..., None])
-        ok = ctx.fit_any(rows, (gears[0][..., 0], gears[1][..., 0]),
+        ax = axle.value[rows]
+        ok = ctx.fit_any(rows, (g1[..., None] * ax[:, None, None], g2 * ax[:, None, None]),
                          groups.candidates(t) if look else {}, need=inside)
         return ok.any(-1)
 
-    g1_keys = (lo2, hi2, axle.value, ctx.w_e, *ctx.displacement, *ctx.max_speed)
-    feasible_g1 = lambda g1: _by_topology(groups.rows, feasible_g1_rows, g1,  # noqa: E731
-                                          keys=g1_keys)
+    def feasible_g1(g1):
+        keys = (lo2, hi2, axle.value, ctx.w_e, *ctx.displacement, *ctx.max_speed)
+        return _by_topology(groups.rows, feasible_g1_rows, g1, keys=keys)
 
-    value1, ok1 = _place_lookahead(_position(coords, "gear_ratio_1", n), b1[0], b1[2],
-                                   space.variable("gear_ratio_1"), feasible_g1)
-    gear1 = _placed("gear_ratio_1", space.variable("gear_ratio_1"), b1, value1, ok1,
+    def explain_g1(k):                      # gear 1's grid x gear 2's below it x the i_o
+        g1 = np.linspace(b1[0][k], b1[2][k], LOOKAHEAD_GEAR_POINTS)[None, :]
+        g2, inside = _gear2_grid(lo2[k:k + 1], hi2[k:k + 1], g1)
+        g1 = np.broadcast_to(g1[..., None], g2.shape)
+        return _nearest_failure(ctx, groups, k, axle.value[k], g1[inside], g2[inside])
+
+    var1 = space.variable("gear_ratio_1")
+    value1, ok1 = _place_lookahead(_position(coords, "gear_ratio_1", n), b1[0], b1[2], var1,
+                                   feasible_g1)
+    gear1 = _placed("gear_ratio_1", var1, b1, value1, ok1,
                     label="gear_ratio_1 (with a gear_ratio_2, a buildable i_o and split ratios "
-                          "inside the norms)")
-    g2i = g2i.high(gear1.value, "low gear first", norm=False)
-    b2 = g2i.bounds()
+                          "inside the norms)", explain=explain_g1 if use_norms else None)
+    b2 = g2i.high(gear1.value, "low gear first", norm=False).bounds()
 
     def feasible_g2_rows(g2, rows, t):      # (r, m) -> any i_o candidate
         if not use_norms:
             return np.ones(g2.shape, bool)
         ax = axle.value[rows]
-        gears = ((gear1.value[rows] * ax)[:, None, None], (g2 * ax[:, None])[..., None])
-        return ctx.fit_any(rows, (gears[0][..., 0], gears[1][..., 0]),
+        return ctx.fit_any(rows, ((gear1.value[rows] * ax)[:, None], g2 * ax[:, None]),
                            groups.candidates(t) if look else {})
 
-    feasible_g2 = lambda g2: _by_topology(groups.rows, feasible_g2_rows, g2)  # noqa: E731
+    def explain_g2(k):                      # gear 2's grid x the i_o, at gear 1's value
+        g2 = np.linspace(b2[0][k], b2[2][k], LOOKAHEAD_GEAR_POINTS)
+        return _nearest_failure(ctx, groups, k, axle.value[k], np.full(g2.shape, value1[k]), g2)
 
-    value2, ok2 = _place_lookahead(_position(coords, "gear_ratio_2", n), b2[0], b2[2],
-                                   space.variable("gear_ratio_2"), feasible_g2)
-    gear2 = _placed("gear_ratio_2", space.variable("gear_ratio_2"), b2, value2, ok2,
-                    label="gear_ratio_2 (with a buildable i_o and split ratios inside the norms)")
+    var2 = space.variable("gear_ratio_2")
+    value2, ok2 = _place_lookahead(_position(coords, "gear_ratio_2", n), b2[0], b2[2], var2,
+                                   lambda g2: _by_topology(groups.rows, feasible_g2_rows, g2))
+    gear2 = _placed("gear_ratio_2", var2, b2, value2, ok2,
+                    label="gear_ratio_2 (with a buildable i_o and split ratios inside the norms)",
+                    explain=explain_g2 if use_norms else None)
     return gear1, gear2
+
+
+def _nearest_failure(ctx: _General, groups: _Groups, k: int, axle, gear1, gear2) -> str:
+    """Why design ``k``'s look-ahead found nothing: at the point nearest to fitting among the
+    gear ratios ``gear1``, ``gear2`` (shape (P,), paired, [-]; the overall ratios are them
+    times ``axle``) and every look-ahead i_o candidate of its topology, the split ratio whose
+    bounds cross the most (:func:`pstopt.sizing.general.split_ratio_bounds` and the study's
+    bounds, as :meth:`_General.feasible` judges them), with the numbers; else the mechanical
+    point (Eq. 7 generalised) that a unit on a planetary reaches within its gear. "" where
+    every point fits (nothing to name)."""
+    sp = ctx.space
+    t = next(t for t, rows in groups.rows if k in rows)
+    cand = groups.candidates(t) if groups.look else {}
+    if cand and not len(next(iter(cand.values()))):
+        return "no tooth set of the design's topology within the study's bounds of i_o"
+    size = len(next(iter(cand.values()))) if cand else 1
+    g1, g2 = np.repeat(gear1, size), np.repeat(gear2, size)
+    planetary = {name: np.tile(v, len(gear1)) for name, v in cand.items()}
+    one = ctx.rows(np.full(len(g1), k))
+    gears = (g1 * axle, g2 * axle)
+    worst, texts = np.zeros(len(g1)), [""] * len(g1)
+    for ratio, (lows, highs) in one.split_bounds(planetary, gears).items():
+        var = sp.variable(ratio)
+        lows = [*lows, (var.low, STUDY_BOUND)]
+        highs = [*highs, (var.high, STUDY_BOUND)]
+        lo_all = np.array(np.broadcast_arrays(*[np.broadcast_to(v, g1.shape) for v, _ in lows]))
+        hi_all = np.array(np.broadcast_arrays(*[np.broadcast_to(v, g1.shape) for v, _ in highs]))
+        lo, hi = np.nanmax(lo_all, 0), np.nanmin(hi_all, 0)
+        lo_k, hi_k = np.nanargmax(lo_all, 0), np.nanargmin(hi_all, 0)
+        gap = np.where(lo <= hi * (1 + 1e-12), 0.0, _gap(lo, hi))
+        for j in np.flatnonzero(gap > worst):
+            worst[j] = gap[j]
+            texts[j] = (f"{ratio} needs >= {lo[j]:.4g} ({lows[lo_k[j]][1]}) but <= "
+                        f"{hi[j]:.4g} ({highs[hi_k[j]][1]})")
+    mech = np.zeros(len(g1), bool)
+    if "mechanical_point" in sp.spec.constraints:
+        mech = ~one.no_mechanical_point(planetary, gears)
+    best = int(np.argmin(np.where(worst > 0, worst, np.where(mech, 0.0, np.inf))))
+    if not worst[best] and not mech[best]:
+        return ""
+    at = ", ".join([f"gear_ratio_1 = {g1[best]:.4g}", f"gear_ratio_2 = {g2[best]:.4g}",
+                    *(f"{name} = {v[best]:.4g}" for name, v in planetary.items())])
+    if worst[best]:
+        return f"nearest at {at}: {texts[best]}"
+    return (f"nearest at {at}, every split ratio has an interval but a unit on a planetary "
+            "stops within its gear (Eq. (7) generalised)")
 
 
 def _general_planetaries(space: DecodingSpace, ctx: _General, coords: dict, topologies,

@@ -1,6 +1,7 @@
 """A ruled-out value's reason names the bounds that fail, with their numbers (issue 19)."""
 
 import numpy as np
+import pytest
 
 from pstopt.sizing.decode import STUDY_BOUND, _Placed
 
@@ -64,3 +65,51 @@ def test_a_pst_unit2_that_no_i2_fits_names_the_crossing_bounds():
     assert b.low_min > b.low_max            # the low gear's Eqs. (8)-(9) cross
     assert (f"Unit 2, ratio to the wheel in the low gear (i2 i_low): needs >= {b.low_min:.4g} "
             f"(torque norm Eq. (9)) but <= {b.low_max:.4g} (speed norm Eq. (8))") in reason
+
+
+def test_the_general_decoders_look_ahead_names_the_failing_split_ratio_bound():
+    # pst-oc-carrier-out with two S90-042: every gear_ratio_1 in [8, 60] is refused by the
+    # look-ahead (no i_o candidate leaves every split ratio an interval); the reason names the
+    # nearest point and the split-ratio bounds that cross there, with their numbers
+    import dataclasses
+    import re
+
+    from pstopt.catalog import load_catalog
+    from pstopt.sizing import general
+    from pstopt.sizing.decode import decode
+    from pstopt.studies.space import Space
+    from pstopt.studies.study import load_study
+    from pstopt.units import RPM_TO_RADPS
+
+    arch = "pst-oc-carrier-out"
+    spec = dataclasses.replace(load_study("architectures"), architectures=(arch,),
+                               units=("S90-042", "S90-250"), cycles=(("paper-120s", 1.0),))
+    space = Space.build(spec, load_catalog(spec.catalog))
+    choices = {**space.choices[arch], "unit1": ("S90-042",), "unit2": ("S90-042",)}
+    coords = {p.name: np.zeros(1, int) if p.kind == "choice" else np.full(1, 0.5)
+              for p in space.params(arch)}
+    for backend in ("numba", "numpy"):
+        reason = decode(space, arch, coords, choices=choices, backend=backend)["norm_reason"][0]
+        assert reason.startswith("gear_ratio_1 (with a gear_ratio_2"), reason
+        assert "though that interval is not empty; nearest at gear_ratio_1 = " in reason
+        found = re.search(r"nearest at gear_ratio_1 = (\S+), gear_ratio_2 = (\S+), "
+                          r"planetary_ratio = (\S+): (split_ratio_\d) needs >= (\S+) \((.+)\) "
+                          r"but <= (\S+) \((.+)\)$", reason)
+        assert found, reason
+        g1, g2, io, ratio, low, low_by, high, high_by = found.groups()
+        g1, g2, io, low, high = map(float, (g1, g2, io, low, high))
+        assert 8.0 <= g1 <= 60.0 and g2 <= g1 and low > high     # the bounds named do cross
+        # the same numbers from the norms at that point (rounded as printed)
+        k = list(space.unit_ids).index("S90-042")
+        disp, nmax = (space.displacement[[k]],) * 2, (space.max_speed[[k]],) * 2
+        bounds = general.split_ratio_bounds(
+            space.architecture(arch), space.vehicle, space.torques, {"planetary_ratio": io},
+            (g1 * space.vehicle.axle_ratio, g2 * space.vehicle.axle_ratio),
+            space.variable("engine_speed_rpm").low * RPM_TO_RADPS, disp, nmax)[ratio]
+        var = space.variable(ratio)
+        lows = [(float(np.ravel(v)[0]), rule) for v, rule in bounds[0]] + [(var.low, STUDY_BOUND)]
+        highs = [(float(np.ravel(v)[0]), rule) for v, rule in bounds[1]] + [(var.high, STUDY_BOUND)]
+        top_low, top_high = max(lows), min(highs)
+        assert low_by == top_low[1] and high_by == top_high[1]
+        assert low == pytest.approx(top_low[0], rel=2e-3)
+        assert high == pytest.approx(top_high[0], rel=2e-3)
