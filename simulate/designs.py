@@ -126,10 +126,20 @@ def simulate_designs(designs: list[Design] | pd.DataFrame, catalog, cycle: str |
     if units is None and not converter.all():
         from pstopt.simulate.batch import table_units
         units = table_units(table.loc[~converter], catalog)
-    controlled = model == "quasistatic" and (control is not None
-                                              or (_column(table, "control", None) != None).any())  # noqa: E711
+    own_control = _column(table, "control", None) != None  # noqa: E711
+    controlled = model == "quasistatic" and (control is not None or own_control.any())
     run = dict(catalog=catalog, units=units, model=model, params=params, dt=dt, traces=traces,
                control=control, backend=backend, cycle_name=str(cycle))
+    return _score_groups(table, scenario, cycle_table, vehicle, converter, controlled, run)
+
+
+def _score_groups(table, scenario, cycle_table, vehicle: str | None, converter,
+                  controlled: bool, run: dict):
+    """The rows on the prebuilt ``scenario``, or by (vehicle, engine) group
+    (:func:`design_groups`, ``vehicle`` for every design if given) on ``cycle_table`` with
+    the group's vehicle and engine; each kind of row its own way (:func:`_kinds`): one table
+    in the designs' order, and the traces."""
+    catalog, control = run["catalog"], run["control"]
     groups = ({(None, None): np.arange(len(table))} if scenario is not None
               else design_groups(table, vehicle))
     frames, order, out_traces = [], [], {}
