@@ -25,7 +25,7 @@ the service brakes take the rest (``brake_energy_kj``).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, partial
 
 import numpy as np
 import pandas as pd
@@ -171,6 +171,25 @@ def spin_inertias(batch: DesignBatch, driveline: Driveline) -> dict:
     return dict(inertia_shaft=oo * total, inertia_engine=eo * total)
 
 
+def _solve_settled(solve, iterate: bool):
+    """``solve(dp, beta1, beta2)`` from a zero guess; with ``iterate`` (an Eq. (19) polynomial
+    loss model: its local form holds near the guess) again from the last pressure [Pa] and
+    displacement fractions until the pressure moves by at most :data:`POLY_DP_TOLERANCE_PA`
+    (at most :data:`POLY_MAX_ITERATIONS` solves). Returns the last solution and, per point,
+    whether it settled (True without ``iterate``)."""
+    guess = (0.0, 0.0, 0.0)
+    settled = True
+    for _ in range(POLY_MAX_ITERATIONS if iterate else 1):
+        out = solve(*guess)
+        if not iterate:  # Wilson: the local form is exact, one solve is the answer
+            break
+        settled = np.abs(out[0] - guess[0]) <= POLY_DP_TOLERANCE_PA
+        guess = (out[0], np.abs(out[1]), np.abs(out[2]))
+        if settled.all():
+            break
+    return out, settled
+
+
 def evaluate_points(arrays: dict, scenario: Scenario, rows: slice) -> dict:
     """Operating points of designs ``rows`` at every step, as ``(n, T)`` arrays (numpy path).
 
@@ -202,21 +221,12 @@ def evaluate_points(arrays: dict, scenario: Scenario, rows: slice) -> dict:
     # The work hydraulics (the cycle's work_power_kw) load the engine on top of the drive; in
     # braking the engine absorbs up to its drag plus that load.
     extra_torque = load.work_power_w[None, :] / col(a["w_e"]) + spin_engine
-    iterate = poly[0] is not None or poly[1] is not None
-    guess = (0.0, 0.0, 0.0)
-    settled = True
-    for _ in range(POLY_MAX_ITERATIONS if iterate else 1):
-        out = solve_point_numpy(
-            demand, load.wheel_speed_radps[None, :], ratio, col(a["w_e"]),
-            k[..., 0], k[..., 1], k[..., 2], k[..., 3], col(a["d1"]), col(a["d2"]), loss1, loss2,
-            link[..., 0], link[..., 1], planet[..., 0], planet[..., 1], eta.gearbox, eta.axle,
-            col(a["friction"]) + extra_torque, spin_shaft, *guess)
-        if not iterate:  # Wilson: the local form is exact, one solve is the answer
-            break
-        settled = np.abs(out[0] - guess[0]) <= POLY_DP_TOLERANCE_PA
-        guess = (out[0], np.abs(out[1]), np.abs(out[2]))
-        if settled.all():
-            break
+    out, settled = _solve_settled(partial(
+        solve_point_numpy,
+        demand, load.wheel_speed_radps[None, :], ratio, col(a["w_e"]),
+        k[..., 0], k[..., 1], k[..., 2], k[..., 3], col(a["d1"]), col(a["d2"]), loss1, loss2,
+        link[..., 0], link[..., 1], planet[..., 0], planet[..., 1], eta.gearbox, eta.axle,
+        col(a["friction"]) + extra_torque, spin_shaft), poly[0] is not None or poly[1] is not None)
     (p, beta1, beta2, w1, w2, t1, t2, engine_torque, delivered, *losses, valid, ring_reversed) = out
     engine_torque = engine_torque + extra_torque
     valid = valid & settled
