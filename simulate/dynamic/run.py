@@ -114,13 +114,7 @@ def run_dynamic(batch: DesignBatch, scenario: DynamicScenario, params: DynamicPa
     _no_inertias(inertias)
     if backend not in _LOOPS:
         raise ValueError(f"unknown backend {backend!r}; use 'numba' or 'numpy'")
-    if params is None:
-        from pstopt.catalog import load_catalog
-        params = load_catalog().dynamic("default")
-    dt = params.time_step_s if dt is None else dt
-    if (problem := time_step_problem(dt, scenario.time_s, params)) is not None:
-        raise InputError(problem)
-    dt = float(dt)
+    params, dt = _parameters_and_step(params, dt, scenario)
     inp = step_inputs(scenario, dt, params.speed_lead_s, params.shift_time_s)
     schedule = schedule_per_interval(batch, scenario, engine_speed_schedule)
     # the service brakes take over from an engine driven above the highest speed its schedule
@@ -131,28 +125,51 @@ def run_dynamic(batch: DesignBatch, scenario: DynamicScenario, params: DynamicPa
                                  f"the cycle uses gears 1 to {inp.gear.max() + 1}; the designs have "
                                  f"{GR.shape[1]}", int(inp.gear.max() + 1)))
     shared = shared_parameters(params, scenario, dt)
-    xp, fp = curve_radps(scenario.engine)
-    n = len(batch)
     wset = schedule_steps(schedule, inp, scenario.time_s, schedule_mapping)
+    trace = [int(i) for i in trace]
+    state0, state, acc, TR, peak = _integrate(_LOOPS[backend], design, GR, KIN, shared,
+                                              scenario, inp, wset, trace)
+    stored, rotating = _stored_energy_changes(design, GR, KIN, shared, inp, state0, state, acc, dt)
+    results = results_frame(batch, scenario, params, acc, peak, stored, dt, rotating=rotating)
+    traces = {batch.names[i]: trace_frame(scenario, inp, TR[row], acc[i, A.TIME])
+              for row, i in enumerate(trace)}
+    return DynamicRun(results, traces)
+
+
+def _parameters_and_step(params: DynamicParams | None, dt: float | None,
+                         scenario: DynamicScenario) -> tuple[DynamicParams, float]:
+    """The parameter set (default: the embedded catalogue's ``default``) and the time step
+    (default: its ``time_step_s``), checked against the cycle's sample intervals. [s]"""
+    if params is None:
+        from pstopt.catalog import load_catalog
+        params = load_catalog().dynamic("default")
+    dt = params.time_step_s if dt is None else dt
+    if (problem := time_step_problem(dt, scenario.time_s, params)) is not None:
+        raise InputError(problem)
+    return params, float(dt)
+
+
+def _integrate(loop, design, GR, KIN, shared, scenario: DynamicScenario, inp, wset,
+               trace: list[int]):
+    """Run ``loop`` (a backend of :data:`_LOOPS`) from the initial state at the first set
+    speed. Returns the initial and final states, the accumulators, the traces of the designs
+    ``trace`` (trace, interval, column) and each design's peak."""
+    n = len(design)
+    xp, fp = curve_radps(scenario.engine)
     w_start = wset.speed_radps[:, wset.lo[0]] + wset.frac[0] * (
         wset.speed_radps[:, wset.hi[0]] - wset.speed_radps[:, wset.lo[0]])
     state, acc = initial_state(design, KIN[:, inp.gear[0]], shared, xp, fp, w_start)
     state0 = state.copy()
-    trace = [int(i) for i in trace]
     trace_row = np.full(n, -1, np.int64)
     for row, i in enumerate(trace):
         trace_row[i] = row
     TR = np.zeros((len(trace), len(inp.interval_len), len(O)))
     peak = np.zeros(n)
     fuel = table_arrays(engine_fuel_table(scenario.engine))
-    _LOOPS[backend](state, acc, design, GR, KIN, shared, xp, fp, fuel, inp.U, inp.gear, inp.event, inp.flip,
-                    inp.step_interval, inp.interval_len, inp.t0, trace_row, TR, peak,
-                    wset.speed_radps, wset.lo, wset.hi, wset.frac)
-    stored, rotating = _stored_energy_changes(design, GR, KIN, shared, inp, state0, state, acc, dt)
-    results = results_frame(batch, scenario, params, acc, peak, stored, dt, rotating=rotating)
-    traces = {batch.names[i]: trace_frame(scenario, inp, TR[row], acc[i, A.TIME])
-              for row, i in enumerate(trace)}
-    return DynamicRun(results, traces)
+    loop(state, acc, design, GR, KIN, shared, xp, fp, fuel, inp.U, inp.gear, inp.event, inp.flip,
+         inp.step_interval, inp.interval_len, inp.t0, trace_row, TR, peak,
+         wset.speed_radps, wset.lo, wset.hi, wset.frac)
+    return state0, state, acc, TR, peak
 
 
 def simulate_dynamic(batch: DesignBatch, scenario: DynamicScenario, params: DynamicParams | None = None,
