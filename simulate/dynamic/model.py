@@ -445,6 +445,13 @@ def _make_drivetrain(where, jit, kinematics, mass_matrix):
         TL = p[P.JIN] * aE + g1 * sh1 + g2 * sh2    # engine output torque
         return T1, T2s, T2, sh1, sh2, Tg, TW, TL
 
+    return drivetrain, internal_torques, _make_directions(where, jit)
+
+
+def _make_directions(where, jit):
+    """The power directions a step leaves for the next one's efficiency placement (``where``
+    and ``jit`` as :func:`make_model`'s)."""
+
     @jit
     def power_directions(p, T1, T2s, sh1, sh2, Tg, w1m, w2m, wSm, wEm):
         """The power directions for the next step's efficiency placement (Eqs. 20-23): whether
@@ -458,7 +465,7 @@ def _make_drivetrain(where, jit, kinematics, mass_matrix):
         eGn = where(Tg * wSm >= 0.0, etaG * etaA, 1.0 / (etaG * etaA))
         return abs1n, abs2n, sup1n, sup2n, eGn
 
-    return drivetrain, internal_torques, power_directions
+    return power_directions
 
 
 def _make_powers(where, jit):
