@@ -487,8 +487,6 @@ def check_table(path: Path, spec: StudySpec, rows: int | None = None,
     more or fewer fields than the header, missing columns, text or booleans that do not
     parse, a simulated row without a number in an objective or constraint column, repeated
     trials, and the number of rows against ``rows`` (what ``run.json`` says was written)."""
-    import csv
-
     from pstopt.errors import Problem
 
     name = str(path)
@@ -505,6 +503,26 @@ def check_table(path: Path, spec: StudySpec, rows: int | None = None,
         text = data.decode("utf-8")
     except UnicodeDecodeError as e:
         return [Problem(name, data[: e.start].count(b"\n") + 1, None, "not UTF-8 text")]
+    header, lines = _csv_rows(name, text, rows, problems)
+    if problems:
+        return problems
+    frame = pd.read_csv(io.StringIO(text), keep_default_na=True, dtype=str)
+    return _csv_values(name, frame, header, lines, spec, mode)
+
+
+#: Rows of a results CSV with the wrong number of fields named at most, with the problems
+#: found before them.
+MAX_FIELD_PROBLEMS = 20
+
+
+def _csv_rows(name: str, text: str, rows: int | None, problems: list) -> tuple[list, list]:
+    """The header and the line of each row of a results CSV's ``text``; its missing columns,
+    rows with more or fewer fields than the header and a row count other than ``rows``
+    appended to ``problems``."""
+    import csv
+
+    from pstopt.errors import Problem
+
     reader = csv.reader(io.StringIO(text))
     header = next(reader)
     missing = [c for c in required_columns() if c not in header]
@@ -513,15 +531,23 @@ def check_table(path: Path, spec: StudySpec, rows: int | None = None,
     lines = []                                     # the line of each row
     for record in reader:
         lines.append(reader.line_num)
-        if len(record) != len(header) and len(problems) < 20:
+        if len(record) != len(header) and len(problems) < MAX_FIELD_PROBLEMS:
             problems.append(Problem(name, reader.line_num, None,
                                     f"{len(record)} fields, the header has {len(header)}"))
     if rows is not None and len(lines) != rows:
         problems.append(Problem(name, None, None, f"{len(lines)} rows, run.json says {rows} "
                                 "were written: the file was cut short or edited"))
-    if problems:
-        return problems
-    frame = pd.read_csv(io.StringIO(text), keep_default_na=True, dtype=str)
+    return header, lines
+
+
+def _csv_values(name: str, frame: pd.DataFrame, header: list, lines: list, spec: StudySpec,
+                mode: str | None) -> list:
+    """The value problems of a results CSV read as text (``frame``; ``lines``: each row's
+    line): text or booleans that do not parse, then a simulated row without a number in an
+    objective or constraint column and repeated trials."""
+    from pstopt.errors import Problem
+
+    problems = []
     for col in header:
         if col in TEXT_COLUMNS:
             continue
@@ -672,6 +698,50 @@ def _check_format(run_json: Path, meta: dict, folder: Path) -> str:
     return "current"
 
 
+def _trials_instead(folder: Path, meta: dict, spec: StudySpec, files: tuple, problems: list,
+                    notes: list) -> pd.DataFrame:
+    """The trials of a folder whose table (``files``: the one read, ``trials.csv``,
+    ``trials.parquet``) has ``problems``: rebuilt from the study's store when it is readable
+    here, else read from a whole ``trials.csv`` beside a damaged ``trials.parquet``, each
+    with a line in ``notes``; else an :class:`InputError` naming the problems."""
+    from pstopt.errors import InputError, Problem
+
+    source, csv, parquet = files
+    rows = meta.get("rows")
+    first = f"{problems[0]}" + (f" (and {len(problems) - 1} more)" if len(problems) > 1
+                                else "")
+    store = _store_of(folder, meta)
+    fallback = ([], None) if store is not None or source == csv or not csv.exists() \
+        else _read_trials(csv, spec, rows, meta.get("mode"))
+    if store is not None:
+        from pstopt.studies.search import trials_frame
+
+        repaired: list[str] = []
+        trials = frame_as_stored(trials_frame(spec, store, repairs=repaired))
+        notes += [f"repaired: {line}" for line in repaired]
+        notes.append(f"{first}; the table was rebuilt from {store} ({len(trials)} rows); "
+                     "run `pstopt study run` into this folder again to rewrite it")
+    elif fallback[1] is not None:
+        trials = fallback[1]
+        notes.append(f"{first}; read {csv} instead ({len(trials)} rows, written by the "
+                     "same run); run the study or grid again into this folder to rewrite "
+                     f"{parquet.name}")
+    elif not source.exists():
+        raise InputError(Problem(str(folder), None, None,
+                                 f"not a results folder: no {TRIALS_PARQUET} or "
+                                 f"{TRIALS_CSV} (run `pstopt study run` or `pstopt study "
+                                 "grid` first)"))
+    else:
+        hint = ("damaged and no study store here to rebuild it from: run the study or "
+                "grid again into this folder")
+        if len(problems) == 1:        # one line: what is wrong and what to do
+            p = problems[0]
+            raise InputError(Problem(p.file, p.line, p.column, f"{p.message}; {hint}",
+                                     p.found))
+        raise InputError(problems + [Problem(str(source), None, None, hint)])
+    return trials
+
+
 def read_results(folder: Path):
     """``(spec, trials, pareto, meta)`` of a results folder; the spec from its study copy.
 
@@ -718,37 +788,7 @@ def read_results(folder: Path):
                             f"results format {meta['format']} is newer than this pstopt reads "
                             f"({RESULTS_FORMAT}): upgrade pstopt", meta["format"])]
     if problems:
-        first = f"{problems[0]}" + (f" (and {len(problems) - 1} more)" if len(problems) > 1
-                                    else "")
-        store = _store_of(folder, meta)
-        fallback = ([], None) if store is not None or source == csv or not csv.exists() \
-            else _read_trials(csv, spec, rows, meta.get("mode"))
-        if store is not None:
-            from pstopt.studies.search import trials_frame
-
-            repaired: list[str] = []
-            trials = frame_as_stored(trials_frame(spec, store, repairs=repaired))
-            notes += [f"repaired: {line}" for line in repaired]
-            notes.append(f"{first}; the table was rebuilt from {store} ({len(trials)} rows); "
-                         "run `pstopt study run` into this folder again to rewrite it")
-        elif fallback[1] is not None:
-            trials = fallback[1]
-            notes.append(f"{first}; read {csv} instead ({len(trials)} rows, written by the "
-                         "same run); run the study or grid again into this folder to rewrite "
-                         f"{parquet.name}")
-        elif not source.exists():
-            raise InputError(Problem(str(folder), None, None,
-                                     f"not a results folder: no {TRIALS_PARQUET} or "
-                                     f"{TRIALS_CSV} (run `pstopt study run` or `pstopt study "
-                                     "grid` first)"))
-        else:
-            hint = ("damaged and no study store here to rebuild it from: run the study or "
-                    "grid again into this folder")
-            if len(problems) == 1:        # one line: what is wrong and what to do
-                p = problems[0]
-                raise InputError(Problem(p.file, p.line, p.column, f"{p.message}; {hint}",
-                                         p.found))
-            raise InputError(problems + [Problem(str(source), None, None, hint)])
+        trials = _trials_instead(folder, meta, spec, (source, csv, parquet), problems, notes)
     pareto = pareto_front(trials, spec.objective_columns)
     pareto_csv = files.get(PARETO_CSV, folder / PARETO_CSV)
     if pareto_csv.exists() and not problems:
