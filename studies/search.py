@@ -758,16 +758,8 @@ def run_search(spec: StudySpec, storage_url: str, *, trials: int | None = None,
     scheduler = scheduler or spec.search.scheduler
     st.check_workers(storage_url, workers)
     space = build_space(spec)
-    repairs: list[str] = []
-    storage = st.open_storage(storage_url, repairs=repairs)
-    notices: list[str] = []
-    inputs = input_digests(spec, space.catalog)
-    studies = st.create_studies(spec, storage, inputs=inputs, notices=notices,
-                                rescore=rescore_changed)
-    rescored = 0
-    if rescore_changed:
-        done = rescore(spec, storage, studies, inputs)
-        studies, rescored = done["studies"], done["rescored"]
+    studies, repairs, notices, rescored = _open_studies(spec, storage_url, space,
+                                                        rescore_changed)
     t0 = time.perf_counter()
     start = sum(finished_counts(studies).values())
     start_designs = snapshot(studies, total, start, 0.0).designs
@@ -781,6 +773,47 @@ def run_search(spec: StudySpec, storage_url: str, *, trials: int | None = None,
     # one host): host and process join the seeds so that they never draw the same numbers.
     salt = "" if st.is_journal(storage_url) or st.is_sqlite(storage_url) else st.worker_mark()
     errors: list[BaseException] = []
+    n_tasks = _run_rounds(spec, storage_url, studies, targets, workers, salt, backend, scheduler,
+                          errors, progress, poll_s, (total, start, t0))
+    seconds = time.perf_counter() - t0
+    final = snapshot(studies, total, start, seconds)
+    if progress is not None:
+        progress(final)
+    if errors:
+        raise errors[0]
+    return {"trials": final.done, "finished_now": final.done - start, "stale_finished": stale,
+            "seconds": seconds, "workers": n_tasks, "backend": backend,
+            "evaluations_per_s": final.evaluations_per_s, "repaired": repairs,
+            "notices": notices, "rescored": rescored,
+            "designs": final.designs, "designs_now": final.designs - start_designs,
+            "designs_per_s": (final.designs - start_designs) / seconds if seconds > 0 else 0.0}
+
+
+def _open_studies(spec: StudySpec, storage_url: str, space, rescore_changed: bool):
+    """The study's storage opened (repaired where a journal needs it) and its optuna studies,
+    refused if scored on inputs that have changed unless ``rescore_changed`` (then re-scored
+    first): ``(studies, repairs, notices, rescored)``."""
+    repairs: list[str] = []
+    storage = st.open_storage(storage_url, repairs=repairs)
+    notices: list[str] = []
+    inputs = input_digests(spec, space.catalog)
+    studies = st.create_studies(spec, storage, inputs=inputs, notices=notices,
+                                rescore=rescore_changed)
+    rescored = 0
+    if rescore_changed:
+        done = rescore(spec, storage, studies, inputs)
+        studies, rescored = done["studies"], done["rescored"]
+    return studies, repairs, notices, rescored
+
+
+def _run_rounds(spec: StudySpec, storage_url: str, studies, targets: dict, workers: int,
+                salt: str, backend, scheduler, errors: list, progress, poll_s: float,
+                clock: tuple) -> int:
+    """The workers run on what is missing of ``targets`` (:func:`_plan`); on a shared storage
+    (a ``salt``) again while other hosts' trials leave some missing and this host makes
+    progress. ``clock``: the total asked, the trials finished at the start and the start
+    time (:func:`snapshot`'s progress). Returns the most workers run at once."""
+    total, start, t0 = clock
     n_tasks = 0
     # On a shared storage a round can end short: another host dropped trials as surplus that a
     # host killed mid-batch made it count. Nothing runs then, so this host asks what is missing.
@@ -798,18 +831,7 @@ def run_search(spec: StudySpec, storage_url: str, *, trials: int | None = None,
         _wait_for_peers(studies, total, start, t0, poll_s, progress)
         if sum(finished_counts(studies).values()) <= before:
             break                                      # no progress: trials of a dead host
-    seconds = time.perf_counter() - t0
-    final = snapshot(studies, total, start, seconds)
-    if progress is not None:
-        progress(final)
-    if errors:
-        raise errors[0]
-    return {"trials": final.done, "finished_now": final.done - start, "stale_finished": stale,
-            "seconds": seconds, "workers": n_tasks, "backend": backend,
-            "evaluations_per_s": final.evaluations_per_s, "repaired": repairs,
-            "notices": notices, "rescored": rescored,
-            "designs": final.designs, "designs_now": final.designs - start_designs,
-            "designs_per_s": (final.designs - start_designs) / seconds if seconds > 0 else 0.0}
+    return n_tasks
 
 
 def _plan(spec: StudySpec, storage_url: str, targets: dict, done: dict, workers: int,
