@@ -169,13 +169,33 @@ def _repair_damaged_lines(path: Path) -> str | None:
 
 
 def _rewrite_damaged(path: Path) -> str | None:
-    from pstopt.errors import InputError, Problem
-
     items = _parse_journal(path.read_bytes())
     damaged = [number for number, _, op in items if op is None]
     if not damaged:
         return None
-    # Replay ids as optuna does: studies and trials are numbered by their creation records.
+    trial_study, keys, finishing, state, suspects = _replay(path, items, damaged[0])
+    reopen = _lost_a_record(suspects, keys, trial_study, state)
+    drop = {finishing[t] for t in reopen}
+    out = [json.dumps(op, separators=(",", ":")).encode() if raw is None else raw
+           for index, (_, raw, op) in enumerate(items) if op is not None and index not in drop]
+    for tid in reopen:       # marked as repaired: stale for the next run, whatever its worker
+        out.append(json.dumps({"op_code": 8, "worker_id": "pstopt-repair", "trial_id": tid,
+                               "user_attr": {"worker": REPAIRED_MARK}},
+                              separators=(",", ":")).encode())
+    backup = _replace_journal(path, out)
+    lines = ", ".join(map(str, damaged[:5])) + (" ..." if len(damaged) > 5 else "")
+    again = (f"; {len(reopen)} finished trial(s) they belonged to lost a record and will be "
+             "evaluated again" if reopen else "; no finished trial lost")
+    return (f"{path}: dropped {len(damaged)} damaged line(s) (line {lines}){again}; "
+            f"the original is kept as {backup.name}")
+
+
+def _replay(path: Path, items: list, first_bad: int):
+    """Replay a journal's records (``items``: line, raw bytes, record or None where damaged)
+    as optuna numbers them (studies and trials by their creation records): per trial its
+    study, the keys its records set, the index of its finishing record and its state, and the
+    trials running at a damaged line (the suspects). A record that refers to a study or trial
+    not created before it (its creation lost) is an :class:`InputError` saying what to do."""
     names: dict[str, int] = {}
     n_trials = 0
     trial_study: dict[int, int] = {}
@@ -184,7 +204,6 @@ def _rewrite_damaged(path: Path) -> str | None:
     keys: dict[int, set] = {}
     finishing: dict[int, int] = {}          # trial id -> index of its finishing record
     state: dict[int, int] = {}
-    first_bad = damaged[0]
     first_index = next(i for i, (_, _, op) in enumerate(items) if op is None)
     for index, (number, _, op) in enumerate(items):
         if op is None:
@@ -222,6 +241,8 @@ def _rewrite_damaged(path: Path) -> str | None:
                     state[tid] = op["state"]
                     finishing[tid] = index
         if bad_ref:
+            from pstopt.errors import InputError, Problem
+
             kept = sum(1 for t, v in state.items() if v in (1, 2)
                        and finishing.get(t, first_index) < first_index)
             raise InputError(Problem(
@@ -233,8 +254,13 @@ def _rewrite_damaged(path: Path) -> str | None:
                    f"1-{first_bad - 1} only (head -n {first_bad - 1} {path} > {path}.cut && mv "
                    f"{path}.cut {path}; keep a copy first), or start again with a new --out "
                    "folder" if first_bad > 1 else "Start again with a new --out folder")))
-    # A suspect trial that finished but lacks a key every other finished trial of its study
-    # (same state) has lost a record: set it back to running (drop its finishing record).
+    return trial_study, keys, finishing, state, suspects
+
+
+def _lost_a_record(suspects: set, keys: dict, trial_study: dict, state: dict) -> list[int]:
+    """The suspect trials that finished but lack a key every other finished trial of their
+    study (same state) has: they lost a record, to be set back to running (their finishing
+    record dropped)."""
     reopen = []
     for tid in sorted(suspects):
         if state.get(tid) not in (1, 2):
@@ -243,13 +269,12 @@ def _rewrite_damaged(path: Path) -> str | None:
                  and state.get(t) == state[tid]]
         if peers and not set.intersection(*peers) <= keys[tid]:
             reopen.append(tid)
-    drop = {finishing[t] for t in reopen}
-    out = [json.dumps(op, separators=(",", ":")).encode() if raw is None else raw
-           for index, (_, raw, op) in enumerate(items) if op is not None and index not in drop]
-    for tid in reopen:       # marked as repaired: stale for the next run, whatever its worker
-        out.append(json.dumps({"op_code": 8, "worker_id": "pstopt-repair", "trial_id": tid,
-                               "user_attr": {"worker": REPAIRED_MARK}},
-                              separators=(",", ":")).encode())
+    return reopen
+
+
+def _replace_journal(path: Path, records: list[bytes]) -> Path:
+    """Write ``records`` (one a line) in place of the journal ``path``, atomically, its
+    original copied beside it first (``.damaged-<time>``); returns the copy's path."""
     stamp = time.strftime("%Y%m%dT%H%M%S")
     backup, k = Path(f"{path}.damaged-{stamp}"), 1
     while backup.exists():
@@ -257,15 +282,11 @@ def _rewrite_damaged(path: Path) -> str | None:
     shutil.copy2(path, backup)
     tmp = Path(f"{path}.repairing")
     with open(tmp, "wb") as fh:
-        fh.write(b"\n".join(out) + b"\n")
+        fh.write(b"\n".join(records) + b"\n")
         fh.flush()
         os.fsync(fh.fileno())
     os.replace(tmp, path)
-    lines = ", ".join(map(str, damaged[:5])) + (" ..." if len(damaged) > 5 else "")
-    again = (f"; {len(reopen)} finished trial(s) they belonged to lost a record and will be "
-             "evaluated again" if reopen else "; no finished trial lost")
-    return (f"{path}: dropped {len(damaged)} damaged line(s) (line {lines}){again}; "
-            f"the original is kept as {backup.name}")
+    return backup
 
 
 def open_storage(url: str, *, repairs: list | None = None, full_repair: bool = True):
