@@ -373,36 +373,67 @@ def check_norms(space, d: pd.DataFrame):
     """Every sizing norm of Section 3 (and the study's bounds) holds for decoded designs ``d``."""
     spec = space.spec
     v = CAT.vehicle(spec.vehicle)
-    eff = v.efficiency
     rules = {**CAT.planetary_rules, **spec.planetary_rules}
     io_tol = float(rules.get("ratio_tolerance", DEFAULT_RATIO_TOLERANCE))
-    units = CAT.units
-    d1 = cc_per_rev_to_m3_per_rad(d["unit1"].map(units["displacement_cc"]).to_numpy(float))
-    d2 = cc_per_rev_to_m3_per_rad(d["unit2"].map(units["displacement_cc"]).to_numpy(float))
-    n1 = d["unit1"].map(units["max_speed_rpm"]).to_numpy(float) * RPM_TO_RADPS
-    n2 = d["unit2"].map(units["max_speed_rpm"]).to_numpy(float) * RPM_TO_RADPS
-    axle = d["axle_ratio"].to_numpy(float)
-    low = norms.overall_ratio(d["gear_ratio_1"].to_numpy(float), axle)
-    high = norms.overall_ratio(d["gear_ratio_2"].to_numpy(float), axle)
-    n_e = d["engine_speed_rpm"].to_numpy(float) * RPM_TO_RADPS
-    m = gear_torques(load_scenarios(v))
-    r, dp = v.rolling_radius_m, v.max_dp_pa
-    up, down = 1 + 1e-9, 1 - 1e-9
     for name, var in spec.variables.items():
         if name in d and d[name].notna().all():
             tol = io_tol if name == "planetary_ratio" and var.fixed else 1e-9
             assert np.all(d[name] >= var.low * (1 - tol)) and np.all(d[name] <= var.high * (1 + tol)), name
-    assert np.all(d["gear_ratio_2"] <= d["gear_ratio_1"] * up)          # low gear first
+    assert np.all(d["gear_ratio_2"] <= d["gear_ratio_1"] * (1 + 1e-9))   # low gear first
+    x = _norm_inputs(v, d)
     if (d["architecture"] == "hst").all():
-        eta = eff.unit2_torque * eff.gearbox * eff.axle
-        for ratio_, torque, speed in ((low, m.low, v.shift_speed_mps), (high, m.high, v.max_speed_mps)):
-            assert np.all(ratio_ * up >= norms.torque_norm_min_ratio(torque, d2, max_dp=dp, efficiency=eta))  # Eq. (4)
-            assert np.all(ratio_ <= up * norms.speed_norm_max_ratio(speed, n2, rolling_radius=r))  # Eq. (3)
-        assert np.all(d1 * up >= norms.unit1_min_displacement(
-            v.rated_power_w, v.rated_speed_radps, max_dp=dp, torque_efficiency=eff.unit1_torque))  # Eq. (5)
-        assert np.all(n_e <= n1 * up)                                    # Unit 1 on the engine shaft
+        _check_hst_norms(v, x)
         return
-    i_o, i1, i2 = (d[c].to_numpy(float) for c in ("planetary_ratio", "split_ratio_1", "split_ratio_2"))
+    _check_pst_norms(v, x, "mechanical_point" in spec.constraints, io_tol)
+    # i_o is that of a buildable tooth set of the design's topology
+    sets = tooth_sets(rules)
+    allowed = set(zip(sets.sun, sets.planet, sets.ring))
+    teeth = d[["sun_teeth", "planet_teeth", "ring_teeth"]].to_numpy(int)
+    assert all(tuple(t) in allowed for t in teeth)
+    sun_on_s = d["topology"].to_numpy() == "sun-on-s"
+    assert_allclose(x.i_o, np.where(sun_on_s, teeth[:, 2] / teeth[:, 0], teeth[:, 0] / teeth[:, 2]),
+                    rtol=1e-12)
+
+
+def _norm_inputs(v, d: pd.DataFrame):
+    """What the norms take of designs ``d``: displacements [m^3/rad], max speeds and engine
+    speed [rad/s], overall ratios of the low and high gear, Table 2 torques, i_o, i1, i2."""
+    from types import SimpleNamespace
+
+    units = CAT.units
+    axle = d["axle_ratio"].to_numpy(float)
+    ratio = {c: d[c].to_numpy(float) if c in d else None
+             for c in ("planetary_ratio", "split_ratio_1", "split_ratio_2")}
+    return SimpleNamespace(
+        d1=cc_per_rev_to_m3_per_rad(d["unit1"].map(units["displacement_cc"]).to_numpy(float)),
+        d2=cc_per_rev_to_m3_per_rad(d["unit2"].map(units["displacement_cc"]).to_numpy(float)),
+        n1=d["unit1"].map(units["max_speed_rpm"]).to_numpy(float) * RPM_TO_RADPS,
+        n2=d["unit2"].map(units["max_speed_rpm"]).to_numpy(float) * RPM_TO_RADPS,
+        low=norms.overall_ratio(d["gear_ratio_1"].to_numpy(float), axle),
+        high=norms.overall_ratio(d["gear_ratio_2"].to_numpy(float), axle),
+        n_e=d["engine_speed_rpm"].to_numpy(float) * RPM_TO_RADPS,
+        m=gear_torques(load_scenarios(v)),
+        i_o=ratio["planetary_ratio"], i1=ratio["split_ratio_1"], i2=ratio["split_ratio_2"])
+
+
+def _check_hst_norms(v, x):
+    """The HST's Eqs. (3)-(5) and Unit 1 on the engine shaft."""
+    eff, r, dp, up = v.efficiency, v.rolling_radius_m, v.max_dp_pa, 1 + 1e-9
+    eta = eff.unit2_torque * eff.gearbox * eff.axle
+    for ratio_, torque, speed in ((x.low, x.m.low, v.shift_speed_mps), (x.high, x.m.high, v.max_speed_mps)):
+        assert np.all(ratio_ * up >= norms.torque_norm_min_ratio(torque, x.d2, max_dp=dp, efficiency=eta))  # Eq. (4)
+        assert np.all(ratio_ <= up * norms.speed_norm_max_ratio(speed, x.n2, rolling_radius=r))  # Eq. (3)
+    assert np.all(x.d1 * up >= norms.unit1_min_displacement(
+        v.rated_power_w, v.rated_speed_radps, max_dp=dp, torque_efficiency=eff.unit1_torque))  # Eq. (5)
+    assert np.all(x.n_e <= x.n1 * up)                                # Unit 1 on the engine shaft
+
+
+def _check_pst_norms(v, x, mechanical_point: bool, io_tol: float):
+    """The paper PST's Eqs. (8)-(11) and, with the constraint, Eq. (7)."""
+    eff, r, dp = v.efficiency, v.rolling_radius_m, v.max_dp_pa
+    up, down = 1 + 1e-9, 1 - 1e-9
+    i_o, i1, i2, low, high, n_e, m = x.i_o, x.i1, x.i2, x.low, x.high, x.n_e, x.m
+    d1, d2, n1, n2 = x.d1, x.d2, x.n1, x.n2
     eta2 = eff.unit2_torque * eff.split_gear_2 * eff.gearbox * eff.axle
     assert np.all(i2 * up >= norms.split_ratio_2_min(d2, low, high, low_gear_torque=m.low,
                                                      high_gear_torque=m.high, max_dp=dp,
@@ -417,18 +448,10 @@ def check_norms(space, d: pd.DataFrame):
     assert np.all(i1 <= up * norms.split_ratio_1_max(
         d1, i_o, engine_speed=v.rated_speed_radps, engine_power=v.rated_power_w, max_dp=dp,
         efficiency=eff.split_gear_1 * eff.planetary * eff.unit1_torque))           # Eq. (11)
-    if "mechanical_point" in spec.constraints:
+    if mechanical_point:
         eq7 = norms.planetary_ratio(low, high, shift_speed=v.shift_speed_mps, max_speed=v.max_speed_mps,
                                     engine_speed=n_e, rolling_radius=r)
         assert np.all(i_o >= eq7 * (1 - io_tol) * down)                            # Eq. (7)
-    # i_o is that of a buildable tooth set of the design's topology
-    sets = tooth_sets(rules)
-    allowed = set(zip(sets.sun, sets.planet, sets.ring))
-    teeth = d[["sun_teeth", "planet_teeth", "ring_teeth"]].to_numpy(int)
-    assert all(tuple(t) in allowed for t in teeth)
-    sun_on_s = d["topology"].to_numpy() == "sun-on-s"
-    assert_allclose(i_o, np.where(sun_on_s, teeth[:, 2] / teeth[:, 0], teeth[:, 0] / teeth[:, 2]),
-                    rtol=1e-12)
 
 
 @pytest.mark.parametrize("study", STUDIES)

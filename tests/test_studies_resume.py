@@ -675,8 +675,11 @@ def test_a_two_level_study_killed_anywhere_resumes_to_the_same_visits(tmp_path):
 
     study = _two_level_study(tmp_path)
     ref_out = tmp_path / "ref"
-    cmd = lambda out: [sys.executable, "-m", "pstopt.cli", "study", "run", str(study),  # noqa: E731
-                       "--out", str(out), "--no-progress"]
+
+    def cmd(out):
+        return [sys.executable, "-m", "pstopt.cli", "study", "run", str(study), "--out", str(out),
+                "--no-progress"]
+
     r = subprocess.run(cmd(ref_out), capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     reference = _visits(ref_out / "study.journal")
