@@ -56,6 +56,15 @@ _step_nb, _jump_nb, _kinetic_nb, _command_nb, _mass_matrix_nb = make_model(_wher
                                              inline=numba.njit(inline="always", error_model="numpy"))
 
 
+@numba.njit(error_model="numpy", inline="always")
+def _event_nb(s, d, KIN, GR, shared, a, inputs, gear, flip, j, k):
+    """The events between steps ``k - 1`` and ``k`` of design ``j`` (``jump``: a shift, a load
+    change, the shuttle), as :func:`run_numpy` applies them; inlined into the kernel."""
+    _jump_nb(s, d, KIN[j, gear[k - 1]], KIN[j, gear[k]], shared, a, GR[j, gear[k - 1]],
+             GR[j, gear[k]], inputs[k - 1, U.MASS], inputs[k, U.MASS], inputs[k, U.FREE] < 0.5,
+             flip[k])
+
+
 def _compile_kernel(sources: str):
     """The compiled loop, cached on disk. numba's cache checks only the kernel's own file, not
     the model, layout and fuel map it compiles in; as a closure over ``sources`` (a hash of
@@ -91,9 +100,7 @@ def _compile_kernel(sources: str):
                     G = GR[j, gear[k]]
                     kin = KIN[j, gear[k]]
                     if event[k]:
-                        _jump_nb(s, d, KIN[j, gear[k - 1]], kin, shared, a, GR[j, gear[k - 1]], G,
-                                 inputs[k - 1, U.MASS], inputs[k, U.MASS], inputs[k, U.FREE] < 0.5,
-                                 flip[k])
+                        _event_nb(s, d, KIN, GR, shared, a, inputs, gear, flip, j, k)
                     w0 = wset[j, lo[k]]
                     _step_nb(s, d, kin, shared, xp, fp, fuel, G, inputs[k], a, o, t0[k],
                              w0 + frac[k] * (wset[j, hi[k]] - w0))
