@@ -186,7 +186,8 @@ def _make_candidate(where, jit, quadratic_mode):
 
 
 def _make_screening(jit, torque_span):
-    """The scalar kernel's shortcuts through the candidates: ``(may_hold, predicted)``."""
+    """The scalar kernel's shortcuts through the candidates: ``(may_hold, unit_may_hold,
+    predicted)``."""
 
     @jit
     def may_hold(full2, role, side, p_max, c1a, c1d, c2a, c2d, rhs, d1, d2, w1, w2, s1, s2,
@@ -228,6 +229,26 @@ def _make_screening(jit, torque_span):
         return lo1 + lo2 - slack <= rhs <= hi1 + hi2 + slack
 
     @jit
+    def unit_may_hold(full2, p_max, d1, d2, w1, w2, s1, s2, l1, l2):
+        """Whether flow continuity lets any candidate with unit 2 (``full2``), else unit 1, at
+        full displacement reach |x| <= 1 with the other unit at some dp in [0, p_max]: the free
+        x is F/G (:func:`may_hold`), and |F| >= D_k |w_k| - |q0_j + q0_k + qx_k| -
+        |qp_j + qp_k + qxp_k| p_max, |G| <= D_j |w_j| + |qx_j| + |qxp_j| p_max whatever the
+        roles and sides. One test for the three candidates of a unit: the kernel screens the
+        unit the lossless solution does not put at full (:func:`predicted`) with it before
+        screening each of its candidates."""
+        dk = d2 if full2 else d1
+        dj = d1 if full2 else d2
+        wk = w2 if full2 else w1
+        wj = w1 if full2 else w2
+        lk = l2 if full2 else l1
+        lj = l1 if full2 else l2
+        f_lo = (dk * abs(wk) - abs(lj[4] + lk[4] + lk[6])
+                - abs(lj[5] + lk[5] + lk[7]) * p_max)
+        g_hi = dj * abs(wj) + abs(lj[6]) + abs(lj[7]) * p_max
+        return f_lo <= (1.0 + 1e-9) * g_hi
+
+    @jit
     def predicted(c1a, c2a, rhs, d1, d2, w1, w2, s1, s2):
         """Index in :data:`CANDIDATES` of the lossless solution's candidate: the unit with the
         smaller flow capacity D |w| at full, its role from the torque balance's sign."""
@@ -245,10 +266,11 @@ def _make_screening(jit, torque_span):
                 return index
         return 0
 
-    return may_hold, predicted
+    return may_hold, unit_may_hold, predicted
 
 
-def _make_balance_solver(where, jit, branching, candidate, torque, may_hold, predicted):
+def _make_balance_solver(where, jit, branching, candidate, torque, may_hold, unit_may_hold,
+                         predicted):
     """``solve_balance``: the candidate of a torque balance with the least dp."""
 
     @jit
@@ -269,6 +291,8 @@ def _make_balance_solver(where, jit, branching, candidate, torque, may_hold, pre
         found = rhs != rhs
         first = 0
         best_index = N_CANDIDATES
+        other_screened = False   # the other unit's three candidates screened at once
+        other_may_hold = True
         if branching:
             first = predicted(c1a, c2a, rhs, d1, d2, w1, w2, s1, s2)
         for step in range(N_CANDIDATES):
@@ -276,9 +300,16 @@ def _make_balance_solver(where, jit, branching, candidate, torque, may_hold, pre
             if branching:  # the predicted candidate first, then the others in order
                 index = first if step == 0 else (step - 1 if step - 1 < first else step)
             full2, role, side = CANDIDATES[index]
-            if branching:
-                if found and not may_hold(full2, role, side, best_p, c1a, c1d, c2a, c2d, rhs,
-                                          d1, d2, w1, w2, s1, s2, l1, l2):
+            if branching and found:
+                if full2 != CANDIDATES[first][0]:
+                    if not other_screened:   # at this best_p: valid for any smaller one
+                        other_may_hold = unit_may_hold(full2, best_p, d1, d2, w1, w2, s1, s2,
+                                                       l1, l2)
+                        other_screened = True
+                    if not other_may_hold:
+                        continue
+                if not may_hold(full2, role, side, best_p, c1a, c1d, c2a, c2d, rhs,
+                                d1, d2, w1, w2, s1, s2, l1, l2):
                     continue
             # Pass 1: power directions from the hydraulic roles (a pump absorbs).
             absorb1 = where(full2, side > 0.0, role > 0.0) | (rhs != rhs)   # (shaped like rhs)
@@ -377,7 +408,6 @@ def _make_drive_relations(where, jit):
         # Least output torque: both units' drag at dp = 0 (Unit 2 full motoring, else Unit 1
         # full pumping, the other's x from flow continuity at dp = 0).
         q_loss1 = l1[4] + l1[6]
-        q_loss2 = l2[4] + l2[6]
         motor_net = d1 * w1 * s1 - l1[6]
         x1_idle = (d2 * w2 * s2 + l2[4] + l2[6] + l1[4]) / where(motor_net > 0.0, motor_net, 1e-300)
         pump_net = d2 * w2 * s2 + l2[6]
@@ -393,8 +423,11 @@ def _make_drive_relations(where, jit):
     return shaft_demand, balance_coefficients, least_output_torque
 
 
-def _make_setting(where, jit, branching, solve_balance, torque, least_output_torque):
-    """The setting for a demand: ``(braking_point, setting_for_demand)``."""
+def _make_setting(where, jit, branching, solve_balance, torque, least_output_torque,
+                  drive_balance):
+    """The setting for a demand: ``(braking_point, setting_for_demand)``. ``drive_balance`` is
+    ``solve_balance`` for the driving demand (the kernel's copy inlined: every point solves
+    it; the braking solves stay calls)."""
 
     @jit
     def braking_point(o1a, o1d, o2a, o2d, e1a, e1d, e2a, e2d, brake_shaft_torque, engine_drag,
@@ -443,8 +476,21 @@ def _make_setting(where, jit, branching, solve_balance, torque, least_output_tor
         idle = (demand_shaft_torque <= min_shaft_torque) & where(braking, False, True)
         shaft_torque = where(idle, min_shaft_torque, demand_shaft_torque)
 
-        p, x1, x2, absorb1, absorb2, ok = solve_balance(o1a, o1d, o2a, o2d, -shaft_torque,
-                                                        d1, d2, w1, w2, s1, s2, l1, l2)
+        if branching:
+            brakes = braking
+        else:       # numpy: only where some point brakes
+            brakes = bool(braking.any())
+        use_b = braking & False
+        if brakes:
+            held, pb, x1b, x2b, ab1, ab2, braked = braking_point(
+                o1a, o1d, o2a, o2d, e1a, e1d, e2a, e2d, brake_shaft_torque, engine_drag,
+                d1, d2, w1, w2, s1, s2, l1, l2)
+            use_b = braking & held
+        if branching and (idle or use_b):   # the driving balance's answer is not used
+            p, x1, x2, absorb1, absorb2, ok = 0.0, 0.0, 0.0, False, False, False
+        else:
+            p, x1, x2, absorb1, absorb2, ok = drive_balance(o1a, o1d, o2a, o2d, -shaft_torque,
+                                                            d1, d2, w1, w2, s1, s2, l1, l2)
         p = where(idle, 0.0, p)
         x1 = where(idle, s1 * x1_idle_abs, x1)
         x2 = where(idle, -s2 * x2_idle_abs, x2)
@@ -452,15 +498,7 @@ def _make_setting(where, jit, branching, solve_balance, torque, least_output_tor
         absorb2 = absorb2 | idle
         valid = idle | ok
         delivered_shaft = shaft_torque
-        if branching:
-            brakes = braking
-        else:       # numpy: only where some point brakes
-            brakes = bool(braking.any())
         if brakes:
-            held, pb, x1b, x2b, ab1, ab2, braked = braking_point(
-                o1a, o1d, o2a, o2d, e1a, e1d, e2a, e2d, brake_shaft_torque, engine_drag,
-                d1, d2, w1, w2, s1, s2, l1, l2)
-            use_b = braking & held
             p = where(use_b, pb, p)
             x1 = where(use_b, x1b, x1)
             x2 = where(use_b, x2b, x2)
@@ -565,7 +603,7 @@ def _make_point_state(where, jit, local_losses, shaft_demand, balance_coefficien
     return point_state
 
 
-def _make_solve_point(where, jit, branching, local_losses, r):
+def _make_solve_point(jit, r):
     """``solve_point`` composed of the relations of ``r`` (:func:`make_point_relations`)."""
     point_state, setting_for_demand = r.point_state, r.setting_for_demand
     unit_torques, mesh_losses, gearbox_losses = r.unit_torques, r.mesh_losses, r.gearbox_losses
@@ -649,24 +687,32 @@ def make_point_relations(where, sqrt, local_losses, jit=lambda f: f, branching=F
     ``inline`` (default ``jit``) compiles every relation but ``solve_balance`` and
     ``solve_point``: numba's ``inline="always"`` puts them in their callers' bodies (the
     candidates and their screening in ``solve_balance``, the drive relations, the setting and
-    the losses in ``solve_point``), while those two stay calls (inlining them too makes the
+    the losses in ``solve_point``), and a second copy of ``solve_balance`` for the driving
+    demand in ``solve_point`` (every point solves it: the call cost some 15 ns a point), while
+    ``solve_point`` and the braking solves stay calls (inlining every balance makes the
     kernel take over ten minutes to compile).
     """
     inline = jit if inline is None else inline
     r = SimpleNamespace()
     r.quadratic_mode, r.torque, r.torque_span = _make_unit_relations(where, sqrt, inline)
     r.candidate = _make_candidate(where, inline, r.quadratic_mode)
-    r.may_hold, r.predicted = _make_screening(inline, r.torque_span)
+    r.may_hold, r.unit_may_hold, r.predicted = _make_screening(inline, r.torque_span)
     r.solve_balance = _make_balance_solver(where, jit, branching, r.candidate, r.torque,
-                                           r.may_hold, r.predicted)
+                                           r.may_hold, r.unit_may_hold, r.predicted)
     r.shaft_demand, r.balance_coefficients, r.least_output_torque = _make_drive_relations(
         where, inline)
+    # the driving demand's balance inlined where ``inline`` inlines (a call costs some 15 ns a
+    # point: its arguments and its tuple); the braking solves stay calls
+    drive_balance = (r.solve_balance if inline is jit else _make_balance_solver(
+        where, inline, branching, r.candidate, r.torque, r.may_hold, r.unit_may_hold,
+        r.predicted))
     r.braking_point, r.setting_for_demand = _make_setting(where, inline, branching, r.solve_balance,
-                                                          r.torque, r.least_output_torque)
+                                                          r.torque, r.least_output_torque,
+                                                          drive_balance)
     r.unit_torques, r.mesh_losses, r.gearbox_losses = _make_loss_relations(where, inline)
     r.point_state = _make_point_state(where, inline, local_losses, r.shaft_demand,
                                       r.balance_coefficients)
-    r.solve_point = _make_solve_point(where, jit, branching, local_losses, r)
+    r.solve_point = _make_solve_point(jit, r)
     return r
 
 

@@ -7,8 +7,9 @@ balance coefficients), then one more piece: the least output torque, one candida
 :data:`~pstopt.simulate.pointsolve.CANDIDATES` solved with its roles' power directions (the
 closed form's arithmetic on its own: a quadratic in dp and its admissible root), all six so
 (no pruning: the same work whatever the data), the screening of one candidate
-(``may_hold``), the balance as the kernel solves it (predicted candidate first, the others
-screened), the whole setting (braking too), ``solve_point`` and ``evaluate_point``. A piece's
+(``may_hold``) and of one unit's three candidates at once (``unit_may_hold``), the balance as
+the kernel solves it (predicted candidate first, the others screened), the whole setting
+(braking too), ``solve_point`` and ``evaluate_point``. A piece's
 cost is its prefix's time less the set-up's. Every result is summed into the output so that
 the compiler keeps it. The relations are the kernel's own (:data:`pstopt.simulate.point.RELATIONS`).
 """
@@ -31,12 +32,13 @@ STAGES = ("set-up (inputs, demand, unit speeds, local losses, coefficients)",
           "least output torque", "one candidate, pass 1", "all six candidates, pass 1",
           "screening of one candidate (may_hold)", "balance as the kernel solves it",
           "setting (balance, braking, idling)", "solve_point (setting and losses)",
-          "evaluate_point (solve_point, fuel, limits)")
-(_candidate, _torque, _point_state, _least_output_torque, _may_hold, _solve_balance,
- _setting_for_demand, _solve_point) = (
+          "evaluate_point (solve_point, fuel, limits)",
+          "screening of one unit's three candidates at once (unit_may_hold)")
+(_candidate, _torque, _point_state, _least_output_torque, _may_hold, _unit_may_hold,
+ _solve_balance, _setting_for_demand, _solve_point) = (
     RELATIONS.candidate, RELATIONS.torque, RELATIONS.point_state,
-    RELATIONS.least_output_torque, RELATIONS.may_hold, RELATIONS.solve_balance,
-    RELATIONS.setting_for_demand, RELATIONS.solve_point)
+    RELATIONS.least_output_torque, RELATIONS.may_hold, RELATIONS.unit_may_hold,
+    RELATIONS.solve_balance, RELATIONS.setting_for_demand, RELATIONS.solve_point)
 _speed_cell = point.ENGINE.speed_cell
 
 
@@ -56,7 +58,8 @@ def _candidate_sum(index, rhs, co, d1, d2, w1, w2, s1, s2, l1, l2):
 
 @point.jit_fast
 def _stage(stage, index, i, t1, t2):
-    """The prefix ``stage`` < 8 of :data:`STAGES` (candidate ``index`` where it takes one) at
+    """The prefix ``stage`` (not 8) of :data:`STAGES` (candidate ``index`` where it takes one;
+    for the unit screening, unit 2 at full where ``index`` is 1, else unit 1) at
     the point of :func:`~pstopt.simulate.point.point_inputs`' tuple ``i`` with the units'
     Wilson terms ``t1``, ``t2``, its results summed into one number. (A call of scalars only,
     as ``solve_point`` is in the kernel: numba's parallel array analysis fails on the
@@ -84,6 +87,8 @@ def _stage(stage, index, i, t1, t2):
     elif stage == 6:
         acc += _setting_for_demand(demand, braking, brake, i[16], co, d1, d2, w1, w2, s1, s2,
                                    l1, l2)[0]
+    elif stage == 9:
+        acc += _unit_may_hold(index == 1, 3e7, d1, d2, w1, w2, s1, s2, l1, l2)
     elif stage == 7:
         acc += _solve_point(i[0], i[1], i[2], i[3], i[4], i[5], i[6], i[7], i[8], i[9], t1, t2,
                             i[10], i[11], i[12], i[13], i[14], i[15], i[16], i[17], 0.0, 0.0,
@@ -104,7 +109,7 @@ def _compile(sources: str):
             t1, t2 = unit_terms(design[2], j), unit_terms(design[3], j)
             for k in range(load[0].shape[0]):
                 w = w_e[j, 0]
-                if stage < 8:
+                if stage != 8:
                     total += _stage(stage, index, point_inputs(design, drive, engine_args, load,
                                                                j, k, w), t1, t2)
                 else:

@@ -310,6 +310,8 @@ def profile_table(arrays: dict, scenario, repeats: int = 5) -> dict:
             for c in range(N_CANDIDATES)}
     out[STAGES[3] + " (no pruning)"] = t(3) - base
     out |= {f"screening {candidate_label(c)}": t(4, c) - base for c in range(N_CANDIDATES)}
+    out |= {f"screening unit {u} at full, its three candidates at once": t(9, u - 1) - base
+            for u in (1, 2)}
     out[STAGES[5]] = t(5) - base
     out[STAGES[6]] = setting - base
     out["losses at the point (solve_point less the setting)"] = whole - setting
