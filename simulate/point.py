@@ -40,7 +40,14 @@ def _where(cond, a, b):
 
 #: The closed form's relations (:func:`~pstopt.simulate.pointsolve.make_point_relations`),
 #: compiled; :mod:`.profile` times them one by one.
-RELATIONS = make_point_relations(_where, math.sqrt, jit_inline(wilson_local), jit=jit_fast,
+#: The two calls of the closed form (``solve_point``, with the relations and the driving
+#: balance inlined, and ``solve_balance`` for braking) with every fast-math flag, nnan and ninf
+#: too: inside them no value is NaN or infinite (the guards are 1e300 and 1e-300, finite; the
+#: kernels' own inf, the maxima's start and control's infeasible fuel, stay outside). Measured
+#: 7 % of the kernel's time on one thread (153-160 -> 143-149 ns per point, back to back),
+#: its sums equal to 6e-15 of each column's scale.
+jit_point = numba.njit(error_model="numpy", fastmath=True)
+RELATIONS = make_point_relations(_where, math.sqrt, jit_inline(wilson_local), jit=jit_point,
                                  branching=True, inline=jit_inline)
 solve_point = RELATIONS.solve_point
 #: Inlined: a call would pass the fuel map's four arrays, each with its reference count, per
