@@ -25,7 +25,7 @@ _speed_cell = ENGINE.speed_cell
 
 @jit_inline
 def _accumulate(sums, maxima, j, out, engine_torque, spin_shaft, spin_engine, total_ratio, rate,
-                w, demand, wheel_speed, moving, h, max_torque, peak_min_power):
+                w, demand, wheel_speed, moving, work, h, max_torque, peak_min_power):
     """Adds one point's energies [J], fuel [kg], losses [J], time recirculating [s] and
     rotating energy [J] over ``h`` [s] to ``sums[j]``, and its dp, unit speeds, efficiency and
     load fraction to the maxima ``maxima[j]``."""
@@ -52,12 +52,14 @@ def _accumulate(sums, maxima, j, out, engine_torque, spin_shaft, spin_engine, to
     sums[j, 14] += out[17] * h
     if ring_reversed and moving:
         sums[j, 15] += h
-    sums[j, 16] += (spin_shaft * total_ratio * wheel_speed + spin_engine * w) * h
+    spin = spin_shaft * total_ratio * wheel_speed + spin_engine * w   # into the rotating parts
+    sums[j, 16] += spin * h
     maxima[j, 0] = max(maxima[j, 0], p)
     maxima[j, 1] = max(maxima[j, 1], abs(w1))
     maxima[j, 2] = max(maxima[j, 2], abs(w2))
-    if pe > peak_min_power:
-        maxima[j, 3] = max(maxima[j, 3], pw / pe)
+    given = pe - work - spin    # what the engine gives the drive (results.instant_efficiency)
+    if given > peak_min_power:
+        maxima[j, 3] = max(maxima[j, 3], pw / given)
     maxima[j, 4] = max(maxima[j, 4], engine_torque / max_torque)
 
 
@@ -72,7 +74,7 @@ def _compile_kernel(sources: str):
         steps = dt.shape[0]
         scheduled = w_e.shape[1] > 1
         speeds = engine_args[3]
-        wheel_torque, wheel_speed, moving = load[0], load[1], load[3]
+        wheel_torque, wheel_speed, moving, work = load[0], load[1], load[3], load[4]
         sums = np.zeros((n, N_SUMS))
         first = np.full((n, N_LIMITS), -1, np.int64)
         maxima = np.zeros((n, 5))
@@ -93,7 +95,7 @@ def _compile_kernel(sources: str):
                     torque_out[j, k] = engine_torque
                 _accumulate(sums, maxima, j, out, engine_torque, spin_shaft, spin_engine,
                             total_ratio, rate, w, wheel_torque[k], wheel_speed[k], moving[k],
-                            dt[k], max_torque[j, c], peak_min_power)
+                            work[k], dt[k], max_torque[j, c], peak_min_power)
                 for f in range(N_LIMITS):
                     if flags[f] and first[j, f] < 0:
                         first[j, f] = k

@@ -242,6 +242,7 @@ def evaluate_points(arrays: dict, scenario: Scenario, rows: slice) -> dict:
                 engine_power_w=engine_power, wheel_power_w=delivered * load.wheel_speed_radps,
                 brake_power_w=(delivered - demand) * load.wheel_speed_radps,
                 spin_power_w=spin_shaft * ratio * load.wheel_speed_radps + spin_engine * col(a["w_e"]),
+                work_power_w=np.broadcast_to(load.work_power_w[None, :], p.shape),
                 fuel_rate_kgps=rate,
                 engine_load_fraction=engine_torque / col(a["max_torque"]), losses_w=np.stack(losses, axis=-1),
                 ring_reversed=ring_reversed & moving, flags=flags)
@@ -262,7 +263,8 @@ def reduce_points(points: dict, dt: np.ndarray) -> tuple[np.ndarray, np.ndarray,
     ])
     flags = points["flags"]
     first = np.where(flags.any(1), flags.argmax(1), -1)
-    efficiency = instant_efficiency(pw, pe, otherwise=0.0)
+    efficiency = instant_efficiency(pw, pe, points["work_power_w"] + points["spin_power_w"],
+                                    otherwise=0.0)
     maxima = np.column_stack([points["dp_pa"].max(1), np.abs(points["speed1_radps"]).max(1),
                               np.abs(points["speed2_radps"]).max(1), efficiency.max(1),
                               points["engine_load_fraction"].max(1)])
@@ -378,7 +380,7 @@ def trace(batch: DesignBatch, scenario: Scenario, index: int = 0,
         "engine_power_kw": pe / 1e3,
         "wheel_power_kw": pw / 1e3,
         "unit2_torque_nm": pts["unit2_torque_nm"],
-        "efficiency": instant_efficiency(pw, pe),
+        "efficiency": instant_efficiency(pw, pe, pts["work_power_w"] + pts["spin_power_w"]),
         "engine_torque_nm": pts["engine_torque_nm"],
         "fuel_rate_g_per_h": pts["fuel_rate_kgps"] * 3.6e6,
         "unit1_speed_rpm": pts["speed1_radps"] / RPM_TO_RADPS,

@@ -73,8 +73,9 @@ RESULT_COLUMNS = (
     ("max_dp_bar", "bar", "highest pressure difference of the hydrostatic circuit (NaN: none)"),
     ("max_speed1_rpm", "rpm", "highest Unit 1 speed (NaN: no units)"),
     ("max_speed2_rpm", "rpm", "highest Unit 2 speed (NaN: no units)"),
-    ("peak_efficiency", "-", "highest instantaneous (quasi-static, Eq. 25) or interval "
-                             "(dynamic) efficiency"),
+    ("peak_efficiency", "-", "highest instantaneous efficiency (quasi-static, Eq. 25: wheel "
+                             "power over the engine's less the work hydraulics and the rotating "
+                             "parts' take) or interval efficiency (dynamic)"),
     ("max_engine_load", "-", "highest engine torque over its full-load torque"),
     # feasibility
     ("feasible", "bool", "no reason below"),
@@ -158,11 +159,16 @@ def cycle_efficiency(wheel_energy_kj, engine_energy_kj, work_energy_kj):
     return wheel_energy_kj / (engine_energy_kj - work_energy_kj)
 
 
-def instant_efficiency(wheel_power_w, engine_power_w, otherwise=np.nan):
-    """Instantaneous efficiency P_W / P_E (Eq. 25) where the engine gives more than
-    :data:`PEAK_EFFICIENCY_MIN_POWER_W`, else ``otherwise``."""
-    driving = engine_power_w > PEAK_EFFICIENCY_MIN_POWER_W
-    return np.where(driving, wheel_power_w / np.where(driving, engine_power_w, 1.0), otherwise)
+def instant_efficiency(wheel_power_w, engine_power_w, held_power_w=0.0, otherwise=np.nan):
+    """The transmission's instantaneous efficiency, Eq. (25) with the work hydraulics and the
+    rotating parts: the wheels' power over what the engine gives the drive,
+    P_W / (P_E - P_work - P_spin), where that exceeds :data:`PEAK_EFFICIENCY_MIN_POWER_W`,
+    else ``otherwise``. ``held_power_w`` = P_work + P_spin [W]: the work hydraulics and the
+    power into the transmission's rotating parts (negative where they give their energy back,
+    which then counts as given). So it never exceeds 1 where the losses are not negative. [-]"""
+    given = engine_power_w - held_power_w
+    driving = given > PEAK_EFFICIENCY_MIN_POWER_W
+    return np.where(driving, wheel_power_w / np.where(driving, given, 1.0), otherwise)
 
 
 def reasons_text(first, times_s, text: dict, reasons: tuple, decimals: int = 1) -> list[list[str]]:

@@ -315,7 +315,7 @@ def reduce_points(points: dict, dt: np.ndarray):
     ])
     flags = points["flags"]
     first = np.where(flags.any(1), flags.argmax(1), -1)
-    efficiency = instant_efficiency(pw, pe, otherwise=0.0)
+    efficiency = instant_efficiency(pw, pe, points["work_power_w"], otherwise=0.0)
     maxima = np.column_stack([efficiency.max(1), points["engine_load_fraction"].max(1)])
     return sums, first, maxima
 
@@ -381,7 +381,7 @@ def trace(batch: TcBatch, scenario, index: int = 0) -> pd.DataFrame:
         "engine_speed_rpm": pts["engine_speed_radps"] / RPM_TO_RADPS,
         "engine_power_kw": pe / 1e3,
         "wheel_power_kw": pw / 1e3,
-        "efficiency": instant_efficiency(pw, pe),
+        "efficiency": instant_efficiency(pw, pe, pts["work_power_w"]),
         "engine_torque_nm": pts["engine_torque_nm"],
         "fuel_rate_g_per_h": pts["fuel_rate_kgps"] * 3.6e6,
         "speed_ratio": pts["speed_ratio"],

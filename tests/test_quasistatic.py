@@ -510,3 +510,24 @@ def test_bench_times_fastsim_example_when_installed():
                           repeats=1)
     assert out["steps"] == 1370 and out["steps_per_s"] > 0
     assert out["ratio_wall"] == pytest.approx(2 * out["ratio_one_thread"])
+
+
+@pytest.mark.parametrize("cycle", ["paper-120s", "short-loading-40s", "v-loading-27s"])
+def test_peak_efficiency_is_what_the_engine_gives_the_drive_and_never_above_one(cycle):
+    """The peak (and the trace's instantaneous) efficiency divide the wheels' power by the
+    engine's less the work hydraulics and less the power into the rotating parts: where those
+    give their energy back (Unit 1 slowing as a PST's output speeds up) it counts as given. The
+    engine power alone gave paper-pst 1.065 on paper-120s and 1.242 on short-loading-40s. The
+    kernel's peak is the trace's (the reference's) at the same point."""
+    from pstopt.simulate.designs import simulate_designs
+
+    catalog = load_catalog()
+    designs = [catalog.design(n) for n in ("paper-hst", "paper-pst", "paper-tc")]
+    results, traces = simulate_designs(designs, catalog, cycle, traces=True)
+    for _, row in results.iterrows():
+        assert 0.5 < row["peak_efficiency"] <= 1.0, (row["name"], row["peak_efficiency"])
+        trace = traces[row["name"]]
+        assert trace["efficiency"].max() <= 1.0
+        moving = trace["speed_kmh"].abs() > 0
+        # the trace counts road power (wheels less brakes); where no brake acts it is the same
+        assert trace.loc[moving, "efficiency"].max() <= row["peak_efficiency"] + 1e-9
