@@ -13,13 +13,29 @@ and cycle, over the front's designs; payload bytes per design), the figure
 (``live``): ``pstopt explore RESULTS`` started (seconds to its address), three what-if
 changes of one slider and two dynamic re-runs of the selected design, each round trip from
 the page. Not a test (not collected).
+
+    python tests/measure_explore.py RESULTS --points N --live --json-out FILE
+    python tests/measure_explore.py --regenerate docs/data/explore.json
+
+``--json-out`` writes those lines as one JSON file (under ``studies.NAME``), with the machine
+record ``pstopt bench --json`` writes (:func:`pstopt.studies.bench.machine_record`), the
+browser's version and the load average (1, 5, 15 min, :func:`os.getloadavg`) at the start and
+the end. ``--regenerate FILE`` makes docs/data/explore.json end to end: runs the default study
+``paper-wheel-loader`` and the ``architectures`` study (``pstopt study run NAME --workers 1``,
+then ``pstopt report``) into a scratch folder, measures the first with ``--points 100000
+--live`` and the second's page and details, times ``tests/test_interactive_report.py`` and
+writes FILE, which docs/explore.md renders (docs/hooks.py, ``explore-*`` markers).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import re
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -70,7 +86,7 @@ def measure(path: Path) -> dict:
             r = gd._fullLayout.xaxis.range, t = performance.now();
             await Plotly.relayout(gd, {'xaxis.range': [r[0], (r[0] + r[1]) / 2]});
             return performance.now() - t; })()""")
-        out = {"page": str(path), "mb": round(path.stat().st_size / 1e6, 2),
+        out = {"page": path.name, "browser": f"Chromium {browser.version}", "mb": round(path.stat().st_size / 1e6, 2),
                "points": page.evaluate("pstopt.cloudCount()"), "front": n,
                "load_to_front_drawn_s": round(load_s, 2), "front_render_ms": round(render_ms),
                "click_to_detail_s": round(click_s, 3),
@@ -107,16 +123,19 @@ def detail_cost(results) -> dict:
                             "controls_cpu_s": round(controls_s / per, 3),
                             "rest_cpu_s": round(rest_s / per, 3),
                             "total_cpu_s": round((score_s + controls_s + rest_s) / per, 3),
-                            "mb": round(mb / per, 3)}}
+                            "mb": round(mb / per, 3),
+                            "detailed_front": interactive.DETAILED_FRONT,
+                            "detailed_front_cpu_s": round(interactive.DETAILED_FRONT
+                                                          * len(ctx.spec.cycles)
+                                                          * (score_s + controls_s + rest_s) / per),
+                            "detailed_front_mb": round(interactive.DETAILED_FRONT
+                                                       * len(ctx.spec.cycles) * mb / per, 1)}}
 
 
 def live(results) -> dict:
     """``pstopt explore RESULTS --port 0`` in headless Chromium: wall seconds to the server's
     address, of three what-if changes (the second gearbox ratio at 30, 50, 70 % of its
     interval) and two dynamic re-runs, each from the page's request to its answer drawn."""
-    import re
-    import subprocess
-
     from playwright.sync_api import sync_playwright
 
     t0 = time.perf_counter()
@@ -157,30 +176,122 @@ def live(results) -> dict:
     return {"live": out}
 
 
-def main(argv=None) -> int:
+def load_average() -> list[float]:
+    """The machine's load average over 1, 5 and 15 minutes (:func:`os.getloadavg`)."""
+    return [round(v, 2) for v in os.getloadavg()]
+
+
+def measure_study(results, points: int | None, out: Path, with_live: bool) -> dict:
+    """Every figure of one study's pages (one JSON line printed per part as it is measured):
+    the study's page, with ``points`` a page of that many designs, the detail cost and, with
+    ``with_live``, ``pstopt explore``'s round trips."""
     from pstopt.reports import interactive
 
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("results")
-    parser.add_argument("--points", type=int)
-    parser.add_argument("--out", default="/tmp/explore-measure")
-    parser.add_argument("--live", action="store_true", help="also time pstopt explore")
-    args = parser.parse_args(argv)
-    out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    payload = interactive.build_payload(args.results)
+    payload = interactive.build_payload(results)
     build_s = time.perf_counter() - t0
     page = out / "explore.html"
     page.write_text(interactive.render_page(payload), encoding="utf-8")
-    print(json.dumps({"build_s": round(build_s, 1), **measure(page)}), flush=True)
-    if args.points:
-        big = out / f"explore-{args.points}.html"
-        big.write_text(interactive.render_page(jittered(payload, args.points)), encoding="utf-8")
-        print(json.dumps(measure(big)), flush=True)
-    print(json.dumps(detail_cost(args.results)), flush=True)
-    if args.live:
-        print(json.dumps(live(args.results)), flush=True)
+    run = json.loads((Path(results) / "run.json").read_text())
+    figures = {"study": payload["study"]["name"], "designs": run.get("designs"),
+               "feasible": payload["feasible_count"], "front": payload["front"]["n"],
+               "cycles": len(payload["study"]["cycles"]), "pages": []}
+    figures["pages"].append({"build_s": round(build_s, 1), **measure(page)})
+    print(json.dumps(figures["pages"][-1]), flush=True)
+    if points:
+        big = out / f"explore-{points}.html"
+        big.write_text(interactive.render_page(jittered(payload, points)), encoding="utf-8")
+        figures["pages"].append({"drawn": f"{points} designs (the study's feasible designs "
+                                          "resampled, 1 % jitter)", **measure(big)})
+        print(json.dumps(figures["pages"][-1]), flush=True)
+    for part in (detail_cost(results), live(results) if with_live else {}):
+        figures.update(part)
+        if part:
+            print(json.dumps(part), flush=True)
+    return figures
+
+
+def time_tests() -> dict:
+    """``pytest tests/test_interactive_report.py``: wall seconds, tests passed and failed."""
+    load = load_average()
+    t0 = time.perf_counter()
+    done = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
+                           str(Path(__file__).with_name("test_interactive_report.py"))],
+                          capture_output=True, text=True, cwd=Path(__file__).parent.parent)
+    wall = time.perf_counter() - t0
+    counts = {k: int(n) for n, k in re.findall(r"(\d+) (passed|failed|skipped|error)",
+                                                done.stdout)}
+    return {"file": "tests/test_interactive_report.py", "wall_s": round(wall),
+            "passed": counts.get("passed", 0), "failed": counts.get("failed", 0),
+            "skipped": counts.get("skipped", 0), "loadavg_start": load}
+
+
+#: What ``--regenerate`` runs: the study, the size of the second page, whether ``--live``.
+REGENERATE = (("paper-wheel-loader", 100_000, True), ("architectures", None, False))
+
+
+def regenerate(json_out: Path, scratch: Path, reuse: Path | None = None) -> dict:
+    """docs/data/explore.json from nothing: each study of :data:`REGENERATE` run and
+    reported, then measured; the interactive report's tests timed. With ``reuse``, a study
+    whose results folder ``reuse/NAME`` exists (run and reported) is measured from it."""
+    from pstopt.studies.bench import machine_record
+
+    record = {"command": "python tests/measure_explore.py --regenerate " + str(json_out),
+              "machine": machine_record(), "loadavg_start": load_average(), "studies": {}}
+    cli = [sys.executable, "-m", "pstopt.cli"]
+    for name, points, with_live in REGENERATE:
+        if reuse and (reuse / name / "report" / "explore.html").exists():
+            results = reuse / name
+            record.setdefault("reused", []).append(name)
+            record["studies"][name] = measure_study(results, points, scratch / f"{name}-pages",
+                                                    with_live)
+            continue
+        results = scratch / name
+        subprocess.run(cli + ["study", "run", name, "--out", str(results), "--workers", "1",
+                              "--no-progress"], check=True, stdout=subprocess.DEVNULL)
+        subprocess.run(cli + ["report", str(results)], check=True, stdout=subprocess.DEVNULL)
+        record["studies"][name] = measure_study(results, points, scratch / f"{name}-pages",
+                                                with_live)
+    record["tests"] = time_tests()
+    record["loadavg_end"] = load_average()
+    return record
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("results", nargs="?")
+    parser.add_argument("--points", type=int)
+    parser.add_argument("--out", default="/tmp/explore-measure")
+    parser.add_argument("--live", action="store_true", help="also time pstopt explore")
+    parser.add_argument("--json-out", type=Path, help="write every figure to this JSON file")
+    parser.add_argument("--regenerate", type=Path, metavar="FILE",
+                        help="run the studies, measure them and write FILE "
+                             "(docs/data/explore.json)")
+    parser.add_argument("--reuse", type=Path, metavar="DIR",
+                        help="with --regenerate: measure DIR/NAME where it holds a study's "
+                             "results and report instead of running the study again")
+    args = parser.parse_args(argv)
+    if args.regenerate:
+        with tempfile.TemporaryDirectory(prefix="measure-explore-") as scratch:
+            record = regenerate(args.regenerate, Path(scratch), args.reuse)
+        json_out = args.regenerate
+    elif args.results:
+        from pstopt.studies.bench import machine_record
+
+        record = {"command": " ".join(["python", "tests/measure_explore.py", *sys.argv[1:]]),
+                  "machine": machine_record(), "loadavg_start": load_average()}
+        figures = measure_study(args.results, args.points, Path(args.out), args.live)
+        record["studies"] = {figures["study"]: figures}
+        record["loadavg_end"] = load_average()
+        json_out = args.json_out
+    else:
+        parser.error("give RESULTS or --regenerate FILE")
+    if json_out:
+        json_out.parent.mkdir(parents=True, exist_ok=True)
+        json_out.write_text(json.dumps(record, indent=2) + "\n")
+        print(f"wrote {json_out}", flush=True)
     return 0
 
 
