@@ -237,8 +237,10 @@ def regenerate(json_out: Path, scratch: Path, reuse: Path | None = None) -> dict
     whose results folder ``reuse/NAME`` exists (run and reported) is measured from it."""
     from pstopt.studies.bench import machine_record
 
-    record = {"command": "python tests/measure_explore.py --regenerate " + str(json_out),
-              "machine": machine_record(), "loadavg_start": load_average(), "studies": {}}
+    record = {"command": "python tests/measure_explore.py --regenerate " + str(json_out)
+              + (f" --reuse {reuse}" if reuse else ""),
+              "machine": machine_record(), "niceness": os.nice(0),
+              "loadavg_start": load_average(), "studies": {}}
     cli = [sys.executable, "-m", "pstopt.cli"]
     for name, points, with_live in REGENERATE:
         if reuse and (reuse / name / "report" / "explore.html").exists():
@@ -281,7 +283,8 @@ def main(argv=None) -> int:
         from pstopt.studies.bench import machine_record
 
         record = {"command": " ".join(["python", "tests/measure_explore.py", *sys.argv[1:]]),
-                  "machine": machine_record(), "loadavg_start": load_average()}
+                  "machine": machine_record(), "niceness": os.nice(0),
+                  "loadavg_start": load_average()}
         figures = measure_study(args.results, args.points, Path(args.out), args.live)
         record["studies"] = {figures["study"]: figures}
         record["loadavg_end"] = load_average()

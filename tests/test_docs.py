@@ -86,3 +86,50 @@ def test_docstring_examples(name):
     result = doctest.testmod(module, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
     assert result.attempted > 0, f"{name} has no docstring example"
     assert result.failed == 0, f"{name}: {result.failed} of {result.attempted} examples failed"
+
+
+def _hooks():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("_docs_hooks", ROOT / "docs" / "hooks.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_explore_figures_render_from_the_measured_file(monkeypatch):
+    """docs/explore.md's measured figures come from docs/data/explore.json (written by
+    ``tests/measure_explore.py --regenerate``), which carries ``pstopt bench``'s machine record
+    and the load average: every marker renders, each page's figures are in its table, a
+    figure changed in the file changes the page."""
+    import json
+
+    from pstopt.studies.bench import machine_record
+
+    hooks = _hooks()
+    data = json.loads((ROOT / "docs" / "data" / "explore.json").read_text())
+    assert data["machine"].keys() == machine_record().keys()
+    assert data["machine"]["cpu_model"] and data["machine"]["date_utc"].startswith("20")
+    assert len(data["loadavg_start"]) == len(data["loadavg_end"]) == 3
+    assert "--regenerate" in data["command"]
+    page = hooks.expand((ROOT / "docs" / "explore.md").read_text())
+    assert "<!-- pstopt:" not in page
+    assert data["machine"]["cpu_model"] in page and data["machine"]["date_utc"][:10] in page
+    for name, study in data["studies"].items():
+        table = hooks.gen_explore_table(name)
+        assert table in page
+        for figures in study["pages"]:
+            assert f"{figures['mb']:.1f} MB" in table
+            assert hooks._seconds(figures["load_to_front_drawn_s"]) in table
+        assert hooks._seconds(study["detail_cost"]["total_cpu_s"]) in page
+    live = data["studies"]["paper-wheel-loader"]["live"]
+    assert hooks.explore_value("studies.paper-wheel-loader.live.whatif_s") in page
+    text = hooks.explore_value("studies.paper-wheel-loader.live.whatif_s")
+    low, high = min(live["whatif_s"]), max(live["whatif_s"])
+    assert text == (f"{low:.2g}" if low == high else f"{low:.2g}-{high:.2g}")
+    data["studies"]["paper-wheel-loader"]["pages"][0]["mb"] = 123.4
+    data["studies"]["paper-wheel-loader"]["live"]["whatif_s"] = [9.1]
+    monkeypatch.setattr(hooks, "_explore", lambda: data)
+    changed = hooks.expand((ROOT / "docs" / "explore.md").read_text())
+    assert "123.4 MB" in changed and "123.4 MB" not in page
+    assert "9.1 s, round trip" in changed
