@@ -359,10 +359,17 @@ def gen_explore_table(args: str) -> str:
 
 
 def gen_explore_detail(_args: str) -> str:
-    """``explore-detail``: a front design's full details, per design and cycle, each study."""
+    """``explore-detail``: a front design's full details, per design and cycle, each study;
+    the build fails if the file was measured with another ``DETAILED_FRONT`` than the code's."""
+    from pstopt.reports.interactive import DETAILED_FRONT
+
     rows = []
     for name, study in _explore()["studies"].items():
         d = study["detail_cost"]
+        if d["detailed_front"] != DETAILED_FRONT:
+            raise ValueError(f"docs/{EXPLORE} was measured with DETAILED_FRONT = "
+                             f"{d['detailed_front']}, the code has {DETAILED_FRONT}: run "
+                             "tests/measure_explore.py --regenerate again")
         rows.append([f"`{name}`", d["front"], d["cycles"], _seconds(d["score_traces_cpu_s"]),
                      _seconds(d["controls_cpu_s"]), _seconds(d["rest_cpu_s"]),
                      _seconds(d["total_cpu_s"]), f"{d['mb']:.3f} MB",

@@ -101,7 +101,8 @@ def test_explore_figures_render_from_the_measured_file(monkeypatch):
     """docs/explore.md's measured figures come from docs/data/explore.json (written by
     ``tests/measure_explore.py --regenerate``), which carries ``pstopt bench``'s machine record
     and the load average: every marker renders, each page's figures are in its table, a
-    figure changed in the file changes the page."""
+    figure changed in the file changes the page, a file measured with another
+    ``DETAILED_FRONT`` than the code's fails the build."""
     import json
 
     from pstopt.studies.bench import machine_record
@@ -127,9 +128,13 @@ def test_explore_figures_render_from_the_measured_file(monkeypatch):
     text = hooks.explore_value("studies.paper-wheel-loader.live.whatif_s")
     low, high = min(live["whatif_s"]), max(live["whatif_s"])
     assert text == (f"{low:.2g}" if low == high else f"{low:.2g}-{high:.2g}")
+    data["studies"]["paper-wheel-loader"]["detail_cost"]["detailed_front"] += 1
+    monkeypatch.setattr(hooks, "_explore", lambda: data)
+    with pytest.raises(ValueError, match="DETAILED_FRONT"):
+        hooks.gen_explore_detail("")
+    data["studies"]["paper-wheel-loader"]["detail_cost"]["detailed_front"] -= 1
     data["studies"]["paper-wheel-loader"]["pages"][0]["mb"] = 123.4
     data["studies"]["paper-wheel-loader"]["live"]["whatif_s"] = [9.1]
-    monkeypatch.setattr(hooks, "_explore", lambda: data)
     changed = hooks.expand((ROOT / "docs" / "explore.md").read_text())
     assert "123.4 MB" in changed and "123.4 MB" not in page
     assert "9.1 s, round trip" in changed
