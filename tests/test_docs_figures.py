@@ -27,7 +27,8 @@ def _citations() -> Counter:
         for m in VALUE_MARKER.finditer(page.read_text()):
             where, _, _style = m.group("arg").partition("|")
             path, _, key = where.rpartition(":")
-            found[(m.group("kind"), path or "data/bench.json", key)] += 1
+            default = f"data/{m.group('kind')}.json"        # bench-value, explore-value
+            found[(m.group("kind"), path or default, key)] += 1
     return found
 
 
@@ -48,9 +49,12 @@ def test_each_figure_is_cited_once():
     assert cited, "no page cites a benchmark figure"
     twice = {k: n for k, n in cited.items() if n > 1}
     assert not twice, f"figures cited more than once: {twice}"
-    for _kind, path, key in cited:
+    for kind, path, key in cited:
         assert (DOCS / path).is_file(), path
-        hooks.bench_value(key, path)          # raises where the key is not in the file
+        if kind == "bench":
+            hooks.bench_value(key, path)      # raises where the key is not in the file
+        else:
+            hooks.explore_value(key)
 
 
 @pytest.mark.parametrize("source", sorted(p.name for p in (DOCS / "data").glob("*.json")))
