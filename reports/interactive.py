@@ -42,10 +42,10 @@ MAX_POINTS = 100_000
 #: Seed of that sample (the page states it).
 SAMPLE_SEED = 0
 #: The front's designs given full details (scored, traced, scored under every control) when
-#: the page is built, at most: measured (docs/explore.md, ``tests/measure_explore.py``) at up
-#: to 0.08 MB of payload and 0.8 s of one-thread CPU per design and cycle (nearly all of it the
-#: best-speed and dp controls), so 50 designs of a two-cycle study add at most some 8 MB and
-#: 80 s. The page names the rest, which ``pstopt explore`` scores on demand.
+#: the page is built, at most: set from the measured cost of one design's details (payload and
+#: one-thread CPU per design and cycle, nearly all of it the best-speed and dp controls:
+#: docs/explore.md, ``tests/measure_explore.py``). The page names the rest, which
+#: ``pstopt explore`` scores on demand.
 DETAILED_FRONT = 50
 #: Samples kept of each trace, at most (*assumed*: enough to draw a 120 s cycle).
 TRACE_SAMPLES = 600
@@ -617,9 +617,8 @@ def build_payload(results_dir=None, *, ctx: StudyContext | None = None,
     if len(front) > DETAILED_FRONT:
         notes.append(f"full details (scores, fuel under each control, traces) of the first "
                      f"{DETAILED_FRONT} of the front's {len(front)} designs (by the first "
-                     "objective) only: each costs up to 0.8 s of CPU (mostly the best-speed and "
-                     "dp controls) and 0.08 MB per cycle; `pstopt explore` scores any other on "
-                     "demand")
+                     "objective) only: each costs a second or so of CPU per cycle (mostly the "
+                     "best-speed and dp controls); `pstopt explore` scores any other on demand")
     return {"study": {"name": ctx.spec.name, "description": ctx.spec.description,
                       "objectives": [{"key": o, "column": c, "label": lab}
                                      for o, c, lab in objectives],

@@ -468,7 +468,7 @@ def test_a_front_beyond_the_detail_limit_says_so_and_details_the_first(study, mo
     assert len(payload["details"]) == 1 and payload["detail_limit"] == 1
     d = payload["details"][0]
     assert d["name"] == "front-1" and d["controls"]["rows"] and d["traces"]
-    assert any(f"first 1 of the front's {len(ctx.pareto)} designs" in n and "0.8 s" in n
+    assert any(f"first 1 of the front's {len(ctx.pareto)} designs" in n and "best-speed and dp" in n
                for n in payload["notes"])
     row = ctx.pareto.iloc[1]
     change = {c: (None if pd.isna(v) else v) for c, v in row.items()
