@@ -33,5 +33,6 @@ def __getattr__(name: str):
     """Import the loader (pandas, pandera) on first use, so that ``pstopt --help`` stays quick."""
     if name in __all__:
         from pstopt.catalog import loader
+
         return getattr(loader, name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -16,13 +16,33 @@ from pathlib import Path
 import pandas as pd
 
 from pstopt.catalog.schemas import layout_of
-from pstopt.catalog.validate import (ITEM_KINDS, SINGULAR, SUFFIX, ItemData, Origin, TomlData,
-                                     catalog_paths, design_ratio_problems, read_catalog,
-                                     read_item)
+from pstopt.catalog.validate import (
+    ITEM_KINDS,
+    SINGULAR,
+    SUFFIX,
+    ItemData,
+    Origin,
+    TomlData,
+    catalog_paths,
+    design_ratio_problems,
+    read_catalog,
+    read_item,
+)
 from pstopt.catalog.workspace import SHIPPED_CATALOG_DIR, catalog_folders
-from pstopt.domain import (Architecture, Design, DrivelineInertias, DynamicParams, Engine, FuelMap,
-                           Layout, LossModelSpec, Scenarios, SizingEfficiencies, TorqueConverter,
-                           Vehicle)
+from pstopt.domain import (
+    Architecture,
+    Design,
+    DrivelineInertias,
+    DynamicParams,
+    Engine,
+    FuelMap,
+    Layout,
+    LossModelSpec,
+    Scenarios,
+    SizingEfficiencies,
+    TorqueConverter,
+    Vehicle,
+)
 from pstopt.errors import InputError, Problem
 from pstopt.units import BAR_TO_PA, KMH_TO_MPS, KW_TO_W, L_TO_M3, RPM_TO_RADPS
 
@@ -47,8 +67,12 @@ def resolve(name_or_path: str | Path, known: dict[str, Path], what: str, suffix:
     """
     text = str(name_or_path)
     candidate = Path(name_or_path)
-    is_path = (isinstance(name_or_path, Path) or text.endswith(suffix)
-               or len(candidate.parts) > 1 or candidate.is_file())
+    is_path = (
+        isinstance(name_or_path, Path)
+        or text.endswith(suffix)
+        or len(candidate.parts) > 1
+        or candidate.is_file()
+    )
     if not is_path and text in known:
         return known[text]
     if is_path:
@@ -64,9 +88,12 @@ def resolve(name_or_path: str | Path, known: dict[str, Path], what: str, suffix:
 
 def _vehicle(data: dict) -> Vehicle:
     data = dict(data)
-    return Vehicle(efficiency=SizingEfficiencies(**data.pop("efficiency")),
-                   scenarios=Scenarios(**data.pop("scenarios")),
-                   inertias=DrivelineInertias(**data.pop("inertias")), **data)
+    return Vehicle(
+        efficiency=SizingEfficiencies(**data.pop("efficiency")),
+        scenarios=Scenarios(**data.pop("scenarios")),
+        inertias=DrivelineInertias(**data.pop("inertias")),
+        **data,
+    )
 
 
 def _design(data: dict) -> Design:
@@ -91,7 +118,9 @@ def _torque_converter(data: dict) -> TorqueConverter:
         input_torque_nm=tuple(table["input_torque_nm"].tolist()),
         lockup_speed_ratio=lockup.get("speed_ratio"),
         lockup_efficiency=lockup.get("efficiency", 1.0),
-        lockup_min_gear=lockup.get("min_gear", 1), **data)
+        lockup_min_gear=lockup.get("min_gear", 1),
+        **data,
+    )
 
 
 def _fuel_map(table: pd.DataFrame, file: str) -> FuelMap:
@@ -100,12 +129,20 @@ def _fuel_map(table: pd.DataFrame, file: str) -> FuelMap:
     given = "bsfc_g_per_kwh" if "bsfc_g_per_kwh" in table else "fuel_g_per_h"
     grid = table.pivot(index="speed_rpm", columns="torque_nm", values=given).sort_index(axis=0)
     grid = grid.sort_index(axis=1)
-    speed, torque, values = grid.index.to_numpy(float), grid.columns.to_numpy(float), grid.to_numpy(float)
+    speed, torque, values = (
+        grid.index.to_numpy(float),
+        grid.columns.to_numpy(float),
+        grid.to_numpy(float),
+    )
     if given == "bsfc_g_per_kwh":
         values = values * (speed[:, None] * RPM_TO_RADPS) * torque[None, :] / KW_TO_W
-    return FuelMap(speed_rpm=tuple(speed.tolist()), torque_nm=tuple(torque.tolist()),
-                   fuel_g_per_h=tuple(tuple(row) for row in values.tolist()), given=given,
-                   file=file)
+    return FuelMap(
+        speed_rpm=tuple(speed.tolist()),
+        torque_nm=tuple(torque.tolist()),
+        fuel_g_per_h=tuple(tuple(row) for row in values.tolist()),
+        given=given,
+        file=file,
+    )
 
 
 def _engine(data: dict) -> Engine:
@@ -113,8 +150,9 @@ def _engine(data: dict) -> Engine:
     curve = data.pop("full_load_curve")
     if data.get("fuel_map") is not None:
         data["fuel_map"] = _fuel_map(data["fuel_map"], data.pop("fuel_map_file", ""))
-    return Engine(curve_speed_rpm=tuple(curve["speed_rpm"]),
-                  curve_torque_nm=tuple(curve["torque_nm"]), **data)
+    return Engine(
+        curve_speed_rpm=tuple(curve["speed_rpm"]), curve_torque_nm=tuple(curve["torque_nm"]), **data
+    )
 
 
 def _loss_model(data: dict) -> LossModelSpec:
@@ -135,6 +173,7 @@ def _cycle(table: pd.DataFrame) -> pd.DataFrame:
 
 def _segments(data: dict) -> pd.DataFrame:
     from pstopt.catalog.segments import cycle_table
+
     return cycle_table(data)
 
 
@@ -145,16 +184,22 @@ def _dynamic(data: dict) -> DynamicParams:
     e, c, s = data["engine_controller"], data["circuit"], data["speed_controller"]
     b, num, lim = data["brakes"], data["numerics"], data["limits"]
     return DynamicParams(
-        name=data["name"], curve_is_brake=data["engine"]["full_load_curve"] == "brake",
-        engine_kp=e["kp_per_radps"], engine_ki=e["ki_per_rad"], engine_kd=e["kd_s_per_rad"],
+        name=data["name"],
+        curve_is_brake=data["engine"]["full_load_curve"] == "brake",
+        engine_kp=e["kp_per_radps"],
+        engine_ki=e["ki_per_rad"],
+        engine_kd=e["kd_s_per_rad"],
         engine_derivative_filter_s=e["derivative_filter_s"],
         throttle_time_constant_s=e["throttle_time_constant_s"],
         engine_anti_windup_s=e["anti_windup_time_s"],
-        speed_kp=s["kp"], speed_ki=s["ki_per_s"], speed_lead_s=s["lead_s"],
+        speed_kp=s["kp"],
+        speed_ki=s["ki_per_s"],
+        speed_lead_s=s["lead_s"],
         unit1_time_constant_s=s["unit1_time_constant_s"],
         unit2_time_constant_s=s["unit2_time_constant_s"],
         max_unit2_pumping=s["max_unit2_pumping"],
-        anti_stall_start=s["anti_stall_droop_start"], anti_stall_full=s["anti_stall_droop_full"],
+        anti_stall_start=s["anti_stall_droop_start"],
+        anti_stall_full=s["anti_stall_droop_full"],
         anti_stall_floor=s["anti_stall_floor"],
         shift_time_s=data["gearbox"]["shift_time_s"],
         brake_hold_fraction=b["hold_fraction_of_weight"],
@@ -164,7 +209,8 @@ def _dynamic(data: dict) -> DynamicParams:
         standstill_speed_mps=b["standstill_speed_kmh"] * KMH_TO_MPS,
         engine_overspeed_start=b["engine_overspeed_start"],
         engine_overspeed_full=b["engine_overspeed_full"],
-        volume_a_m3=c["line_volume_a_l"] * L_TO_M3, volume_b_m3=c["line_volume_b_l"] * L_TO_M3,
+        volume_a_m3=c["line_volume_a_l"] * L_TO_M3,
+        volume_b_m3=c["line_volume_b_l"] * L_TO_M3,
         bulk_modulus_pa=c["bulk_modulus_pa"],
         relief_pressure_pa=c["relief_pressure_bar"] * BAR_TO_PA,
         relief_coefficient=c["relief_flow_coefficient"],
@@ -174,15 +220,24 @@ def _dynamic(data: dict) -> DynamicParams:
         friction_sign_speed_radps=num["friction_sign_speed_radps"],
         relief_max_time_s=lim["relief_max_time_s"],
         tracking_error_mps=lim["tracking_error_kmh"] * KMH_TO_MPS,
-        tracking_time_s=lim["tracking_time_s"], engine_droop=lim["engine_droop"],
+        tracking_time_s=lim["tracking_time_s"],
+        engine_droop=lim["engine_droop"],
         overload_time_s=lim["overload_time_s"],
         source=data.get("source", ""),
     )
 
 
-_BUILD = {"architectures": lambda data: data, "vehicles": _vehicle, "designs": _design,
-          "engines": _engine, "loss_models": _loss_model, "cycles": _cycle, "segments": _segments,
-          "dynamic": _dynamic, "torque_converters": _torque_converter}
+_BUILD = {
+    "architectures": lambda data: data,
+    "vehicles": _vehicle,
+    "designs": _design,
+    "engines": _engine,
+    "loss_models": _loss_model,
+    "cycles": _cycle,
+    "segments": _segments,
+    "dynamic": _dynamic,
+    "torque_converters": _torque_converter,
+}
 
 
 @dataclass
@@ -236,23 +291,28 @@ class Catalog:
 
     def references(self) -> dict[str, set[str]]:
         """The names other files may refer to, by kind."""
-        return {"units": set(self.units.index),
-                **{kind: set(self.names(kind)) for kind in ITEM_KINDS}}
+        return {
+            "units": set(self.units.index),
+            **{kind: set(self.names(kind)) for kind in ITEM_KINDS},
+        }
 
     def _item(self, kind: str, name_or_path: str | Path):
         data = self.items.get(kind, {}).get(name_or_path) if isinstance(name_or_path, str) else None
         if data is None:
             known = self.paths(kind)
             path = resolve(name_or_path, known, SINGULAR[kind], SUFFIX[kind])
-            stem = path.name[:-len(SUFFIX[kind])] if path.name.endswith(SUFFIX[kind]) else path.stem
+            stem = (
+                path.name[: -len(SUFFIX[kind])] if path.name.endswith(SUFFIX[kind]) else path.stem
+            )
             bundled = known.get(stem) is not None and known[stem].resolve() == path.resolve()
             data, problems = read_item(kind, path, self.references(), stem if bundled else None)
             if kind == "designs" and data is not None:
-                problems += design_ratio_problems(str(path), path.read_text(), data,
-                                                  self._architecture_data())
-            if problems or data is None:   # data is None only with problems
+                problems += design_ratio_problems(
+                    str(path), path.read_text(), data, self._architecture_data()
+                )
+            if problems or data is None:  # data is None only with problems
                 raise InputError(problems)
-            if isinstance(data, dict):      # a TOML item (a cycle is a table: no name)
+            if isinstance(data, dict):  # a TOML item (a cycle is a table: no name)
                 data.setdefault("name", stem)
         return _BUILD[kind](data)
 
@@ -267,7 +327,7 @@ class Catalog:
     def _architecture_file(self, path: Path, name: str | None = None) -> TomlData:
         """An architecture file's validated data, ``name`` (or the file's stem) set."""
         data, problems = read_item("architectures", path, self.references(), name)
-        if problems or not isinstance(data, dict):   # data is a dict when there are none
+        if problems or not isinstance(data, dict):  # data is a dict when there are none
             raise InputError(problems)
         data.setdefault("name", name or path.stem)
         return data
@@ -275,24 +335,32 @@ class Catalog:
     def architecture(self, name_or_path: str | Path) -> Architecture:
         """A transmission architecture (``architectures/NAME.toml``); a multi-mode one with the
         layout of each gearbox range."""
-        data: TomlData | None = self.items.get("architectures", {}).get(name_or_path) \
-            if isinstance(name_or_path, str) else None
+        data: TomlData | None = (
+            self.items.get("architectures", {}).get(name_or_path)
+            if isinstance(name_or_path, str)
+            else None
+        )
         if data is None:
             known = self.paths("architectures")
             data = self._architecture_file(resolve(name_or_path, known, "architecture", ".toml"))
         modes = data.get("modes")
         names: tuple[str, ...]
         layouts: tuple[Layout, ...]
-        if data["family"] == "torque-converter":   # no hydraulic units: no layout
+        if data["family"] == "torque-converter":  # no hydraulic units: no layout
             names, layouts = (), ()
         elif modes:
             names = tuple(modes[str(g)] for g in range(1, len(modes) + 1))
             layouts = tuple(self.architecture(n).layouts[0] for n in names)
         else:
             names, layouts = (), (layout_of(data),)
-        return Architecture(name=data["name"], family=data["family"], layouts=layouts,
-                            modes=names, description=data.get("description", ""),
-                            source=data.get("source", ""))
+        return Architecture(
+            name=data["name"],
+            family=data["family"],
+            layouts=layouts,
+            modes=names,
+            description=data.get("description", ""),
+            source=data.get("source", ""),
+        )
 
     def vehicle(self, name_or_path: str | Path) -> Vehicle:
         return self._item("vehicles", name_or_path)
@@ -341,9 +409,16 @@ def load_catalog(root: str | Path | None = None) -> Catalog:
                 data.setdefault("name", name)
     for notice in contents.notices:
         log.info(notice)
-    if contents.units is None:   # read_catalog reports why
+    if contents.units is None:  # read_catalog reports why
         raise InputError(contents.problems)
     units = contents.units.set_index("id", drop=False)
-    return Catalog(root=contents.root, units=units, planetary_rules=contents.planetary,
-                   control_settings=contents.control, items=contents.items,
-                   overlay=contents.overlay, origins=contents.origins, notices=contents.notices)
+    return Catalog(
+        root=contents.root,
+        units=units,
+        planetary_rules=contents.planetary,
+        control_settings=contents.control,
+        items=contents.items,
+        overlay=contents.overlay,
+        origins=contents.origins,
+        notices=contents.notices,
+    )

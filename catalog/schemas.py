@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass, field
-from typing import Callable, Iterator, Optional
+from collections.abc import Callable, Iterator
 
 import pandas as pd
 import pandera.pandas as pa
@@ -47,6 +47,7 @@ def _strictly_increasing(series: pd.Series) -> pd.Series:
 
 # --- CSV tables ------------------------------------------------------------------------------
 
+
 class UnitsTable(pa.DataFrameModel):
     """units.csv: the hydraulic units (axial piston pumps/motors) a design can use, one per row."""
 
@@ -57,13 +58,16 @@ class UnitsTable(pa.DataFrameModel):
     rated_speed_rpm: Series[float] = pa.Field(gt=0, description="rated shaft speed [rpm]")
     max_pressure_bar: Series[float] = pa.Field(gt=0, description="maximum working pressure [bar]")
     torque_nm_per_bar: Series[float] = pa.Field(
-        gt=0, description="ideal torque per pressure difference at full displacement [N m/bar]")
+        gt=0, description="ideal torque per pressure difference at full displacement [N m/bar]"
+    )
     inertia_kgm2: Series[float] = pa.Field(
-        gt=0, description="mass moment of inertia of the rotating group [kg m^2]")
+        gt=0, description="mass moment of inertia of the rotating group [kg m^2]"
+    )
     mass_kg: Series[float] = pa.Field(gt=0, description="unit mass [kg]")
     cost: Series[float] = pa.Field(gt=0, description="relative cost between units, not money [-]")
     loss_model: Series[str] = pa.Field(
-        metadata={"references": "loss_models"}, description="name of a loss_models/*.toml file")
+        metadata={"references": "loss_models"}, description="name of a loss_models/*.toml file"
+    )
     source: Series[str] = pa.Field(description="where the figures come from, and which are assumed")
 
     class Config:
@@ -80,7 +84,7 @@ class EngineCurveTable(pa.DataFrameModel):
 
     speed_rpm: Series[float] = pa.Field(gt=0, description="engine speed, strictly increasing [rpm]")
     torque_nm: Series[float] = pa.Field(ge=0, description="full-load torque [N m]")
-    source: Optional[Series[str]] = pa.Field(nullable=True, description="where the point is from")
+    source: Series[str] | None = pa.Field(nullable=True, description="where the point is from")
 
     class Config:
         name = "engine full-load curve"
@@ -97,14 +101,16 @@ class MeasuredLossTable(pa.DataFrameModel):
 
     speed_rpm: Series[float] = pa.Field(description="shaft speed (its magnitude is used) [rpm]")
     dp_bar: Series[float] = pa.Field(description="pressure difference (magnitude used) [bar]")
-    beta: Series[float] = pa.Field(in_range={"min_value": -1, "max_value": 1},
-                                   description="displacement fraction, pump > 0 [-]")
+    beta: Series[float] = pa.Field(
+        in_range={"min_value": -1, "max_value": 1},
+        description="displacement fraction, pump > 0 [-]",
+    )
     torque_loss_nm: Series[float] = pa.Field(description="torque loss T_s [N m]")
     flow_loss_lpm: Series[float] = pa.Field(description="flow loss Q_s [L/min]")
 
     class Config:
         name = "loss measurements"
-        strict = "filter"        # other columns (a test rig's own) are allowed and ignored
+        strict = "filter"  # other columns (a test rig's own) are allowed and ignored
 
 
 #: The columns of a fuel map that can carry its fuel figures; a map has exactly one.
@@ -118,10 +124,11 @@ class FuelMapTable(pa.DataFrameModel):
 
     speed_rpm: Series[float] = pa.Field(gt=0, description="engine speed [rpm]")
     torque_nm: Series[float] = pa.Field(ge=0, description="brake torque [N m]")
-    bsfc_g_per_kwh: Optional[Series[float]] = pa.Field(
-        gt=0, description="brake-specific fuel consumption [g/kWh] (torque must be > 0)")
-    fuel_g_per_h: Optional[Series[float]] = pa.Field(ge=0, description="fuel rate [g/h]")
-    source: Optional[Series[str]] = pa.Field(nullable=True, description="where the point is from")
+    bsfc_g_per_kwh: Series[float] | None = pa.Field(
+        gt=0, description="brake-specific fuel consumption [g/kWh] (torque must be > 0)"
+    )
+    fuel_g_per_h: Series[float] | None = pa.Field(ge=0, description="fuel rate [g/h]")
+    source: Series[str] | None = pa.Field(nullable=True, description="where the point is from")
 
     class Config:
         name = "engine fuel map"
@@ -139,10 +146,12 @@ class TorqueConverterTable(pa.DataFrameModel):
     one speed ratio per row. (That the drive part can be inverted is checked by the validator.)"""
 
     speed_ratio: Series[float] = pa.Field(
-        ge=0, description="nu = turbine / pump speed, 0 first, strictly increasing [-]")
+        ge=0, description="nu = turbine / pump speed, 0 first, strictly increasing [-]"
+    )
     torque_ratio: Series[float] = pa.Field(gt=0, description="mu = turbine / pump torque [-]")
     input_torque_nm: Series[float] = pa.Field(
-        description="pump torque at the reference speed (VECTO's MP1000); < 0: overrun [N m]")
+        description="pump torque at the reference speed (VECTO's MP1000); < 0: overrun [N m]"
+    )
 
     class Config:
         name = "torque converter characteristics"
@@ -184,19 +193,26 @@ class CycleTable(pa.DataFrameModel):
     time_s: Series[float] = pa.Field(description="time, 0 first, strictly increasing [s]")
     speed_kmh: Series[float] = pa.Field(
         in_range={"min_value": -MAX_CYCLE_SPEED_KMH, "max_value": MAX_CYCLE_SPEED_KMH},
-        description="target vehicle speed; negative is reserved for reversing [km/h]")
-    gear: Optional[Series[float]] = pa.Field(
-        ge=1, description="gearbox stage, 1 = low, whole number; without the column the "
-                          "vehicle's shift rule gives it [-]")
+        description="target vehicle speed; negative is reserved for reversing [km/h]",
+    )
+    gear: Series[float] | None = pa.Field(
+        ge=1,
+        description="gearbox stage, 1 = low, whole number; without the column the "
+        "vehicle's shift rule gives it [-]",
+    )
     rolling_resistance: Series[float] = pa.Field(
-        in_range={"min_value": 0, "max_value": 1}, description="rolling resistance coefficient [-]")
+        in_range={"min_value": 0, "max_value": 1}, description="rolling resistance coefficient [-]"
+    )
     slope: Series[float] = pa.Field(
-        in_range={"min_value": -1, "max_value": 1}, description="slope as rise/run, uphill > 0 [-]")
+        in_range={"min_value": -1, "max_value": 1}, description="slope as rise/run, uphill > 0 [-]"
+    )
     pull_n: Series[float] = pa.Field(ge=0, description="drawbar pull, force against travel [N]")
     cargo_kg: Series[float] = pa.Field(ge=0, description="payload carried [kg]")
-    work_power_kw: Optional[Series[float]] = pa.Field(
-        ge=0, description="power the engine delivers to the work hydraulics (lift, tilt) at "
-                          "the same time; 0 without the column [kW]")
+    work_power_kw: Series[float] | None = pa.Field(
+        ge=0,
+        description="power the engine delivers to the work hydraulics (lift, tilt) at "
+        "the same time; 0 without the column [kW]",
+    )
 
     class Config:
         name = "drive cycle"
@@ -227,7 +243,7 @@ class CycleTable(pa.DataFrameModel):
 # --- TOML files ------------------------------------------------------------------------------
 
 # returns what is wrong, or (what is wrong, found), or None
-ValueCheck = Callable[[object], "Optional[str | tuple[str, object]]"]
+ValueCheck = Callable[[object], "str | tuple[str, object] | None"]
 
 
 def positive(value) -> str | None:
@@ -254,28 +270,33 @@ def unit_interval(value) -> str | None:
 def at_least(low: float) -> ValueCheck:
     def check(value) -> str | None:
         return None if value >= low else f"must be >= {low:g}"
+
     return check
 
 
 def at_most(high: float) -> ValueCheck:
     def check(value) -> str | None:
         return None if value <= high else f"must be <= {high:g}"
+
     return check
 
 
 def one_of(*choices: str) -> ValueCheck:
     def check(value) -> str | None:
         return None if value in choices else f"must be one of {', '.join(choices)}"
+
     return check
 
 
 def each(check: ValueCheck) -> ValueCheck:
     """Apply ``check`` to every item of a list; the first failing item is the one found."""
+
     def check_items(values):
         for value in values:
             if (message := check(value)) is not None:
                 return f"every item {message}", value
         return None
+
     return check_items
 
 
@@ -357,24 +378,29 @@ def get(data: dict, path: str):
 
 def not_above(low: str, high: str) -> Rule:
     """Rule: ``low <= high`` (both dotted key paths); reported at ``low``."""
+
     def rule(data: dict) -> Iterator[tuple[str, str, object]]:
         a, b = _get(data, low), _get(data, high)
         if a is not None and b is not None and a > b:
             yield low, f"must be <= {high} ({b:g})", a
+
     return rule
 
 
 def below(low: str, high: str) -> Rule:
     """Rule: ``low < high``; reported at ``low``."""
+
     def rule(data: dict) -> Iterator[tuple[str, str, object]]:
         a, b = _get(data, low), _get(data, high)
         if a is not None and b is not None and a >= b:
             yield low, f"must be < {high} ({b:g})", a
+
     return rule
 
 
-NAME = Key("string", "name, as the file name inside a catalogue (default: the file name)",
-           required=False)
+NAME = Key(
+    "string", "name, as the file name inside a catalogue (default: the file name)", required=False
+)
 DESCRIPTION = Key("string", "one-line description", required=False)
 SOURCE = Key("string", "where the figures come from, and which are assumed", required=False)
 HEADER = {"name": NAME, "description": DESCRIPTION, "source": SOURCE}  # of every item file
@@ -394,18 +420,27 @@ def _shift_rule(data: dict) -> Iterator[tuple[str, str, object]]:
         up = (shift,)
     if up is not None and down is not None:
         if len(down) != len(up):
-            yield ("downshift_speeds_kmh", f"needs one speed per upshift speed ({len(up)})",
-                   list(down))
+            yield (
+                "downshift_speeds_kmh",
+                f"needs one speed per upshift speed ({len(up)})",
+                list(down),
+            )
         else:
             for u, d in zip(up, down):
                 if d >= u:
-                    yield ("downshift_speeds_kmh", f"every item must be below its upshift "
-                           f"speed ({u:g}) (hysteresis)", d)
+                    yield (
+                        "downshift_speeds_kmh",
+                        f"every item must be below its upshift speed ({u:g}) (hysteresis)",
+                        d,
+                    )
                     break
     if "upshift_speeds_kmh" in data and up:
         if shift is not None and up[0] > shift:
-            yield ("upshift_speeds_kmh", f"the first item must be <= shift_speed_kmh ({shift:g})",
-                   up[0])
+            yield (
+                "upshift_speeds_kmh",
+                f"the first item must be <= shift_speed_kmh ({shift:g})",
+                up[0],
+            )
         if top is not None and up[-1] > top:
             yield ("upshift_speeds_kmh", f"every item must be <= max_speed_kmh ({top:g})", up[-1])
 
@@ -413,23 +448,33 @@ def _shift_rule(data: dict) -> Iterator[tuple[str, str, object]]:
 EFFICIENCY_KEYS = {
     name: _number(f"{what} efficiency assumed for sizing [-]", fraction)
     for name, what in [
-        ("unit1_torque", "unit 1 hydro-mechanical"), ("unit1_volumetric", "unit 1 volumetric"),
-        ("unit2_torque", "unit 2 hydro-mechanical"), ("unit2_volumetric", "unit 2 volumetric"),
-        ("gearbox", "gearbox"), ("axle", "axle"), ("planetary", "planetary gear set"),
-        ("split_gear_1", "split gear 1"), ("split_gear_2", "split gear 2"),
+        ("unit1_torque", "unit 1 hydro-mechanical"),
+        ("unit1_volumetric", "unit 1 volumetric"),
+        ("unit2_torque", "unit 2 hydro-mechanical"),
+        ("unit2_volumetric", "unit 2 volumetric"),
+        ("gearbox", "gearbox"),
+        ("axle", "axle"),
+        ("planetary", "planetary gear set"),
+        ("split_gear_1", "split gear 1"),
+        ("split_gear_2", "split gear 2"),
     ]
 }
 
 #: The vehicle file's [inertias]: the rotating parts besides the units' rotating groups
 #: (units.csv) and the engine's flywheel (the engine file).
 INERTIA_KEYS = {
-    "input_shaft_kgm2": _number("engine shaft: input shaft and the planetary members tied to it "
-                                "(HST: coupling) [kg m^2]", non_negative),
-    "planetary_member_kgm2": _number("each planetary member that carries a unit, with its side "
-                                     "of the split gear (the paper PST's ring) [kg m^2]",
-                                     non_negative),
-    "output_shaft_kgm2": _number("output shaft: gearbox input and the planetary members tied "
-                                 "to it [kg m^2]", non_negative),
+    "input_shaft_kgm2": _number(
+        "engine shaft: input shaft and the planetary members tied to it (HST: coupling) [kg m^2]",
+        non_negative,
+    ),
+    "planetary_member_kgm2": _number(
+        "each planetary member that carries a unit, with its side "
+        "of the split gear (the paper PST's ring) [kg m^2]",
+        non_negative,
+    ),
+    "output_shaft_kgm2": _number(
+        "output shaft: gearbox input and the planetary members tied to it [kg m^2]", non_negative
+    ),
     "wheels_kgm2": _number("wheels and axle, at the wheels' speed [kg m^2]", non_negative),
 }
 
@@ -444,13 +489,19 @@ VEHICLE = TomlSpec(
         "max_speed_kmh": _number("maximum vehicle speed [km/h]", positive),
         "shift_speed_kmh": _number("speed of the shift between gearbox stages [km/h]", positive),
         "upshift_speeds_kmh": Key(
-            "numbers", "shift rule: gear k -> k+1 once |speed| >= item k, increasing; default "
-                       "[shift_speed_kmh] [km/h]", required=False,
-            checks=(non_empty, each(positive), increasing)),
+            "numbers",
+            "shift rule: gear k -> k+1 once |speed| >= item k, increasing; default "
+            "[shift_speed_kmh] [km/h]",
+            required=False,
+            checks=(non_empty, each(positive), increasing),
+        ),
         "downshift_speeds_kmh": Key(
-            "numbers", "shift rule: gear k+1 -> k once |speed| <= item k (hysteresis: below the "
-                       "upshift), increasing; default 0 (at standstill, as the paper) [km/h]",
-            required=False, checks=(non_empty, each(non_negative), increasing)),
+            "numbers",
+            "shift rule: gear k+1 -> k once |speed| <= item k (hysteresis: below the "
+            "upshift), increasing; default 0 (at standstill, as the paper) [km/h]",
+            required=False,
+            checks=(non_empty, each(non_negative), increasing),
+        ),
         "max_slope": _number("steepest slope to climb, rise/run [-]", unit_interval),
         "max_pull_n": _number("maximum drawbar pull [N]", non_negative),
         "axle_ratio": _number("axle (final drive) ratio [-]", positive),
@@ -460,20 +511,35 @@ VEHICLE = TomlSpec(
         "gravity_mps2": _number("gravitational acceleration [m/s^2]", positive, required=False),
         "gear_ratio_step": _number(
             "precision of a proposed gearbox ratio where no whole number fits its feasible "
-            "interval (pstopt size), > 0 and <= 1; default 0.1 [-]", positive, at_most(1.0),
-            required=False),
+            "interval (pstopt size), > 0 and <= 1; default 0.1 [-]",
+            positive,
+            at_most(1.0),
+            required=False,
+        ),
         "efficiency": Key("table", "efficiencies assumed for sizing [-]", keys=EFFICIENCY_KEYS),
-        "inertias": Key("table", "lumped inertias of the driveline, read by the quasi-static and "
-                                 "the dynamic model [kg m^2]", keys=INERTIA_KEYS),
-        "scenarios": Key("table", "load scenarios (paper Table 2)", keys={
-            "accel_time_max_speed_s": _number("I: time from 0 to max_speed_kmh [s]", positive),
-            "low_speed_kmh": _number("II and III: target speed [km/h]", positive),
-            "low_speed_accel_time_s": _number("II, III: time from 0 to low_speed_kmh [s]",
-                                              positive),
-        }),
+        "inertias": Key(
+            "table",
+            "lumped inertias of the driveline, read by the quasi-static and "
+            "the dynamic model [kg m^2]",
+            keys=INERTIA_KEYS,
+        ),
+        "scenarios": Key(
+            "table",
+            "load scenarios (paper Table 2)",
+            keys={
+                "accel_time_max_speed_s": _number("I: time from 0 to max_speed_kmh [s]", positive),
+                "low_speed_kmh": _number("II and III: target speed [km/h]", positive),
+                "low_speed_accel_time_s": _number(
+                    "II, III: time from 0 to low_speed_kmh [s]", positive
+                ),
+            },
+        ),
     },
-    rules=(not_above("shift_speed_kmh", "max_speed_kmh"),
-           not_above("scenarios.low_speed_kmh", "max_speed_kmh"), _shift_rule),
+    rules=(
+        not_above("shift_speed_kmh", "max_speed_kmh"),
+        not_above("scenarios.low_speed_kmh", "max_speed_kmh"),
+        _shift_rule,
+    ),
 )
 
 #: Ratio variables a design may set; its architecture says which it needs.
@@ -485,8 +551,10 @@ TOPOLOGIES = {
 }
 #: The tooth counts z_S, z_P, z_R [teeth] of the planetary of each planetary ratio variable: a
 #: design file's optional keys and the designs table's columns (:mod:`pstopt.sizing.teeth`).
-TEETH_KEYS = {"planetary_ratio": ("sun_teeth", "planet_teeth", "ring_teeth"),
-              "planetary_ratio_2": ("sun_teeth_2", "planet_teeth_2", "ring_teeth_2")}
+TEETH_KEYS = {
+    "planetary_ratio": ("sun_teeth", "planet_teeth", "ring_teeth"),
+    "planetary_ratio_2": ("sun_teeth_2", "planet_teeth_2", "ring_teeth_2"),
+}
 
 
 def _teeth_complete(data: dict) -> Iterator[tuple[str, str, object]]:
@@ -501,8 +569,11 @@ def _teeth_complete(data: dict) -> Iterator[tuple[str, str, object]]:
         if ratio not in data:
             yield (given[0], f"tooth counts without {ratio}", data[given[0]])
         if "topology" not in data:
-            yield (given[0], "tooth counts need a topology (" + ", ".join(TOPOLOGIES) + ")",
-                   data[given[0]])
+            yield (
+                given[0],
+                "tooth counts need a topology (" + ", ".join(TOPOLOGIES) + ")",
+                data[given[0]],
+            )
 
 
 _TOOTH_TEXT = {"sun": "sun gear z_S", "planet": "planet gear z_P", "ring": "ring gear z_R"}
@@ -516,38 +587,56 @@ CONTROLS = ("paper", "best-speed", "dp")
 DESIGN = TomlSpec(
     keys={
         **HEADER,
-        "architecture": Key("string", "name of the architecture (architectures/*.toml)",
-                            ref="architectures"),
+        "architecture": Key(
+            "string", "name of the architecture (architectures/*.toml)", ref="architectures"
+        ),
         "vehicle": Key("string", "the vehicle the design is for", required=False, ref="vehicles"),
         "unit1": Key("string", "id of hydraulic unit 1 (units.csv)", ref="units"),
         "unit2": Key("string", "id of hydraulic unit 2 (units.csv)", ref="units"),
-        "gearbox_ratios": Key("numbers", "gearbox ratios, low gear (largest ratio) first [-]",
-                              checks=(non_empty, each(positive), non_increasing)),
+        "gearbox_ratios": Key(
+            "numbers",
+            "gearbox ratios, low gear (largest ratio) first [-]",
+            checks=(non_empty, each(positive), non_increasing),
+        ),
         "axle_ratio": _number("axle (final drive) ratio [-]", positive),
-        "planetary_ratio": _number("pst: i_o of the Willis form, Eq. (6) [-]", positive,
-                                   required=False),
+        "planetary_ratio": _number(
+            "pst: i_o of the Willis form, Eq. (6) [-]", positive, required=False
+        ),
         "split_ratio_1": _number("pst: i1 = |n_R/n_1|, Eq. (10) [-]", positive, required=False),
         "split_ratio_2": _number("pst: i2 = |n_2/n_S|, Eq. (8) [-]", positive, required=False),
-        "planetary_ratio_2": _number("compound: i_o of the second planetary [-]", positive,
-                                     required=False),
+        "planetary_ratio_2": _number(
+            "compound: i_o of the second planetary [-]", positive, required=False
+        ),
         "engine": Key("string", "name of the engine (engines/*.toml)", ref="engines"),
         "engine_speed_rpm": _number("engine operating speed [rpm]", positive),
-        "control": Key("string", "engine-speed control strategy (default paper): "
-                                 + ", ".join(CONTROLS), required=False,
-                       checks=(one_of(*CONTROLS),)),
-        "topology": Key("string", "planetary arrangement as built (optional): "
-                                  + ", ".join(TOPOLOGIES), required=False,
-                        checks=(one_of(*TOPOLOGIES),)),
-        **{key: Key("integer", f"teeth of the {_TOOTH_TEXT[key.split('_')[0]]} of the "
-                               f"{'second ' if key.endswith('_2') else ''}planetary as built "
-                               "(optional; all three or none) [teeth]", required=False,
-                    checks=(positive,))
-           for keys in TEETH_KEYS.values() for key in keys},
+        "control": Key(
+            "string",
+            "engine-speed control strategy (default paper): " + ", ".join(CONTROLS),
+            required=False,
+            checks=(one_of(*CONTROLS),),
+        ),
+        "topology": Key(
+            "string",
+            "planetary arrangement as built (optional): " + ", ".join(TOPOLOGIES),
+            required=False,
+            checks=(one_of(*TOPOLOGIES),),
+        ),
+        **{
+            key: Key(
+                "integer",
+                f"teeth of the {_TOOTH_TEXT[key.split('_')[0]]} of the "
+                f"{'second ' if key.endswith('_2') else ''}planetary as built "
+                "(optional; all three or none) [teeth]",
+                required=False,
+                checks=(positive,),
+            )
+            for keys in TEETH_KEYS.values()
+            for key in keys
+        },
         "extra": Key("any table", "free-form data, kept in Design.extra", required=False),
     },
     rules=(_teeth_complete,),
 )  # which ratio keys a design needs depends on its architecture: checked by the loader
-
 
 
 def _increasing(values) -> str | None:
@@ -559,8 +648,11 @@ def _shift_speeds_match(data: dict) -> Iterator[tuple[str, str, object]]:
     """Rule: one shift speed between each pair of adjacent ranges."""
     gears, speeds = data.get("gearbox_ratios"), data.get("shift_speeds_kmh")
     if gears is not None and speeds is not None and len(speeds) != len(gears) - 1:
-        yield ("shift_speeds_kmh", f"needs {len(gears) - 1} speeds, one per upshift of the "
-               f"{len(gears)} gearbox_ratios", len(speeds))
+        yield (
+            "shift_speeds_kmh",
+            f"needs {len(gears) - 1} speeds, one per upshift of the {len(gears)} gearbox_ratios",
+            len(speeds),
+        )
 
 
 #: A torque-converter / powershift design (one that names a ``torque_converter``; its
@@ -568,16 +660,27 @@ def _shift_speeds_match(data: dict) -> Iterator[tuple[str, str, object]]:
 TC_DESIGN = TomlSpec(
     keys={
         **HEADER,
-        "architecture": Key("string", "name of an architecture of the torque-converter family "
-                                      "(architectures/*.toml)", ref="architectures"),
+        "architecture": Key(
+            "string",
+            "name of an architecture of the torque-converter family (architectures/*.toml)",
+            ref="architectures",
+        ),
         "vehicle": Key("string", "the vehicle the design is for", required=False, ref="vehicles"),
-        "torque_converter": Key("string", "name of the torque converter (torque_converters/*.toml)",
-                                ref="torque_converters"),
-        "gearbox_ratios": Key("numbers", "powershift ratios, low range (largest ratio) first [-]",
-                              checks=(non_empty, each(positive), non_increasing)),
-        "shift_speeds_kmh": Key("numbers", "vehicle speed above which the next range is used, "
-                                           "one per upshift [km/h]",
-                                checks=(each(positive), _increasing)),
+        "torque_converter": Key(
+            "string",
+            "name of the torque converter (torque_converters/*.toml)",
+            ref="torque_converters",
+        ),
+        "gearbox_ratios": Key(
+            "numbers",
+            "powershift ratios, low range (largest ratio) first [-]",
+            checks=(non_empty, each(positive), non_increasing),
+        ),
+        "shift_speeds_kmh": Key(
+            "numbers",
+            "vehicle speed above which the next range is used, one per upshift [km/h]",
+            checks=(each(positive), _increasing),
+        ),
         "axle_ratio": _number("axle (final drive) ratio [-]", positive),
         "engine": Key("string", "name of the engine (engines/*.toml)", ref="engines"),
         "extra": Key("any table", "free-form data, kept in Design.extra", required=False),
@@ -585,22 +688,35 @@ TC_DESIGN = TomlSpec(
     rules=(_shift_speeds_match,),
 )
 
-TORQUE_CONVERTER = TomlSpec(keys={
-    **HEADER,
-    "characteristics": Key("string", "CSV of speed_ratio, torque_ratio, input_torque_nm, "
-                                     "relative to this file"),
-    "reference_speed_rpm": _number("pump speed at which input_torque_nm is given [rpm]", positive),
-    "capacity_scale": _number("factor on input_torque_nm (a similar converter of another "
-                              "size) [-]", positive),
-    "lockup": Key("table", "lock-up clutch; without it the converter never locks",
-                  required=False, keys={
-                      "speed_ratio": _number("closes where the open converter's speed ratio is "
-                                             "at least this [-]", unit_interval),
-                      "efficiency": _number("power through the closed clutch [-]", fraction),
-                      "min_gear": Key("integer", "lowest range it closes in [-]",
-                                      checks=(positive,), required=False),
-                  }),
-})
+TORQUE_CONVERTER = TomlSpec(
+    keys={
+        **HEADER,
+        "characteristics": Key(
+            "string", "CSV of speed_ratio, torque_ratio, input_torque_nm, relative to this file"
+        ),
+        "reference_speed_rpm": _number(
+            "pump speed at which input_torque_nm is given [rpm]", positive
+        ),
+        "capacity_scale": _number(
+            "factor on input_torque_nm (a similar converter of another size) [-]", positive
+        ),
+        "lockup": Key(
+            "table",
+            "lock-up clutch; without it the converter never locks",
+            required=False,
+            keys={
+                "speed_ratio": _number(
+                    "closes where the open converter's speed ratio is at least this [-]",
+                    unit_interval,
+                ),
+                "efficiency": _number("power through the closed clutch [-]", fraction),
+                "min_gear": Key(
+                    "integer", "lowest range it closes in [-]", checks=(positive,), required=False
+                ),
+            },
+        ),
+    }
+)
 
 ENGINE = TomlSpec(
     keys={
@@ -615,9 +731,13 @@ ENGINE = TomlSpec(
         "willans_efficiency": _number("indicated efficiency of the Willans line [-]", fraction),
         "fuel_lhv_mj_per_kg": _number("fuel lower heating value [MJ/kg]", positive),
         "fuel_density_kg_per_l": _number("fuel density, to give fuel in litres [kg/l]", positive),
-        "fuel_map": Key("string", "CSV file of the fuel map (speed_rpm, torque_nm, "
-                                  "bsfc_g_per_kwh or fuel_g_per_h), relative to this file; "
-                                  "without one the Willans line gives the fuel", required=False),
+        "fuel_map": Key(
+            "string",
+            "CSV file of the fuel map (speed_rpm, torque_nm, "
+            "bsfc_g_per_kwh or fuel_g_per_h), relative to this file; "
+            "without one the Willans line gives the fuel",
+            required=False,
+        ),
     },
     rules=(below("low_idle_rpm", "rated_speed_rpm"), not_above("rated_speed_rpm", "high_idle_rpm")),
 )
@@ -634,19 +754,30 @@ LOSS_MODEL_PARAMS: dict[str, dict[str, Key]] = {
         "density_kgm3": _number("oil density [kg/m^3]", positive),
     },
     "polynomial": {  # the paper's Eq. (19); see pstopt.simulate.polynomial
-        "coefficients": Key("string", "CSV of the terms i, j, k, torque_loss, flow_loss (n [rpm], "
-                                      "dp [bar], x [-] -> [N m], [L/min]), relative to this file"),
-        "reference_displacement_cc": _number("displacement the coefficients were fitted for; "
-                                             "losses scale in proportion [cc/rev]", positive),
-        "degree": Key("integer", "total degree i + j + k of the polynomial [-]", checks=(positive,)),
+        "coefficients": Key(
+            "string",
+            "CSV of the terms i, j, k, torque_loss, flow_loss (n [rpm], "
+            "dp [bar], x [-] -> [N m], [L/min]), relative to this file",
+        ),
+        "reference_displacement_cc": _number(
+            "displacement the coefficients were fitted for; losses scale in proportion [cc/rev]",
+            positive,
+        ),
+        "degree": Key(
+            "integer", "total degree i + j + k of the polynomial [-]", checks=(positive,)
+        ),
     },
 }
 
-LOSS_MODEL = TomlSpec(keys={
-    **HEADER,
-    "form": Key("string", "the equations the parameters are for",
-                checks=(one_of(*LOSS_MODEL_PARAMS),)),
-}, variants=("form", LOSS_MODEL_PARAMS))
+LOSS_MODEL = TomlSpec(
+    keys={
+        **HEADER,
+        "form": Key(
+            "string", "the equations the parameters are for", checks=(one_of(*LOSS_MODEL_PARAMS),)
+        ),
+    },
+    variants=("form", LOSS_MODEL_PARAMS),
+)
 
 PLANETARY = TomlSpec(
     keys={
@@ -654,12 +785,16 @@ PLANETARY = TomlSpec(
         "description": DESCRIPTION,
         "min_teeth": Key("integer", "fewest teeth of any gear [teeth]", checks=(positive,)),
         "max_ring_teeth": Key("integer", "most teeth of the ring gear [teeth]", checks=(positive,)),
-        "planet_counts": Key("integers", "numbers of planets considered [-]",
-                             checks=(non_empty, each(positive), distinct)),
+        "planet_counts": Key(
+            "integers",
+            "numbers of planets considered [-]",
+            checks=(non_empty, each(positive), distinct),
+        ),
         "min_ratio": _number("smallest ring/sun teeth ratio z_R/z_S [-]", positive),
         "max_ratio": _number("largest ring/sun teeth ratio z_R/z_S [-]", positive),
-        "tip_clearance_teeth": Key("integer", "clearance between adjacent planets [teeth]",
-                                   checks=(non_negative,)),
+        "tip_clearance_teeth": Key(
+            "integer", "clearance between adjacent planets [teeth]", checks=(non_negative,)
+        ),
         "ratio_tolerance": _number("relative error of i_o accepted as buildable [-]", positive),
     },
     rules=(below("min_ratio", "max_ratio"), below("min_teeth", "max_ring_teeth")),
@@ -667,32 +802,47 @@ PLANETARY = TomlSpec(
 #: The tooth-set rules of ``planetary.toml`` (what :func:`pstopt.sizing.planetary.tooth_sets`
 #: reads; a study's ``[planetary]`` table may set each): every key but the provenance and
 #: the ratio tolerance. The one list of them.
-PLANETARY_RULE_KEYS = tuple(k for k in PLANETARY.keys
-                            if k not in ("source", "description", "ratio_tolerance"))
+PLANETARY_RULE_KEYS = tuple(
+    k for k in PLANETARY.keys if k not in ("source", "description", "ratio_tolerance")
+)
 
 CONTROL = TomlSpec(
     keys={
         "source": SOURCE,
         "description": DESCRIPTION,
-        "speed_step_rpm": _number("spacing of the candidate engine speeds, low idle to rated, of "
-                                  "best-speed and dp control [rpm]", positive),
-        "fine_speed_step_rpm": _number("finer spacing, to say what the resolution costs [rpm]",
-                                       positive),
-        "max_speed_rate_rpm_per_s": _number("fastest engine speed change dp control allows "
-                                            "[rpm/s]", positive),
-        "full_load_reserve": Key("number", "torque reserve dp keeps below the full-load "
-                                 "curve where the cycle allows [-]",
-                                 checks=(at_most_below_one,)),
-        "reserve_droop": Key("number", "the reserve is taken from the full-load curve this "
-                             "fraction below the planned speed [-]",
-                             checks=(at_most_below_one,)),
-        "work_lead_s": Key("number", "dp plans the work hydraulics' power this long before it "
-                           "comes [s]", checks=(non_negative,)),
+        "speed_step_rpm": _number(
+            "spacing of the candidate engine speeds, low idle to rated, of "
+            "best-speed and dp control [rpm]",
+            positive,
+        ),
+        "fine_speed_step_rpm": _number(
+            "finer spacing, to say what the resolution costs [rpm]", positive
+        ),
+        "max_speed_rate_rpm_per_s": _number(
+            "fastest engine speed change dp control allows [rpm/s]", positive
+        ),
+        "full_load_reserve": Key(
+            "number",
+            "torque reserve dp keeps below the full-load curve where the cycle allows [-]",
+            checks=(at_most_below_one,),
+        ),
+        "reserve_droop": Key(
+            "number",
+            "the reserve is taken from the full-load curve this "
+            "fraction below the planned speed [-]",
+            checks=(at_most_below_one,),
+        ),
+        "work_lead_s": Key(
+            "number",
+            "dp plans the work hydraulics' power this long before it comes [s]",
+            checks=(non_negative,),
+        ),
     },
     rules=(below("fine_speed_step_rpm", "speed_step_rpm"),),
 )
 
 # --- dynamic-model parameter sets (catalog/data/dynamic/*.toml) ----------------------------------
+
 
 def _table(description: str, keys: dict[str, Key]) -> Key:
     return Key("table", description, keys=keys)
@@ -701,93 +851,148 @@ def _table(description: str, keys: dict[str, Key]) -> Key:
 def _moved_inertias(value) -> tuple[str, None]:
     """A parameter set's ``[inertias]`` table (older sets had one): always wrong, saying where
     the values went."""
-    return ("the gear, shaft and wheel inertias moved to the vehicle file's [inertias] table "
-            "(input_shaft_kgm2, ring_kgm2 -> planetary_member_kgm2, sun_kgm2 -> "
-            "output_shaft_kgm2, wheels_kgm2), which the quasi-static model reads too; "
-            "remove this table", None)
+    return (
+        "the gear, shaft and wheel inertias moved to the vehicle file's [inertias] table "
+        "(input_shaft_kgm2, ring_kgm2 -> planetary_member_kgm2, sun_kgm2 -> "
+        "output_shaft_kgm2, wheels_kgm2), which the quasi-static model reads too; "
+        "remove this table",
+        None,
+    )
 
 
 DYNAMIC = TomlSpec(
     keys={
         **HEADER,
-        "engine": _table("engine model options", {
-            "full_load_curve": Key("string", "how to read the engine file's curve",
-                                   checks=(one_of("brake", "combustion"),)),
-        }),
-        "engine_controller": _table("engine speed PID (Fig. 5)", {
-            "kp_per_radps": _number("proportional gain [1/(rad/s)]", non_negative),
-            "ki_per_rad": _number("integral gain [1/rad]", non_negative),
-            "kd_s_per_rad": _number("derivative gain [s/rad]", non_negative),
-            "derivative_filter_s": _number("derivative filter time constant [s]", positive),
-            "throttle_time_constant_s": _number("t_E, throttle lag [s]", positive),
-            "anti_windup_time_s": _number("back-calculation time constant [s]", positive),
-        }),
-        "speed_controller": _table("vehicle speed controller (Fig. 6)", {
-            "kp": _number("proportional gain [-]", non_negative),
-            "ki_per_s": _number("integral gain [1/s]", non_negative),
-            "lead_s": _number("feed-forward preview of the command [s]", non_negative),
-            "unit1_time_constant_s": _number("t_1, Unit 1 swash plate lag [s]", positive),
-            "unit2_time_constant_s": _number("t_2, Unit 2 swash plate lag [s]", positive),
-            "max_unit2_pumping": _number("largest over-centre displacement of Unit 2 [-]",
-                                         unit_interval),
-            "anti_stall_droop_start": _number("engine speed droop below its set speed where the "
-                                              "anti-stall limiter starts to cut the output speed "
-                                              "command [-]", unit_interval),
-            "anti_stall_droop_full": _number("droop where the command is cut to its floor [-]",
-                                             unit_interval),
-            "anti_stall_floor": _number("the cut command's floor, this fraction below the "
-                                        "vehicle's speed [-]", unit_interval),
-        }),
-        "gearbox": _table("two-stage gearbox", {
-            "shift_time_s": _number("torque interruption of a gear shift [s]", non_negative),
-        }),
-        "brakes": _table("service brakes", {
-            "hold_fraction_of_weight": _number("holding force at standstill / (m g) [-]",
-                                               non_negative),
-            "max_fraction_of_weight": _number("largest brake force / (m g) [-]", non_negative),
-            "feedback_per_s": _number("deceleration per speed excess [1/s]", non_negative),
-            "deadband_kmh": _number("speed excess before braking [km/h]", non_negative),
-            "standstill_speed_kmh": _number("speed below which a zero command holds [km/h]",
-                                            positive),
-            "engine_overspeed_start": _number("engine overspeed where the brakes start [-]",
-                                              non_negative),
-            "engine_overspeed_full": _number("engine overspeed where they are full [-]", positive),
-        }),
-        "circuit": _table("hydraulic circuit (Eqs. 16-18)", {
-            "line_volume_a_l": _number("oil volume of line A [l]", positive),
-            "line_volume_b_l": _number("oil volume of line B [l]", positive),
-            "bulk_modulus_pa": _number("effective bulk modulus [Pa]", positive),
-            "relief_pressure_bar": _number("p_r, relief valve setting [bar]", positive),
-            "relief_flow_coefficient": _number("K_r [m^3/(s Pa)]", positive),
-            "charge_pressure_bar": _number("p_c, charge pressure [bar]", positive),
-            "charge_flow_coefficient": _number("K_c [m^3/(s Pa)]", positive),
-        }),
-        "inertias": Key("any table", "no longer here: the vehicle file's [inertias]",
-                        required=False, checks=(_moved_inertias,)),
-        "numerics": _table("integration", {
-            "time_step_s": _number("fixed time step [s]", positive),
-            "friction_sign_speed_radps": _number(
-                "speed below which friction's sign is smoothed [rad/s]", positive),
-        }),
-        "limits": _table("what ends a design as infeasible", {
-            "relief_max_time_s": _number("longest relief opening [s]", positive),
-            "tracking_error_kmh": _number("speed error that counts as not following [km/h]",
-                                          positive),
-            "tracking_time_s": _number("... for this long [s]", positive),
-            "engine_droop": _number("speed droop at full throttle counted as overload [-]",
-                                    unit_interval),
-            "overload_time_s": _number("longest the engine may lug (full throttle, engine_droop "
-                                       "below its set speed) before it counts as overloaded; 0: "
-                                       "every instant counts [s]", non_negative),
-        }),
+        "engine": _table(
+            "engine model options",
+            {
+                "full_load_curve": Key(
+                    "string",
+                    "how to read the engine file's curve",
+                    checks=(one_of("brake", "combustion"),),
+                ),
+            },
+        ),
+        "engine_controller": _table(
+            "engine speed PID (Fig. 5)",
+            {
+                "kp_per_radps": _number("proportional gain [1/(rad/s)]", non_negative),
+                "ki_per_rad": _number("integral gain [1/rad]", non_negative),
+                "kd_s_per_rad": _number("derivative gain [s/rad]", non_negative),
+                "derivative_filter_s": _number("derivative filter time constant [s]", positive),
+                "throttle_time_constant_s": _number("t_E, throttle lag [s]", positive),
+                "anti_windup_time_s": _number("back-calculation time constant [s]", positive),
+            },
+        ),
+        "speed_controller": _table(
+            "vehicle speed controller (Fig. 6)",
+            {
+                "kp": _number("proportional gain [-]", non_negative),
+                "ki_per_s": _number("integral gain [1/s]", non_negative),
+                "lead_s": _number("feed-forward preview of the command [s]", non_negative),
+                "unit1_time_constant_s": _number("t_1, Unit 1 swash plate lag [s]", positive),
+                "unit2_time_constant_s": _number("t_2, Unit 2 swash plate lag [s]", positive),
+                "max_unit2_pumping": _number(
+                    "largest over-centre displacement of Unit 2 [-]", unit_interval
+                ),
+                "anti_stall_droop_start": _number(
+                    "engine speed droop below its set speed where the "
+                    "anti-stall limiter starts to cut the output speed "
+                    "command [-]",
+                    unit_interval,
+                ),
+                "anti_stall_droop_full": _number(
+                    "droop where the command is cut to its floor [-]", unit_interval
+                ),
+                "anti_stall_floor": _number(
+                    "the cut command's floor, this fraction below the vehicle's speed [-]",
+                    unit_interval,
+                ),
+            },
+        ),
+        "gearbox": _table(
+            "two-stage gearbox",
+            {
+                "shift_time_s": _number("torque interruption of a gear shift [s]", non_negative),
+            },
+        ),
+        "brakes": _table(
+            "service brakes",
+            {
+                "hold_fraction_of_weight": _number(
+                    "holding force at standstill / (m g) [-]", non_negative
+                ),
+                "max_fraction_of_weight": _number("largest brake force / (m g) [-]", non_negative),
+                "feedback_per_s": _number("deceleration per speed excess [1/s]", non_negative),
+                "deadband_kmh": _number("speed excess before braking [km/h]", non_negative),
+                "standstill_speed_kmh": _number(
+                    "speed below which a zero command holds [km/h]", positive
+                ),
+                "engine_overspeed_start": _number(
+                    "engine overspeed where the brakes start [-]", non_negative
+                ),
+                "engine_overspeed_full": _number(
+                    "engine overspeed where they are full [-]", positive
+                ),
+            },
+        ),
+        "circuit": _table(
+            "hydraulic circuit (Eqs. 16-18)",
+            {
+                "line_volume_a_l": _number("oil volume of line A [l]", positive),
+                "line_volume_b_l": _number("oil volume of line B [l]", positive),
+                "bulk_modulus_pa": _number("effective bulk modulus [Pa]", positive),
+                "relief_pressure_bar": _number("p_r, relief valve setting [bar]", positive),
+                "relief_flow_coefficient": _number("K_r [m^3/(s Pa)]", positive),
+                "charge_pressure_bar": _number("p_c, charge pressure [bar]", positive),
+                "charge_flow_coefficient": _number("K_c [m^3/(s Pa)]", positive),
+            },
+        ),
+        "inertias": Key(
+            "any table",
+            "no longer here: the vehicle file's [inertias]",
+            required=False,
+            checks=(_moved_inertias,),
+        ),
+        "numerics": _table(
+            "integration",
+            {
+                "time_step_s": _number("fixed time step [s]", positive),
+                "friction_sign_speed_radps": _number(
+                    "speed below which friction's sign is smoothed [rad/s]", positive
+                ),
+            },
+        ),
+        "limits": _table(
+            "what ends a design as infeasible",
+            {
+                "relief_max_time_s": _number("longest relief opening [s]", positive),
+                "tracking_error_kmh": _number(
+                    "speed error that counts as not following [km/h]", positive
+                ),
+                "tracking_time_s": _number("... for this long [s]", positive),
+                "engine_droop": _number(
+                    "speed droop at full throttle counted as overload [-]", unit_interval
+                ),
+                "overload_time_s": _number(
+                    "longest the engine may lug (full throttle, engine_droop "
+                    "below its set speed) before it counts as overloaded; 0: "
+                    "every instant counts [s]",
+                    non_negative,
+                ),
+            },
+        ),
     },
-    rules=(below("circuit.charge_pressure_bar", "circuit.relief_pressure_bar"),
-           below("brakes.engine_overspeed_start", "brakes.engine_overspeed_full"),
-           below("speed_controller.anti_stall_droop_start", "speed_controller.anti_stall_droop_full")),
+    rules=(
+        below("circuit.charge_pressure_bar", "circuit.relief_pressure_bar"),
+        below("brakes.engine_overspeed_start", "brakes.engine_overspeed_full"),
+        below("speed_controller.anti_stall_droop_start", "speed_controller.anti_stall_droop_full"),
+    ),
 )
 
 
 # --- drive-cycle segments (catalog/data/cycles/*.segments.toml) ---------------------------------
+
 
 def starts_at_zero(points) -> str | None:
     return None if points and points[0][0] == 0 else "the first point's time must be 0"
@@ -835,11 +1040,15 @@ SEGMENTS = TomlSpec(
         **HEADER,
         "dt_s": _number("sampling step of the cycle table [s]", positive),
         "end_s": _number("duration of the cycle [s]", positive),
-        **{column: Key("points", f"{what}: [time [s], value] points, linear between, a "
-                                 "repeated time is a step",
-                       checks=(non_empty, starts_at_zero, times_in_order),
-                       required=column not in OPTIONAL_CYCLE_COLUMNS)
-           for column, what in SEGMENT_COLUMNS.items()},
+        **{
+            column: Key(
+                "points",
+                f"{what}: [time [s], value] points, linear between, a repeated time is a step",
+                checks=(non_empty, starts_at_zero, times_in_order),
+                required=column not in OPTIONAL_CYCLE_COLUMNS,
+            )
+            for column, what in SEGMENT_COLUMNS.items()
+        },
     },
     rules=(not_above("dt_s", "end_s"), _segments_cover),
 )
@@ -884,10 +1093,12 @@ def _link_text(value) -> str | None:
 
 def _planetary_table(what: str) -> Key:
     shaft = "engine, output or another planetary's position (planetary.s ...); untied: a unit's"
-    return Key("table", f"{what}: the shaft each Willis position (Eq. 6: n_s + i_o n_r = "
-                        "(1 + i_o) n_c) is tied to", required=False,
-               keys={x: Key("string", f"position {x}: {shaft}", required=False)
-                     for x in ("s", "r", "c")})
+    return Key(
+        "table",
+        f"{what}: the shaft each Willis position (Eq. 6: n_s + i_o n_r = (1 + i_o) n_c) is tied to",
+        required=False,
+        keys={x: Key("string", f"position {x}: {shaft}", required=False) for x in ("s", "r", "c")},
+    )
 
 
 def _architecture_layout(data: dict) -> Iterator[tuple[str, str, object]]:
@@ -914,7 +1125,9 @@ def _architecture_layout(data: dict) -> Iterator[tuple[str, str, object]]:
             yield key, "missing required key (or give modes)", None
     if "planetary_2" in data and "planetary" not in data:
         yield "planetary_2", "needs a [planetary] table first", None
-    if any(k not in data for k in ("unit1", "unit2")) or ("planetary_2" in data and "planetary" not in data):
+    if any(k not in data for k in ("unit1", "unit2")) or (
+        "planetary_2" in data and "planetary" not in data
+    ):
         return
     layout = layout_of(data)
     for key, message in check_layout(layout):
@@ -925,8 +1138,9 @@ def layout_of(data: dict):
     """The :class:`pstopt.domain.Layout` of a validated architecture file's data."""
     from pstopt.domain import Layout, UnitLink
 
-    planetaries = tuple((name, dict(data[name])) for name in ("planetary", "planetary_2")
-                        if name in data)
+    planetaries = tuple(
+        (name, dict(data[name])) for name in ("planetary", "planetary_2") if name in data
+    )
     links = [UnitLink(*parse_link(data[k])) for k in ("unit1", "unit2")]
     return Layout(planetaries, links[0], links[1])
 
@@ -934,27 +1148,47 @@ def layout_of(data: dict):
 ARCHITECTURE = TomlSpec(
     keys={
         **HEADER,
-        "family": Key("string", "hst, output-coupled, input-coupled, multi-mode or compound",
-                      checks=(one_of(*FAMILIES),)),
-        "unit1": Key("string", "Unit 1's shaft, directly or through split gear 1 "
-                               "(\"planetary.r / split_ratio_1\")", required=False,
-                     checks=(_link_text,)),
-        "unit2": Key("string", "Unit 2's shaft, directly or through split gear 2 "
-                               "(\"output * split_ratio_2\")", required=False,
-                     checks=(_link_text,)),
+        "family": Key(
+            "string",
+            "hst, output-coupled, input-coupled, multi-mode or compound",
+            checks=(one_of(*FAMILIES),),
+        ),
+        "unit1": Key(
+            "string",
+            'Unit 1\'s shaft, directly or through split gear 1 ("planetary.r / split_ratio_1")',
+            required=False,
+            checks=(_link_text,),
+        ),
+        "unit2": Key(
+            "string",
+            'Unit 2\'s shaft, directly or through split gear 2 ("output * split_ratio_2")',
+            required=False,
+            checks=(_link_text,),
+        ),
         "planetary": _planetary_table("the planetary gear set"),
         "planetary_2": _planetary_table("a second planetary (compound layouts)"),
-        "modes": Key("table", "multi-mode: gearbox range (1, 2, ...) -> the architecture used in "
-                              "it", required=False,
-                     values=Key("string", "an architecture with units", ref="architectures")),
+        "modes": Key(
+            "table",
+            "multi-mode: gearbox range (1, 2, ...) -> the architecture used in it",
+            required=False,
+            values=Key("string", "an architecture with units", ref="architectures"),
+        ),
     },
     rules=(_architecture_layout,),
 )
 
 
-TOML_SPECS = {"architectures": ARCHITECTURE, "vehicles": VEHICLE, "designs": DESIGN,
-              "engines": ENGINE, "loss_models": LOSS_MODEL, "planetary": PLANETARY,
-              "dynamic": DYNAMIC, "segments": SEGMENTS, "torque_converters": TORQUE_CONVERTER}
+TOML_SPECS = {
+    "architectures": ARCHITECTURE,
+    "vehicles": VEHICLE,
+    "designs": DESIGN,
+    "engines": ENGINE,
+    "loss_models": LOSS_MODEL,
+    "planetary": PLANETARY,
+    "dynamic": DYNAMIC,
+    "segments": SEGMENTS,
+    "torque_converters": TORQUE_CONVERTER,
+}
 
 
 def is_finite_number(value) -> bool:

@@ -38,7 +38,7 @@ def sample(data: dict) -> pd.DataFrame:
     time_s = np.round(np.arange(n) * data["dt_s"], 10)
     table = {"time_s": time_s}
     for column in SEGMENT_COLUMNS:
-        if column in data:   # gear and work_power_kw are optional
+        if column in data:  # gear and work_power_kw are optional
             table[column] = sample_points(data[column], time_s)
     return pd.DataFrame(table)
 

@@ -67,8 +67,10 @@ def unknown_name(kind: str, names) -> str:
     return f"unknown {SINGULAR.get(kind, kind)}; known: {shown or 'none'}"
 
 
-CUT_SHORT = ("the last line has no line break at its end: is the file cut short? "
-             "(if it is complete, end it with a line break)")
+CUT_SHORT = (
+    "the last line has no line break at its end: is the file cut short? "
+    "(if it is complete, end it with a line break)"
+)
 
 
 def check_text(text: str, where: str) -> list[Problem]:
@@ -92,7 +94,7 @@ def read_text(path: Path) -> tuple[str | None, list[Problem]]:
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
-        line = data[:exc.start].count(b"\n") + 1
+        line = data[: exc.start].count(b"\n") + 1
         return None, [Problem(where, line, None, "not UTF-8 text")]
     problems = check_text(text, where)
     return (text if text.strip() else None), problems
@@ -100,12 +102,14 @@ def read_text(path: Path) -> tuple[str | None, list[Problem]]:
 
 # --- CSV -------------------------------------------------------------------------------------
 
+
 def _parse_csv(path: Path, text: str):
     """Header, its line, data rows as (line, cells) and problems of the CSV structure."""
     where, problems, rows = str(path), [], []
     # Comment lines become blank lines so that the reader's line count stays the editor's.
-    lines = ["\n" if line.lstrip().startswith("#") else line
-             for line in text.splitlines(keepends=True)]
+    lines = [
+        "\n" if line.lstrip().startswith("#") else line for line in text.splitlines(keepends=True)
+    ]
     reader = csv.reader(lines)
     header, header_line, start = None, None, 1
     try:
@@ -118,8 +122,14 @@ def _parse_csv(path: Path, text: str):
                 header = [name or f"(unnamed column {i})" for i, name in enumerate(cells, start=1)]
                 header_line = line
             elif len(cells) != len(header):
-                problems.append(Problem(where, line, None, f"expected {len(header)} fields as in "
-                                                           f"the header, found {len(cells)}"))
+                problems.append(
+                    Problem(
+                        where,
+                        line,
+                        None,
+                        f"expected {len(header)} fields as in the header, found {len(cells)}",
+                    )
+                )
             else:
                 rows.append((line, [cell or None for cell in cells]))
     except csv.Error as exc:
@@ -146,8 +156,9 @@ def _describe_check(check: str) -> str:
     return check  # a custom check: its error text
 
 
-def _failures_to_problems(where: str, failures: pd.DataFrame, raw: pd.DataFrame, header_line: int,
-                          seen: set) -> list[Problem]:
+def _failures_to_problems(
+    where: str, failures: pd.DataFrame, raw: pd.DataFrame, header_line: int, seen: set
+) -> list[Problem]:
     """pandera's failure cases as problems; ``seen`` holds (line, column) already reported."""
     problems = []
     missing_columns = (failures["check"] == "column_in_dataframe").any()
@@ -161,8 +172,9 @@ def _failures_to_problems(where: str, failures: pd.DataFrame, raw: pd.DataFrame,
             continue
         if index is None or pd.isna(index):  # a check that could not run
             if not missing_columns:
-                problems.append(Problem(where, None, column, f"check failed: {check}",
-                                        case.failure_case))
+                problems.append(
+                    Problem(where, None, column, f"check failed: {check}", case.failure_case)
+                )
             continue
         line = int(index)
         if case.schema_context == "DataFrameSchema":  # a dataframe check: "COLUMN: message"
@@ -178,8 +190,9 @@ def _failures_to_problems(where: str, failures: pd.DataFrame, raw: pd.DataFrame,
     return problems
 
 
-def read_table(path: Path, model: type[pa.DataFrameModel],
-               references: References | None = None) -> tuple[pd.DataFrame | None, list[Problem]]:
+def read_table(
+    path: Path, model: type[pa.DataFrameModel], references: References | None = None
+) -> tuple[pd.DataFrame | None, list[Problem]]:
     """Read and validate one CSV table against ``model``.
 
     The frame is indexed by line number, numeric columns are float; it is None when the file
@@ -202,16 +215,24 @@ def read_table(path: Path, model: type[pa.DataFrameModel],
         if not more:
             problems.append(Problem(where, header_line, None, "no data rows"))
         return None, problems
-    raw = pd.DataFrame([cells for _, cells in rows], columns=header, dtype="str",
-                       index=pd.Index([line for line, _ in rows], name="line"))
+    raw = pd.DataFrame(
+        [cells for _, cells in rows],
+        columns=header,
+        dtype="str",
+        index=pd.Index([line for line, _ in rows], name="line"),
+    )
     table, more = validate_frame(where, raw, model, header_line, references)
     problems = sorted(problems + more, key=lambda p: p.line or 0)
     return table, problems
 
 
-def validate_frame(where: str, raw: pd.DataFrame, model: type[pa.DataFrameModel],
-                   header_line: int | None = None, references: References | None = None
-                   ) -> tuple[pd.DataFrame, list[Problem]]:
+def validate_frame(
+    where: str,
+    raw: pd.DataFrame,
+    model: type[pa.DataFrameModel],
+    header_line: int | None = None,
+    references: References | None = None,
+) -> tuple[pd.DataFrame, list[Problem]]:
     """Validate a table (index: the line of each row) against ``model``; numeric columns become
     float. ``raw`` gives the values shown as found."""
     problems: list[Problem] = []
@@ -280,18 +301,22 @@ def parse_toml(text: str, where: str) -> tuple[dict | None, list[Problem]]:
         line = getattr(exc, "lineno", None)
         if match := re.search(r"\s*\(at line (\d+), column (\d+)\)$", message):
             line = int(match.group(1))
-            message = f"{message[:match.start()]} at character {match.group(2)}"
+            message = f"{message[: match.start()]} at character {match.group(2)}"
         elif match := re.search(r"\s*\(at end of document\)$", message):
             line = text.count("\n") + 1
-            message = f"{message[:match.start()]} at the end of the file"
+            message = f"{message[: match.start()]} at the end of the file"
         return None, [Problem(where, line, None, f"not valid TOML: {message}")]
 
 
 _TYPE_WANTED = {
-    "number": "must be a number", "integer": "must be a whole number",
-    "string": "must be a string (in quotes)", "numbers": "must be a list of numbers",
-    "integers": "must be a list of whole numbers", "strings": "must be a list of strings",
-    "points": "must be a list of [x, y] pairs of numbers", "table": "must be a table",
+    "number": "must be a number",
+    "integer": "must be a whole number",
+    "string": "must be a string (in quotes)",
+    "numbers": "must be a list of numbers",
+    "integers": "must be a list of whole numbers",
+    "strings": "must be a list of strings",
+    "points": "must be a list of [x, y] pairs of numbers",
+    "table": "must be a table",
     "any table": "must be a table",
 }
 
@@ -318,9 +343,13 @@ def _typed(value, key: Key):
         "numbers": (is_list and all(number(v) for v in value), lambda v: tuple(map(float, v))),
         "integers": (is_list and all(integer(v) for v in value), list),
         "strings": (is_list and all(isinstance(v, str) for v in value), tuple),
-        "points": (is_list and all(isinstance(v, list) and len(v) == 2
-                                   and all(number(x) for x in v) for v in value),
-                   lambda v: tuple((float(a), float(b)) for a, b in v)),
+        "points": (
+            is_list
+            and all(
+                isinstance(v, list) and len(v) == 2 and all(number(x) for x in v) for v in value
+            ),
+            lambda v: tuple((float(a), float(b)) for a, b in v),
+        ),
         "table": (isinstance(value, dict), None),
         "any table": (isinstance(value, dict), None),
     }[key.type]
@@ -329,15 +358,17 @@ def _typed(value, key: Key):
     return (value if convert is None else convert(value)), None
 
 
-def _check_value(where: str, value, key: Key, lines: dict[str, int], references: References,
-                 path: str) -> tuple[object, list[Problem]]:
+def _check_value(
+    where: str, value, key: Key, lines: dict[str, int], references: References, path: str
+) -> tuple[object, list[Problem]]:
     """One value checked against its key: the converted value (None if wrong) and problems."""
     typed, wrong = _typed(value, key)
     found = value
     nested_table = key.type == "table" or (key.type == "bounds" and isinstance(value, dict))
     if wrong is None and nested_table:
-        typed, nested = _check_keys(where, value, key.keys, lines, references, f"{path}.",
-                                    key.values)
+        typed, nested = _check_keys(
+            where, value, key.keys, lines, references, f"{path}.", key.values
+        )
         if nested:
             return (typed if key.type == "table" else None), nested
         if key.type == "bounds":
@@ -347,17 +378,27 @@ def _check_value(where: str, value, key: Key, lines: dict[str, int], references:
             if isinstance(wrong, tuple):
                 wrong, found = wrong
             break
-    if wrong is None and key.ref and references.get(key.ref) is not None \
-            and typed not in references[key.ref]:
+    if (
+        wrong is None
+        and key.ref
+        and references.get(key.ref) is not None
+        and typed not in references[key.ref]
+    ):
         wrong = unknown_name(key.ref, references[key.ref])
     if wrong is None:
         return typed, []
     return None, [Problem(where, line_of(lines, path), path, wrong, found)]
 
 
-def _check_keys(where: str, data: dict, keys: dict[str, Key] | None, lines: dict[str, int],
-                references: References, prefix: str = "", values: Key | None = None
-                ) -> tuple[dict, list[Problem]]:
+def _check_keys(
+    where: str,
+    data: dict,
+    keys: dict[str, Key] | None,
+    lines: dict[str, int],
+    references: References,
+    prefix: str = "",
+    values: Key | None = None,
+) -> tuple[dict, list[Problem]]:
     """Check a (possibly nested) table: the keys that passed, converted, and the problems.
 
     Keys not in ``keys`` are checked against ``values`` when it is given, else unknown."""
@@ -376,14 +417,22 @@ def _check_keys(where: str, data: dict, keys: dict[str, Key] | None, lines: dict
             clean[name] = typed
     for name, key in keys.items():
         if key.required and name not in data:
-            what = (f"missing required table [{prefix}{name}] ({key.description})"
-                    if key.type == "table" else "missing required key")
+            what = (
+                f"missing required table [{prefix}{name}] ({key.description})"
+                if key.type == "table"
+                else "missing required key"
+            )
             problems.append(Problem(where, line_of(lines, prefix.rstrip(".")), prefix + name, what))
     return clean, problems
 
 
-def check_toml(text: str, where: str, spec: TomlSpec, references: References | None = None,
-               expect_name: str | None = None) -> tuple[dict | None, list[Problem]]:
+def check_toml(
+    text: str,
+    where: str,
+    spec: TomlSpec,
+    references: References | None = None,
+    expect_name: str | None = None,
+) -> tuple[dict | None, list[Problem]]:
     """Validate the text of one TOML file against ``spec``: the keys that passed (numbers as
     float) and every problem, sorted by line; the dict is None when the text is not TOML."""
     problems = check_text(text, where)
@@ -395,12 +444,14 @@ def check_toml(text: str, where: str, spec: TomlSpec, references: References | N
         clean, more = _check_keys(where, data, spec.keys, lines, references)
     else:  # the other keys depend on the value of one key
         selector, variants = spec.variants
-        clean, more = _check_keys(where, {k: v for k, v in data.items() if k in spec.keys},
-                                  spec.keys, lines, references)
+        clean, more = _check_keys(
+            where, {k: v for k, v in data.items() if k in spec.keys}, spec.keys, lines, references
+        )
         if selector in clean:
             others = {k: v for k, v in data.items() if k not in spec.keys}
-            more_clean, most = _check_keys(where, others, variants[clean[selector]], lines,
-                                           references)
+            more_clean, most = _check_keys(
+                where, others, variants[clean[selector]], lines, references
+            )
             clean.update(more_clean)
             more += most
     problems += more
@@ -408,14 +459,22 @@ def check_toml(text: str, where: str, spec: TomlSpec, references: References | N
         for key, message, found in rule(clean):
             problems.append(Problem(where, line_of(lines, key), key, message, found))
     if expect_name is not None and clean.get("name", expect_name) != expect_name:
-        problems.append(Problem(where, line_of(lines, "name"), "name",
-                                f"must match the file name ({expect_name})", clean["name"]))
+        problems.append(
+            Problem(
+                where,
+                line_of(lines, "name"),
+                "name",
+                f"must match the file name ({expect_name})",
+                clean["name"],
+            )
+        )
     problems.sort(key=lambda p: p.line or 0)
     return clean, problems
 
 
-def read_toml(path: Path, spec: TomlSpec, references: References | None = None,
-              expect_name: str | None = None) -> tuple[dict | None, list[Problem]]:
+def read_toml(
+    path: Path, spec: TomlSpec, references: References | None = None, expect_name: str | None = None
+) -> tuple[dict | None, list[Problem]]:
     """Read and validate one TOML file (see :func:`check_toml`)."""
     text, problems = read_text(path)
     if text is None:
@@ -425,8 +484,10 @@ def read_toml(path: Path, spec: TomlSpec, references: References | None = None,
 
 # --- items and whole catalogues --------------------------------------------------------------
 
-def read_item(kind: str, path: Path, references: References | None = None,
-              expect_name: str | None = None) -> tuple[ItemData | None, list[Problem]]:
+
+def read_item(
+    kind: str, path: Path, references: References | None = None, expect_name: str | None = None
+) -> tuple[ItemData | None, list[Problem]]:
     """Read and validate one catalogue item of ``kind`` (``designs``, ``cycles``, ...).
 
     A cycle is a DataFrame; an engine's ``full_load_curve`` is replaced by its validated table.
@@ -471,10 +532,17 @@ def _segments_sampled(path: Path, data: dict) -> list[Problem]:
         time = table.at[problem.line, "time_s"] if problem.line in table.index else None
         at = "" if time is None else f" (sampled at t = {time:g} s)"
         found = problem.found
-        if isinstance(found, (float, np.floating)):   # a sampled value, not one of the file's
+        if isinstance(found, (float, np.floating)):  # a sampled value, not one of the file's
             found = float(f"{found:.6g}")
-        problems.append(Problem(str(path), line_of(lines, problem.column or ""), problem.column,
-                                problem.message + at, found))
+        problems.append(
+            Problem(
+                str(path),
+                line_of(lines, problem.column or ""),
+                problem.column,
+                problem.message + at,
+                found,
+            )
+        )
     return problems
 
 
@@ -485,16 +553,29 @@ def _loss_polynomial(path: Path, model: dict) -> tuple[pd.DataFrame | None, list
     if name is None:
         return None, []
     if not (path.parent / name).is_file():
-        return None, [Problem(where, line_of(lines, "coefficients"), "coefficients",
-                              "file not found beside this file", name)]
+        return None, [
+            Problem(
+                where,
+                line_of(lines, "coefficients"),
+                "coefficients",
+                "file not found beside this file",
+                name,
+            )
+        ]
     table, problems = read_table(path.parent / name, schemas.PolynomialLossTable)
     if table is None or problems or "degree" not in model:
         return None, problems
     too_high = table[["i", "j", "k"]].sum(axis=1) > model["degree"]
     for row in np.flatnonzero(too_high.to_numpy()):
-        problems.append(Problem(str(path.parent / name), int(table.index[row]), "i",
-                                f"i + j + k above the model's degree {model['degree']}",
-                                tuple(int(v) for v in table[["i", "j", "k"]].iloc[row])))
+        problems.append(
+            Problem(
+                str(path.parent / name),
+                int(table.index[row]),
+                "i",
+                f"i + j + k above the model's degree {model['degree']}",
+                tuple(int(v) for v in table[["i", "j", "k"]].iloc[row]),
+            )
+        )
     return table, problems
 
 
@@ -503,20 +584,39 @@ def _engine_curve(path: Path, engine: dict) -> tuple[pd.DataFrame | None, list[P
     lines = key_lines(path.read_text(encoding="utf-8-sig"))
     where, name = str(path), engine["full_load_curve"]
     if not (path.parent / name).is_file():
-        return None, [Problem(where, line_of(lines, "full_load_curve"), "full_load_curve",
-                              "file not found beside this file", name)]
+        return None, [
+            Problem(
+                where,
+                line_of(lines, "full_load_curve"),
+                "full_load_curve",
+                "file not found beside this file",
+                name,
+            )
+        ]
     curve, problems = read_table(path.parent / name, EngineCurveTable)
     if curve is None or problems:
         return None, problems
     low, high = curve["speed_rpm"].min(), curve["speed_rpm"].max()
     if "low_idle_rpm" in engine and engine["low_idle_rpm"] < low:
-        problems.append(Problem(where, line_of(lines, "low_idle_rpm"), "low_idle_rpm",
-                                f"below the full-load curve, which starts at {low:g} rpm",
-                                engine["low_idle_rpm"]))
+        problems.append(
+            Problem(
+                where,
+                line_of(lines, "low_idle_rpm"),
+                "low_idle_rpm",
+                f"below the full-load curve, which starts at {low:g} rpm",
+                engine["low_idle_rpm"],
+            )
+        )
     if "high_idle_rpm" in engine and engine["high_idle_rpm"] > high:
-        problems.append(Problem(where, line_of(lines, "high_idle_rpm"), "high_idle_rpm",
-                                f"above the full-load curve, which ends at {high:g} rpm",
-                                engine["high_idle_rpm"]))
+        problems.append(
+            Problem(
+                where,
+                line_of(lines, "high_idle_rpm"),
+                "high_idle_rpm",
+                f"above the full-load curve, which ends at {high:g} rpm",
+                engine["high_idle_rpm"],
+            )
+        )
     return curve, problems
 
 
@@ -530,8 +630,15 @@ def _fuel_map(path: Path, name: str) -> tuple[pd.DataFrame | None, list[Problem]
     lines = key_lines(path.read_text(encoding="utf-8-sig"))
     file = path.parent / name
     if not file.is_file():
-        return None, [Problem(str(path), line_of(lines, "fuel_map"), "fuel_map",
-                              "file not found beside this file", name)]
+        return None, [
+            Problem(
+                str(path),
+                line_of(lines, "fuel_map"),
+                "fuel_map",
+                "file not found beside this file",
+                name,
+            )
+        ]
     table, problems = read_table(file, schemas.FuelMapTable)
     if table is None or problems:
         return None, problems
@@ -539,29 +646,63 @@ def _fuel_map(path: Path, name: str) -> tuple[pd.DataFrame | None, list[Problem]
     header = _parse_csv(file, file.read_text(encoding="utf-8-sig"))[1]
     given = [c for c in schemas.FUEL_MAP_VALUES if c in table]
     if len(given) != 1:
-        return None, [Problem(where, header, None, "needs exactly one of the columns "
-                              + " or ".join(schemas.FUEL_MAP_VALUES), ", ".join(given) or None)]
+        return None, [
+            Problem(
+                where,
+                header,
+                None,
+                "needs exactly one of the columns " + " or ".join(schemas.FUEL_MAP_VALUES),
+                ", ".join(given) or None,
+            )
+        ]
     points = table[["speed_rpm", "torque_nm"]]
     for line in points.index[points.duplicated()]:
         speed, torque = points.loc[line]
         same = (points["speed_rpm"] == speed) & (points["torque_nm"] == torque)
         first = int(points.index[same.to_numpy()][0])
-        problems.append(Problem(where, int(line), "torque_nm",
-                                f"the point ({speed:g} rpm, {torque:g} N m) appears more than "
-                                f"once (first at line {first})", torque))
+        problems.append(
+            Problem(
+                where,
+                int(line),
+                "torque_nm",
+                f"the point ({speed:g} rpm, {torque:g} N m) appears more than "
+                f"once (first at line {first})",
+                torque,
+            )
+        )
     speeds, torques = np.unique(points["speed_rpm"]), np.unique(points["torque_nm"])
     if len(speeds) < 2 or len(torques) < 2:
-        problems.append(Problem(where, header, None, "needs at least two speeds and two torques "
-                                "(a grid)", f"{len(speeds)} x {len(torques)}"))
+        problems.append(
+            Problem(
+                where,
+                header,
+                None,
+                "needs at least two speeds and two torques (a grid)",
+                f"{len(speeds)} x {len(torques)}",
+            )
+        )
     have = set(map(tuple, points.to_numpy()))
     missing = [(n, t) for n in speeds for t in torques if (n, t) not in have]
     for n, t in missing[:MAX_LISTED_POINTS]:
-        problems.append(Problem(where, header, None, f"missing grid point {n:g} rpm, {t:g} N m: "
-                                f"the map must be a full grid of its {len(speeds)} speeds x "
-                                f"{len(torques)} torques"))
+        problems.append(
+            Problem(
+                where,
+                header,
+                None,
+                f"missing grid point {n:g} rpm, {t:g} N m: "
+                f"the map must be a full grid of its {len(speeds)} speeds x "
+                f"{len(torques)} torques",
+            )
+        )
     if len(missing) > MAX_LISTED_POINTS:
-        problems.append(Problem(where, header, None, f"... and {len(missing) - MAX_LISTED_POINTS}"
-                                " more missing grid points"))
+        problems.append(
+            Problem(
+                where,
+                header,
+                None,
+                f"... and {len(missing) - MAX_LISTED_POINTS} more missing grid points",
+            )
+        )
     return table, problems
 
 
@@ -582,13 +723,17 @@ def architecture_ratios(data: dict, architectures: dict[str, dict]) -> tuple[str
         layouts = [layout_of(data)]
     used = set()
     for lay in layouts:
-        used |= {"planetary_ratio" if p == "planetary" else "planetary_ratio_2" for p, _ in lay.planetaries}
+        used |= {
+            "planetary_ratio" if p == "planetary" else "planetary_ratio_2"
+            for p, _ in lay.planetaries
+        }
         used |= {link.ratio for link in (lay.unit1, lay.unit2) if link.ratio}
     return tuple(k for k in RATIO_KEYS if k in used)
 
 
-def design_ratio_problems(where: str, text: str, data: dict,
-                          architectures: dict[str, dict]) -> list[Problem]:
+def design_ratio_problems(
+    where: str, text: str, data: dict, architectures: dict[str, dict]
+) -> list[Problem]:
     """A design sets exactly the ratio variables its architecture uses."""
     from pstopt.catalog.schemas import RATIO_KEYS
 
@@ -597,17 +742,38 @@ def design_ratio_problems(where: str, text: str, data: dict,
         return []
     wanted = architecture_ratios(arch, architectures)
     if wanted is None:
-        return [Problem(where, line_of(key_lines(text), "architecture"), "architecture",
-                        "its modes must name architectures with units", data["architecture"])]
+        return [
+            Problem(
+                where,
+                line_of(key_lines(text), "architecture"),
+                "architecture",
+                "its modes must name architectures with units",
+                data["architecture"],
+            )
+        ]
     lines, problems = key_lines(text), []
     for key in RATIO_KEYS:
         if key in wanted and key not in data:
-            problems.append(Problem(where, line_of(lines, key) or None, key,
-                                    f"missing required key for a {data['architecture']} design", None))
+            problems.append(
+                Problem(
+                    where,
+                    line_of(lines, key) or None,
+                    key,
+                    f"missing required key for a {data['architecture']} design",
+                    None,
+                )
+            )
         elif key not in wanted and key in data:
-            problems.append(Problem(where, line_of(lines, key), key,
-                                    f"not a ratio of the {data['architecture']} architecture "
-                                    f"(it uses {', '.join(wanted) or 'none'})", data[key]))
+            problems.append(
+                Problem(
+                    where,
+                    line_of(lines, key),
+                    key,
+                    f"not a ratio of the {data['architecture']} architecture "
+                    f"(it uses {', '.join(wanted) or 'none'})",
+                    data[key],
+                )
+            )
     return problems
 
 
@@ -617,6 +783,7 @@ def _design_spec(path: Path) -> TomlSpec:
     :data:`~pstopt.catalog.schemas.CONVERTER_FAMILY` (where that file cannot be read: for a
     design that names a ``torque_converter``), else the HST/PST one (a file that cannot be read
     gets the latter, which then reports why)."""
+
     def toml(file: Path) -> dict:
         try:
             return tomllib.loads(file.read_text(encoding="utf-8-sig"))
@@ -625,8 +792,11 @@ def _design_spec(path: Path) -> TomlSpec:
 
     data = toml(path)
     arch = toml(path.parent.parent / "architectures" / f"{data.get('architecture')}.toml")
-    converter = (arch.get("family") == schemas.CONVERTER_FAMILY if "family" in arch
-                 else "torque_converter" in data)
+    converter = (
+        arch.get("family") == schemas.CONVERTER_FAMILY
+        if "family" in arch
+        else "torque_converter" in data
+    )
     return schemas.TC_DESIGN if converter else schemas.DESIGN
 
 
@@ -639,31 +809,55 @@ def _converter_table(path: Path, name: str) -> tuple[pd.DataFrame | None, list[P
     lines = key_lines(path.read_text(encoding="utf-8-sig"))
     file = path.parent / name
     if not file.is_file():
-        return None, [Problem(str(path), line_of(lines, "characteristics"), "characteristics",
-                              "file not found beside this file", name)]
+        return None, [
+            Problem(
+                str(path),
+                line_of(lines, "characteristics"),
+                "characteristics",
+                "file not found beside this file",
+                name,
+            )
+        ]
     table, problems = read_table(file, schemas.TorqueConverterTable)
     if table is None or problems:
         return None, problems
     where, line = str(file), table.index
-    nu, mu, mp = (table[c].to_numpy(float) for c in ("speed_ratio", "torque_ratio",
-                                                      "input_torque_nm"))
+    nu, mu, mp = (
+        table[c].to_numpy(float) for c in ("speed_ratio", "torque_ratio", "input_torque_nm")
+    )
     if nu[0] != 0:
-        return None, [Problem(where, int(line[0]), "speed_ratio", "must start at 0 (stall)",
-                              float(nu[0]))]
+        return None, [
+            Problem(where, int(line[0]), "speed_ratio", "must start at 0 (stall)", float(nu[0]))
+        ]
     end = np.flatnonzero(mp <= 0)
     if len(end) == 0:
-        return None, [Problem(where, int(line[-1]), "input_torque_nm", "never reaches 0: the "
-                              "table needs its no-load point (input torque 0)", float(mp[-1]))]
+        return None, [
+            Problem(
+                where,
+                int(line[-1]),
+                "input_torque_nm",
+                "never reaches 0: the table needs its no-load point (input torque 0)",
+                float(mp[-1]),
+            )
+        ]
     k = int(end[0])
     if k == 0:
-        return None, [Problem(where, int(line[0]), "input_torque_nm", "must be > 0 at stall",
-                              float(mp[0]))]
+        return None, [
+            Problem(where, int(line[0]), "input_torque_nm", "must be > 0 at stall", float(mp[0]))
+        ]
     for column, values in (("input_torque_nm", mp), ("torque_ratio", mu)):
-        rising = np.flatnonzero(np.diff(values[:k + 1]) > 0)
+        rising = np.flatnonzero(np.diff(values[: k + 1]) > 0)
         if len(rising):
             r = int(rising[0]) + 1
-            return None, [Problem(where, int(line[r]), column, "must not increase with the speed "
-                                  "ratio up to the no-load point", float(values[r]))]
+            return None, [
+                Problem(
+                    where,
+                    int(line[r]),
+                    column,
+                    "must not increase with the speed ratio up to the no-load point",
+                    float(values[r]),
+                )
+            ]
     return table, problems
 
 
@@ -671,10 +865,16 @@ def item_paths(root: Path, kind: str) -> dict[str, Path]:
     """The item files of a kind in a catalogue folder, by name (the file name without its
     ending). A cycle's segments file is not a ``cycles`` item."""
     suffix = SUFFIX[kind]
-    others = [SUFFIX[k] for k in KINDS if FOLDER[k] == FOLDER[kind] and SUFFIX[k] != suffix
-              and SUFFIX[k].endswith(suffix)]
-    return {p.name[:-len(suffix)]: p for p in sorted((root / FOLDER[kind]).glob(f"*{suffix}"))
-            if p.is_file() and not p.name.endswith(tuple(others))}
+    others = [
+        SUFFIX[k]
+        for k in KINDS
+        if FOLDER[k] == FOLDER[kind] and SUFFIX[k] != suffix and SUFFIX[k].endswith(suffix)
+    ]
+    return {
+        p.name[: -len(suffix)]: p
+        for p in sorted((root / FOLDER[kind]).glob(f"*{suffix}"))
+        if p.is_file() and not p.name.endswith(tuple(others))
+    }
 
 
 @dataclass
@@ -715,8 +915,9 @@ def overlay_entry_problems(overlay: Path) -> list[Problem]:
             continue
         close = difflib.get_close_matches(entry.name, known, n=1)
         hint = f"; did you mean {close[0]}?" if close else f"; known: {', '.join(known)}"
-        problems.append(Problem(str(entry), None, None,
-                                "not a catalogue folder or file of an overlay" + hint))
+        problems.append(
+            Problem(str(entry), None, None, "not a catalogue folder or file of an overlay" + hint)
+        )
     return problems
 
 
@@ -724,11 +925,13 @@ def _partial(spec: TomlSpec) -> TomlSpec:
     """``spec`` with every top-level key optional: an overlay's settings file gives only the
     keys it changes (the rules are checked on the merged settings)."""
     from dataclasses import replace
+
     return TomlSpec(keys={k: replace(key, required=False) for k, key in spec.keys.items()})
 
 
-def _settings(root: Path, overlay: Path | None, name: str, spec: TomlSpec, required: bool
-              ) -> tuple[dict, list[Problem], list[str]]:
+def _settings(
+    root: Path, overlay: Path | None, name: str, spec: TomlSpec, required: bool
+) -> tuple[dict, list[Problem], list[str]]:
     """A settings file (planetary.toml, control.toml): the shipped one's keys, those of the
     overlay's file of that name replacing them one by one; problems and notices."""
     settings, problems, notices = {}, [], []
@@ -742,8 +945,7 @@ def _settings(root: Path, overlay: Path | None, name: str, spec: TomlSpec, requi
     problems += more
     changed = sorted(k for k in (mine or {}) if k not in ("source", "description"))
     if changed:
-        notices.append(f"{mine_path}: replaces the shipped {name} settings "
-                       f"{', '.join(changed)}")
+        notices.append(f"{mine_path}: replaces the shipped {name} settings {', '.join(changed)}")
     settings = {**settings, **(mine or {})}
     for rule in spec.rules:
         for key, message, found in rule(settings):
@@ -753,8 +955,9 @@ def _settings(root: Path, overlay: Path | None, name: str, spec: TomlSpec, requi
     return settings, problems, notices
 
 
-def _overlay_units(overlay: Path, shipped: pd.DataFrame | None, shipped_file: Path,
-                   references: References) -> tuple[pd.DataFrame | None, list[Problem]]:
+def _overlay_units(
+    overlay: Path, shipped: pd.DataFrame | None, shipped_file: Path, references: References
+) -> tuple[pd.DataFrame | None, list[Problem]]:
     """The overlay's own units.csv rows; a unit id that is shipped too is a clash (an error:
     designs and studies pick units by id, so one id must mean one unit everywhere)."""
     mine, problems = read_table(overlay / "units.csv", UnitsTable, references)
@@ -763,10 +966,16 @@ def _overlay_units(overlay: Path, shipped: pd.DataFrame | None, shipped_file: Pa
     shipped_line = {unit: int(line) for line, unit in shipped["id"].items()}
     for line, unit in mine["id"].items():
         if unit in shipped_line:
-            problems.append(Problem(
-                str(overlay / "units.csv"), int(line), "id",
-                f"clashes with the shipped unit of this id ({shipped_file}:"
-                f"{shipped_line[unit]}): give yours an id of its own", unit))
+            problems.append(
+                Problem(
+                    str(overlay / "units.csv"),
+                    int(line),
+                    "id",
+                    f"clashes with the shipped unit of this id ({shipped_file}:"
+                    f"{shipped_line[unit]}): give yours an id of its own",
+                    unit,
+                )
+            )
     return mine, problems
 
 
@@ -777,8 +986,10 @@ def catalog_paths(root: Path, overlay: Path | None) -> tuple[dict[str, dict[str,
     notices = []
     for kind in ITEM_KINDS if overlay is not None else ():
         mine = item_paths(overlay, kind)
-        notices += [f"{mine[name]}: replaces the shipped {SINGULAR[kind]} {name}"
-                    for name in sorted(set(mine) & set(paths[kind]))]
+        notices += [
+            f"{mine[name]}: replaces the shipped {SINGULAR[kind]} {name}"
+            for name in sorted(set(mine) & set(paths[kind]))
+        ]
         paths[kind].update(mine)
     return paths, notices
 
@@ -790,39 +1001,50 @@ def read_catalog(root: str | Path, overlay: str | Path | None = None) -> Catalog
     root, overlay = Path(root), None if overlay is None else Path(overlay)
     for folder in (root, overlay):
         if folder is not None and not folder.is_dir():
-            return CatalogContents(root, None, {}, overlay=overlay, problems=[
-                Problem(str(folder), None, None, "catalogue folder not found")])
+            return CatalogContents(
+                root,
+                None,
+                {},
+                overlay=overlay,
+                problems=[Problem(str(folder), None, None, "catalogue folder not found")],
+            )
     paths, notices = catalog_paths(root, overlay)
     references: References = {kind: set(found) for kind, found in paths.items()}
     units, problems = read_table(root / "units.csv", UnitsTable, references)
-    origins = {"units": {} if units is None else
-               {unit: (root / "units.csv", int(line)) for line, unit in units["id"].items()}}
+    origins = {
+        "units": {}
+        if units is None
+        else {unit: (root / "units.csv", int(line)) for line, unit in units["id"].items()}
+    }
     if overlay is not None:
         problems += overlay_entry_problems(overlay)
     if overlay is not None and (overlay / "units.csv").is_file():
         mine, more = _overlay_units(overlay, units, root / "units.csv", references)
         problems += more
         if mine is not None:
-            origins["units"].update({unit: (overlay / "units.csv", int(line))
-                                     for line, unit in mine["id"].items()})
+            origins["units"].update(
+                {unit: (overlay / "units.csv", int(line)) for line, unit in mine["id"].items()}
+            )
             units = mine if units is None else pd.concat([units, mine])
     references["units"] = None if units is None else set(units["id"].dropna())
-    contents = CatalogContents(root, units, {}, problems=problems, overlay=overlay,
-                               notices=notices)
+    contents = CatalogContents(root, units, {}, problems=problems, overlay=overlay, notices=notices)
     contents.origins = {**origins, **{kind: dict(found) for kind, found in paths.items()}}
     for kind in ITEM_KINDS:
         contents.items[kind] = {}
         for name, path in paths[kind].items():
             data, problems = read_item(kind, path, references, expect_name=name)
             if kind == "designs" and data is not None:
-                more = design_ratio_problems(str(path), path.read_text(), data,
-                                             contents.items["architectures"])
+                more = design_ratio_problems(
+                    str(path), path.read_text(), data, contents.items["architectures"]
+                )
                 problems, data = problems + more, (None if more else data)
             contents.problems += problems
             if data is not None:
                 contents.items[kind][name] = data
-    for name, spec, required in (("planetary.toml", schemas.PLANETARY, True),
-                                 ("control.toml", schemas.CONTROL, False)):
+    for name, spec, required in (
+        ("planetary.toml", schemas.PLANETARY, True),
+        ("control.toml", schemas.CONTROL, False),
+    ):
         # control.toml is optional: the embedded one's otherwise
         settings, problems, notices = _settings(root, overlay, name, spec, required)
         contents.problems += problems

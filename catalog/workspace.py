@@ -42,10 +42,12 @@ OVERLAY_FOLDER = "catalog"
 TEMPLATE_DIR = Path(__file__).resolve().parent / "workspace-template"
 
 #: The keys of ``pstopt.toml``.
-WORKSPACE = TomlSpec(keys={
-    "name": Key("string", "name of the project", required=False),
-    "description": DESCRIPTION,
-})
+WORKSPACE = TomlSpec(
+    keys={
+        "name": Key("string", "name of the project", required=False),
+        "description": DESCRIPTION,
+    }
+)
 
 
 def is_workspace(folder: str | Path) -> bool:
@@ -70,9 +72,16 @@ def catalog_folders(folder: str | Path | None) -> tuple[Path, Path | None]:
         _check_marker(folder)
         overlay = folder / OVERLAY_FOLDER
         if not overlay.is_dir():
-            raise InputError(Problem(str(overlay), None, None, "the workspace's catalogue "
-                                     "folder not found (pstopt init writes one; it may be "
-                                     "empty)"))
+            raise InputError(
+                Problem(
+                    str(overlay),
+                    None,
+                    None,
+                    "the workspace's catalogue "
+                    "folder not found (pstopt init writes one; it may be "
+                    "empty)",
+                )
+            )
         return SHIPPED_CATALOG_DIR, overlay
     if folder.name == OVERLAY_FOLDER and is_workspace(folder.parent):
         return catalog_folders(folder.parent)
@@ -92,9 +101,20 @@ def init_workspace(folder: str | Path) -> list[Path]:
     if folder.exists() and not folder.is_dir():
         raise InputError(Problem(str(folder), None, None, "is a file, not a folder"))
     if folder.is_dir() and any(folder.iterdir()):
-        raise InputError(Problem(str(folder), None, None, "folder is not empty: pstopt init "
-                                 "writes a new workspace into an empty or new folder only "
-                                 "(nothing was written)"))
-    shutil.copytree(TEMPLATE_DIR, folder, dirs_exist_ok=True,
-                    ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+        raise InputError(
+            Problem(
+                str(folder),
+                None,
+                None,
+                "folder is not empty: pstopt init "
+                "writes a new workspace into an empty or new folder only "
+                "(nothing was written)",
+            )
+        )
+    shutil.copytree(
+        TEMPLATE_DIR,
+        folder,
+        dirs_exist_ok=True,
+        ignore=shutil.ignore_patterns("__pycache__", "*.pyc"),
+    )
     return sorted(p.relative_to(folder) for p in folder.rglob("*") if p.is_file())

@@ -31,17 +31,24 @@ MARKER = re.compile(r"^<!-- pstopt:(?P<name>[a-z0-9-]+)(?P<args>[^>]*?)\s*-->\s*
 
 # --- helpers --------------------------------------------------------------------------------
 
+
 def _escape(text: str) -> str:
     """Text for a table cell: HTML-safe, no column separator, no link brackets ("[km/h]")."""
-    return (html.escape(text, quote=False).replace("|", "&#124;")
-            .replace("[", "&#91;").replace("]", "&#93;"))
+    return (
+        html.escape(text, quote=False)
+        .replace("|", "&#124;")
+        .replace("[", "&#91;")
+        .replace("]", "&#93;")
+    )
 
 
 def _cell(value: object) -> str:
     """A table cell; `code` spans become <code> elements (a | inside one stays a |)."""
     parts = re.split(r"(`[^`]+`)", str(value).replace("\n", " "))
-    return "".join(f"<code>{_escape(p[1:-1])}</code>" if p.startswith("`") and p.endswith("`")
-                   else _escape(p) for p in parts)
+    return "".join(
+        f"<code>{_escape(p[1:-1])}</code>" if p.startswith("`") and p.endswith("`") else _escape(p)
+        for p in parts
+    )
 
 
 def _table(header: list[str], rows: list[list[object]]) -> str:
@@ -73,12 +80,16 @@ def _tests_module(name: str):
 
 # --- the command reference --------------------------------------------------------------------
 
+
 def _option_rows(parser: argparse.ArgumentParser) -> list[list[object]]:
     rows = []
     for action in parser._actions:
         if isinstance(action, (argparse._HelpAction, argparse._SubParsersAction)):
             continue
-        name = ", ".join(f"`{s}`" for s in action.option_strings) or f"`{action.metavar or action.dest}`"
+        name = (
+            ", ".join(f"`{s}`" for s in action.option_strings)
+            or f"`{action.metavar or action.dest}`"
+        )
         if action.option_strings and action.nargs != 0 and action.metavar:
             name += f" `{action.metavar}`"
         if action.choices:
@@ -86,7 +97,11 @@ def _option_rows(parser: argparse.ArgumentParser) -> list[list[object]]:
         elif action.option_strings and action.nargs != 0 and not action.metavar:
             name += f" `{action.dest.upper()}`"
         default = action.default
-        shown = "" if default in (None, False, argparse.SUPPRESS) or action.nargs == 0 else f"`{default}`"
+        shown = (
+            ""
+            if default in (None, False, argparse.SUPPRESS) or action.nargs == 0
+            else f"`{default}`"
+        )
         if action.required and action.option_strings:
             shown = "required"
         text = (action.help or "").replace("%(default)s", str(default))
@@ -106,8 +121,13 @@ def _subcommands(parser: argparse.ArgumentParser):
                 yield name, helps.get(name), sub
 
 
-def _command_section(path: str, parser: argparse.ArgumentParser, helptext: str | None,
-                     level: int, parent_description: str | None = None) -> list[str]:
+def _command_section(
+    path: str,
+    parser: argparse.ArgumentParser,
+    helptext: str | None,
+    level: int,
+    parent_description: str | None = None,
+) -> list[str]:
     out = [f"{'#' * level} `{path}`", ""]
     if helptext:
         out += [helptext[0].upper() + helptext[1:] + ".", ""]
@@ -118,8 +138,9 @@ def _command_section(path: str, parser: argparse.ArgumentParser, helptext: str |
     if rows:
         out += [_table(["argument", "what", "default"], rows)]
     for name, sub_help, sub in _subcommands(parser):
-        out += _command_section(f"{path} {name}", sub, sub_help, min(level + 1, 4),
-                                parser.description)
+        out += _command_section(
+            f"{path} {name}", sub, sub_help, min(level + 1, 4), parser.description
+        )
     return out
 
 
@@ -130,14 +151,18 @@ def gen_cli(_args: str) -> str:
 
     os.environ.setdefault("COLUMNS", "100")  # the usage lines' width
     parser = build_parser()
-    out = ["The options of `pstopt` and of every subcommand, read from the argument parser "
-           "(`pstopt.cli.build_parser`) when this site is built; `pstopt COMMAND --help` prints "
-           "the same.", ""]
+    out = [
+        "The options of `pstopt` and of every subcommand, read from the argument parser "
+        "(`pstopt.cli.build_parser`) when this site is built; `pstopt COMMAND --help` prints "
+        "the same.",
+        "",
+    ]
     out += _command_section("pstopt", parser, None, 2)
     return "\n".join(out)
 
 
 # --- file formats -----------------------------------------------------------------------------
+
 
 def _key_rows(keys: dict, prefix: str = "") -> list[list[object]]:
     rows = []
@@ -156,7 +181,7 @@ def _spec_markdown(spec) -> str:
     if spec.variants:
         selector, variants = spec.variants
         for value, keys in variants.items():
-            out += f"\nWith `{selector} = \"{value}\"`:\n\n"
+            out += f'\nWith `{selector} = "{value}"`:\n\n'
             out += _table(["key", "type", "required", "meaning [unit]"], _key_rows(keys))
     return out
 
@@ -178,8 +203,15 @@ def gen_table_schema(args: str) -> str:
     rows = []
     for name, column in schema.columns.items():
         checks = ", ".join(str(c.error or c.name) for c in column.checks)
-        rows.append([f"`{name}`", str(column.dtype).split("[")[0],
-                     "yes" if column.required else "no", column.description or "", checks])
+        rows.append(
+            [
+                f"`{name}`",
+                str(column.dtype).split("[")[0],
+                "yes" if column.required else "no",
+                column.description or "",
+                checks,
+            ]
+        )
     doc = (model.__doc__ or "").strip().splitlines()[0]
     out = doc + "\n\n" + _table(["column", "type", "required", "meaning [unit]", "checks"], rows)
     rules = [str(c.error or c.name) for c in schema.checks]
@@ -197,23 +229,39 @@ def gen_result_columns(args: str) -> str:
 
 # --- validation -------------------------------------------------------------------------------
 
+
 def gen_paper_check(_args: str) -> str:
     from pstopt.sizing.paper_check import paper_check
 
-    rows = [[e["reference"], e["item"], e.get("printed_text", e["printed"]), _num(e["computed"], 5),
-             "yes" if e["agrees"] else "**no**", e.get("match") or "", e.get("note") or ""]
-            for e in paper_check()]
+    rows = [
+        [
+            e["reference"],
+            e["item"],
+            e.get("printed_text", e["printed"]),
+            _num(e["computed"], 5),
+            "yes" if e["agrees"] else "**no**",
+            e.get("match") or "",
+            e.get("note") or "",
+        ]
+        for e in paper_check()
+    ]
     agree = sum(1 for r in rows if r[4] == "yes")
-    return (f"{agree} of {len(rows)} printed values agree.\n\n"
-            + _table(["where", "value", "printed", "computed", "agrees", "how", "note"], rows))
+    return f"{agree} of {len(rows)} printed values agree.\n\n" + _table(
+        ["where", "value", "printed", "computed", "agrees", "how", "note"], rows
+    )
 
 
 def gen_paper_remarks(_args: str) -> str:
     from pstopt.sizing.paper_check import load_printed
 
     remarks = load_printed().get("remarks", [])
-    return "\n".join(f"- **{r.get('reference', r.get('item', ''))}**: {r.get('text', r.get('note', ''))}"
-                     for r in remarks) + "\n"
+    return (
+        "\n".join(
+            f"- **{r.get('reference', r.get('item', ''))}**: {r.get('text', r.get('note', ''))}"
+            for r in remarks
+        )
+        + "\n"
+    )
 
 
 @cache
@@ -240,15 +288,30 @@ def gen_table8(_args: str) -> str:
         printed = float(printed_row[key]) / (100 if quantity == "efficiency" else 1)
         computed = float(results.loc[printed_row["design"], quantity])
         if abs(computed / printed - 1 - gap) > 5e-4:  # the figure moved from its record
-            raise ValueError(f"Table 8 {arch} {quantity}: gap {computed / printed - 1:+.4f} "
-                             f"against the recorded {gap:+.4f} (tests/test_quasistatic.py)")
-        rows.append([printed_row["design"], quantity, _num(printed), _num(computed),
-                     f"{computed / printed - 1:+.1%}", f"{gap:+.1%}", cause])
-    return (f"Cycle `{table8['cycle']}`; {table8['note']}. Printed: `sizing/paper_printed.toml` "
-            "`[table8]`; recorded gap and cause: `tests/test_quasistatic.py` `TABLE8_GAPS`; "
-            "computed: the quasi-static model when this page was built.\n\n"
-            + _table(["design", "quantity", "paper", "ours", "gap", "gap the tests hold", "likely cause"],
-                     rows))
+            raise ValueError(
+                f"Table 8 {arch} {quantity}: gap {computed / printed - 1:+.4f} "
+                f"against the recorded {gap:+.4f} (tests/test_quasistatic.py)"
+            )
+        rows.append(
+            [
+                printed_row["design"],
+                quantity,
+                _num(printed),
+                _num(computed),
+                f"{computed / printed - 1:+.1%}",
+                f"{gap:+.1%}",
+                cause,
+            ]
+        )
+    return (
+        f"Cycle `{table8['cycle']}`; {table8['note']}. Printed: `sizing/paper_printed.toml` "
+        "`[table8]`; recorded gap and cause: `tests/test_quasistatic.py` `TABLE8_GAPS`; "
+        "computed: the quasi-static model when this page was built.\n\n"
+        + _table(
+            ["design", "quantity", "paper", "ours", "gap", "gap the tests hold", "likely cause"],
+            rows,
+        )
+    )
 
 
 def gen_control_fuel(args: str) -> str:
@@ -260,24 +323,49 @@ def gen_control_fuel(args: str) -> str:
     cycle = args or "paper-120s"
     catalog = load_catalog()
     designs = [catalog.design(n) for n in ("paper-pst", "paper-hst")]
-    runs = {c: simulate_designs(designs, catalog, cycle, control=c)[0].set_index("name")
-            for c in ("paper", "best-speed", "dp")}
+    runs = {
+        c: simulate_designs(designs, catalog, cycle, control=c)[0].set_index("name")
+        for c in ("paper", "best-speed", "dp")
+    }
     rows = []
     for d in designs:
-        cells = [f"{r.loc[d.name, 'fuel_kg']:.4f} kg, {r.loc[d.name, 'fuel_l']:.4f} L, "
-                 f"{r.loc[d.name, 'fuel_l_per_h']:.2f} L/h" for r in runs.values()]
+        cells = [
+            f"{r.loc[d.name, 'fuel_kg']:.4f} kg, {r.loc[d.name, 'fuel_l']:.4f} L, "
+            f"{r.loc[d.name, 'fuel_l_per_h']:.2f} L/h"
+            for r in runs.values()
+        ]
         best = runs["best-speed"].loc[d.name]
-        rows.append([f"`{d.name}`", *cells, f"{best['mean_engine_speed_rpm']:.0f} rpm",
-                     f"{best['control_gap']:.3f}" if best["control_gap"] == best["control_gap"]
-                     else "– (infeasible)",
-                     "yes" if bool(runs["paper"].loc[d.name, "feasible"]) else "no"])
-    return (f"Cycle `{cycle}`, quasi-static, the engine's fuel map; computed when this page was "
-            "built (`pstopt simulate --design D --cycle C --control X`).\n\n"
-            + _table(["design", "paper", "best-speed", "dp", "mean engine speed (best-speed)",
-                      "control_gap (paper / best-speed)", "feasible (paper control)"], rows))
+        rows.append(
+            [
+                f"`{d.name}`",
+                *cells,
+                f"{best['mean_engine_speed_rpm']:.0f} rpm",
+                f"{best['control_gap']:.3f}"
+                if best["control_gap"] == best["control_gap"]
+                else "– (infeasible)",
+                "yes" if bool(runs["paper"].loc[d.name, "feasible"]) else "no",
+            ]
+        )
+    return (
+        f"Cycle `{cycle}`, quasi-static, the engine's fuel map; computed when this page was "
+        "built (`pstopt simulate --design D --cycle C --control X`).\n\n"
+        + _table(
+            [
+                "design",
+                "paper",
+                "best-speed",
+                "dp",
+                "mean engine speed (best-speed)",
+                "control_gap (paper / best-speed)",
+                "feasible (paper control)",
+            ],
+            rows,
+        )
+    )
 
 
 # --- performance ------------------------------------------------------------------------------
+
 
 def _flatten(data, prefix: str = "") -> list[tuple[str, object]]:
     if isinstance(data, dict):
@@ -299,8 +387,10 @@ def gen_bench(args: str) -> str:
     path = DOCS / (args or "data/bench.json")
     data = json.loads(path.read_text())
     rows = [[f"`{key}`", value] for key, value in _flatten(data)]
-    return (f"Every figure of `{path.relative_to(ROOT)}`, as `pstopt bench --json` wrote it:\n\n"
-            + _table(["key", "value"], rows))
+    return (
+        f"Every figure of `{path.relative_to(ROOT)}`, as `pstopt bench --json` wrote it:\n\n"
+        + _table(["key", "value"], rows)
+    )
 
 
 def bench_value(key: str, path: str = "data/bench.json") -> object:
@@ -310,7 +400,9 @@ def bench_value(key: str, path: str = "data/bench.json") -> object:
     return data
 
 
-_SUPERSCRIPT = str.maketrans("-0123456789", "\u207b\u2070\u00b9\u00b2\u00b3\u2074\u2075\u2076\u2077\u2078\u2079")
+_SUPERSCRIPT = str.maketrans(
+    "-0123456789", "\u207b\u2070\u00b9\u00b2\u00b3\u2074\u2075\u2076\u2077\u2078\u2079"
+)
 
 
 def _styled(value: object, style: str) -> str:
@@ -345,12 +437,26 @@ def gen_import_log_shift(_args: str) -> str:
     """``import-log-shift``: what the import filter moves on the paper's designs, from the
     numbers tests/test_import_cycle.py records (and checks)."""
     module = _tests_module("test_import_cycle")
-    rows = [[f"`{cycle}`", f"`{design}`", f"{shift:+.2f} %",
-             f"{module.MAX_ENGINE_LOAD[cycle, design][0]:.3f}",
-             f"{module.MAX_ENGINE_LOAD[cycle, design][1]:.3f}"]
-            for (cycle, design), shift in module.ENGINE_ENERGY_SHIFT_PCT.items()]
-    return _table(["cycle", "design", "engine energy, imported vs clean",
-                   "peak engine load, clean [-]", "imported [-]"], rows)
+    rows = [
+        [
+            f"`{cycle}`",
+            f"`{design}`",
+            f"{shift:+.2f} %",
+            f"{module.MAX_ENGINE_LOAD[cycle, design][0]:.3f}",
+            f"{module.MAX_ENGINE_LOAD[cycle, design][1]:.3f}",
+        ]
+        for (cycle, design), shift in module.ENGINE_ENERGY_SHIFT_PCT.items()
+    ]
+    return _table(
+        [
+            "cycle",
+            "design",
+            "engine energy, imported vs clean",
+            "peak engine load, clean [-]",
+            "imported [-]",
+        ],
+        rows,
+    )
 
 
 # --- the explorer's measured figures ------------------------------------------------------------
@@ -382,13 +488,15 @@ def gen_explore_machine(_args: str) -> str:
     data = _explore()
     m = data["machine"]
     browsers = sorted({p["browser"] for s in data["studies"].values() for p in s["pages"]})
-    return (f"Measured {m['date_utc'].replace('T', ' ').replace('+00:00', ' UTC')} on "
-            f"{m['cpu_model']} ({m['cpus']} CPUs, {m['threads']} numba threads; Python "
-            f"{m['python']}, numpy {m['numpy']}, numba {m['numba']}), headless "
-            f"{', '.join(browsers)} (software WebGL), {_loads(data)}"
-            + (f", the measurement at niceness {data['niceness']}" if data.get("niceness") else "")
-            + ". Generated by "
-            f"`{data['command']}` into `docs/{EXPLORE}`; nothing below is retyped.\n")
+    return (
+        f"Measured {m['date_utc'].replace('T', ' ').replace('+00:00', ' UTC')} on "
+        f"{m['cpu_model']} ({m['cpus']} CPUs, {m['threads']} numba threads; Python "
+        f"{m['python']}, numpy {m['numpy']}, numba {m['numba']}), headless "
+        f"{', '.join(browsers)} (software WebGL), {_loads(data)}"
+        + (f", the measurement at niceness {data['niceness']}" if data.get("niceness") else "")
+        + ". Generated by "
+        f"`{data['command']}` into `docs/{EXPLORE}`; nothing below is retyped.\n"
+    )
 
 
 def gen_explore_table(args: str) -> str:
@@ -396,17 +504,37 @@ def gen_explore_table(args: str) -> str:
     study = _explore()["studies"][args]
     rows = []
     for k, p in enumerate(study["pages"]):
-        what = (f"`{args}` ({_int(study['designs'])} designs, {_int(study['feasible'])} "
-                f"feasible, a front of {study['front']})" if k == 0
-                else f"{_int(p['points'])} designs drawn (resampled)")
-        rows.append([what, f"{p['mb']:.1f} MB", _int(p["points"]),
-                     _seconds(p["build_s"]) if "build_s" in p else "-",
-                     _seconds(p["load_to_front_drawn_s"]), _seconds(p["front_render_ms"] / 1e3),
-                     f"{_seconds(p['click_to_detail_s'])} ({_seconds(p['click_page_ms'] / 1e3)})",
-                     _seconds(p["zoom_redraw_ms"] / 1e3)])
-    return _table(["page", "file", "points", "build", "load to front drawn",
-                   "front drawn (in page)", "a click to its detail (in the page)", "zoom redraw"],
-                  rows)
+        what = (
+            f"`{args}` ({_int(study['designs'])} designs, {_int(study['feasible'])} "
+            f"feasible, a front of {study['front']})"
+            if k == 0
+            else f"{_int(p['points'])} designs drawn (resampled)"
+        )
+        rows.append(
+            [
+                what,
+                f"{p['mb']:.1f} MB",
+                _int(p["points"]),
+                _seconds(p["build_s"]) if "build_s" in p else "-",
+                _seconds(p["load_to_front_drawn_s"]),
+                _seconds(p["front_render_ms"] / 1e3),
+                f"{_seconds(p['click_to_detail_s'])} ({_seconds(p['click_page_ms'] / 1e3)})",
+                _seconds(p["zoom_redraw_ms"] / 1e3),
+            ]
+        )
+    return _table(
+        [
+            "page",
+            "file",
+            "points",
+            "build",
+            "load to front drawn",
+            "front drawn (in page)",
+            "a click to its detail (in the page)",
+            "zoom redraw",
+        ],
+        rows,
+    )
 
 
 def gen_explore_detail(_args: str) -> str:
@@ -418,16 +546,38 @@ def gen_explore_detail(_args: str) -> str:
     for name, study in _explore()["studies"].items():
         d = study["detail_cost"]
         if d["detailed_front"] != DETAILED_FRONT:
-            raise ValueError(f"docs/{EXPLORE} was measured with DETAILED_FRONT = "
-                             f"{d['detailed_front']}, the code has {DETAILED_FRONT}: run "
-                             "tests/measure_explore.py --regenerate again")
-        rows.append([f"`{name}`", d["front"], d["cycles"], _seconds(d["score_traces_cpu_s"]),
-                     _seconds(d["controls_cpu_s"]), _seconds(d["rest_cpu_s"]),
-                     _seconds(d["total_cpu_s"]), f"{d['mb']:.3f} MB",
-                     f"{_seconds(d['detailed_front_cpu_s'])}, {d['detailed_front_mb']:.1f} MB"])
-    return _table(["study", "front", "cycles", "score with traces", "fuel under the 3 controls",
-                   "norms, intervals, tractive diagram", "total", "page",
-                   "the first `DETAILED_FRONT` designs on all cycles"], rows)
+            raise ValueError(
+                f"docs/{EXPLORE} was measured with DETAILED_FRONT = "
+                f"{d['detailed_front']}, the code has {DETAILED_FRONT}: run "
+                "tests/measure_explore.py --regenerate again"
+            )
+        rows.append(
+            [
+                f"`{name}`",
+                d["front"],
+                d["cycles"],
+                _seconds(d["score_traces_cpu_s"]),
+                _seconds(d["controls_cpu_s"]),
+                _seconds(d["rest_cpu_s"]),
+                _seconds(d["total_cpu_s"]),
+                f"{d['mb']:.3f} MB",
+                f"{_seconds(d['detailed_front_cpu_s'])}, {d['detailed_front_mb']:.1f} MB",
+            ]
+        )
+    return _table(
+        [
+            "study",
+            "front",
+            "cycles",
+            "score with traces",
+            "fuel under the 3 controls",
+            "norms, intervals, tractive diagram",
+            "total",
+            "page",
+            "the first `DETAILED_FRONT` designs on all cycles",
+        ],
+        rows,
+    )
 
 
 def explore_value(key: str) -> str:
@@ -447,6 +597,7 @@ def explore_value(key: str) -> str:
 
 # --- includes ---------------------------------------------------------------------------------
 
+
 def gen_include(args: str) -> str:
     """``include PATH [SHIFT]``: a repository file's text; SHIFT adds that many # to headings."""
     parts = args.split()
@@ -464,12 +615,21 @@ def gen_file(args: str) -> str:
 
 
 GENERATORS = {
-    "cli": gen_cli, "toml-spec": gen_toml_spec, "table-schema": gen_table_schema,
-    "result-columns": gen_result_columns, "paper-check": gen_paper_check,
-    "paper-remarks": gen_paper_remarks, "table8": gen_table8,
-    "bench": gen_bench, "bench-value": gen_bench_value, "include": gen_include, "file": gen_file,
-    "import-log-shift": gen_import_log_shift, "control-fuel": gen_control_fuel,
-    "explore-machine": gen_explore_machine, "explore-table": gen_explore_table,
+    "cli": gen_cli,
+    "toml-spec": gen_toml_spec,
+    "table-schema": gen_table_schema,
+    "result-columns": gen_result_columns,
+    "paper-check": gen_paper_check,
+    "paper-remarks": gen_paper_remarks,
+    "table8": gen_table8,
+    "bench": gen_bench,
+    "bench-value": gen_bench_value,
+    "include": gen_include,
+    "file": gen_file,
+    "import-log-shift": gen_import_log_shift,
+    "control-fuel": gen_control_fuel,
+    "explore-machine": gen_explore_machine,
+    "explore-table": gen_explore_table,
     "explore-detail": gen_explore_detail,
 }
 
@@ -504,15 +664,34 @@ def gen_dynamic_paper(_args: str) -> str:
     (``PAPER_DYNAMIC``)."""
     rows = []
     for row in _record("PAPER_DYNAMIC", (5,)):
-        name, rms, energy, quasi, residual = row[0], *(_real(v, f"PAPER_DYNAMIC {row[0]}")
-                                                       for v in row[1:])
-        rows.append([f"`{name}`", f"{rms:.2f}", f"{energy:.1f}", _pct(energy / quasi - 1),
-                     f"{residual:.1e}"])
-    return ("On `paper-120s` at each design's own engine speed: `pstopt simulate --model dynamic` "
-            "against `pstopt simulate` (the quasi-static engine energy: Table 8's *ours*), as "
-            f"`tests/{_RECORDS}.py` records and checks them (`PAPER_DYNAMIC`).\n\n"
-            + _table(["design", "speed-tracking RMS [km/h]", "engine energy, dynamic [kJ]",
-                      "vs quasi-static", "energy balance residual [-]"], rows))
+        name, rms, energy, quasi, residual = (
+            row[0],
+            *(_real(v, f"PAPER_DYNAMIC {row[0]}") for v in row[1:]),
+        )
+        rows.append(
+            [
+                f"`{name}`",
+                f"{rms:.2f}",
+                f"{energy:.1f}",
+                _pct(energy / quasi - 1),
+                f"{residual:.1e}",
+            ]
+        )
+    return (
+        "On `paper-120s` at each design's own engine speed: `pstopt simulate --model dynamic` "
+        "against `pstopt simulate` (the quasi-static engine energy: Table 8's *ours*), as "
+        f"`tests/{_RECORDS}.py` records and checks them (`PAPER_DYNAMIC`).\n\n"
+        + _table(
+            [
+                "design",
+                "speed-tracking RMS [km/h]",
+                "engine energy, dynamic [kJ]",
+                "vs quasi-static",
+                "energy balance residual [-]",
+            ],
+            rows,
+        )
+    )
 
 
 def gen_dynamic_dp(_args: str) -> str:
@@ -536,28 +715,53 @@ def gen_dynamic_dp(_args: str) -> str:
         else:
             fuel = _real(fuel, where)
             dynamic, gap = f"{fuel:.1f}", _pct(fuel / flywheel - 1)
-        rows.append([f"`{cycle}`", f"`{name}`", f"{flywheel:.1f} ({own:.1f})", dynamic, gap,
-                     f"{rms:.0f}", run])
+        rows.append(
+            [
+                f"`{cycle}`",
+                f"`{name}`",
+                f"{flywheel:.1f} ({own:.1f})",
+                dynamic,
+                gap,
+                f"{rms:.0f}",
+                run,
+            ]
+        )
     span = f"{min(above):.0%} to {max(above):.0%}".replace("%", " %")
-    return (f"Designs: `{'`, `'.join(module.DP_DESIGNS)}` (the GOOD ones: "
-            "`tests/test_dynamic_architectures.py`); recorded and checked by "
-            f"`tests/{_RECORDS}.py` (`DYNAMIC_DP`). dp's own figure lies {span} above the one "
-            "with the flywheel both ways.\n\n"
-            + _table(["cycle", "design", "quasi-static along the dp schedule (dp's own) [g]",
-                      "dynamic [g]", "vs quasi-static", "speed RMS [rpm]", "dynamic run"], rows))
+    return (
+        f"Designs: `{'`, `'.join(module.DP_DESIGNS)}` (the GOOD ones: "
+        "`tests/test_dynamic_architectures.py`); recorded and checked by "
+        f"`tests/{_RECORDS}.py` (`DYNAMIC_DP`). dp's own figure lies {span} above the one "
+        "with the flywheel both ways.\n\n"
+        + _table(
+            [
+                "cycle",
+                "design",
+                "quasi-static along the dp schedule (dp's own) [g]",
+                "dynamic [g]",
+                "vs quasi-static",
+                "speed RMS [rpm]",
+                "dynamic run",
+            ],
+            rows,
+        )
+    )
 
 
 def gen_dynamic_dp_ablation(_args: str) -> str:
     """``dynamic-dp-ablation``: what each part of dp's torque reserve does (``DP_ABLATION``
     against ``DYNAMIC_DP``'s plan with the whole reserve)."""
     module = _tests_module(_RECORDS)
-    own = {(r[0], r[1]): _real(r[3], f"DYNAMIC_DP {r[0]} {r[1]}") for r in _record("DYNAMIC_DP", (8,))}
+    own = {
+        (r[0], r[1]): _real(r[3], f"DYNAMIC_DP {r[0]} {r[1]}") for r in _record("DYNAMIC_DP", (8,))
+    }
     changes, stalls = {}, {}
     for row in _record("DP_ABLATION", (5,)):
         variant, cycle, name, fuel, reasons = row
         where = f"DP_ABLATION {variant} {cycle} {name}"
         if variant not in module.DP_VARIANTS or (cycle, name) not in own:
-            raise ValueError(f"tests/{_RECORDS}.py {where}: not a variant, cycle and design of the record")
+            raise ValueError(
+                f"tests/{_RECORDS}.py {where}: not a variant, cycle and design of the record"
+            )
         if not isinstance(reasons, tuple):
             raise ValueError(f"tests/{_RECORDS}.py {where}: the reasons are a tuple of strings")
         changes.setdefault(variant, []).append(_real(fuel, where) / own[cycle, name] - 1)
@@ -565,7 +769,8 @@ def gen_dynamic_dp_ablation(_args: str) -> str:
             when = re.search(r"first at t = ([0-9.]+) s", reason)
             what = reason.split(" (")[0]
             stalls.setdefault(variant, []).append(
-                f"{name}: {what} at {when.group(1)} s of {cycle}" if when else f"{name}: {reason}")
+                f"{name}: {what} at {when.group(1)} s of {cycle}" if when else f"{name}: {reason}"
+            )
     rows = []
     for variant, change in module.DP_VARIANTS.items():
         setting = ", ".join(f"`{k} = {v}`" for k, v in change.items())
@@ -574,10 +779,18 @@ def gen_dynamic_dp_ablation(_args: str) -> str:
         rows.append([f"{variant} ({setting})", span, "; ".join(stalls.get(variant, [])) or "none"])
     rows.append(["all three (`catalog/data/control.toml`)", "–", "none (the table below)"])
     cycles = "`, `".join(module.DP_ABLATION_CYCLES)
-    return (f"On `{cycles}`, the designs of the dp table below; recorded and checked by "
-            f"`tests/{_RECORDS}.py` (`DP_ABLATION`).\n\n"
-            + _table(["dp planned with", "its fuel against the default",
-                      "what the dynamic model's run at its schedule meets"], rows))
+    return (
+        f"On `{cycles}`, the designs of the dp table below; recorded and checked by "
+        f"`tests/{_RECORDS}.py` (`DP_ABLATION`).\n\n"
+        + _table(
+            [
+                "dp planned with",
+                "its fuel against the default",
+                "what the dynamic model's run at its schedule meets",
+            ],
+            rows,
+        )
+    )
 
 
 def gen_dynamic_dp_bound(args: str) -> str:
@@ -587,9 +800,14 @@ def gen_dynamic_dp_bound(args: str) -> str:
     return f"{value:.0%}".replace("%", " %")
 
 
-GENERATORS.update({"dynamic-paper": gen_dynamic_paper, "dynamic-dp": gen_dynamic_dp,
-                   "dynamic-dp-ablation": gen_dynamic_dp_ablation,
-                   "dynamic-dp-bound": gen_dynamic_dp_bound})
+GENERATORS.update(
+    {
+        "dynamic-paper": gen_dynamic_paper,
+        "dynamic-dp": gen_dynamic_dp,
+        "dynamic-dp-ablation": gen_dynamic_dp_ablation,
+        "dynamic-dp-bound": gen_dynamic_dp_bound,
+    }
+)
 
 
 INLINE = re.compile(r"<!-- pstopt:(?P<kind>bench|explore)-value (?P<key>[^ >]+) -->")
@@ -597,14 +815,19 @@ INLINE = re.compile(r"<!-- pstopt:(?P<kind>bench|explore)-value (?P<key>[^ >]+) 
 
 def expand(markdown: str) -> str:
     """Replace every marker of a page's Markdown with its generated block."""
+
     def block(match: re.Match) -> str:
         name = match.group("name")
         if name not in GENERATORS:
             raise ValueError(f"unknown generated block <!-- pstopt:{name} -->")
         return GENERATORS[name](match.group("args").strip())
 
-    markdown = INLINE.sub(lambda m: (gen_bench_value if m.group("kind") == "bench"
-                                     else explore_value)(m.group("key")), markdown)
+    markdown = INLINE.sub(
+        lambda m: (gen_bench_value if m.group("kind") == "bench" else explore_value)(
+            m.group("key")
+        ),
+        markdown,
+    )
     return MARKER.sub(block, markdown)
 
 

@@ -168,8 +168,10 @@ class Architecture:
         """The ratio variables its layouts use (planetary ratios, then split ratios)."""
         names = set()
         for lay in self.layouts:
-            names |= {"planetary_ratio" if p == "planetary" else "planetary_ratio_2"
-                      for p, _ in lay.planetaries}
+            names |= {
+                "planetary_ratio" if p == "planetary" else "planetary_ratio_2"
+                for p, _ in lay.planetaries
+            }
             names |= {link.ratio for link in (lay.unit1, lay.unit2) if link.ratio}
         order = ("planetary_ratio", "planetary_ratio_2", "split_ratio_1", "split_ratio_2")
         return tuple(n for n in order if n in names)
@@ -322,22 +324,24 @@ class DynamicParams:
     name: str
     curve_is_brake: bool
     # engine speed controller (Fig. 5)
-    engine_kp: float              # [1/(rad/s)]
-    engine_ki: float              # [1/rad]
-    engine_kd: float              # [s/rad]
+    engine_kp: float  # [1/(rad/s)]
+    engine_ki: float  # [1/rad]
+    engine_kd: float  # [s/rad]
     engine_derivative_filter_s: float
-    throttle_time_constant_s: float   # t_E
+    throttle_time_constant_s: float  # t_E
     engine_anti_windup_s: float
     # vehicle speed controller (Fig. 6)
-    speed_kp: float               # [-]
-    speed_ki: float               # [1/s]
+    speed_kp: float  # [-]
+    speed_ki: float  # [1/s]
     speed_lead_s: float
     unit1_time_constant_s: float  # t_1
     unit2_time_constant_s: float  # t_2
-    max_unit2_pumping: float      # [-]
-    anti_stall_start: float       # engine droop below its set speed where the speed command starts to fall [-]
-    anti_stall_full: float        # droop where it has fallen to its floor [-]
-    anti_stall_floor: float       # the floor: this fraction below the vehicle's speed [-]
+    max_unit2_pumping: float  # [-]
+    anti_stall_start: (
+        float  # engine droop below its set speed where the speed command starts to fall [-]
+    )
+    anti_stall_full: float  # droop where it has fallen to its floor [-]
+    anti_stall_floor: float  # the floor: this fraction below the vehicle's speed [-]
     # gearbox
     shift_time_s: float
     # brakes
@@ -353,9 +357,9 @@ class DynamicParams:
     volume_b_m3: float
     bulk_modulus_pa: float
     relief_pressure_pa: float
-    relief_coefficient: float     # K_r [m^3/(s Pa)]
+    relief_coefficient: float  # K_r [m^3/(s Pa)]
     charge_pressure_pa: float
-    charge_coefficient: float     # K_c [m^3/(s Pa)]
+    charge_coefficient: float  # K_c [m^3/(s Pa)]
     # numerics
     time_step_s: float
     friction_sign_speed_radps: float
@@ -366,7 +370,6 @@ class DynamicParams:
     engine_droop: float
     overload_time_s: float
     source: str = ""
-
 
 
 @dataclass(frozen=True)
@@ -442,7 +445,7 @@ class DesignBatch:
         j1, j2 = col(self.inertia1_kgm2), col(self.inertia2_kgm2)
         m1 = shafts.planetary_member_kgm2 * self.member_carries[..., 0]
         m2 = shafts.planetary_member_kgm2 * self.member_carries[..., 1]
-        oo = shafts.output_shaft_kgm2 + j1 * b1 ** 2 + j2 * b2 ** 2 + m1 * e1 ** 2 + m2 * e2 ** 2
+        oo = shafts.output_shaft_kgm2 + j1 * b1**2 + j2 * b2**2 + m1 * e1**2 + m2 * e2**2
         eo = j1 * a1 * b1 + j2 * a2 * b2 + m1 * c1 * e1 + m2 * c2 * e2
         return oo, eo
 

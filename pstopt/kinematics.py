@@ -29,13 +29,19 @@ POSITIONS = ("s", "r", "c")
 #: Planetary tables of a layout file, and the ratio variable each one's i_o is.
 PLANETARY_RATIO = {"planetary": "planetary_ratio", "planetary_2": "planetary_ratio_2"}
 #: Ratio values used to check a layout's kinematics (generic: no accidental singularity).
-GENERIC_RATIOS = {"planetary_ratio": 2.37, "planetary_ratio_2": 3.11, "split_ratio_1": 1.29,
-                  "split_ratio_2": 0.83}
+GENERIC_RATIOS = {
+    "planetary_ratio": 2.37,
+    "planetary_ratio_2": 3.11,
+    "split_ratio_1": 1.29,
+    "split_ratio_2": 0.83,
+}
 
 
 def shafts(layout: Layout) -> tuple[str, ...]:
     """Every shaft of a layout: engine, output and each planetary position (``planetary.r``)."""
-    return ("engine", "output") + tuple(f"{p}.{x}" for p, _ in layout.planetaries for x in POSITIONS)
+    return ("engine", "output") + tuple(
+        f"{p}.{x}" for p, _ in layout.planetaries for x in POSITIONS
+    )
 
 
 def shaft_speeds(layout: Layout, ratios: dict) -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -54,9 +60,9 @@ def shaft_speeds(layout: Layout, ratios: dict) -> dict[str, tuple[np.ndarray, np
     # the system (..., m, m) filled in place: each entry 0 + its coefficient, one row each
     a = np.zeros(shape + (m, m))
     rhs = np.zeros((m, 2))
-    a[..., 0, 0] += 1.0                                       # n_engine = n_E
+    a[..., 0, 0] += 1.0  # n_engine = n_E
     rhs[0] = (1.0, 0.0)
-    a[..., 1, 1] += 1.0                                       # n_output = n_O
+    a[..., 1, 1] += 1.0  # n_output = n_O
     rhs[1] = (0.0, 1.0)
     eq = 2
     for name, ties in layout.planetaries:
@@ -70,7 +76,7 @@ def shaft_speeds(layout: Layout, ratios: dict) -> dict[str, tuple[np.ndarray, np
         a[..., eq, index[f"{name}.c"]] += -(1.0 + i_o)
         eq += 1
     b = np.broadcast_to(rhs, a.shape[:-2] + (m, 2))
-    x = np.linalg.solve(a, b)                                   # (..., m, 2)
+    x = np.linalg.solve(a, b)  # (..., m, 2)
     return {s: (x[..., k, 0], x[..., k, 1]) for s, k in index.items()}
 
 
@@ -108,30 +114,45 @@ def check_layout(layout: Layout) -> list[tuple[str, str]]:
     used = {layout.unit1.shaft, layout.unit2.shaft}
     for key, link in (("unit1", layout.unit1), ("unit2", layout.unit2)):
         if link.shaft not in names:
-            problems.append((key, f"no shaft {link.shaft!r} in this layout; shafts: "
-                                  f"{', '.join(sorted(names))}"))
+            problems.append(
+                (key, f"no shaft {link.shaft!r} in this layout; shafts: {', '.join(sorted(names))}")
+            )
     for name, ties in layout.planetaries:
         seen = {}
         for position, shaft in ties.items():
             if shaft not in names or shaft.startswith(f"{name}."):
                 problems.append((f"{name}.{position}", f"no shaft {shaft!r} to tie to"))
             elif shaft in seen:
-                problems.append((f"{name}.{position}", f"shaft {shaft!r} is used twice (also by "
-                                 f"position {seen[shaft]}): the planetary would be locked"))
+                problems.append(
+                    (
+                        f"{name}.{position}",
+                        f"shaft {shaft!r} is used twice (also by "
+                        f"position {seen[shaft]}): the planetary would be locked",
+                    )
+                )
             seen.setdefault(shaft, position)
         for position in POSITIONS:
             full = f"{name}.{position}"
             if position not in ties and full not in used:
-                problems.append((name, f"position {position} is neither tied to a shaft nor "
-                                       "carries a unit: a free degree of freedom"))
+                problems.append(
+                    (
+                        name,
+                        f"position {position} is neither tied to a shaft nor "
+                        "carries a unit: a free degree of freedom",
+                    )
+                )
     if problems:
         return problems
     ratios = {k: v for k, v in GENERIC_RATIOS.items()}
     try:
         a1, b1, a2, b2 = unit_speed_coefficients(layout, ratios)
     except np.linalg.LinAlgError:
-        return [("planetary", "the ties leave a free degree of freedom or fix the output speed "
-                              "to the engine's")]
+        return [
+            (
+                "planetary",
+                "the ties leave a free degree of freedom or fix the output speed to the engine's",
+            )
+        ]
     if abs(float(a1 * b2 - a2 * b1)) < 1e-9 * (abs(float(a1 * b2)) + abs(float(a2 * b1)) + 1e-300):
         problems.append(("unit1", "the units' speeds move together: they cannot vary the ratio"))
     return problems
@@ -169,7 +190,7 @@ def batch_kinematics(architectures, ratios: dict, n_gears: int):
     modes = np.zeros((n, n_gears), np.int64)
     groups: dict[str, list[int]] = {}
     by_name = {}
-    for k, arch in enumerate(architectures):   # grouping designs by architecture, not solving
+    for k, arch in enumerate(architectures):  # grouping designs by architecture, not solving
         groups.setdefault(arch.name, []).append(k)
         by_name[arch.name] = arch
     for name, rows in groups.items():
@@ -213,9 +234,12 @@ def schematic(layout: Layout) -> str:
     for name, ties in layout.planetaries:
         cells = []
         for position in POSITIONS:
-            riders = [u + _gear(link) for u, link in units.items()
-                      if link.shaft == f"{name}.{position}"]
+            riders = [
+                u + _gear(link) for u, link in units.items() if link.shaft == f"{name}.{position}"
+            ]
             cells.append(f"{position}={ties.get(position) or '+'.join(riders)}")
         parts.append(f"{name}({', '.join(cells)})")
-    parts += [f"{u}={link.shaft}{_gear(link)}" for u, link in units.items() if not on_planetary(link)]
+    parts += [
+        f"{u}={link.shaft}{_gear(link)}" for u, link in units.items() if not on_planetary(link)
+    ]
     return "; ".join(parts)

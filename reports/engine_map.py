@@ -26,8 +26,9 @@ def bsfc_grid(engine: Engine, points: int = 120) -> tuple[np.ndarray, np.ndarray
     fuel_map = engine.fuel_map
     speeds = fuel_map.speed_rpm if fuel_map is not None else engine.curve_speed_rpm
     top = max(engine.curve_torque_nm)
-    n, t = np.meshgrid(np.linspace(min(speeds), max(speeds), points),
-                       np.linspace(MIN_TORQUE_NM, top, points))
+    n, t = np.meshgrid(
+        np.linspace(min(speeds), max(speeds), points), np.linspace(MIN_TORQUE_NM, top, points)
+    )
     w = n * RPM_TO_RADPS
     bsfc = engine_fuel_rate(engine, w, t) / (w * t) * 3.6e9
     full = full_load_torque(engine, w)
@@ -44,8 +45,9 @@ def engine_map(engine: Engine, traces: dict | None = None, title: str = "") -> F
         ax, side = fig.subplots(1, 2, sharey=True, width_ratios=(4, 1))
     else:
         ax, side = fig.subplots(), None
-    filled = ax.contourf(n, t, np.clip(bsfc, LEVELS[0], LEVELS[-1]), levels=LEVELS,
-                         cmap="viridis_r")
+    filled = ax.contourf(
+        n, t, np.clip(bsfc, LEVELS[0], LEVELS[-1]), levels=LEVELS, cmap="viridis_r"
+    )
     lines = ax.contour(n, t, bsfc, levels=LEVELS[::2], colors="white", linewidths=0.5)
     ax.clabel(lines, fmt="%.0f", fontsize=7)
     fig.colorbar(filled, ax=ax, label="BSFC [g/kWh]")
@@ -55,18 +57,38 @@ def engine_map(engine: Engine, traces: dict | None = None, title: str = "") -> F
     if fuel_map is not None:
         grid_n, grid_t = np.meshgrid(fuel_map.speed_rpm, fuel_map.torque_nm)
         ax.plot(grid_n.ravel(), grid_t.ravel(), "+", color="0.3", ms=5, label="map grid points")
-        ax.axhline(fuel_map.torque_nm[0], color="0.3", ls=":", lw=1,
-                   label="lowest mapped torque (Willans line below)")
+        ax.axhline(
+            fuel_map.torque_nm[0],
+            color="0.3",
+            ls=":",
+            lw=1,
+            label="lowest mapped torque (Willans line below)",
+        )
     lowest = 0.0
     low = min([0.0] + [float(tr["engine_torque_nm"].min()) for tr in (traces or {}).values()])
     bins = np.linspace(low, torque.max(), 40)
     for (name, tr), marker in zip((traces or {}).items(), "o^sDv"):
         dt = np.diff(tr["time_s"].to_numpy(), append=tr["time_s"].iloc[-1])
-        dt[-1] = dt[-2] if len(dt) > 1 else 0.0   # the last interval as the one before it
-        points = ax.scatter(tr["engine_speed_rpm"], tr["engine_torque_nm"], s=16, marker=marker,
-                            alpha=0.45, edgecolors="none", label=f"{name}: operating points")
-        side.hist(tr["engine_torque_nm"], bins=bins, weights=dt, orientation="horizontal",
-                  histtype="step", lw=1.5, color=points.get_facecolor()[0][:3], label=name)
+        dt[-1] = dt[-2] if len(dt) > 1 else 0.0  # the last interval as the one before it
+        points = ax.scatter(
+            tr["engine_speed_rpm"],
+            tr["engine_torque_nm"],
+            s=16,
+            marker=marker,
+            alpha=0.45,
+            edgecolors="none",
+            label=f"{name}: operating points",
+        )
+        side.hist(
+            tr["engine_torque_nm"],
+            bins=bins,
+            weights=dt,
+            orientation="horizontal",
+            histtype="step",
+            lw=1.5,
+            color=points.get_facecolor()[0][:3],
+            label=name,
+        )
         lowest = min(lowest, float(np.nanmin(tr["engine_torque_nm"])))
     if side is not None:
         side.set_xlabel("time at torque [s]")
@@ -77,8 +99,11 @@ def engine_map(engine: Engine, traces: dict | None = None, title: str = "") -> F
         ax.axhline(0.0, color="black", lw=0.6)
     ax.set_xlabel("engine speed [rpm]")
     ax.set_ylabel("brake torque [N m]")
-    source = (f"fuel map {fuel_map.file}" if fuel_map is not None
-              else f"no fuel map: Willans line, efficiency {engine.willans_efficiency:g}")
+    source = (
+        f"fuel map {fuel_map.file}"
+        if fuel_map is not None
+        else f"no fuel map: Willans line, efficiency {engine.willans_efficiency:g}"
+    )
     ax.set_title(title or f"{engine.name}: {source}", fontsize=10)
     fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncols=3, fontsize=8)
     return fig

@@ -19,15 +19,20 @@ def plot_traces(traces: dict, path, title: str = ""):
     axes = fig.subplots(5, 1, sharex=True)
     for name, tr in traces.items():
         t = tr["time_s"]
-        line, = axes[0].plot(t, tr["speed_kmh"], label=f"{name}")
+        (line,) = axes[0].plot(t, tr["speed_kmh"], label=f"{name}")
         axes[0].plot(t, tr["speed_cmd_kmh"], ls=":", color="k", lw=0.8)
         axes[1].plot(t, 100 * tr["beta1"], color=line.get_color(), label=f"{name} Unit 1")
         axes[1].plot(t, 100 * tr["beta2"], color=line.get_color(), ls="--", label=f"{name} Unit 2")
         axes[2].plot(t, tr["unit2_torque_nm"], color=line.get_color(), label=name)
         axes[3].plot(t, tr["engine_power_kw"], color=line.get_color(), label=name)
         axes[4].plot(t, 100 * tr["efficiency"], color=line.get_color(), label=name)
-    labels = ("vehicle speed [km/h]\n(dotted: command)", "displacement [%]\n(+ pump, - motor)",
-              "Unit 2 torque [N m]", "engine power [kW]", "powertrain efficiency [%]")
+    labels = (
+        "vehicle speed [km/h]\n(dotted: command)",
+        "displacement [%]\n(+ pump, - motor)",
+        "Unit 2 torque [N m]",
+        "engine power [kW]",
+        "powertrain efficiency [%]",
+    )
     for ax, label in zip(axes, labels):
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)

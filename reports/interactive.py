@@ -57,22 +57,37 @@ INTERVAL_SAMPLES = 241
 #: below any difference the front shows).
 DIGITS = 8
 #: Trace columns the page draws.
-TRACE_COLUMNS = ("time_s", "speed_kmh", "speed_cmd_kmh", "gear", "dp_bar", "beta1", "beta2",
-                 "engine_speed_rpm", "engine_torque_nm", "engine_power_kw", "wheel_power_kw",
-                 "efficiency", "unit1_speed_rpm", "unit2_speed_rpm")
+TRACE_COLUMNS = (
+    "time_s",
+    "speed_kmh",
+    "speed_cmd_kmh",
+    "gear",
+    "dp_bar",
+    "beta1",
+    "beta2",
+    "engine_speed_rpm",
+    "engine_torque_nm",
+    "engine_power_kw",
+    "wheel_power_kw",
+    "efficiency",
+    "unit1_speed_rpm",
+    "unit2_speed_rpm",
+)
 #: Engine-speed controls the detail panel scores and the what-if panel offers (``pstopt
 #: simulate --control``, :mod:`pstopt.simulate.control`).
 CONTROLS = ("paper", "best-speed", "dp")
 #: Design variables a point carries (the categorical ones as codes).
-POINT_RATIOS = ("gear_ratio_1", "gear_ratio_2", "axle_ratio", "engine_speed_rpm",
-                *RATIO_VARIABLES)
+POINT_RATIOS = ("gear_ratio_1", "gear_ratio_2", "axle_ratio", "engine_speed_rpm", *RATIO_VARIABLES)
 CATEGORIES = ("architecture", "family", "unit1", "unit2")
 #: The rule the knee point is found by (the page names it).
-KNEE_RULE = ("nearest the utopia point: the least Euclidean distance to the ideal point on "
-             "objectives normalised to [0, 1] over the front")
+KNEE_RULE = (
+    "nearest the utopia point: the least Euclidean distance to the ideal point on "
+    "objectives normalised to [0, 1] over the front"
+)
 
 
 # --- the study's context -------------------------------------------------------------------------
+
 
 @dataclass(frozen=True)
 class StudyContext:
@@ -119,11 +134,11 @@ def with_unit_columns(ctx: StudyContext, rows: pd.DataFrame) -> pd.DataFrame:
     rows = rows.copy()
     for col in ("cost", "displacement_cc", "mass_kg"):
         if col not in rows:
-            rows[col] = (rows["unit1"].map(units[col]).to_numpy(float)
-                         + rows["unit2"].map(units[col]).to_numpy(float))
+            rows[col] = rows["unit1"].map(units[col]).to_numpy(float) + rows["unit2"].map(
+                units[col]
+            ).to_numpy(float)
     if "family" not in rows:
-        rows["family"] = rows["architecture"].map(
-            lambda a: ctx.space.architecture(a).family)
+        rows["family"] = rows["architecture"].map(lambda a: ctx.space.architecture(a).family)
     return rows
 
 
@@ -148,12 +163,15 @@ def drawn_points(feasible: pd.DataFrame, pareto: pd.DataFrame) -> tuple[pd.DataF
         return feasible, f"all {len(feasible)} feasible designs"
     pick = np.random.default_rng(SAMPLE_SEED).choice(len(feasible), MAX_POINTS, replace=False)
     sample = feasible.iloc[np.sort(pick)].reset_index(drop=True)
-    return sample, (f"a uniform random sample of {MAX_POINTS} of the {len(feasible)} feasible "
-                    f"designs (seed {SAMPLE_SEED}); the front's {len(pareto)} designs drawn "
-                    "on top")
+    return sample, (
+        f"a uniform random sample of {MAX_POINTS} of the {len(feasible)} feasible "
+        f"designs (seed {SAMPLE_SEED}); the front's {len(pareto)} designs drawn "
+        "on top"
+    )
 
 
 # --- one design ----------------------------------------------------------------------------------
+
 
 def _value(row, col):
     v = row.get(col) if hasattr(row, "get") else None
@@ -166,13 +184,19 @@ def row_design(ctx: StudyContext, row, name: str, control: str | None = None) ->
     ratio = lambda c: None if _value(row, c) is None else float(row[c])  # noqa: E731
     control = control or ctx.spec.control
     control = None if control == "paper" else control
-    return Design(name=name, architecture=str(row["architecture"]), unit1=str(row["unit1"]),
-                  unit2=str(row["unit2"]),
-                  gearbox_ratios=(float(row["gear_ratio_1"]), float(row["gear_ratio_2"])),
-                  axle_ratio=float(row["axle_ratio"]), engine=ctx.spec.engine,
-                  engine_speed_rpm=float(row["engine_speed_rpm"]),
-                  **{c: ratio(c) for c in RATIO_VARIABLES},
-                  vehicle=ctx.spec.locate(ctx.spec.vehicle, ".toml"), control=control)
+    return Design(
+        name=name,
+        architecture=str(row["architecture"]),
+        unit1=str(row["unit1"]),
+        unit2=str(row["unit2"]),
+        gearbox_ratios=(float(row["gear_ratio_1"]), float(row["gear_ratio_2"])),
+        axle_ratio=float(row["axle_ratio"]),
+        engine=ctx.spec.engine,
+        engine_speed_rpm=float(row["engine_speed_rpm"]),
+        **{c: ratio(c) for c in RATIO_VARIABLES},
+        vehicle=ctx.spec.locate(ctx.spec.vehicle, ".toml"),
+        control=control,
+    )
 
 
 def _rounded(values, digits: int = DIGITS) -> list:
@@ -204,13 +228,20 @@ def score_designs(ctx: StudyContext, designs: list[Design], traces: bool = True)
     if not designs:
         return out
     for name, weight in ctx.spec.cycles:
-        results, tr = simulate_designs(designs, ctx.catalog, ctx.spec.locate(name, ".csv"),
-                                       traces=traces)
+        results, tr = simulate_designs(
+            designs, ctx.catalog, ctx.spec.locate(name, ".csv"), traces=traces
+        )
         numbers = [c for c in results.columns if results[c].dtype.kind in "fiu"]
         for k, (design, (_, row)) in enumerate(zip(designs, results.iterrows())):
             values = {c: float(row[c]) for c in numbers}
-            out[k]["cycles"].append({"cycle": name, "weight": float(weight), **values,
-                                     "reasons": list(row.get("reasons", []))})
+            out[k]["cycles"].append(
+                {
+                    "cycle": name,
+                    "weight": float(weight),
+                    **values,
+                    "reasons": list(row.get("reasons", [])),
+                }
+            )
             weighted = out[k]["weighted"]
             for c, v in values.items():
                 if c.endswith("_kj") or c in ("fuel_kg", "fuel_l"):
@@ -250,19 +281,30 @@ def control_fuels(ctx: StudyContext, designs: list[Design]) -> list[dict]:
         return out
     for control in CONTROLS:
         for name, weight in ctx.spec.cycles:
-            results, _ = simulate_designs(designs, ctx.catalog, ctx.spec.locate(name, ".csv"),
-                                          control=control)
+            results, _ = simulate_designs(
+                designs, ctx.catalog, ctx.spec.locate(name, ".csv"), control=control
+            )
             for k, (_, row) in enumerate(results.iterrows()):
                 fuel = _number(row["fuel_kg"])
-                out[k]["rows"].append({
-                    "control": control, "cycle": name, "weight": float(weight),
-                    "fuel_kg": fuel, "fuel_l": _number(row.get("fuel_l")),
-                    "fuel_l_per_h": _number(row.get("fuel_l_per_h")),
-                    "mean_engine_speed_rpm": _number(row.get("mean_engine_speed_rpm")),
-                    "feasible": bool(row["feasible"]), "reasons": list(row.get("reasons", []))})
+                out[k]["rows"].append(
+                    {
+                        "control": control,
+                        "cycle": name,
+                        "weight": float(weight),
+                        "fuel_kg": fuel,
+                        "fuel_l": _number(row.get("fuel_l")),
+                        "fuel_l_per_h": _number(row.get("fuel_l_per_h")),
+                        "mean_engine_speed_rpm": _number(row.get("mean_engine_speed_rpm")),
+                        "feasible": bool(row["feasible"]),
+                        "reasons": list(row.get("reasons", [])),
+                    }
+                )
                 weighted = out[k]["weighted"]
-                weighted[control] = (None if fuel is None or weighted.get(control, 0.0) is None
-                                     else weighted.get(control, 0.0) + float(weight) * fuel)
+                weighted[control] = (
+                    None
+                    if fuel is None or weighted.get(control, 0.0) is None
+                    else weighted.get(control, 0.0) + float(weight) * fuel
+                )
     return out
 
 
@@ -281,9 +323,10 @@ def dynamic_verdict(ctx: StudyContext, change: dict) -> dict:
     from pstopt.simulate.designs import simulate_designs
 
     row = checked_change(ctx, change)
-    design = row_design(ctx, pd.Series(row), str(change.get("name") or "what-if"),
-                        row.get("control"))
-    control = design.control       # None: the paper's constant engine speed
+    design = row_design(
+        ctx, pd.Series(row), str(change.get("name") or "what-if"), row.get("control")
+    )
+    control = design.control  # None: the paper's constant engine speed
     cycles = []
     for name, weight in ctx.spec.cycles:
         cycle = ctx.spec.locate(name, ".csv")
@@ -292,15 +335,27 @@ def dynamic_verdict(ctx: StudyContext, change: dict) -> dict:
         d, q = dyn.iloc[0], qs.iloc[0]
         completed = bool(d.get("completed", True))
         e_dyn, e_qs = float(d["engine_energy_kj"]), float(q["engine_energy_kj"])
-        cycles.append({"cycle": name, "weight": float(weight), "feasible": bool(d["feasible"]),
-                       "completed": completed, "reasons": list(d.get("reasons", [])),
-                       "engine_energy_kj": _number(e_dyn), "quasistatic_energy_kj": _number(e_qs),
-                       "difference": _number(e_dyn / e_qs - 1.0) if completed else None,
-                       "fuel_kg": _number(d["fuel_kg"]),
-                       "quasistatic_fuel_kg": _number(q["fuel_kg"])})
-    return {"name": design.name, "control": control or "paper", "cycles": cycles,
-            "feasible": all(c["feasible"] for c in cycles),
-            "source": "re-run now, as pstopt simulate --model dynamic"}
+        cycles.append(
+            {
+                "cycle": name,
+                "weight": float(weight),
+                "feasible": bool(d["feasible"]),
+                "completed": completed,
+                "reasons": list(d.get("reasons", [])),
+                "engine_energy_kj": _number(e_dyn),
+                "quasistatic_energy_kj": _number(e_qs),
+                "difference": _number(e_dyn / e_qs - 1.0) if completed else None,
+                "fuel_kg": _number(d["fuel_kg"]),
+                "quasistatic_fuel_kg": _number(q["fuel_kg"]),
+            }
+        )
+    return {
+        "name": design.name,
+        "control": control or "paper",
+        "cycles": cycles,
+        "feasible": all(c["feasible"] for c in cycles),
+        "source": "re-run now, as pstopt simulate --model dynamic",
+    }
 
 
 def report_verdicts(ctx: StudyContext, numbers: dict | None) -> dict[int, dict]:
@@ -327,15 +382,26 @@ def report_verdicts(ctx: StudyContext, numbers: dict | None) -> dict[int, dict]:
         at = int(chosen.index[int(m.group(1)) - 1])
         front = ctx.pareto.iloc[at]
         if (str(front["architecture"]).upper(), str(front["unit1"]), str(front["unit2"])) != (
-                m.group(2), m.group(3), m.group(4)):
-            continue        # a report of other results: not this design's verdict
+            m.group(2),
+            m.group(3),
+            m.group(4),
+        ):
+            continue  # a report of other results: not this design's verdict
         verdict = str(r.get("dynamic verdict", ""))
-        out[at] = {"source": "the study's report (report/numbers.json), run when it was built",
-                   "control": "paper", "feasible": verdict == "feasible",
-                   "cycles": [{"cycle": cycle, "verdict": verdict,
-                               "engine_energy_text": str(r.get("dynamic E_CE [kJ]", "")),
-                               "quasistatic_text": str(r.get("quasi-static E_CE [kJ]", "")),
-                               "difference_text": str(r.get("difference", ""))}]}
+        out[at] = {
+            "source": "the study's report (report/numbers.json), run when it was built",
+            "control": "paper",
+            "feasible": verdict == "feasible",
+            "cycles": [
+                {
+                    "cycle": cycle,
+                    "verdict": verdict,
+                    "engine_energy_text": str(r.get("dynamic E_CE [kJ]", "")),
+                    "quasistatic_text": str(r.get("quasi-static E_CE [kJ]", "")),
+                    "difference_text": str(r.get("difference", "")),
+                }
+            ],
+        }
     return out
 
 
@@ -356,10 +422,18 @@ def _sizing_inputs(ctx: StudyContext, row):
     index = {u: k for k, u in enumerate(space.unit_ids)}
     k = [index[str(row["unit1"])], index[str(row["unit2"])]]
     ratios = {c: np.asarray(float(row[c])) for c in arch.ratio_variables}
-    gears = [np.asarray(float(row[c]) * float(row["axle_ratio"]))
-             for c in ("gear_ratio_1", "gear_ratio_2")]
-    return (arch, ratios, gears, float(row["engine_speed_rpm"]) * RPM_TO_RADPS,
-            space.displacement[k], space.max_speed[k])
+    gears = [
+        np.asarray(float(row[c]) * float(row["axle_ratio"]))
+        for c in ("gear_ratio_1", "gear_ratio_2")
+    ]
+    return (
+        arch,
+        ratios,
+        gears,
+        float(row["engine_speed_rpm"]) * RPM_TO_RADPS,
+        space.displacement[k],
+        space.max_speed[k],
+    )
 
 
 def norm_excess(ctx: StudyContext, row) -> dict[str, np.ndarray]:
@@ -374,8 +448,11 @@ def norm_excess(ctx: StudyContext, row) -> dict[str, np.ndarray]:
 def norm_margins(ctx: StudyContext, row) -> list[dict]:
     """Each norm's margin (minus its excess: > 0 holds, the share left) and whether it holds."""
     excess = norm_excess(ctx, row)
-    return [{"norm": k, "margin": float(-np.max(v)), "holds": bool(np.max(v) <= 1e-9)}
-            for k, v in excess.items() if np.all(np.isfinite(v))]
+    return [
+        {"norm": k, "margin": float(-np.max(v)), "holds": bool(np.max(v) <= 1e-9)}
+        for k, v in excess.items()
+        if np.all(np.isfinite(v))
+    ]
 
 
 def ratio_intervals(ctx: StudyContext, row) -> dict[str, dict]:
@@ -402,10 +479,15 @@ def ratio_intervals(ctx: StudyContext, row) -> dict[str, dict]:
         else:
             r[var] = values
         excess = check(arch, ctx.space.vehicle, ctx.space.torques, r, g, w, disp, nmax)
-        ok = np.all(np.stack([np.broadcast_to(v, values.shape) for v in excess.values()])
-                    <= 1e-9, axis=0)
-        out[var] = {"study_low": bounds.low, "study_high": bounds.high,
-                    "step": bounds.step, **_stretch(values, ok, float(row[var]))}
+        ok = np.all(
+            np.stack([np.broadcast_to(v, values.shape) for v in excess.values()]) <= 1e-9, axis=0
+        )
+        out[var] = {
+            "study_low": bounds.low,
+            "study_high": bounds.high,
+            "step": bounds.step,
+            **_stretch(values, ok, float(row[var])),
+        }
     return out
 
 
@@ -443,28 +525,53 @@ def tractive_diagram(ctx: StudyContext, row, traces: dict) -> dict:
     tops, loads = gear_top_speeds(vehicle), gear_wheel_torques(ctx.space.torques)
     gears = []
     for g, (top, load) in enumerate(zip(tops, loads)):
-        worst = max(float(np.max(v)) for k, v in excess.items()
-                    if k.endswith(f"torque (Table 2), gear {g + 1}"))
+        worst = max(
+            float(np.max(v))
+            for k, v in excess.items()
+            if k.endswith(f"torque (Table 2), gear {g + 1}")
+        )
         speed = np.linspace(top / TRACTIVE_SPEEDS, top, TRACTIVE_SPEEDS)
         force = np.minimum(load / r / (1.0 + worst), power / speed)
-        gears.append({"gear": g + 1, "speed_kmh": _rounded(speed / KMH_TO_MPS, 5),
-                      "force_kn": _rounded(force / 1e3, 5)})
+        gears.append(
+            {
+                "gear": g + 1,
+                "speed_kmh": _rounded(speed / KMH_TO_MPS, 5),
+                "force_kn": _rounded(force / 1e3, 5),
+            }
+        )
     hyper_v = np.linspace(tops[-1] / TRACTIVE_SPEEDS, tops[-1], TRACTIVE_SPEEDS)
-    scen_speed = {"I": vehicle.max_speed_mps, "II": vehicle.scenarios.low_speed_kmh * KMH_TO_MPS,
-                  "III": vehicle.scenarios.low_speed_kmh * KMH_TO_MPS}
-    scenarios = [{"name": s.name, "speed_kmh": scen_speed[s.name] / KMH_TO_MPS,
-                  "force_kn": s.wheel_torque / r / 1e3} for s in load_scenarios(vehicle)]
+    scen_speed = {
+        "I": vehicle.max_speed_mps,
+        "II": vehicle.scenarios.low_speed_kmh * KMH_TO_MPS,
+        "III": vehicle.scenarios.low_speed_kmh * KMH_TO_MPS,
+    }
+    scenarios = [
+        {
+            "name": s.name,
+            "speed_kmh": scen_speed[s.name] / KMH_TO_MPS,
+            "force_kn": s.wheel_torque / r / 1e3,
+        }
+        for s in load_scenarios(vehicle)
+    ]
     demand = {}
     for cycle, tr in traces.items():
         v = np.asarray(tr.get("speed_kmh", []), float) * KMH_TO_MPS
         p = np.asarray(tr.get("wheel_power_kw", []), float) * 1e3
         moving = v > 0.5 * KMH_TO_MPS
-        demand[cycle] = {"speed_kmh": _rounded(v[moving] / KMH_TO_MPS, 5),
-                         "force_kn": _rounded(p[moving] / v[moving] / 1e3, 5)}
-    return {"gears": gears, "hyperbola": {"speed_kmh": _rounded(hyper_v / KMH_TO_MPS, 5),
-                                          "force_kn": _rounded(power / hyper_v / 1e3, 5)},
-            "scenarios": scenarios, "demand": demand,
-            "rated_power_kw": vehicle.rated_power_kw}
+        demand[cycle] = {
+            "speed_kmh": _rounded(v[moving] / KMH_TO_MPS, 5),
+            "force_kn": _rounded(p[moving] / v[moving] / 1e3, 5),
+        }
+    return {
+        "gears": gears,
+        "hyperbola": {
+            "speed_kmh": _rounded(hyper_v / KMH_TO_MPS, 5),
+            "force_kn": _rounded(power / hyper_v / 1e3, 5),
+        },
+        "scenarios": scenarios,
+        "demand": demand,
+        "rated_power_kw": vehicle.rated_power_kw,
+    }
 
 
 def teeth_text(row) -> dict:
@@ -488,16 +595,32 @@ def tooth_choices(ctx: StudyContext, planetary_ratio) -> list[dict]:
 
     if planetary_ratio is None or not math.isfinite(float(planetary_ratio)):
         return []
-    check = check_planetary_ratio(float(planetary_ratio), ctx.catalog.planetary_rules,
-                                  count=TOOTH_CHOICES)
-    return [{"arrangement": a.name, "sun_teeth": t.sun, "planet_teeth": t.planet,
-             "ring_teeth": t.ring, "planetary_ratio": t.planetary_ratio}
-            for a in check.arrangements for t in a.nearest]
+    check = check_planetary_ratio(
+        float(planetary_ratio), ctx.catalog.planetary_rules, count=TOOTH_CHOICES
+    )
+    return [
+        {
+            "arrangement": a.name,
+            "sun_teeth": t.sun,
+            "planet_teeth": t.planet,
+            "ring_teeth": t.ring,
+            "planetary_ratio": t.planetary_ratio,
+        }
+        for a in check.arrangements
+        for t in a.nearest
+    ]
 
 
-def design_detail(ctx: StudyContext, row, name: str, traces: bool = True,
-                  scored: dict | None = None, controls: dict | None = None,
-                  dynamic: dict | None = None, with_controls: bool = True) -> dict:
+def design_detail(
+    ctx: StudyContext,
+    row,
+    name: str,
+    traces: bool = True,
+    scored: dict | None = None,
+    controls: dict | None = None,
+    dynamic: dict | None = None,
+    with_controls: bool = True,
+) -> dict:
     """What the detail panel shows of one design: units, ratios, teeth, binding norms, every
     norm's margin, the intervals of the free variables, the score on each cycle with its
     losses (``scored``: :func:`score_designs` of it, when already run), the fuel under each
@@ -511,26 +634,38 @@ def design_detail(ctx: StudyContext, row, name: str, traces: bool = True,
         controls = control_fuels(ctx, [design])[0]
     ratios = {c: _value(row, c) for c in POINT_RATIOS}
     units = ctx.space.unit_data
-    return {"name": name, "architecture": design.architecture,
-            "family": ctx.space.architecture(design.architecture).family,
-            "unit1": design.unit1, "unit2": design.unit2,
-            "cost": float(units.loc[design.unit1, "cost"] + units.loc[design.unit2, "cost"]),
-            "displacement_cc": float(units.loc[design.unit1, "displacement_cc"]
-                                     + units.loc[design.unit2, "displacement_cc"]),
-            "mass_kg": float(units.loc[design.unit1, "mass_kg"]
-                             + units.loc[design.unit2, "mass_kg"]),
-            "ratios": {k: (float(v) if v is not None else None) for k, v in ratios.items()},
-            "topology": str(_value(row, "topology") or ""), "teeth": teeth_text(row),
-            "binds": str(_value(row, "binds") or ""), "norms": norm_margins(ctx, row),
-            "intervals": ratio_intervals(ctx, row), "control": design.control or "paper",
-            "tooth_choices": tooth_choices(ctx, ratios.get("planetary_ratio")), **scored,
-            "controls": controls, "dynamic": dynamic,
-            "unit_limits": {"unit1_max_speed_rpm": float(units.loc[design.unit1, "max_speed_rpm"]),
-                            "unit2_max_speed_rpm": float(units.loc[design.unit2, "max_speed_rpm"])},
-            "tractive": tractive_diagram(ctx, row, scored["traces"])}
+    return {
+        "name": name,
+        "architecture": design.architecture,
+        "family": ctx.space.architecture(design.architecture).family,
+        "unit1": design.unit1,
+        "unit2": design.unit2,
+        "cost": float(units.loc[design.unit1, "cost"] + units.loc[design.unit2, "cost"]),
+        "displacement_cc": float(
+            units.loc[design.unit1, "displacement_cc"] + units.loc[design.unit2, "displacement_cc"]
+        ),
+        "mass_kg": float(units.loc[design.unit1, "mass_kg"] + units.loc[design.unit2, "mass_kg"]),
+        "ratios": {k: (float(v) if v is not None else None) for k, v in ratios.items()},
+        "topology": str(_value(row, "topology") or ""),
+        "teeth": teeth_text(row),
+        "binds": str(_value(row, "binds") or ""),
+        "norms": norm_margins(ctx, row),
+        "intervals": ratio_intervals(ctx, row),
+        "control": design.control or "paper",
+        "tooth_choices": tooth_choices(ctx, ratios.get("planetary_ratio")),
+        **scored,
+        "controls": controls,
+        "dynamic": dynamic,
+        "unit_limits": {
+            "unit1_max_speed_rpm": float(units.loc[design.unit1, "max_speed_rpm"]),
+            "unit2_max_speed_rpm": float(units.loc[design.unit2, "max_speed_rpm"]),
+        },
+        "tractive": tractive_diagram(ctx, row, scored["traces"]),
+    }
 
 
 # --- the front -----------------------------------------------------------------------------------
+
 
 def knee_index(values: np.ndarray) -> int | None:
     """The knee of a front (:data:`KNEE_RULE`): the row of ``values`` (n, objectives; all
@@ -541,7 +676,7 @@ def knee_index(values: np.ndarray) -> int | None:
         return None
     low, span = v.min(0), np.ptp(v, axis=0)
     scaled = np.where(span > 0, (v - low) / np.where(span > 0, span, 1.0), 0.0)
-    return int(np.argmin(np.sqrt((scaled ** 2).sum(1))))
+    return int(np.argmin(np.sqrt((scaled**2).sum(1))))
 
 
 def _categorical(frame: pd.DataFrame, col: str) -> tuple[list, list]:
@@ -570,9 +705,14 @@ def baselines_payload(ctx: StudyContext) -> list[dict]:
 
     out = []
     for _, r in ctx.refs.iterrows() if len(ctx.refs) else ():
-        out.append({"name": r["name"], "architecture": r["architecture"],
-                    "feasible": bool(r["feasible"]),
-                    "values": {c: float(r[c]) for _, c, _ in objective_columns(ctx) if c in r}})
+        out.append(
+            {
+                "name": r["name"],
+                "architecture": r["architecture"],
+                "feasible": bool(r["feasible"]),
+                "values": {c: float(r[c]) for _, c, _ in objective_columns(ctx) if c in r},
+            }
+        )
     scored = {b["name"] for b in out}
     for name in study_baselines(ctx.space):
         design = ctx.catalog.design(name)
@@ -580,13 +720,21 @@ def baselines_payload(ctx: StudyContext) -> list[dict]:
             continue
         weighted = score_cycles(ctx, design, traces=False)["weighted"]
         values = {c: weighted[c] for _, c, _ in objective_columns(ctx) if c in weighted}
-        out.append({"name": name, "architecture": design.architecture, "feasible": True,
-                    "values": values, "note": "no hydraulic units: on the energy/fuel axis only"})
+        out.append(
+            {
+                "name": name,
+                "architecture": design.architecture,
+                "feasible": True,
+                "values": values,
+                "note": "no hydraulic units: on the energy/fuel axis only",
+            }
+        )
     return out
 
 
-def build_payload(results_dir=None, *, ctx: StudyContext | None = None,
-                  numbers: dict | None = None) -> dict:
+def build_payload(
+    results_dir=None, *, ctx: StudyContext | None = None, numbers: dict | None = None
+) -> dict:
     """Everything the page shows of a results folder, as one JSON-ready dict.
 
     ``numbers``: the study report's ``numbers.json`` (its dynamic verdicts, :func:`report_verdicts`);
@@ -599,51 +747,78 @@ def build_payload(results_dir=None, *, ctx: StudyContext | None = None,
     feasible, source = feasible_designs(ctx)
     drawn, drawn_note = drawn_points(feasible, ctx.pareto)
     front = with_unit_columns(ctx, ctx.pareto)
-    knee = knee_index(front[cols].to_numpy(float)) if len(cols) > 1 else (
-        int(np.argmin(front[cols[0]].to_numpy(float))) if len(front) else None)
+    knee = (
+        knee_index(front[cols].to_numpy(float))
+        if len(cols) > 1
+        else (int(np.argmin(front[cols[0]].to_numpy(float))) if len(front) else None)
+    )
     detailed = list(front.head(DETAILED_FRONT).iterrows())
     names = [f"front-{k + 1}" for k in range(len(detailed))]
     designs = [row_design(ctx, r, n) for n, (_, r) in zip(names, detailed)]
     scored, controls = score_designs(ctx, designs), control_fuels(ctx, designs)
     verdicts = report_verdicts(ctx, numbers)
-    details = [design_detail(ctx, r, n, scored=sc, controls=cf, dynamic=verdicts.get(k))
-               for k, (n, (_, r), sc, cf) in enumerate(zip(names, detailed, scored, controls))]
+    details = [
+        design_detail(ctx, r, n, scored=sc, controls=cf, dynamic=verdicts.get(k))
+        for k, (n, (_, r), sc, cf) in enumerate(zip(names, detailed, scored, controls))
+    ]
     missing = [c for c in ("family", "sun_teeth", "binds") if c not in ctx.trials]
-    notes = list(ctx.meta.get("rebuilt", [])) + ([ctx.meta["format_note"]]
-                                                 if "format_note" in ctx.meta else [])
+    notes = list(ctx.meta.get("rebuilt", [])) + (
+        [ctx.meta["format_note"]] if "format_note" in ctx.meta else []
+    )
     if missing:
-        notes.append("this results folder predates the column(s) " + ", ".join(missing)
-                     + ": the page leaves them out")
+        notes.append(
+            "this results folder predates the column(s) "
+            + ", ".join(missing)
+            + ": the page leaves them out"
+        )
     if len(front) > DETAILED_FRONT:
-        notes.append(f"full details (scores, fuel under each control, traces) of the first "
-                     f"{DETAILED_FRONT} of the front's {len(front)} designs (by the first "
-                     "objective) only: each costs a second or so of CPU per cycle (mostly the "
-                     "best-speed and dp controls); `pstopt explore` scores any other on demand")
-    return {"study": {"name": ctx.spec.name, "description": ctx.spec.description,
-                      "objectives": [{"key": o, "column": c, "label": lab}
-                                     for o, c, lab in objectives],
-                      "cycles": [[n, float(w)] for n, w in ctx.spec.cycles],
-                      "control": ctx.spec.control, "vehicle": ctx.spec.vehicle,
-                      "engine": ctx.spec.engine, "units": list(ctx.space.unit_ids),
-                      "mode": ctx.meta.get("mode", "search")},
-            "source": source, "drawn": drawn_note, "feasible_count": len(feasible),
-            "points": points_payload(drawn, cols + ["cost", "displacement_cc", "mass_kg",
-                                                    "engine_energy_kj", "fuel_kg"]),
-            "front": {**points_payload(front, cols + ["cost", "engine_energy_kj"]),
-                      "knee": knee, "knee_rule": KNEE_RULE},
-            "details": details, "detail_limit": DETAILED_FRONT,
-            "baselines": baselines_payload(ctx), "notes": notes,
-            "live": False}
+        notes.append(
+            f"full details (scores, fuel under each control, traces) of the first "
+            f"{DETAILED_FRONT} of the front's {len(front)} designs (by the first "
+            "objective) only: each costs a second or so of CPU per cycle (mostly the "
+            "best-speed and dp controls); `pstopt explore` scores any other on demand"
+        )
+    return {
+        "study": {
+            "name": ctx.spec.name,
+            "description": ctx.spec.description,
+            "objectives": [{"key": o, "column": c, "label": lab} for o, c, lab in objectives],
+            "cycles": [[n, float(w)] for n, w in ctx.spec.cycles],
+            "control": ctx.spec.control,
+            "vehicle": ctx.spec.vehicle,
+            "engine": ctx.spec.engine,
+            "units": list(ctx.space.unit_ids),
+            "mode": ctx.meta.get("mode", "search"),
+        },
+        "source": source,
+        "drawn": drawn_note,
+        "feasible_count": len(feasible),
+        "points": points_payload(
+            drawn, cols + ["cost", "displacement_cc", "mass_kg", "engine_energy_kj", "fuel_kg"]
+        ),
+        "front": {
+            **points_payload(front, cols + ["cost", "engine_energy_kj"]),
+            "knee": knee,
+            "knee_rule": KNEE_RULE,
+        },
+        "details": details,
+        "detail_limit": DETAILED_FRONT,
+        "baselines": baselines_payload(ctx),
+        "notes": notes,
+        "live": False,
+    }
 
 
 # --- the page ------------------------------------------------------------------------------------
+
 
 def plotly_js() -> str:
     """The plotly.min.js the ``plotly`` package ships (inlined: the page works offline)."""
     import plotly
 
     return (Path(plotly.__file__).parent / "package_data" / "plotly.min.js").read_text(
-        encoding="utf-8")
+        encoding="utf-8"
+    )
 
 
 def render_page(payload: dict, *, live: bool = False) -> str:
@@ -652,10 +827,13 @@ def render_page(payload: dict, *, live: bool = False) -> str:
     data = json.dumps({**payload, "live": live}, separators=(",", ":"), allow_nan=False)
     data = data.replace("</", "<\\/")
     template = (PAGE_DIR / "page.html").read_text(encoding="utf-8")
-    parts = {"{{TITLE}}": f"pstopt explore: {payload['study']['name']}",
-             "{{CSS}}": (PAGE_DIR / "page.css").read_text(encoding="utf-8"),
-             "{{PLOTLY}}": plotly_js(), "{{DATA}}": data,
-             "{{SCRIPT}}": (PAGE_DIR / "page.js").read_text(encoding="utf-8")}
+    parts = {
+        "{{TITLE}}": f"pstopt explore: {payload['study']['name']}",
+        "{{CSS}}": (PAGE_DIR / "page.css").read_text(encoding="utf-8"),
+        "{{PLOTLY}}": plotly_js(),
+        "{{DATA}}": data,
+        "{{SCRIPT}}": (PAGE_DIR / "page.js").read_text(encoding="utf-8"),
+    }
     out = template
     for key in ("{{TITLE}}", "{{CSS}}", "{{DATA}}", "{{SCRIPT}}", "{{PLOTLY}}"):
         head, sep, tail = out.partition(key)
@@ -663,8 +841,9 @@ def render_page(payload: dict, *, live: bool = False) -> str:
     return out
 
 
-def write_interactive(results_dir, out_path=None, *, ctx: StudyContext | None = None,
-                      numbers: dict | None = None) -> Path:
+def write_interactive(
+    results_dir, out_path=None, *, ctx: StudyContext | None = None, numbers: dict | None = None
+) -> Path:
     """Write ``explore.html`` (default ``RESULTS/report/explore.html``); returns its path.
 
     ``numbers``: the report's ``numbers.json`` (default: the one beside ``out_path``, else
@@ -673,15 +852,25 @@ def write_interactive(results_dir, out_path=None, *, ctx: StudyContext | None = 
     out.parent.mkdir(parents=True, exist_ok=True)
     if numbers is None:
         numbers = read_report_numbers(out.parent, Path(results_dir) / "report")
-    out.write_text(render_page(build_payload(results_dir, ctx=ctx, numbers=numbers)),
-                   encoding="utf-8")
+    out.write_text(
+        render_page(build_payload(results_dir, ctx=ctx, numbers=numbers)), encoding="utf-8"
+    )
     return out
 
 
 # --- the what-if panel ---------------------------------------------------------------------------
 
-CHANGE_KEYS = ("architecture", "unit1", "unit2", *POINT_RATIOS, "topology", "sun_teeth",
-               "planet_teeth", "ring_teeth", "control")
+CHANGE_KEYS = (
+    "architecture",
+    "unit1",
+    "unit2",
+    *POINT_RATIOS,
+    "topology",
+    "sun_teeth",
+    "planet_teeth",
+    "ring_teeth",
+    "control",
+)
 
 
 def checked_change(ctx: StudyContext, change: dict) -> dict:
@@ -695,11 +884,19 @@ def checked_change(ctx: StudyContext, change: dict) -> dict:
         if row[key] not in ctx.space.unit_ids:
             raise InputError(Problem("what-if", None, key, "not a unit of the study", row[key]))
     if row["architecture"] not in {a for a in ctx.trials["architecture"].unique()}:
-        raise InputError(Problem("what-if", None, "architecture", "not an architecture of "
-                                 "the study", row["architecture"]))
+        raise InputError(
+            Problem(
+                "what-if",
+                None,
+                "architecture",
+                "not an architecture of the study",
+                row["architecture"],
+            )
+        )
     if row["control"] is not None and row["control"] not in CONTROLS:
-        raise InputError(Problem("what-if", None, "control", "one of " + ", ".join(CONTROLS),
-                                 row["control"]))
+        raise InputError(
+            Problem("what-if", None, "control", "one of " + ", ".join(CONTROLS), row["control"])
+        )
     for key in POINT_RATIOS:
         row[key] = np.nan if row[key] is None else float(row[key])
     return row
@@ -717,13 +914,22 @@ def whatif(ctx: StudyContext, change: dict) -> dict:
     skip them; a design scored on demand for the detail panel has them).
     """
     row = checked_change(ctx, change)
-    detail = design_detail(ctx, pd.Series(row), str(change.get("name") or "what-if"),
-                           with_controls=change.get("controls", True) is not False)
-    values = {"cost": detail["cost"], "displacement_cc": detail["displacement_cc"],
-              "mass_kg": detail["mass_kg"], **detail["weighted"]}
+    detail = design_detail(
+        ctx,
+        pd.Series(row),
+        str(change.get("name") or "what-if"),
+        with_controls=change.get("controls", True) is not False,
+    )
+    values = {
+        "cost": detail["cost"],
+        "displacement_cc": detail["displacement_cc"],
+        "mass_kg": detail["mass_kg"],
+        **detail["weighted"],
+    }
     detail["objectives"] = {c: values.get(c) for _, c, _ in objective_columns(ctx)}
-    detail["feasible"] = (all(n["holds"] for n in detail["norms"])
-                          and not any(c["reasons"] for c in detail["cycles"]))
+    detail["feasible"] = all(n["holds"] for n in detail["norms"]) and not any(
+        c["reasons"] for c in detail["cycles"]
+    )
     return detail
 
 
@@ -731,27 +937,40 @@ def design_toml(design: Design) -> str:
     """A design file (``catalog/data/designs/*.toml`` layout) of a :class:`Design`, with its
     planetaries' ``topology`` and tooth counts where it has them (the optional keys of
     :data:`pstopt.catalog.schemas.TEETH_KEYS`)."""
+
     def text(v):
         return json.dumps(v)
+
     lines = [f"name = {text(design.name)}", f"architecture = {text(design.architecture)}"]
     if design.description:
         lines.append(f"description = {text(design.description)}")
     if design.vehicle:
         lines.append(f"vehicle = {text(str(design.vehicle))}")
-    lines += [f"unit1 = {text(design.unit1)}", f"unit2 = {text(design.unit2)}",
-              "gearbox_ratios = [" + ", ".join(repr(float(g)) for g in design.gearbox_ratios)
-              + "]   # low gear first", f"axle_ratio = {float(design.axle_ratio)!r}"]
+    lines += [
+        f"unit1 = {text(design.unit1)}",
+        f"unit2 = {text(design.unit2)}",
+        "gearbox_ratios = ["
+        + ", ".join(repr(float(g)) for g in design.gearbox_ratios)
+        + "]   # low gear first",
+        f"axle_ratio = {float(design.axle_ratio)!r}",
+    ]
     for c in RATIO_VARIABLES:
         v = getattr(design, c)
         if v is not None:
             lines.append(f"{c} = {float(v)!r}")
-    lines += [f"engine = {text(design.engine)}",
-              f"engine_speed_rpm = {float(design.engine_speed_rpm)!r}"]
+    lines += [
+        f"engine = {text(design.engine)}",
+        f"engine_speed_rpm = {float(design.engine_speed_rpm)!r}",
+    ]
     if design.control:
         lines.append(f"control = {text(design.control)}")
-    teeth = [f"{k} = {int(getattr(design, k))}" for ratio, keys in TEETH_KEYS.items()
-             if getattr(design, ratio) is not None for k in keys
-             if getattr(design, k) is not None]
+    teeth = [
+        f"{k} = {int(getattr(design, k))}"
+        for ratio, keys in TEETH_KEYS.items()
+        if getattr(design, ratio) is not None
+        for k in keys
+        if getattr(design, k) is not None
+    ]
     if design.topology and teeth:
         lines += [f"topology = {text(design.topology)}", *teeth]
     return "\n".join(lines) + "\n"
@@ -774,15 +993,23 @@ def save_design(ctx: StudyContext, change: dict, path) -> Path:
     for key in POINT_RATIOS:
         row[key] = np.nan if row[key] is None else float(row[key])
     design = row_design(ctx, pd.Series(row), path.stem, row.get("control"))
-    vehicle = design.vehicle      # a vehicle file (not a catalogue name): its absolute path
-    design = replace(design, description=f"what-if from study {ctx.spec.name}",
-                     vehicle=str(Path(vehicle).resolve()) if vehicle and Path(vehicle).suffix
-                     else vehicle)
+    vehicle = design.vehicle  # a vehicle file (not a catalogue name): its absolute path
+    design = replace(
+        design,
+        description=f"what-if from study {ctx.spec.name}",
+        vehicle=str(Path(vehicle).resolve()) if vehicle and Path(vehicle).suffix else vehicle,
+    )
     path.parent.mkdir(parents=True, exist_ok=True)
-    teeth = {k: int(row[k]) for k in TEETH_KEYS["planetary_ratio"]
-             if _value(row, k) is not None and math.isfinite(float(row[k]))}
-    if design.planetary_ratio is not None and len(teeth) == 3 and _teeth_give(
-            teeth, row.get("topology"), design.planetary_ratio):
+    teeth = {
+        k: int(row[k])
+        for k in TEETH_KEYS["planetary_ratio"]
+        if _value(row, k) is not None and math.isfinite(float(row[k]))
+    }
+    if (
+        design.planetary_ratio is not None
+        and len(teeth) == 3
+        and _teeth_give(teeth, row.get("topology"), design.planetary_ratio)
+    ):
         design = replace(design, topology=str(row["topology"]), **teeth)
     path.write_text(design_toml(design), encoding="utf-8")
     return path

@@ -19,21 +19,34 @@ FRACTIONS = (1.0, 0.6, 0.3)
 LEVELS = np.arange(0.40, 0.96, 0.02)
 
 
-def efficiency_grid(catalog, unit_id: str, *, pump: bool = True, max_dp_bar: float = 400.0
-                    ) -> tuple[np.ndarray, np.ndarray, dict[float, np.ndarray]]:
+def efficiency_grid(
+    catalog, unit_id: str, *, pump: bool = True, max_dp_bar: float = 400.0
+) -> tuple[np.ndarray, np.ndarray, dict[float, np.ndarray]]:
     """Total efficiency [-] of a catalogue unit on a speed [rpm] x dp [bar] grid at each of the
     :data:`FRACTIONS` of displacement, from the unit's loss model: the Wilson form (Eqs. 15-16)
     or the Eq. (19) polynomial. Returns ``(speed_rpm, dp_bar, {fraction: efficiency})``, the
     grids of shape (dp, speed)."""
     if unit_id not in catalog.units.index:
         known = ", ".join(catalog.units.index)
-        raise InputError(Problem("units.csv", None, "id", f"no unit of that id; known ids: {known}", unit_id))
+        raise InputError(
+            Problem("units.csv", None, "id", f"no unit of that id; known ids: {known}", unit_id)
+        )
     row = catalog.units.loc[unit_id]
     d, _, wilson, poly, degree = unit_table(catalog)[unit_id]
-    n, p = np.meshgrid(np.linspace(0.1 * row["max_speed_rpm"], row["max_speed_rpm"], 80),
-                       np.linspace(20.0, max_dp_bar, 80))
-    return n, p, {x: unit_efficiency(d, wilson, n * RPM_TO_RADPS, p * BAR_TO_PA, x, pump=pump,
-                                     poly=poly, degree=degree) for x in FRACTIONS}
+    n, p = np.meshgrid(
+        np.linspace(0.1 * row["max_speed_rpm"], row["max_speed_rpm"], 80),
+        np.linspace(20.0, max_dp_bar, 80),
+    )
+    return (
+        n,
+        p,
+        {
+            x: unit_efficiency(
+                d, wilson, n * RPM_TO_RADPS, p * BAR_TO_PA, x, pump=pump, poly=poly, degree=degree
+            )
+            for x in FRACTIONS
+        },
+    )
 
 
 def unit_map(catalog, unit_id: str, *, pump: bool = True, max_dp_bar: float = 400.0) -> Figure:
@@ -50,8 +63,10 @@ def unit_map(catalog, unit_id: str, *, pump: bool = True, max_dp_bar: float = 40
         ax.set_xlabel("speed [rpm]")
     axes[0].set_ylabel("dp [bar]")
     fig.colorbar(cs, ax=axes, label="total efficiency [-]")
-    fig.suptitle(f"{unit_id} ({row['displacement_cc']:.0f} cc/rev) as a {'pump' if pump else 'motor'}: "
-                 f"loss model {row['loss_model']}")
+    fig.suptitle(
+        f"{unit_id} ({row['displacement_cc']:.0f} cc/rev) as a {'pump' if pump else 'motor'}: "
+        f"loss model {row['loss_model']}"
+    )
     return fig
 
 

@@ -22,8 +22,9 @@ from pstopt.units import RPM_TO_RADPS
 from .cycles import RoadLoad
 
 
-def peak_engine_power_w(engine: Engine, speed_range_rpm: tuple[float, float] | None = None
-                        ) -> tuple[float, float]:
+def peak_engine_power_w(
+    engine: Engine, speed_range_rpm: tuple[float, float] | None = None
+) -> tuple[float, float]:
     """Peak of T_E,100%(n) w over the full-load curve within ``speed_range_rpm`` (Eq. 13).
 
     The curve is linear between its points, so the power is quadratic there: each segment's
@@ -33,7 +34,7 @@ def peak_engine_power_w(engine: Engine, speed_range_rpm: tuple[float, float] | N
     torques = np.asarray(engine.curve_torque_nm, float)
     lo, hi = speed_range_rpm if speed_range_rpm is not None else (speeds[0], speeds[-1])
     n0, n1, t0, t1 = speeds[:-1], speeds[1:], torques[:-1], torques[1:]
-    slope = (t1 - t0) / (n1 - n0)                         # T = t0 + slope (n - n0)
+    slope = (t1 - t0) / (n1 - n0)  # T = t0 + slope (n - n0)
     vertex = np.where(slope < 0, (slope * n0 - t0) / np.where(slope < 0, 2 * slope, 1.0), n0)
     candidates = np.concatenate([speeds, vertex, [lo, hi]])
     candidates = candidates[(candidates >= lo) & (candidates <= hi)]
@@ -46,13 +47,13 @@ def peak_engine_power_w(engine: Engine, speed_range_rpm: tuple[float, float] | N
 class CycleBound:
     """What a cycle needs at each interval through a lossless transmission, shape ``(T,)``."""
 
-    time_s: np.ndarray                  # interval midpoints [s]
-    wheel_torque_nm: np.ndarray         # T_W [N m]
-    wheel_power_w: np.ndarray           # T_W w_W [W]
-    work_power_w: np.ndarray            # work hydraulics [W]
-    need_w: np.ndarray                  # wheel + work power the engine must give [W]
-    available_w: float                  # peak engine power within the speed range [W]
-    available_speed_rpm: float          # the speed of that peak [rpm]
+    time_s: np.ndarray  # interval midpoints [s]
+    wheel_torque_nm: np.ndarray  # T_W [N m]
+    wheel_power_w: np.ndarray  # T_W w_W [W]
+    work_power_w: np.ndarray  # work hydraulics [W]
+    need_w: np.ndarray  # wheel + work power the engine must give [W]
+    available_w: float  # peak engine power within the speed range [W]
+    available_speed_rpm: float  # the speed of that peak [rpm]
 
     @property
     def shortfall_w(self) -> np.ndarray:
@@ -66,8 +67,9 @@ class CycleBound:
         return int(over[0]) if over.size else None
 
 
-def cycle_power_bound(load: RoadLoad, engine: Engine,
-                      speed_range_rpm: tuple[float, float] | None = None) -> CycleBound:
+def cycle_power_bound(
+    load: RoadLoad, engine: Engine, speed_range_rpm: tuple[float, float] | None = None
+) -> CycleBound:
     """The cycle's need at each interval against the engine's peak power (lossless).
 
     Parameters
@@ -82,5 +84,6 @@ def cycle_power_bound(load: RoadLoad, engine: Engine,
     wheel_power = load.wheel_torque_nm * load.wheel_speed_radps
     need = wheel_power + load.work_power_w
     available, at_speed = peak_engine_power_w(engine, speed_range_rpm)
-    return CycleBound(load.time_s, load.wheel_torque_nm, wheel_power, load.work_power_w, need,
-                      available, at_speed)
+    return CycleBound(
+        load.time_s, load.wheel_torque_nm, wheel_power, load.work_power_w, need, available, at_speed
+    )

@@ -69,11 +69,24 @@ from pstopt.simulate import losses, point, pointsolve
 from pstopt.simulate.compiled import source_hash
 from pstopt.simulate.engine import engine_arguments, engine_fuel_rate, make_numba_engine
 from pstopt.simulate.results import fuel_columns
-from pstopt.simulate.point import (ENGINE, FASTMATH, distinct_steps, evaluate_point,
-                                   kernel_arguments, unit_terms)
-from pstopt.simulate.quasistatic import (AUTO_NUMBA_MIN_DESIGN_STEPS, Scenario, design_arrays,
-                                         evaluate_points, reduce_points, results_frame,
-                                         simulate_batch, trace)
+from pstopt.simulate.point import (
+    ENGINE,
+    FASTMATH,
+    distinct_steps,
+    evaluate_point,
+    kernel_arguments,
+    unit_terms,
+)
+from pstopt.simulate.quasistatic import (
+    AUTO_NUMBA_MIN_DESIGN_STEPS,
+    Scenario,
+    design_arrays,
+    evaluate_points,
+    reduce_points,
+    results_frame,
+    simulate_batch,
+    trace,
+)
 from pstopt.units import RPM_TO_RADPS
 
 _speed_cell = ENGINE.speed_cell
@@ -107,7 +120,7 @@ class ControlSettings:
     source: str = ""
 
     @classmethod
-    def of(cls, catalog=None) -> "ControlSettings":
+    def of(cls, catalog=None) -> ControlSettings:
         """The settings of ``catalog`` (its ``control.toml``), else the embedded catalogue's."""
         data = getattr(catalog, "control_settings", None)
         if not data:
@@ -118,6 +131,7 @@ class ControlSettings:
 @functools.cache
 def _embedded_settings() -> ControlSettings:
     from pstopt.catalog import load_catalog
+
     return ControlSettings.of(load_catalog())
 
 
@@ -131,8 +145,12 @@ def speed_grid(engine, step_rpm: float) -> np.ndarray:
 def candidate_speeds(batch: DesignBatch, grid_radps: np.ndarray) -> np.ndarray:
     """Per design the grid and, last, the design's own (paper) speed: shape (n, K + 1). [rad/s]"""
     n = len(batch)
-    return np.column_stack([np.broadcast_to(np.asarray(grid_radps, float), (n, len(grid_radps))),
-                            batch.engine_speed_radps])
+    return np.column_stack(
+        [
+            np.broadcast_to(np.asarray(grid_radps, float), (n, len(grid_radps))),
+            batch.engine_speed_radps,
+        ]
+    )
 
 
 def take(batch: DesignBatch, index: np.ndarray) -> DesignBatch:
@@ -165,8 +183,13 @@ class Candidates:
     reserve_penalty_kg: np.ndarray | None = None
 
 
-def evaluate_candidates(batch: DesignBatch, scenario: Scenario, speeds: np.ndarray,
-                        chunk: int = 256, backend: str = "auto") -> Candidates:
+def evaluate_candidates(
+    batch: DesignBatch,
+    scenario: Scenario,
+    speeds: np.ndarray,
+    chunk: int = 256,
+    backend: str = "auto",
+) -> Candidates:
     """The closed form at every candidate speed ``speeds`` (n, K) [rad/s] of every design.
 
     ``backend``: "numba" (the point solver compiled, parallel over designs x candidates, each
@@ -180,8 +203,10 @@ def evaluate_candidates(batch: DesignBatch, scenario: Scenario, speeds: np.ndarr
         backend = "numba" if big and not polynomial_units else "numpy"
     if backend == "numba":
         if polynomial_units:
-            raise ValueError("the compiled candidates have the Wilson loss model only; use "
-                             "backend='numpy' for units on the Eq. (19) polynomial")
+            raise ValueError(
+                "the compiled candidates have the Wilson loss model only; use "
+                "backend='numpy' for units on the Eq. (19) polynomial"
+            )
         return _compiled_candidates(batch, scenario, np.ascontiguousarray(speeds, float))
     if backend != "numpy":
         raise ValueError(f"unknown backend {backend!r}; use 'auto', 'numba' or 'numpy'")
@@ -200,7 +225,9 @@ def evaluate_candidates(batch: DesignBatch, scenario: Scenario, speeds: np.ndarr
             shape = (len(rows), K, T)
             out["fuel"][rows] = pts["fuel_rate_kgps"].reshape(shape)
             out["torque"][rows] = pts["engine_torque_nm"].reshape(shape)
-            out["max"][rows] = np.broadcast_to(arrays["max_torque"], (len(copies), T)).reshape(shape)
+            out["max"][rows] = np.broadcast_to(arrays["max_torque"], (len(copies), T)).reshape(
+                shape
+            )
             admissible[rows] = ~pts["flags"].any(-1).reshape(shape)
     return Candidates(speeds, out["fuel"], out["torque"], out["max"], admissible)
 
@@ -227,18 +254,19 @@ def _compile_candidate_kernel(sources: str):
             t1, t2 = unit_terms(design[2], j), unit_terms(design[3], j)
             for k in range(steps):
                 _, engine_torque, _, _, _, rate, flags = evaluate_point(
-                    design, drive, engine_args, load, j, k, w, max_torque[j, c], cell, t1, t2)
+                    design, drive, engine_args, load, j, k, w, max_torque[j, c], cell, t1, t2
+                )
                 fuel[j, c, k] = rate
                 torque[j, c, k] = engine_torque
-                admissible[j, c, k] = not (flags[0] or flags[1] or flags[2] or flags[3]
-                                           or flags[4])
+                admissible[j, c, k] = not (flags[0] or flags[1] or flags[2] or flags[3] or flags[4])
         return fuel, torque, admissible
 
     return _candidate_kernel
 
 
 _candidate_kernel = _compile_candidate_kernel(
-    source_hash(pointsolve, losses, fuel_module, engine_module, point))
+    source_hash(pointsolve, losses, fuel_module, engine_module, point)
+)
 
 
 def _compiled_candidates(batch, scenario, speeds):
@@ -249,15 +277,24 @@ def _compiled_candidates(batch, scenario, speeds):
     fuel, torque, admissible = _candidate_kernel(
         *kernel_arguments(design_arrays(batch, scenario), scenario, steps),
         np.ascontiguousarray(speeds, dtype=np.float64),
-        np.ascontiguousarray(max_torque, dtype=np.float64))
+        np.ascontiguousarray(max_torque, dtype=np.float64),
+    )
     T = scenario.load.steps
-    return Candidates(speeds, fuel[:, :, spread], torque[:, :, spread],
-                      np.broadcast_to(max_torque[:, :, None], fuel.shape[:2] + (T,)),
-                      admissible[:, :, spread])
+    return Candidates(
+        speeds,
+        fuel[:, :, spread],
+        torque[:, :, spread],
+        np.broadcast_to(max_torque[:, :, None], fuel.shape[:2] + (T,)),
+        admissible[:, :, spread],
+    )
 
 
-def with_reserve(c: Candidates, reserve: float, lead_torque_nm: np.ndarray | float = 0.0,
-                 reserve_curve_nm: np.ndarray | None = None) -> Candidates:
+def with_reserve(
+    c: Candidates,
+    reserve: float,
+    lead_torque_nm: np.ndarray | float = 0.0,
+    reserve_curve_nm: np.ndarray | None = None,
+) -> Candidates:
     """The candidates dp plans with, keeping a torque reserve: the engine torque plus
     ``lead_torque_nm`` (n, K, T) still to come must stay within ``(1 - reserve)`` of the curve
     ``reserve_curve_nm`` (n, K) (the full-load torque at a drooped speed,
@@ -279,8 +316,11 @@ def with_reserve(c: Candidates, reserve: float, lead_torque_nm: np.ndarray | flo
     with np.errstate(invalid="ignore"):
         keeps, lead_only = need <= derated, need <= curve
     penalty = RESERVE_PENALTY_KG * ((~keeps).astype(float) + (~lead_only))
-    limit = np.where(keeps, derated - lead_torque_nm,
-                     np.where(lead_only, curve - lead_torque_nm, c.max_torque_nm))
+    limit = np.where(
+        keeps,
+        derated - lead_torque_nm,
+        np.where(lead_only, curve - lead_torque_nm, c.max_torque_nm),
+    )
     return replace(c, max_torque_nm=limit, reserve_penalty_kg=penalty)
 
 
@@ -294,7 +334,7 @@ def work_lead_power_w(load, lead_s: float) -> np.ndarray:
         return work
     start = np.cumsum(load.dt_s) - load.dt_s
     index = np.arange(len(work))
-    last = np.searchsorted(start, start + lead_s + 1e-9, side="right") - 1   # window's end
+    last = np.searchsorted(start, start + lead_s + 1e-9, side="right") - 1  # window's end
     # Sparse table: level j holds the maxima over windows of 2^j intervals (clipped at the
     # end); a window of length L is the maximum of two overlapping ones of 2^floor(log2 L).
     length = last - index + 1
@@ -316,7 +356,7 @@ def reserve_inputs(c: Candidates, scenario: Scenario, settings: ControlSettings)
     that droops under a load step meets less torque than it planned on (jd-4045-90kw: 340 N m
     at 1000 rpm against 410 N m at 1200 rpm)."""
     load = scenario.load
-    ahead = work_lead_power_w(load, settings.work_lead_s) - load.work_power_w     # (T,) >= 0
+    ahead = work_lead_power_w(load, settings.work_lead_s) - load.work_power_w  # (T,) >= 0
     lead = ahead[None, None, :] / c.speeds[:, :, None]
     curve = scenario.max_engine_torque(c.speeds * (1.0 - settings.reserve_droop))
     return {"lead_torque_nm": lead, "reserve_curve_nm": curve}
@@ -338,13 +378,16 @@ def along(values: np.ndarray, choice: np.ndarray) -> np.ndarray:
     return np.take_along_axis(values, choice[:, None, :], 1)[:, 0, :]
 
 
-def chosen_fuel_kg(c: Candidates, choice: np.ndarray, dt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def chosen_fuel_kg(
+    c: Candidates, choice: np.ndarray, dt: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Fuel [kg] of a choice of candidate per interval (no transition cost) and whether every
     interval is admissible."""
     return (along(c.fuel_rate_kgps, choice) * dt).sum(1), along(c.admissible, choice).all(1)
 
 
 # --- dynamic programming ---------------------------------------------------------------------
+
 
 def _stage_inputs(c: Candidates, dt: np.ndarray):
     """(n, T, K) stage costs [kg] (fuel, plus the penalties where inadmissible or the reserve
@@ -358,8 +401,11 @@ def _stage_inputs(c: Candidates, dt: np.ndarray):
         cost = cost + np.where(adm, np.moveaxis(c.reserve_penalty_kg, 1, 2), 0.0)
     torque = np.moveaxis(c.engine_torque_nm, 1, 2)
     torque = np.where(np.isfinite(torque), torque, 0.0)
-    return (np.ascontiguousarray(cost), np.ascontiguousarray(torque),
-            np.ascontiguousarray(np.moveaxis(c.max_torque_nm, 1, 2)))
+    return (
+        np.ascontiguousarray(cost),
+        np.ascontiguousarray(torque),
+        np.ascontiguousarray(np.moveaxis(c.max_torque_nm, 1, 2)),
+    )
 
 
 def speed_up_torque(w_from, w_to, dt, inertia):
@@ -370,8 +416,11 @@ def speed_up_torque(w_from, w_to, dt, inertia):
 
 #: The engine compiled as dp's kernel is (no fast-math: dp compares path costs).
 _DP_ENGINE = make_numba_engine(numba.njit(error_model="numpy"))
-_dp_speed_cell, _dp_fuel_rate_at, _dp_friction = (_DP_ENGINE.speed_cell, _DP_ENGINE.fuel_rate_at,
-                                                  _DP_ENGINE.friction_torque)
+_dp_speed_cell, _dp_fuel_rate_at, _dp_friction = (
+    _DP_ENGINE.speed_cell,
+    _DP_ENGINE.fuel_rate_at,
+    _DP_ENGINE.friction_torque,
+)
 
 
 def _compile_dp_kernel(sources: str):
@@ -394,8 +443,9 @@ def _compile_dp_kernel(sources: str):
                     wj = speeds[d, j]
                     cell = _dp_speed_cell(fs, wj)
                     friction = _dp_friction(k_f, wj)
-                    base = _dp_fuel_rate_at(has_map, ft, fr, fa, fc, cell, per_joule, friction,
-                                            wj, torque[d, k, j])
+                    base = _dp_fuel_rate_at(
+                        has_map, ft, fr, fa, fc, cell, per_joule, friction, wj, torque[d, k, j]
+                    )
                     best = np.inf
                     arg = j
                     for i in range(K):
@@ -408,8 +458,9 @@ def _compile_dp_kernel(sources: str):
                             t = torque[d, k, j] + extra
                             if t > max_torque[d, k, j]:
                                 continue
-                            up = _dp_fuel_rate_at(has_map, ft, fr, fa, fc, cell, per_joule,
-                                                  friction, wj, t)
+                            up = _dp_fuel_rate_at(
+                                has_map, ft, fr, fa, fc, cell, per_joule, friction, wj, t
+                            )
                             c = max(up - base, 0.0) * h
                         v = value[i] + c
                         if v < best:
@@ -439,10 +490,16 @@ def dp_choice(c: Candidates, scenario: Scenario, max_rate_radps2: float):
     """Dynamic programme (compiled): candidate index per interval (n, T) and the path's cost
     (fuel, speed-up fuel and penalties) [kg]."""
     cost, torque, max_torque = _stage_inputs(c, scenario.load.dt_s)
-    return _dp_kernel(cost, np.ascontiguousarray(c.speeds), torque, max_torque,
-                      np.ascontiguousarray(scenario.load.dt_s, float),
-                      float(scenario.engine.inertia_kgm2), float(max_rate_radps2),
-                      engine_arguments(scenario.engine, scenario.fuel_table))
+    return _dp_kernel(
+        cost,
+        np.ascontiguousarray(c.speeds),
+        torque,
+        max_torque,
+        np.ascontiguousarray(scenario.load.dt_s, float),
+        float(scenario.engine.inertia_kgm2),
+        float(max_rate_radps2),
+        engine_arguments(scenario.engine, scenario.fuel_table),
+    )
 
 
 def dp_reference(c: Candidates, scenario: Scenario, max_rate_radps2: float):
@@ -453,31 +510,35 @@ def dp_reference(c: Candidates, scenario: Scenario, max_rate_radps2: float):
     dt = scenario.load.dt_s
     J = scenario.engine.inertia_kgm2
     rate = lambda w, t: engine_fuel_rate(scenario.engine, w, t, scenario.fuel_table)  # noqa: E731
-    wi, wj = c.speeds[:, :, None], c.speeds[:, None, :]          # (n, from, to)
+    wi, wj = c.speeds[:, :, None], c.speeds[:, None, :]  # (n, from, to)
     value = cost[:, 0].copy()
     back = np.zeros((n, steps, K), np.int64)
-    for k in range(1, steps):                                    # the recursion over steps
+    for k in range(1, steps):  # the recursion over steps
         h = dt[k]
         extra = speed_up_torque(wi, wj, h, J)
         t_j = torque[:, k][:, None, :]
-        up = np.maximum(rate(wj + 0 * wi, t_j + np.maximum(extra, 0.0)) - rate(wj + 0 * wi, t_j), 0.0)
+        up = np.maximum(
+            rate(wj + 0 * wi, t_j + np.maximum(extra, 0.0)) - rate(wj + 0 * wi, t_j), 0.0
+        )
         trans = np.where(extra > 0.0, up * h, 0.0)
-        allowed = ((np.abs(wj - wi) <= max_rate_radps2 * h * (1.0 + RATE_SLACK))
-                   & ((extra <= 0.0) | (t_j + extra <= max_torque[:, k][:, None, :])))
+        allowed = (np.abs(wj - wi) <= max_rate_radps2 * h * (1.0 + RATE_SLACK)) & (
+            (extra <= 0.0) | (t_j + extra <= max_torque[:, k][:, None, :])
+        )
         total = np.where(allowed, value[:, :, None] + trans, np.inf)
         back[:, k] = total.argmin(1)
         value = total.min(1) + cost[:, k]
     j = value.argmin(1)
     best = value[np.arange(n), j]
     choice = np.empty((n, steps), np.int64)
-    for k in range(steps - 1, -1, -1):                           # backtracking, per step
+    for k in range(steps - 1, -1, -1):  # backtracking, per step
         choice[:, k] = j
         j = back[np.arange(n), k, j]
     return choice, best
 
 
-def inertia_fuel_kg(schedule: np.ndarray, engine_torque: np.ndarray, scenario: Scenario,
-                    credit: bool = False):
+def inertia_fuel_kg(
+    schedule: np.ndarray, engine_torque: np.ndarray, scenario: Scenario, credit: bool = False
+):
     """Fuel [kg] to speed the engine up along a schedule (n, T) [rad/s] with the load torques
     (n, T) [N m] there (the dp transition cost), and the smallest torque margin to the full-load
     curve with the speed-up torque included (n,) [N m] (>= 0: within it).
@@ -498,6 +559,7 @@ def inertia_fuel_kg(schedule: np.ndarray, engine_torque: np.ndarray, scenario: S
 
 
 # --- results -----------------------------------------------------------------------------------
+
 
 @dataclass
 class ControlRun:
@@ -522,15 +584,20 @@ def _scored(batch, scenario, schedule, chunk=256, backend="auto"):
         backend = "numba" if big and not polynomial_units else "numpy"
     if backend == "numba" and not polynomial_units:
         from pstopt.simulate.kernel import run_kernel
-        sums, first, maxima, torque = run_kernel(design_arrays(batch, scenario, schedule),
-                                                 scenario, PEAK_EFFICIENCY_MIN_POWER_W)
+
+        sums, first, maxima, torque = run_kernel(
+            design_arrays(batch, scenario, schedule), scenario, PEAK_EFFICIENCY_MIN_POWER_W
+        )
         return results_frame(batch, scenario, sums, first, maxima), torque
     parts, torques = [], []
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         for s in range(0, len(batch), chunk):
             rows = slice(s, s + chunk)
-            pts = evaluate_points(design_arrays(take(batch, np.arange(len(batch))[rows]), scenario,
-                                                schedule[rows]), scenario, slice(0, None))
+            pts = evaluate_points(
+                design_arrays(take(batch, np.arange(len(batch))[rows]), scenario, schedule[rows]),
+                scenario,
+                slice(0, None),
+            )
             parts.append(reduce_points(pts, dt))
             torques.append(pts["engine_torque_nm"])
     sums, first, maxima = (np.concatenate(x) for x in zip(*parts))
@@ -549,8 +616,9 @@ def control_gap(results: pd.DataFrame) -> pd.Series:
     return results["fuel_kg_paper"] / results["fuel_kg_best_speed"]
 
 
-def with_control_columns(results: pd.DataFrame, fuel_kg: dict[str, np.ndarray],
-                         feasible: dict[str, np.ndarray]) -> pd.DataFrame:
+def with_control_columns(
+    results: pd.DataFrame, fuel_kg: dict[str, np.ndarray], feasible: dict[str, np.ndarray]
+) -> pd.DataFrame:
     """``results`` with ``fuel_kg_<strategy>`` (NaN where infeasible under it) for each
     strategy of ``fuel_kg`` and :func:`control_gap`."""
     out = results.copy()
@@ -560,9 +628,16 @@ def with_control_columns(results: pd.DataFrame, fuel_kg: dict[str, np.ndarray],
     return out
 
 
-def run_control(batch: DesignBatch, scenario: Scenario, control: str = "best-speed", *,
-                speeds: np.ndarray | None = None, settings: ControlSettings | None = None,
-                chunk: int = 256, backend: str = "auto") -> ControlRun:
+def run_control(
+    batch: DesignBatch,
+    scenario: Scenario,
+    control: str = "best-speed",
+    *,
+    speeds: np.ndarray | None = None,
+    settings: ControlSettings | None = None,
+    chunk: int = 256,
+    backend: str = "auto",
+) -> ControlRun:
     """Score a batch under an engine-speed control strategy (see the module docstring).
 
     Parameters
@@ -586,8 +661,9 @@ def run_control(batch: DesignBatch, scenario: Scenario, control: str = "best-spe
         res = simulate_batch(batch, scenario, backend=backend)
         schedule = np.repeat(batch.engine_speed_radps[:, None], T, 1)
         res["fuel_kg_flywheel"] = res["fuel_kg"]
-        res = with_control_columns(res, {"paper": res["fuel_kg"].to_numpy()},
-                                   {"paper": res["feasible"].to_numpy()})
+        res = with_control_columns(
+            res, {"paper": res["fuel_kg"].to_numpy()}, {"paper": res["feasible"].to_numpy()}
+        )
         res.insert(2, "control", control)
         res["mean_engine_speed_rpm"] = batch.engine_speed_radps / RPM_TO_RADPS
         return ControlRun(res, schedule, control)
@@ -595,19 +671,24 @@ def run_control(batch: DesignBatch, scenario: Scenario, control: str = "best-spe
     raw = evaluate_candidates(batch, scenario, candidate_speeds(batch, grid), chunk, backend)
     dt = load.dt_s
     own = np.full((n, T), raw.speeds.shape[1] - 1)
-    best = best_speed_choice(raw)           # the bound: every admissible speed, no reserve
+    best = best_speed_choice(raw)  # the bound: every admissible speed, no reserve
     fuel = {"paper": chosen_fuel_kg(raw, own, dt), "best-speed": chosen_fuel_kg(raw, best, dt)}
     choice = best
-    if control == "dp":                     # a controller's plan: with the torque reserve
-        planned = with_reserve(raw, settings.full_load_reserve,
-                               **reserve_inputs(raw, scenario, settings))
-        choice, _ = dp_choice(planned, scenario,
-                              settings.max_speed_rate_rpm_per_s * RPM_TO_RADPS)
+    if control == "dp":  # a controller's plan: with the torque reserve
+        planned = with_reserve(
+            raw, settings.full_load_reserve, **reserve_inputs(raw, scenario, settings)
+        )
+        choice, _ = dp_choice(planned, scenario, settings.max_speed_rate_rpm_per_s * RPM_TO_RADPS)
         # the constant speed stays a path dp may take: where the design is feasible at it and
         # it burns less than the plan (the reserve can cost fuel), dp holds it, so dp <= paper
-        plan_fuel = chosen_fuel_kg(raw, choice, dt)[0] + inertia_fuel_kg(
-            along(raw.speeds, choice), np.nan_to_num(along(raw.engine_torque_nm, choice)),
-            scenario)[0]
+        plan_fuel = (
+            chosen_fuel_kg(raw, choice, dt)[0]
+            + inertia_fuel_kg(
+                along(raw.speeds, choice),
+                np.nan_to_num(along(raw.engine_torque_nm, choice)),
+                scenario,
+            )[0]
+        )
         paper_fuel, paper_ok = fuel["paper"]
         hold = paper_ok & ~(plan_fuel <= paper_fuel)
         choice = np.where(hold[:, None], own, choice)
@@ -615,39 +696,54 @@ def run_control(batch: DesignBatch, scenario: Scenario, control: str = "best-spe
     res, torque = _scored(batch, scenario, schedule, chunk, backend)
     # the schedule's fuel with the engine's flywheel counted both ways (what the dynamic
     # model burns along it; dp's own transition cost credits slowing down nothing)
-    res["fuel_kg_flywheel"] = res["fuel_kg"] + inertia_fuel_kg(schedule, torque, scenario, credit=True)[0]
+    res["fuel_kg_flywheel"] = (
+        res["fuel_kg"] + inertia_fuel_kg(schedule, torque, scenario, credit=True)[0]
+    )
     if control == "dp":
         extra, _ = inertia_fuel_kg(schedule, torque, scenario)
         res["fuel_kg"] = res["fuel_kg"] + extra
-        res["fuel_l"], res["fuel_l_per_h"] = fuel_columns(res["fuel_kg"].to_numpy(),
-                                                          scenario.engine, dt.sum())
+        res["fuel_l"], res["fuel_l_per_h"] = fuel_columns(
+            res["fuel_kg"].to_numpy(), scenario.engine, dt.sum()
+        )
         res["inertia_fuel_kg"] = extra
         fuel["dp"] = (res["fuel_kg"].to_numpy(), res["feasible"].to_numpy())
-    res = with_control_columns(res, {k: v[0] for k, v in fuel.items()},
-                               {k: v[1] for k, v in fuel.items()})
+    res = with_control_columns(
+        res, {k: v[0] for k, v in fuel.items()}, {k: v[1] for k, v in fuel.items()}
+    )
     res.insert(2, "control", control)
     res["mean_engine_speed_rpm"] = (schedule * dt).sum(1) / dt.sum() / RPM_TO_RADPS
     return ControlRun(res, schedule, control)
 
 
-def simulate_control(batch: DesignBatch, scenario: Scenario, control: str = "best-speed", *,
-                     speeds: np.ndarray | None = None, settings: ControlSettings | None = None,
-                     backend: str = "auto") -> pd.DataFrame:
+def simulate_control(
+    batch: DesignBatch,
+    scenario: Scenario,
+    control: str = "best-speed",
+    *,
+    speeds: np.ndarray | None = None,
+    settings: ControlSettings | None = None,
+    backend: str = "auto",
+) -> pd.DataFrame:
     """The results of :func:`run_control` (its ``engine_speed_radps`` is the schedule)."""
-    return run_control(batch, scenario, control, speeds=speeds, settings=settings,
-                       backend=backend).results
+    return run_control(
+        batch, scenario, control, speeds=speeds, settings=settings, backend=backend
+    ).results
 
 
-def resolution_cost(batch: DesignBatch, scenario: Scenario,
-                    settings: ControlSettings | None = None) -> pd.DataFrame:
+def resolution_cost(
+    batch: DesignBatch, scenario: Scenario, settings: ControlSettings | None = None
+) -> pd.DataFrame:
     """Best-speed fuel on the settings' grid against the finer grid: per design ``fuel_kg``
     (grid), ``fuel_kg_fine`` and ``relative`` (grid over fine, minus 1; NaN where infeasible)."""
     settings = settings or ControlSettings.of()
     out = {}
-    for key, step in (("fuel_kg", settings.speed_step_rpm),
-                      ("fuel_kg_fine", settings.fine_speed_step_rpm)):
-        cand = evaluate_candidates(batch, scenario,
-                                   candidate_speeds(batch, speed_grid(scenario.engine, step)))
+    for key, step in (
+        ("fuel_kg", settings.speed_step_rpm),
+        ("fuel_kg_fine", settings.fine_speed_step_rpm),
+    ):
+        cand = evaluate_candidates(
+            batch, scenario, candidate_speeds(batch, speed_grid(scenario.engine, step))
+        )
         fuel, ok = chosen_fuel_kg(cand, best_speed_choice(cand), scenario.load.dt_s)
         out[key] = np.where(ok, fuel, np.nan)
     df = pd.DataFrame({"name": list(batch.names), **out})
@@ -655,8 +751,9 @@ def resolution_cost(batch: DesignBatch, scenario: Scenario,
     return df
 
 
-def control_trace(batch: DesignBatch, scenario: Scenario, schedule: np.ndarray,
-                  index: int = 0) -> pd.DataFrame:
+def control_trace(
+    batch: DesignBatch, scenario: Scenario, schedule: np.ndarray, index: int = 0
+) -> pd.DataFrame:
     """Per-step trace of one design at its engine-speed schedule (n, T) [rad/s]: the columns of
     :func:`pstopt.simulate.quasistatic.trace`, ``engine_speed_rpm`` from the schedule."""
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):

@@ -66,9 +66,16 @@ class RoadLoad:
         """Per interval, what its operating point depends on: wheel torque, wheel speed, gear,
         moving, work power and wheel acceleration, shape ``(T, 6)`` (equal rows: the same
         point, solved once by the compiled paths)."""
-        return np.column_stack([self.wheel_torque_nm, self.wheel_speed_radps,
-                                self.gear_index.astype(float), self.moving.astype(float),
-                                self.work_power_w, self.wheel_accel_radps2])
+        return np.column_stack(
+            [
+                self.wheel_torque_nm,
+                self.wheel_speed_radps,
+                self.gear_index.astype(float),
+                self.moving.astype(float),
+                self.work_power_w,
+                self.wheel_accel_radps2,
+            ]
+        )
 
 
 def shift_gears(speed_kmh, upshift_kmh, downshift_kmh) -> np.ndarray:
@@ -115,8 +122,15 @@ def sample_work_power_w(cycle: pd.DataFrame, where: str = "cycle") -> np.ndarray
     bad = ~np.isfinite(kw) | (kw < 0.0)
     if bad.any():
         row = int(np.flatnonzero(bad)[0])
-        raise InputError(Problem(where, None, "work_power_kw", f"must be a finite number >= 0 "
-                                 f"(row {row})", cycle["work_power_kw"].iloc[row]))
+        raise InputError(
+            Problem(
+                where,
+                None,
+                "work_power_kw",
+                f"must be a finite number >= 0 (row {row})",
+                cycle["work_power_kw"].iloc[row],
+            )
+        )
     return kw * KW_TO_W
 
 
@@ -160,7 +174,8 @@ def road_load(cycle: pd.DataFrame, vehicle: Vehicle) -> RoadLoad:
     return RoadLoad(
         time_s=t[:-1] + 0.5 * dt,
         dt_s=dt,
-        speed_cmd_kmh=0.5 * (cycle["speed_kmh"].to_numpy(float)[1:] + cycle["speed_kmh"].to_numpy(float)[:-1]),
+        speed_cmd_kmh=0.5
+        * (cycle["speed_kmh"].to_numpy(float)[1:] + cycle["speed_kmh"].to_numpy(float)[:-1]),
         wheel_speed_radps=speed / r,
         wheel_torque_nm=np.where(moving, force * r, 0.0),
         gear_index=gear - 1,

@@ -38,27 +38,42 @@ def _column(table: pd.DataFrame, name: str, default) -> np.ndarray:
     return np.where(pd.isna(values), default, values).astype(object)
 
 
-def design_groups(table: pd.DataFrame, vehicle: str | None = None
-                  ) -> dict[tuple[str, str], list[int]]:
+def design_groups(
+    table: pd.DataFrame, vehicle: str | None = None
+) -> dict[tuple[str, str], list[int]]:
     """Row positions of a designs table by (vehicle, engine) name, in the order each group
     first appears.
 
     ``vehicle`` (a name or path) overrides every design's own; a design without one gets
     :data:`DEFAULT_VEHICLE` (without an engine, :data:`DEFAULT_ENGINE`).
     """
-    vehicles = (np.full(len(table), str(vehicle), dtype=object) if vehicle
-                else _column(table, "vehicle", DEFAULT_VEHICLE))
+    vehicles = (
+        np.full(len(table), str(vehicle), dtype=object)
+        if vehicle
+        else _column(table, "vehicle", DEFAULT_VEHICLE)
+    )
     engines = _column(table, "engine", DEFAULT_ENGINE)
-    codes, keys = pd.factorize(pd.MultiIndex.from_arrays([vehicles.astype(str),
-                                                          engines.astype(str)]))
+    codes, keys = pd.factorize(
+        pd.MultiIndex.from_arrays([vehicles.astype(str), engines.astype(str)])
+    )
     return {tuple(key): np.flatnonzero(codes == g).tolist() for g, key in enumerate(keys)}
 
 
-def simulate_designs(designs: list[Design] | pd.DataFrame, catalog, cycle: str | None = None, *,
-                     scenario=None, units=None, vehicle: str | None = None,
-                     model: str = "quasistatic", params=None, dt: float | None = None,
-                     traces: bool = False, control: str | None = None, backend: str = "auto"
-                     ) -> tuple[pd.DataFrame, dict[str, pd.DataFrame]]:
+def simulate_designs(
+    designs: list[Design] | pd.DataFrame,
+    catalog,
+    cycle: str | None = None,
+    *,
+    scenario=None,
+    units=None,
+    vehicle: str | None = None,
+    model: str = "quasistatic",
+    params=None,
+    dt: float | None = None,
+    traces: bool = False,
+    control: str | None = None,
+    backend: str = "auto",
+) -> tuple[pd.DataFrame, dict[str, pd.DataFrame]]:
     """Score designs on a cycle or a prebuilt scenario: the one entry point.
 
     A torque-converter machine (a row naming a ``torque_converter``) runs on its own scorer,
@@ -125,28 +140,45 @@ def simulate_designs(designs: list[Design] | pd.DataFrame, catalog, cycle: str |
     converter = _column(table, "torque_converter", None) != None  # noqa: E711
     if units is None and not converter.all():
         from pstopt.simulate.batch import table_units
+
         units = table_units(table.loc[~converter], catalog)
     own_control = _column(table, "control", None) != None  # noqa: E711
     controlled = model == "quasistatic" and (control is not None or own_control.any())
-    run = dict(catalog=catalog, units=units, model=model, params=params, dt=dt, traces=traces,
-               control=control, backend=backend, cycle_name=str(cycle))
+    run = dict(
+        catalog=catalog,
+        units=units,
+        model=model,
+        params=params,
+        dt=dt,
+        traces=traces,
+        control=control,
+        backend=backend,
+        cycle_name=str(cycle),
+    )
     return _score_groups(table, scenario, cycle_table, vehicle, converter, controlled, run)
 
 
-def _score_groups(table, scenario, cycle_table, vehicle: str | None, converter,
-                  controlled: bool, run: dict):
+def _score_groups(
+    table, scenario, cycle_table, vehicle: str | None, converter, controlled: bool, run: dict
+):
     """The rows on the prebuilt ``scenario``, or by (vehicle, engine) group
     (:func:`design_groups`, ``vehicle`` for every design if given) on ``cycle_table`` with
     the group's vehicle and engine; each kind of row its own way (:func:`_kinds`): one table
     in the designs' order, and the traces."""
     catalog, control = run["catalog"], run["control"]
-    groups = ({(None, None): np.arange(len(table))} if scenario is not None
-              else design_groups(table, vehicle))
+    groups = (
+        {(None, None): np.arange(len(table))}
+        if scenario is not None
+        else design_groups(table, vehicle)
+    )
     frames, order, out_traces = [], [], {}
     for (vehicle_name, engine_name), rows in groups.items():
         rows = np.asarray(rows, int)
-        on = scenario if scenario is not None else (
-            cycle_table, catalog.vehicle(vehicle_name), catalog.engine(engine_name))
+        on = (
+            scenario
+            if scenario is not None
+            else (cycle_table, catalog.vehicle(vehicle_name), catalog.engine(engine_name))
+        )
         for kind, members in _kinds(table, rows, converter, control, controlled).items():
             results, group_traces = _simulate_group(table.iloc[members], kind, on, run)
             if kind == "converter" and controlled:
@@ -154,16 +186,18 @@ def _score_groups(table, scenario, cycle_table, vehicle: str | None, converter,
             frames.append(results.reset_index(drop=True))
             order.append(members)
             out_traces.update(group_traces)
-    return _in_order(frames, np.concatenate(order) if order else np.zeros(0, int), table,
-                     out_traces)
+    return _in_order(
+        frames, np.concatenate(order) if order else np.zeros(0, int), table, out_traces
+    )
 
 
 def _kinds(table, rows, converter, control, controlled) -> dict[str | None, np.ndarray]:
     """The rows of one group by how they are scored: ``"converter"``, a control strategy
     (quasi-static under control), or None (at the design's constant speed / dynamic)."""
     own = _column(table, "control", "paper")[rows]
-    kind = np.where(converter[rows], "converter",
-                    (control or own) if controlled else "").astype(object)
+    kind = np.where(converter[rows], "converter", (control or own) if controlled else "").astype(
+        object
+    )
     codes, kinds = pd.factorize(kind)
     return {(k or None): rows[codes == g] for g, k in enumerate(kinds)}
 
@@ -180,7 +214,7 @@ def _simulate_group(group: pd.DataFrame, kind, on, run: dict):
         scenario = Scenario.build(cycle_table, vehicle, engine, cycle_name=run["cycle_name"])
     else:
         scenario = on
-    if kind == "converter":   # the torque-converter machine has its own scorer
+    if kind == "converter":  # the torque-converter machine has its own scorer
         return _simulate_tc(group, scenario, run)
     return _simulate_quasistatic(group, scenario, kind, run)
 
@@ -211,13 +245,19 @@ def _simulate_quasistatic(group, scenario, strategy, run):
     names = batch.names
     if strategy is None:
         results = simulate_batch(batch, scenario, backend=backend)
-        out = ({n: trace(batch, scenario, k) for k, n in enumerate(names)} if run["traces"]
-               else {})
+        out = {n: trace(batch, scenario, k) for k, n in enumerate(names)} if run["traces"] else {}
         return results, out
-    control = run_control(batch, scenario, strategy, backend=backend,
-                          settings=ControlSettings.of(catalog))
-    out = ({n: control_trace(batch, scenario, control.engine_speed_radps, k)
-            for k, n in enumerate(names)} if run["traces"] else {})
+    control = run_control(
+        batch, scenario, strategy, backend=backend, settings=ControlSettings.of(catalog)
+    )
+    out = (
+        {
+            n: control_trace(batch, scenario, control.engine_speed_radps, k)
+            for k, n in enumerate(names)
+        }
+        if run["traces"]
+        else {}
+    )
     return control.results, out
 
 
@@ -233,20 +273,26 @@ def _simulate_dynamic(group, cycle_table, v, e, run):
     schedule = quasistatic = None
     if control is not None:
         from pstopt.simulate.control import ControlSettings, run_control
-        qs = run_control(batch, scenario.quasistatic, control,
-                         settings=ControlSettings.of(catalog))
+
+        qs = run_control(batch, scenario.quasistatic, control, settings=ControlSettings.of(catalog))
         # its fuel with the engine's flywheel both ways, as the forward model burns it
         schedule, quasistatic = qs.engine_speed_radps, qs.results["fuel_kg_flywheel"].to_numpy()
-    dynamic = run_dynamic(batch, scenario, run["params"], dt=run["dt"],
-                          trace=range(len(group)) if run["traces"] else (),
-                          engine_speed_schedule=schedule)
+    dynamic = run_dynamic(
+        batch,
+        scenario,
+        run["params"],
+        dt=run["dt"],
+        trace=range(len(group)) if run["traces"] else (),
+        engine_speed_schedule=schedule,
+    )
     results = dynamic.results
     if control is not None:
         results.insert(2, "control", control)
         results["fuel_kg_quasistatic"] = quasistatic
         # NaN where the dynamic run ended early (its fuel is then only up to the end)
-        results["fuel_vs_quasistatic"] = np.where(results["completed"],
-                                                  results["fuel_kg"] / quasistatic - 1.0, np.nan)
+        results["fuel_vs_quasistatic"] = np.where(
+            results["completed"], results["fuel_kg"] / quasistatic - 1.0, np.nan
+        )
     return results, dynamic.traces
 
 
@@ -256,11 +302,16 @@ def _simulate_tc(group: pd.DataFrame, scenario, run) -> tuple[pd.DataFrame, dict
     from pstopt.simulate.torque_converter import simulate_tc, tc_batch_from_table, trace
 
     if run["model"] != "quasistatic":
-        raise InputError(Problem(str(group.index[0]), None, "architecture", "the dynamic model "
-                                 "has no torque converter yet; use the quasi-static model",
-                                 group["architecture"].iloc[0]))
+        raise InputError(
+            Problem(
+                str(group.index[0]),
+                None,
+                "architecture",
+                "the dynamic model has no torque converter yet; use the quasi-static model",
+                group["architecture"].iloc[0],
+            )
+        )
     batch = tc_batch_from_table(group, run["catalog"])
     results = simulate_tc(batch, scenario).reset_index(drop=True)
-    out = ({n: trace(batch, scenario, k) for k, n in enumerate(batch.names)} if run["traces"]
-           else {})
+    out = {n: trace(batch, scenario, k) for k, n in enumerate(batch.names)} if run["traces"] else {}
     return results, out

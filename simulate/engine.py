@@ -36,9 +36,18 @@ from pstopt.simulate.fuel import FuelTable, engine_fuel_table, search_right, tab
 from pstopt.units import RPM_TO_RADPS
 
 #: The relations :func:`make_engine` returns, by name.
-EngineModel = namedtuple("EngineModel", (
-    "full_load_torque", "friction_torque", "willans_fuel_rate", "speed_cell", "rate_in_cell",
-    "mapped_fuel_rate", "fuel_rate_at"))
+EngineModel = namedtuple(
+    "EngineModel",
+    (
+        "full_load_torque",
+        "friction_torque",
+        "willans_fuel_rate",
+        "speed_cell",
+        "rate_in_cell",
+        "mapped_fuel_rate",
+        "fuel_rate_at",
+    ),
+)
 
 
 def _identity(f):
@@ -84,8 +93,9 @@ def make_engine(where, search=search_right, interp=np.interp, jit=_identity) -> 
     @jit
     def speed_cell(speeds, speed):
         last = speeds.shape[0] - 2
-        w = where(speed < speeds[0], speeds[0], where(speed > speeds[last + 1], speeds[last + 1],
-                                                      speed))
+        w = where(
+            speed < speeds[0], speeds[0], where(speed > speeds[last + 1], speeds[last + 1], speed)
+        )
         i = search(speeds, w) - 1
         i = where(i > last, last, i)
         return i, (w - speeds[i]) / (speeds[i + 1] - speeds[i]), speed / w
@@ -97,8 +107,9 @@ def make_engine(where, search=search_right, interp=np.interp, jit=_identity) -> 
         k = where(k < 0, 0, where(k > last, last, k))
         v = (torque - torques[k]) / (torques[k + 1] - torques[k])
         # (1 - u) x + u y with u = 0 or 1 gives x or y exactly: the grid points are the file's.
-        mapped = ((1.0 - u) * ((1.0 - v) * rate[i, k] + v * rate[i, k + 1])
-                  + u * ((1.0 - v) * rate[i + 1, k] + v * rate[i + 1, k + 1]))
+        mapped = (1.0 - u) * ((1.0 - v) * rate[i, k] + v * rate[i, k + 1]) + u * (
+            (1.0 - v) * rate[i + 1, k] + v * rate[i + 1, k + 1]
+        )
         line = ((1.0 - u) * a[i] + u * a[i + 1]) + ((1.0 - u) * c[i] + u * c[i + 1]) * torque
         return s * where(torque >= torques[0], mapped, where(line > 0.0, line, 0.0))
 
@@ -113,8 +124,15 @@ def make_engine(where, search=search_right, interp=np.interp, jit=_identity) -> 
             return rate_in_cell(torques, rate, a, c, cell[0], cell[1], cell[2], torque)
         return willans_fuel_rate(per_joule, friction, speed, torque)
 
-    return EngineModel(full_load_torque, friction_torque, willans_fuel_rate, speed_cell,
-                       rate_in_cell, mapped_fuel_rate, fuel_rate_at)
+    return EngineModel(
+        full_load_torque,
+        friction_torque,
+        willans_fuel_rate,
+        speed_cell,
+        rate_in_cell,
+        mapped_fuel_rate,
+        fuel_rate_at,
+    )
 
 
 #: The numpy build (vectorised over any broadcastable shapes).
@@ -137,6 +155,7 @@ def make_numba_engine(jit) -> EngineModel:
 
 # --- the constants of an engine file -----------------------------------------------------------
 
+
 def willans_per_joule(engine: Engine) -> float:
     """Fuel per unit of fuel work on the Willans line, 1/(eta_W H_u). [kg/J]"""
     return 1.0 / (engine.willans_efficiency * engine.fuel_lhv_mj_per_kg * 1e6)
@@ -149,19 +168,26 @@ def friction_per_radps(engine: Engine) -> float:
 
 def curve_radps(engine: Engine) -> tuple[np.ndarray, np.ndarray]:
     """The engine file's full-load curve: speeds [rad/s] and torques [N m]."""
-    return (np.asarray(engine.curve_speed_rpm, float) * RPM_TO_RADPS,
-            np.asarray(engine.curve_torque_nm, float))
+    return (
+        np.asarray(engine.curve_speed_rpm, float) * RPM_TO_RADPS,
+        np.asarray(engine.curve_torque_nm, float),
+    )
 
 
 def engine_arguments(engine: Engine, table: FuelTable | None) -> tuple:
     """What the kernels take of the engine, as one flat tuple (numba's parallel loops take no
     nested tuples): whether it has a map, 1/(eta_W H_u) [kg/J], k_f [N m s/rad] and the map's
     five arrays (:func:`~pstopt.simulate.fuel.table_arrays`)."""
-    return (table is not None, float(willans_per_joule(engine)),
-            float(friction_per_radps(engine)), *table_arrays(table))
+    return (
+        table is not None,
+        float(willans_per_joule(engine)),
+        float(friction_per_radps(engine)),
+        *table_arrays(table),
+    )
 
 
 # --- numpy, of an engine file --------------------------------------------------------------------
+
 
 def full_load_torque(engine: Engine, speed_radps) -> np.ndarray:
     """Full-load torque T_E,100% at the given speeds [rad/s] (Eq. 13 at full throttle). [N m]"""
@@ -176,8 +202,12 @@ def friction_torque(engine: Engine, speed_radps) -> np.ndarray:
 def willans_rate(engine: Engine, speed_radps, torque_nm) -> np.ndarray:
     """Fuel rate on the Willans line at (speed [rad/s], brake torque [N m]). [kg/s]"""
     w = np.asarray(speed_radps, float)
-    return NUMPY.willans_fuel_rate(willans_per_joule(engine), NUMPY.friction_torque(
-        friction_per_radps(engine), w), w, np.asarray(torque_nm, float))
+    return NUMPY.willans_fuel_rate(
+        willans_per_joule(engine),
+        NUMPY.friction_torque(friction_per_radps(engine), w),
+        w,
+        np.asarray(torque_nm, float),
+    )
 
 
 def fuel_rate(table: FuelTable, speed_radps, torque_nm) -> np.ndarray:
@@ -187,13 +217,15 @@ def fuel_rate(table: FuelTable, speed_radps, torque_nm) -> np.ndarray:
     return NUMPY.mapped_fuel_rate(*table_arrays(table), w, t)
 
 
-def engine_fuel_rate(engine: Engine, speed_radps, torque_nm,
-                     table: FuelTable | None = None) -> np.ndarray:
+def engine_fuel_rate(
+    engine: Engine, speed_radps, torque_nm, table: FuelTable | None = None
+) -> np.ndarray:
     """Fuel rate of an engine at (speed [rad/s], brake torque [N m]): its map where it has one,
     else its Willans line (``table``: its map's arrays if already built). [kg/s]"""
     table = engine_fuel_table(engine) if table is None else table
     w, t = np.broadcast_arrays(np.asarray(speed_radps, float), np.asarray(torque_nm, float))
     has_map, per_joule, k_f, *arrays = engine_arguments(engine, table)
     cell = NUMPY.speed_cell(arrays[0], w)
-    return NUMPY.fuel_rate_at(has_map, *arrays[1:], cell, per_joule, NUMPY.friction_torque(k_f, w),
-                              w, t)
+    return NUMPY.fuel_rate_at(
+        has_map, *arrays[1:], cell, per_joule, NUMPY.friction_torque(k_f, w), w, t
+    )

@@ -84,8 +84,9 @@ def fuel_table(fuel_map: FuelMap) -> FuelTable:
     m = min(WILLANS_FIT_POINTS, len(torque))
     t, y = torque[None, :m], rate[:, :m]
     # Least squares of y = a + c T per row (c = b n: the line in power at the row's speed).
-    c = (((t - t.mean(1, keepdims=True)) * (y - y.mean(1, keepdims=True))).sum(1)
-         / ((t - t.mean(1, keepdims=True)) ** 2).sum(1))
+    c = ((t - t.mean(1, keepdims=True)) * (y - y.mean(1, keepdims=True))).sum(1) / (
+        (t - t.mean(1, keepdims=True)) ** 2
+    ).sum(1)
     a = y.mean(1) - c * t.mean(1)
     return FuelTable(speed, torque, rate, a, c)
 
@@ -116,11 +117,18 @@ def table_arrays(table: FuelTable | None) -> tuple[np.ndarray, ...]:
     (contiguous float64, for the kernels); for None (no map) placeholders of the same kinds,
     which the kernels do not use."""
     if table is None:
-        grid = np.array([0.0, 1.0])     # increasing, so that a speed cell is finite
+        grid = np.array([0.0, 1.0])  # increasing, so that a speed cell is finite
         return (grid, grid.copy(), np.zeros((2, 2)), np.zeros(2), np.zeros(2))
-    return tuple(np.ascontiguousarray(v, dtype=np.float64) for v in (
-        table.speed_radps, table.torque_nm, table.rate_kgps, table.willans_a_kgps,
-        table.willans_c_kgps_per_nm))
+    return tuple(
+        np.ascontiguousarray(v, dtype=np.float64)
+        for v in (
+            table.speed_radps,
+            table.torque_nm,
+            table.rate_kgps,
+            table.willans_a_kgps,
+            table.willans_c_kgps_per_nm,
+        )
+    )
 
 
 def boundary_step(table: FuelTable) -> np.ndarray:

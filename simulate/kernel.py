@@ -11,8 +11,16 @@ import numpy as np
 
 from pstopt.simulate import engine, fuel, losses, point, pointsolve
 from pstopt.simulate.compiled import source_hash
-from pstopt.simulate.point import (ENGINE, FASTMATH, N_LIMITS, distinct_steps, evaluate_point,
-                                   jit_inline, kernel_arguments, unit_terms)
+from pstopt.simulate.point import (
+    ENGINE,
+    FASTMATH,
+    N_LIMITS,
+    distinct_steps,
+    evaluate_point,
+    jit_inline,
+    kernel_arguments,
+    unit_terms,
+)
 from pstopt.simulate.pointsolve import LOSS_NAMES
 
 __all__ = ["distinct_steps", "run_kernel", "N_SUMS"]
@@ -24,8 +32,25 @@ _speed_cell = ENGINE.speed_cell
 
 
 @jit_inline
-def _accumulate(sums, maxima, j, out, engine_torque, spin_shaft, spin_engine, total_ratio, rate,
-                w, demand, wheel_speed, moving, work, h, max_torque, peak_min_power):
+def _accumulate(
+    sums,
+    maxima,
+    j,
+    out,
+    engine_torque,
+    spin_shaft,
+    spin_engine,
+    total_ratio,
+    rate,
+    w,
+    demand,
+    wheel_speed,
+    moving,
+    work,
+    h,
+    max_torque,
+    peak_min_power,
+):
     """Adds one point's energies [J], fuel [kg], losses [J], time recirculating [s] and
     rotating energy [J] over ``h`` [s] to ``sums[j]``, and its dp, unit speeds, efficiency and
     load fraction to the maxima ``maxima[j]``."""
@@ -52,12 +77,12 @@ def _accumulate(sums, maxima, j, out, engine_torque, spin_shaft, spin_engine, to
     sums[j, 14] += out[17] * h
     if ring_reversed and moving:
         sums[j, 15] += h
-    spin = spin_shaft * total_ratio * wheel_speed + spin_engine * w   # into the rotating parts
+    spin = spin_shaft * total_ratio * wheel_speed + spin_engine * w  # into the rotating parts
     sums[j, 16] += spin * h
     maxima[j, 0] = max(maxima[j, 0], p)
     maxima[j, 1] = max(maxima[j, 1], abs(w1))
     maxima[j, 2] = max(maxima[j, 2], abs(w2))
-    given = pe - work - spin    # what the engine gives the drive (results.instant_efficiency)
+    given = pe - work - spin  # what the engine gives the drive (results.instant_efficiency)
     if given > peak_min_power:
         maxima[j, 3] = max(maxima[j, 3], pw / given)
     maxima[j, 4] = max(maxima[j, 4], engine_torque / max_torque)
@@ -78,7 +103,7 @@ def _compile_kernel(sources: str):
         sums = np.zeros((n, N_SUMS))
         first = np.full((n, N_LIMITS), -1, np.int64)
         maxima = np.zeros((n, 5))
-        maxima[:, 4] = -np.inf     # the engine's load fraction is negative where it absorbs
+        maxima[:, 4] = -np.inf  # the engine's load fraction is negative where it absorbs
         torque_out = np.zeros((n, steps if scheduled else 1))
         for j in numba.prange(n):
             cell = _speed_cell(speeds, w_e[j, 0])
@@ -89,13 +114,31 @@ def _compile_kernel(sources: str):
                 if scheduled:
                     cell = _speed_cell(speeds, w)
                 out, engine_torque, spin_shaft, spin_engine, total_ratio, rate, flags = (
-                    evaluate_point(design, drive, engine_args, load, j, k, w, max_torque[j, c],
-                                   cell, t1, t2))
+                    evaluate_point(
+                        design, drive, engine_args, load, j, k, w, max_torque[j, c], cell, t1, t2
+                    )
+                )
                 if scheduled:
                     torque_out[j, k] = engine_torque
-                _accumulate(sums, maxima, j, out, engine_torque, spin_shaft, spin_engine,
-                            total_ratio, rate, w, wheel_torque[k], wheel_speed[k], moving[k],
-                            work[k], dt[k], max_torque[j, c], peak_min_power)
+                _accumulate(
+                    sums,
+                    maxima,
+                    j,
+                    out,
+                    engine_torque,
+                    spin_shaft,
+                    spin_engine,
+                    total_ratio,
+                    rate,
+                    w,
+                    wheel_torque[k],
+                    wheel_speed[k],
+                    moving[k],
+                    work[k],
+                    dt[k],
+                    max_torque[j, c],
+                    peak_min_power,
+                )
                 for f in range(N_LIMITS):
                     if flags[f] and first[j, f] < 0:
                         first[j, f] = k
@@ -122,9 +165,18 @@ def run_kernel(arrays: dict, scenario, peak_min_power: float):
     else:
         steps, weight, _ = distinct_steps(load)
     per = lambda v: np.ascontiguousarray(  # noqa: E731
-        np.asarray(v, float).reshape(len(arrays["d1"]), -1), dtype=np.float64)
+        np.asarray(v, float).reshape(len(arrays["d1"]), -1), dtype=np.float64
+    )
     sums, first, maxima, torque = _kernel(
-        *kernel_arguments(arrays, scenario, steps), per(arrays["w_e"]), per(arrays["max_torque"]),
-        np.ascontiguousarray(weight, dtype=np.float64), float(peak_min_power))
-    return (sums, np.where(first >= 0, steps[np.maximum(first, 0)], -1), maxima,
-            torque if scheduled else np.empty((len(sums), 0)))
+        *kernel_arguments(arrays, scenario, steps),
+        per(arrays["w_e"]),
+        per(arrays["max_torque"]),
+        np.ascontiguousarray(weight, dtype=np.float64),
+        float(peak_min_power),
+    )
+    return (
+        sums,
+        np.where(first >= 0, steps[np.maximum(first, 0)], -1),
+        maxima,
+        torque if scheduled else np.empty((len(sums), 0)),
+    )

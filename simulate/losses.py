@@ -46,8 +46,9 @@ def wilson_terms(displacement_m3rad, coefficients):
     d = np.asarray(displacement_m3rad, dtype=float)
     c = np.asarray(coefficients, dtype=float)
     cs, cv, cf, ch, mu, bulk, rho = (c[..., k] for k in range(len(WILSON_KEYS)))
-    return np.stack([cv * mu * d, cf * d, 0.5 * ch * rho * d ** (5.0 / 3.0), cs * d / mu, d / bulk],
-                    axis=-1)
+    return np.stack(
+        [cv * mu * d, cf * d, 0.5 * ch * rho * d ** (5.0 / 3.0), cs * d / mu, d / bulk], axis=-1
+    )
 
 
 def wilson_losses(displacement_m3rad, coefficients, speed_radps, dp_pa, fraction):
@@ -87,19 +88,32 @@ def efficiency(displacement_m3rad, torque_loss, flow_loss, speed_radps, dp_pa, f
     return (ideal_torque - torque_loss) * speed_radps / (dp_pa * (ideal_flow + flow_loss))
 
 
-def unit_efficiency(displacement_m3rad, coefficients, speed_radps, dp_pa, fraction, pump=True, *,
-                    poly=None, degree=5):
+def unit_efficiency(
+    displacement_m3rad,
+    coefficients,
+    speed_radps,
+    dp_pa,
+    fraction,
+    pump=True,
+    *,
+    poly=None,
+    degree=5,
+):
     """Total efficiency of a unit working as a pump (or motor) at a steady point. [-]
 
     Losses of the Wilson model with ``coefficients`` plus, with ``poly`` (SI coefficients of
     :func:`pstopt.simulate.polynomial.si_coefficients`, of total ``degree``), those of the
     Eq. (19) polynomial (a polynomial unit has the no-loss Wilson coefficients).
     """
-    torque_loss, flow_loss = wilson_losses(displacement_m3rad, coefficients, speed_radps, dp_pa, fraction)
+    torque_loss, flow_loss = wilson_losses(
+        displacement_m3rad, coefficients, speed_radps, dp_pa, fraction
+    )
     if poly is not None:
         t_poly, q_poly = polynomial.evaluate(poly, degree, speed_radps, dp_pa, fraction)
         torque_loss, flow_loss = torque_loss + t_poly, flow_loss + q_poly
-    return efficiency(displacement_m3rad, torque_loss, flow_loss, speed_radps, dp_pa, fraction, pump)
+    return efficiency(
+        displacement_m3rad, torque_loss, flow_loss, speed_radps, dp_pa, fraction, pump
+    )
 
 
 def wilson_local(terms, speed_radps, dp_guess=0.0, x_guess=0.0):

@@ -47,8 +47,9 @@ def _where(cond, a, b):
 #: 7 % of the kernel's time on one thread (153-160 -> 143-149 ns per point, back to back),
 #: its sums equal to 6e-15 of each column's scale.
 jit_point = numba.njit(error_model="numpy", fastmath=True)
-RELATIONS = make_point_relations(_where, math.sqrt, jit_inline(wilson_local), jit=jit_point,
-                                 branching=True, inline=jit_inline)
+RELATIONS = make_point_relations(
+    _where, math.sqrt, jit_inline(wilson_local), jit=jit_point, branching=True, inline=jit_inline
+)
 solve_point = RELATIONS.solve_point
 #: Inlined: a call would pass the fuel map's four arrays, each with its reference count, per
 #: point.
@@ -87,16 +88,55 @@ def point_inputs(design, drive, engine, load, j, k, w):
     spin_engine = design[12][j, g] * accel
     extra = load[4][k] / w + spin_engine
     c = design[6]
-    return (load[0][k], load[1][k], design[4][j, g] * design[5][j], w, c[j, g, 0], c[j, g, 1],
-            c[j, g, 2], c[j, g, 3], design[0][j], design[1][j], design[7][j, g, 0],
-            design[7][j, g, 1], design[8][j, g, 0], design[8][j, g, 1], drive[0], drive[1],
-            friction + extra, spin_shaft, friction, extra, spin_engine)
+    return (
+        load[0][k],
+        load[1][k],
+        design[4][j, g] * design[5][j],
+        w,
+        c[j, g, 0],
+        c[j, g, 1],
+        c[j, g, 2],
+        c[j, g, 3],
+        design[0][j],
+        design[1][j],
+        design[7][j, g, 0],
+        design[7][j, g, 1],
+        design[8][j, g, 0],
+        design[8][j, g, 1],
+        drive[0],
+        drive[1],
+        friction + extra,
+        spin_shaft,
+        friction,
+        extra,
+        spin_engine,
+    )
 
 
 #: The names of :func:`point_inputs`' tuple, in order.
-INPUTS = ("wheel_torque", "wheel_speed", "total_ratio", "engine_speed", "a1", "b1", "a2", "b2",
-          "d1", "d2", "eta_link1", "eta_link2", "eta_planet1", "eta_planet2", "eta_gear",
-          "eta_axle", "engine_drag", "shaft_spin", "friction", "extra", "spin_engine")
+INPUTS = (
+    "wheel_torque",
+    "wheel_speed",
+    "total_ratio",
+    "engine_speed",
+    "a1",
+    "b1",
+    "a2",
+    "b2",
+    "d1",
+    "d2",
+    "eta_link1",
+    "eta_link2",
+    "eta_planet1",
+    "eta_planet2",
+    "eta_gear",
+    "eta_axle",
+    "engine_drag",
+    "shaft_spin",
+    "friction",
+    "extra",
+    "spin_engine",
+)
 
 
 @jit_inline
@@ -111,14 +151,52 @@ def evaluate_point(design, drive, engine, load, j, k, w, max_torque, cell, t1, t
     the spin torque at the engine shaft [N m], the spin torques at the output and engine
     shafts [N m], i_g i_axle [-], the fuel rate [kg/s] and the :data:`N_LIMITS` limit flags."""
     i = point_inputs(design, drive, engine, load, j, k, w)
-    out = solve_point(i[0], i[1], i[2], i[3], i[4], i[5], i[6], i[7], i[8], i[9], t1, t2, i[10],
-                      i[11], i[12], i[13], i[14], i[15], i[16], i[17], 0.0, 0.0, 0.0)
+    out = solve_point(
+        i[0],
+        i[1],
+        i[2],
+        i[3],
+        i[4],
+        i[5],
+        i[6],
+        i[7],
+        i[8],
+        i[9],
+        t1,
+        t2,
+        i[10],
+        i[11],
+        i[12],
+        i[13],
+        i[14],
+        i[15],
+        i[16],
+        i[17],
+        0.0,
+        0.0,
+        0.0,
+    )
     p, w1, w2, valid = out[0], out[3], out[4], out[18]
     engine_torque = out[7] + i[19]
-    rate = _fuel_rate_at(engine[0], engine[4], engine[5], engine[6], engine[7], cell, engine[1],
-                         i[18], w, engine_torque)
-    flags = (p > drive[2], abs(w1) > design[9][j], abs(w2) > design[10][j],
-             engine_torque > max_torque, (not valid) and load[3][k])
+    rate = _fuel_rate_at(
+        engine[0],
+        engine[4],
+        engine[5],
+        engine[6],
+        engine[7],
+        cell,
+        engine[1],
+        i[18],
+        w,
+        engine_torque,
+    )
+    flags = (
+        p > drive[2],
+        abs(w1) > design[9][j],
+        abs(w2) > design[10][j],
+        engine_torque > max_torque,
+        (not valid) and load[3][k],
+    )
     return out, engine_torque, i[17], i[20], i[2], rate, flags
 
 
@@ -132,16 +210,38 @@ def kernel_arguments(arrays: dict, scenario, steps: np.ndarray) -> tuple:
     per-design arrays, drive = (eta_gear, eta_axle, max dp [Pa]), engine
     (:func:`~pstopt.simulate.engine.engine_arguments`: a flat tuple) and load the cycle's wheel torque,
     wheel speed, gear, moving, work power and wheel acceleration at ``steps``."""
-    design = tuple(_f(arrays[k]) for k in (
-        "d1", "d2", "terms1", "terms2", "gear_ratios", "axle", "coefficients", "eta_link",
-        "eta_planet", "max1", "max2", "inertia_shaft", "inertia_engine"))
-    drive = (float(scenario.driveline.gearbox), float(scenario.driveline.axle),
-             float(scenario.max_dp_pa))
+    design = tuple(
+        _f(arrays[k])
+        for k in (
+            "d1",
+            "d2",
+            "terms1",
+            "terms2",
+            "gear_ratios",
+            "axle",
+            "coefficients",
+            "eta_link",
+            "eta_planet",
+            "max1",
+            "max2",
+            "inertia_shaft",
+            "inertia_engine",
+        )
+    )
+    drive = (
+        float(scenario.driveline.gearbox),
+        float(scenario.driveline.axle),
+        float(scenario.max_dp_pa),
+    )
     load = scenario.load
-    cycle = (_f(load.wheel_torque_nm[steps]), _f(load.wheel_speed_radps[steps]),
-             np.ascontiguousarray(load.gear_index[steps], dtype=np.int64),
-             np.ascontiguousarray(load.moving[steps]), _f(load.work_power_w[steps]),
-             _f(load.wheel_accel_radps2[steps]))
+    cycle = (
+        _f(load.wheel_torque_nm[steps]),
+        _f(load.wheel_speed_radps[steps]),
+        np.ascontiguousarray(load.gear_index[steps], dtype=np.int64),
+        np.ascontiguousarray(load.moving[steps]),
+        _f(load.work_power_w[steps]),
+        _f(load.wheel_accel_radps2[steps]),
+    )
     return design, drive, engine_arguments(scenario.engine, scenario.fuel_table), cycle
 
 
@@ -155,9 +255,8 @@ def distinct_steps(load):
     its time, gives the same results as solving every step. (paper-120s: 1200 steps, 804
     distinct points: the cruise, standstill and constant-pull intervals repeat.)
     """
-    _, first, inverse = np.unique(load.point_keys(), axis=0, return_index=True,
-                                  return_inverse=True)
-    order = np.argsort(first)                 # distinct points in order of first occurrence
+    _, first, inverse = np.unique(load.point_keys(), axis=0, return_index=True, return_inverse=True)
+    order = np.argsort(first)  # distinct points in order of first occurrence
     rank = np.empty_like(order)
     rank[order] = np.arange(len(order))
     spread = rank[inverse.ravel()]

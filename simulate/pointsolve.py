@@ -54,8 +54,14 @@ TORQUE_SLACK = 1e-9
 #: its braking mirror, B (Unit 1 full, Unit 2 de-strokes) and its mirror, C (Unit 2 over
 #: centre), and Unit 2 full pumping with Unit 1 pumping (leakage at a standing unit). Both
 #: units motoring never holds (both take flow from the high line; leakage only adds to it).
-CANDIDATES = ((True, -1.0, 1.0), (True, 1.0, -1.0), (False, 1.0, -1.0), (False, -1.0, 1.0),
-              (False, 1.0, 1.0), (True, 1.0, 1.0))
+CANDIDATES = (
+    (True, -1.0, 1.0),
+    (True, 1.0, -1.0),
+    (False, 1.0, -1.0),
+    (False, -1.0, 1.0),
+    (False, 1.0, 1.0),
+    (True, 1.0, 1.0),
+)
 N_CANDIDATES = len(CANDIDATES)
 
 
@@ -130,8 +136,9 @@ def _make_candidate(where, jit, quadratic_mode):
     continuity (Eqs. 15-16 at steady state) with one unit at full displacement."""
 
     @jit
-    def candidate(full2, role, side, absorb1, absorb2, c1a, c1d, c2a, c2d, rhs,
-                  d1, d2, w1, w2, s1, s2, l1, l2):
+    def candidate(
+        full2, role, side, absorb1, absorb2, c1a, c1d, c2a, c2d, rhs, d1, d2, w1, w2, s1, s2, l1, l2
+    ):
         """One candidate of the balance sum_i c_i T_i = rhs with flow continuity.
 
         ``absorb1``/``absorb2`` (bool) are the assumed power directions (the shaft drives the
@@ -162,8 +169,8 @@ def _make_candidate(where, jit, quadratic_mode):
         qpj = where(full2, l1[5], l2[5])
         qxj = where(full2, l1[6], l2[6])
         qxpj = where(full2, l1[7], l2[7])
-        xk = role * sk                      # the full unit's signed displacement
-        rho = side * sj                     # the sign of the free unit's x
+        xk = role * sk  # the full unit's signed displacement
+        rho = side * sj  # the sign of the free unit's x
         # Full unit: T_k = alpha + beta p; free unit: T_j = x (g0 + g1 p) + delta0 + delta1 p.
         alpha = sk * (t0k + txk)
         beta = xk * dk + sk * (tpk + txpk)
@@ -190,8 +197,7 @@ def _make_screening(jit, torque_span):
     predicted)``."""
 
     @jit
-    def may_hold(full2, role, side, p_max, c1a, c1d, c2a, c2d, rhs, d1, d2, w1, w2, s1, s2,
-                 l1, l2):
+    def may_hold(full2, role, side, p_max, c1a, c1d, c2a, c2d, rhs, d1, d2, w1, w2, s1, s2, l1, l2):
         """Whether a candidate can have a root at some dp in [0, p_max], whatever the power
         directions: flow continuity must let its free x reach its side of centre (x = F/G is
         monotone in dp where the affine G keeps its sign), and the torque balance's bounds
@@ -243,8 +249,7 @@ def _make_screening(jit, torque_span):
         wj = w1 if full2 else w2
         lk = l2 if full2 else l1
         lj = l1 if full2 else l2
-        f_lo = (dk * abs(wk) - abs(lj[4] + lk[4] + lk[6])
-                - abs(lj[5] + lk[5] + lk[7]) * p_max)
+        f_lo = dk * abs(wk) - abs(lj[4] + lk[4] + lk[6]) - abs(lj[5] + lk[5] + lk[7]) * p_max
         g_hi = dj * abs(wj) + abs(lj[6]) + abs(lj[7]) * p_max
         return f_lo <= (1.0 + 1e-9) * g_hi
 
@@ -269,6 +274,9 @@ def _make_screening(jit, torque_span):
     return may_hold, unit_may_hold, predicted
 
 
+# A compiled kernel's flat scalar argument lists, kept packed by hand: one argument a line
+# would take it past 130 lines, and a split is 2-6 times slower in numba (measured).
+# fmt: off
 def _make_balance_solver(where, jit, branching, candidate, torque, may_hold, unit_may_hold,
                          predicted):
     """``solve_balance``: the candidate of a torque balance with the least dp."""
@@ -355,6 +363,7 @@ def _make_balance_solver(where, jit, branching, candidate, torque, may_hold, uni
         return where(found, best_p, 0.0), best_x1, best_x2, best_a1, best_a2, found
 
     return solve_balance
+# fmt: on
 
 
 def _make_drive_relations(where, jit):
@@ -373,7 +382,9 @@ def _make_drive_relations(where, jit):
         # The output shaft's torque: the wheels' through the gearbox and axle (mesh efficiency
         # by power direction), plus what spins up the rotating parts.
         eta_drive = eta_gear * eta_axle
-        road_shaft = wheel_torque / total_ratio * where(wheel_torque > 0.0, 1.0 / eta_drive, eta_drive)
+        road_shaft = (
+            wheel_torque / total_ratio * where(wheel_torque > 0.0, 1.0 / eta_drive, eta_drive)
+        )
         total_shaft = road_shaft + shaft_spin
         demand_shaft_torque = where(total_shaft > 0.0, total_shaft, 0.0)
         braking = total_shaft < 0.0
@@ -381,8 +392,9 @@ def _make_drive_relations(where, jit):
         return demand_shaft_torque, braking, brake_shaft_torque
 
     @jit
-    def balance_coefficients(a1, b1, a2, b2, s1, s2, eta_link1, eta_link2, eta_planet1,
-                             eta_planet2):
+    def balance_coefficients(
+        a1, b1, a2, b2, s1, s2, eta_link1, eta_link2, eta_planet1, eta_planet2
+    ):
         """Coefficients c of the output balance T_O = -(c_1 T_1 + c_2 T_2) and e of the engine
         load T_E = e_1 T_1 + e_2 T_2 (Eq. 22 generalised: T_R = T_1 / (i_1 eta_g1),
         T_C = (T_S + T_R) / eta_o), each for a unit absorbing (``a``) and delivering (``d``)
@@ -414,7 +426,9 @@ def _make_drive_relations(where, jit):
         x2_idle = (d1 * w1 * s1 - q_loss1 - l2[4]) / where(pump_net > 0.0, pump_net, 1e-300)
         full2_idle = x1_idle < 1.0
         x1_idle_abs = where(full2_idle, where(x1_idle > 0.0, x1_idle, 0.0), 1.0)
-        x2_idle_abs = where(full2_idle, 1.0, where(x2_idle > 0.0, where(x2_idle < 1.0, x2_idle, 1.0), 0.0))
+        x2_idle_abs = where(
+            full2_idle, 1.0, where(x2_idle > 0.0, where(x2_idle < 1.0, x2_idle, 1.0), 0.0)
+        )
         drag1 = l1[0] + l1[2] * x1_idle_abs
         drag2 = l2[0] + l2[2] * x2_idle_abs
         min_shaft_torque = -(o1a * s1 * drag1 + o2a * s2 * drag2)
@@ -423,6 +437,9 @@ def _make_drive_relations(where, jit):
     return shaft_demand, balance_coefficients, least_output_torque
 
 
+# A compiled kernel's flat scalar argument lists, kept packed by hand: one argument a line
+# would take it past 130 lines, and a split is 2-6 times slower in numba (measured).
+# fmt: off
 def _make_setting(where, jit, branching, solve_balance, torque, least_output_torque,
                   drive_balance):
     """The setting for a demand: ``(braking_point, setting_for_demand)``. ``drive_balance`` is
@@ -509,6 +526,7 @@ def _make_setting(where, jit, branching, solve_balance, torque, least_output_tor
         return p, x1, x2, absorb1, absorb2, delivered_shaft, valid
 
     return braking_point, setting_for_demand
+# fmt: on
 
 
 def _make_loss_relations(where, jit):
@@ -532,8 +550,21 @@ def _make_loss_relations(where, jit):
         return t1, t2, torque_loss1, torque_loss2, flow_loss1, flow_loss2
 
     @jit
-    def mesh_losses(t1, t2, w1, w2, a1, a2, absorb1, absorb2, eta_link1, eta_link2, eta_planet1,
-                    eta_planet2, engine_speed):
+    def mesh_losses(
+        t1,
+        t2,
+        w1,
+        w2,
+        a1,
+        a2,
+        absorb1,
+        absorb2,
+        eta_link1,
+        eta_link2,
+        eta_planet1,
+        eta_planet2,
+        engine_speed,
+    ):
         """The engine's load torque T_E = sum_i a_i phi_i T_i psi_i (Eq. 22 generalised) [N m]
         and the split gears' and the planetary's losses [W], from the unit torques T_i [N m],
         speeds w_i [rad/s] and power directions: ``(engine_torque, loss_split1, loss_split2,
@@ -559,13 +590,19 @@ def _make_loss_relations(where, jit):
         ``shaft_speed`` [rad/s], and the gearbox's and axle's losses [W]:
         ``(delivered_wheel_torque, loss_gearbox, loss_axle)``."""
         shaft_power = gear_shaft * shaft_speed
-        loss_gearbox = where(gear_shaft >= 0.0, shaft_power * (1.0 - eta_gear),
-                             -shaft_power * (1.0 / eta_gear - 1.0))
-        loss_axle = where(gear_shaft >= 0.0, shaft_power * eta_gear * (1.0 - eta_axle),
-                          -shaft_power / eta_gear * (1.0 / eta_axle - 1.0))
-        delivered_wheel_torque = where(gear_shaft >= 0.0,
-                                       gear_shaft * total_ratio * eta_gear * eta_axle,
-                                       gear_shaft * total_ratio / (eta_gear * eta_axle))
+        loss_gearbox = where(
+            gear_shaft >= 0.0, shaft_power * (1.0 - eta_gear), -shaft_power * (1.0 / eta_gear - 1.0)
+        )
+        loss_axle = where(
+            gear_shaft >= 0.0,
+            shaft_power * eta_gear * (1.0 - eta_axle),
+            -shaft_power / eta_gear * (1.0 / eta_axle - 1.0),
+        )
+        delivered_wheel_torque = where(
+            gear_shaft >= 0.0,
+            gear_shaft * total_ratio * eta_gear * eta_axle,
+            gear_shaft * total_ratio / (eta_gear * eta_axle),
+        )
         return delivered_wheel_torque, loss_gearbox, loss_axle
 
     return unit_torques, mesh_losses, gearbox_losses
@@ -576,9 +613,28 @@ def _make_point_state(where, jit, local_losses, shaft_demand, balance_coefficien
     the local losses, the balance coefficients)."""
 
     @jit
-    def point_state(wheel_torque, wheel_speed, total_ratio, engine_speed, a1, b1, a2, b2,
-                    loss1, loss2, eta_link1, eta_link2, eta_planet1, eta_planet2, eta_gear,
-                    eta_axle, shaft_spin, dp_guess, x1_guess, x2_guess):
+    def point_state(
+        wheel_torque,
+        wheel_speed,
+        total_ratio,
+        engine_speed,
+        a1,
+        b1,
+        a2,
+        b2,
+        loss1,
+        loss2,
+        eta_link1,
+        eta_link2,
+        eta_planet1,
+        eta_planet2,
+        eta_gear,
+        eta_axle,
+        shaft_spin,
+        dp_guess,
+        x1_guess,
+        x2_guess,
+    ):
         """The output shaft's speed [rad/s] and demand (:func:`shaft_demand`), the units'
         speeds w_i = a_i w_E + b_i w_O [rad/s] and their signs, whether one runs beyond a
         mechanical point, the local loss coefficients of each (``local_losses``, Eq. 19) and
@@ -587,7 +643,8 @@ def _make_point_state(where, jit, local_losses, shaft_demand, balance_coefficien
         brake_shaft_torque, w1, w2, s1, s2, beyond, l1, l2, coefficients)``."""
         shaft_speed = total_ratio * wheel_speed  # gearbox input (output of the transmission)
         demand_shaft_torque, braking, brake_shaft_torque = shaft_demand(
-            wheel_torque, total_ratio, eta_gear, eta_axle, shaft_spin)
+            wheel_torque, total_ratio, eta_gear, eta_axle, shaft_spin
+        )
         w1 = a1 * engine_speed + b1 * shaft_speed
         w2 = a2 * engine_speed + b2 * shaft_speed
         s1 = where(w1 < 0.0, -1.0, 1.0)
@@ -595,14 +652,30 @@ def _make_point_state(where, jit, local_losses, shaft_demand, balance_coefficien
         beyond = ((a1 * w1 < 0.0) & (b1 != 0.0)) | ((a2 * w2 < 0.0) & (b2 != 0.0))
         l1 = local_losses(loss1, s1 * w1, dp_guess, x1_guess)
         l2 = local_losses(loss2, s2 * w2, dp_guess, x2_guess)
-        coefficients = balance_coefficients(a1, b1, a2, b2, s1, s2, eta_link1, eta_link2,
-                                            eta_planet1, eta_planet2)
-        return (shaft_speed, demand_shaft_torque, braking, brake_shaft_torque, w1, w2, s1, s2,
-                beyond, l1, l2, coefficients)
+        coefficients = balance_coefficients(
+            a1, b1, a2, b2, s1, s2, eta_link1, eta_link2, eta_planet1, eta_planet2
+        )
+        return (
+            shaft_speed,
+            demand_shaft_torque,
+            braking,
+            brake_shaft_torque,
+            w1,
+            w2,
+            s1,
+            s2,
+            beyond,
+            l1,
+            l2,
+            coefficients,
+        )
 
     return point_state
 
 
+# A compiled kernel's flat scalar argument lists, kept packed by hand: one argument a line
+# would take it past 130 lines, and a split is 2-6 times slower in numba (measured).
+# fmt: off
 def _make_solve_point(jit, r):
     """``solve_point`` composed of the relations of ``r`` (:func:`make_point_relations`)."""
     point_state, setting_for_demand = r.point_state, r.setting_for_demand
@@ -671,10 +744,10 @@ def _make_solve_point(jit, r):
                 valid, beyond)
 
     return solve_point
+# fmt: on
 
 
-def make_point_relations(where, sqrt, local_losses, jit=lambda f: f, branching=False,
-                         inline=None):
+def make_point_relations(where, sqrt, local_losses, jit=lambda f: f, branching=False, inline=None):
     """The closed form's relations and ``solve_point`` composed of them, built from
     element-wise ``where(cond, a, b)`` and ``sqrt``, as a namespace.
 
@@ -697,21 +770,35 @@ def make_point_relations(where, sqrt, local_losses, jit=lambda f: f, branching=F
     r.quadratic_mode, r.torque, r.torque_span = _make_unit_relations(where, sqrt, inline)
     r.candidate = _make_candidate(where, inline, r.quadratic_mode)
     r.may_hold, r.unit_may_hold, r.predicted = _make_screening(inline, r.torque_span)
-    r.solve_balance = _make_balance_solver(where, jit, branching, r.candidate, r.torque,
-                                           r.may_hold, r.unit_may_hold, r.predicted)
+    r.solve_balance = _make_balance_solver(
+        where, jit, branching, r.candidate, r.torque, r.may_hold, r.unit_may_hold, r.predicted
+    )
     r.shaft_demand, r.balance_coefficients, r.least_output_torque = _make_drive_relations(
-        where, inline)
+        where, inline
+    )
     # the driving demand's balance inlined where ``inline`` inlines (a call costs some 15 ns a
     # point: its arguments and its tuple); the braking solves stay calls
-    drive_balance = (r.solve_balance if inline is jit else _make_balance_solver(
-        where, inline, branching, r.candidate, r.torque, r.may_hold, r.unit_may_hold,
-        r.predicted))
-    r.braking_point, r.setting_for_demand = _make_setting(where, inline, branching, r.solve_balance,
-                                                          r.torque, r.least_output_torque,
-                                                          drive_balance)
+    drive_balance = (
+        r.solve_balance
+        if inline is jit
+        else _make_balance_solver(
+            where,
+            inline,
+            branching,
+            r.candidate,
+            r.torque,
+            r.may_hold,
+            r.unit_may_hold,
+            r.predicted,
+        )
+    )
+    r.braking_point, r.setting_for_demand = _make_setting(
+        where, inline, branching, r.solve_balance, r.torque, r.least_output_torque, drive_balance
+    )
     r.unit_torques, r.mesh_losses, r.gearbox_losses = _make_loss_relations(where, inline)
-    r.point_state = _make_point_state(where, inline, local_losses, r.shaft_demand,
-                                      r.balance_coefficients)
+    r.point_state = _make_point_state(
+        where, inline, local_losses, r.shaft_demand, r.balance_coefficients
+    )
     r.solve_point = _make_solve_point(jit, r)
     return r
 
@@ -722,5 +809,14 @@ def make_point_solver(where, sqrt, local_losses, jit=lambda f: f, branching=Fals
 
 
 #: Names of the loss powers returned by ``solve_point``, in order. [W]
-LOSS_NAMES = ("unit1_torque", "unit1_flow", "unit2_torque", "unit2_flow",
-              "gearbox", "axle", "split_gear_1", "split_gear_2", "planetary")
+LOSS_NAMES = (
+    "unit1_torque",
+    "unit1_flow",
+    "unit2_torque",
+    "unit2_flow",
+    "gearbox",
+    "axle",
+    "split_gear_1",
+    "split_gear_2",
+    "planetary",
+)

@@ -36,13 +36,17 @@ def exponents(degree: int) -> np.ndarray:
     return np.array([e for e in product(range(degree + 1), repeat=3) if sum(e) <= degree], int)
 
 
-def si_coefficients(table: pd.DataFrame, degree: int, *, displacement_ratio: float = 1.0) -> np.ndarray:
+def si_coefficients(
+    table: pd.DataFrame, degree: int, *, displacement_ratio: float = 1.0
+) -> np.ndarray:
     """Coefficients in SI aligned with :func:`exponents`, shape (K, 2): torque [N m], flow [m^3/s]."""
     exps = exponents(degree)
     index = {tuple(e): n for n, e in enumerate(exps)}
     out = np.zeros((len(exps), 2))
-    for (i, j, k), tq, fl in zip(table[["i", "j", "k"]].to_numpy(int), table["torque_loss"], table["flow_loss"]):
-        scale = displacement_ratio / (RPM_TO_RADPS ** i * BAR_TO_PA ** j)
+    for (i, j, k), tq, fl in zip(
+        table[["i", "j", "k"]].to_numpy(int), table["torque_loss"], table["flow_loss"]
+    ):
+        scale = displacement_ratio / (RPM_TO_RADPS**i * BAR_TO_PA**j)
         out[index[(i, j, k)]] += (tq * scale, fl * scale * LPM_TO_M3PS)
     return out
 
@@ -98,7 +102,9 @@ def local_coefficients(coefficients, degree, speed_radps, dp_pa, fraction):
     return tuple(out)
 
 
-def fit(measurements: pd.DataFrame, degree: int = 5, *, where: str = "measurements") -> pd.DataFrame:
+def fit(
+    measurements: pd.DataFrame, degree: int = 5, *, where: str = "measurements"
+) -> pd.DataFrame:
     """Least-squares fit of Eq. (19) to measured losses (columns :data:`MEASUREMENT_COLUMNS`).
 
     Variables are scaled to [0, 1] for conditioning and the coefficients scaled back. Returns a
@@ -109,30 +115,45 @@ def fit(measurements: pd.DataFrame, degree: int = 5, *, where: str = "measuremen
     data = {c: measurements[c].to_numpy(float) for c in MEASUREMENT_COLUMNS}
     exps = exponents(degree)
     if len(measurements) < len(exps):
-        raise InputError(Problem(where, None, None, f"{len(exps)} terms need at least that many "
-                                 "measurements", len(measurements)))
+        raise InputError(
+            Problem(
+                where,
+                None,
+                None,
+                f"{len(exps)} terms need at least that many measurements",
+                len(measurements),
+            )
+        )
     n, p, x = (np.abs(data[c]) for c in MEASUREMENT_COLUMNS[:3])
     scales = np.array([max(n.max(), 1e-9), max(p.max(), 1e-9), max(x.max(), 1e-9)])
-    basis = np.column_stack([(n / scales[0]) ** i * (p / scales[1]) ** j * (x / scales[2]) ** k
-                             for i, j, k in exps])
+    basis = np.column_stack(
+        [(n / scales[0]) ** i * (p / scales[1]) ** j * (x / scales[2]) ** k for i, j, k in exps]
+    )
     targets = np.column_stack([data["torque_loss_nm"], data["flow_loss_lpm"]])
     solution, *_ = scipy.linalg.lstsq(basis, targets)
     unscale = 1.0 / np.prod(scales[None, :] ** exps, axis=1)
     coef = solution * unscale[:, None]
-    return pd.DataFrame({"i": exps[:, 0], "j": exps[:, 1], "k": exps[:, 2],
-                         "torque_loss": coef[:, 0], "flow_loss": coef[:, 1]})
+    return pd.DataFrame(
+        {
+            "i": exps[:, 0],
+            "j": exps[:, 1],
+            "k": exps[:, 2],
+            "torque_loss": coef[:, 0],
+            "flow_loss": coef[:, 1],
+        }
+    )
 
 
 @dataclass(frozen=True)
 class FittedModel:
     """An Eq. (19) fit to a measurement file and how well it reproduces the measurements."""
 
-    table: pd.DataFrame          # coefficients, columns :data:`COLUMNS`, file units
+    table: pd.DataFrame  # coefficients, columns :data:`COLUMNS`, file units
     degree: int
-    source: Path                 # the measurement file
-    points: int                  # measurements fitted
-    rms_torque_nm: float         # rms residual of T_s [N m]
-    rms_flow_lpm: float          # rms residual of Q_s [L/min]
+    source: Path  # the measurement file
+    points: int  # measurements fitted
+    rms_torque_nm: float  # rms residual of T_s [N m]
+    rms_flow_lpm: float  # rms residual of Q_s [L/min]
 
 
 def fit_file(path: str | Path, degree: int = 5) -> FittedModel:
@@ -158,7 +179,9 @@ def fit_file(path: str | Path, degree: int = 5) -> FittedModel:
     return FittedModel(table, degree, source, len(measured), rms_t, rms_q)
 
 
-def write_fitted(fitted: FittedModel, folder: str | Path, name: str, displacement_cc: float) -> Path:
+def write_fitted(
+    fitted: FittedModel, folder: str | Path, name: str, displacement_cc: float
+) -> Path:
     """Write ``NAME.toml`` and its coefficient table ``NAME.csv`` (a catalogue loss model, form
     ``polynomial``) into ``folder``; returns the TOML's path. ``displacement_cc`` is the tested
     unit's displacement [cc/rev], to which other sizes are scaled.
@@ -171,26 +194,38 @@ def write_fitted(fitted: FittedModel, folder: str | Path, name: str, displacemen
     from pstopt.catalog.validate import read_item
 
     if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", name) or name.endswith(".toml"):
-        raise InputError(Problem("--name", None, None, "must be a plain name (letters, digits, "
-                                 "'-', '_', '.'; no folder, no suffix)", name))
-    if not (isinstance(displacement_cc, (int, float)) and np.isfinite(displacement_cc)
-            and displacement_cc > 0):
-        raise InputError(Problem("--displacement-cc", None, None, "must be a number > 0",
-                                 displacement_cc))
+        raise InputError(
+            Problem(
+                "--name",
+                None,
+                None,
+                "must be a plain name (letters, digits, '-', '_', '.'; no folder, no suffix)",
+                name,
+            )
+        )
+    if not (
+        isinstance(displacement_cc, (int, float))
+        and np.isfinite(displacement_cc)
+        and displacement_cc > 0
+    ):
+        raise InputError(
+            Problem("--displacement-cc", None, None, "must be a number > 0", displacement_cc)
+        )
     out = Path(folder)
     out.mkdir(parents=True, exist_ok=True)
     fitted.table.to_csv(out / f"{name}.csv", index=False, float_format="%.10g")
     src = fitted.source.name
     path = out / f"{name}.toml"
     path.write_text(
-        f'# Eq. (19) polynomial loss model fitted by `pstopt catalog fit-loss` to {src}\n'
-        f'# ({fitted.points} points; rms residual {fitted.rms_torque_nm:.3g} N m torque, '
-        f'{fitted.rms_flow_lpm:.3g} L/min flow).\n'
+        f"# Eq. (19) polynomial loss model fitted by `pstopt catalog fit-loss` to {src}\n"
+        f"# ({fitted.points} points; rms residual {fitted.rms_torque_nm:.3g} N m torque, "
+        f"{fitted.rms_flow_lpm:.3g} L/min flow).\n"
         f'name = {json.dumps(name)}\nform = "polynomial"\n'
-        f'source = {json.dumps(f"least-squares fit to {src}; losses scaled in proportion to displacement (assumed)")}\n'
-        f'coefficients = {json.dumps(name + ".csv")}\ndegree = {fitted.degree}\n'
-        f'reference_displacement_cc = {displacement_cc:g}\n')
+        f"source = {json.dumps(f'least-squares fit to {src}; losses scaled in proportion to displacement (assumed)')}\n"
+        f"coefficients = {json.dumps(name + '.csv')}\ndegree = {fitted.degree}\n"
+        f"reference_displacement_cc = {displacement_cc:g}\n"
+    )
     _, problems = read_item("loss_models", path)
-    if problems:                            # a bug of this writer, not of the user's input
+    if problems:  # a bug of this writer, not of the user's input
         raise RuntimeError(f"the fitted model does not read back: {problems[0]}")
     return path

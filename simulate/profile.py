@@ -23,22 +23,50 @@ import numpy as np
 
 from pstopt.simulate import engine, fuel, losses, point, pointsolve
 from pstopt.simulate.compiled import source_hash
-from pstopt.simulate.point import (FASTMATH, RELATIONS, evaluate_point, kernel_arguments,
-                                   point_inputs, unit_terms)
+from pstopt.simulate.point import (
+    FASTMATH,
+    RELATIONS,
+    evaluate_point,
+    kernel_arguments,
+    point_inputs,
+    unit_terms,
+)
 from pstopt.simulate.pointsolve import CANDIDATES, N_CANDIDATES
 
 #: The prefixes :func:`profile_points` times, by name (the stage number is the index).
-STAGES = ("set-up (inputs, demand, unit speeds, local losses, coefficients)",
-          "least output torque", "one candidate, pass 1", "all six candidates, pass 1",
-          "screening of one candidate (may_hold)", "balance as the kernel solves it",
-          "setting (balance, braking, idling)", "solve_point (setting and losses)",
-          "evaluate_point (solve_point, fuel, limits)",
-          "screening of one unit's three candidates at once (unit_may_hold)")
-(_candidate, _torque, _point_state, _least_output_torque, _may_hold, _unit_may_hold,
- _solve_balance, _setting_for_demand, _solve_point) = (
-    RELATIONS.candidate, RELATIONS.torque, RELATIONS.point_state,
-    RELATIONS.least_output_torque, RELATIONS.may_hold, RELATIONS.unit_may_hold,
-    RELATIONS.solve_balance, RELATIONS.setting_for_demand, RELATIONS.solve_point)
+STAGES = (
+    "set-up (inputs, demand, unit speeds, local losses, coefficients)",
+    "least output torque",
+    "one candidate, pass 1",
+    "all six candidates, pass 1",
+    "screening of one candidate (may_hold)",
+    "balance as the kernel solves it",
+    "setting (balance, braking, idling)",
+    "solve_point (setting and losses)",
+    "evaluate_point (solve_point, fuel, limits)",
+    "screening of one unit's three candidates at once (unit_may_hold)",
+)
+(
+    _candidate,
+    _torque,
+    _point_state,
+    _least_output_torque,
+    _may_hold,
+    _unit_may_hold,
+    _solve_balance,
+    _setting_for_demand,
+    _solve_point,
+) = (
+    RELATIONS.candidate,
+    RELATIONS.torque,
+    RELATIONS.point_state,
+    RELATIONS.least_output_torque,
+    RELATIONS.may_hold,
+    RELATIONS.unit_may_hold,
+    RELATIONS.solve_balance,
+    RELATIONS.setting_for_demand,
+    RELATIONS.solve_point,
+)
 _speed_cell = point.ENGINE.speed_cell
 
 
@@ -49,8 +77,26 @@ def _candidate_sum(index, rhs, co, d1, d2, w1, w2, s1, s2, l1, l2):
     full2, role, side = CANDIDATES[index]
     absorb1 = (side > 0.0) if full2 else (role > 0.0)
     absorb2 = (role > 0.0) if full2 else (side > 0.0)
-    p, x1, x2, ok = _candidate(full2, role, side, absorb1, absorb2, co[0], co[1], co[2],
-                                 co[3], rhs, d1, d2, w1, w2, s1, s2, l1, l2)
+    p, x1, x2, ok = _candidate(
+        full2,
+        role,
+        side,
+        absorb1,
+        absorb2,
+        co[0],
+        co[1],
+        co[2],
+        co[3],
+        rhs,
+        d1,
+        d2,
+        w1,
+        w2,
+        s1,
+        s2,
+        l1,
+        l2,
+    )
     t1 = _torque(x1, d1, p, s1, l1)
     t2 = _torque(x2, d2, p, s2, l2)
     return (p + x1 + x2 + t1 + t2) if ok else 0.0
@@ -64,8 +110,28 @@ def _stage(stage, index, i, t1, t2):
     Wilson terms ``t1``, ``t2``, its results summed into one number. (A call of scalars only,
     as ``solve_point`` is in the kernel: numba's parallel array analysis fails on the
     relations' tuples inlined in a prange body.)"""
-    st = _point_state(i[0], i[1], i[2], i[3], i[4], i[5], i[6], i[7], t1, t2, i[10], i[11],
-                      i[12], i[13], i[14], i[15], i[17], 0.0, 0.0, 0.0)
+    st = _point_state(
+        i[0],
+        i[1],
+        i[2],
+        i[3],
+        i[4],
+        i[5],
+        i[6],
+        i[7],
+        t1,
+        t2,
+        i[10],
+        i[11],
+        i[12],
+        i[13],
+        i[14],
+        i[15],
+        i[17],
+        0.0,
+        0.0,
+        0.0,
+    )
     demand, braking, brake, w1, w2, s1, s2 = st[1], st[2], st[3], st[4], st[5], st[6], st[7]
     l1, l2, co = st[9], st[10], st[11]
     d1, d2 = i[8], i[9]
@@ -79,20 +145,61 @@ def _stage(stage, index, i, t1, t2):
             acc += _candidate_sum(c, -demand, co, d1, d2, w1, w2, s1, s2, l1, l2)
     elif stage == 4:
         full2, role, side = CANDIDATES[index]
-        acc += _may_hold(full2, role, side, 3e7, co[0], co[1], co[2], co[3], -demand, d1, d2,
-                         w1, w2, s1, s2, l1, l2)
+        acc += _may_hold(
+            full2,
+            role,
+            side,
+            3e7,
+            co[0],
+            co[1],
+            co[2],
+            co[3],
+            -demand,
+            d1,
+            d2,
+            w1,
+            w2,
+            s1,
+            s2,
+            l1,
+            l2,
+        )
     elif stage == 5:
-        acc += _solve_balance(co[0], co[1], co[2], co[3], -demand, d1, d2, w1, w2, s1, s2,
-                              l1, l2)[0]
+        acc += _solve_balance(co[0], co[1], co[2], co[3], -demand, d1, d2, w1, w2, s1, s2, l1, l2)[
+            0
+        ]
     elif stage == 6:
-        acc += _setting_for_demand(demand, braking, brake, i[16], co, d1, d2, w1, w2, s1, s2,
-                                   l1, l2)[0]
+        acc += _setting_for_demand(
+            demand, braking, brake, i[16], co, d1, d2, w1, w2, s1, s2, l1, l2
+        )[0]
     elif stage == 9:
         acc += _unit_may_hold(index == 1, 3e7, d1, d2, w1, w2, s1, s2, l1, l2)
     elif stage == 7:
-        acc += _solve_point(i[0], i[1], i[2], i[3], i[4], i[5], i[6], i[7], i[8], i[9], t1, t2,
-                            i[10], i[11], i[12], i[13], i[14], i[15], i[16], i[17], 0.0, 0.0,
-                            0.0)[7]
+        acc += _solve_point(
+            i[0],
+            i[1],
+            i[2],
+            i[3],
+            i[4],
+            i[5],
+            i[6],
+            i[7],
+            i[8],
+            i[9],
+            t1,
+            t2,
+            i[10],
+            i[11],
+            i[12],
+            i[13],
+            i[14],
+            i[15],
+            i[16],
+            i[17],
+            0.0,
+            0.0,
+            0.0,
+        )[7]
     return acc
 
 
@@ -110,12 +217,18 @@ def _compile(sources: str):
             for k in range(load[0].shape[0]):
                 w = w_e[j, 0]
                 if stage != 8:
-                    total += _stage(stage, index, point_inputs(design, drive, engine_args, load,
-                                                               j, k, w), t1, t2)
+                    total += _stage(
+                        stage,
+                        index,
+                        point_inputs(design, drive, engine_args, load, j, k, w),
+                        t1,
+                        t2,
+                    )
                 else:
                     cell = _speed_cell(engine_args[3], w)
-                    total += evaluate_point(design, drive, engine_args, load, j, k, w, 1e9, cell,
-                                            t1, t2)[5]
+                    total += evaluate_point(
+                        design, drive, engine_args, load, j, k, w, 1e9, cell, t1, t2
+                    )[5]
         return total
 
     return _profile
@@ -124,15 +237,14 @@ def _compile(sources: str):
 _profile = _compile(source_hash(pointsolve, losses, fuel, engine, point))
 
 
-def profile_points(arrays: dict, scenario, stage: int, index: int = 0, repeats: int = 3
-                   ) -> float:
+def profile_points(arrays: dict, scenario, stage: int, index: int = 0, repeats: int = 3) -> float:
     """CPU time of one thread per design and distinct point of ``scenario`` of the prefix
     ``stage`` of :data:`STAGES` (candidate ``index`` where it takes one), best of
     ``repeats``. [ns]"""
     steps = point.distinct_steps(scenario.load)[0]
     args = kernel_arguments(arrays, scenario, steps)
     w_e = np.ascontiguousarray(np.asarray(arrays["w_e"], float).reshape(len(arrays["d1"]), -1))
-    _profile(stage, index, *args, w_e[:1])                      # compile or load
+    _profile(stage, index, *args, w_e[:1])  # compile or load
     best = one_thread_cpu_seconds(lambda: _profile(stage, index, *args, w_e), repeats)
     return 1e9 * best / (len(w_e) * len(steps))
 

@@ -42,10 +42,15 @@ from pstopt.units import BAR_TO_PA, RPM_TO_RADPS
 PEAK_EFFICIENCY_MIN_POWER_W = 1.0e3
 
 _LOSS_MEANING = {
-    "unit1_torque": "Unit 1 torque loss (Wilson/Eq. 19)", "unit1_flow": "Unit 1 leakage loss",
-    "unit2_torque": "Unit 2 torque loss", "unit2_flow": "Unit 2 leakage loss",
-    "gearbox": "gearbox meshes", "axle": "axle", "split_gear_1": "split gear 1 meshes",
-    "split_gear_2": "split gear 2 meshes", "planetary": "planetary meshes",
+    "unit1_torque": "Unit 1 torque loss (Wilson/Eq. 19)",
+    "unit1_flow": "Unit 1 leakage loss",
+    "unit2_torque": "Unit 2 torque loss",
+    "unit2_flow": "Unit 2 leakage loss",
+    "gearbox": "gearbox meshes",
+    "axle": "axle",
+    "split_gear_1": "split gear 1 meshes",
+    "split_gear_2": "split gear 2 meshes",
+    "planetary": "planetary meshes",
 }
 
 #: The results table's columns in every model, in frame order: (name, unit, meaning).
@@ -53,8 +58,11 @@ RESULT_COLUMNS = (
     ("name", "-", "design name"),
     ("architecture", "-", "architecture of the design (hst, pst, ..., tc-powershift)"),
     # energies over the run
-    ("engine_energy_kj", "kJ", "E_CE: positive part of the engine's brake energy (drive and work "
-                               "hydraulics)"),
+    (
+        "engine_energy_kj",
+        "kJ",
+        "E_CE: positive part of the engine's brake energy (drive and work hydraulics)",
+    ),
     ("wheel_energy_kj", "kJ", "E_CW: net energy at the wheels (road load less service brakes)"),
     ("wheel_energy_pos_kj", "kJ", "positive part of the wheel energy"),
     ("wheel_energy_neg_kj", "kJ", "negative part of the wheel energy (the transmission braking)"),
@@ -73,9 +81,13 @@ RESULT_COLUMNS = (
     ("max_dp_bar", "bar", "highest pressure difference of the hydrostatic circuit (NaN: none)"),
     ("max_speed1_rpm", "rpm", "highest Unit 1 speed (NaN: no units)"),
     ("max_speed2_rpm", "rpm", "highest Unit 2 speed (NaN: no units)"),
-    ("peak_efficiency", "-", "highest instantaneous efficiency (quasi-static, Eq. 25: wheel "
-                             "power over the engine's less the work hydraulics and the rotating "
-                             "parts' take) or interval efficiency (dynamic)"),
+    (
+        "peak_efficiency",
+        "-",
+        "highest instantaneous efficiency (quasi-static, Eq. 25: wheel "
+        "power over the engine's less the work hydraulics and the rotating "
+        "parts' take) or interval efficiency (dynamic)",
+    ),
     ("max_engine_load", "-", "highest engine torque over its full-load torque"),
     # feasibility
     ("feasible", "bool", "no reason below"),
@@ -117,7 +129,7 @@ def result_columns(model: str) -> list[str]:
     names = [c[0] for c in RESULT_COLUMNS]
     if model == "torque_converter":
         last_loss = names.index(f"loss_{LOSS_NAMES[-1]}_kj")
-        names[last_loss + 1:last_loss + 1] = [c[0] for c in CONVERTER_COLUMNS]
+        names[last_loss + 1 : last_loss + 1] = [c[0] for c in CONVERTER_COLUMNS]
     elif model == "dynamic":
         names += [c[0] for c in DYNAMIC_COLUMNS]
     elif model != "quasistatic":
@@ -130,14 +142,14 @@ class CycleTotals:
     """Per-design totals of one run, the builder's input; arrays of one value per design (or
     scalars, broadcast). Energies [J], times [s], fuel [kg], pressure [Pa], speeds [rad/s]."""
 
-    engine_pos_j: np.ndarray      # positive part of the engine's brake energy
-    engine_neg_j: np.ndarray      # negative part (<= 0)
-    wheel_pos_j: np.ndarray       # positive part of the net wheel energy
-    wheel_neg_j: np.ndarray       # negative part (<= 0)
-    brake_j: np.ndarray           # service brakes
+    engine_pos_j: np.ndarray  # positive part of the engine's brake energy
+    engine_neg_j: np.ndarray  # negative part (<= 0)
+    wheel_pos_j: np.ndarray  # positive part of the net wheel energy
+    wheel_neg_j: np.ndarray  # negative part (<= 0)
+    brake_j: np.ndarray  # service brakes
     fuel_kg: np.ndarray
-    work_j: np.ndarray            # work hydraulics
-    losses_j: dict                # part -> energy; every one of LOSS_NAMES, then the model's own
+    work_j: np.ndarray  # work hydraulics
+    losses_j: dict  # part -> energy; every one of LOSS_NAMES, then the model's own
     ring_reversed_s: np.ndarray
     rotating_j: np.ndarray
     max_dp_pa: np.ndarray
@@ -178,13 +190,25 @@ def reasons_text(first, times_s, text: dict, reasons: tuple, decimals: int = 1) 
     out = []
     for row in np.asarray(first):  # one short list per design: building result text, not simulating
         when = row if times_s is None else [times_s[k] for k in row]
-        out.append([f"{text[r]} (first at t = {t:.{decimals}f} s)"
-                    for r, k, t in zip(reasons, row, when) if k >= 0])
+        out.append(
+            [
+                f"{text[r]} (first at t = {t:.{decimals}f} s)"
+                for r, k, t in zip(reasons, row, when)
+                if k >= 0
+            ]
+        )
     return out
 
 
-def results_frame(names, architecture, totals: CycleTotals, reasons: list, engine: Engine,
-                  duration_s: float, extra: dict | None = None) -> pd.DataFrame:
+def results_frame(
+    names,
+    architecture,
+    totals: CycleTotals,
+    reasons: list,
+    engine: Engine,
+    duration_s: float,
+    extra: dict | None = None,
+) -> pd.DataFrame:
     """The results table, one row per design, columns :func:`result_columns` (energies [kJ],
     fuel [kg, l, l/h over ``duration_s``, the cycle's duration], Eq. (26) efficiency without the
     work hydraulics, losses, maxima, feasibility from ``reasons`` (list of text per design)),
@@ -196,17 +220,19 @@ def results_frame(names, architecture, totals: CycleTotals, reasons: list, engin
     missing = [name for name in LOSS_NAMES if name not in t.losses_j]
     if missing:
         raise ValueError(f"the totals lack the losses {missing}")
-    df = pd.DataFrame({
-        "name": list(names),
-        "architecture": architecture if isinstance(architecture, str) else list(architecture),
-        "engine_energy_kj": full(t.engine_pos_j) * kj,
-        "wheel_energy_kj": (full(t.wheel_pos_j) + full(t.wheel_neg_j)) * kj,
-        "wheel_energy_pos_kj": full(t.wheel_pos_j) * kj,
-        "wheel_energy_neg_kj": full(t.wheel_neg_j) * kj,
-        "brake_energy_kj": full(t.brake_j) * kj,
-        "engine_absorbed_kj": -full(t.engine_neg_j) * kj,
-        "fuel_kg": full(t.fuel_kg),
-    })
+    df = pd.DataFrame(
+        {
+            "name": list(names),
+            "architecture": architecture if isinstance(architecture, str) else list(architecture),
+            "engine_energy_kj": full(t.engine_pos_j) * kj,
+            "wheel_energy_kj": (full(t.wheel_pos_j) + full(t.wheel_neg_j)) * kj,
+            "wheel_energy_pos_kj": full(t.wheel_pos_j) * kj,
+            "wheel_energy_neg_kj": full(t.wheel_neg_j) * kj,
+            "brake_energy_kj": full(t.brake_j) * kj,
+            "engine_absorbed_kj": -full(t.engine_neg_j) * kj,
+            "fuel_kg": full(t.fuel_kg),
+        }
+    )
     df["fuel_l"], df["fuel_l_per_h"] = fuel_columns(df["fuel_kg"].to_numpy(), engine, duration_s)
     work_kj = full(t.work_j) * kj
     df["efficiency"] = cycle_efficiency(df["wheel_energy_kj"], df["engine_energy_kj"], work_kj)
@@ -227,6 +253,16 @@ def results_frame(names, architecture, totals: CycleTotals, reasons: list, engin
     return df
 
 
-__all__ = ["RESULT_COLUMNS", "CONVERTER_COLUMNS", "DYNAMIC_COLUMNS", "PEAK_EFFICIENCY_MIN_POWER_W",
-           "CycleTotals", "cycle_efficiency", "fuel_columns", "instant_efficiency", "reasons_text",
-           "result_columns", "results_frame"]
+__all__ = [
+    "RESULT_COLUMNS",
+    "CONVERTER_COLUMNS",
+    "DYNAMIC_COLUMNS",
+    "PEAK_EFFICIENCY_MIN_POWER_W",
+    "CycleTotals",
+    "cycle_efficiency",
+    "fuel_columns",
+    "instant_efficiency",
+    "reasons_text",
+    "result_columns",
+    "results_frame",
+]

@@ -71,8 +71,7 @@ from pstopt.errors import InputError, Problem
 from pstopt.simulate.cycles import work_energy_kj
 from pstopt.simulate.engine import engine_fuel_rate
 from pstopt.simulate.pointsolve import LOSS_NAMES
-from pstopt.simulate.results import (CycleTotals, instant_efficiency,
-                                     reasons_text)
+from pstopt.simulate.results import CycleTotals, instant_efficiency, reasons_text
 from pstopt.simulate.results import results_frame as build_results
 from pstopt.sizing.design_table import designs_table, gear_ratios, shift_columns
 from pstopt.units import RPM_TO_RADPS
@@ -116,17 +115,27 @@ class ConverterCurves:
         return float(self.nu[-1])
 
     @classmethod
-    def of(cls, tc: TorqueConverter, points: int = GRID_POINTS) -> "ConverterCurves":
+    def of(cls, tc: TorqueConverter, points: int = GRID_POINTS) -> ConverterCurves:
         nu_all = np.asarray(tc.speed_ratio, float)
         mp_all = np.asarray(tc.input_torque_nm, float) * tc.capacity_scale
-        end = int(np.flatnonzero(mp_all <= 0.0)[0])       # the no-load point (validated)
-        nu, mu = nu_all[:end + 1], np.asarray(tc.torque_ratio, float)[:end + 1]
-        capacity = np.maximum(mp_all[:end + 1], 0.0)
+        end = int(np.flatnonzero(mp_all <= 0.0)[0])  # the no-load point (validated)
+        nu, mu = nu_all[: end + 1], np.asarray(tc.torque_ratio, float)[: end + 1]
+        capacity = np.maximum(mp_all[: end + 1], 0.0)
         grid_nu = np.linspace(0.0, nu[-1], points)
         turbine = np.interp(grid_nu, nu, mu) * np.interp(grid_nu, nu, capacity)
         angle = np.arctan2(grid_nu, np.sqrt(turbine))  # rises from 0 (stall) to pi/2 (no load)
-        return cls(tc.name, nu, mu, capacity, tc.reference_speed_rpm * RPM_TO_RADPS, angle,
-                   grid_nu, tc.lockup_speed_ratio, tc.lockup_efficiency, tc.lockup_min_gear)
+        return cls(
+            tc.name,
+            nu,
+            mu,
+            capacity,
+            tc.reference_speed_rpm * RPM_TO_RADPS,
+            angle,
+            grid_nu,
+            tc.lockup_speed_ratio,
+            tc.lockup_efficiency,
+            tc.lockup_min_gear,
+        )
 
     def torque_ratio(self, nu):
         """mu(nu), linear between the rows. [-]"""
@@ -176,24 +185,35 @@ def tc_batch_from_table(table: pd.DataFrame, catalog) -> TcBatch:
     (:mod:`pstopt.sizing.design_table`) that name a ``torque_converter``; the converters are
     looked up in ``catalog``. Vectorised over the rows."""
     converter = table["torque_converter"] if "torque_converter" in table else None
-    missing = (np.ones(len(table), bool) if converter is None
-               else converter.isna().to_numpy())
+    missing = np.ones(len(table), bool) if converter is None else converter.isna().to_numpy()
     if missing.any():
         where = int(np.flatnonzero(missing)[0])
-        raise InputError(Problem(str(table.index[where]), None, "torque_converter",
-                                 "not a torque-converter design (it names no converter)",
-                                 table["architecture"].iloc[where]))
+        raise InputError(
+            Problem(
+                str(table.index[where]),
+                None,
+                "torque_converter",
+                "not a torque-converter design (it names no converter)",
+                table["architecture"].iloc[where],
+            )
+        )
     names = sorted(set(converter))
     converters = tuple(ConverterCurves.of(catalog.torque_converter(n)) for n in names)
     ratios = gear_ratios(table)
-    shifts = table[shift_columns(table)].to_numpy(float)[:, :ratios.shape[1] - 1]
+    shifts = table[shift_columns(table)].to_numpy(float)[:, : ratios.shape[1] - 1]
     shifts = np.where(np.isnan(shifts), np.inf, shifts)
-    shifts = np.pad(shifts, ((0, 0), (0, ratios.shape[1] - 1 - shifts.shape[1])),
-                    constant_values=np.inf)
-    return TcBatch(tuple(str(i) for i in table.index), ratios, shifts,
-                   table["axle_ratio"].to_numpy(float), converters,
-                   converter.map({n: k for k, n in enumerate(names)}).to_numpy(int),
-                   tuple(table["architecture"]))
+    shifts = np.pad(
+        shifts, ((0, 0), (0, ratios.shape[1] - 1 - shifts.shape[1])), constant_values=np.inf
+    )
+    return TcBatch(
+        tuple(str(i) for i in table.index),
+        ratios,
+        shifts,
+        table["axle_ratio"].to_numpy(float),
+        converters,
+        converter.map({n: k for k, n in enumerate(names)}).to_numpy(int),
+        tuple(table["architecture"]),
+    )
 
 
 def tc_batch(designs: list[Design], catalog) -> TcBatch:
@@ -223,7 +243,7 @@ def evaluate_points(batch: TcBatch, scenario, rows) -> dict:
     gear = gear_index(batch.shift_speeds_kmh[rows], load.speed_cmd_kmh)
     ratio = np.take_along_axis(batch.gear_ratios[rows], gear, 1) * batch.axle[rows, None]
     w_t = w_w * ratio
-    need = np.maximum(demand, 0.0) / (ratio * eta_g * eta_a)      # turbine torque wanted
+    need = np.maximum(demand, 0.0) / (ratio * eta_g * eta_a)  # turbine torque wanted
     nu, w_p, t_p = tc.operating_point(w_t, need)
     t_t = need
     # Low idle: the engine runs at w_idle, the converter gives its creep torque there.
@@ -237,8 +257,9 @@ def evaluate_points(batch: TcBatch, scenario, rows) -> dict:
     t_t = np.where(idle, tc.torque_ratio(nu_idle) * creep_pump, t_t)
     # Lock-up: a rigid coupling through the clutch where the open converter runs fast enough.
     if tc.lockup_nu is not None:
-        locked = ((gear + 1 >= tc.lockup_min_gear) & (nu >= tc.lockup_nu) & (need > 0.0)
-                  & (w_t >= w_idle))
+        locked = (
+            (gear + 1 >= tc.lockup_min_gear) & (nu >= tc.lockup_nu) & (need > 0.0) & (w_t >= w_idle)
+        )
     else:
         locked = np.zeros(w_t.shape, bool)
     w_e = np.where(locked, w_t, w_p)
@@ -254,19 +275,38 @@ def evaluate_points(batch: TcBatch, scenario, rows) -> dict:
     p_e, p_pump, p_t = t_e * w_e, t_p * w_e, t_t * w_t
     delivered = t_t * ratio * eta_g * eta_a
     p_hydro = p_pump - p_t
-    losses = np.stack([np.where(locked, 0.0, p_hydro), np.where(locked, p_hydro, 0.0),
-                       (1.0 - eta_g) * p_t, eta_g * (1.0 - eta_a) * p_t], axis=-1)
-    rate = engine_fuel_rate(engine, w_e, t_e, scenario.fuel_table)   # its map, else Willans
+    losses = np.stack(
+        [
+            np.where(locked, 0.0, p_hydro),
+            np.where(locked, p_hydro, 0.0),
+            (1.0 - eta_g) * p_t,
+            eta_g * (1.0 - eta_a) * p_t,
+        ],
+        axis=-1,
+    )
+    rate = engine_fuel_rate(engine, w_e, t_e, scenario.fuel_table)  # its map, else Willans
     max_torque = scenario.max_engine_torque(w_e)
     with np.errstate(divide="ignore", invalid="ignore"):  # (no torque left above high idle)
         load_fraction = np.where(max_torque > 0.0, t_e / max_torque, np.inf)
     flags = np.stack([t_e > max_torque, w_e > engine.high_idle_rpm * RPM_TO_RADPS], axis=-1)
-    return dict(gear=gear, speed_ratio=nu, locked=locked, turbine_speed_radps=w_t,
-                turbine_torque_nm=t_t, engine_speed_radps=w_e, pump_torque_nm=t_p,
-                engine_torque_nm=t_e, engine_power_w=p_e, work_power_w=work,
-                wheel_power_w=delivered * w_w, brake_power_w=(delivered - demand) * w_w,
-                fuel_rate_kgps=rate, engine_load_fraction=load_fraction, losses_w=losses,
-                flags=flags)
+    return dict(
+        gear=gear,
+        speed_ratio=nu,
+        locked=locked,
+        turbine_speed_radps=w_t,
+        turbine_torque_nm=t_t,
+        engine_speed_radps=w_e,
+        pump_torque_nm=t_p,
+        engine_torque_nm=t_e,
+        engine_power_w=p_e,
+        work_power_w=work,
+        wheel_power_w=delivered * w_w,
+        brake_power_w=(delivered - demand) * w_w,
+        fuel_rate_kgps=rate,
+        engine_load_fraction=load_fraction,
+        losses_w=losses,
+        flags=flags,
+    )
 
 
 def _raised_for_work(tc: ConverterCurves, scenario, w_e, t_p, t_t, nu, locked, w_t, work):
@@ -286,7 +326,7 @@ def _raised_for_work(tc: ConverterCurves, scenario, w_e, t_p, t_t, nu, locked, w
     w0, wt, pw = w_e[rows], w_t[rows], work[rows]
     high = e.high_idle_rpm * RPM_TO_RADPS
     frac = np.linspace(0.0, 1.0, GOVERNOR_GRID_POINTS)
-    w = w0[:, None] + (high - w0[:, None]) * frac[None, :]          # (points, grid)
+    w = w0[:, None] + (high - w0[:, None]) * frac[None, :]  # (points, grid)
     nu_w = np.minimum(wt[:, None] / w, tc.nu_0)
     pump = tc.pump_torque(nu_w, w)
     ok = pump + pw[:, None] / w <= scenario.max_engine_torque(w)
@@ -307,12 +347,17 @@ def reduce_points(points: dict, dt: np.ndarray):
     """Per-design sums (engine +/-, wheel +/-, brake, fuel, the :data:`TC_LOSS_NAMES`), first
     flagged step per reason (-1: never) and maxima (peak efficiency, engine load)."""
     pe, pw, pb = points["engine_power_w"], points["wheel_power_w"], points["brake_power_w"]
-    sums = np.column_stack([
-        (np.maximum(pe, 0.0) * dt).sum(1), (np.minimum(pe, 0.0) * dt).sum(1),
-        (np.maximum(pw - pb, 0.0) * dt).sum(1), (np.minimum(pw - pb, 0.0) * dt).sum(1),
-        (pb * dt).sum(1), (points["fuel_rate_kgps"] * dt).sum(1),
-        *(points["losses_w"] * dt[None, :, None]).sum(1).T,
-    ])
+    sums = np.column_stack(
+        [
+            (np.maximum(pe, 0.0) * dt).sum(1),
+            (np.minimum(pe, 0.0) * dt).sum(1),
+            (np.maximum(pw - pb, 0.0) * dt).sum(1),
+            (np.minimum(pw - pb, 0.0) * dt).sum(1),
+            (pb * dt).sum(1),
+            (points["fuel_rate_kgps"] * dt).sum(1),
+            *(points["losses_w"] * dt[None, :, None]).sum(1).T,
+        ]
+    )
     flags = points["flags"]
     first = np.where(flags.any(1), flags.argmax(1), -1)
     efficiency = instant_efficiency(pw, pe, points["work_power_w"], otherwise=0.0)
@@ -325,7 +370,7 @@ def _row_groups(batch: TcBatch, chunk: int):
     for k in range(len(batch.converters)):
         rows = np.flatnonzero(batch.converter_index == k)
         for s in range(0, len(rows), chunk):
-            yield rows[s:s + chunk]
+            yield rows[s : s + chunk]
 
 
 def simulate_tc(batch: TcBatch, scenario, *, chunk: int = CHUNK) -> pd.DataFrame:
@@ -339,7 +384,8 @@ def simulate_tc(batch: TcBatch, scenario, *, chunk: int = CHUNK) -> pd.DataFrame
     maxima = np.zeros((n, 2))
     for rows in _row_groups(batch, chunk):
         sums[rows], first[rows], maxima[rows] = reduce_points(
-            evaluate_points(batch, scenario, rows), dt)
+            evaluate_points(batch, scenario, rows), dt
+        )
     return results_frame(batch, scenario, sums, first, maxima)
 
 
@@ -354,14 +400,31 @@ def results_frame(batch: TcBatch, scenario, sums, first, maxima) -> pd.DataFrame
     losses = {name: tc_losses.get(name, np.zeros(n)) for name in LOSS_NAMES}
     losses.update(converter=tc_losses["converter"], lockup=tc_losses["lockup"])
     totals = CycleTotals(
-        engine_pos_j=engine_pos, engine_neg_j=engine_neg, wheel_pos_j=wheel_pos,
-        wheel_neg_j=wheel_neg, brake_j=brake, fuel_kg=fuel, work_j=1e3 * work_energy_kj(scenario.load),
-        losses_j=losses, ring_reversed_s=0.0, rotating_j=0.0, max_dp_pa=np.nan,
-        max_speed1_radps=np.nan, max_speed2_radps=np.nan, peak_efficiency=maxima[:, 0],
-        max_engine_load=maxima[:, 1])
+        engine_pos_j=engine_pos,
+        engine_neg_j=engine_neg,
+        wheel_pos_j=wheel_pos,
+        wheel_neg_j=wheel_neg,
+        brake_j=brake,
+        fuel_kg=fuel,
+        work_j=1e3 * work_energy_kj(scenario.load),
+        losses_j=losses,
+        ring_reversed_s=0.0,
+        rotating_j=0.0,
+        max_dp_pa=np.nan,
+        max_speed1_radps=np.nan,
+        max_speed2_radps=np.nan,
+        peak_efficiency=maxima[:, 0],
+        max_engine_load=maxima[:, 1],
+    )
     reasons = reasons_text(first, scenario.load.time_s, REASON_TEXT, REASONS)
-    return build_results(batch.names, batch.architecture, totals, reasons, scenario.engine,
-                         float(scenario.load.dt_s.sum()))
+    return build_results(
+        batch.names,
+        batch.architecture,
+        totals,
+        reasons,
+        scenario.engine,
+        float(scenario.load.dt_s.sum()),
+    )
 
 
 def trace(batch: TcBatch, scenario, index: int = 0) -> pd.DataFrame:
@@ -373,23 +436,33 @@ def trace(batch: TcBatch, scenario, index: int = 0) -> pd.DataFrame:
     load = scenario.load
     pe = pts["engine_power_w"]
     pw = pts["wheel_power_w"] - pts["brake_power_w"]
-    return pd.DataFrame({
-        "time_s": load.time_s,
-        "speed_cmd_kmh": load.speed_cmd_kmh,
-        "speed_kmh": load.speed_cmd_kmh,
-        "gear": pts["gear"] + 1,
-        "engine_speed_rpm": pts["engine_speed_radps"] / RPM_TO_RADPS,
-        "engine_power_kw": pe / 1e3,
-        "wheel_power_kw": pw / 1e3,
-        "efficiency": instant_efficiency(pw, pe, pts["work_power_w"]),
-        "engine_torque_nm": pts["engine_torque_nm"],
-        "fuel_rate_g_per_h": pts["fuel_rate_kgps"] * 3.6e6,
-        "speed_ratio": pts["speed_ratio"],
-        "locked": pts["locked"],
-        "turbine_speed_rpm": pts["turbine_speed_radps"] / RPM_TO_RADPS,
-        "turbine_torque_nm": pts["turbine_torque_nm"],
-    })
+    return pd.DataFrame(
+        {
+            "time_s": load.time_s,
+            "speed_cmd_kmh": load.speed_cmd_kmh,
+            "speed_kmh": load.speed_cmd_kmh,
+            "gear": pts["gear"] + 1,
+            "engine_speed_rpm": pts["engine_speed_radps"] / RPM_TO_RADPS,
+            "engine_power_kw": pe / 1e3,
+            "wheel_power_kw": pw / 1e3,
+            "efficiency": instant_efficiency(pw, pe, pts["work_power_w"]),
+            "engine_torque_nm": pts["engine_torque_nm"],
+            "fuel_rate_g_per_h": pts["fuel_rate_kgps"] * 3.6e6,
+            "speed_ratio": pts["speed_ratio"],
+            "locked": pts["locked"],
+            "turbine_speed_rpm": pts["turbine_speed_radps"] / RPM_TO_RADPS,
+            "turbine_torque_nm": pts["turbine_torque_nm"],
+        }
+    )
 
 
-__all__ = ["ConverterCurves", "TcBatch", "tc_batch", "tc_batch_from_table", "gear_index",
-           "evaluate_points", "simulate_tc", "trace"]
+__all__ = [
+    "ConverterCurves",
+    "TcBatch",
+    "tc_batch",
+    "tc_batch_from_table",
+    "gear_index",
+    "evaluate_points",
+    "simulate_tc",
+    "trace",
+]

@@ -62,8 +62,16 @@ from pstopt.units import RPM_TO_RADPS, cc_per_rev_to_m3_per_rad
 
 #: Continuous variables in decoding order; an architecture has the ratio variables its file
 #: uses (:attr:`pstopt.domain.Architecture.ratio_variables`).
-CONTINUOUS = ("axle_ratio", "engine_speed_rpm", "gear_ratio_1", "gear_ratio_2", "planetary_ratio",
-              "planetary_ratio_2", "split_ratio_1", "split_ratio_2")
+CONTINUOUS = (
+    "axle_ratio",
+    "engine_speed_rpm",
+    "gear_ratio_1",
+    "gear_ratio_2",
+    "planetary_ratio",
+    "planetary_ratio_2",
+    "split_ratio_1",
+    "split_ratio_2",
+)
 # The ratio variables and the columns of a decoded table: those of the one designs table.
 
 #: The architectures decoded by the paper's own norms (Eqs. 3-11, :mod:`pstopt.sizing.intervals`);
@@ -115,6 +123,7 @@ class DecodingSpace(Protocol):
 
 # --- decoding ------------------------------------------------------------------------------------
 
+
 @dataclass(frozen=True)
 class _Interval:
     """Lower and upper bound candidates of one variable with the rule behind each.
@@ -124,24 +133,27 @@ class _Interval:
     Immutable: :meth:`low` and :meth:`high` return the interval with one more candidate.
     """
 
-    lows: tuple          # ((values, label), ...), the study's bound first
+    lows: tuple  # ((values, label), ...), the study's bound first
     highs: tuple
     norms: bool = True
 
     @classmethod
-    def of(cls, space: DecodingSpace, name: str, n: int) -> "_Interval":
+    def of(cls, space: DecodingSpace, name: str, n: int) -> _Interval:
         """The study's bounds of variable ``name`` for ``n`` designs."""
         var = space.variable(name)
         label = FIXED if var.fixed else STUDY_BOUND
-        return cls(((np.full(n, var.low), label),), ((np.full(n, var.high), label),),
-                   "norms" in space.spec.constraints)
+        return cls(
+            ((np.full(n, var.low), label),),
+            ((np.full(n, var.high), label),),
+            "norms" in space.spec.constraints,
+        )
 
-    def low(self, value, label: str, norm: bool = True) -> "_Interval":
+    def low(self, value, label: str, norm: bool = True) -> _Interval:
         if self.norms or not norm:
             return replace(self, lows=(*self.lows, (np.asarray(value, float), label)))
         return self
 
-    def high(self, value, label: str, norm: bool = True) -> "_Interval":
+    def high(self, value, label: str, norm: bool = True) -> _Interval:
         if self.norms or not norm:
             return replace(self, highs=(*self.highs, (np.asarray(value, float), label)))
         return self
@@ -150,8 +162,12 @@ class _Interval:
         """``(lo, lo_by, hi, hi_by)``: the tightest bounds per design and the rule of each."""
         lows = np.array(np.broadcast_arrays(*[v for v, _ in self.lows]))
         highs = np.array(np.broadcast_arrays(*[v for v, _ in self.highs]))
-        return (lows.max(0), np.array([lab for _, lab in self.lows])[lows.argmax(0)],
-                highs.min(0), np.array([lab for _, lab in self.highs])[highs.argmin(0)])
+        return (
+            lows.max(0),
+            np.array([lab for _, lab in self.lows])[lows.argmax(0)],
+            highs.min(0),
+            np.array([lab for _, lab in self.highs])[highs.argmin(0)],
+        )
 
 
 @dataclass(frozen=True)
@@ -159,14 +175,14 @@ class _Placed:
     """One variable placed in its interval: value, whether the interval holds it, what binds."""
 
     name: str
-    label: str               # the variable as a rejection names it
+    label: str  # the variable as a rejection names it
     value: np.ndarray
-    ok: np.ndarray           # False: the interval is empty (or no tooth set lies in it)
+    ok: np.ndarray  # False: the interval is empty (or no tooth set lies in it)
     lo: np.ndarray
     lo_by: np.ndarray
     hi: np.ndarray
     hi_by: np.ndarray
-    binds: np.ndarray        # per design, the rules holding the value at a bound ("; "-joined)
+    binds: np.ndarray  # per design, the rules holding the value at a bound ("; "-joined)
     #: Design k -> why no value of a non-empty interval will do ("" : not known), e.g. the
     #: failing bound of a look-ahead (:func:`_nearest_failure`); None: no such text.
     explain: Callable[[int], str] | None = None
@@ -178,12 +194,16 @@ class _Placed:
         fails with its numbers."""
         lo, hi = self.lo[k], self.hi[k]
         if lo > hi * (1 + 1e-12):
-            return (f"{self.label}: needs >= {lo:.4g} ({self.lo_by[k]}) but <= {hi:.4g} "
-                    f"({self.hi_by[k]})")
+            return (
+                f"{self.label}: needs >= {lo:.4g} ({self.lo_by[k]}) but <= {hi:.4g} "
+                f"({self.hi_by[k]})"
+            )
         why = self.explain(k) if self.explain is not None else ""
-        return (f"{self.label}: no value from {lo:.4g} ({self.lo_by[k]}) to {hi:.4g} "
-                f"({self.hi_by[k]}) will do, though that interval is not empty"
-                + (f"; {why}" if why else ""))
+        return (
+            f"{self.label}: no value from {lo:.4g} ({self.lo_by[k]}) to {hi:.4g} "
+            f"({self.hi_by[k]}) will do, though that interval is not empty"
+            + (f"; {why}" if why else "")
+        )
 
 
 def _place(u, lo, hi, var: VariableBounds):
@@ -220,17 +240,36 @@ def _binds(name: str, var: VariableBounds, value, ok, lo, lo_by, hi, hi_by) -> n
     lo_text = np.char.add(np.char.add(f"{name} at min (", lo_by), ")")
     hi_text = np.char.add(np.char.add(f"{name} at max (", hi_by), ")")
     study = np.where(near_lo, f"{name} at {STUDY_BOUND} min", f"{name} at {STUDY_BOUND} max")
-    text = np.where(at_lo & at_hi, np.char.add(np.char.add(lo_text, "; "), hi_text),
-                    np.where(at_lo, lo_text, np.where(at_hi, hi_text,
-                                                      np.where(near_lo | near_hi, study, ""))))
+    text = np.where(
+        at_lo & at_hi,
+        np.char.add(np.char.add(lo_text, "; "), hi_text),
+        np.where(at_lo, lo_text, np.where(at_hi, hi_text, np.where(near_lo | near_hi, study, ""))),
+    )
     return text.astype(object)
 
 
-def _placed(name: str, var: VariableBounds, bounds, value, ok, label: str | None = None,
-            explain: Callable[[int], str] | None = None) -> _Placed:
+def _placed(
+    name: str,
+    var: VariableBounds,
+    bounds,
+    value,
+    ok,
+    label: str | None = None,
+    explain: Callable[[int], str] | None = None,
+) -> _Placed:
     lo, lo_by, hi, hi_by = bounds
-    return _Placed(name, label or name, value, ok, lo, lo_by, hi, hi_by,
-                   _binds(name, var, value, ok, lo, lo_by, hi, hi_by), explain)
+    return _Placed(
+        name,
+        label or name,
+        value,
+        ok,
+        lo,
+        lo_by,
+        hi,
+        hi_by,
+        _binds(name, var, value, ok, lo, lo_by, hi, hi_by),
+        explain,
+    )
 
 
 def _position(coords: dict, name: str, n: int) -> np.ndarray:
@@ -252,9 +291,9 @@ class _Units:
 
     index1: np.ndarray
     index2: np.ndarray
-    displacement1: np.ndarray    # [m^3/rad]
+    displacement1: np.ndarray  # [m^3/rad]
     displacement2: np.ndarray
-    max_speed1: np.ndarray       # [rad/s]
+    max_speed1: np.ndarray  # [rad/s]
     max_speed2: np.ndarray
 
 
@@ -262,8 +301,14 @@ def _chosen_units(space: DecodingSpace, choices: dict, coords: dict) -> _Units:
     index = {u: k for k, u in enumerate(space.unit_ids)}
     k1 = np.array([index[u] for u in choices["unit1"]], int)[np.asarray(coords["unit1"], int)]
     k2 = np.array([index[u] for u in choices["unit2"]], int)[np.asarray(coords["unit2"], int)]
-    return _Units(k1, k2, space.displacement[k1], space.displacement[k2], space.max_speed[k1],
-                  space.max_speed[k2])
+    return _Units(
+        k1,
+        k2,
+        space.displacement[k1],
+        space.displacement[k2],
+        space.max_speed[k1],
+        space.max_speed[k2],
+    )
 
 
 @dataclass(frozen=True)
@@ -289,13 +334,16 @@ class _UnitNorm:
 
     def reasons(self, rows: np.ndarray) -> np.ndarray:
         """The reason of each design in ``rows`` (formatted for those rows only)."""
+
         def number(values):
             shown = np.char.mod("%.4g", np.broadcast_to(values, self.gap.shape)[rows] / self.scale)
             return np.char.add(shown, self.unit)
+
         text = np.char.add(f"{self.label}: needs >= ", number(self.need))
         text = np.char.add(text, f" ({self.need_by}) but {self.have_how} ")
-        return np.char.add(np.char.add(text, number(self.have)),
-                           f" ({self.have_by})" if self.have_by else "")
+        return np.char.add(
+            np.char.add(text, number(self.have)), f" ({self.have_by})" if self.have_by else ""
+        )
 
 
 #: Cubic metres per radian to cubic centimetres per revolution (a unit-level reason's cc).
@@ -304,29 +352,50 @@ M3_PER_RAD_PER_CC = cc_per_rev_to_m3_per_rad(1.0)
 
 def _displacement_norm(u: int, need, have) -> _UnitNorm:
     """Unit ``u`` (0-based)'s smallest displacement, Eq. (5) [m^3/rad], against its own."""
-    return _UnitNorm(f"Unit {u + 1} displacement", np.asarray(need, float), "Eq. (5)",
-                     np.asarray(have, float), "", "is", M3_PER_RAD_PER_CC, " cc")
+    return _UnitNorm(
+        f"Unit {u + 1} displacement",
+        np.asarray(need, float),
+        "Eq. (5)",
+        np.asarray(have, float),
+        "",
+        "is",
+        M3_PER_RAD_PER_CC,
+        " cc",
+    )
 
 
 @dataclass(frozen=True)
 class _Decoded:
     """One architecture's decoding: the placed variables in order and the unit-level norms."""
 
-    steps: tuple[_Placed, ...]      # in decoding order; the first empty one names the reason
-    columns: dict                   # the other design columns (topology, teeth; NaN for an HST)
-    unit_norms: tuple[_UnitNorm, ...]   # checked before any variable is placed
+    steps: tuple[_Placed, ...]  # in decoding order; the first empty one names the reason
+    columns: dict  # the other design columns (topology, teeth; NaN for an HST)
+    unit_norms: tuple[_UnitNorm, ...]  # checked before any variable is placed
 
 
 def _place_drive(space: DecodingSpace, coords: dict, n: int, speed_cap, speed_cap_text: str):
     """Axle ratio, then the engine speed up to ``speed_cap`` [rpm] (a unit's norm)."""
     axle = _settle(space, "axle_ratio", _Interval.of(space, "axle_ratio", n), coords)
-    speed = _settle(space, "engine_speed_rpm", _Interval.of(space, "engine_speed_rpm", n)
-                    .high(speed_cap, speed_cap_text), coords)
+    speed = _settle(
+        space,
+        "engine_speed_rpm",
+        _Interval.of(space, "engine_speed_rpm", n).high(speed_cap, speed_cap_text),
+        coords,
+    )
     return axle, speed
 
 
-def _place_gears(space: DecodingSpace, coords: dict, g1: _Interval, g2: _Interval, step_lo, step_hi,
-                 step_text: str, *, structural: bool):
+def _place_gears(
+    space: DecodingSpace,
+    coords: dict,
+    g1: _Interval,
+    g2: _Interval,
+    step_lo,
+    step_hi,
+    step_text: str,
+    *,
+    structural: bool,
+):
     """i_I, then i_II, with the gear step i_II / i_I in [step_lo, step_hi].
 
     i_I is first kept where some i_II of its own interval gives a step in the range; ``structural``
@@ -336,33 +405,59 @@ def _place_gears(space: DecodingSpace, coords: dict, g1: _Interval, g2: _Interva
     lo2, _, hi2, _ = g2.bounds()
     norm = not structural
     g1 = g1.low(lo2 / step_hi, step_text, norm=norm).high(
-        np.where(step_lo > 0, hi2 / np.where(step_lo > 0, step_lo, 1.0), np.inf), step_text,
-        norm=norm)
+        np.where(step_lo > 0, hi2 / np.where(step_lo > 0, step_lo, 1.0), np.inf),
+        step_text,
+        norm=norm,
+    )
     gear1 = _settle(space, "gear_ratio_1", g1, coords)
-    gear2 = _settle(space, "gear_ratio_2", g2.low(step_lo * gear1.value, step_text, norm=norm)
-                    .high(step_hi * gear1.value, step_text, norm=norm), coords)
+    gear2 = _settle(
+        space,
+        "gear_ratio_2",
+        g2.low(step_lo * gear1.value, step_text, norm=norm).high(
+            step_hi * gear1.value, step_text, norm=norm
+        ),
+        coords,
+    )
     return gear1, gear2
 
 
 def _decode_hst(space: DecodingSpace, units: _Units, coords: dict) -> _Decoded:
     """HST: Unit 1 by Eq. (5) and its speed; i_low, i_high by Unit 2's Eqs. (3)-(4)."""
     v, n = space.vehicle, len(units.index1)
-    axle, speed = _place_drive(space, coords, n, units.max_speed1 / RPM_TO_RADPS,
-                               "Unit 1 max speed")
-    b = intervals.unit2_gear_bounds(v, space.torques, units.displacement2, units.max_speed2,
-                                    efficiency=intervals.hst_unit2_efficiency(v.efficiency))
-    g1 = (_Interval.of(space, "gear_ratio_1", n).low(b.low_min / axle.value, "torque norm Eq. (4)")
-          .high(b.low_max / axle.value, "speed norm Eq. (3)"))
-    g2 = (_Interval.of(space, "gear_ratio_2", n).low(b.high_min / axle.value, "torque norm Eq. (4)")
-          .high(b.high_max / axle.value, "speed norm Eq. (3)"))
-    gear1, gear2 = _place_gears(space, coords, g1, g2, np.zeros(n), np.ones(n), "low gear first",
-                                structural=True)
-    columns = {"topology": np.full(n, "", dtype=object),
-               **{col: np.full(n, np.nan) for col in ("planetary_ratio", "split_ratio_1",
-                                                      "split_ratio_2")}}
-    return _Decoded((axle, speed, gear1, gear2), columns,
-                    (_displacement_norm(0, intervals.hst_unit1_min_displacement(v),
-                                        units.displacement1),))
+    axle, speed = _place_drive(
+        space, coords, n, units.max_speed1 / RPM_TO_RADPS, "Unit 1 max speed"
+    )
+    b = intervals.unit2_gear_bounds(
+        v,
+        space.torques,
+        units.displacement2,
+        units.max_speed2,
+        efficiency=intervals.hst_unit2_efficiency(v.efficiency),
+    )
+    g1 = (
+        _Interval.of(space, "gear_ratio_1", n)
+        .low(b.low_min / axle.value, "torque norm Eq. (4)")
+        .high(b.low_max / axle.value, "speed norm Eq. (3)")
+    )
+    g2 = (
+        _Interval.of(space, "gear_ratio_2", n)
+        .low(b.high_min / axle.value, "torque norm Eq. (4)")
+        .high(b.high_max / axle.value, "speed norm Eq. (3)")
+    )
+    gear1, gear2 = _place_gears(
+        space, coords, g1, g2, np.zeros(n), np.ones(n), "low gear first", structural=True
+    )
+    columns = {
+        "topology": np.full(n, "", dtype=object),
+        **{
+            col: np.full(n, np.nan) for col in ("planetary_ratio", "split_ratio_1", "split_ratio_2")
+        },
+    }
+    return _Decoded(
+        (axle, speed, gear1, gear2),
+        columns,
+        (_displacement_norm(0, intervals.hst_unit1_min_displacement(v), units.displacement1),),
+    )
 
 
 def _tooth_sets(space: DecodingSpace, topologies, topology, u, lo, hi):
@@ -374,22 +469,24 @@ def _tooth_sets(space: DecodingSpace, topologies, topology, u, lo, hi):
     n = len(topology)
     var, tol = space.variable("planetary_ratio"), space.ratio_tolerance
     value, ok = np.full(n, np.nan), np.zeros(n, bool)
-    index = np.zeros(n, int)                   # into the design's topology table
-    for t, name in enumerate(topologies):      # one or two topologies
+    index = np.zeros(n, int)  # into the design's topology table
+    for t, name in enumerate(topologies):  # one or two topologies
         mine = topology == t
         ratios = space.teeth[name].planetary_ratio
         if var.fixed:
             k = np.clip(np.searchsorted(ratios, var.low), 1, len(ratios) - 1)
-            k = np.full(n, np.where(np.abs(ratios[k - 1] - var.low) < np.abs(ratios[k] - var.low),
-                                    k - 1, k))
+            k = np.full(
+                n, np.where(np.abs(ratios[k - 1] - var.low) < np.abs(ratios[k] - var.low), k - 1, k)
+            )
             good = np.abs(ratios[k] / var.low - 1) <= tol
             floor = np.minimum(lo, ratios[k])
         else:
             k_lo = np.searchsorted(ratios, lo * (1 - 1e-12), "left")
             count = np.searchsorted(ratios, hi * (1 + 1e-12), "right") - k_lo
             good = count > 0
-            k = k_lo + np.minimum(np.floor(u * np.maximum(count, 1)),
-                                  np.maximum(count - 1, 0)).astype(int)
+            k = k_lo + np.minimum(
+                np.floor(u * np.maximum(count, 1)), np.maximum(count - 1, 0)
+            ).astype(int)
             floor = lo
         k = np.clip(k, 0, len(ratios) - 1)[mine]
         value[mine] = ratios[k]
@@ -398,8 +495,9 @@ def _tooth_sets(space: DecodingSpace, topologies, topology, u, lo, hi):
     return value, ok, teeth_at(space.teeth, topologies, topology, index, "planetary_ratio")
 
 
-def _pst_gears(space: DecodingSpace, coords: dict, axle: _Placed, w_e, step_lo, step_hi,
-               later: "_Later"):
+def _pst_gears(
+    space: DecodingSpace, coords: dict, axle: _Placed, w_e, step_lo, step_hi, later: _Later
+):
     """The PST's i_I, i_II: the gear step within Unit 2's range (Eqs. 8-9) and, with the
     constraint ``mechanical_point``, low enough that Eq. (7) can be met by the largest i_o;
     with the norms also within what the later variables need (:class:`_Later`): i2 inside its
@@ -411,7 +509,8 @@ def _pst_gears(space: DecodingSpace, coords: dict, axle: _Placed, w_e, step_lo, 
         # the largest buildable i_o of the design's own topology (ring-on-s ones are < 1)
         io_max = np.where(np.isfinite(later.io_top), later.io_top, 1e-300)
         max1, max2 = intervals.mechanical_point_max_gear_ratios(
-            space.vehicle, io_max / (1 - space.ratio_tolerance), axle.value, engine_speed=w_e)
+            space.vehicle, io_max / (1 - space.ratio_tolerance), axle.value, engine_speed=w_e
+        )
         g1 = g1.high(max1, "Eq. (7): i_o within its bounds")
         g2 = g2.high(max2, "Eq. (7): i_o within its bounds")
     if use_norms:
@@ -422,9 +521,16 @@ def _pst_gears(space: DecodingSpace, coords: dict, axle: _Placed, w_e, step_lo, 
         g1, g2 = g1.high(hi1[1], text), g2.high(hi2[1], text)
     else:
         step_lo, step_hi = np.zeros(n), np.ones(n)
-    return _place_gears(space, coords, g1, g2, step_lo, step_hi,
-                        "Eqs. (8)-(9): gear step for Unit 2" if use_norms else "low gear first",
-                        structural=not use_norms)
+    return _place_gears(
+        space,
+        coords,
+        g1,
+        g2,
+        step_lo,
+        step_hi,
+        "Eqs. (8)-(9): gear step for Unit 2" if use_norms else "low gear first",
+        structural=not use_norms,
+    )
 
 
 @dataclass(frozen=True)
@@ -445,23 +551,22 @@ class _Later:
     """
 
     space: DecodingSpace
-    b: object                 # GearBounds of Unit 2 (PST efficiency)
-    max_speed1: np.ndarray    # [rad/s]
-    c: np.ndarray             # C of Eq. (11) [-]
-    w_e: np.ndarray           # engine speed [rad/s]
-    io_top: np.ndarray        # the largest buildable i_o of each design's topology in bounds
+    b: object  # GearBounds of Unit 2 (PST efficiency)
+    max_speed1: np.ndarray  # [rad/s]
+    c: np.ndarray  # C of Eq. (11) [-]
+    w_e: np.ndarray  # engine speed [rad/s]
+    io_top: np.ndarray  # the largest buildable i_o of each design's topology in bounds
 
     @classmethod
-    def of(cls, space: DecodingSpace, units: "_Units", b, w_e, topologies, topology) -> "_Later":
+    def of(cls, space: DecodingSpace, units: _Units, b, w_e, topologies, topology) -> _Later:
         n = len(w_e)
-        _, upper = intervals.pst_split_ratio_1_interval(space.vehicle, units.displacement1,
-                                                        units.max_speed1, np.ones(n),
-                                                        engine_speed=w_e)
+        _, upper = intervals.pst_split_ratio_1_interval(
+            space.vehicle, units.displacement1, units.max_speed1, np.ones(n), engine_speed=w_e
+        )
         c = upper / 2.0
         io_var, i1 = space.variable("planetary_ratio"), space.variable("split_ratio_1")
         io_hi = np.full(n, io_var.high * (1 + space.ratio_tolerance if io_var.fixed else 1))
-        io_hi = np.where(c < i1.low, np.minimum(io_hi, c / np.maximum(i1.low - c, 1e-300)),
-                         io_hi)
+        io_hi = np.where(c < i1.low, np.minimum(io_hi, c / np.maximum(i1.low - c, 1e-300)), io_hi)
         top = np.full(n, np.nan)
         for t, name in enumerate(topologies):
             mine = np.asarray(topology) == t
@@ -472,22 +577,33 @@ class _Later:
 
     def sun_top(self, low_ratio, high_ratio):
         v = self.space.vehicle
-        return np.maximum(v.shift_speed_mps * low_ratio, v.max_speed_mps * high_ratio) \
+        return (
+            np.maximum(v.shift_speed_mps * low_ratio, v.max_speed_mps * high_ratio)
             / v.rolling_radius_m
+        )
 
     def gear_bounds(self, axle):
         """((lo, (hi_i2, hi_i1)) of i_I, the same of i_II): i2 within its bounds, and the sun
         no faster than the largest buildable i_o allows for i1."""
-        v, i1, i2 = self.space.vehicle, self.space.variable("split_ratio_1"), \
-            self.space.variable("split_ratio_2")
+        v, i1, i2 = (
+            self.space.vehicle,
+            self.space.variable("split_ratio_1"),
+            self.space.variable("split_ratio_2"),
+        )
         io, w, n1 = self.io_top, self.w_e, self.max_speed1
         s_max = np.minimum((1 + io) * (w + n1 * self.c), w + io * (i1.high * n1 + w))
-        s_max = np.where(np.isfinite(io), s_max, 0.0)     # no buildable i_o: no gear either
+        s_max = np.where(np.isfinite(io), s_max, 0.0)  # no buildable i_o: no gear either
         r = v.rolling_radius_m
-        return ((self.b.low_min / i2.high / axle,
-                 (self.b.low_max / i2.low / axle, s_max * r / v.shift_speed_mps / axle)),
-                (self.b.high_min / i2.high / axle,
-                 (self.b.high_max / i2.low / axle, s_max * r / v.max_speed_mps / axle)))
+        return (
+            (
+                self.b.low_min / i2.high / axle,
+                (self.b.low_max / i2.low / axle, s_max * r / v.shift_speed_mps / axle),
+            ),
+            (
+                self.b.high_min / i2.high / axle,
+                (self.b.high_max / i2.low / axle, s_max * r / v.max_speed_mps / axle),
+            ),
+        )
 
     def planetary_bounds(self, low_ratio, high_ratio):
         """Lower bounds of i_o (with their rules) and its upper bound for an i1 to exist."""
@@ -495,16 +611,21 @@ class _Later:
         w, n1, c = self.w_e, self.max_speed1, self.c
         s = self.sun_top(low_ratio, high_ratio)
         room = i1.high * n1 - w
-        lows = ((s / (w + n1 * c) - 1, "Eq. (10), ring reversed: i1 within Eq. (11)"),
-                ((s - w) / (i1.high * n1 + w), "Eq. (10), ring reversed: i1 within its bounds"),
-                (np.where(room > 0, w / np.where(room > 0, room, 1.0), 1e300),   # none
-                 "Eq. (10): i1 within its bounds"))
+        lows = (
+            (s / (w + n1 * c) - 1, "Eq. (10), ring reversed: i1 within Eq. (11)"),
+            ((s - w) / (i1.high * n1 + w), "Eq. (10), ring reversed: i1 within its bounds"),
+            (
+                np.where(room > 0, w / np.where(room > 0, room, 1.0), 1e300),  # none
+                "Eq. (10): i1 within its bounds",
+            ),
+        )
         high = np.where(c < i1.low, c / np.maximum(i1.low - c, 1e-300), np.inf)
         return lows, (high, "Eq. (11): i1 within its bounds")
 
 
-def _pst_planetary(space: DecodingSpace, coords: dict, topologies, low_ratio, high_ratio, w_e,
-                   later: _Later):
+def _pst_planetary(
+    space: DecodingSpace, coords: dict, topologies, low_ratio, high_ratio, w_e, later: _Later
+):
     """i_o as a buildable tooth set of each design's topology, at least Eq. (7)'s with the
     constraint ``mechanical_point`` and within what i1 needs (:class:`_Later`); returns the
     placed i_o and the teeth columns."""
@@ -515,40 +636,64 @@ def _pst_planetary(space: DecodingSpace, coords: dict, topologies, low_ratio, hi
         io_int = io_int.low(value, text)
     io_int = io_int.high(high, high_text)
     if "mechanical_point" in space.spec.constraints:
-        eq7 = intervals.mechanical_point_planetary_ratio(space.vehicle, low_ratio, high_ratio,
-                                                         engine_speed=w_e)
-        io_int = io_int.low(eq7 * (1 - space.ratio_tolerance),
-                            "Eq. (7): full mechanical point at the top speed")
+        eq7 = intervals.mechanical_point_planetary_ratio(
+            space.vehicle, low_ratio, high_ratio, engine_speed=w_e
+        )
+        io_int = io_int.low(
+            eq7 * (1 - space.ratio_tolerance), "Eq. (7): full mechanical point at the top speed"
+        )
     topology = np.asarray(coords.get("topology", np.zeros(n)), int)
     bounds = io_int.bounds()
-    i_o, ok, teeth = _tooth_sets(space, topologies, topology,
-                                 _position(coords, "planetary_ratio", n), bounds[0], bounds[2])
+    i_o, ok, teeth = _tooth_sets(
+        space, topologies, topology, _position(coords, "planetary_ratio", n), bounds[0], bounds[2]
+    )
     names = np.array(topologies, dtype=object)
-    columns = {"topology": names[topology] if len(names) else np.full(n, "", dtype=object),
-               **teeth}
-    return (_placed("planetary_ratio", space.variable("planetary_ratio"), bounds, i_o, ok,
-                    label="planetary_ratio (buildable tooth set of the topology)"), columns)
+    columns = {"topology": names[topology] if len(names) else np.full(n, "", dtype=object), **teeth}
+    return (
+        _placed(
+            "planetary_ratio",
+            space.variable("planetary_ratio"),
+            bounds,
+            i_o,
+            ok,
+            label="planetary_ratio (buildable tooth set of the topology)",
+        ),
+        columns,
+    )
 
 
-def _pst_split_ratios(space: DecodingSpace, units: _Units, coords: dict, i_o, low_ratio, high_ratio,
-                      w_e):
+def _pst_split_ratios(
+    space: DecodingSpace, units: _Units, coords: dict, i_o, low_ratio, high_ratio, w_e
+):
     """i1 within Eqs. (10)-(11) (Eq. 10 also with the ring reversed), i2 within Eqs. (8)-(9)."""
     v, n = space.vehicle, len(w_e)
     safe_io = np.where(np.isfinite(i_o), i_o, 1.0)
-    i1_min, i1_max = intervals.pst_split_ratio_1_interval(v, units.displacement1,
-                                                          units.max_speed1, safe_io,
-                                                          engine_speed=w_e)
-    i1_reversed = intervals.pst_split_ratio_1_min_reversed(v, units.max_speed1, safe_io,
-                                                           low_ratio, high_ratio, engine_speed=w_e)
-    split1 = _settle(space, "split_ratio_1", _Interval.of(space, "split_ratio_1", n)
-                     .low(i1_min, "speed norm Eq. (10)")
-                     .low(i1_reversed, "speed norm Eq. (10), ring reversed")
-                     .high(i1_max, "torque norm Eq. (11)"), coords)
-    i2_min, i2_max = intervals.pst_split_ratio_2_interval(v, space.torques, units.displacement2,
-                                                          units.max_speed2, low_ratio, high_ratio)
-    split2 = _settle(space, "split_ratio_2", _Interval.of(space, "split_ratio_2", n)
-                     .low(i2_min, "torque norm Eq. (9)").high(i2_max, "speed norm Eq. (8)"),
-                     coords)
+    i1_min, i1_max = intervals.pst_split_ratio_1_interval(
+        v, units.displacement1, units.max_speed1, safe_io, engine_speed=w_e
+    )
+    i1_reversed = intervals.pst_split_ratio_1_min_reversed(
+        v, units.max_speed1, safe_io, low_ratio, high_ratio, engine_speed=w_e
+    )
+    split1 = _settle(
+        space,
+        "split_ratio_1",
+        _Interval.of(space, "split_ratio_1", n)
+        .low(i1_min, "speed norm Eq. (10)")
+        .low(i1_reversed, "speed norm Eq. (10), ring reversed")
+        .high(i1_max, "torque norm Eq. (11)"),
+        coords,
+    )
+    i2_min, i2_max = intervals.pst_split_ratio_2_interval(
+        v, space.torques, units.displacement2, units.max_speed2, low_ratio, high_ratio
+    )
+    split2 = _settle(
+        space,
+        "split_ratio_2",
+        _Interval.of(space, "split_ratio_2", n)
+        .low(i2_min, "torque norm Eq. (9)")
+        .high(i2_max, "speed norm Eq. (8)"),
+        coords,
+    )
     return split1, split2
 
 
@@ -556,31 +701,61 @@ def _decode_pst(space: DecodingSpace, units: _Units, coords: dict, topologies) -
     """PST: Unit 2's Eqs. (8)-(9) as a unit-level check and a gear step range, Unit 1's
     Eqs. (10)-(11) as a cap on the engine speed; then the gears, i_o, i1 and i2."""
     v, n = space.vehicle, len(units.index1)
-    b = intervals.unit2_gear_bounds(v, space.torques, units.displacement2, units.max_speed2,
-                                    efficiency=intervals.pst_unit2_efficiency(v.efficiency))
+    b = intervals.unit2_gear_bounds(
+        v,
+        space.torques,
+        units.displacement2,
+        units.max_speed2,
+        efficiency=intervals.pst_unit2_efficiency(v.efficiency),
+    )
     step_lo, step_hi = b.step_range()
-    step_hi = np.minimum(step_hi, 1.0)                   # low gear first
+    step_hi = np.minimum(step_hi, 1.0)  # low gear first
     torque, speed_norm = "torque norm Eq. (9)", "speed norm Eq. (8)"
     unit_norms = (
-        _UnitNorm("Unit 2, ratio to the wheel in the low gear (i2 i_low)", b.low_min, torque,
-                  b.low_max, speed_norm),
-        _UnitNorm("Unit 2, ratio to the wheel in the high gear (i2 i_high)", b.high_min, torque,
-                  b.high_max, speed_norm),
-        _UnitNorm("Unit 2, gear step i_high/i_low", step_lo, "Eqs. (8)-(9)", step_hi,
-                  "Eqs. (8)-(9), low gear first"))
+        _UnitNorm(
+            "Unit 2, ratio to the wheel in the low gear (i2 i_low)",
+            b.low_min,
+            torque,
+            b.low_max,
+            speed_norm,
+        ),
+        _UnitNorm(
+            "Unit 2, ratio to the wheel in the high gear (i2 i_high)",
+            b.high_min,
+            torque,
+            b.high_max,
+            speed_norm,
+        ),
+        _UnitNorm(
+            "Unit 2, gear step i_high/i_low",
+            step_lo,
+            "Eqs. (8)-(9)",
+            step_hi,
+            "Eqs. (8)-(9), low gear first",
+        ),
+    )
     speed_cap = intervals.pst_max_engine_speed(v, units.displacement1, units.max_speed1)
-    axle, speed = _place_drive(space, coords, n, speed_cap / RPM_TO_RADPS,
-                               "Eqs. (10)-(11): Unit 1 too small for this engine speed")
+    axle, speed = _place_drive(
+        space,
+        coords,
+        n,
+        speed_cap / RPM_TO_RADPS,
+        "Eqs. (10)-(11): Unit 1 too small for this engine speed",
+    )
     w_e = speed.value * RPM_TO_RADPS
-    later = _Later.of(space, units, b, w_e, topologies,
-                      np.asarray(coords.get("topology", np.zeros(n)), int))
+    later = _Later.of(
+        space, units, b, w_e, topologies, np.asarray(coords.get("topology", np.zeros(n)), int)
+    )
     gear1, gear2 = _pst_gears(space, coords, axle, w_e, step_lo, step_hi, later)
     low_ratio, high_ratio = gear1.value * axle.value, gear2.value * axle.value
-    planetary, columns = _pst_planetary(space, coords, topologies, low_ratio, high_ratio, w_e,
-                                        later)
-    split1, split2 = _pst_split_ratios(space, units, coords, planetary.value, low_ratio,
-                                       high_ratio, w_e)
+    planetary, columns = _pst_planetary(
+        space, coords, topologies, low_ratio, high_ratio, w_e, later
+    )
+    split1, split2 = _pst_split_ratios(
+        space, units, coords, planetary.value, low_ratio, high_ratio, w_e
+    )
     return _Decoded((axle, speed, gear1, gear2, planetary, split1, split2), columns, unit_norms)
+
 
 # --- the general decoder (every other architecture) ------------------------------------------
 
@@ -603,36 +778,55 @@ class _General:
 
     space: DecodingSpace
     arch: object
-    displacement: tuple      # per unit [m^3/rad]
-    max_speed: tuple         # per unit [rad/s]
-    w_e: np.ndarray          # [rad/s]
-    backend: str = "numpy"   # the fit_* questions: "numba" compiled, "numpy" by :meth:`feasible`
-    norms: object = None     # general.SplitNorms of the architecture (the "numba" backend)
+    displacement: tuple  # per unit [m^3/rad]
+    max_speed: tuple  # per unit [rad/s]
+    w_e: np.ndarray  # [rad/s]
+    backend: str = "numpy"  # the fit_* questions: "numba" compiled, "numpy" by :meth:`feasible`
+    norms: object = None  # general.SplitNorms of the architecture (the "numba" backend)
 
-    def at(self, extra: int) -> "_General":
+    def at(self, extra: int) -> _General:
         """The same with ``extra`` trailing axes on the design arrays (for candidates)."""
         pad = lambda a: np.asarray(a).reshape(np.shape(a) + (1,) * extra)  # noqa: E731
-        return replace(self, displacement=tuple(map(pad, self.displacement)),
-                       max_speed=tuple(map(pad, self.max_speed)), w_e=pad(self.w_e))
+        return replace(
+            self,
+            displacement=tuple(map(pad, self.displacement)),
+            max_speed=tuple(map(pad, self.max_speed)),
+            w_e=pad(self.w_e),
+        )
 
-    def rows(self, idx) -> "_General":
+    def rows(self, idx) -> _General:
         """The same for the designs ``idx`` only (arrays of shape (n,))."""
         take = lambda a: np.asarray(a)[idx]  # noqa: E731
-        return replace(self, displacement=tuple(map(take, self.displacement)),
-                       max_speed=tuple(map(take, self.max_speed)), w_e=take(self.w_e))
+        return replace(
+            self,
+            displacement=tuple(map(take, self.displacement)),
+            max_speed=tuple(map(take, self.max_speed)),
+            w_e=take(self.w_e),
+        )
 
     def split_bounds(self, planetary: dict, gears) -> dict:
         """Each split ratio's norm bounds (:func:`pstopt.sizing.general.split_ratio_bounds`)."""
         sp = self.space
-        return general.split_ratio_bounds(self.arch, sp.vehicle, sp.torques, planetary, gears,
-                                          self.w_e, self.displacement, self.max_speed)
+        return general.split_ratio_bounds(
+            self.arch,
+            sp.vehicle,
+            sp.torques,
+            planetary,
+            gears,
+            self.w_e,
+            self.displacement,
+            self.max_speed,
+        )
 
     def feasible(self, planetary: dict, gears):
         """Whether every split ratio has a value inside its norms and study bounds and (with
         the constraint ``mechanical_point``) no unit on a planetary stops within a gear."""
         sp = self.space
-        ok = np.ones(np.broadcast(*planetary.values(), *gears, self.w_e).shape, bool) \
-            if planetary else np.ones(np.broadcast(*gears, self.w_e).shape, bool)
+        ok = (
+            np.ones(np.broadcast(*planetary.values(), *gears, self.w_e).shape, bool)
+            if planetary
+            else np.ones(np.broadcast(*gears, self.w_e).shape, bool)
+        )
         if "norms" not in sp.spec.constraints:
             return ok
         for ratio, b in self.split_bounds(planetary, gears).items():
@@ -656,7 +850,6 @@ class _General:
                     ok = ok & (np.isnan(v) | (v >= top * (1 - sp.ratio_tolerance)))
         return ok
 
-
     # --- the decoder's three questions: the compiled norms on the space's shaft tables, or
     # the numpy reference (:meth:`feasible`, by blocks of candidates); the same answers ------
 
@@ -671,13 +864,15 @@ class _General:
                 return _any_candidate(self, rows, gears, candidates, need=need)
             ok = np.broadcast_to(self.rows(rows).at(len(shape) - 1).feasible({}, gears), shape)
             return ok if need is None else ok & need
-        owner = np.broadcast_to(np.arange(shape[0]).reshape((-1,) + (1,) * (len(shape) - 1)),
-                                shape).ravel()
+        owner = np.broadcast_to(
+            np.arange(shape[0]).reshape((-1,) + (1,) * (len(shape) - 1)), shape
+        ).ravel()
         flat = np.stack([np.broadcast_to(g, shape).ravel() for g in gears], -1)
         need = np.ones(len(owner), bool) if need is None else np.broadcast_to(need, shape).ravel()
         coef, _ = self.space.shaft_tables.rows(self.arch.name, self.norms, candidates)
-        return self._fits(coef, np.zeros(len(owner), int), np.asarray(rows)[owner], flat, need,
-                          first=True).reshape(shape)
+        return self._fits(
+            coef, np.zeros(len(owner), int), np.asarray(rows)[owner], flat, need, first=True
+        ).reshape(shape)
 
     def fit_pairs(self, rows, gears, p: str, values, second):
         """Per design ``rows`` and value of ``p`` (the first planetary's i_o, shape (C,)),
@@ -692,19 +887,26 @@ class _General:
                 todo = np.flatnonzero(~found.all(0))
                 if not len(todo) or start >= len(second):
                     break
-                block = slice(start, len(second) if size is None else min(start + size,
-                                                                          len(second)))
+                block = slice(
+                    start, len(second) if size is None else min(start + size, len(second))
+                )
                 start = block.stop
                 found[:, todo] |= c.feasible(
-                    {p: values[todo][None, :, None],
-                     "planetary_ratio_2": second[block][None, None, :]}, g).any(-1)
+                    {
+                        p: values[todo][None, :, None],
+                        "planetary_ratio_2": second[block][None, None, :],
+                    },
+                    g,
+                ).any(-1)
             return found
-        coef, row = self.space.shaft_tables.rows(self.arch.name, self.norms,
-                                                 {"planetary_ratio_2": second}, p, values)
+        coef, row = self.space.shaft_tables.rows(
+            self.arch.name, self.norms, {"planetary_ratio_2": second}, p, values
+        )
         n, m = len(rows), len(values)
         flat = np.repeat(np.stack(gears, -1), m, axis=0)
-        return self._fits(coef, np.tile(row, n), np.repeat(rows, m), flat,
-                          np.ones(n * m, bool), first=True).reshape(n, m)
+        return self._fits(
+            coef, np.tile(row, n), np.repeat(rows, m), flat, np.ones(n * m, bool), first=True
+        ).reshape(n, m)
 
     def fit_each(self, rows, gears, chosen: dict, p: str, values):
         """Per design ``rows`` and value of ``p`` (shape (C,)), with the other planetary's i_o
@@ -713,19 +915,24 @@ class _General:
         designs' overall ratios, shape (rows,) each."""
         if self.backend == "numpy":
             trial = {**{k: val[rows][:, None] for k, val in chosen.items()}, p: values[None, :]}
-            return np.broadcast_to(self.rows(rows).at(1).feasible(
-                trial, tuple(x[:, None] for x in gears)), (len(rows), len(values)))
+            return np.broadcast_to(
+                self.rows(rows).at(1).feasible(trial, tuple(x[:, None] for x in gears)),
+                (len(rows), len(values)),
+            )
         if len(chosen) > 1:
             raise ValueError("fit_each: at most one other planetary ratio")
         tables = self.space.shaft_tables
         if chosen:
-            (name, val), = chosen.items()
+            ((name, val),) = chosen.items()
             coef, row = tables.rows(self.arch.name, self.norms, {p: values}, name, val[rows])
         else:
-            (coef, _), row = tables.rows(self.arch.name, self.norms, {p: values}), \
-                np.zeros(len(rows), int)
-        return self._fits(coef, row, rows, np.stack(gears, -1), np.ones(len(rows), bool),
-                          first=False)
+            (coef, _), row = (
+                tables.rows(self.arch.name, self.norms, {p: values}),
+                np.zeros(len(rows), int),
+            )
+        return self._fits(
+            coef, row, rows, np.stack(gears, -1), np.ones(len(rows), bool), first=False
+        )
 
     def _fits(self, coef, group, design, gears, need, first: bool):
         """:func:`pstopt.sizing.general.fits` with this context's designs and the study's
@@ -737,11 +944,22 @@ class _General:
         used = {general.SPLIT_RATIOS[j] for j in np.unique(self.norms.ratio_of) if j >= 0}
         low = [sp.variable(r).low if r in used else -np.inf for r in general.SPLIT_RATIOS]
         high = [sp.variable(r).high if r in used else np.inf for r in general.SPLIT_RATIOS]
-        return general.fits(self.norms, coef, group, design, gears, need,
-                            np.stack(self.displacement, -1), np.stack(self.max_speed, -1),
-                            self.w_e, low, high,
-                            mechanical_point="mechanical_point" in sp.spec.constraints,
-                            tolerance=sp.ratio_tolerance, first=first)
+        return general.fits(
+            self.norms,
+            coef,
+            group,
+            design,
+            gears,
+            need,
+            np.stack(self.displacement, -1),
+            np.stack(self.max_speed, -1),
+            self.w_e,
+            low,
+            high,
+            mechanical_point="mechanical_point" in sp.spec.constraints,
+            tolerance=sp.ratio_tolerance,
+            first=first,
+        )
 
 
 def _pick(u, feasible):
@@ -749,8 +967,10 @@ def _pick(u, feasible):
     whether the row has one (index 0 where none, or where ``u`` is NaN)."""
     count = feasible.sum(-1)
     target = np.minimum(np.floor(np.clip(u, 0, 1) * count), np.maximum(count - 1, 0))
-    return _first_above(np.require(feasible, np.bool_, ("C_CONTIGUOUS", "WRITEABLE")),
-                        np.require(target, float, ("C_CONTIGUOUS", "WRITEABLE"))), count > 0
+    return _first_above(
+        np.require(feasible, np.bool_, ("C_CONTIGUOUS", "WRITEABLE")),
+        np.require(target, float, ("C_CONTIGUOUS", "WRITEABLE")),
+    ), count > 0
 
 
 @numba.njit(cache=True)
@@ -790,10 +1010,17 @@ def _place_lookahead(u, lo, hi, var: VariableBounds, feasible_at):
     ends = np.cumsum(width, 1)
     k = np.minimum(np.argmax(ends >= target[:, None] - 1e-300, 1), m - 2)
     start = ends[np.arange(n), k] - width[np.arange(n), k]
-    frac = np.where(width[np.arange(n), k] > 0, (target - start)
-                    / np.where(width[np.arange(n), k] > 0, width[np.arange(n), k], 1.0), 0.0)
-    value = np.where(total > 0, grid[np.arange(n), k] + np.clip(frac, 0, 1)
-                     * (grid[np.arange(n), k + 1] - grid[np.arange(n), k]), np.nan)
+    frac = np.where(
+        width[np.arange(n), k] > 0,
+        (target - start) / np.where(width[np.arange(n), k] > 0, width[np.arange(n), k], 1.0),
+        0.0,
+    )
+    value = np.where(
+        total > 0,
+        grid[np.arange(n), k]
+        + np.clip(frac, 0, 1) * (grid[np.arange(n), k + 1] - grid[np.arange(n), k]),
+        np.nan,
+    )
     kp, any_point = _pick(u, good)
     value = np.where(total > 0, value, grid[np.arange(n), kp])
     value = np.where(any_point, value, lo + np.clip(u, 0, 1) * np.maximum(hi - lo, 0.0))
@@ -818,8 +1045,9 @@ def _by_topology(groups, fn, values, shape=None, keys=()):
     for t, rows in groups:
         v = values[rows]
         if keys:
-            key = np.column_stack([v.reshape(len(rows), -1)]
-                                  + [np.asarray(k, float)[rows][:, None] for k in keys])
+            key = np.column_stack(
+                [v.reshape(len(rows), -1)] + [np.asarray(k, float)[rows][:, None] for k in keys]
+            )
             _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
             out[rows] = fn(v[first], rows[first], t)[inverse.ravel()]
         else:
@@ -831,7 +1059,7 @@ def _by_topology(groups, fn, values, shape=None, keys=()):
 CANDIDATE_BLOCKS = (1, 4, 16, None)
 
 
-def _any_candidate(ctx: "_General", rows, gears, candidates: dict, need=None, fixed=None):
+def _any_candidate(ctx: _General, rows, gears, candidates: dict, need=None, fixed=None):
     """For each element of the broadcast shape of the gears and ``fixed`` (planetary ratios
     per element; designs ``rows`` first), whether some candidate ``l`` (``candidates``:
     planetary ratio name to values, shape (L,)) leaves every split ratio inside its norms
@@ -844,11 +1072,13 @@ def _any_candidate(ctx: "_General", rows, gears, candidates: dict, need=None, fi
     shape = np.broadcast_shapes(*(np.shape(g) for g in (*gears, *fixed.values())))
     flat = [np.broadcast_to(g, shape).ravel() for g in gears]
     per = {k: np.broadcast_to(v, shape).ravel() for k, v in fixed.items()}
-    owner = np.broadcast_to(np.arange(shape[0]).reshape((-1,) + (1,) * (len(shape) - 1)),
-                            shape).ravel()
+    owner = np.broadcast_to(
+        np.arange(shape[0]).reshape((-1,) + (1,) * (len(shape) - 1)), shape
+    ).ravel()
     found = np.zeros(owner.shape, bool)
-    todo_mask = np.ones(owner.shape, bool) if need is None else \
-        np.broadcast_to(need, shape).ravel().copy()
+    todo_mask = (
+        np.ones(owner.shape, bool) if need is None else np.broadcast_to(need, shape).ravel().copy()
+    )
     n_cand = len(next(iter(candidates.values()))) if candidates else 0
     start = 0
     for size in CANDIDATE_BLOCKS:
@@ -857,10 +1087,18 @@ def _any_candidate(ctx: "_General", rows, gears, candidates: dict, need=None, fi
             break
         block = slice(start, n_cand if size is None else min(start + size, n_cand))
         start = block.stop
-        ok = ctx.rows(rows[owner[todo]]).at(1).feasible(
-            {**{k: v[todo][:, None] for k, v in per.items()},
-             **{k: c[block][None, :] for k, c in candidates.items()}},
-            tuple(g[todo][:, None] for g in flat)).any(-1)
+        ok = (
+            ctx.rows(rows[owner[todo]])
+            .at(1)
+            .feasible(
+                {
+                    **{k: v[todo][:, None] for k, v in per.items()},
+                    **{k: c[block][None, :] for k, c in candidates.items()},
+                },
+                tuple(g[todo][:, None] for g in flat),
+            )
+            .any(-1)
+        )
         found[todo[ok]] = True
         todo_mask[todo[ok]] = False
     return found.reshape(shape)
@@ -873,11 +1111,13 @@ def _candidates(space: DecodingSpace, topologies, topology, count: int):
     out = np.full((len(topology), count), np.nan)
     for t, name in enumerate(topologies):
         ratios = space.teeth[name].planetary_ratio
-        inside = ratios[(ratios >= var.low * (1 - space.ratio_tolerance))
-                        & (ratios <= var.high * (1 + space.ratio_tolerance))]
+        inside = ratios[
+            (ratios >= var.low * (1 - space.ratio_tolerance))
+            & (ratios <= var.high * (1 + space.ratio_tolerance))
+        ]
         if len(inside):
             pick = inside[np.unique(np.linspace(0, len(inside) - 1, count).round().astype(int))]
-            out[topology == t, :len(pick)] = pick
+            out[topology == t, : len(pick)] = pick
     return out
 
 
@@ -889,12 +1129,16 @@ def _teeth_of(space: DecodingSpace, topologies, topology, var_name: str):
     k_max = max((len(r) for r in tables), default=0)
     values = np.full((len(topology), k_max), np.nan)
     for t, ratios in enumerate(tables):
-        values[topology == t, :len(ratios)] = ratios
+        values[topology == t, : len(ratios)] = ratios
     tol = space.ratio_tolerance
     with np.errstate(invalid="ignore"):
-        if var.fixed:   # the set nearest the value, if within the tolerance
-            near = np.nanargmin(np.where(np.isfinite(values), np.abs(values - var.low), np.inf)
-                                if k_max else np.zeros((len(topology), 1)), axis=1)
+        if var.fixed:  # the set nearest the value, if within the tolerance
+            near = np.nanargmin(
+                np.where(np.isfinite(values), np.abs(values - var.low), np.inf)
+                if k_max
+                else np.zeros((len(topology), 1)),
+                axis=1,
+            )
             inside = np.zeros(values.shape, bool)
             inside[np.arange(len(topology)), near] = True
             inside &= np.abs(values / var.low - 1) <= tol
@@ -910,10 +1154,10 @@ class _Groups:
     The candidates of one topology are the same for all its designs, so each group passes
     them once (:func:`_by_topology`)."""
 
-    rows: list        # (topology index t, designs of t) per topology present
-    first_of: dict    # t -> the first design of t (shape (1,))
-    look: dict        # ratio name -> look-ahead i_o per design, (n, L) (pairs for two planetaries)
-    finite: dict      # ratio name -> which of ``look`` are buildable, (n, L)
+    rows: list  # (topology index t, designs of t) per topology present
+    first_of: dict  # t -> the first design of t (shape (1,))
+    look: dict  # ratio name -> look-ahead i_o per design, (n, L) (pairs for two planetaries)
+    finite: dict  # ratio name -> which of ``look`` are buildable, (n, L)
 
     def candidates(self, t) -> dict:
         """The look-ahead candidates of topology t, the buildable ones (shape (L',) each)."""
@@ -930,13 +1174,16 @@ def _general_groups(space: DecodingSpace, planetaries, topologies, topology) -> 
     elif planetaries:
         c1 = _candidates(space, topologies, topology, LOOKAHEAD_TEETH[1])
         c2 = _candidates(space, topologies, topology, LOOKAHEAD_TEETH[1])
-        look = {"planetary_ratio": np.repeat(c1, c2.shape[1], 1),
-                "planetary_ratio_2": np.tile(c2, (1, c1.shape[1]))}
+        look = {
+            "planetary_ratio": np.repeat(c1, c2.shape[1], 1),
+            "planetary_ratio_2": np.tile(c2, (1, c1.shape[1])),
+        }
     else:
         look = {}
     rows = [(t, np.flatnonzero(topology == t)) for t in np.unique(topology)]
-    return _Groups(rows, {t: r[:1] for t, r in rows}, look,
-                   {k: np.isfinite(c) for k, c in look.items()})
+    return _Groups(
+        rows, {t: r[:1] for t, r in rows}, look, {k: np.isfinite(c) for k, c in look.items()}
+    )
 
 
 def _general_drive(space: DecodingSpace, arch, units: _Units, coords: dict):
@@ -950,10 +1197,14 @@ def _general_drive(space: DecodingSpace, arch, units: _Units, coords: dict):
     direct = general.direct_bounds(arch, v, space.torques, disp, nmax)
     caps = [(np.full(n, np.inf), "")] + list(direct.engine_speed_caps)
     cap = np.min([np.broadcast_to(c, (n,)) for c, _ in caps], 0)
-    axle, speed = _place_drive(space, coords, n, cap / RPM_TO_RADPS,
-                               next((text for _, text in caps[1:]), "unit max speed"))
-    unit_norms = tuple(_displacement_norm(u, need, disp[u])
-                       for u in range(2) for need, _ in direct.min_displacement[u])
+    axle, speed = _place_drive(
+        space, coords, n, cap / RPM_TO_RADPS, next((text for _, text in caps[1:]), "unit max speed")
+    )
+    unit_norms = tuple(
+        _displacement_norm(u, need, disp[u])
+        for u in range(2)
+        for need, _ in direct.min_displacement[u]
+    )
     return direct, axle, speed, unit_norms
 
 
@@ -961,6 +1212,7 @@ def _gear_intervals(space: DecodingSpace, direct, axle: _Placed, n: int):
     """The intervals of both gear ratios before the look-ahead: the bounds of the units linked
     without ratio (Eqs. 3-4 generalised, on i_g = gear ratio x axle ratio) and the study's;
     gear 1 at least gear 2's low end (low gear first)."""
+
     def interval_of(g):
         gi = _Interval.of(space, f"gear_ratio_{g + 1}", n)
         for value, text in direct.gear_lows[g]:
@@ -985,8 +1237,15 @@ def _gear2_grid(lo2, hi2, g1):
     return g2, inside
 
 
-def _general_gears(space: DecodingSpace, ctx: _General, coords: dict, direct, axle: _Placed,
-                   groups: _Groups, n: int):
+def _general_gears(
+    space: DecodingSpace,
+    ctx: _General,
+    coords: dict,
+    direct,
+    axle: _Placed,
+    groups: _Groups,
+    n: int,
+):
     """The two gear ratios of the general decoder, low gear first: each within the bounds of
     the units linked without ratio (Eqs. 3-4 generalised) and the study's, placed by
     :func:`_place_lookahead` where some look-ahead i_o candidate (and, for gear 1, some
@@ -999,50 +1258,76 @@ def _general_gears(space: DecodingSpace, ctx: _General, coords: dict, direct, ax
     b1 = g1i.bounds()
     lo2, _, hi2, _ = g2i.bounds()
 
-    def feasible_g1_rows(g1, rows, t):      # (r, m) -> any g2 in its grid and any i_o candidate
+    def feasible_g1_rows(g1, rows, t):  # (r, m) -> any g2 in its grid and any i_o candidate
         g2, inside = _gear2_grid(lo2[rows], hi2[rows], g1)
         if not use_norms:
             return inside.any(-1)
         ax = axle.value[rows]
-        ok = ctx.fit_any(rows, (g1[..., None] * ax[:, None, None], g2 * ax[:, None, None]),
-                         groups.candidates(t) if look else {}, need=inside)
+        ok = ctx.fit_any(
+            rows,
+            (g1[..., None] * ax[:, None, None], g2 * ax[:, None, None]),
+            groups.candidates(t) if look else {},
+            need=inside,
+        )
         return ok.any(-1)
 
     def feasible_g1(g1):
         keys = (lo2, hi2, axle.value, ctx.w_e, *ctx.displacement, *ctx.max_speed)
         return _by_topology(groups.rows, feasible_g1_rows, g1, keys=keys)
 
-    def explain_g1(k):                      # gear 1's grid x gear 2's below it x the i_o
+    def explain_g1(k):  # gear 1's grid x gear 2's below it x the i_o
         g1 = np.linspace(b1[0][k], b1[2][k], LOOKAHEAD_GEAR_POINTS)[None, :]
-        g2, inside = _gear2_grid(lo2[k:k + 1], hi2[k:k + 1], g1)
+        g2, inside = _gear2_grid(lo2[k : k + 1], hi2[k : k + 1], g1)
         g1 = np.broadcast_to(g1[..., None], g2.shape)
         return _nearest_failure(ctx, groups, k, axle.value[k], g1[inside], g2[inside])
 
     var1 = space.variable("gear_ratio_1")
-    value1, ok1 = _place_lookahead(_position(coords, "gear_ratio_1", n), b1[0], b1[2], var1,
-                                   feasible_g1)
-    gear1 = _placed("gear_ratio_1", var1, b1, value1, ok1,
-                    label="gear_ratio_1 (with a gear_ratio_2, a buildable i_o and split ratios "
-                          "inside the norms)", explain=explain_g1 if use_norms else None)
+    value1, ok1 = _place_lookahead(
+        _position(coords, "gear_ratio_1", n), b1[0], b1[2], var1, feasible_g1
+    )
+    gear1 = _placed(
+        "gear_ratio_1",
+        var1,
+        b1,
+        value1,
+        ok1,
+        label="gear_ratio_1 (with a gear_ratio_2, a buildable i_o and split ratios "
+        "inside the norms)",
+        explain=explain_g1 if use_norms else None,
+    )
     b2 = g2i.high(gear1.value, "low gear first", norm=False).bounds()
 
-    def feasible_g2_rows(g2, rows, t):      # (r, m) -> any i_o candidate
+    def feasible_g2_rows(g2, rows, t):  # (r, m) -> any i_o candidate
         if not use_norms:
             return np.ones(g2.shape, bool)
         ax = axle.value[rows]
-        return ctx.fit_any(rows, ((gear1.value[rows] * ax)[:, None], g2 * ax[:, None]),
-                           groups.candidates(t) if look else {})
+        return ctx.fit_any(
+            rows,
+            ((gear1.value[rows] * ax)[:, None], g2 * ax[:, None]),
+            groups.candidates(t) if look else {},
+        )
 
-    def explain_g2(k):                      # gear 2's grid x the i_o, at gear 1's value
+    def explain_g2(k):  # gear 2's grid x the i_o, at gear 1's value
         g2 = np.linspace(b2[0][k], b2[2][k], LOOKAHEAD_GEAR_POINTS)
         return _nearest_failure(ctx, groups, k, axle.value[k], np.full(g2.shape, value1[k]), g2)
 
     var2 = space.variable("gear_ratio_2")
-    value2, ok2 = _place_lookahead(_position(coords, "gear_ratio_2", n), b2[0], b2[2], var2,
-                                   lambda g2: _by_topology(groups.rows, feasible_g2_rows, g2))
-    gear2 = _placed("gear_ratio_2", var2, b2, value2, ok2,
-                    label="gear_ratio_2 (with a buildable i_o and split ratios inside the norms)",
-                    explain=explain_g2 if use_norms else None)
+    value2, ok2 = _place_lookahead(
+        _position(coords, "gear_ratio_2", n),
+        b2[0],
+        b2[2],
+        var2,
+        lambda g2: _by_topology(groups.rows, feasible_g2_rows, g2),
+    )
+    gear2 = _placed(
+        "gear_ratio_2",
+        var2,
+        b2,
+        value2,
+        ok2,
+        label="gear_ratio_2 (with a buildable i_o and split ratios inside the norms)",
+        explain=explain_g2 if use_norms else None,
+    )
     return gear1, gear2
 
 
@@ -1076,24 +1361,42 @@ def _nearest_failure(ctx: _General, groups: _Groups, k: int, axle, gear1, gear2)
         gap = np.where(lo <= hi * (1 + 1e-12), 0.0, _gap(lo, hi))
         for j in np.flatnonzero(gap > worst):
             worst[j] = gap[j]
-            texts[j] = (f"{ratio} needs >= {lo[j]:.4g} ({lows[lo_k[j]][1]}) but <= "
-                        f"{hi[j]:.4g} ({highs[hi_k[j]][1]})")
+            texts[j] = (
+                f"{ratio} needs >= {lo[j]:.4g} ({lows[lo_k[j]][1]}) but <= "
+                f"{hi[j]:.4g} ({highs[hi_k[j]][1]})"
+            )
     mech = np.zeros(len(g1), bool)
     if "mechanical_point" in sp.spec.constraints:
         mech = ~one.no_mechanical_point(planetary, gears)
     best = int(np.argmin(np.where(worst > 0, worst, np.where(mech, 0.0, np.inf))))
     if not worst[best] and not mech[best]:
         return ""
-    at = ", ".join([f"gear_ratio_1 = {g1[best]:.4g}", f"gear_ratio_2 = {g2[best]:.4g}",
-                    *(f"{name} = {v[best]:.4g}" for name, v in planetary.items())])
+    at = ", ".join(
+        [
+            f"gear_ratio_1 = {g1[best]:.4g}",
+            f"gear_ratio_2 = {g2[best]:.4g}",
+            *(f"{name} = {v[best]:.4g}" for name, v in planetary.items()),
+        ]
+    )
     if worst[best]:
         return f"nearest at {at}: {texts[best]}"
-    return (f"nearest at {at}, every split ratio has an interval but a unit on a planetary "
-            "stops within its gear (Eq. (7) generalised)")
+    return (
+        f"nearest at {at}, every split ratio has an interval but a unit on a planetary "
+        "stops within its gear (Eq. (7) generalised)"
+    )
 
 
-def _general_planetaries(space: DecodingSpace, ctx: _General, coords: dict, topologies,
-                         topology, planetaries, groups: _Groups, gears, n: int):
+def _general_planetaries(
+    space: DecodingSpace,
+    ctx: _General,
+    coords: dict,
+    topologies,
+    topology,
+    planetaries,
+    groups: _Groups,
+    gears,
+    n: int,
+):
     """i_o of each planetary of the general decoder, in turn: a buildable tooth set of the
     design's topology within the study's bounds, among those that leave every split ratio an
     interval (with two planetaries, the first where some sampled second one does,
@@ -1105,41 +1408,59 @@ def _general_planetaries(space: DecodingSpace, ctx: _General, coords: dict, topo
     steps, planetary, columns = [], {}, {}
     for p in planetaries:
         values, inside = _teeth_of(space, topologies, topology, p)
-        c2 = (valid(_candidates(space, topologies, topology, LOOKAHEAD_TEETH_2))
-              if p == "planetary_ratio" and len(planetaries) == 2 else None)
+        c2 = (
+            valid(_candidates(space, topologies, topology, LOOKAHEAD_TEETH_2))
+            if p == "planetary_ratio" and len(planetaries) == 2
+            else None
+        )
 
-        def good_rows(_, rows, t, p=p, values=values, inside=inside, c2=c2,
-                      chosen=dict(planetary)):  # noqa: B006 (bound per loop, read only)
+        def good_rows(_, rows, t, p=p, values=values, inside=inside, c2=c2, chosen=dict(planetary)):  # noqa: B006 (bound per loop, read only)
             row = values[first_of[t]][0]
             cols = np.flatnonzero(inside[first_of[t]][0] & np.isfinite(row))  # the rest: False
             out = np.zeros((len(rows), len(row)), bool)
             g = tuple(x[rows] for x in gears)
-            if c2 is not None:                             # some second i_o must fit
+            if c2 is not None:  # some second i_o must fit
                 out[:, cols] = ctx.fit_pairs(rows, g, p, row[cols], c2[first_of[t]][0])
             else:
                 out[:, cols] = ctx.fit_each(rows, g, chosen, p, row[cols])
             return out
 
-        good = _by_topology(groups.rows, good_rows, values, shape=values.shape) if use_norms \
+        good = (
+            _by_topology(groups.rows, good_rows, values, shape=values.shape)
+            if use_norms
             else np.zeros(values.shape, bool)
+        )
         good &= inside & np.isfinite(values)
         k, ok = _pick(_position(coords, p, n), good if use_norms else inside)
         k_any, _ = _pick(_position(coords, p, n), inside)
         k = np.where(ok, k, k_any)
         chosen = values[np.arange(n), k] if values.shape[1] else np.full(n, np.nan)
         var = space.variable(p)
-        bounds = (np.full(n, var.low), np.full(n, STUDY_BOUND, dtype=object),
-                  np.full(n, var.high), np.full(n, STUDY_BOUND, dtype=object))
-        steps.append(_placed(p, var, bounds, chosen, ok,
-                             label=f"{p} (buildable tooth set of the topology leaving every "
-                                   "split ratio inside its norms)"))
+        bounds = (
+            np.full(n, var.low),
+            np.full(n, STUDY_BOUND, dtype=object),
+            np.full(n, var.high),
+            np.full(n, STUDY_BOUND, dtype=object),
+        )
+        steps.append(
+            _placed(
+                p,
+                var,
+                bounds,
+                chosen,
+                ok,
+                label=f"{p} (buildable tooth set of the topology leaving every "
+                "split ratio inside its norms)",
+            )
+        )
         planetary[p] = np.where(np.isfinite(chosen), chosen, 1.0)
-        columns.update(teeth_at(space.teeth, topologies, topology, k, p))   # k: into the table
+        columns.update(teeth_at(space.teeth, topologies, topology, k, p))  # k: into the table
     return steps, planetary, columns
 
 
-def _general_split_ratios(space: DecodingSpace, ctx: _General, arch, coords: dict, planetary,
-                          gears, n: int) -> list:
+def _general_split_ratios(
+    space: DecodingSpace, ctx: _General, arch, coords: dict, planetary, gears, n: int
+) -> list:
     """Each split ratio of the general decoder inside its speed and torque norms
     (:func:`pstopt.sizing.general.split_ratio_bounds`, Eqs. 8-11 generalised) and the
     study's bounds, at the placed i_o ``planetary`` and overall ratios ``gears``."""
@@ -1157,8 +1478,9 @@ def _general_split_ratios(space: DecodingSpace, ctx: _General, arch, coords: dic
     return steps
 
 
-def _decode_general(space: DecodingSpace, arch, units: _Units, coords: dict, topologies,
-                    backend: str = "numba") -> _Decoded:
+def _decode_general(
+    space: DecodingSpace, arch, units: _Units, coords: dict, topologies, backend: str = "numba"
+) -> _Decoded:
     """Any architecture by the general norms (:mod:`pstopt.sizing.general`), norms first:
     the axle and engine speed (capped by a unit on the engine shaft), the gears (with the
     bounds of units linked without ratio, Eqs. 3-4, low gear first, and looking ahead: kept
@@ -1169,24 +1491,37 @@ def _decode_general(space: DecodingSpace, arch, units: _Units, coords: dict, top
     disp, nmax = (units.displacement1, units.displacement2), (units.max_speed1, units.max_speed2)
     direct, axle, speed, unit_norms = _general_drive(space, arch, units, coords)
     w_e = speed.value * RPM_TO_RADPS
-    ctx = _General(space, arch, disp, nmax, w_e, backend,
-                   general.split_norms(arch, space.vehicle, space.torques)
-                   if backend == "numba" else None)
+    ctx = _General(
+        space,
+        arch,
+        disp,
+        nmax,
+        w_e,
+        backend,
+        general.split_norms(arch, space.vehicle, space.torques) if backend == "numba" else None,
+    )
     topology = np.asarray(coords.get("topology", np.zeros(n)), int)
-    planetaries = [p for p in ("planetary_ratio", "planetary_ratio_2")
-                   if p in arch.ratio_variables]
+    planetaries = [p for p in ("planetary_ratio", "planetary_ratio_2") if p in arch.ratio_variables]
     groups = _general_groups(space, planetaries, topologies, topology)
     gear1, gear2 = _general_gears(space, ctx, coords, direct, axle, groups, n)
     gears = (gear1.value * axle.value, gear2.value * axle.value)
     names = np.array(topologies, dtype=object)
-    columns = {"topology": names[topology] if len(names) else np.full(n, "", dtype=object),
-               **{col: np.full(n, np.nan) for col in RATIO_VARIABLES
-                  if col not in arch.ratio_variables}}
+    columns = {
+        "topology": names[topology] if len(names) else np.full(n, "", dtype=object),
+        **{col: np.full(n, np.nan) for col in RATIO_VARIABLES if col not in arch.ratio_variables},
+    }
     planetary_steps, planetary, teeth = _general_planetaries(
-        space, ctx, coords, topologies, topology, planetaries, groups, gears, n)
+        space, ctx, coords, topologies, topology, planetaries, groups, gears, n
+    )
     columns.update(teeth)
-    steps = [axle, speed, gear1, gear2, *planetary_steps,
-             *_general_split_ratios(space, ctx, arch, coords, planetary, gears, n)]
+    steps = [
+        axle,
+        speed,
+        gear1,
+        gear2,
+        *planetary_steps,
+        *_general_split_ratios(space, ctx, arch, coords, planetary, gears, n),
+    ]
     return _Decoded(tuple(steps), columns, unit_norms)
 
 
@@ -1203,7 +1538,7 @@ def _verdict(decoded: _Decoded, use_norms: bool):
     for step in decoded.steps:
         fresh = ~step.ok & (violation <= 0)
         violation = np.where(fresh, np.maximum(_gap(step.lo, step.hi), 1e-6), violation)
-        for k in np.flatnonzero(fresh):     # text for the (rare) rejected designs only
+        for k in np.flatnonzero(fresh):  # text for the (rare) rejected designs only
             reason[k] = step.reason(k)
     return violation, reason
 
@@ -1216,8 +1551,14 @@ def _joined(parts) -> np.ndarray:
     return out
 
 
-def decode(space: DecodingSpace, arch: str, coords: dict, *, choices: dict | None = None,
-           backend: str = "numba") -> pd.DataFrame:
+def decode(
+    space: DecodingSpace,
+    arch: str,
+    coords: dict,
+    *,
+    choices: dict | None = None,
+    backend: str = "numba",
+) -> pd.DataFrame:
     """Designs of one architecture from coordinates, as a table (one row per design).
 
     Parameters
@@ -1251,29 +1592,42 @@ def decode(space: DecodingSpace, arch: str, coords: dict, *, choices: dict | Non
     choices = choices or space.choices[arch]
     n_all = len(np.asarray(coords["unit1"]))
     chunk = GENERAL_CHUNK[backend]
-    if arch not in (PAPER_HST, PAPER_PST) and n_all > chunk:   # bounded memory
-        return pd.concat([decode(space, arch, {k: np.asarray(c)[i:i + chunk]
-                                               for k, c in coords.items()}, choices=choices,
-                                 backend=backend)
-                          for i in range(0, n_all, chunk)], ignore_index=True)
+    if arch not in (PAPER_HST, PAPER_PST) and n_all > chunk:  # bounded memory
+        return pd.concat(
+            [
+                decode(
+                    space,
+                    arch,
+                    {k: np.asarray(c)[i : i + chunk] for k, c in coords.items()},
+                    choices=choices,
+                    backend=backend,
+                )
+                for i in range(0, n_all, chunk)
+            ],
+            ignore_index=True,
+        )
     units = _chosen_units(space, choices, coords)
     if arch == PAPER_PST:
         decoded = _decode_pst(space, units, coords, choices["topology"])
     elif arch == PAPER_HST:
         decoded = _decode_hst(space, units, coords)
     else:
-        decoded = _decode_general(space, space.architecture(arch), units, coords,
-                                  choices["topology"], backend)
+        decoded = _decode_general(
+            space, space.architecture(arch), units, coords, choices["topology"], backend
+        )
     violation, reason = _verdict(decoded, "norms" in space.spec.constraints)
     n = len(units.index1)
     ids = np.array(space.unit_ids)
-    out = {"architecture": np.full(n, arch, dtype=object),
-           "family": np.full(n, space.architecture(arch).family, dtype=object),
-           "planetary_ratio_2": np.full(n, np.nan),          # a planetary's teeth: NaN without
-           **{col: np.full(n, np.nan) for col in ALL_TEETH},  # it (decoders set their own)
-           "unit1": ids[units.index1],
-           "unit2": ids[units.index2], **{s.name: s.value for s in decoded.steps},
-           **decoded.columns}
+    out = {
+        "architecture": np.full(n, arch, dtype=object),
+        "family": np.full(n, space.architecture(arch).family, dtype=object),
+        "planetary_ratio_2": np.full(n, np.nan),  # a planetary's teeth: NaN without
+        **{col: np.full(n, np.nan) for col in ALL_TEETH},  # it (decoders set their own)
+        "unit1": ids[units.index1],
+        "unit2": ids[units.index2],
+        **{s.name: s.value for s in decoded.steps},
+        **decoded.columns,
+    }
     frame = pd.DataFrame({col: out[col] for col in DESIGN_COLUMNS})
     frame["norm_violation"] = violation
     frame["norm_reason"] = reason

@@ -56,13 +56,33 @@ from pstopt.sizing.teeth import ALL_TEETH
 RATIO_VARIABLES = ("planetary_ratio", "planetary_ratio_2", "split_ratio_1", "split_ratio_2")
 
 #: Columns every designs table has (a decoded one and ``trials.csv`` in this order).
-DESIGN_COLUMNS = ("architecture", "family", "unit1", "unit2", "gear_ratio_1", "gear_ratio_2",
-                  "axle_ratio", "engine_speed_rpm", "topology", *ALL_TEETH, "planetary_ratio",
-                  "planetary_ratio_2", "split_ratio_1", "split_ratio_2")
+DESIGN_COLUMNS = (
+    "architecture",
+    "family",
+    "unit1",
+    "unit2",
+    "gear_ratio_1",
+    "gear_ratio_2",
+    "axle_ratio",
+    "engine_speed_rpm",
+    "topology",
+    *ALL_TEETH,
+    "planetary_ratio",
+    "planetary_ratio_2",
+    "split_ratio_1",
+    "split_ratio_2",
+)
 
 #: Optional columns (absent: every design has the default of :class:`~pstopt.domain.Design`).
-OPTIONAL_COLUMNS = ("vehicle", "engine", "control", "torque_converter", "description", "source",
-                    "extra")
+OPTIONAL_COLUMNS = (
+    "vehicle",
+    "engine",
+    "control",
+    "torque_converter",
+    "description",
+    "source",
+    "extra",
+)
 
 #: All columns but the numbered ones beyond two ranges (``gear_ratio_3``, ...) and the shift
 #: speeds (``shift_speed_1_kmh``, ...), whose count follows the designs.
@@ -113,18 +133,35 @@ def designs_table(designs: list[Design], catalog) -> pd.DataFrame:
     columns.update({f"gear_ratio_{k + 1}": [] for k in range(n_gears)})
     columns.update({f"shift_speed_{k + 1}_kmh": [] for k in range(n_shifts)})
     for d in designs:
-        row = {"family": family[d.architecture],
-               **{c: _none_to_nan(getattr(d, c)) for c in (*ALL_TEETH, *RATIO_VARIABLES)},
-               **{c: getattr(d, c) for c in ("architecture", "unit1", "unit2", "axle_ratio",
-                                             "engine_speed_rpm", "topology", *OPTIONAL_COLUMNS)}}
+        row = {
+            "family": family[d.architecture],
+            **{c: _none_to_nan(getattr(d, c)) for c in (*ALL_TEETH, *RATIO_VARIABLES)},
+            **{
+                c: getattr(d, c)
+                for c in (
+                    "architecture",
+                    "unit1",
+                    "unit2",
+                    "axle_ratio",
+                    "engine_speed_rpm",
+                    "topology",
+                    *OPTIONAL_COLUMNS,
+                )
+            },
+        }
         row.update({f"gear_ratio_{k + 1}": float(r) for k, r in enumerate(d.gearbox_ratios)})
         row.update({f"shift_speed_{k + 1}_kmh": float(s) for k, s in enumerate(d.shift_speeds_kmh)})
         for column, values in columns.items():
             values.append(row.get(column, np.nan))
     table = pd.DataFrame(columns, index=pd.Index([d.name for d in designs], name="name"))
-    order = [*DESIGN_COLUMNS[:6], *(f"gear_ratio_{k + 1}" for k in range(2, n_gears)),
-             *DESIGN_COLUMNS[6:], *OPTIONAL_COLUMNS[:4],
-             *(f"shift_speed_{k + 1}_kmh" for k in range(n_shifts)), *OPTIONAL_COLUMNS[4:]]
+    order = [
+        *DESIGN_COLUMNS[:6],
+        *(f"gear_ratio_{k + 1}" for k in range(2, n_gears)),
+        *DESIGN_COLUMNS[6:],
+        *OPTIONAL_COLUMNS[:4],
+        *(f"shift_speed_{k + 1}_kmh" for k in range(n_shifts)),
+        *OPTIONAL_COLUMNS[4:],
+    ]
     return table[order]
 
 
@@ -147,14 +184,20 @@ def table_designs(table: pd.DataFrame) -> list[Design]:
                 extras[c] = ""
         if "extra" in extras and not isinstance(extras["extra"], dict):
             extras["extra"] = {}
-        out.append(Design(
-            name=str(name), architecture=row["architecture"], unit1=row["unit1"],
-            unit2=row["unit2"], axle_ratio=float(row["axle_ratio"]),
-            engine_speed_rpm=float(row["engine_speed_rpm"]),
-            gearbox_ratios=tuple(float(row[c]) for c in gears if _present(row[c])),
-            shift_speeds_kmh=tuple(float(row[c]) for c in shifts if _present(row[c])),
-            topology=row.get("topology") if isinstance(row.get("topology"), str) else "",
-            **{c: float(row[c]) if _present(row[c]) else None for c in ratios},
-            **{c: int(row[c]) if _present(row[c]) else None for c in teeth},
-            **{"engine": None, **{c: v if _present(v) else None for c, v in extras.items()}}))
+        out.append(
+            Design(
+                name=str(name),
+                architecture=row["architecture"],
+                unit1=row["unit1"],
+                unit2=row["unit2"],
+                axle_ratio=float(row["axle_ratio"]),
+                engine_speed_rpm=float(row["engine_speed_rpm"]),
+                gearbox_ratios=tuple(float(row[c]) for c in gears if _present(row[c])),
+                shift_speeds_kmh=tuple(float(row[c]) for c in shifts if _present(row[c])),
+                topology=row.get("topology") if isinstance(row.get("topology"), str) else "",
+                **{c: float(row[c]) if _present(row[c]) else None for c in ratios},
+                **{c: int(row[c]) if _present(row[c]) else None for c in teeth},
+                **{"engine": None, **{c: v if _present(v) else None for c, v in extras.items()}},
+            )
+        )
     return out

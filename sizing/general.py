@@ -100,14 +100,14 @@ class ShaftLoads:
     cases, before the unit's link factor (``n_u = s |speed|``, ``T_u = torque / s``)."""
 
     link: UnitLink
-    efficiency: float            # eta_u [-]
-    alpha: np.ndarray            # shaft speed coefficient of n_E [-]
-    beta: np.ndarray             # shaft speed coefficient of n_O [-]
+    efficiency: float  # eta_u [-]
+    alpha: np.ndarray  # shaft speed coefficient of n_E [-]
+    beta: np.ndarray  # shaft speed coefficient of n_O [-]
     speed_standstill: np.ndarray  # |shaft speed| at n_O = 0 [rad/s]
-    speed_top: np.ndarray        # |shaft speed| at the gear's top speed [rad/s]
-    torque_wheel: np.ndarray     # |tau| in the gear's Table 2 load at standstill [N m]
-    torque_engine: np.ndarray    # |tau| at the rated engine torque, output held (0 for a
-                                 # unit not turning with the engine) [N m]
+    speed_top: np.ndarray  # |shaft speed| at the gear's top speed [rad/s]
+    torque_wheel: np.ndarray  # |tau| in the gear's Table 2 load at standstill [N m]
+    torque_engine: np.ndarray  # |tau| at the rated engine torque, output held (0 for a
+    # unit not turning with the engine) [N m]
 
     @property
     def speed(self):
@@ -115,8 +115,14 @@ class ShaftLoads:
         return np.maximum(self.speed_standstill, self.speed_top)
 
 
-def shaft_loads(arch: Architecture, vehicle: Vehicle, torques: GearTorques, ratios: dict,
-                gear_ratios, engine_speed) -> list[tuple[ShaftLoads, ShaftLoads]]:
+def shaft_loads(
+    arch: Architecture,
+    vehicle: Vehicle,
+    torques: GearTorques,
+    ratios: dict,
+    gear_ratios,
+    engine_speed,
+) -> list[tuple[ShaftLoads, ShaftLoads]]:
     """Per gear, both units' :class:`ShaftLoads`.
 
     Parameters
@@ -149,10 +155,18 @@ def shaft_loads(arch: Architecture, vehicle: Vehicle, torques: GearTorques, rati
         engine_tau = (b2 * t_rated / det, -b1 * t_rated / det)
         pair = []
         for u, (a, b) in enumerate(((a1, b1), (a2, b2))):
-            pair.append(ShaftLoads(
-                (layout.unit1, layout.unit2)[u], unit_efficiency(vehicle, layout, u), a, b,
-                np.abs(a * w_e), np.abs(a * w_e + b * n_top), np.abs(wheel_tau[u]),
-                np.where(np.abs(a) > 1e-12 * np.abs(b), np.abs(engine_tau[u]), 0.0) + 0 * w_e))
+            pair.append(
+                ShaftLoads(
+                    (layout.unit1, layout.unit2)[u],
+                    unit_efficiency(vehicle, layout, u),
+                    a,
+                    b,
+                    np.abs(a * w_e),
+                    np.abs(a * w_e + b * n_top),
+                    np.abs(wheel_tau[u]),
+                    np.where(np.abs(a) > 1e-12 * np.abs(b), np.abs(engine_tau[u]), 0.0) + 0 * w_e,
+                )
+            )
         out.append(tuple(pair))
     return out
 
@@ -171,13 +185,17 @@ def unit_shaft_coefficients(layout: Layout, ratios: dict):
     parts = (distinct.real, distinct.imag)
     speeds = shaft_speeds(layout, {k: parts[j] for j, k in enumerate(names)})
     inverse = inverse.ravel()
-    return tuple(tuple(c[inverse].reshape(shape) for c in speeds[link.shaft])
-                 for link in (layout.unit1, layout.unit2))
+    return tuple(
+        tuple(c[inverse].reshape(shape) for c in speeds[link.shaft])
+        for link in (layout.unit1, layout.unit2)
+    )
 
 
 def _planetary_ratios(layout: Layout) -> set:
-    return {"planetary_ratio" if p == "planetary" else "planetary_ratio_2"
-            for p, _ in layout.planetaries}
+    return {
+        "planetary_ratio" if p == "planetary" else "planetary_ratio_2"
+        for p, _ in layout.planetaries
+    }
 
 
 def factor_bounds(load: ShaftLoads, vehicle: Vehicle, displacement, max_speed):
@@ -186,13 +204,23 @@ def factor_bounds(load: ShaftLoads, vehicle: Vehicle, displacement, max_speed):
     dp, d = vehicle.max_dp_pa, np.asarray(displacement, float)
     with np.errstate(divide="ignore"):
         high = np.asarray(max_speed, float) / load.speed
-    lows = [(load.torque_wheel / (dp * d * load.efficiency), "torque norm, Table 2 load"),
-            (load.torque_engine * load.efficiency / (dp * d), "torque norm, rated engine torque")]
+    lows = [
+        (load.torque_wheel / (dp * d * load.efficiency), "torque norm, Table 2 load"),
+        (load.torque_engine * load.efficiency / (dp * d), "torque norm, rated engine torque"),
+    ]
     return lows, [(high, "speed norm")]
 
 
-def split_ratio_bounds(arch: Architecture, vehicle: Vehicle, torques: GearTorques, ratios: dict,
-                       gear_ratios, engine_speed, displacement, max_speed) -> dict:
+def split_ratio_bounds(
+    arch: Architecture,
+    vehicle: Vehicle,
+    torques: GearTorques,
+    ratios: dict,
+    gear_ratios,
+    engine_speed,
+    displacement,
+    max_speed,
+) -> dict:
     """Each split ratio's interval from the speed and torque norms, with the rules.
 
     ``displacement``, ``max_speed``: per unit (Unit 1, Unit 2) [m^3/rad], [rad/s], arrays.
@@ -201,8 +229,9 @@ def split_ratio_bounds(arch: Architecture, vehicle: Vehicle, torques: GearTorque
     bounds (rules name the unit and the gear).
     """
     out: dict = {}
-    for g, pair in enumerate(shaft_loads(arch, vehicle, torques, ratios, gear_ratios,
-                                         engine_speed)):
+    for g, pair in enumerate(
+        shaft_loads(arch, vehicle, torques, ratios, gear_ratios, engine_speed)
+    ):
         for u, load in enumerate(pair):
             ratio = load.link.ratio
             if ratio is None:
@@ -214,7 +243,7 @@ def split_ratio_bounds(arch: Architecture, vehicle: Vehicle, torques: GearTorque
                 if load.link.multiply:
                     lo += [(v, f"{rule} ({where})") for v, rule in lows]
                     hi += [(v, f"{rule} ({where})") for v, rule in highs]
-                else:                             # n_unit = n_shaft / ratio: bounds swap
+                else:  # n_unit = n_shaft / ratio: bounds swap
                     lo += [(1.0 / v, f"{rule} ({where})") for v, rule in highs]
                     hi += [(1.0 / v, f"{rule} ({where})") for v, rule in lows]
     return out
@@ -223,8 +252,10 @@ def split_ratio_bounds(arch: Architecture, vehicle: Vehicle, torques: GearTorque
 def interval(bounds) -> tuple[np.ndarray, np.ndarray]:
     """``(max lows, min highs)`` of :func:`split_ratio_bounds`'s ``(lows, highs)``."""
     lows, highs = bounds
-    return (np.maximum.reduce(np.broadcast_arrays(*[v for v, _ in lows])),
-            np.minimum.reduce(np.broadcast_arrays(*[v for v, _ in highs])))
+    return (
+        np.maximum.reduce(np.broadcast_arrays(*[v for v, _ in lows])),
+        np.minimum.reduce(np.broadcast_arrays(*[v for v, _ in highs])),
+    )
 
 
 @dataclass(frozen=True)
@@ -233,14 +264,20 @@ class DirectBounds:
     per gear, bounds on the overall ratio i_g (Eqs. 3-4); a cap on the engine speed (a unit on
     the engine shaft); and the smallest displacement per unit (Eq. 5). Each with its rules."""
 
-    gear_lows: tuple        # per gear: [(value, rule), ...] on i_g [-]
+    gear_lows: tuple  # per gear: [(value, rule), ...] on i_g [-]
     gear_highs: tuple
     engine_speed_caps: list  # [(value [rad/s], rule)]
     min_displacement: tuple  # per unit: [(value [m^3/rad], rule)]
 
 
-def direct_bounds(arch: Architecture, vehicle: Vehicle, torques: GearTorques, displacement,
-                  max_speed, n_gears: int = 2) -> DirectBounds:
+def direct_bounds(
+    arch: Architecture,
+    vehicle: Vehicle,
+    torques: GearTorques,
+    displacement,
+    max_speed,
+    n_gears: int = 2,
+) -> DirectBounds:
     """:class:`DirectBounds` of an architecture; ``displacement``, ``max_speed`` per unit
     [m^3/rad], [rad/s]."""
     eff, dp = vehicle.efficiency, vehicle.max_dp_pa
@@ -254,8 +291,10 @@ def direct_bounds(arch: Architecture, vehicle: Vehicle, torques: GearTorques, di
         if all(link.ratio is not None for link in links):
             continue
         if layout.planetaries:
-            raise ValueError(f"{arch.name}: a unit without ratio in a layout with a planetary "
-                             "is not supported by the general decoder")
+            raise ValueError(
+                f"{arch.name}: a unit without ratio in a layout with a planetary "
+                "is not supported by the general decoder"
+            )
         speeds = shaft_speeds(layout, {})
         (a1, b1), (a2, b2) = (tuple(float(x) for x in speeds[link.shaft]) for link in links)
         det = a1 * b2 - a2 * b1
@@ -267,23 +306,46 @@ def direct_bounds(arch: Architecture, vehicle: Vehicle, torques: GearTorques, di
             eta, where = unit_efficiency(vehicle, layout, u), f"Unit {u + 1}, gear {g + 1}"
             if a:
                 caps.append((np.asarray(max_speed[u], float) / abs(a), f"Unit {u + 1} max speed"))
-            if b:   # |a n_E + b v i / r| <= n_max at the top speed: i <= (n_max - |a| n_E) r / |b| v
+            if b:  # |a n_E + b v i / r| <= n_max at the top speed: i <= (n_max - |a| n_E) r / |b| v
                 if a:
                     raise ValueError(f"{arch.name}: unit {u + 1} on a shaft mixing n_E and n_O")
-                highs[g].append((np.asarray(max_speed[u], float) * vehicle.rolling_radius_m
-                                 / (abs(b) * tops[g]), f"speed norm Eq. (3) ({where})"))
+                highs[g].append(
+                    (
+                        np.asarray(max_speed[u], float)
+                        * vehicle.rolling_radius_m
+                        / (abs(b) * tops[g]),
+                        f"speed norm Eq. (3) ({where})",
+                    )
+                )
             if wheel_c[u]:
-                lows[g].append((abs(wheel_c[u]) * wheel[g]
-                                / (dp * np.asarray(displacement[u], float) * eta * eff.gearbox
-                                   * eff.axle), f"torque norm Eq. (4) ({where})"))
+                lows[g].append(
+                    (
+                        abs(wheel_c[u])
+                        * wheel[g]
+                        / (dp * np.asarray(displacement[u], float) * eta * eff.gearbox * eff.axle),
+                        f"torque norm Eq. (4) ({where})",
+                    )
+                )
             if engine_c[u]:
-                smallest[u].append((abs(engine_c[u]) * t_rated * eta / dp,
-                                        f"Unit {u + 1}: displacement below Eq. (5)"))
+                smallest[u].append(
+                    (
+                        abs(engine_c[u]) * t_rated * eta / dp,
+                        f"Unit {u + 1}: displacement below Eq. (5)",
+                    )
+                )
     return DirectBounds(lows, highs, caps, smallest)
 
 
-def check(arch: Architecture, vehicle: Vehicle, torques: GearTorques, ratios: dict, gear_ratios,
-          engine_speed, displacement, max_speed) -> dict:
+def check(
+    arch: Architecture,
+    vehicle: Vehicle,
+    torques: GearTorques,
+    ratios: dict,
+    gear_ratios,
+    engine_speed,
+    displacement,
+    max_speed,
+) -> dict:
     """Every norm of complete designs as a relative excess (<= 0: met), by name.
 
     ``ratios``: every ratio variable the architecture uses (arrays); ``displacement``,
@@ -292,21 +354,25 @@ def check(arch: Architecture, vehicle: Vehicle, torques: GearTorques, ratios: di
     """
     dp = vehicle.max_dp_pa
     out = {}
-    for g, pair in enumerate(shaft_loads(arch, vehicle, torques, ratios, gear_ratios,
-                                         engine_speed)):
+    for g, pair in enumerate(
+        shaft_loads(arch, vehicle, torques, ratios, gear_ratios, engine_speed)
+    ):
         for u, load in enumerate(pair):
             s = link_factor(load.link, ratios)
             cap = dp * np.asarray(displacement[u], float)
             out[f"unit{u + 1} speed, gear {g + 1}"] = s * load.speed / max_speed[u] - 1
-            out[f"unit{u + 1} torque (Table 2), gear {g + 1}"] = \
+            out[f"unit{u + 1} torque (Table 2), gear {g + 1}"] = (
                 load.torque_wheel / s / (cap * load.efficiency) - 1
-            out[f"unit{u + 1} torque (rated engine), gear {g + 1}"] = \
+            )
+            out[f"unit{u + 1} torque (rated engine), gear {g + 1}"] = (
                 load.torque_engine / s * load.efficiency / cap - 1
+            )
     return out
 
 
-def mechanical_points(arch: Architecture, vehicle: Vehicle, ratios: dict, gear_ratios,
-                      engine_speed) -> np.ndarray:
+def mechanical_points(
+    arch: Architecture, vehicle: Vehicle, ratios: dict, gear_ratios, engine_speed
+) -> np.ndarray:
     """Vehicle speed at which each unit stands still, per gear: ``(..., gears, 2)`` [m/s].
 
     A unit stops where ``alpha n_E + beta n_O = 0``, ``n_O = -alpha n_E / beta``, at ``v = n_O
@@ -320,8 +386,11 @@ def mechanical_points(arch: Architecture, vehicle: Vehicle, ratios: dict, gear_r
         pair = []
         for a, b in unit_shaft_coefficients(layout, ratios):
             with np.errstate(divide="ignore", invalid="ignore"):
-                n_o = np.where(np.abs(b) > 1e-12, -a * np.asarray(engine_speed, float)
-                               / np.where(np.abs(b) > 1e-12, b, 1.0), np.nan)
+                n_o = np.where(
+                    np.abs(b) > 1e-12,
+                    -a * np.asarray(engine_speed, float) / np.where(np.abs(b) > 1e-12, b, 1.0),
+                    np.nan,
+                )
                 v = n_o * vehicle.rolling_radius_m / np.asarray(gear_ratios[g], float)
             pair.append(np.where(v > 0, v, np.nan))
         points.append(np.stack(np.broadcast_arrays(*pair), axis=-1))
@@ -329,6 +398,7 @@ def mechanical_points(arch: Architecture, vehicle: Vehicle, ratios: dict, gear_r
 
 
 # --- the split-ratio norms compiled: many designs against many planetary ratios at once ------
+
 
 @dataclass(frozen=True)
 class SplitNorms:
@@ -338,23 +408,24 @@ class SplitNorms:
     hangs on a planetary position, its eta_u; per gear its layout (an index into the distinct
     ``layouts``), top speed and Table 2 wheel torque."""
 
-    layouts: tuple            # the distinct layouts of the gears
+    layouts: tuple  # the distinct layouts of the gears
     layout_of_gear: np.ndarray  # (G,) index into ``layouts``
-    ratio_of: np.ndarray      # (G, 2) 0: split_ratio_1, 1: split_ratio_2, -1: none
-    multiply: np.ndarray      # (G, 2) n_unit = n_shaft * ratio (else / ratio)
-    planet: np.ndarray        # (G, 2) the unit on a planetary position
-    efficiency: np.ndarray    # (G, 2) eta_u [-]
-    top_speed: np.ndarray     # (G,) v_g [m/s]
+    ratio_of: np.ndarray  # (G, 2) 0: split_ratio_1, 1: split_ratio_2, -1: none
+    multiply: np.ndarray  # (G, 2) n_unit = n_shaft * ratio (else / ratio)
+    planet: np.ndarray  # (G, 2) the unit on a planetary position
+    efficiency: np.ndarray  # (G, 2) eta_u [-]
+    top_speed: np.ndarray  # (G,) v_g [m/s]
     wheel_torque: np.ndarray  # (G,) Table 2 wheel torque [N m]
-    constants: np.ndarray     # r [m], eta_gearbox, eta_axle, rated torque [N m], dp_max [Pa]
+    constants: np.ndarray  # r [m], eta_gearbox, eta_axle, rated torque [N m], dp_max [Pa]
 
 
 #: Split ratio variables in :class:`SplitNorms` order.
 SPLIT_RATIOS = ("split_ratio_1", "split_ratio_2")
 
 
-def split_norms(arch: Architecture, vehicle: Vehicle, torques: GearTorques,
-                n_gears: int = 2) -> SplitNorms:
+def split_norms(
+    arch: Architecture, vehicle: Vehicle, torques: GearTorques, n_gears: int = 2
+) -> SplitNorms:
     """:class:`SplitNorms` of an architecture (the constants of :func:`shaft_loads` and
     :func:`factor_bounds`, computed as they compute them)."""
     layouts, of_gear = [], []
@@ -373,12 +444,25 @@ def split_norms(arch: Architecture, vehicle: Vehicle, torques: GearTorques,
             planet[g, u] = on_planetary(link)
             eta[g, u] = unit_efficiency(vehicle, layout, u)
     eff = vehicle.efficiency
-    return SplitNorms(tuple(layouts), np.array(of_gear), ratio_of, multiply, planet, eta,
-                      np.array(gear_top_speeds(vehicle, n_gears)),
-                      np.array(gear_wheel_torques(torques, n_gears)),
-                      np.array([vehicle.rolling_radius_m, eff.gearbox, eff.axle,
-                                vehicle.rated_power_w / vehicle.rated_speed_radps,
-                                vehicle.max_dp_pa]))
+    return SplitNorms(
+        tuple(layouts),
+        np.array(of_gear),
+        ratio_of,
+        multiply,
+        planet,
+        eta,
+        np.array(gear_top_speeds(vehicle, n_gears)),
+        np.array(gear_wheel_torques(torques, n_gears)),
+        np.array(
+            [
+                vehicle.rolling_radius_m,
+                eff.gearbox,
+                eff.axle,
+                vehicle.rated_power_w / vehicle.rated_speed_radps,
+                vehicle.max_dp_pa,
+            ]
+        ),
+    )
 
 
 def coefficient_table(norms: SplitNorms, ratios: dict) -> np.ndarray:
@@ -395,9 +479,23 @@ def coefficient_table(norms: SplitNorms, ratios: dict) -> np.ndarray:
     return out
 
 
-def fits(norms: SplitNorms, coefficients, group, design, gear_ratios, need, displacement,
-         max_speed, engine_speed, low, high, *, mechanical_point: bool = False,
-         tolerance: float = 0.0, first: bool = False) -> np.ndarray:
+def fits(
+    norms: SplitNorms,
+    coefficients,
+    group,
+    design,
+    gear_ratios,
+    need,
+    displacement,
+    max_speed,
+    engine_speed,
+    low,
+    high,
+    *,
+    mechanical_point: bool = False,
+    tolerance: float = 0.0,
+    first: bool = False,
+) -> np.ndarray:
     """For elements e (a design with its overall gear ratios) and candidates k (a set of
     planetary ratios, through ``coefficients``), whether every split ratio has a value inside
     its speed and torque norms (:func:`split_ratio_bounds`: Eqs. 8-11 for the paper's PST) and
@@ -423,27 +521,54 @@ def fits(norms: SplitNorms, coefficients, group, design, gear_ratios, need, disp
         True: whether *some* candidate fits, shape (E,) (stops at the first that does);
         False: each candidate, shape (E, K).
     """
-    norms_args = (norms.layout_of_gear.astype(np.int64), norms.ratio_of.astype(np.int64),
-                  norms.multiply, norms.planet, norms.efficiency, norms.top_speed,
-                  norms.wheel_torque, norms.constants)
-    out = _fits_kernel(*_element_args(coefficients, group, design, gear_ratios),
-                       _array(need, np.bool_),
-                       *_design_args(displacement, max_speed, engine_speed), *norms_args,
-                       np.array(low, float), np.array(high, float),
-                       norms.top_speed * (1 - tolerance), bool(mechanical_point), bool(first))
+    norms_args = (
+        norms.layout_of_gear.astype(np.int64),
+        norms.ratio_of.astype(np.int64),
+        norms.multiply,
+        norms.planet,
+        norms.efficiency,
+        norms.top_speed,
+        norms.wheel_torque,
+        norms.constants,
+    )
+    out = _fits_kernel(
+        *_element_args(coefficients, group, design, gear_ratios),
+        _array(need, np.bool_),
+        *_design_args(displacement, max_speed, engine_speed),
+        *norms_args,
+        np.array(low, float),
+        np.array(high, float),
+        norms.top_speed * (1 - tolerance),
+        bool(mechanical_point),
+        bool(first),
+    )
     return out[:, 0] if first else out
 
 
-def split_intervals(norms: SplitNorms, coefficients, group, design, gear_ratios, displacement,
-                    max_speed, engine_speed) -> np.ndarray:
+def split_intervals(
+    norms: SplitNorms,
+    coefficients,
+    group,
+    design,
+    gear_ratios,
+    displacement,
+    max_speed,
+    engine_speed,
+) -> np.ndarray:
     """The intervals :func:`fits` tests, compiled: per element and candidate each split ratio's
     ``(max lows, min highs)`` of :func:`split_ratio_bounds` (:func:`interval`), shape
     (E, K, 2, 2), NaN where either is NaN or the ratio is not used (arguments as :func:`fits`)."""
-    return _intervals_kernel(*_element_args(coefficients, group, design, gear_ratios),
-                             *_design_args(displacement, max_speed, engine_speed),
-                             norms.layout_of_gear.astype(np.int64), norms.ratio_of.astype(np.int64),
-                             norms.multiply, norms.efficiency, norms.top_speed, norms.wheel_torque,
-                             norms.constants)
+    return _intervals_kernel(
+        *_element_args(coefficients, group, design, gear_ratios),
+        *_design_args(displacement, max_speed, engine_speed),
+        norms.layout_of_gear.astype(np.int64),
+        norms.ratio_of.astype(np.int64),
+        norms.multiply,
+        norms.efficiency,
+        norms.top_speed,
+        norms.wheel_torque,
+        norms.constants,
+    )
 
 
 def _array(a, dtype):
@@ -452,8 +577,12 @@ def _array(a, dtype):
 
 
 def _element_args(coefficients, group, design, gear_ratios):
-    return (_array(coefficients, float), _array(group, np.int64), _array(design, np.int64),
-            _array(gear_ratios, float))
+    return (
+        _array(coefficients, float),
+        _array(group, np.int64),
+        _array(design, np.int64),
+        _array(gear_ratios, float),
+    )
 
 
 def _design_args(displacement, max_speed, engine_speed):
@@ -522,8 +651,9 @@ def _same_element(e, before, design, gears) -> bool:
 
 
 @numba.njit(error_model="numpy", inline="always")
-def _clears_mechanical_points(coef, p, k, gears, e, layout_of_gear, planet, w, r,
-                              threshold) -> bool:
+def _clears_mechanical_points(
+    coef, p, k, gears, e, layout_of_gear, planet, w, r, threshold
+) -> bool:
     """:func:`mechanical_points`' check for candidate ``k`` of group ``p`` at element ``e``
     (``coef`` as :func:`_fits_kernel` takes it): no planetary unit stops (a full mechanical point) at a vehicle speed
     v = -a w_e / b r / i_g [m/s] between standstill and the gear's ``threshold``."""
@@ -540,6 +670,9 @@ def _clears_mechanical_points(coef, p, k, gears, e, layout_of_gear, planet, w, r
     return True
 
 
+# A compiled kernel's flat scalar argument lists, kept packed by hand: one argument a line
+# would take it past 130 lines, and a split is 2-6 times slower in numba (measured).
+# fmt: off
 @numba.njit(error_model="numpy", cache=True)
 def _fits_kernel(coef, group, design, gears, need, disp, nmax, w_e, layout_of_gear, ratio_of,
                  multiply, planet, eta, tops, wheel, constants, low, high, threshold,
@@ -638,17 +771,37 @@ def _fits_kernel(coef, group, design, gears, need, disp, nmax, w_e, layout_of_ge
             else:
                 out[e, k] = ok
     return out
+# fmt: on
 
 
 @numba.njit(error_model="numpy", cache=True)
-def _intervals_kernel(coef, group, design, gears, disp, nmax, w_e, layout_of_gear, ratio_of,
-                      multiply, eta, tops, wheel, constants):
+def _intervals_kernel(
+    coef,
+    group,
+    design,
+    gears,
+    disp,
+    nmax,
+    w_e,
+    layout_of_gear,
+    ratio_of,
+    multiply,
+    eta,
+    tops,
+    wheel,
+    constants,
+):
     """Each split ratio's ``(max lows, min highs)`` per element and candidate from the terms
     :func:`_fits_kernel` tests, shape (E, K, 2, 2), NaN where either is NaN or the ratio is
     not used (for the tests)."""
     n_el, n_cand, n_gears = design.shape[0], coef.shape[1], gears.shape[1]
-    r, eta_gearbox, eta_axle, t_rated, dp = (constants[0], constants[1], constants[2],
-                                             constants[3], constants[4])
+    r, eta_gearbox, eta_axle, t_rated, dp = (
+        constants[0],
+        constants[1],
+        constants[2],
+        constants[3],
+        constants[4],
+    )
     out = np.full((n_el, n_cand, 2, 2), np.nan)
     n_top, t_out = np.empty(n_gears), np.empty(n_gears)
     for e in range(n_el):
@@ -667,11 +820,23 @@ def _intervals_kernel(coef, group, design, gears, disp, nmax, w_e, layout_of_gea
                     for u in range(2):
                         if ratio_of[g, u] != j:
                             continue
-                        s_high = _speed_bound(a1 if u == 0 else a2, b1 if u == 0 else b2, w,
-                                              n_top[g], nmax[d, u])
-                        s_low1, s_low2 = _torque_bounds(u, a1, b1, a2, b2, a1 * b2 - a2 * b1,
-                                                        t_out[g], t_rated, w, dp * disp[d, u],
-                                                        dp * disp[d, u] * eta[g, u], eta[g, u])
+                        s_high = _speed_bound(
+                            a1 if u == 0 else a2, b1 if u == 0 else b2, w, n_top[g], nmax[d, u]
+                        )
+                        s_low1, s_low2 = _torque_bounds(
+                            u,
+                            a1,
+                            b1,
+                            a2,
+                            b2,
+                            a1 * b2 - a2 * b1,
+                            t_out[g],
+                            t_rated,
+                            w,
+                            dp * disp[d, u],
+                            dp * disp[d, u] * eta[g, u],
+                            eta[g, u],
+                        )
                         if multiply[g, u]:
                             lows, highs = (s_low1, s_low2), (s_high, s_high)
                         else:

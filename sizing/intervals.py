@@ -24,6 +24,7 @@ from pstopt.sizing.loads import GearTorques
 
 # --- efficiency products of the norms (Table 1) -------------------------------------------
 
+
 def hst_unit2_efficiency(eff: SizingEfficiencies) -> float:
     """HST Unit 2 to the wheels, Eq. (4): eta_t2 eta_g eta_axle. [-]"""
     return eff.unit2_torque * eff.gearbox * eff.axle
@@ -40,6 +41,7 @@ def pst_unit1_efficiency(eff: SizingEfficiencies) -> float:
 
 
 # --- Unit 2 and the gearbox: Eqs. (3)-(4) (HST) and (8)-(9) (PST) -----------------------------
+
 
 @dataclass(frozen=True)
 class GearBounds:
@@ -65,8 +67,9 @@ class GearBounds:
         return self.high_min / self.low_max, self.high_max / self.low_min
 
 
-def unit2_gear_bounds(vehicle: Vehicle, torques: GearTorques, displacement, max_speed, *,
-                      efficiency: float) -> GearBounds:
+def unit2_gear_bounds(
+    vehicle: Vehicle, torques: GearTorques, displacement, max_speed, *, efficiency: float
+) -> GearBounds:
     """Torque norm Eq. (4)/(9) and speed norm Eq. (3)/(8) per gear for Unit 2.
 
     Parameters
@@ -88,43 +91,61 @@ def unit2_gear_bounds(vehicle: Vehicle, torques: GearTorques, displacement, max_
     """
     dp, r = vehicle.max_dp_pa, vehicle.rolling_radius_m
     return GearBounds(
-        low_min=norms.torque_norm_min_ratio(torques.low, displacement, max_dp=dp,
-                                            efficiency=efficiency),
+        low_min=norms.torque_norm_min_ratio(
+            torques.low, displacement, max_dp=dp, efficiency=efficiency
+        ),
         low_max=norms.speed_norm_max_ratio(vehicle.shift_speed_mps, max_speed, rolling_radius=r),
-        high_min=norms.torque_norm_min_ratio(torques.high, displacement, max_dp=dp,
-                                             efficiency=efficiency),
-        high_max=norms.speed_norm_max_ratio(vehicle.max_speed_mps, max_speed, rolling_radius=r))
+        high_min=norms.torque_norm_min_ratio(
+            torques.high, displacement, max_dp=dp, efficiency=efficiency
+        ),
+        high_max=norms.speed_norm_max_ratio(vehicle.max_speed_mps, max_speed, rolling_radius=r),
+    )
 
 
-def pst_split_ratio_2_interval(vehicle: Vehicle, torques: GearTorques, displacement, max_speed,
-                               low_ratio, high_ratio) -> tuple[np.ndarray, np.ndarray]:
+def pst_split_ratio_2_interval(
+    vehicle: Vehicle, torques: GearTorques, displacement, max_speed, low_ratio, high_ratio
+) -> tuple[np.ndarray, np.ndarray]:
     """Interval of the PST's i2: torque norm Eq. (9) to speed norm Eq. (8). [-]
 
     ``low_ratio``, ``high_ratio`` are i_low, i_high of Eq. (2); Unit 2 data as in
     :func:`unit2_gear_bounds`.
     """
-    lower = norms.split_ratio_2_min(displacement, low_ratio, high_ratio,
-                                    low_gear_torque=torques.low, high_gear_torque=torques.high,
-                                    max_dp=vehicle.max_dp_pa,
-                                    efficiency=pst_unit2_efficiency(vehicle.efficiency))
-    upper = norms.split_ratio_2_max(max_speed, low_ratio, high_ratio,
-                                    shift_speed=vehicle.shift_speed_mps,
-                                    max_speed=vehicle.max_speed_mps,
-                                    rolling_radius=vehicle.rolling_radius_m)
+    lower = norms.split_ratio_2_min(
+        displacement,
+        low_ratio,
+        high_ratio,
+        low_gear_torque=torques.low,
+        high_gear_torque=torques.high,
+        max_dp=vehicle.max_dp_pa,
+        efficiency=pst_unit2_efficiency(vehicle.efficiency),
+    )
+    upper = norms.split_ratio_2_max(
+        max_speed,
+        low_ratio,
+        high_ratio,
+        shift_speed=vehicle.shift_speed_mps,
+        max_speed=vehicle.max_speed_mps,
+        rolling_radius=vehicle.rolling_radius_m,
+    )
     return lower, upper
 
 
 # --- Unit 1: Eq. (5) (HST) and Eqs. (10)-(11) (PST) ---------------------------------------------
 
+
 def hst_unit1_min_displacement(vehicle: Vehicle) -> float:
     """Smallest HST Unit 1 displacement that takes the rated engine power, Eq. (5). [m^3/rad]"""
-    return norms.unit1_min_displacement(vehicle.rated_power_w, vehicle.rated_speed_radps,
-                                        max_dp=vehicle.max_dp_pa,
-                                        torque_efficiency=vehicle.efficiency.unit1_torque)
+    return norms.unit1_min_displacement(
+        vehicle.rated_power_w,
+        vehicle.rated_speed_radps,
+        max_dp=vehicle.max_dp_pa,
+        torque_efficiency=vehicle.efficiency.unit1_torque,
+    )
 
 
-def pst_split_ratio_1_interval(vehicle: Vehicle, displacement, max_speed, planetary_ratio, *,
-                               engine_speed=None) -> tuple[np.ndarray, np.ndarray]:
+def pst_split_ratio_1_interval(
+    vehicle: Vehicle, displacement, max_speed, planetary_ratio, *, engine_speed=None
+) -> tuple[np.ndarray, np.ndarray]:
     """Interval of the PST's i1: speed norm Eq. (10) at standstill to torque norm Eq. (11). [-]
 
     Parameters
@@ -139,15 +160,20 @@ def pst_split_ratio_1_interval(vehicle: Vehicle, displacement, max_speed, planet
     """
     speed = vehicle.rated_speed_radps if engine_speed is None else engine_speed
     lower = norms.split_ratio_1_min(max_speed, planetary_ratio, engine_speed=speed)
-    upper = norms.split_ratio_1_max(displacement, planetary_ratio,
-                                    engine_speed=vehicle.rated_speed_radps,
-                                    engine_power=vehicle.rated_power_w, max_dp=vehicle.max_dp_pa,
-                                    efficiency=pst_unit1_efficiency(vehicle.efficiency))
+    upper = norms.split_ratio_1_max(
+        displacement,
+        planetary_ratio,
+        engine_speed=vehicle.rated_speed_radps,
+        engine_power=vehicle.rated_power_w,
+        max_dp=vehicle.max_dp_pa,
+        efficiency=pst_unit1_efficiency(vehicle.efficiency),
+    )
     return lower, upper
 
 
-def pst_split_ratio_1_min_reversed(vehicle: Vehicle, max_speed, planetary_ratio, low_ratio,
-                                   high_ratio, *, engine_speed=None):
+def pst_split_ratio_1_min_reversed(
+    vehicle: Vehicle, max_speed, planetary_ratio, low_ratio, high_ratio, *, engine_speed=None
+):
     """Lower bound of i1 from Unit 1's speed with the ring running backwards (Eq. 10 extended).
 
     See :func:`pstopt.sizing.norms.split_ratio_1_min_reversed`; 0 where the ring does not
@@ -155,9 +181,15 @@ def pst_split_ratio_1_min_reversed(vehicle: Vehicle, max_speed, planetary_ratio,
     """
     speed = vehicle.rated_speed_radps if engine_speed is None else engine_speed
     return norms.split_ratio_1_min_reversed(
-        max_speed, planetary_ratio, low_ratio, high_ratio, shift_speed=vehicle.shift_speed_mps,
-        max_speed=vehicle.max_speed_mps, engine_speed=speed,
-        rolling_radius=vehicle.rolling_radius_m)
+        max_speed,
+        planetary_ratio,
+        low_ratio,
+        high_ratio,
+        shift_speed=vehicle.shift_speed_mps,
+        max_speed=vehicle.max_speed_mps,
+        engine_speed=speed,
+        rolling_radius=vehicle.rolling_radius_m,
+    )
 
 
 def pst_max_engine_speed(vehicle: Vehicle, displacement, max_speed):
@@ -167,31 +199,43 @@ def pst_max_engine_speed(vehicle: Vehicle, displacement, max_speed):
     ``T_rated = P_E / omega_E`` and ``eta = eta_g1 eta_o eta_t1``: the i_o terms cancel.
     """
     rated_torque = vehicle.rated_power_w / vehicle.rated_speed_radps
-    return (np.asarray(max_speed) * vehicle.max_dp_pa * np.asarray(displacement)
-            / (pst_unit1_efficiency(vehicle.efficiency) * rated_torque))
+    return (
+        np.asarray(max_speed)
+        * vehicle.max_dp_pa
+        * np.asarray(displacement)
+        / (pst_unit1_efficiency(vehicle.efficiency) * rated_torque)
+    )
 
 
 # --- Eq. (7): the full mechanical point ---------------------------------------------------------
 
-def mechanical_point_planetary_ratio(vehicle: Vehicle, low_ratio, high_ratio, *,
-                                     engine_speed=None):
+
+def mechanical_point_planetary_ratio(vehicle: Vehicle, low_ratio, high_ratio, *, engine_speed=None):
     """i_o that puts the full mechanical point at each gear's top speed, Eq. (7). [-]
 
     ``engine_speed`` defaults to the rated speed. [rad/s]
     """
     speed = vehicle.rated_speed_radps if engine_speed is None else engine_speed
-    return norms.planetary_ratio(low_ratio, high_ratio, shift_speed=vehicle.shift_speed_mps,
-                                 max_speed=vehicle.max_speed_mps, engine_speed=speed,
-                                 rolling_radius=vehicle.rolling_radius_m)
+    return norms.planetary_ratio(
+        low_ratio,
+        high_ratio,
+        shift_speed=vehicle.shift_speed_mps,
+        max_speed=vehicle.max_speed_mps,
+        engine_speed=speed,
+        rolling_radius=vehicle.rolling_radius_m,
+    )
 
 
-def mechanical_point_max_gear_ratios(vehicle: Vehicle, planetary_ratio, axle_ratio, *,
-                                     engine_speed=None) -> tuple[np.ndarray, np.ndarray]:
+def mechanical_point_max_gear_ratios(
+    vehicle: Vehicle, planetary_ratio, axle_ratio, *, engine_speed=None
+) -> tuple[np.ndarray, np.ndarray]:
     """Largest gearbox ratios i_I, i_II for which Eq. (7) needs at most ``planetary_ratio``. [-]
 
     The inverse of Eq. (7) per gear (:func:`pstopt.sizing.norms.mechanical_point_max_ratio`).
     """
     speed = vehicle.rated_speed_radps if engine_speed is None else engine_speed
     per = dict(engine_speed=speed, rolling_radius=vehicle.rolling_radius_m, axle_ratio=axle_ratio)
-    return (norms.mechanical_point_max_ratio(planetary_ratio, vehicle.shift_speed_mps, **per),
-            norms.mechanical_point_max_ratio(planetary_ratio, vehicle.max_speed_mps, **per))
+    return (
+        norms.mechanical_point_max_ratio(planetary_ratio, vehicle.shift_speed_mps, **per),
+        norms.mechanical_point_max_ratio(planetary_ratio, vehicle.max_speed_mps, **per),
+    )

@@ -32,8 +32,16 @@ def slope_angle(grade):
     return np.arctan(grade)
 
 
-def wheel_torque(total_mass, acceleration, *, slope_angle=0.0, rolling_resistance, rolling_radius,
-                 pull_force=0.0, gravity):
+def wheel_torque(
+    total_mass,
+    acceleration,
+    *,
+    slope_angle=0.0,
+    rolling_resistance,
+    rolling_radius,
+    pull_force=0.0,
+    gravity,
+):
     """Torque the wheels must apply, Eq. (1) with the rolling radius and the pull force.
 
     ``T_W = (m (g R cos(theta) + g sin(theta) + a) + F_pull) r``. Eq. (1) as printed omits the
@@ -61,8 +69,11 @@ def wheel_torque(total_mass, acceleration, *, slope_angle=0.0, rolling_resistanc
     numpy.ndarray or float
         Wheel torque T_W. [N m]
     """
-    road_force = total_mass * (gravity * rolling_resistance * np.cos(slope_angle)
-                               + gravity * np.sin(slope_angle) + acceleration)
+    road_force = total_mass * (
+        gravity * rolling_resistance * np.cos(slope_angle)
+        + gravity * np.sin(slope_angle)
+        + acceleration
+    )
     return (road_force + pull_force) * rolling_radius
 
 
@@ -70,25 +81,32 @@ def wheel_torque(total_mass, acceleration, *, slope_angle=0.0, rolling_resistanc
 class Scenario:
     """One load scenario of Table 2, with every input of Eq. (1) in SI units."""
 
-    name: str                   # "I", "II", "III" as in Table 2
+    name: str  # "I", "II", "III" as in Table 2
     description: str
-    total_mass: float           # vehicle and payload [kg]
-    cargo_mass: float           # payload [kg]
-    acceleration: float         # [m/s^2]
-    grade: float                # rise over run [-]
-    slope_angle: float          # [rad]
-    rolling_resistance: float   # [-]
-    pull_force: float           # [N]
-    rolling_radius: float       # [m]
-    gravity: float              # [m/s^2]
+    total_mass: float  # vehicle and payload [kg]
+    cargo_mass: float  # payload [kg]
+    acceleration: float  # [m/s^2]
+    grade: float  # rise over run [-]
+    slope_angle: float  # [rad]
+    rolling_resistance: float  # [-]
+    pull_force: float  # [N]
+    rolling_radius: float  # [m]
+    gravity: float  # [m/s^2]
 
     @property
     def wheel_torque(self) -> float:
         """Wheel torque of this scenario, Eq. (1). [N m]"""
-        return float(wheel_torque(self.total_mass, self.acceleration, slope_angle=self.slope_angle,
-                                  rolling_resistance=self.rolling_resistance,
-                                  rolling_radius=self.rolling_radius, pull_force=self.pull_force,
-                                  gravity=self.gravity))
+        return float(
+            wheel_torque(
+                self.total_mass,
+                self.acceleration,
+                slope_angle=self.slope_angle,
+                rolling_resistance=self.rolling_resistance,
+                rolling_radius=self.rolling_radius,
+                pull_force=self.pull_force,
+                gravity=self.gravity,
+            )
+        )
 
 
 def load_scenarios(vehicle: Vehicle) -> tuple[Scenario, Scenario, Scenario]:
@@ -111,24 +129,46 @@ def load_scenarios(vehicle: Vehicle) -> tuple[Scenario, Scenario, Scenario]:
     sc = vehicle.scenarios
     mass = vehicle.mass_kg + vehicle.max_cargo_kg
     low_speed_accel = sc.low_speed_kmh * KMH_TO_MPS / sc.low_speed_accel_time_s
-    common = dict(total_mass=mass, cargo_mass=vehicle.max_cargo_kg,
-                  rolling_radius=vehicle.rolling_radius_m, gravity=vehicle.gravity_mps2)
+    common = dict(
+        total_mass=mass,
+        cargo_mass=vehicle.max_cargo_kg,
+        rolling_radius=vehicle.rolling_radius_m,
+        gravity=vehicle.gravity_mps2,
+    )
     accel_low = f"0 to {sc.low_speed_kmh:g} km/h in {sc.low_speed_accel_time_s:g} s"
     soil = f"soil (R = {vehicle.rolling_resistance_soil:g})"
     return (
-        Scenario("I", f"0 to {vehicle.max_speed_kmh:g} km/h in {sc.accel_time_max_speed_s:g} s, "
-                      f"flat asphalt (R = {vehicle.rolling_resistance_asphalt:g})",
-                 acceleration=vehicle.max_speed_mps / sc.accel_time_max_speed_s, grade=0.0,
-                 slope_angle=0.0, rolling_resistance=vehicle.rolling_resistance_asphalt,
-                 pull_force=0.0, **common),
-        Scenario("II", f"{accel_low}, flat {soil}, pulling {vehicle.max_pull_n / 1e3:g} kN",
-                 acceleration=low_speed_accel, grade=0.0, slope_angle=0.0,
-                 rolling_resistance=vehicle.rolling_resistance_soil,
-                 pull_force=vehicle.max_pull_n, **common),
-        Scenario("III", f"{accel_low}, {vehicle.max_slope:.0%} slope of {soil}",
-                 acceleration=low_speed_accel, grade=vehicle.max_slope,
-                 slope_angle=float(slope_angle(vehicle.max_slope)),
-                 rolling_resistance=vehicle.rolling_resistance_soil, pull_force=0.0, **common),
+        Scenario(
+            "I",
+            f"0 to {vehicle.max_speed_kmh:g} km/h in {sc.accel_time_max_speed_s:g} s, "
+            f"flat asphalt (R = {vehicle.rolling_resistance_asphalt:g})",
+            acceleration=vehicle.max_speed_mps / sc.accel_time_max_speed_s,
+            grade=0.0,
+            slope_angle=0.0,
+            rolling_resistance=vehicle.rolling_resistance_asphalt,
+            pull_force=0.0,
+            **common,
+        ),
+        Scenario(
+            "II",
+            f"{accel_low}, flat {soil}, pulling {vehicle.max_pull_n / 1e3:g} kN",
+            acceleration=low_speed_accel,
+            grade=0.0,
+            slope_angle=0.0,
+            rolling_resistance=vehicle.rolling_resistance_soil,
+            pull_force=vehicle.max_pull_n,
+            **common,
+        ),
+        Scenario(
+            "III",
+            f"{accel_low}, {vehicle.max_slope:.0%} slope of {soil}",
+            acceleration=low_speed_accel,
+            grade=vehicle.max_slope,
+            slope_angle=float(slope_angle(vehicle.max_slope)),
+            rolling_resistance=vehicle.rolling_resistance_soil,
+            pull_force=0.0,
+            **common,
+        ),
     )
 
 
@@ -136,8 +176,8 @@ def load_scenarios(vehicle: Vehicle) -> tuple[Scenario, Scenario, Scenario]:
 class GearTorques:
     """Wheel torques the two gears must deliver (the M_III and M_I of Eq. 4). [N m]"""
 
-    low: float    # low gear: the larger of scenarios II and III (M_III in the paper)
-    high: float   # high gear: scenario I (M_I)
+    low: float  # low gear: the larger of scenarios II and III (M_III in the paper)
+    high: float  # high gear: scenario I (M_I)
 
 
 def gear_torques(scenarios) -> GearTorques:

@@ -109,7 +109,9 @@ def unit1_min_displacement(engine_power, engine_speed, *, max_dp, torque_efficie
     numpy.ndarray or float
         Minimum displacement. [m^3/rad]
     """
-    return np.divide(np.multiply(engine_power, torque_efficiency), np.multiply(max_dp, engine_speed))
+    return np.divide(
+        np.multiply(engine_power, torque_efficiency), np.multiply(max_dp, engine_speed)
+    )
 
 
 def planetary_ratio(low_ratio, high_ratio, *, shift_speed, max_speed, engine_speed, rolling_radius):
@@ -137,12 +139,15 @@ def planetary_ratio(low_ratio, high_ratio, *, shift_speed, max_speed, engine_spe
         Planetary ratio i_o. [-]
     """
     wheel_speed_factor = 1.0 / (engine_speed * rolling_radius)
-    return np.maximum(max_speed * np.asarray(high_ratio) * wheel_speed_factor - 1.0,
-                      shift_speed * np.asarray(low_ratio) * wheel_speed_factor - 1.0)
+    return np.maximum(
+        max_speed * np.asarray(high_ratio) * wheel_speed_factor - 1.0,
+        shift_speed * np.asarray(low_ratio) * wheel_speed_factor - 1.0,
+    )
 
 
-def mechanical_point_max_ratio(planetary_ratio, vehicle_speed, *, engine_speed, rolling_radius,
-                               axle_ratio=1.0):
+def mechanical_point_max_ratio(
+    planetary_ratio, vehicle_speed, *, engine_speed, rolling_radius, axle_ratio=1.0
+):
     """Largest ratio at which Eq. (7) is met with i_o at most ``planetary_ratio``.
 
     Eq. (7) solved for the ratio: the full mechanical point ``n_S = (1 + i_o) n_E`` lies at or
@@ -167,12 +172,18 @@ def mechanical_point_max_ratio(planetary_ratio, vehicle_speed, *, engine_speed, 
     numpy.ndarray or float
         Upper bound of the ratio. [-]
     """
-    return ((1 + np.asarray(planetary_ratio)) * engine_speed * rolling_radius / axle_ratio
-            / vehicle_speed)
+    return (
+        (1 + np.asarray(planetary_ratio))
+        * engine_speed
+        * rolling_radius
+        / axle_ratio
+        / vehicle_speed
+    )
 
 
-def split_ratio_2_max(max_shaft_speed, low_ratio, high_ratio, *, shift_speed, max_speed,
-                      rolling_radius):
+def split_ratio_2_max(
+    max_shaft_speed, low_ratio, high_ratio, *, shift_speed, max_speed, rolling_radius
+):
     """Largest PST Unit 2 gear ratio i2 = |n_2 / n_S| by the speed norm, Eq. (8).
 
     ``i2 <= min(omega_2max r / (v_shift i_low), omega_2max r / (v_max i_high))``.
@@ -194,12 +205,16 @@ def split_ratio_2_max(max_shaft_speed, low_ratio, high_ratio, *, shift_speed, ma
         Upper bound of i2. [-]
     """
     return np.minimum(
-        speed_norm_max_ratio(shift_speed, max_shaft_speed, rolling_radius=rolling_radius) / low_ratio,
-        speed_norm_max_ratio(max_speed, max_shaft_speed, rolling_radius=rolling_radius) / high_ratio)
+        speed_norm_max_ratio(shift_speed, max_shaft_speed, rolling_radius=rolling_radius)
+        / low_ratio,
+        speed_norm_max_ratio(max_speed, max_shaft_speed, rolling_radius=rolling_radius)
+        / high_ratio,
+    )
 
 
-def split_ratio_2_min(displacement, low_ratio, high_ratio, *, low_gear_torque, high_gear_torque,
-                      max_dp, efficiency):
+def split_ratio_2_min(
+    displacement, low_ratio, high_ratio, *, low_gear_torque, high_gear_torque, max_dp, efficiency
+):
     """Smallest PST Unit 2 gear ratio i2 by the torque norm, Eq. (9).
 
     ``i2 >= max(M_III / (D_2 i_low), M_I / (D_2 i_high)) / (dp_max eta)``: the low-gear torque
@@ -225,7 +240,9 @@ def split_ratio_2_min(displacement, low_ratio, high_ratio, *, low_gear_torque, h
         Lower bound of i2. [-]
     """
     low = torque_norm_min_ratio(low_gear_torque, displacement, max_dp=max_dp, efficiency=efficiency)
-    high = torque_norm_min_ratio(high_gear_torque, displacement, max_dp=max_dp, efficiency=efficiency)
+    high = torque_norm_min_ratio(
+        high_gear_torque, displacement, max_dp=max_dp, efficiency=efficiency
+    )
     return np.maximum(low / low_ratio, high / high_ratio)
 
 
@@ -253,8 +270,17 @@ def split_ratio_1_min(max_shaft_speed, planetary_ratio, *, engine_speed):
     return engine_speed * (1.0 + i_o) / (np.asarray(max_shaft_speed) * i_o)
 
 
-def split_ratio_1_min_reversed(max_shaft_speed, planetary_ratio, low_ratio, high_ratio, *,
-                               shift_speed, max_speed, engine_speed, rolling_radius):
+def split_ratio_1_min_reversed(
+    max_shaft_speed,
+    planetary_ratio,
+    low_ratio,
+    high_ratio,
+    *,
+    shift_speed,
+    max_speed,
+    engine_speed,
+    rolling_radius,
+):
     """Smallest i1 for Unit 1's speed where the ring runs backwards (our extension of Eq. 10).
 
     With i_o below Eq. (7)'s value the full mechanical point lies below a gear's top speed and
@@ -283,13 +309,17 @@ def split_ratio_1_min_reversed(max_shaft_speed, planetary_ratio, low_ratio, high
         Lower bound of i1. [-]
     """
     i_o = np.asarray(planetary_ratio, float)
-    sun_top = np.maximum(shift_speed * np.asarray(low_ratio), max_speed * np.asarray(high_ratio)) / rolling_radius
+    sun_top = (
+        np.maximum(shift_speed * np.asarray(low_ratio), max_speed * np.asarray(high_ratio))
+        / rolling_radius
+    )
     backwards = np.maximum(sun_top - (1.0 + i_o) * np.asarray(engine_speed), 0.0) / i_o
     return backwards / np.asarray(max_shaft_speed)
 
 
-def split_ratio_1_max(displacement, planetary_ratio, *, engine_speed, engine_power, max_dp,
-                      efficiency):
+def split_ratio_1_max(
+    displacement, planetary_ratio, *, engine_speed, engine_power, max_dp, efficiency
+):
     """Largest PST Unit 1 gear ratio i1 by the torque norm, Eq. (11).
 
     The ring carries i_o / (1 + i_o) of the engine torque P_E / omega_E, and Unit 1 sees it
@@ -317,5 +347,12 @@ def split_ratio_1_max(displacement, planetary_ratio, *, engine_speed, engine_pow
         Upper bound of i1. [-]
     """
     i_o = np.asarray(planetary_ratio)
-    return (max_dp * np.asarray(displacement) / efficiency * (1.0 + i_o) / i_o
-            * engine_speed / engine_power)
+    return (
+        max_dp
+        * np.asarray(displacement)
+        / efficiency
+        * (1.0 + i_o)
+        / i_o
+        * engine_speed
+        / engine_power
+    )

@@ -20,7 +20,7 @@ import tomllib
 from dataclasses import dataclass, field, replace
 from decimal import ROUND_DOWN, ROUND_HALF_UP, Decimal
 from pathlib import Path
-from typing import Callable
+from collections.abc import Callable
 
 import pandas as pd
 
@@ -34,10 +34,16 @@ from pstopt.sizing.tables import display_value, hst_unit2_table, pst_unit1_table
 PRINTED_FILE = Path(__file__).resolve().parent / "paper_printed.toml"
 
 #: Table column in paper_printed.toml -> (limit quantity, bound) of the lookup tables.
-COLUMNS = {"min_i_low": ("i_low", "lower"), "max_i_low": ("i_low", "upper"),
-           "min_i_high": ("i_high", "lower"), "max_i_high": ("i_high", "upper"),
-           "min_i2": ("i2", "lower"), "max_i2": ("i2", "upper"),
-           "min_i1": ("i1", "lower"), "max_i1": ("i1", "upper")}
+COLUMNS = {
+    "min_i_low": ("i_low", "lower"),
+    "max_i_low": ("i_low", "upper"),
+    "min_i_high": ("i_high", "lower"),
+    "max_i_high": ("i_high", "upper"),
+    "min_i2": ("i2", "lower"),
+    "max_i2": ("i2", "upper"),
+    "min_i1": ("i1", "lower"),
+    "max_i1": ("i1", "upper"),
+}
 
 
 def load_printed(path: str | Path = PRINTED_FILE) -> dict:
@@ -52,22 +58,27 @@ class Reading:
 
     label: str
     vehicle: Vehicle
-    given: dict                     # printed values of earlier steps used as inputs
+    given: dict  # printed values of earlier steps used as inputs
     scenario: Callable[[Scenario], Scenario] = field(default=lambda s: s)
 
 
 def _given(printed: dict) -> dict:
     torques = printed["table2"]["wheel_torque_nm"]
     choices = printed["choices"]
-    return {"torques": GearTorques(low=float(torques["III"]), high=float(torques["I"])),
-            "low_ratio": choices["low_ratio"], "high_ratio": choices["high_ratio"],
-            "planetary_ratio": float(printed["eq7"]["planetary_ratio"])}
+    return {
+        "torques": GearTorques(low=float(torques["III"]), high=float(torques["I"])),
+        "low_ratio": choices["low_ratio"],
+        "high_ratio": choices["high_ratio"],
+        "planetary_ratio": float(printed["eq7"]["planetary_ratio"]),
+    }
 
 
 def _units(section: dict) -> pd.DataFrame:
     ids = [f"{d:g} cc" for d in section["displacement_cc"]]
-    return pd.DataFrame({"displacement_cc": section["displacement_cc"],
-                         "max_speed_rpm": section["max_speed_rpm"]}, index=ids)
+    return pd.DataFrame(
+        {"displacement_cc": section["displacement_cc"], "max_speed_rpm": section["max_speed_rpm"]},
+        index=ids,
+    )
 
 
 def _table_values(section: dict, table) -> dict:
@@ -95,46 +106,91 @@ def _eq5(section, r: Reading) -> dict:
 
 
 def _eq7(section, r: Reading) -> dict:
-    return {(): float(intervals.mechanical_point_planetary_ratio(r.vehicle, r.given["low_ratio"],
-                                                                 r.given["high_ratio"]))}
+    return {
+        (): float(
+            intervals.mechanical_point_planetary_ratio(
+                r.vehicle, r.given["low_ratio"], r.given["high_ratio"]
+            )
+        )
+    }
 
 
 def _table5(section, r: Reading) -> dict:
-    return _table_values(section, pst_unit2_table(r.vehicle, _units(section), r.given["torques"],
-                                                  low_ratio=r.given["low_ratio"],
-                                                  high_ratio=r.given["high_ratio"]))
+    return _table_values(
+        section,
+        pst_unit2_table(
+            r.vehicle,
+            _units(section),
+            r.given["torques"],
+            low_ratio=r.given["low_ratio"],
+            high_ratio=r.given["high_ratio"],
+        ),
+    )
 
 
 def _table6(section, r: Reading) -> dict:
-    return _table_values(section, pst_unit1_table(r.vehicle, _units(section),
-                                                  planetary_ratio=r.given["planetary_ratio"]))
+    return _table_values(
+        section,
+        pst_unit1_table(r.vehicle, _units(section), planetary_ratio=r.given["planetary_ratio"]),
+    )
 
 
 def _readings(printed: dict, vehicle: Vehicle) -> dict[str, list[Reading]]:
     """The other readings tried for each step."""
     given = _given(printed)
     alt = printed["readings"]
-    dp = Reading(f"at {alt['max_dp_bar']:g} bar instead of {vehicle.max_dp_bar:g} bar",
-                 replace(vehicle, max_dp_bar=alt["max_dp_bar"]), given)
-    gravity = [Reading(f"g = {g:g} m/s2", replace(vehicle, gravity_mps2=g), given)
-               for g in alt["gravity_mps2"]]
+    dp = Reading(
+        f"at {alt['max_dp_bar']:g} bar instead of {vehicle.max_dp_bar:g} bar",
+        replace(vehicle, max_dp_bar=alt["max_dp_bar"]),
+        given,
+    )
+    gravity = [
+        Reading(f"g = {g:g} m/s2", replace(vehicle, gravity_mps2=g), given)
+        for g in alt["gravity_mps2"]
+    ]
     swapped = GearTorques(low=given["torques"].high, high=given["torques"].low)
     return {
-        "table2": [*gravity,
-                   Reading(f"slope {vehicle.max_slope:.0%} read as {vehicle.max_slope:g} rad", vehicle,
-                           given, lambda s: replace(s, slope_angle=s.grade)),
-                   Reading("acceleration divided by r (a = v / (t r), the wheel's angular "
-                           "acceleration taken as linear)", vehicle, given,
-                           lambda s: replace(s, acceleration=s.acceleration / s.rolling_radius))],
-        "table3": [dp], "eq5": [dp], "eq7": [],
-        "table5": [Reading("Eq. (9) as printed (M_I with i_low, M_III with i_high)", vehicle,
-                           {**given, "torques": swapped}), dp],
-        "table6": [dp], "text_3_3_3": [dp],
+        "table2": [
+            *gravity,
+            Reading(
+                f"slope {vehicle.max_slope:.0%} read as {vehicle.max_slope:g} rad",
+                vehicle,
+                given,
+                lambda s: replace(s, slope_angle=s.grade),
+            ),
+            Reading(
+                "acceleration divided by r (a = v / (t r), the wheel's angular "
+                "acceleration taken as linear)",
+                vehicle,
+                given,
+                lambda s: replace(s, acceleration=s.acceleration / s.rolling_radius),
+            ),
+        ],
+        "table3": [dp],
+        "eq5": [dp],
+        "eq7": [],
+        "table5": [
+            Reading(
+                "Eq. (9) as printed (M_I with i_low, M_III with i_high)",
+                vehicle,
+                {**given, "torques": swapped},
+            ),
+            dp,
+        ],
+        "table6": [dp],
+        "text_3_3_3": [dp],
     }
 
 
-STEPS = {"table2": _table2, "table3": _table3, "eq5": _eq5, "eq7": _eq7, "table5": _table5,
-         "table6": _table6, "text_3_3_3": _table6}
+STEPS = {
+    "table2": _table2,
+    "table3": _table3,
+    "eq5": _eq5,
+    "eq7": _eq7,
+    "table5": _table5,
+    "table6": _table6,
+    "text_3_3_3": _table6,
+}
 
 
 # --- comparing ------------------------------------------------------------------------------------
@@ -145,7 +201,11 @@ def _printed_entries(name: str, section: dict):
         for scenario, text in section["wheel_torque_nm"].items():
             yield (scenario,), f"{ref}, scenario {scenario}: wheel torque [N m]", text
     elif name == "eq5":
-        yield (), f"{ref}: HST Unit 1 minimum displacement [cc]", section["unit1_min_displacement_cc"]
+        yield (
+            (),
+            f"{ref}: HST Unit 1 minimum displacement [cc]",
+            section["unit1_min_displacement_cc"],
+        )
     elif name == "eq7":
         yield (), f"{ref}: planetary ratio i_o [-]", section["planetary_ratio"]
     else:
@@ -186,8 +246,11 @@ def _note(printed: str, computed: float, agrees: bool, tolerance_rel, alternativ
     elif how == "truncated":
         verdict = "agrees when truncated, not rounded"
     elif agrees:
-        verdict = (f"agrees within {tolerance_rel:.1%} ({deviation:+.2%})" if tolerance_rel
-                   else f"agrees within one unit of the last digit ({deviation:+.2%})")
+        verdict = (
+            f"agrees within {tolerance_rel:.1%} ({deviation:+.2%})"
+            if tolerance_rel
+            else f"agrees within one unit of the last digit ({deviation:+.2%})"
+        )
     else:
         verdict = f"DISAGREES: computed is {deviation:+.2%} off"
     parts = [verdict]
@@ -197,10 +260,12 @@ def _note(printed: str, computed: float, agrees: bool, tolerance_rel, alternativ
             continue  # this reading does not change the value
         alt_how = match(alt, printed)
         reproduced |= bool(alt_how)
-        outcome = {"rounded": "reproduces the printed value",
-                   "truncated": "reproduces the printed value when truncated",
-                   "last digit": "reproduces the printed value to one unit of its last digit",
-                   "": "does not reproduce it"}[alt_how]
+        outcome = {
+            "rounded": "reproduces the printed value",
+            "truncated": "reproduces the printed value when truncated",
+            "last digit": "reproduces the printed value to one unit of its last digit",
+            "": "does not reproduce it",
+        }[alt_how]
         parts.append(f"{label}: {alt:.5g} ({outcome})")
     if not agrees and not reproduced:
         parts.append("no reading tried reproduces it")
@@ -238,17 +303,33 @@ def paper_check(printed: dict | None = None, vehicle: Vehicle | None = None) -> 
         tolerance_rel = section.get("tolerance_rel")
         for key, item, text in _printed_entries(name, section):
             value = computed[key]
-            agrees = (abs(value - float(text)) <= tolerance_rel * float(text) if tolerance_rel
-                      else within_last_digit(value, text))
-            note = _note(text, value, agrees, tolerance_rel,
-                         [(label, values[key]) for label, values in tried])
+            agrees = (
+                abs(value - float(text)) <= tolerance_rel * float(text)
+                if tolerance_rel
+                else within_last_digit(value, text)
+            )
+            note = _note(
+                text,
+                value,
+                agrees,
+                tolerance_rel,
+                [(label, values[key]) for label, values in tried],
+            )
             if "note" in section:
                 note = f"{note}; {section['note']}"
             how = match(value, text) or ("tolerance" if agrees else "")
-            entries.append({"item": item, "reference": section["reference"],
-                            "printed": float(text), "printed_text": text, "computed": value,
-                            "agrees": bool(agrees),
-                            "match": how, "note": note})
+            entries.append(
+                {
+                    "item": item,
+                    "reference": section["reference"],
+                    "printed": float(text),
+                    "printed_text": text,
+                    "computed": value,
+                    "agrees": bool(agrees),
+                    "match": how,
+                    "note": note,
+                }
+            )
     return entries
 
 

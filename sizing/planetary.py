@@ -40,9 +40,9 @@ def check_rules(rules: dict, source: str = "planetary.toml") -> dict:
 class ToothSets:
     """Buildable simple planetary sets as a structure of arrays (one entry per set and N)."""
 
-    sun: np.ndarray      # z_S [-]
-    planet: np.ndarray   # z_P [-]
-    ring: np.ndarray     # z_R [-]
+    sun: np.ndarray  # z_S [-]
+    planet: np.ndarray  # z_P [-]
+    ring: np.ndarray  # z_R [-]
     planets: np.ndarray  # number of planets N [-]
 
     @property
@@ -67,16 +67,22 @@ def tooth_sets(rules: dict) -> ToothSets:
     """
     rules = check_rules(rules)
     z_min, z_ring_max = int(rules["min_teeth"]), int(rules["max_ring_teeth"])
-    sun, planet, count = np.meshgrid(np.arange(z_min, z_ring_max + 1),
-                                     np.arange(z_min, z_ring_max // 2 + 1),
-                                     np.asarray(rules["planet_counts"], dtype=int), indexing="ij")
+    sun, planet, count = np.meshgrid(
+        np.arange(z_min, z_ring_max + 1),
+        np.arange(z_min, z_ring_max // 2 + 1),
+        np.asarray(rules["planet_counts"], dtype=int),
+        indexing="ij",
+    )
     sun, planet, count = sun.ravel(), planet.ravel(), count.ravel()
     ring = sun + 2 * planet
     basic = ring / sun
-    ok = ((ring <= z_ring_max)
-          & ((sun + ring) % count == 0)
-          & ((sun + planet) * np.sin(np.pi / count) > planet + rules["tip_clearance_teeth"])
-          & (basic >= rules["min_ratio"]) & (basic <= rules["max_ratio"]))
+    ok = (
+        (ring <= z_ring_max)
+        & ((sun + ring) % count == 0)
+        & ((sun + planet) * np.sin(np.pi / count) > planet + rules["tip_clearance_teeth"])
+        & (basic >= rules["min_ratio"])
+        & (basic <= rules["max_ratio"])
+    )
     return ToothSets(sun[ok], planet[ok], ring[ok], count[ok])
 
 
@@ -87,9 +93,9 @@ class ToothSet:
     sun: int
     planet: int
     ring: int
-    planets: tuple[int, ...]   # the planet counts N that assemble
-    planetary_ratio: float     # achieved i_o [-]
-    error: float               # achieved minus wanted i_o [-]
+    planets: tuple[int, ...]  # the planet counts N that assemble
+    planetary_ratio: float  # achieved i_o [-]
+    error: float  # achieved minus wanted i_o [-]
 
     @property
     def relative_error(self) -> float:
@@ -101,11 +107,11 @@ class Arrangement:
     """Realisability of i_o with one assignment of sun and ring to the S and R shafts."""
 
     name: str
-    swapped: bool                   # True: ring on the S shaft, sun on the R shaft
-    required_ring_over_sun: float   # z_R / z_S this arrangement needs [-]
+    swapped: bool  # True: ring on the S shaft, sun on the R shaft
+    required_ring_over_sun: float  # z_R / z_S this arrangement needs [-]
     buildable: bool
     reason: str
-    nearest: tuple[ToothSet, ...]   # nearest buildable tooth sets, best first
+    nearest: tuple[ToothSet, ...]  # nearest buildable tooth sets, best first
 
 
 @dataclass(frozen=True)
@@ -130,9 +136,15 @@ def _nearest(sets: ToothSets, achieved: np.ndarray, target: float, count: int):
         if key not in picked and len(picked) == count:
             break
         picked.setdefault(key, []).append(k)
-    return tuple(ToothSet(*key, planets=tuple(sorted(int(sets.planets[k]) for k in ks)),
-                          planetary_ratio=float(achieved[ks[0]]), error=float(error[ks[0]]))
-                 for key, ks in picked.items())
+    return tuple(
+        ToothSet(
+            *key,
+            planets=tuple(sorted(int(sets.planets[k]) for k in ks)),
+            planetary_ratio=float(achieved[ks[0]]),
+            error=float(error[ks[0]]),
+        )
+        for key, ks in picked.items()
+    )
 
 
 def check_planetary_ratio(planetary_ratio: float, rules: dict, *, count: int = 5) -> PlanetaryCheck:
@@ -157,14 +169,23 @@ def check_planetary_ratio(planetary_ratio: float, rules: dict, *, count: int = 5
     sets = tooth_sets(rules)
     i_o = float(planetary_ratio)
     arrangements = []
-    for swapped, name in ((False, "sun on the S shaft, ring on the R shaft"),
-                          (True, "sun and ring swapped: ring on the S shaft, sun on the R shaft")):
+    for swapped, name in (
+        (False, "sun on the S shaft, ring on the R shaft"),
+        (True, "sun and ring swapped: ring on the S shaft, sun on the R shaft"),
+    ):
         required = 1.0 / i_o if swapped else i_o
         if required <= 1.0:
-            arrangements.append(Arrangement(
-                name, swapped, required, False,
-                f"needs z_R/z_S = {required:.4g}, but a simple planetary has "
-                "z_R/z_S = 1 + 2 z_P/z_S > 1", ()))
+            arrangements.append(
+                Arrangement(
+                    name,
+                    swapped,
+                    required,
+                    False,
+                    f"needs z_R/z_S = {required:.4g}, but a simple planetary has "
+                    "z_R/z_S = 1 + 2 z_P/z_S > 1",
+                    (),
+                )
+            )
             continue
         achieved = sets.sun / sets.ring if swapped else sets.ring_over_sun
         nearest = _nearest(sets, achieved, i_o, count)
@@ -173,12 +194,16 @@ def check_planetary_ratio(planetary_ratio: float, rules: dict, *, count: int = 5
         if not nearest:
             reason = f"needs z_R/z_S = {required:.4g}; no tooth set meets the rules"
         elif ok:
-            reason = (f"needs z_R/z_S = {required:.4g}; buildable within {tolerance:.1%}, "
-                      f"best {nearest[0].sun}/{nearest[0].planet}/{nearest[0].ring} "
-                      f"gives i_o = {nearest[0].planetary_ratio:.4f}")
+            reason = (
+                f"needs z_R/z_S = {required:.4g}; buildable within {tolerance:.1%}, "
+                f"best {nearest[0].sun}/{nearest[0].planet}/{nearest[0].ring} "
+                f"gives i_o = {nearest[0].planetary_ratio:.4f}"
+            )
         else:
-            reason = (f"needs z_R/z_S = {required:.4g}; the nearest tooth set misses it by "
-                      f"{nearest[0].relative_error:+.1%} (range {rules['min_ratio']:g} to "
-                      f"{rules['max_ratio']:g}, at most {rules['max_ring_teeth']} ring teeth)")
+            reason = (
+                f"needs z_R/z_S = {required:.4g}; the nearest tooth set misses it by "
+                f"{nearest[0].relative_error:+.1%} (range {rules['min_ratio']:g} to "
+                f"{rules['max_ratio']:g}, at most {rules['max_ring_teeth']} ring teeth)"
+            )
         arrangements.append(Arrangement(name, swapped, required, ok, reason, nearest))
     return PlanetaryCheck(i_o, tuple(arrangements))

@@ -1,13 +1,13 @@
 """The paper's sizing procedure, Section 3, for one vehicle and catalogue: HST, then PST.
 
-    >>> from pstopt.catalog import load_catalog
-    >>> from pstopt.sizing.procedure import size_transmissions
-    >>> cat = load_catalog()
-    >>> hst, pst = size_transmissions(cat.vehicle("paper-10t"), cat.units, cat.planetary_rules)
-    >>> hst.selection.unit1, hst.selection.unit2, hst.gear_ratios
-    ('S90-075', 'S90-075', (20, 4))
-    >>> pst.selection.unit1, pst.selection.unit2
-    ('S90-042', 'S90-075')
+>>> from pstopt.catalog import load_catalog
+>>> from pstopt.sizing.procedure import size_transmissions
+>>> cat = load_catalog()
+>>> hst, pst = size_transmissions(cat.vehicle("paper-10t"), cat.units, cat.planetary_rules)
+>>> hst.selection.unit1, hst.selection.unit2, hst.gear_ratios
+('S90-075', 'S90-075', (20, 4))
+>>> pst.selection.unit1, pst.selection.unit2
+('S90-042', 'S90-075')
 """
 
 from __future__ import annotations
@@ -21,8 +21,13 @@ from pstopt.sizing import intervals, norms
 from pstopt.sizing.loads import GearTorques, gear_torques, load_scenarios
 from pstopt.sizing.planetary import PlanetaryCheck, check_planetary_ratio
 from pstopt.sizing.select import GearProposal, Selection, propose_gear_ratios, select_units
-from pstopt.sizing.tables import (UnitTable, hst_unit1_table, hst_unit2_table, pst_unit1_table,
-                                  pst_unit2_table)
+from pstopt.sizing.tables import (
+    UnitTable,
+    hst_unit1_table,
+    hst_unit2_table,
+    pst_unit1_table,
+    pst_unit2_table,
+)
 
 #: Slack of the MILP's continuous ratios at an interval's edge: HiGHS's default primal
 #: feasibility tolerance (1e-7) with a margin. [-]
@@ -33,11 +38,11 @@ SOLVER_TOLERANCE = 1e-6
 class ProposalCheck:
     """A proposed ratio checked against the interval its norms give, evaluated afresh."""
 
-    quantity: str                           # "i_low", "i_high", "i2", "i1"
-    value: float                            # the proposal [-]
-    interval: tuple[float, float]           # feasible interval from the norms [-]
-    norms: str                              # the norms and the unit they were evaluated for
-    tolerance: float = 0.0                  # absolute slack of a solver's point [-]
+    quantity: str  # "i_low", "i_high", "i2", "i1"
+    value: float  # the proposal [-]
+    interval: tuple[float, float]  # feasible interval from the norms [-]
+    norms: str  # the norms and the unit they were evaluated for
+    tolerance: float = 0.0  # absolute slack of a solver's point [-]
 
     @property
     def ok(self) -> bool:
@@ -53,8 +58,8 @@ class HstSizing:
     unit1: UnitTable
     selection: Selection
     gear_ratios: tuple[float, float] | None  # proposed (i_I, i_II); None when infeasible
-    low_ratio: float | None                 # i_low = i_I i_axle, Eq. (2)
-    high_ratio: float | None                # i_high = i_II i_axle
+    low_ratio: float | None  # i_low = i_I i_axle, Eq. (2)
+    high_ratio: float | None  # i_high = i_II i_axle
     gear_proposals: tuple[GearProposal, GearProposal] | None = None
     checks: tuple[ProposalCheck, ...] = ()
 
@@ -70,7 +75,7 @@ class PstSizing:
 
     low_ratio: float
     high_ratio: float
-    planetary_ratio: float                  # i_o, Eq. (7)
+    planetary_ratio: float  # i_o, Eq. (7)
     planetary: PlanetaryCheck
     unit2: UnitTable
     unit1: UnitTable
@@ -78,16 +83,20 @@ class PstSizing:
     checks: tuple[ProposalCheck, ...] = ()
 
 
-def check_proposals(table_of_unit, unit_id: str, proposals: dict, norms: str, *,
-                    tolerance: float = 0.0) -> tuple[ProposalCheck, ...]:
+def check_proposals(
+    table_of_unit, unit_id: str, proposals: dict, norms: str, *, tolerance: float = 0.0
+) -> tuple[ProposalCheck, ...]:
     """Each proposed ratio against the norms of ``table_of_unit(unit_id)``, evaluated afresh."""
     table = table_of_unit(unit_id)
-    return tuple(ProposalCheck(q, float(v), table.interval(q, unit_id), f"{norms}, {unit_id}",
-                               tolerance) for q, v in proposals.items())
+    return tuple(
+        ProposalCheck(q, float(v), table.interval(q, unit_id), f"{norms}, {unit_id}", tolerance)
+        for q, v in proposals.items()
+    )
 
 
-def size_hst(vehicle: Vehicle, units: pd.DataFrame, torques: GearTorques, *,
-             objective: str = "displacement") -> HstSizing:
+def size_hst(
+    vehicle: Vehicle, units: pd.DataFrame, torques: GearTorques, *, objective: str = "displacement"
+) -> HstSizing:
     """Size the HST: Unit 2 and gearbox (Eqs. 3-4), Unit 1 (Eq. 5), MILP selection.
 
     Parameters
@@ -110,18 +119,33 @@ def size_hst(vehicle: Vehicle, units: pd.DataFrame, torques: GearTorques, *,
     selection = select_units(unit1, unit2, units, objective=objective)
     if not selection.feasible:
         return HstSizing(unit2, unit1, selection, None, None, None)
-    proposals = propose_gear_ratios(selection.intervals["i_low"], selection.intervals["i_high"],
-                                    axle_ratio=vehicle.axle_ratio, step=vehicle.gear_ratio_step)
+    proposals = propose_gear_ratios(
+        selection.intervals["i_low"],
+        selection.intervals["i_high"],
+        axle_ratio=vehicle.axle_ratio,
+        step=vehicle.gear_ratio_step,
+    )
     gears = tuple(p.gearbox_ratio for p in proposals)
     low, high = (float(norms.overall_ratio(g, vehicle.axle_ratio)) for g in gears)
     checks = check_proposals(
-        lambda uid: hst_unit2_table(vehicle, units.loc[[uid]], torques), selection.unit2,
-        {"i_low": low, "i_high": high}, "Eqs. (3)-(4)")
+        lambda uid: hst_unit2_table(vehicle, units.loc[[uid]], torques),
+        selection.unit2,
+        {"i_low": low, "i_high": high},
+        "Eqs. (3)-(4)",
+    )
     return HstSizing(unit2, unit1, selection, gears, low, high, proposals, checks)
 
 
-def size_pst(vehicle: Vehicle, units: pd.DataFrame, torques: GearTorques, rules: dict, *,
-             low_ratio: float, high_ratio: float, objective: str = "displacement") -> PstSizing:
+def size_pst(
+    vehicle: Vehicle,
+    units: pd.DataFrame,
+    torques: GearTorques,
+    rules: dict,
+    *,
+    low_ratio: float,
+    high_ratio: float,
+    objective: str = "displacement",
+) -> PstSizing:
     """Size the PST for given gearbox ratios: i_o (Eq. 7), Unit 2/i2 (Eqs. 8-9), Unit 1/i1 (10-11).
 
     Parameters
@@ -147,21 +171,43 @@ def size_pst(vehicle: Vehicle, units: pd.DataFrame, torques: GearTorques, rules:
     unit2 = pst_unit2_table(vehicle, units, torques, low_ratio=low_ratio, high_ratio=high_ratio)
     unit1 = pst_unit1_table(vehicle, units, planetary_ratio=i_o)
     selection = select_units(unit1, unit2, units, objective=objective)
-    checks = () if not selection.feasible else (
-        check_proposals(lambda uid: pst_unit2_table(vehicle, units.loc[[uid]], torques,
-                                                    low_ratio=low_ratio, high_ratio=high_ratio),
-                        selection.unit2, {"i2": selection.ratios["i2"]}, "Eqs. (8)-(9)",
-                        tolerance=SOLVER_TOLERANCE)
-        + check_proposals(lambda uid: pst_unit1_table(vehicle, units.loc[[uid]],
-                                                      planetary_ratio=i_o),
-                          selection.unit1, {"i1": selection.ratios["i1"]}, "Eqs. (10)-(11)",
-                          tolerance=SOLVER_TOLERANCE))
-    return PstSizing(low_ratio, high_ratio, i_o, check_planetary_ratio(i_o, rules), unit2, unit1,
-                     selection, checks)
+    checks = (
+        ()
+        if not selection.feasible
+        else (
+            check_proposals(
+                lambda uid: pst_unit2_table(
+                    vehicle, units.loc[[uid]], torques, low_ratio=low_ratio, high_ratio=high_ratio
+                ),
+                selection.unit2,
+                {"i2": selection.ratios["i2"]},
+                "Eqs. (8)-(9)",
+                tolerance=SOLVER_TOLERANCE,
+            )
+            + check_proposals(
+                lambda uid: pst_unit1_table(vehicle, units.loc[[uid]], planetary_ratio=i_o),
+                selection.unit1,
+                {"i1": selection.ratios["i1"]},
+                "Eqs. (10)-(11)",
+                tolerance=SOLVER_TOLERANCE,
+            )
+        )
+    )
+    return PstSizing(
+        low_ratio,
+        high_ratio,
+        i_o,
+        check_planetary_ratio(i_o, rules),
+        unit2,
+        unit1,
+        selection,
+        checks,
+    )
 
 
-def size_transmissions(vehicle: Vehicle, units: pd.DataFrame, rules: dict, *,
-                       objective: str = "displacement") -> tuple[HstSizing, PstSizing | None]:
+def size_transmissions(
+    vehicle: Vehicle, units: pd.DataFrame, rules: dict, *, objective: str = "displacement"
+) -> tuple[HstSizing, PstSizing | None]:
     """The whole procedure: load scenarios, HST sizing, then the PST on the HST's gearbox.
 
     Returns the PST as None when the HST has no feasible selection (no gearbox ratios).
@@ -170,5 +216,12 @@ def size_transmissions(vehicle: Vehicle, units: pd.DataFrame, rules: dict, *,
     hst = size_hst(vehicle, units, torques, objective=objective)
     if hst.low_ratio is None:
         return hst, None
-    return hst, size_pst(vehicle, units, torques, rules, low_ratio=hst.low_ratio,
-                         high_ratio=hst.high_ratio, objective=objective)
+    return hst, size_pst(
+        vehicle,
+        units,
+        torques,
+        rules,
+        low_ratio=hst.low_ratio,
+        high_ratio=hst.high_ratio,
+        objective=objective,
+    )

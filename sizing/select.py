@@ -78,6 +78,7 @@ def objective_weights(units: pd.DataFrame, unit_ids, objective: str) -> np.ndarr
 
 def _role_constraints(z, table: UnitTable):
     import cvxpy as cp
+
     constraints, variables = [], {}
     for lim in table.limits:
         if lim.is_ratio:
@@ -91,8 +92,9 @@ def _role_constraints(z, table: UnitTable):
     return constraints, variables
 
 
-def select_units(unit1: UnitTable, unit2: UnitTable, units: pd.DataFrame, *,
-                 objective: str = "displacement") -> Selection:
+def select_units(
+    unit1: UnitTable, unit2: UnitTable, units: pd.DataFrame, *, objective: str = "displacement"
+) -> Selection:
     """Choose Unit 1 and Unit 2 by MILP so that every norm holds, at least objective.
 
     Parameters
@@ -112,35 +114,58 @@ def select_units(unit1: UnitTable, unit2: UnitTable, units: pd.DataFrame, *,
     """
     import cvxpy as cp  # here, not at module level: it takes a second to import (pstopt --help)
 
-    ruled_out = {t.role: {u: r for u, r, ok in zip(t.unit_ids, t.reasons, t.feasible) if not ok}
-                 for t in (unit1, unit2)}
+    ruled_out = {
+        t.role: {u: r for u, r, ok in zip(t.unit_ids, t.reasons, t.feasible) if not ok}
+        for t in (unit1, unit2)
+    }
     z1 = cp.Variable(len(unit1.unit_ids), boolean=True, name="z1")
     z2 = cp.Variable(len(unit2.unit_ids), boolean=True, name="z2")
     c1, x1 = _role_constraints(z1, unit1)
     c2, x2 = _role_constraints(z2, unit2)
     w1 = objective_weights(units, unit1.unit_ids, objective)
     w2 = objective_weights(units, unit2.unit_ids, objective)
-    problem = cp.Problem(cp.Minimize(w1 @ z1 + w2 @ z2),
-                         [cp.sum(z1) == 1, cp.sum(z2) == 1, *c1, *c2])
+    problem = cp.Problem(
+        cp.Minimize(w1 @ z1 + w2 @ z2), [cp.sum(z1) == 1, cp.sum(z2) == 1, *c1, *c2]
+    )
     with _quiet_stdout():
         problem.solve(solver=cp.HIGHS, verbose=False)
     arch = unit2.architecture
     if problem.status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
         empty = [t.role for t in (unit1, unit2) if not t.feasible.any()]
-        message = ("no " + " and no ".join(r.replace("unit", "Unit ") for r in empty)
-                   + " in the catalogue meets its norms" if empty else "no feasible pair")
-        return Selection(arch, objective, problem.status, False, ruled_out=ruled_out,
-                         message=message)
+        message = (
+            "no "
+            + " and no ".join(r.replace("unit", "Unit ") for r in empty)
+            + " in the catalogue meets its norms"
+            if empty
+            else "no feasible pair"
+        )
+        return Selection(
+            arch, objective, problem.status, False, ruled_out=ruled_out, message=message
+        )
     if problem.status != cp.OPTIMAL:
         raise RuntimeError(f"HiGHS returned status {problem.status!r} for the {arch} selection")
     k1 = int(np.argmax(np.rint(z1.value)))
     k2 = int(np.argmax(np.rint(z2.value)))
     chosen = ((unit1, unit1.unit_ids[k1]), (unit2, unit2.unit_ids[k2]))
-    intervals = {lim.quantity: table.interval(lim.quantity, uid)
-                 for table, uid in chosen for lim in table.limits if lim.is_ratio}
+    intervals = {
+        lim.quantity: table.interval(lim.quantity, uid)
+        for table, uid in chosen
+        for lim in table.limits
+        if lim.is_ratio
+    }
     ratios = {name: float(x.value) for name, x in {**x1, **x2}.items()}
-    return Selection(arch, objective, problem.status, True, unit1.unit_ids[k1], unit2.unit_ids[k2],
-                     float(w1[k1] + w2[k2]), intervals, ratios, ruled_out)
+    return Selection(
+        arch,
+        objective,
+        problem.status,
+        True,
+        unit1.unit_ids[k1],
+        unit2.unit_ids[k2],
+        float(w1[k1] + w2[k2]),
+        intervals,
+        ratios,
+        ruled_out,
+    )
 
 
 @dataclass(frozen=True)
@@ -153,15 +178,15 @@ class GearProposal:
     interval it comes from.
     """
 
-    quantity: str                           # "i_low" or "i_high"
-    interval: tuple[float, float]           # feasible overall ratio [-]
-    gearbox_ratio: float                    # proposed i_I or i_II [-]
-    overall_ratio: float                    # gearbox_ratio * i_axle [-]
+    quantity: str  # "i_low" or "i_high"
+    interval: tuple[float, float]  # feasible overall ratio [-]
+    gearbox_ratio: float  # proposed i_I or i_II [-]
+    overall_ratio: float  # gearbox_ratio * i_axle [-]
     integer_fits: bool
-    nearest_integer: int                    # integer nearest the middle of the interval [-]
-    nearest_integer_overall: float          # nearest_integer * i_axle [-]
-    step: float                             # precision of a non-integer proposal [-]
-    inside: bool                            # overall_ratio lies in interval
+    nearest_integer: int  # integer nearest the middle of the interval [-]
+    nearest_integer_overall: float  # nearest_integer * i_axle [-]
+    step: float  # precision of a non-integer proposal [-]
+    inside: bool  # overall_ratio lies in interval
 
     @property
     def nearest_integer_inside(self) -> bool:
@@ -186,8 +211,7 @@ def _nearest_multiple(lo: float, hi: float, *, axle_ratio: float, step: float):
     return float(inside[np.argmin(np.abs(inside - middle))]) if inside.size else None
 
 
-def propose_gear_ratio(quantity: str, interval, *, axle_ratio: float,
-                       step: float) -> GearProposal:
+def propose_gear_ratio(quantity: str, interval, *, axle_ratio: float, step: float) -> GearProposal:
     """The gearbox ratio of one stage for a feasible interval of its overall ratio (Eq. 2).
 
     An integer nearest the middle of ``interval / i_axle`` when one fits; otherwise the
@@ -209,19 +233,28 @@ def propose_gear_ratio(quantity: str, interval, *, axle_ratio: float,
     nearest_integer = int(round((lo + hi) / 2.0 / axle_ratio))
     proposal, used = _nearest_multiple(lo, hi, axle_ratio=axle_ratio, step=1.0), 1.0
     integer_fits = proposal is not None
-    refinements = iter(step / 10.0 ** n for n in range(7))
+    refinements = iter(step / 10.0**n for n in range(7))
     while proposal is None and (used := next(refinements, None)) is not None:
         proposal = _nearest_multiple(lo, hi, axle_ratio=axle_ratio, step=used)
-    if proposal is None:                    # an interval of (almost) no width: its middle
+    if proposal is None:  # an interval of (almost) no width: its middle
         proposal, used = (lo + hi) / 2.0 / axle_ratio, 0.0
     overall = float(proposal * axle_ratio)
-    return GearProposal(quantity, (lo, hi), int(proposal) if integer_fits else proposal, overall,
-                        integer_fits, nearest_integer, float(nearest_integer * axle_ratio),
-                        used, lo <= overall <= hi)
+    return GearProposal(
+        quantity,
+        (lo, hi),
+        int(proposal) if integer_fits else proposal,
+        overall,
+        integer_fits,
+        nearest_integer,
+        float(nearest_integer * axle_ratio),
+        used,
+        lo <= overall <= hi,
+    )
 
 
-def propose_gear_ratios(low_interval, high_interval, *, axle_ratio: float,
-                        step: float = 0.1) -> tuple[GearProposal, GearProposal]:
+def propose_gear_ratios(
+    low_interval, high_interval, *, axle_ratio: float, step: float = 0.1
+) -> tuple[GearProposal, GearProposal]:
     """Gearbox ratios (i_I, i_II) for the feasible intervals of i_low and i_high (Eq. 2).
 
     Each stage by :func:`propose_gear_ratio`: an integer nearest the middle of the interval
@@ -242,5 +275,7 @@ def propose_gear_ratios(low_interval, high_interval, *, axle_ratio: float,
     tuple of GearProposal
         The proposals for i_I (i_low) and i_II (i_high).
     """
-    return (propose_gear_ratio("i_low", low_interval, axle_ratio=axle_ratio, step=step),
-            propose_gear_ratio("i_high", high_interval, axle_ratio=axle_ratio, step=step))
+    return (
+        propose_gear_ratio("i_low", low_interval, axle_ratio=axle_ratio, step=step),
+        propose_gear_ratio("i_high", high_interval, axle_ratio=axle_ratio, step=step),
+    )

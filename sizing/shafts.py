@@ -37,14 +37,16 @@ class ShaftTables:
     def __getstate__(self):
         return {"tables": {}}
 
-    def rows(self, arch_name: str, norms, candidates: dict, fixed: str | None = None,
-             values=None):
+    def rows(self, arch_name: str, norms, candidates: dict, fixed: str | None = None, values=None):
         """``(coefficients, row)``: coefficients of shape (rows, K, layouts, 4) for the
         candidates (``candidates``: ratio name to values, shape (K,)) with ratio ``fixed`` at
         each of ``values`` (shape (P,)), and the row of each value (shape (P,); without
         ``fixed``: one row, row 0)."""
-        key = (arch_name, fixed, tuple((k, np.asarray(v, float).tobytes())
-                                       for k, v in sorted(candidates.items())))
+        key = (
+            arch_name,
+            fixed,
+            tuple((k, np.asarray(v, float).tobytes()) for k, v in sorted(candidates.items())),
+        )
         table = self.tables.get(key)
         if fixed is None:
             if table is None:
@@ -53,32 +55,50 @@ class ShaftTables:
             return table, np.zeros(0 if values is None else len(values), int)
         if table is None:
             k = len(next(iter(candidates.values())))
-            table = self.tables[key] = {"values": np.zeros(0), "slots": np.zeros(0, int),
-                                        "rows": np.empty((0, k, len(norms.layouts), 4)),
-                                        "count": 0}
+            table = self.tables[key] = {
+                "values": np.zeros(0),
+                "slots": np.zeros(0, int),
+                "rows": np.empty((0, k, len(norms.layouts), 4)),
+                "count": 0,
+            }
         wanted, inverse = np.unique(np.asarray(values, float), return_inverse=True)
         pos = np.searchsorted(table["values"], wanted)
-        known = table["values"][np.minimum(pos, len(table["values"]) - 1)] == wanted \
-            if len(table["values"]) else np.zeros(len(wanted), bool)
+        known = (
+            table["values"][np.minimum(pos, len(table["values"]) - 1)] == wanted
+            if len(table["values"])
+            else np.zeros(len(wanted), bool)
+        )
         new = wanted[~known]
         if len(new):
             k = table["rows"].shape[1]
             block = max(1, SHAFT_SOLVE_BLOCK // max(k, 1))
-            coef = np.concatenate([general.coefficient_table(
-                norms, {fixed: new[i:i + block, None],
-                        **{name: np.asarray(c, float)[None, :] for name, c in candidates.items()}})
-                for i in range(0, len(new), block)])       # blocks of systems, not designs
+            coef = np.concatenate(
+                [
+                    general.coefficient_table(
+                        norms,
+                        {
+                            fixed: new[i : i + block, None],
+                            **{
+                                name: np.asarray(c, float)[None, :]
+                                for name, c in candidates.items()
+                            },
+                        },
+                    )
+                    for i in range(0, len(new), block)
+                ]
+            )  # blocks of systems, not designs
             count = table["count"]
-            if count + len(new) > len(table["rows"]):          # grow by half at least
-                grown = np.empty((max(count + len(new), len(table["rows"]) * 3 // 2),)
-                                 + table["rows"].shape[1:])
+            if count + len(new) > len(table["rows"]):  # grow by half at least
+                grown = np.empty(
+                    (max(count + len(new), len(table["rows"]) * 3 // 2),) + table["rows"].shape[1:]
+                )
                 grown[:count] = table["rows"][:count]
                 table["rows"] = grown
-            table["rows"][count:count + len(new)] = coef
+            table["rows"][count : count + len(new)] = coef
             table["count"] = count + len(new)
             allv = np.concatenate([table["values"], new])
             slots = np.concatenate([table["slots"], count + np.arange(len(new))])
             order = np.argsort(allv, kind="stable")
             table["values"], table["slots"] = allv[order], slots[order]
             pos = np.searchsorted(table["values"], wanted)
-        return table["rows"][:table["count"]], table["slots"][pos][inverse.ravel()]
+        return table["rows"][: table["count"]], table["slots"][pos][inverse.ravel()]

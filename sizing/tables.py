@@ -24,8 +24,10 @@ from pstopt.units import RPM_TO_RADPS, cc_per_rev_to_m3_per_rad
 RATIOS = ("i_low", "i_high", "i2", "i1")
 
 #: Display conversion of the non-ratio quantities: (factor from SI, unit label).
-DISPLAY = {"displacement": (1.0 / float(cc_per_rev_to_m3_per_rad(1.0)), "cc"),
-           "speed": (1.0 / RPM_TO_RADPS, "rpm")}
+DISPLAY = {
+    "displacement": (1.0 / float(cc_per_rev_to_m3_per_rad(1.0)), "cc"),
+    "speed": (1.0 / RPM_TO_RADPS, "rpm"),
+}
 
 
 def display_value(quantity: str, value):
@@ -43,11 +45,11 @@ def _format(quantity: str, value: float) -> str:
 class Limit:
     """Bounds ``lower <= quantity <= upper`` per catalogue unit, with the norm behind each."""
 
-    quantity: str        # "i_low", "i_high", "i2", "i1", "displacement" or "speed"
-    lower: np.ndarray    # per unit, SI
-    upper: np.ndarray    # per unit, SI
-    lower_norm: str      # what sets the lower bound, e.g. "torque norm, Eq. (4)"
-    upper_norm: str      # what sets the upper bound
+    quantity: str  # "i_low", "i_high", "i2", "i1", "displacement" or "speed"
+    lower: np.ndarray  # per unit, SI
+    upper: np.ndarray  # per unit, SI
+    lower_norm: str  # what sets the lower bound, e.g. "torque norm, Eq. (4)"
+    upper_norm: str  # what sets the upper bound
 
     @property
     def is_ratio(self) -> bool:
@@ -61,9 +63,11 @@ class Limit:
         """Why unit ``k`` fails this limit ("" when it does not)."""
         if self.feasible[k]:
             return ""
-        return (f"{self.quantity} needs >= {_format(self.quantity, self.lower[k])} "
-                f"({self.lower_norm}) but <= {_format(self.quantity, self.upper[k])} "
-                f"({self.upper_norm})")
+        return (
+            f"{self.quantity} needs >= {_format(self.quantity, self.lower[k])} "
+            f"({self.lower_norm}) but <= {_format(self.quantity, self.upper[k])} "
+            f"({self.upper_norm})"
+        )
 
 
 @dataclass(frozen=True)
@@ -71,11 +75,11 @@ class UnitTable:
     """The sizing norms of one role (Unit 1 or Unit 2 of an architecture) for every unit."""
 
     title: str
-    architecture: str           # "hst" or "pst"
-    role: str                   # "unit1" or "unit2"
+    architecture: str  # "hst" or "pst"
+    role: str  # "unit1" or "unit2"
     unit_ids: tuple[str, ...]
-    displacement: np.ndarray    # full displacement per unit [m^3/rad]
-    max_speed: np.ndarray       # maximum speed per unit [rad/s]
+    displacement: np.ndarray  # full displacement per unit [m^3/rad]
+    max_speed: np.ndarray  # maximum speed per unit [rad/s]
     limits: tuple[Limit, ...]
 
     @property
@@ -86,8 +90,10 @@ class UnitTable:
     @property
     def reasons(self) -> list[str]:
         """Per unit, the norms that rule it out ("" for a feasible unit)."""
-        return ["; ".join(r for r in (lim.reason(k) for lim in self.limits) if r)
-                for k in range(len(self.unit_ids))]
+        return [
+            "; ".join(r for r in (lim.reason(k) for lim in self.limits) if r)
+            for k in range(len(self.unit_ids))
+        ]
 
     def limit(self, quantity: str) -> Limit:
         for lim in self.limits:
@@ -135,14 +141,33 @@ def hst_unit2_table(vehicle: Vehicle, units: pd.DataFrame, torques: GearTorques)
         Limits ``i_low`` and ``i_high`` per unit.
     """
     ids, disp, speed = unit_arrays(units)
-    b = intervals.unit2_gear_bounds(vehicle, torques, disp, speed,
-                                    efficiency=intervals.hst_unit2_efficiency(vehicle.efficiency))
+    b = intervals.unit2_gear_bounds(
+        vehicle, torques, disp, speed, efficiency=intervals.hst_unit2_efficiency(vehicle.efficiency)
+    )
     return UnitTable(
-        "HST Unit 2 and gearbox, Eqs. (3)-(4) (paper Table 3)", "hst", "unit2", ids, disp, speed,
-        (Limit("i_low", b.low_min, b.low_max, "torque norm Eq. (4) at max torque",
-               "speed norm Eq. (3) at shifting speed"),
-         Limit("i_high", b.high_min, b.high_max, "torque norm Eq. (4) at max acceleration",
-               "speed norm Eq. (3) at max speed")))
+        "HST Unit 2 and gearbox, Eqs. (3)-(4) (paper Table 3)",
+        "hst",
+        "unit2",
+        ids,
+        disp,
+        speed,
+        (
+            Limit(
+                "i_low",
+                b.low_min,
+                b.low_max,
+                "torque norm Eq. (4) at max torque",
+                "speed norm Eq. (3) at shifting speed",
+            ),
+            Limit(
+                "i_high",
+                b.high_min,
+                b.high_max,
+                "torque norm Eq. (4) at max acceleration",
+                "speed norm Eq. (3) at max speed",
+            ),
+        ),
+    )
 
 
 def hst_unit1_table(vehicle: Vehicle, units: pd.DataFrame) -> UnitTable:
@@ -165,15 +190,39 @@ def hst_unit1_table(vehicle: Vehicle, units: pd.DataFrame) -> UnitTable:
     n = len(ids)
     d_min = intervals.hst_unit1_min_displacement(vehicle)
     return UnitTable(
-        "HST Unit 1, Eq. (5)", "hst", "unit1", ids, disp, speed,
-        (Limit("displacement", _broadcast(d_min, n), disp, "engine power, Eq. (5)",
-               "unit's full displacement"),
-         Limit("speed", _broadcast(vehicle.rated_speed_radps, n), speed,
-               "Unit 1 turns at the rated engine speed", "unit's max speed")))
+        "HST Unit 1, Eq. (5)",
+        "hst",
+        "unit1",
+        ids,
+        disp,
+        speed,
+        (
+            Limit(
+                "displacement",
+                _broadcast(d_min, n),
+                disp,
+                "engine power, Eq. (5)",
+                "unit's full displacement",
+            ),
+            Limit(
+                "speed",
+                _broadcast(vehicle.rated_speed_radps, n),
+                speed,
+                "Unit 1 turns at the rated engine speed",
+                "unit's max speed",
+            ),
+        ),
+    )
 
 
-def pst_unit2_table(vehicle: Vehicle, units: pd.DataFrame, torques: GearTorques, *,
-                    low_ratio: float, high_ratio: float) -> UnitTable:
+def pst_unit2_table(
+    vehicle: Vehicle,
+    units: pd.DataFrame,
+    torques: GearTorques,
+    *,
+    low_ratio: float,
+    high_ratio: float,
+) -> UnitTable:
     """PST Unit 2 and split gear 2, Eqs. (8)-(9): the interval of i2 (Table 5).
 
     Parameters
@@ -193,11 +242,18 @@ def pst_unit2_table(vehicle: Vehicle, units: pd.DataFrame, torques: GearTorques,
         Limit ``i2`` per unit.
     """
     ids, disp, speed = unit_arrays(units)
-    lower, upper = intervals.pst_split_ratio_2_interval(vehicle, torques, disp, speed, low_ratio,
-                                                        high_ratio)
-    return UnitTable("PST Unit 2 and split gear i2, Eqs. (8)-(9) (paper Table 5)", "pst", "unit2",
-                     ids, disp, speed,
-                     (Limit("i2", lower, upper, "torque norm Eq. (9)", "speed norm Eq. (8)"),))
+    lower, upper = intervals.pst_split_ratio_2_interval(
+        vehicle, torques, disp, speed, low_ratio, high_ratio
+    )
+    return UnitTable(
+        "PST Unit 2 and split gear i2, Eqs. (8)-(9) (paper Table 5)",
+        "pst",
+        "unit2",
+        ids,
+        disp,
+        speed,
+        (Limit("i2", lower, upper, "torque norm Eq. (9)", "speed norm Eq. (8)"),),
+    )
 
 
 def pst_unit1_table(vehicle: Vehicle, units: pd.DataFrame, *, planetary_ratio: float) -> UnitTable:
@@ -219,6 +275,12 @@ def pst_unit1_table(vehicle: Vehicle, units: pd.DataFrame, *, planetary_ratio: f
     """
     ids, disp, speed = unit_arrays(units)
     lower, upper = intervals.pst_split_ratio_1_interval(vehicle, disp, speed, planetary_ratio)
-    return UnitTable("PST Unit 1 and split gear i1, Eqs. (10)-(11) (paper Table 6)", "pst", "unit1",
-                     ids, disp, speed,
-                     (Limit("i1", lower, upper, "speed norm Eq. (10)", "torque norm Eq. (11)"),))
+    return UnitTable(
+        "PST Unit 1 and split gear i1, Eqs. (10)-(11) (paper Table 6)",
+        "pst",
+        "unit1",
+        ids,
+        disp,
+        speed,
+        (Limit("i1", lower, upper, "speed norm Eq. (10)", "torque norm Eq. (11)"),),
+    )

@@ -18,7 +18,7 @@ from pstopt.sizing.planetary import tooth_sets
 #: The tooth counts z_S, z_P, z_R [-] of the planetary of each planetary ratio variable (NaN
 #: in a design without that planetary); both planetaries take their sets from the design's
 #: topology table (:func:`tooth_table`).
-TEETH_COLUMNS = TEETH_KEYS   # the design files' keys (:data:`pstopt.catalog.schemas.TEETH_KEYS`)
+TEETH_COLUMNS = TEETH_KEYS  # the design files' keys (:data:`pstopt.catalog.schemas.TEETH_KEYS`)
 ALL_TEETH = tuple(c for cols in TEETH_COLUMNS.values() for c in cols)
 
 
@@ -26,10 +26,10 @@ ALL_TEETH = tuple(c for cols in TEETH_COLUMNS.values() for c in cols)
 class ToothTable:
     """Buildable tooth sets of one topology, sorted by the planetary ratio they give."""
 
-    planetary_ratio: np.ndarray   # i_o [-], increasing, unique
-    sun: np.ndarray               # z_S [-]
-    planet: np.ndarray            # z_P [-]
-    ring: np.ndarray              # z_R [-]
+    planetary_ratio: np.ndarray  # i_o [-], increasing, unique
+    sun: np.ndarray  # z_S [-]
+    planet: np.ndarray  # z_P [-]
+    ring: np.ndarray  # z_R [-]
 
 
 def tooth_table(rules: dict, topology: str) -> ToothTable:

@@ -30,19 +30,31 @@ def feasible_pst_designs(catalog, n: int, seed: int, study: str = "paper-wheel-l
     kept, count = [], 0
     while count < n:  # a share of the random positions meets every norm: a round or two
         m = 2 * (n - count) + 16
-        coords = {p.name: rng.integers(len(p.choices), size=m) if p.kind == "choice" else rng.random(m)
-                  for p in params}
+        coords = {
+            p.name: rng.integers(len(p.choices), size=m) if p.kind == "choice" else rng.random(m)
+            for p in params
+        }
         designs = decode(space, PAPER_PST, coords)
         designs = designs[designs["norm_violation"] <= 0]
         kept.append(designs)
         count += len(designs)
     rows = pd.concat(kept, ignore_index=True).iloc[:n]
     base = catalog.design("paper-pst")
-    return [replace(base, name=f"bench-{k}", unit1=r.unit1, unit2=r.unit2,
-                    gearbox_ratios=(r.gear_ratio_1, r.gear_ratio_2), axle_ratio=r.axle_ratio,
-                    planetary_ratio=r.planetary_ratio, split_ratio_1=r.split_ratio_1,
-                    split_ratio_2=r.split_ratio_2, engine_speed_rpm=r.engine_speed_rpm)
-            for k, r in enumerate(rows.itertuples())]  # building inputs, not simulating
+    return [
+        replace(
+            base,
+            name=f"bench-{k}",
+            unit1=r.unit1,
+            unit2=r.unit2,
+            gearbox_ratios=(r.gear_ratio_1, r.gear_ratio_2),
+            axle_ratio=r.axle_ratio,
+            planetary_ratio=r.planetary_ratio,
+            split_ratio_1=r.split_ratio_1,
+            split_ratio_2=r.split_ratio_2,
+            engine_speed_rpm=r.engine_speed_rpm,
+        )
+        for k, r in enumerate(rows.itertuples())
+    ]  # building inputs, not simulating
 
 
 def measure(n_designs: int = 10_000, seed: int = 0, profile_designs: int = 256) -> dict:
@@ -56,8 +68,12 @@ def measure(n_designs: int = 10_000, seed: int = 0, profile_designs: int = 256) 
 
     catalog = load_catalog()
     vehicle = catalog.vehicle("paper-10t")
-    scenario = Scenario.build(catalog.cycle("paper-120s"), vehicle, catalog.engine("jd-4045-90kw"),
-                              cycle_name="paper-120s")
+    scenario = Scenario.build(
+        catalog.cycle("paper-120s"),
+        vehicle,
+        catalog.engine("jd-4045-90kw"),
+        cycle_name="paper-120s",
+    )
     designs = feasible_pst_designs(catalog, max(n_designs, 64), seed)  # the dynamic batch too
     batch = batch_from_designs(designs[:n_designs], catalog)
     steps = scenario.load.steps
@@ -78,15 +94,18 @@ def measure(n_designs: int = 10_000, seed: int = 0, profile_designs: int = 256) 
     simulate_batch(ref_batch, scenario, backend="numpy")  # the reference, chunked
     ref_seconds = time.perf_counter() - t0
 
-    control = measure_control(designs[:max(1, min(n_designs, 1000) // 5)], catalog, scenario)
-    mode_batch = batch_from_designs(designs[:min(n_designs, 4000)], catalog)
+    control = measure_control(designs[: max(1, min(n_designs, 1000) // 5)], catalog, scenario)
+    mode_batch = batch_from_designs(designs[: min(n_designs, 4000)], catalog)
     modes = measure_modes(mode_batch, catalog)
     loss_terms = measure_loss_terms(mode_batch, scenario)
-    profile = measure_profile(batch_from_designs(designs[:min(n_designs, profile_designs)], catalog),
-                              catalog, scenario)
+    profile = measure_profile(
+        batch_from_designs(designs[: min(n_designs, profile_designs)], catalog), catalog, scenario
+    )
     dynamic = measure_dynamic(designs[:64])
     quasistatic = {
-        "designs": n_designs, "steps": steps, "seconds": round(seconds, 4),
+        "designs": n_designs,
+        "steps": steps,
+        "seconds": round(seconds, 4),
         "design_steps_per_s": n_designs * steps / seconds,
         "threads": numba.get_num_threads(),
         "one_thread_cpu_seconds": round(cpu_s, 4),
@@ -98,12 +117,18 @@ def measure(n_designs: int = 10_000, seed: int = 0, profile_designs: int = 256) 
     figures = {
         "quasistatic": quasistatic,
         "quasistatic_numpy_reference": {
-            "designs": n_ref, "steps": steps, "seconds": round(ref_seconds, 4),
+            "designs": n_ref,
+            "steps": steps,
+            "seconds": round(ref_seconds, 4),
             "design_steps_per_s": n_ref * steps / ref_seconds,
         },
-        "control": control, "modes": modes, "loss_terms_ns_per_point_per_core": loss_terms,
-        "profile": profile, "target": target_budget(quasistatic, scenario, 1e8),
-        "fastsim": measure_fastsim(quasistatic), "dynamic": dynamic,
+        "control": control,
+        "modes": modes,
+        "loss_terms_ns_per_point_per_core": loss_terms,
+        "profile": profile,
+        "target": target_budget(quasistatic, scenario, 1e8),
+        "fastsim": measure_fastsim(quasistatic),
+        "dynamic": dynamic,
         "peak_memory_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
     }
     return with_machine(figures)
@@ -124,8 +149,11 @@ def measure_entry_point(designs: list, catalog, scenario) -> dict:
         simulate_designs(table, catalog, scenario=scenario, backend="numba")
         best = min(best, time.perf_counter() - t0)
     steps = scenario.load.steps
-    return {"designs": len(designs), "seconds": round(best, 4),
-            "design_steps_per_s": len(designs) * steps / best}
+    return {
+        "designs": len(designs),
+        "seconds": round(best, 4),
+        "design_steps_per_s": len(designs) * steps / best,
+    }
 
 
 def measure_profile_only(profile_designs: int = 256, seed: int = 0) -> dict:
@@ -135,8 +163,12 @@ def measure_profile_only(profile_designs: int = 256, seed: int = 0) -> dict:
     from pstopt.simulate.quasistatic import Scenario
 
     catalog = load_catalog()
-    scenario = Scenario.build(catalog.cycle("paper-120s"), catalog.vehicle("paper-10t"),
-                              catalog.engine("jd-4045-90kw"), cycle_name="paper-120s")
+    scenario = Scenario.build(
+        catalog.cycle("paper-120s"),
+        catalog.vehicle("paper-10t"),
+        catalog.engine("jd-4045-90kw"),
+        cycle_name="paper-120s",
+    )
     batch = batch_from_designs(feasible_pst_designs(catalog, profile_designs, seed), catalog)
     return dict(measure_profile(batch, catalog, scenario), machine=machine_record())
 
@@ -160,10 +192,16 @@ def machine_record() -> dict:
 
     import numba
 
-    return {"cpu_model": cpu_model(), "cpus": os.cpu_count(), "threads": numba.get_num_threads(),
-            "numba": numba.__version__, "numpy": np.__version__,
-            "python": platform.python_version(), "platform": platform.platform(),
-            "date_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")}
+    return {
+        "cpu_model": cpu_model(),
+        "cpus": os.cpu_count(),
+        "threads": numba.get_num_threads(),
+        "numba": numba.__version__,
+        "numpy": np.__version__,
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+        "date_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+    }
 
 
 def with_machine(figures: dict) -> dict:
@@ -184,11 +222,14 @@ def target_budget(quasistatic: dict, scenario, rate: float) -> dict:
     steps, points = scenario.load.steps, len(distinct_steps(scenario.load)[0])
     per_step = 1e9 * threads / rate
     measured = 1e9 / quasistatic["one_thread_design_steps_per_s"]
-    return {"design_steps_per_s": rate, "threads": threads,
-            "ns_per_design_step_per_core": per_step,
-            "ns_per_distinct_point_per_core": per_step * steps / points,
-            "measured_ns_per_design_step_one_thread": measured,
-            "speed_up_needed_per_core": measured / per_step}
+    return {
+        "design_steps_per_s": rate,
+        "threads": threads,
+        "ns_per_design_step_per_core": per_step,
+        "ns_per_distinct_point_per_core": per_step * steps / points,
+        "measured_ns_per_design_step_one_thread": measured,
+        "speed_up_needed_per_core": measured / per_step,
+    }
 
 
 #: FASTSim's own example: a vehicle and a cycle of its bundled resources.
@@ -205,6 +246,7 @@ def measure_fastsim(quasistatic: dict | None = None, repeats: int = 5) -> dict |
     except ImportError:
         return None
     from importlib.metadata import version
+
     vehicle = fastsim.Vehicle.from_resource(FASTSIM_EXAMPLE[0])
     cycle = fastsim.Cycle.from_resource(FASTSIM_EXAMPLE[1])
     best = np.inf
@@ -214,9 +256,14 @@ def measure_fastsim(quasistatic: dict | None = None, repeats: int = 5) -> dict |
         drive.run()
         best = min(best, time.process_time() - t0)
     steps = int(cycle.len())
-    out = {"version": version("fastsim"),
-           "vehicle": FASTSIM_EXAMPLE[0], "cycle": FASTSIM_EXAMPLE[1], "steps": steps,
-           "seconds": best, "steps_per_s": steps / best}
+    out = {
+        "version": version("fastsim"),
+        "vehicle": FASTSIM_EXAMPLE[0],
+        "cycle": FASTSIM_EXAMPLE[1],
+        "steps": steps,
+        "seconds": best,
+        "steps_per_s": steps / best,
+    }
     if quasistatic is not None:
         out["ratio_one_thread"] = quasistatic["one_thread_design_steps_per_s"] / out["steps_per_s"]
         out["ratio_wall"] = quasistatic["design_steps_per_s"] / out["steps_per_s"]
@@ -246,9 +293,20 @@ def mode_scenarios(catalog, seed: int = 1) -> list:
     cycles = [("set-up per design (one standstill point)", 1, lambda t: 0.0 * t, 0.0), *MODE_CYCLES]
     out = []
     for name, gear, speed, pull in cycles:
-        v = speed(t) + (1e-3 * rng.random(len(t)) if name.startswith(("cruise", "pull", "brak")) else 0.0)
-        cycle = pd.DataFrame({"time_s": t, "speed_kmh": v, "gear": gear, "rolling_resistance": 0.015,
-                              "slope": 0.0, "pull_n": pull, "cargo_kg": 0.0})
+        v = speed(t) + (
+            1e-3 * rng.random(len(t)) if name.startswith(("cruise", "pull", "brak")) else 0.0
+        )
+        cycle = pd.DataFrame(
+            {
+                "time_s": t,
+                "speed_kmh": v,
+                "gear": gear,
+                "rolling_resistance": 0.015,
+                "slope": 0.0,
+                "pull_n": pull,
+                "cargo_kg": 0.0,
+            }
+        )
         out.append((name, Scenario.build(cycle, vehicle, engine, cycle_name=name)))
     return out
 
@@ -262,7 +320,8 @@ def kernel_cpu_seconds(arrays: dict, scenario, repeats: int = 3) -> float:
 
     run_kernel(arrays, scenario, PEAK_EFFICIENCY_MIN_POWER_W)
     return one_thread_cpu_seconds(
-        lambda: run_kernel(arrays, scenario, PEAK_EFFICIENCY_MIN_POWER_W), repeats)
+        lambda: run_kernel(arrays, scenario, PEAK_EFFICIENCY_MIN_POWER_W), repeats
+    )
 
 
 def measure_modes(batch, catalog, seed: int = 1) -> dict:
@@ -276,8 +335,11 @@ def measure_modes(batch, catalog, seed: int = 1) -> dict:
     for name, scenario in mode_scenarios(catalog, seed):
         seconds = kernel_cpu_seconds(design_arrays(batch, scenario), scenario)
         points = len(distinct_steps(scenario.load)[0])
-        out[name] = {"designs": len(batch), "points": points,
-                     "ns_per_point_per_core": 1e9 * seconds / (len(batch) * points)}
+        out[name] = {
+            "designs": len(batch),
+            "points": points,
+            "ns_per_point_per_core": 1e9 * seconds / (len(batch) * points),
+        }
     return out
 
 
@@ -306,12 +368,16 @@ def profile_table(arrays: dict, scenario, repeats: int = 5) -> dict:
     base = t(0)
     setting, whole, evaluated = t(6), t(7), t(8)
     out = {STAGES[0]: base, STAGES[1]: t(1) - base}
-    out |= {f"{candidate_label(c)}, pass 1 (closed form alone)": t(2, c) - base
-            for c in range(N_CANDIDATES)}
+    out |= {
+        f"{candidate_label(c)}, pass 1 (closed form alone)": t(2, c) - base
+        for c in range(N_CANDIDATES)
+    }
     out[STAGES[3] + " (no pruning)"] = t(3) - base
     out |= {f"screening {candidate_label(c)}": t(4, c) - base for c in range(N_CANDIDATES)}
-    out |= {f"screening unit {u} at full, its three candidates at once": t(9, u - 1) - base
-            for u in (1, 2)}
+    out |= {
+        f"screening unit {u} at full, its three candidates at once": t(9, u - 1) - base
+        for u in (1, 2)
+    }
     out[STAGES[5]] = t(5) - base
     out[STAGES[6]] = setting - base
     out["losses at the point (solve_point less the setting)"] = whole - setting
@@ -337,7 +403,8 @@ def measure_profile(batch, catalog, scenario, seed: int = 1) -> dict:
         table = profile_table(arrays, sc)
         points = len(distinct_steps(sc.load)[0])
         table["scoring kernel (evaluate_point, sums, maxima, flags)"] = (
-            1e9 * kernel_cpu_seconds(arrays, sc) / (len(batch) * points))
+            1e9 * kernel_cpu_seconds(arrays, sc) / (len(batch) * points)
+        )
         modes[name] = table
     base = design_arrays(batch, scenario)
     terms = {}
@@ -347,9 +414,14 @@ def measure_profile(batch, catalog, scenario, seed: int = 1) -> dict:
             arrays["terms1"][:, k] = 0.0
             arrays["terms2"][:, k] = 0.0
         terms[label] = profile_points(arrays, scenario, 3) - profile_points(arrays, scenario, 0)
-    return {"designs": len(batch), "clock": "CPU time of one thread, best of 5",
-            "unit": "ns per design and distinct point", "candidates": N_CANDIDATES,
-            "modes": modes, "six_candidates_by_loss_term": terms}
+    return {
+        "designs": len(batch),
+        "clock": "CPU time of one thread, best of 5",
+        "unit": "ns per design and distinct point",
+        "candidates": N_CANDIDATES,
+        "modes": modes,
+        "six_candidates_by_loss_term": terms,
+    }
 
 
 def loss_term_variants() -> dict:
@@ -392,18 +464,24 @@ def measure_control(designs: list, catalog, scenario) -> dict:
 
     batch = batch_from_designs(designs, catalog)
     steps = scenario.load.steps
-    out = {"designs": len(designs), "steps": steps,
-           "candidate_speeds": int(len(speed_grid(scenario.engine,
-                                                  ControlSettings.of(catalog).speed_step_rpm)) + 1)}
+    out = {
+        "designs": len(designs),
+        "steps": steps,
+        "candidate_speeds": int(
+            len(speed_grid(scenario.engine, ControlSettings.of(catalog).speed_step_rpm)) + 1
+        ),
+    }
     for control in ("paper", "best-speed", "dp"):
         backend = "numba"
         run_control(batch_from_designs(designs[:2], catalog), scenario, control, backend=backend)
         t0 = time.perf_counter()
         run = run_control(batch, scenario, control, backend=backend)
         seconds = time.perf_counter() - t0
-        out[control] = {"seconds": round(seconds, 4),
-                        "ns_per_design_step": 1e9 * seconds / (len(designs) * steps),
-                        "fuel_kg_mean": float(run.results["fuel_kg"].mean())}
+        out[control] = {
+            "seconds": round(seconds, 4),
+            "ns_per_design_step": 1e9 * seconds / (len(designs) * steps),
+            "fuel_kg_mean": float(run.results["fuel_kg"].mean()),
+        }
     return out
 
 
@@ -438,18 +516,30 @@ def measure_dynamic(many: list, reference_seconds: float = 2.0) -> dict:
     ref_s, _ = timed(many, DynamicScenario.build(short, vehicle, engine), backend="numpy")
     duration = scenario.duration_s
     return {
-        "cycle": "paper-120s", "cycle_seconds": duration, "dt_s": params.time_step_s,
+        "cycle": "paper-120s",
+        "cycle_seconds": duration,
+        "dt_s": params.time_step_s,
         "steps": int(round(duration / params.time_step_s)),
         "compile_or_load_seconds": round(compile_s, 3),
-        "one_design": {"design": "paper-pst", "seconds": round(one_s, 4),
-                       "tracking_rms_kmh": float(one_r["tracking_rms_kmh"].iloc[0])},
+        "one_design": {
+            "design": "paper-pst",
+            "seconds": round(one_s, 4),
+            "tracking_rms_kmh": float(one_r["tracking_rms_kmh"].iloc[0]),
+        },
         "realtime_factor": duration / one_s,
-        "batch": {"designs": batch_designs, "seconds": round(batch_s, 4),
-                  "realtime_factor": duration / batch_s,
-                  "design_realtime_factor": batch_designs * duration / batch_s,
-                  "completed_share": float(batch_r["completed"].mean())},
-        "numpy_reference": {"designs": batch_designs, "simulated_seconds": reference_seconds,
-                            "seconds": round(ref_s, 4), "realtime_factor": reference_seconds / ref_s},
+        "batch": {
+            "designs": batch_designs,
+            "seconds": round(batch_s, 4),
+            "realtime_factor": duration / batch_s,
+            "design_realtime_factor": batch_designs * duration / batch_s,
+            "completed_share": float(batch_r["completed"].mean()),
+        },
+        "numpy_reference": {
+            "designs": batch_designs,
+            "simulated_seconds": reference_seconds,
+            "seconds": round(ref_s, 4),
+            "realtime_factor": reference_seconds / ref_s,
+        },
         "threads": numba.get_num_threads(),
     }
 
@@ -484,29 +574,41 @@ def measure_study(study: str) -> dict:
     cols = spec.objective_columns
     pruned = ~trials["simulated"].astype(bool) if len(trials) else trials.get("simulated")
     n_designs = int(summary["designs"])
-    out = {"study": spec.name, "sampler": spec.search.sampler, "inner": spec.search.inner,
-           "inner_generations": spec.search.inner_generations, "trials": len(trials),
-           "search_seconds": round(search_s, 2), "grid_seconds": round(grid_s, 2),
-           "time_ratio": search_s / grid_s if grid_s > 0 else float("nan"),
-           "compile_seconds": round(compile_s, 2),
-           "designs": n_designs, "designs_per_s": round(n_designs / search_s, 1),
-           "population_rows": len(designs),
-           "trials_per_s": round(summary["evaluations_per_s"], 1),
-           "pruned_share": float(pruned.mean()) if len(trials) else 0.0,
-           "trials_per_architecture": trials["architecture"].value_counts().to_dict(),
-           "grid_points": counts["points"],
-           "grid_points_per_architecture": counts["points_per_architecture"],
-           "peak_memory_mib": {"search": round(search_rss),
-                               "search_and_grid": round(
-                                   resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)},
-           "all": _compared(trials, front_all, cols, counts["evaluations"], n_designs)}
+    out = {
+        "study": spec.name,
+        "sampler": spec.search.sampler,
+        "inner": spec.search.inner,
+        "inner_generations": spec.search.inner_generations,
+        "trials": len(trials),
+        "search_seconds": round(search_s, 2),
+        "grid_seconds": round(grid_s, 2),
+        "time_ratio": search_s / grid_s if grid_s > 0 else float("nan"),
+        "compile_seconds": round(compile_s, 2),
+        "designs": n_designs,
+        "designs_per_s": round(n_designs / search_s, 1),
+        "population_rows": len(designs),
+        "trials_per_s": round(summary["evaluations_per_s"], 1),
+        "pruned_share": float(pruned.mean()) if len(trials) else 0.0,
+        "trials_per_architecture": trials["architecture"].value_counts().to_dict(),
+        "grid_points": counts["points"],
+        "grid_points_per_architecture": counts["points_per_architecture"],
+        "peak_memory_mib": {
+            "search": round(search_rss),
+            "search_and_grid": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024),
+        },
+        "all": _compared(trials, front_all, cols, counts["evaluations"], n_designs),
+    }
     for arch in spec.architectures:
         mine = trials[trials["architecture"] == arch]
-        n_arch = int(designs["study"].eq(f"{spec.name}:{arch}").sum()) if len(designs) else len(mine)
-        out[arch] = _compared(mine, writer_fronts.get(arch, front_all.iloc[:0]), cols,
-                              rows.get(arch, 0), n_arch)
-        out[arch]["pruned_share"] = float((~mine["simulated"].astype(bool)).mean()) \
-            if len(mine) else 0.0
+        n_arch = (
+            int(designs["study"].eq(f"{spec.name}:{arch}").sum()) if len(designs) else len(mine)
+        )
+        out[arch] = _compared(
+            mine, writer_fronts.get(arch, front_all.iloc[:0]), cols, rows.get(arch, 0), n_arch
+        )
+        out[arch]["pruned_share"] = (
+            float((~mine["simulated"].astype(bool)).mean()) if len(mine) else 0.0
+        )
     out["machine"] = machine_record()
     return out
 
@@ -542,10 +644,14 @@ def measure_decode(study: str, n: int = 2000, seed: int = 0, repeats: int = 3) -
 
         def coords(k, m=n, params=params):
             rng = np.random.default_rng([seed, k])
-            return {p.name: rng.integers(len(p.choices), size=m) if p.kind == "choice"
-                    else rng.random(m) for p in params}
+            return {
+                p.name: rng.integers(len(p.choices), size=m)
+                if p.kind == "choice"
+                else rng.random(m)
+                for p in params
+            }
 
-        decode(scratch, arch, coords(0, 8))                 # compiled (or cached) kernels
+        decode(scratch, arch, coords(0, 8))  # compiled (or cached) kernels
         cold, warm = [], []
         for rep in range(repeats):
             space = Space.build(spec, catalog)
@@ -560,9 +666,11 @@ def measure_decode(study: str, n: int = 2000, seed: int = 0, repeats: int = 3) -
         t0 = time.perf_counter()
         decode(space, arch, coords(99, m), backend="numpy")
         ref = time.perf_counter() - t0
-        out["architectures"][arch] = {"cold_designs_per_s": round(n / min(cold), 1),
-                                      "warm_designs_per_s": round(n / min(warm), 1),
-                                      "reference_designs_per_s": round(m / ref, 1)}
+        out["architectures"][arch] = {
+            "cold_designs_per_s": round(n / min(cold), 1),
+            "warm_designs_per_s": round(n / min(warm), 1),
+            "reference_designs_per_s": round(m / ref, 1),
+        }
     return out
 
 
@@ -577,8 +685,10 @@ def warm_up(spec) -> float:
     t0 = time.perf_counter()
     space = Space.build(spec)
     arch = spec.architectures[-1]
-    coords = {p.name: (np.zeros(2, int) if p.kind == "choice" else np.full(2, 0.5))
-              for p in space.params(arch)}
+    coords = {
+        p.name: (np.zeros(2, int) if p.kind == "choice" else np.full(2, 0.5))
+        for p in space.params(arch)
+    }
     if space.poly is None:
         evaluate(space, decode(space, arch, coords), backend="numba")
     return time.perf_counter() - t0
@@ -606,24 +716,37 @@ def measure_budget(study: str, factor: int = 10) -> dict:
             runs[name] = (time.perf_counter() - t0, summary, trials)
     (s_t, s_sum, s_trials), (r_t, r_sum, r_trials) = runs["search"], runs["reference"]
     cols = spec.objective_columns
-    out = {"study": spec.name, "sampler": spec.search.sampler, "inner": spec.search.inner,
-           "inner_generations": spec.search.inner_generations,
-           "reference_inner_generations": big.search.inner_generations,
-           "trials": len(s_trials), "reference_trials": len(r_trials),
-           "factor": factor, "compile_seconds": round(compile_s, 2),
-           "search_seconds": round(s_t, 2), "reference_seconds": round(r_t, 2),
-           "designs": int(s_sum["designs"]), "reference_designs": int(r_sum["designs"]),
-           "designs_per_s": round(s_sum["designs"] / s_t, 1),
-           "reference_designs_per_s": round(r_sum["designs"] / r_t, 1),
-           "all": _compared(s_trials, r_trials, cols, int(r_sum["designs"]),
-                            int(s_sum["designs"]))}
+    out = {
+        "study": spec.name,
+        "sampler": spec.search.sampler,
+        "inner": spec.search.inner,
+        "inner_generations": spec.search.inner_generations,
+        "reference_inner_generations": big.search.inner_generations,
+        "trials": len(s_trials),
+        "reference_trials": len(r_trials),
+        "factor": factor,
+        "compile_seconds": round(compile_s, 2),
+        "search_seconds": round(s_t, 2),
+        "reference_seconds": round(r_t, 2),
+        "designs": int(s_sum["designs"]),
+        "reference_designs": int(r_sum["designs"]),
+        "designs_per_s": round(s_sum["designs"] / s_t, 1),
+        "reference_designs_per_s": round(r_sum["designs"] / r_t, 1),
+        "all": _compared(s_trials, r_trials, cols, int(r_sum["designs"]), int(s_sum["designs"])),
+    }
     # the same per family and per architecture (each against the larger run's best of it)
     for key in ("family", "architecture"):
         out[f"by_{key}"] = {
-            name: _compared(s_trials[s_trials[key] == name], r_trials[r_trials[key] == name],
-                            cols, int((r_trials[key] == name).sum()),
-                            int((s_trials[key] == name).sum()))
-            for name in dict.fromkeys(r_trials[key]) if (s_trials[key] == name).any()}
+            name: _compared(
+                s_trials[s_trials[key] == name],
+                r_trials[r_trials[key] == name],
+                cols,
+                int((r_trials[key] == name).sum()),
+                int((s_trials[key] == name).sum()),
+            )
+            for name in dict.fromkeys(r_trials[key])
+            if (s_trials[key] == name).any()
+        }
     return out
 
 

@@ -19,8 +19,14 @@ from pstopt.studies.scoring import evaluate
 from pstopt.studies.space import Space, grid_axes, grid_size
 
 
-def iter_grid(space: Space, *, chunk: int = 20_000, backend: str = "auto", progress=None,
-              counts: dict | None = None):
+def iter_grid(
+    space: Space,
+    *,
+    chunk: int = 20_000,
+    backend: str = "auto",
+    progress=None,
+    counts: dict | None = None,
+):
     """The grid's simulated designs, one evaluated chunk (a table with ``grid_point``) at a
     time, so that no more than a chunk is held: the grid is enumerated in chunks of flat
     indices, each decoded and simulated as one vectorised batch.
@@ -32,8 +38,9 @@ def iter_grid(space: Space, *, chunk: int = 20_000, backend: str = "auto", progr
     sizes = grid_size(space)
     total = sum(sizes.values())
     counts = {} if counts is None else counts
-    counts.update(points=total, evaluations=0, rejected=0, seconds=0.0,
-                  points_per_architecture=sizes)
+    counts.update(
+        points=total, evaluations=0, rejected=0, seconds=0.0, points_per_architecture=sizes
+    )
     done, index0 = 0, 0
     for arch in space.spec.architectures:
         axes = grid_axes(space, arch)
@@ -61,8 +68,9 @@ def iter_grid(space: Space, *, chunk: int = 20_000, backend: str = "auto", progr
     counts["seconds"] = time.perf_counter() - t0
 
 
-def run_grid(space: Space, *, chunk: int = 20_000, backend: str = "auto",
-             progress=None) -> tuple[pd.DataFrame, dict]:
+def run_grid(
+    space: Space, *, chunk: int = 20_000, backend: str = "auto", progress=None
+) -> tuple[pd.DataFrame, dict]:
     """Evaluate the whole grid; returns the simulated designs and counts.
 
     Holds every row: for a large grid write it with :func:`write_grid` instead. ``progress(done,
@@ -71,15 +79,22 @@ def run_grid(space: Space, *, chunk: int = 20_000, backend: str = "auto",
     buildable), ``seconds`` and ``points_per_architecture``.
     """
     counts: dict = {}
-    frames = list(iter_grid(space, chunk=chunk, backend=backend, progress=progress,
-                            counts=counts))
+    frames = list(iter_grid(space, chunk=chunk, backend=backend, progress=progress, counts=counts))
     frame = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
     counts["seconds"] = counts.get("seconds", 0.0)
     return frame, counts
 
 
-def write_grid(space: Space, out, *, chunk: int = 20_000, backend: str = "auto", csv=None,
-               progress=None, meta: dict | None = None) -> tuple[dict, dict, "pd.DataFrame"]:
+def write_grid(
+    space: Space,
+    out,
+    *,
+    chunk: int = 20_000,
+    backend: str = "auto",
+    csv=None,
+    progress=None,
+    meta: dict | None = None,
+) -> tuple[dict, dict, pd.DataFrame]:
     """Evaluate the grid chunk by chunk straight into a results folder (``trials.parquet``,
     ``trials.csv`` while small, see :class:`pstopt.studies.results.TrialsWriter`), keeping
     only the Pareto front and the best feasible row per architecture in memory. Returns
@@ -93,10 +108,19 @@ def write_grid(space: Space, out, *, chunk: int = 20_000, backend: str = "auto",
     columns = ["grid_point", *STORED_COLUMNS]
     counts: dict = {}
     with TrialsWriter(out, space.spec, csv=csv, columns=columns) as writer:
-        for frame in iter_grid(space, chunk=chunk, backend=backend, progress=progress,
-                               counts=counts):
+        for frame in iter_grid(
+            space, chunk=chunk, backend=backend, progress=progress, counts=counts
+        ):
             writer.write(frame)
         counts["feasible"] = writer.feasible
         paths = writer.close({"mode": "grid", **counts, **(meta or {})}, columns=columns)
-    return paths, {**counts, "best": writer.best, "fronts": writer.fronts,
-                   "rows_by_architecture": writer.rows_by_architecture}, writer.front
+    return (
+        paths,
+        {
+            **counts,
+            "best": writer.best,
+            "fronts": writer.fronts,
+            "rows_by_architecture": writer.rows_by_architecture,
+        },
+        writer.front,
+    )

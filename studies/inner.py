@@ -61,8 +61,8 @@ class Cell:
     """One combination of an architecture's choices, as indices into ``space.choices[arch]``."""
 
     arch: str
-    index: tuple[int, ...]          # per choice parameter, in :meth:`Space.params` order
-    label: str                      # "S90-075/S90-100/ring-on-s"
+    index: tuple[int, ...]  # per choice parameter, in :meth:`Space.params` order
+    label: str  # "S90-075/S90-100/ring-on-s"
 
 
 def choice_params(space: Space, arch: str):
@@ -78,8 +78,14 @@ def all_cells(space: Space, arch: str) -> list[Cell]:
     params = choice_params(space, arch)
     grids = np.meshgrid(*[np.arange(len(p.choices)) for p in params], indexing="ij")
     flat = np.column_stack([g.ravel() for g in grids])
-    return [Cell(arch, tuple(int(v) for v in row),
-                 "/".join(str(p.choices[v]) for p, v in zip(params, row))) for row in flat]
+    return [
+        Cell(
+            arch,
+            tuple(int(v) for v in row),
+            "/".join(str(p.choices[v]) for p, v in zip(params, row)),
+        )
+        for row in flat
+    ]
 
 
 def cells(space: Space, arch: str) -> list[Cell]:
@@ -102,15 +108,17 @@ def cells(space: Space, arch: str) -> list[Cell]:
         todo = np.flatnonzero(~ok)
         if not len(todo) or not len(block):
             continue
-        coords = _coords(space, arch, np.repeat(todo, len(block)), every,
-                         np.tile(probe[block], (len(todo), 1)))
+        coords = _coords(
+            space, arch, np.repeat(todo, len(block)), every, np.tile(probe[block], (len(todo), 1))
+        )
         filled = decode(space, arch, coords)["norm_violation"].to_numpy() <= 0
         ok[todo] = filled.reshape(len(todo), len(block)).any(1)
     return [c for c, keep in zip(every, ok) if keep]
 
 
-def _coords(space: Space, arch: str, which: np.ndarray, cell_list: list[Cell],
-            positions: np.ndarray) -> dict:
+def _coords(
+    space: Space, arch: str, which: np.ndarray, cell_list: list[Cell], positions: np.ndarray
+) -> dict:
     """Coordinates of designs: cell ``cell_list[which[k]]`` at ``positions[k]``."""
     index = np.array([c.index for c in cell_list], int).reshape(len(cell_list), -1)
     coords = {p.name: index[which, j] for j, p in enumerate(choice_params(space, arch))}
@@ -135,8 +143,9 @@ def fitness(space: Space, results: pd.DataFrame) -> np.ndarray:
     feasible = results["feasible"].to_numpy(bool)
     # a broken norm (relative emptiness, ~1e-6 and up) ranks after any simulation excess
     # (relative, ~1e-3 to ~10); a missing excess counts as large. Ordering weights, not physics.
-    violation = (NORM_WEIGHT * results["c_norms"].to_numpy(float)
-                 + np.nan_to_num(results["c_simulation"].to_numpy(float), nan=MISSING_EXCESS))
+    violation = NORM_WEIGHT * results["c_norms"].to_numpy(float) + np.nan_to_num(
+        results["c_simulation"].to_numpy(float), nan=MISSING_EXCESS
+    )
     return np.where(feasible & np.isfinite(f), f, _INFEASIBLE * (1.0 + violation))
 
 
@@ -151,17 +160,36 @@ def backend_for(space: Space) -> str:
 
 #: Result columns kept of every design a cell visit evaluates (with the positions,
 #: ``generation`` and ``fitness``); the design columns follow from the positions by decoding.
-POPULATION_RESULTS = ("engine_energy_kj", "fuel_kg", "fuel_l", "c_norms", "c_simulation",
-                      "feasible", "simulated")
+POPULATION_RESULTS = (
+    "engine_energy_kj",
+    "fuel_kg",
+    "fuel_l",
+    "c_norms",
+    "c_simulation",
+    "feasible",
+    "simulated",
+)
 
 
 #: The numeric design columns kept of every design (prefixed :data:`DESIGN_PREFIX`), as
 #: decoded when it was scored: the designs table needs no second decoding (the general
 #: decoder costs more than the simulation).
-POPULATION_DESIGN = ("gear_ratio_1", "gear_ratio_2", "axle_ratio", "engine_speed_rpm",
-                     "sun_teeth", "planet_teeth", "ring_teeth", "sun_teeth_2", "planet_teeth_2",
-                     "ring_teeth_2", "planetary_ratio", "planetary_ratio_2", "split_ratio_1",
-                     "split_ratio_2")
+POPULATION_DESIGN = (
+    "gear_ratio_1",
+    "gear_ratio_2",
+    "axle_ratio",
+    "engine_speed_rpm",
+    "sun_teeth",
+    "planet_teeth",
+    "ring_teeth",
+    "sun_teeth_2",
+    "planet_teeth_2",
+    "ring_teeth_2",
+    "planetary_ratio",
+    "planetary_ratio_2",
+    "split_ratio_1",
+    "split_ratio_2",
+)
 DESIGN_PREFIX = "d_"
 
 
@@ -178,8 +206,15 @@ class CellResult:
         return len(self.population["fitness"])
 
 
-def run_cells(space: Space, arch: str, cell_list: list[Cell], seeds: list[int],
-              generations: int, *, backend: str | None = None) -> list[CellResult]:
+def run_cells(
+    space: Space,
+    arch: str,
+    cell_list: list[Cell],
+    seeds: list[int],
+    generations: int,
+    *,
+    backend: str | None = None,
+) -> list[CellResult]:
     """Minimise each cell's inner objective over its free ratios (see the module's text);
     returns per cell its :class:`CellResult`.
 
@@ -200,7 +235,7 @@ def run_cells(space: Space, arch: str, cell_list: list[Cell], seeds: list[int],
     x = np.empty((n_cells, p, d))
     for c, rng in enumerate(rngs):
         if d:
-            with warnings.catch_warnings():     # balance needs 2^k points; not needed here
+            with warnings.catch_warnings():  # balance needs 2^k points; not needed here
                 warnings.simplefilter("ignore", UserWarning)
                 raw = qmc.Sobol(d, scramble=True, seed=rng).random(p)
             x[c] = np.clip(raw * (1 + 2 * POSITION_MARGIN) - POSITION_MARGIN, 0.0, 1.0)
@@ -212,9 +247,12 @@ def run_cells(space: Space, arch: str, cell_list: list[Cell], seeds: list[int],
     def score(xs: np.ndarray, active: np.ndarray, generation: int) -> np.ndarray:
         """Fitness of the candidates of the active cells, shape (active, p)."""
         which = np.repeat(active, p)
-        flat = xs.reshape(-1, d).copy()       # x itself changes as the cells evolve
-        res = evaluate(space, decode(space, arch, _coords(space, arch, which, cell_list, flat)),
-                       backend=backend)
+        flat = xs.reshape(-1, d).copy()  # x itself changes as the cells evolve
+        res = evaluate(
+            space,
+            decode(space, arch, _coords(space, arch, which, cell_list, flat)),
+            backend=backend,
+        )
         fit = fitness(space, res)
         cols = {name: flat[:, j] for j, name in enumerate(names)}
         cols.update({c: res[c].to_numpy() for c in POPULATION_RESULTS})
@@ -224,10 +262,10 @@ def run_cells(space: Space, arch: str, cell_list: list[Cell], seeds: list[int],
         per = fit.reshape(len(active), p)
         arg = per.argmin(1)
         for k, c in enumerate(active):
-            parts[c].append({n: v[k * p:(k + 1) * p] for n, v in cols.items()})
+            parts[c].append({n: v[k * p : (k + 1) * p] for n, v in cols.items()})
             if per[k, arg[k]] < best_fit[c]:
                 best_fit[c] = per[k, arg[k]]
-                best[c] = (res, k * p + arg[k])        # the row, taken at the end
+                best[c] = (res, k * p + arg[k])  # the row, taken at the end
         return per
 
     active = np.arange(n_cells)
@@ -243,7 +281,7 @@ def run_cells(space: Space, arch: str, cell_list: list[Cell], seeds: list[int],
         for k, c in enumerate(active):
             rng, xc = rngs[c], x[c]
             lead = xc[np.argmin(fit_a[k])]
-            a = rng.integers(p - 1, size=p)          # two others, distinct from i and each other
+            a = rng.integers(p - 1, size=p)  # two others, distinct from i and each other
             a = a + (a >= idx)
             b = rng.integers(p - 2, size=p)
             lo, hi = np.minimum(idx, a), np.maximum(idx, a)
@@ -259,5 +297,10 @@ def run_cells(space: Space, arch: str, cell_list: list[Cell], seeds: list[int],
             x[c][better[k]] = trial[k][better[k]]
         fit_a = np.where(better, new, fit_a)
         fit = fit_a
-    return [CellResult(best[c][0].iloc[best[c][1]], {n: np.concatenate([q[n] for q in parts[c]])
-                                 for n in parts[c][0]}) for c in range(n_cells)]
+    return [
+        CellResult(
+            best[c][0].iloc[best[c][1]],
+            {n: np.concatenate([q[n] for q in parts[c]]) for n in parts[c][0]},
+        )
+        for c in range(n_cells)
+    ]

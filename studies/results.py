@@ -72,8 +72,11 @@ def committed(folder: Path) -> tuple[Path, dict[str, Path]]:
             listed = set(json.loads(pending.read_text(encoding="utf-8"))["files"])
         except (ValueError, KeyError, TypeError):
             listed = set(names)
-        return pending, {n: (folder / (n + NEW) if (folder / (n + NEW)).exists() else folder / n)
-                         for n in names if n in listed}
+        return pending, {
+            n: (folder / (n + NEW) if (folder / (n + NEW)).exists() else folder / n)
+            for n in names
+            if n in listed
+        }
     return folder / RUN_JSON, {n: folder / n for n in names}
 
 
@@ -83,7 +86,7 @@ def settle(folder: Path) -> None:
     commit, remove the tables of a generation killed before it (the old run stands)."""
     folder = Path(folder)
     pending = folder / PENDING
-    if not pending.exists():              # an uncommitted generation's tables: not a run
+    if not pending.exists():  # an uncommitted generation's tables: not a run
         for name in (TRIALS_PARQUET, TRIALS_CSV, PARETO_CSV, STUDY_COPY, DESIGNS_PARQUET):
             (folder / (name + NEW)).unlink(missing_ok=True)
         (folder / (PENDING + ".tmp")).unlink(missing_ok=True)
@@ -91,7 +94,7 @@ def settle(folder: Path) -> None:
     try:
         listed = list(json.loads(pending.read_text(encoding="utf-8"))["files"])
     except (ValueError, KeyError, TypeError):
-        pending.unlink()                  # not a whole commit record: the old run stands
+        pending.unlink()  # not a whole commit record: the old run stands
         return
     for name in listed:
         if (folder / (name + NEW)).exists():
@@ -103,6 +106,7 @@ def settle(folder: Path) -> None:
             _file_op()
     os.replace(pending, folder / RUN_JSON)
     _file_op()
+
 
 #: ``trials.csv`` is written beside ``trials.parquet`` while the table has at most this many
 #: rows (about 75 MB of text); beyond it only the Parquet file, unless asked (``csv=True``).
@@ -122,10 +126,10 @@ def pareto_mask(values: np.ndarray) -> np.ndarray:
     if not len(idx):
         return mask
     v = values[idx]
-    order = np.lexsort(v.T[::-1])   # by the first objective, then the next ...
+    order = np.lexsort(v.T[::-1])  # by the first objective, then the next ...
     v, idx = v[order], idx[order]
     keep: list[int] = []
-    for k in range(len(v)):         # front sizes are small; each check is vectorised
+    for k in range(len(v)):  # front sizes are small; each check is vectorised
         if keep:
             front = v[keep]
             if np.any(np.all(front <= v[k], axis=1)):
@@ -174,7 +178,8 @@ def hypervolume_ratio(front: np.ndarray, truth: np.ndarray, margin: float = 0.1)
     ideal, ref = front_reference(truth, margin)
     scale = ref - ideal
     return hypervolume((front - ideal) / scale, np.ones(len(ref))) / hypervolume(
-        (truth - ideal) / scale, np.ones(len(ref)))
+        (truth - ideal) / scale, np.ones(len(ref))
+    )
 
 
 def pareto_front(trials: pd.DataFrame, objective_columns) -> pd.DataFrame:
@@ -206,13 +211,12 @@ class TrialsWriter:
             paths = w.close(meta)
     """
 
-    def __init__(self, out: Path, spec: StudySpec, *, csv: bool | None = None,
-                 columns=None):
+    def __init__(self, out: Path, spec: StudySpec, *, csv: bool | None = None, columns=None):
         self.out, self.spec, self.csv, self.columns = Path(out), spec, csv, columns
         self.out.mkdir(parents=True, exist_ok=True)
-        settle(self.out)                   # a generation a killed writer committed: finish it
+        settle(self.out)  # a generation a killed writer committed: finish it
         self.rows, self.front, self._parquet, self._schema = 0, None, None, None
-        self.best: dict[str, pd.Series] = {}     # per architecture, the best feasible row
+        self.best: dict[str, pd.Series] = {}  # per architecture, the best feasible row
         self.fronts: dict[str, pd.DataFrame] = {}  # per architecture, its own Pareto front
         self.rows_by_architecture: dict[str, int] = {}
         self.feasible = 0
@@ -234,7 +238,7 @@ class TrialsWriter:
                 self._csv_path.write_bytes(b"")
         self._parquet.write_table(table)
         if self._csv_open and self.csv is None and self.rows + len(chunk) > CSV_MAX_ROWS:
-            self._csv_open = False                       # too big to read or edit by hand
+            self._csv_open = False  # too big to read or edit by hand
             self._csv_path.unlink(missing_ok=True)
         if self._csv_open:
             with open(self._csv_path, "a", encoding="utf-8", newline="") as fh:
@@ -251,8 +255,9 @@ class TrialsWriter:
             row = group.loc[group[first].astype(float).idxmin()]
             if arch not in self.best or row[first] < self.best[arch][first]:
                 self.best[arch] = row
-            self.fronts[arch] = _front_rows(self.fronts.get(arch), group,
-                                            self.spec.objective_columns)
+            self.fronts[arch] = _front_rows(
+                self.fronts.get(arch), group, self.spec.objective_columns
+            )
 
     def close(self, meta: dict, columns=None, extra: dict | None = None) -> dict:
         """Finish the tables, write ``pareto.csv``, the study copy, ``extra`` tables (name ->
@@ -266,7 +271,7 @@ class TrialsWriter:
         import pyarrow as pa
         import pyarrow.parquet as pq
 
-        if self._parquet is None:                        # no rows: an empty table, its header
+        if self._parquet is None:  # no rows: an empty table, its header
             empty = pd.DataFrame(columns=list(self.columns or columns or ()))
             self._schema = to_arrow(empty).schema
             self._parquet = pq.ParquetWriter(self._parquet_path, self._schema)
@@ -276,30 +281,40 @@ class TrialsWriter:
         self._parquet.close()
         self._closed = True
         _file_op()
-        self.front = _normalised(self.front)             # as read back from the table
+        self.front = _normalised(self.front)  # as read back from the table
         self.fronts = {a: _normalised(f) for a, f in self.fronts.items()}
         out, spec = self.out, self.spec
         names = [TRIALS_PARQUET] + ([TRIALS_CSV] if self._csv_open else [])
         pareto = self.front
         pareto.to_csv(out / (PARETO_CSV + NEW), index=False, float_format="%.10g")
         _file_op()
-        study_text = (spec.path.read_bytes() if spec.path.exists() else spec.text.encode())
+        study_text = spec.path.read_bytes() if spec.path.exists() else spec.text.encode()
         (out / (STUDY_COPY + NEW)).write_bytes(study_text)
         _file_op()
         for name, frame in (extra or {}).items():
-            pq.write_table(pa.Table.from_pandas(frame, preserve_index=False), out / (name + NEW),
-                           compression="zstd")
+            pq.write_table(
+                pa.Table.from_pandas(frame, preserve_index=False),
+                out / (name + NEW),
+                compression="zstd",
+            )
             _file_op()
         files = names + [PARETO_CSV, STUDY_COPY, *(extra or {})]
-        meta = {"format": RESULTS_FORMAT, "study": spec.name, "objectives": list(spec.objectives),
-                "study_dir": str(spec.path.resolve().parent), "rows": self.rows,
-                "pareto_rows": len(pareto), "tables": names, "files": files,
-                **({} if spec.catalog is None else {"catalog": str(Path(spec.catalog).resolve())}),
-                **meta}
+        meta = {
+            "format": RESULTS_FORMAT,
+            "study": spec.name,
+            "objectives": list(spec.objectives),
+            "study_dir": str(spec.path.resolve().parent),
+            "rows": self.rows,
+            "pareto_rows": len(pareto),
+            "tables": names,
+            "files": files,
+            **({} if spec.catalog is None else {"catalog": str(Path(spec.catalog).resolve())}),
+            **meta,
+        }
         tmp = out / (PENDING + ".tmp")
         tmp.write_text(json.dumps(meta, indent=2, default=str) + "\n", encoding="utf-8")
         _file_op()
-        os.replace(tmp, out / PENDING)                   # the commit point
+        os.replace(tmp, out / PENDING)  # the commit point
         _file_op()
         settle(out)
         paths = {"trials": out / TRIALS_PARQUET}
@@ -326,8 +341,15 @@ class TrialsWriter:
         return False
 
 
-def write_results(out: Path, spec: StudySpec, trials: pd.DataFrame, meta: dict, *,
-                  csv: bool | None = None, extra: dict | None = None) -> dict:
+def write_results(
+    out: Path,
+    spec: StudySpec,
+    trials: pd.DataFrame,
+    meta: dict,
+    *,
+    csv: bool | None = None,
+    extra: dict | None = None,
+) -> dict:
     """Write the results folder from a whole table (:class:`TrialsWriter`); returns the paths
     written (``trials``: the Parquet file, ``trials_csv`` when written, ``pareto``, ``study``,
     one per ``extra`` table (``designs``), ``run``)."""
@@ -342,16 +364,32 @@ def write_results(out: Path, spec: StudySpec, trials: pd.DataFrame, meta: dict, 
 
 
 #: Columns that hold text or booleans; every other stored column holds numbers (or is empty).
-TEXT_COLUMNS = ("study", "architecture", "family", "unit1", "unit2", "topology", "reason",
-                "binds", "norm_reason")
+TEXT_COLUMNS = (
+    "study",
+    "architecture",
+    "family",
+    "unit1",
+    "unit2",
+    "topology",
+    "reason",
+    "binds",
+    "norm_reason",
+)
 BOOL_COLUMNS = ("simulated", "feasible")
 #: Integer columns (the row's key); every other column is a float64.
 INT_COLUMNS = ("trial", "grid_point")
 
 
 def _kind(col: str) -> str:
-    return ("text" if col in TEXT_COLUMNS else "bool" if col in BOOL_COLUMNS
-            else "int" if col in INT_COLUMNS else "float")
+    return (
+        "text"
+        if col in TEXT_COLUMNS
+        else "bool"
+        if col in BOOL_COLUMNS
+        else "int"
+        if col in INT_COLUMNS
+        else "float"
+    )
 
 
 def to_arrow(frame: pd.DataFrame, schema=None):
@@ -375,8 +413,9 @@ def to_arrow(frame: pd.DataFrame, schema=None):
         fields.append(pa.field(str(col), types[kind]))
     table = pa.Table.from_arrays(arrays, schema=pa.schema(fields))
     if schema is not None and not table.schema.equals(schema):
-        raise ValueError(f"a chunk's columns differ from the table's: {table.schema.names} "
-                         f"vs {schema.names}")
+        raise ValueError(
+            f"a chunk's columns differ from the table's: {table.schema.names} vs {schema.names}"
+        )
     return table
 
 
@@ -403,8 +442,7 @@ def frame_as_stored(frame: pd.DataFrame) -> pd.DataFrame:
     return _normalised(to_arrow(frame).to_pandas(), copy=False) if len(frame.columns) else frame
 
 
-def check_parquet(path: Path, spec: StudySpec, rows: int | None = None,
-                  mode: str | None = None):
+def check_parquet(path: Path, spec: StudySpec, rows: int | None = None, mode: str | None = None):
     """What is wrong with a ``trials.parquet``: ``(problems, frame)``, the frame read when it
     could be. Checked: the file can be opened and every row group read (a file cut short or
     overwritten anywhere), missing columns, columns of the wrong type, the number of rows
@@ -425,30 +463,52 @@ def check_parquet(path: Path, spec: StudySpec, rows: int | None = None,
             try:
                 groups.append(reader.read_row_group(k))
             except (pa.ArrowException, OSError, ValueError) as e:
-                return [Problem(name, None, None, f"row group {k + 1} of "
-                                f"{reader.num_row_groups} unreadable ({e}): the file is "
-                                "damaged")], None
+                return [
+                    Problem(
+                        name,
+                        None,
+                        None,
+                        f"row group {k + 1} of "
+                        f"{reader.num_row_groups} unreadable ({e}): the file is "
+                        "damaged",
+                    )
+                ], None
         table = pa.concat_tables(groups) if groups else reader.schema_arrow.empty_table()
     except (pa.ArrowException, OSError, ValueError) as e:
-        return [Problem(name, None, None, f"not a readable Parquet file ({e}): cut short or "
-                        "damaged")], None
+        return [
+            Problem(name, None, None, f"not a readable Parquet file ({e}): cut short or damaged")
+        ], None
     problems = []
     missing = [c for c in required_columns() if c not in table.column_names]
     if missing:
         problems.append(Problem(name, None, None, "missing column(s) " + ", ".join(missing)))
     for field in table.schema:
         kind = _kind(field.name)
-        ok = {"text": pa.types.is_string(field.type) or pa.types.is_large_string(field.type),
-              "bool": pa.types.is_boolean(field.type),
-              "int": pa.types.is_integer(field.type)}.get(
-            kind, pa.types.is_floating(field.type) or pa.types.is_integer(field.type))
+        ok = {
+            "text": pa.types.is_string(field.type) or pa.types.is_large_string(field.type),
+            "bool": pa.types.is_boolean(field.type),
+            "int": pa.types.is_integer(field.type),
+        }.get(kind, pa.types.is_floating(field.type) or pa.types.is_integer(field.type))
         if not ok:
-            problems.append(Problem(name, None, field.name, f"type {field.type}, expected "
-                                    + {"text": "text", "bool": "booleans", "int": "integers"}
-                                    .get(kind, "numbers")))
+            problems.append(
+                Problem(
+                    name,
+                    None,
+                    field.name,
+                    f"type {field.type}, expected "
+                    + {"text": "text", "bool": "booleans", "int": "integers"}.get(kind, "numbers"),
+                )
+            )
     if rows is not None and table.num_rows != rows:
-        problems.append(Problem(name, None, None, f"{table.num_rows} rows, run.json says {rows} "
-                                "were written: the file was cut short or replaced"))
+        problems.append(
+            Problem(
+                name,
+                None,
+                None,
+                f"{table.num_rows} rows, run.json says {rows} "
+                "were written: the file was cut short or replaced",
+            )
+        )
     if problems:
         return problems, None
     frame = _normalised(table.to_pandas(), copy=False)
@@ -458,13 +518,21 @@ def check_parquet(path: Path, spec: StudySpec, rows: int | None = None,
         if col in frame:
             bad = simulated & ~np.isfinite(frame[col].to_numpy(float))
             for k in np.flatnonzero(bad)[:3]:
-                problems.append(Problem(name, None, col, f"row {k + 1}: empty or NaN in a "
-                                        "simulated design's row", frame[col].iloc[k]))
+                problems.append(
+                    Problem(
+                        name,
+                        None,
+                        col,
+                        f"row {k + 1}: empty or NaN in a simulated design's row",
+                        frame[col].iloc[k],
+                    )
+                )
     key = _key(frame, mode)
     if key:
         for k in np.flatnonzero(frame.duplicated(key).to_numpy())[:3]:
-            problems.append(Problem(name, None, key[-1], f"row {k + 1}: repeated",
-                                    frame[key[-1]].iloc[k]))
+            problems.append(
+                Problem(name, None, key[-1], f"row {k + 1}: repeated", frame[key[-1]].iloc[k])
+            )
     return problems, (None if problems else frame)
 
 
@@ -474,14 +542,19 @@ def _key(frame, mode: str | None = None) -> list:
     if mode in ("search", "grid"):
         named = ["study", "trial"] if mode == "search" else ["grid_point"]
         return [c for c in named if c in frame]
-    return [c for c in ("study", "trial") if c in frame] if "trial" in frame else (
-        ["grid_point"] if "grid_point" in frame else [])
+    return (
+        [c for c in ("study", "trial") if c in frame]
+        if "trial" in frame
+        else (["grid_point"] if "grid_point" in frame else [])
+    )
+
 
 _log = logging.getLogger("pstopt")
 
 
-def check_table(path: Path, spec: StudySpec, rows: int | None = None,
-                mode: str | None = None) -> list:
+def check_table(
+    path: Path, spec: StudySpec, rows: int | None = None, mode: str | None = None
+) -> list:
     """What is wrong with a ``trials.csv`` or ``pareto.csv``: one :class:`Problem` each, with
     the line (the header is line 1). Checked: a last line cut short (no newline), rows with
     more or fewer fields than the header, missing columns, text or booleans that do not
@@ -497,8 +570,14 @@ def check_table(path: Path, spec: StudySpec, rows: int | None = None,
         return [Problem(name, None, None, "empty (no header, no rows)")]
     problems = []
     if not data.endswith(b"\n"):
-        problems.append(Problem(name, data.count(b"\n") + 1, None,
-                                "last line cut short (no newline): the file ends mid-row"))
+        problems.append(
+            Problem(
+                name,
+                data.count(b"\n") + 1,
+                None,
+                "last line cut short (no newline): the file ends mid-row",
+            )
+        )
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as e:
@@ -528,20 +607,34 @@ def _csv_rows(name: str, text: str, rows: int | None, problems: list) -> tuple[l
     missing = [c for c in required_columns() if c not in header]
     if missing:
         problems.append(Problem(name, 1, None, "missing column(s) " + ", ".join(missing)))
-    lines = []                                     # the line of each row
+    lines = []  # the line of each row
     for record in reader:
         lines.append(reader.line_num)
         if len(record) != len(header) and len(problems) < MAX_FIELD_PROBLEMS:
-            problems.append(Problem(name, reader.line_num, None,
-                                    f"{len(record)} fields, the header has {len(header)}"))
+            problems.append(
+                Problem(
+                    name,
+                    reader.line_num,
+                    None,
+                    f"{len(record)} fields, the header has {len(header)}",
+                )
+            )
     if rows is not None and len(lines) != rows:
-        problems.append(Problem(name, None, None, f"{len(lines)} rows, run.json says {rows} "
-                                "were written: the file was cut short or edited"))
+        problems.append(
+            Problem(
+                name,
+                None,
+                None,
+                f"{len(lines)} rows, run.json says {rows} "
+                "were written: the file was cut short or edited",
+            )
+        )
     return header, lines
 
 
-def _csv_values(name: str, frame: pd.DataFrame, header: list, lines: list, spec: StudySpec,
-                mode: str | None) -> list:
+def _csv_values(
+    name: str, frame: pd.DataFrame, header: list, lines: list, spec: StudySpec, mode: str | None
+) -> list:
     """The value problems of a results CSV read as text (``frame``; ``lines``: each row's
     line): text or booleans that do not parse, then a simulated row without a number in an
     objective or constraint column and repeated trials."""
@@ -558,8 +651,15 @@ def _csv_values(name: str, frame: pd.DataFrame, header: list, lines: list, spec:
         else:
             bad = present & pd.to_numeric(values, errors="coerce").isna()
         for k in np.flatnonzero(bad.to_numpy())[:3]:
-            problems.append(Problem(name, lines[k], col, "not " + (
-                "True or False" if col in BOOL_COLUMNS else "a number"), values.iloc[k]))
+            problems.append(
+                Problem(
+                    name,
+                    lines[k],
+                    col,
+                    "not " + ("True or False" if col in BOOL_COLUMNS else "a number"),
+                    values.iloc[k],
+                )
+            )
     if problems:
         return problems
     simulated = frame["simulated"] == "True"
@@ -567,8 +667,15 @@ def _csv_values(name: str, frame: pd.DataFrame, header: list, lines: list, spec:
         if col in frame:
             bad = simulated & pd.to_numeric(frame[col], errors="coerce").isna()
             for k in np.flatnonzero(bad.to_numpy())[:3]:
-                problems.append(Problem(name, lines[k], col,
-                                        "empty or NaN in a simulated design's row", frame[col].iloc[k]))
+                problems.append(
+                    Problem(
+                        name,
+                        lines[k],
+                        col,
+                        "empty or NaN in a simulated design's row",
+                        frame[col].iloc[k],
+                    )
+                )
     key = _key(frame, mode)
     if key:
         dup = frame.duplicated(key).to_numpy()
@@ -585,10 +692,10 @@ def _store_of(folder: Path, meta: dict) -> str | None:
     if meta.get("mode") != "search":
         return None
     candidates = [str(folder / st.JOURNAL_NAME)]
-    url = str(meta.get("storage", ""))     # absolute for files (pstopt.studies.storage.absolute)
+    url = str(meta.get("storage", ""))  # absolute for files (pstopt.studies.storage.absolute)
     if st.is_journal(url):
         candidates.append(url)
-    elif st.is_sqlite(url) and Path(url[len("sqlite:///"):]).exists():
+    elif st.is_sqlite(url) and Path(url[len("sqlite:///") :]).exists():
         return url
     for c in candidates:
         if st.is_journal(c) and st.journal_path(c).exists() and st.journal_path(c).stat().st_size:
@@ -623,7 +730,7 @@ def with_optional(frame: pd.DataFrame) -> pd.DataFrame:
         return frame
     frame = frame.copy()
     for col in missing:
-        before = [c for c in STORED_COLUMNS[:STORED_COLUMNS.index(col)] if c in frame.columns]
+        before = [c for c in STORED_COLUMNS[: STORED_COLUMNS.index(col)] if c in frame.columns]
         at = frame.columns.get_loc(before[-1]) + 1 if before else len(frame.columns)
         frame.insert(at, col, np.nan)
     return frame
@@ -638,14 +745,18 @@ def _read_trials(path: Path, spec: StudySpec, rows: int | None, mode: str | None
     problems = check_table(path, spec, rows, mode)
     if problems:
         return problems, None
-    return [], with_optional(_normalised(_read_table(path.read_text(encoding="utf-8")),
-                                         copy=False))
+    return [], with_optional(_normalised(_read_table(path.read_text(encoding="utf-8")), copy=False))
 
 
 #: What ``run.json`` may hold that the reader uses, by type (anything else is kept as it is).
-META_TYPES = {"mode": (str, "text"), "study_dir": (str, "text"), "storage": (str, "text"),
-              "catalog": (str, "text"),
-              "rows": (int, "a whole number"), "pareto_rows": (int, "a whole number")}
+META_TYPES = {
+    "mode": (str, "text"),
+    "study_dir": (str, "text"),
+    "storage": (str, "text"),
+    "catalog": (str, "text"),
+    "rows": (int, "a whole number"),
+    "pareto_rows": (int, "a whole number"),
+}
 
 
 def _read_meta(path: Path) -> dict:
@@ -655,18 +766,26 @@ def _read_meta(path: Path) -> dict:
 
     if not path.exists():
         return {}
-    try:               # (JSON finds a cut: no line-break rule here, a program wrote it)
+    try:  # (JSON finds a cut: no line-break rule here, a program wrote it)
         meta = json.loads(path.read_text(encoding="utf-8"))
     except UnicodeDecodeError:
         raise InputError(Problem(str(path), None, None, "not UTF-8 text")) from None
     except ValueError as e:
-        raise InputError(Problem(str(path), getattr(e, "lineno", None), None,
-                                 f"not valid JSON ({getattr(e, 'msg', e)})")) from None
+        raise InputError(
+            Problem(
+                str(path),
+                getattr(e, "lineno", None),
+                None,
+                f"not valid JSON ({getattr(e, 'msg', e)})",
+            )
+        ) from None
     if not isinstance(meta, dict):
         raise InputError(Problem(str(path), 1, None, "must be a JSON object", type(meta).__name__))
-    wrong = [Problem(str(path), None, key, f"must be {what}", meta[key])
-             for key, (kind, what) in META_TYPES.items()
-             if key in meta and (not isinstance(meta[key], kind) or isinstance(meta[key], bool))]
+    wrong = [
+        Problem(str(path), None, key, f"must be {what}", meta[key])
+        for key, (kind, what) in META_TYPES.items()
+        if key in meta and (not isinstance(meta[key], kind) or isinstance(meta[key], bool))
+    ]
     if wrong:
         raise InputError(wrong)
     return meta
@@ -681,25 +800,34 @@ def _check_format(run_json: Path, meta: dict, folder: Path) -> str:
 
     fmt = meta.get("format", 1) if meta else RESULTS_FORMAT
     if not isinstance(fmt, int) or isinstance(fmt, bool) or fmt < 1:
-        raise InputError(Problem(str(run_json), None, "format", "must be a whole number >= 1",
-                                 fmt))
+        raise InputError(Problem(str(run_json), None, "format", "must be a whole number >= 1", fmt))
     if fmt > RESULTS_FORMAT:
         if _store_of(folder, meta) is None:
-            raise InputError(Problem(str(run_json), None, "format",
-                                     f"results format {fmt} is newer than this pstopt reads "
-                                     f"({RESULTS_FORMAT}) and no study store is here to "
-                                     "rebuild it from: upgrade pstopt", fmt))
+            raise InputError(
+                Problem(
+                    str(run_json),
+                    None,
+                    "format",
+                    f"results format {fmt} is newer than this pstopt reads "
+                    f"({RESULTS_FORMAT}) and no study store is here to "
+                    "rebuild it from: upgrade pstopt",
+                    fmt,
+                )
+            )
         return "newer"
     if fmt < RESULTS_FORMAT:
-        meta["format_note"] = (f"results format {fmt}: read as it is (the same tables); "
-                               "`pstopt study run` into this folder rewrites it as format "
-                               f"{RESULTS_FORMAT}")
+        meta["format_note"] = (
+            f"results format {fmt}: read as it is (the same tables); "
+            "`pstopt study run` into this folder rewrites it as format "
+            f"{RESULTS_FORMAT}"
+        )
         return "older"
     return "current"
 
 
-def _trials_instead(folder: Path, meta: dict, spec: StudySpec, files: tuple, problems: list,
-                    notes: list) -> pd.DataFrame:
+def _trials_instead(
+    folder: Path, meta: dict, spec: StudySpec, files: tuple, problems: list, notes: list
+) -> pd.DataFrame:
     """The trials of a folder whose table (``files``: the one read, ``trials.csv``,
     ``trials.parquet``) has ``problems``: rebuilt from the study's store when it is readable
     here, else read from a whole ``trials.csv`` beside a damaged ``trials.parquet``, each
@@ -708,36 +836,49 @@ def _trials_instead(folder: Path, meta: dict, spec: StudySpec, files: tuple, pro
 
     source, csv, parquet = files
     rows = meta.get("rows")
-    first = f"{problems[0]}" + (f" (and {len(problems) - 1} more)" if len(problems) > 1
-                                else "")
+    first = f"{problems[0]}" + (f" (and {len(problems) - 1} more)" if len(problems) > 1 else "")
     store = _store_of(folder, meta)
-    fallback = ([], None) if store is not None or source == csv or not csv.exists() \
+    fallback = (
+        ([], None)
+        if store is not None or source == csv or not csv.exists()
         else _read_trials(csv, spec, rows, meta.get("mode"))
+    )
     if store is not None:
         from pstopt.studies.search import trials_frame
 
         repaired: list[str] = []
         trials = frame_as_stored(trials_frame(spec, store, repairs=repaired))
         notes += [f"repaired: {line}" for line in repaired]
-        notes.append(f"{first}; the table was rebuilt from {store} ({len(trials)} rows); "
-                     "run `pstopt study run` into this folder again to rewrite it")
+        notes.append(
+            f"{first}; the table was rebuilt from {store} ({len(trials)} rows); "
+            "run `pstopt study run` into this folder again to rewrite it"
+        )
     elif fallback[1] is not None:
         trials = fallback[1]
-        notes.append(f"{first}; read {csv} instead ({len(trials)} rows, written by the "
-                     "same run); run the study or grid again into this folder to rewrite "
-                     f"{parquet.name}")
+        notes.append(
+            f"{first}; read {csv} instead ({len(trials)} rows, written by the "
+            "same run); run the study or grid again into this folder to rewrite "
+            f"{parquet.name}"
+        )
     elif not source.exists():
-        raise InputError(Problem(str(folder), None, None,
-                                 f"not a results folder: no {TRIALS_PARQUET} or "
-                                 f"{TRIALS_CSV} (run `pstopt study run` or `pstopt study "
-                                 "grid` first)"))
+        raise InputError(
+            Problem(
+                str(folder),
+                None,
+                None,
+                f"not a results folder: no {TRIALS_PARQUET} or "
+                f"{TRIALS_CSV} (run `pstopt study run` or `pstopt study "
+                "grid` first)",
+            )
+        )
     else:
-        hint = ("damaged and no study store here to rebuild it from: run the study or "
-                "grid again into this folder")
-        if len(problems) == 1:        # one line: what is wrong and what to do
+        hint = (
+            "damaged and no study store here to rebuild it from: run the study or "
+            "grid again into this folder"
+        )
+        if len(problems) == 1:  # one line: what is wrong and what to do
             p = problems[0]
-            raise InputError(Problem(p.file, p.line, p.column, f"{p.message}; {hint}",
-                                     p.found))
+            raise InputError(Problem(p.file, p.line, p.column, f"{p.message}; {hint}", p.found))
         raise InputError(problems + [Problem(str(source), None, None, hint)])
     return trials
 
@@ -760,33 +901,46 @@ def read_results(folder: Path):
     from pstopt.studies.study import parse_study
 
     folder = Path(folder)
-    run_json, files = committed(folder)          # the old run or the new, never a mix
+    run_json, files = committed(folder)  # the old run or the new, never a mix
     copy = files.get(STUDY_COPY, folder / STUDY_COPY)
     parquet = files.get(TRIALS_PARQUET, folder / TRIALS_PARQUET)
     csv = files.get(TRIALS_CSV, folder / (TRIALS_CSV + ".absent"))
     source = parquet if parquet.exists() or not csv.exists() else csv
     if not copy.exists():
-        raise InputError(Problem(str(folder), None, None,
-                                 f"not a results folder: no {STUDY_COPY}"
-                                 + ("" if source.exists() else
-                                    f" or {TRIALS_PARQUET} or {TRIALS_CSV}")
-                                 + " (run `pstopt study run` or `pstopt study grid` first)"))
+        raise InputError(
+            Problem(
+                str(folder),
+                None,
+                None,
+                f"not a results folder: no {STUDY_COPY}"
+                + ("" if source.exists() else f" or {TRIALS_PARQUET} or {TRIALS_CSV}")
+                + " (run `pstopt study run` or `pstopt study grid` first)",
+            )
+        )
     meta = _read_meta(run_json)
     fmt = _check_format(run_json, meta, folder)
-    base = Path(meta.get("study_dir", folder))   # relative paths as in the original's folder
+    base = Path(meta.get("study_dir", folder))  # relative paths as in the original's folder
     text, problems = read_text(copy)
     if text is None or problems:
         raise InputError(problems)
-    catalog = meta.get("catalog")                # the catalogue the run used (a workspace's)
-    spec = parse_study(text, str(copy), base=base, path=copy,
-                       catalog=None if not catalog else Path(catalog))
-    rows = meta.get("rows")                      # an int or None (_read_meta checked it)
+    catalog = meta.get("catalog")  # the catalogue the run used (a workspace's)
+    spec = parse_study(
+        text, str(copy), base=base, path=copy, catalog=None if not catalog else Path(catalog)
+    )
+    rows = meta.get("rows")  # an int or None (_read_meta checked it)
     problems, trials = _read_trials(source, spec, rows, meta.get("mode"))
     notes = []
-    if fmt == "newer":                # tables of a layout this version does not know: the store
-        problems = [Problem(str(run_json), None, "format",
-                            f"results format {meta['format']} is newer than this pstopt reads "
-                            f"({RESULTS_FORMAT}): upgrade pstopt", meta["format"])]
+    if fmt == "newer":  # tables of a layout this version does not know: the store
+        problems = [
+            Problem(
+                str(run_json),
+                None,
+                "format",
+                f"results format {meta['format']} is newer than this pstopt reads "
+                f"({RESULTS_FORMAT}): upgrade pstopt",
+                meta["format"],
+            )
+        ]
     if problems:
         trials = _trials_instead(folder, meta, spec, (source, csv, parquet), problems, notes)
     pareto = pareto_front(trials, spec.objective_columns)
@@ -794,8 +948,9 @@ def read_results(folder: Path):
     if pareto_csv.exists() and not problems:
         bad = check_table(pareto_csv, spec, meta.get("pareto_rows"), meta.get("mode"))
         if bad:
-            notes.append(f"{bad[0]}; the front was recomputed from {source.name} "
-                         f"({len(pareto)} rows)")
+            notes.append(
+                f"{bad[0]}; the front was recomputed from {source.name} ({len(pareto)} rows)"
+            )
     if notes:
         meta = {**meta, "rebuilt": notes}
         for note in notes:
@@ -803,8 +958,14 @@ def read_results(folder: Path):
     return spec, trials, pareto, meta
 
 
-def compare_to_grid(search: pd.DataFrame, grid: pd.DataFrame, objective_columns,
-                    margin: float = 0.1, *, grid_evaluations: int | None = None) -> dict:
+def compare_to_grid(
+    search: pd.DataFrame,
+    grid: pd.DataFrame,
+    objective_columns,
+    margin: float = 0.1,
+    *,
+    grid_evaluations: int | None = None,
+) -> dict:
     """How close a search came to the grid: best first objective, share of evaluations,
     hypervolume ratio (normalised by the grid front, reference ``margin`` beyond its nadir).
 
@@ -816,10 +977,15 @@ def compare_to_grid(search: pd.DataFrame, grid: pd.DataFrame, objective_columns,
     s_best = float(s_front[:, 0].min()) if len(s_front) else float("nan")
     g_best = float(g_front[:, 0].min()) if len(g_front) else float("nan")
     evaluations = len(grid) if grid_evaluations is None else int(grid_evaluations)
-    out = {"objective": cols[0], "search_best": s_best, "grid_best": g_best,
-           "best_gap": s_best / g_best - 1.0,
-           "search_evaluations": int(len(search)), "grid_evaluations": evaluations,
-           "evaluation_share": len(search) / max(evaluations, 1)}
+    out = {
+        "objective": cols[0],
+        "search_best": s_best,
+        "grid_best": g_best,
+        "best_gap": s_best / g_best - 1.0,
+        "search_evaluations": int(len(search)),
+        "grid_evaluations": evaluations,
+        "evaluation_share": len(search) / max(evaluations, 1),
+    }
     if len(cols) > 1 and len(s_front) and len(g_front):
         out["hypervolume_ratio"] = hypervolume_ratio(s_front, g_front, margin)
     return out

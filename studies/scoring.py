@@ -22,8 +22,14 @@ from pstopt.studies.study import OBJECTIVES
 
 
 #: Simulation results kept per design (weighted over the cycles where they are energies).
-ENERGY_COLUMNS = ("engine_energy_kj", "wheel_energy_kj", "fuel_kg", "fuel_l", "brake_energy_kj",
-                  "ring_reversed_s")
+ENERGY_COLUMNS = (
+    "engine_energy_kj",
+    "wheel_energy_kj",
+    "fuel_kg",
+    "fuel_l",
+    "brake_energy_kj",
+    "ring_reversed_s",
+)
 MAX_COLUMNS = ("max_dp_bar", "max_speed1_rpm", "max_speed2_rpm", "max_engine_load")
 
 
@@ -32,12 +38,16 @@ def _excess(space: Space, designs: pd.DataFrame, res: pd.DataFrame) -> np.ndarra
     from pstopt.simulate.quasistatic import REASON_TEXT, REASONS
 
     rpm = space.unit_data["max_speed_rpm"]
-    limits = {"dp_above_max": res["max_dp_bar"] / space.vehicle.max_dp_bar - 1,
-              "unit1_overspeed": res["max_speed1_rpm"].to_numpy()
-              / designs["unit1"].map(rpm).to_numpy(float) - 1,
-              "unit2_overspeed": res["max_speed2_rpm"].to_numpy()
-              / designs["unit2"].map(rpm).to_numpy(float) - 1,
-              "engine_torque_above_curve": res["max_engine_load"] - 1}
+    limits = {
+        "dp_above_max": res["max_dp_bar"] / space.vehicle.max_dp_bar - 1,
+        "unit1_overspeed": res["max_speed1_rpm"].to_numpy()
+        / designs["unit1"].map(rpm).to_numpy(float)
+        - 1,
+        "unit2_overspeed": res["max_speed2_rpm"].to_numpy()
+        / designs["unit2"].map(rpm).to_numpy(float)
+        - 1,
+        "engine_torque_above_curve": res["max_engine_load"] - 1,
+    }
     total = np.zeros(len(res))
     for key in REASONS:
         text = REASON_TEXT[key]
@@ -64,25 +74,30 @@ def evaluate(space: Space, designs: pd.DataFrame, *, backend: str = "auto") -> p
 
     out = designs.copy()
     units = space.unit_data
-    for col, src in (("cost", "cost"), ("displacement_cc", "displacement_cc"),
-                     ("mass_kg", "mass_kg")):
-        out[col] = (out["unit1"].map(units[src]).to_numpy(float)
-                    + out["unit2"].map(units[src]).to_numpy(float))
+    for col, src in (
+        ("cost", "cost"),
+        ("displacement_cc", "displacement_cc"),
+        ("mass_kg", "mass_kg"),
+    ):
+        out[col] = out["unit1"].map(units[src]).to_numpy(float) + out["unit2"].map(
+            units[src]
+        ).to_numpy(float)
     run = out["norm_violation"].to_numpy() <= 0
     out["simulated"] = run
     sub = out.loc[run]
-    sums: dict[str, np.ndarray] = {}      # weighted sums over the cycles, by column
-    maxima: dict[str, np.ndarray] = {}    # maxima over the cycles, by column
+    sums: dict[str, np.ndarray] = {}  # weighted sums over the cycles, by column
+    maxima: dict[str, np.ndarray] = {}  # maxima over the cycles, by column
     c_sim = np.zeros(len(sub))
     reasons: list[list[str]] = [[] for _ in range(len(sub))]
-    work_kj = np.zeros(len(sub))       # the work hydraulics' weighted energy, out of Eq. (26)
+    work_kj = np.zeros(len(sub))  # the work hydraulics' weighted energy, out of Eq. (26)
     if len(sub):
         # the paper's control: at the designs' constant speed; else hardware and engine-speed
         # control together
         control = None if space.spec.control == "paper" else space.spec.control
         for name, weight, scenario in space.scenarios:
-            res, _ = simulate_designs(sub, space.catalog, scenario=scenario, units=space,
-                                      control=control, backend=backend)
+            res, _ = simulate_designs(
+                sub, space.catalog, scenario=scenario, units=space, control=control, backend=backend
+            )
             loss_cols = [c for c in res.columns if c.startswith("loss_")]
             for col in (*ENERGY_COLUMNS, *loss_cols):
                 sums[col] = sums.get(col, 0.0) + weight * res[col].to_numpy(float)
@@ -118,4 +133,3 @@ def evaluate(space: Space, designs: pd.DataFrame, *, backend: str = "auto") -> p
 def objective_values(space: Space, results: pd.DataFrame) -> np.ndarray:
     """The study's objective values per design, shape (n, objectives) (NaN: not simulated)."""
     return results[[OBJECTIVES[o][0] for o in space.spec.objectives]].to_numpy(float)
-

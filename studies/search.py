@@ -55,13 +55,46 @@ from pstopt.studies.study import StudySpec, input_digests, input_files, parse_st
 
 #: Results stored on each trial (``user_attrs["design"]``) and written to ``trials.csv``.
 STORED_COLUMNS = (
-    "architecture", "family", "unit1", "unit2", "gear_ratio_1", "gear_ratio_2", "axle_ratio",
-    "engine_speed_rpm", "topology", "sun_teeth", "planet_teeth", "ring_teeth", "sun_teeth_2",
-    "planet_teeth_2", "ring_teeth_2",
-    "planetary_ratio", "planetary_ratio_2", "split_ratio_1", "split_ratio_2", "engine_energy_kj", "efficiency",
-    "fuel_kg", "fuel_l", "cost", "displacement_cc", "mass_kg", "wheel_energy_kj", "brake_energy_kj",
-    "ring_reversed_s", "max_dp_bar", "max_speed1_rpm", "max_speed2_rpm", "max_engine_load", "c_norms",
-    "c_simulation", "simulated", "feasible", "reason", "binds")
+    "architecture",
+    "family",
+    "unit1",
+    "unit2",
+    "gear_ratio_1",
+    "gear_ratio_2",
+    "axle_ratio",
+    "engine_speed_rpm",
+    "topology",
+    "sun_teeth",
+    "planet_teeth",
+    "ring_teeth",
+    "sun_teeth_2",
+    "planet_teeth_2",
+    "ring_teeth_2",
+    "planetary_ratio",
+    "planetary_ratio_2",
+    "split_ratio_1",
+    "split_ratio_2",
+    "engine_energy_kj",
+    "efficiency",
+    "fuel_kg",
+    "fuel_l",
+    "cost",
+    "displacement_cc",
+    "mass_kg",
+    "wheel_energy_kj",
+    "brake_energy_kj",
+    "ring_reversed_s",
+    "max_dp_bar",
+    "max_speed1_rpm",
+    "max_speed2_rpm",
+    "max_engine_load",
+    "c_norms",
+    "c_simulation",
+    "simulated",
+    "feasible",
+    "reason",
+    "binds",
+)
 #: Stored columns that tables and stores written before them lack (the second planetary's
 #: teeth, added 2026-12-20): readers take them as NaN (:func:`results.with_optional`).
 OPTIONAL_COLUMNS = ("sun_teeth_2", "planet_teeth_2", "ring_teeth_2")
@@ -90,14 +123,17 @@ def make_sampler(name: str, seed: int | None, *, batch: int, n_objectives: int):
 
     s = optuna.samplers
     if name == "tpe":
-        return s.TPESampler(seed=seed, multivariate=True, constant_liar=True,
-                            n_startup_trials=max(10, batch))
+        return s.TPESampler(
+            seed=seed, multivariate=True, constant_liar=True, n_startup_trials=max(10, batch)
+        )
     if name == "nsga2":
         return s.NSGAIISampler(seed=seed, population_size=max(batch, 2))
     if name == "random":
         return s.RandomSampler(seed=seed)
     if name == "qmc":
-        return s.QMCSampler(seed=seed, qmc_type="sobol", scramble=True, warn_independent_sampling=False)
+        return s.QMCSampler(
+            seed=seed, qmc_type="sobol", scramble=True, warn_independent_sampling=False
+        )
     if name == "gp":
         return s.GPSampler(seed=seed, n_startup_trials=max(10, batch))
     raise ValueError(f"unknown sampler {name!r}")
@@ -144,15 +180,19 @@ class CellSampler:
             def sample_relative(self, study, trial, search_space):
                 return {}
 
-            seen = None          # the cells visited: read once per batch, then kept here
+            seen = None  # the cells visited: read once per batch, then kept here
 
             def sample_independent(self, study, trial, name, distribution):
                 from optuna.trial import TrialState
 
                 if self.seen is None:
-                    self.seen = {t.params.get(name) for t in study.get_trials(
-                        deepcopy=False, states=(TrialState.COMPLETE, TrialState.PRUNED,
-                                                TrialState.RUNNING))}
+                    self.seen = {
+                        t.params.get(name)
+                        for t in study.get_trials(
+                            deepcopy=False,
+                            states=(TrialState.COMPLETE, TrialState.PRUNED, TrialState.RUNNING),
+                        )
+                    }
                 label = next((c for c in self.order if c not in self.seen), None)
                 if label is None:
                     label = self.base.sample_independent(study, trial, name, distribution)
@@ -174,9 +214,14 @@ def distributions(space: Space, arch: str) -> dict:
 
     if two_level(space.spec):
         return {CELL_PARAM: CategoricalDistribution(cell_labels(space, arch))}
-    return {p.name: (CategoricalDistribution(list(p.choices)) if p.kind == "choice"
-                     else FloatDistribution(-POSITION_MARGIN, 1.0 + POSITION_MARGIN))
-            for p in space.params(arch)}
+    return {
+        p.name: (
+            CategoricalDistribution(list(p.choices))
+            if p.kind == "choice"
+            else FloatDistribution(-POSITION_MARGIN, 1.0 + POSITION_MARGIN)
+        )
+        for p in space.params(arch)
+    }
 
 
 #: Positions are sampled on [-m, 1 + m] and clipped to [0, 1]: a share of the sampler's range
@@ -221,8 +266,13 @@ def score_cells(space: Space, arch: str, params: list[dict], seeds: list[int]) -
     """Run the inner search of each trial's cell with its seed (all cells in one batch per
     generation); returns per trial every design it evaluated."""
     by_label = {c.label: c for c in space_cells(space, arch)}
-    return inner.run_cells(space, arch, [by_label[q[CELL_PARAM]] for q in params], seeds,
-                           space.spec.search.inner_generations)
+    return inner.run_cells(
+        space,
+        arch,
+        [by_label[q[CELL_PARAM]] for q in params],
+        seeds,
+        space.spec.search.inner_generations,
+    )
 
 
 def score_trials(space: Space, arch: str, trials: list) -> list:
@@ -285,7 +335,7 @@ def tell_results(study, space: Space, trials: list, results) -> None:
         results = [row for _, row in results.iterrows()]
     for trial, result in zip(trials, results):
         attrs, constraints, simulated, values = _outcome(space, result)
-        for key, value in attrs.items():        # in the order they were always set
+        for key, value in attrs.items():  # in the order they were always set
             st.retry_transient(trial.set_user_attr, key, value)
         for key, value in constraints.items():
             st.retry_transient(trial.set_constraint, key, value)
@@ -299,13 +349,15 @@ def _outcome(space: Space, result) -> tuple[dict, dict, bool, list | None]:
     """What a trial is told for one result (:func:`tell_results`): its user attributes, its
     constraints, whether it was simulated, its objective values."""
     row, attrs = result, {}
-    if not isinstance(result, pd.Series):                 # a cell visit
+    if not isinstance(result, pd.Series):  # a cell visit
         row = result.best
         attrs = {POPULATION_ATTR: encode_population(result.population), "designs": len(result)}
     attrs["design"] = _stored(row)
-    constraints = {name: float(row[col]) for name, col in
-                   (("norms", "c_norms"), ("simulation", "c_simulation"))
-                   if name in space.spec.constraints}
+    constraints = {
+        name: float(row[col])
+        for name, col in (("norms", "c_norms"), ("simulation", "c_simulation"))
+        if name in space.spec.constraints
+    }
     values = [float(row[c]) for c in space.spec.objective_columns] if row["simulated"] else None
     return attrs, constraints, bool(row["simulated"]), values
 
@@ -324,15 +376,17 @@ def rescore(spec: StudySpec, storage, studies: dict, inputs: dict) -> dict:
     space = build_space(spec)
     out, count = {}, 0
     for arch, study in studies.items():
-        trials = sorted(study.get_trials(deepcopy=True, states=(TrialState.COMPLETE,
-                                                                TrialState.PRUNED)),
-                        key=lambda t: t.number)
+        trials = sorted(
+            study.get_trials(deepcopy=True, states=(TrialState.COMPLETE, TrialState.PRUNED)),
+            key=lambda t: t.number,
+        )
         results = score_trials(space, arch, trials) if trials else []
         attrs = dict(study.user_attrs)
         name = study.study_name
         optuna.delete_study(study_name=name, storage=storage)
-        new = optuna.create_study(study_name=name, storage=storage,
-                                  directions=["minimize"] * len(spec.objectives))
+        new = optuna.create_study(
+            study_name=name, storage=storage, directions=["minimize"] * len(spec.objectives)
+        )
         for key, value in {**attrs, st.INPUTS_ATTR: inputs}.items():
             new.set_user_attr(key, value)
         rebuilt = []
@@ -340,9 +394,14 @@ def rescore(spec: StudySpec, storage, studies: dict, inputs: dict) -> dict:
             user, constraints, simulated, values = _outcome(space, result)
             system = {k: v for k, v in t.system_attrs.items() if not k.startswith("constraints:")}
             system.update({f"constraints:{k}": v for k, v in constraints.items()})
-            frozen = create_trial(state=TrialState.COMPLETE if simulated else TrialState.PRUNED,
-                                  values=values, params=t.params, distributions=t.distributions,
-                                  user_attrs={**t.user_attrs, **user}, system_attrs=system)
+            frozen = create_trial(
+                state=TrialState.COMPLETE if simulated else TrialState.PRUNED,
+                values=values,
+                params=t.params,
+                distributions=t.distributions,
+                user_attrs={**t.user_attrs, **user},
+                system_attrs=system,
+            )
             frozen.datetime_start, frozen.datetime_complete = t.datetime_start, t.datetime_complete
             rebuilt.append(frozen)
         new.add_trials(rebuilt)
@@ -393,8 +452,11 @@ def _stamps(files: list) -> tuple:
 def _space_files(spec: StudySpec, catalog) -> list:
     """The files a space is built from: the study's inputs and the catalogue's units tables."""
     files = list(input_files(spec, catalog).values())
-    files += [folder / "units.csv" for folder in (Path(catalog.root), catalog.overlay)
-              if folder is not None]
+    files += [
+        folder / "units.csv"
+        for folder in (Path(catalog.root), catalog.overlay)
+        if folder is not None
+    ]
     return files
 
 
@@ -414,8 +476,13 @@ def build_space(spec: StudySpec) -> Space:
 
 def _load(task: WorkerTask) -> tuple[StudySpec, Space]:
     path = Path(task.study_path)
-    spec = parse_study(task.study_text, task.study_path, base=path.parent, path=path,
-                       catalog=None if task.catalog is None else Path(task.catalog))
+    spec = parse_study(
+        task.study_text,
+        task.study_path,
+        base=path.parent,
+        path=path,
+        catalog=None if task.catalog is None else Path(task.catalog),
+    )
     return spec, build_space(spec)
 
 
@@ -425,9 +492,11 @@ def _taken(study) -> int:
     RUNNING until it is stale and must not count towards the target."""
     from optuna.trial import TrialState
 
-    return sum(t.state in (TrialState.COMPLETE, TrialState.PRUNED)
-               or (t.state == TrialState.RUNNING and "worker" in t.user_attrs)
-               for t in study.get_trials(deepcopy=False))
+    return sum(
+        t.state in (TrialState.COMPLETE, TrialState.PRUNED)
+        or (t.state == TrialState.RUNNING and "worker" in t.user_attrs)
+        for t in study.get_trials(deepcopy=False)
+    )
 
 
 def run_worker(task: WorkerTask) -> int:
@@ -446,8 +515,10 @@ def run_worker(task: WorkerTask) -> int:
     spec, space = _load(task)
     storage = st.open_storage(task.storage, full_repair=False)
     mark = st.worker_mark()
-    studies = {arch: optuna.load_study(study_name=st.study_name(spec, arch), storage=storage)
-               for arch, _, _ in task.targets}
+    studies = {
+        arch: optuna.load_study(study_name=st.study_name(spec, arch), storage=storage)
+        for arch, _, _ in task.targets
+    }
     done = {arch: 0 for arch, _, _ in task.targets}
     open_ = [arch for arch, _, quota in task.targets if quota > 0]
     plan = {arch: (target, quota) for arch, target, quota in task.targets}
@@ -463,42 +534,56 @@ def run_worker(task: WorkerTask) -> int:
         target, quota = plan[arch]
         study = studies[arch]
         room = {a: min(plan[a][0] - taken[a], plan[a][1] - done[a]) for a in open_}
-        n = turn_sizes(spec.search.batch, {a: plan[a][0] for a in open_}, room,
-                       {a: first_pass_left(space, a, taken[a]) for a in open_})[arch]
+        n = turn_sizes(
+            spec.search.batch,
+            {a: plan[a][0] for a in open_},
+            room,
+            {a: first_pass_left(space, a, taken[a]) for a in open_},
+        )[arch]
         # Seeded by what the study holds (finished or being evaluated), not by every
         # trial: a batch a kill interrupted while it was being asked is told FAIL by the
         # next run (finish_stale) and asked again with the same seed and history.
-        seed = (spec.search.seed if spec.search.sampler == "qmc"
-                else derived_seed(spec.search.seed, SEED_LABEL.get(arch, arch), task.worker,
-                                  taken[arch],
-                                  *([task.salt] if task.salt else [])))
-        study.sampler = make_sampler(spec.search.sampler, seed, batch=spec.search.batch,
-                                     n_objectives=len(spec.objectives))
+        seed = (
+            spec.search.seed
+            if spec.search.sampler == "qmc"
+            else derived_seed(
+                spec.search.seed,
+                SEED_LABEL.get(arch, arch),
+                task.worker,
+                taken[arch],
+                *([task.salt] if task.salt else []),
+            )
+        )
+        study.sampler = make_sampler(
+            spec.search.sampler, seed, batch=spec.search.batch, n_objectives=len(spec.objectives)
+        )
         cells = two_level(spec)
         if cells:
-            study.sampler = CellSampler(study.sampler, cell_labels(space, arch),
-                                        derived_seed(spec.search.seed,
-                                                     SEED_LABEL.get(arch, arch), "cells"))
+            study.sampler = CellSampler(
+                study.sampler,
+                cell_labels(space, arch),
+                derived_seed(spec.search.seed, SEED_LABEL.get(arch, arch), "cells"),
+            )
         trials = []
         for k in range(n):
             trial = study.ask()
             st.retry_transient(trial.set_user_attr, "worker", mark)
-            if k == 0:                                # how many trials follow, see finish_stale
+            if k == 0:  # how many trials follow, see finish_stale
                 st.retry_transient(trial.set_user_attr, BATCH_ATTR, n)
-            if cells:                                 # the inner search's seed, for a re-run
+            if cells:  # the inner search's seed, for a re-run
                 st.retry_transient(trial.set_user_attr, SEED_ATTR, derived_seed(seed, "inner", k))
             trials.append(trial)
         asked = len(trials)
-        if task.salt:      # a shared storage: other hosts may have asked at the same time
+        if task.salt:  # a shared storage: other hosts may have asked at the same time
             trials = drop_surplus(study, trials, target)
         for trial in trials:
             suggest(trial, space, arch)
         if trials:
             tell_results(study, space, trials, score_trials(space, arch, trials))
-            st.sync(storage)                  # one fsync per batch (see storage.sync)
+            st.sync(storage)  # one fsync per batch (see storage.sync)
         done[arch] += len(trials)
         if len(trials) < asked:
-            open_.remove(arch)     # the study is full
+            open_.remove(arch)  # the study is full
     return sum(done.values())
 
 
@@ -535,9 +620,13 @@ def drop_surplus(study, trials: list, target: int) -> list:
 
     from optuna.trial import TrialState
 
-    counted = sorted(t.number for t in study.get_trials(
-        deepcopy=False, states=(TrialState.COMPLETE, TrialState.PRUNED, TrialState.RUNNING))
-        if t.state != TrialState.RUNNING or "worker" in t.user_attrs)
+    counted = sorted(
+        t.number
+        for t in study.get_trials(
+            deepcopy=False, states=(TrialState.COMPLETE, TrialState.PRUNED, TrialState.RUNNING)
+        )
+        if t.state != TrialState.RUNNING or "worker" in t.user_attrs
+    )
     keep = []
     for trial in trials:
         if bisect.bisect_left(counted, trial.number) < target:
@@ -556,7 +645,8 @@ def _whole(trial, dists: dict) -> bool:
     """Whether a trial was asked in full: every parameter suggested (and, of a cell visit,
     the inner search's seed set, which precedes them)."""
     return set(dists) <= set(trial.params) and (
-        CELL_PARAM not in dists or SEED_ATTR in trial.user_attrs)
+        CELL_PARAM not in dists or SEED_ATTR in trial.user_attrs
+    )
 
 
 def _whole_batches(study, stale: list, dists: dict) -> set[int]:
@@ -579,7 +669,7 @@ def _whole_batches(study, stale: list, dists: dict) -> set[int]:
             size = t.user_attrs.get(BATCH_ATTR)
             if not isinstance(size, int):
                 continue
-            batch = trials[k:k + size]
+            batch = trials[k : k + size]
             if len(batch) == size and all(_whole(b, dists) for b in batch):
                 whole |= {b.number for b in batch} & stale_numbers
     return whole
@@ -599,15 +689,22 @@ def finish_stale(spec: StudySpec, space: Space, studies: dict, room: dict | None
         stale = st.stale_trials(study)
         dists = distributions(space, arch)
         whole = _whole_batches(study, stale, dists)
-        complete = sorted((t for t in stale if t.number in whole
-                           or (st.REPAIRED_MARK == t.user_attrs.get("worker") and _whole(t, dists))),
-                          key=lambda t: t.number)
+        complete = sorted(
+            (
+                t
+                for t in stale
+                if t.number in whole
+                or (st.REPAIRED_MARK == t.user_attrs.get("worker") and _whole(t, dists))
+            ),
+            key=lambda t: t.number,
+        )
         if room is not None:
-            complete = complete[:max(room.get(arch, 0), 0)]
+            complete = complete[: max(room.get(arch, 0), 0)]
         for t in stale:
             if t not in complete:
-                st.retry_transient(study.tell, t.number, state=TrialState.FAIL,
-                                   skip_if_finished=True)
+                st.retry_transient(
+                    study.tell, t.number, state=TrialState.FAIL, skip_if_finished=True
+                )
         if complete:
             import optuna
 
@@ -617,7 +714,7 @@ def finish_stale(spec: StudySpec, space: Space, studies: dict, room: dict | None
                     tell_results(study, space, [optuna.Trial(study, t._trial_id)], [frame])
                     count += 1
                 except optuna.exceptions.UpdateFinishedTrialError:
-                    pass   # another process of this host finished it first (same results)
+                    pass  # another process of this host finished it first (same results)
         st.sync(study._storage)
     return count
 
@@ -627,10 +724,10 @@ def _proportional(n: int, weights: dict, low: dict, high: dict) -> dict[str, int
     total allows (water-filling), as integers summing to ``n`` (largest remainders, ties in
     order)."""
     names = list(weights)
-    if n <= sum(low.values()):                 # not even the floors: split them in proportion
+    if n <= sum(low.values()):  # not even the floors: split them in proportion
         weights, low, high = low, {a: 0 for a in names}, dict(low)
-    if n > sum(high.values()):                 # more than every space holds: the largest
-        largest = max(names, key=lambda a: (weights[a], -names.index(a)))   # takes the rest
+    if n > sum(high.values()):  # more than every space holds: the largest
+        largest = max(names, key=lambda a: (weights[a], -names.index(a)))  # takes the rest
         high = {**high, largest: float("inf")}
     share, clamped = {}, {}
     while True:
@@ -638,8 +735,11 @@ def _proportional(n: int, weights: dict, low: dict, high: dict) -> dict[str, int
         rest = n - sum(clamped.values())
         whole = sum(weights[a] for a in free) or 1
         share = {a: rest * weights[a] / whole for a in free}
-        out = {a: (low[a] if share[a] < low[a] else high[a]) for a in free
-               if not low[a] <= share[a] <= high[a]}
+        out = {
+            a: (low[a] if share[a] < low[a] else high[a])
+            for a in free
+            if not low[a] <= share[a] <= high[a]
+        }
         if not out:
             break
         clamped.update(out)
@@ -673,14 +773,20 @@ def split_trials(space: Space, total: int, done: dict | None = None) -> dict[str
     archs = list(space.spec.architectures)
     total = max(int(total), sum(done.get(a, 0) for a in archs))
     batch = space.spec.search.batch
-    cells = two_level(space.spec)      # cells may be visited again: no cap at the space's size
+    cells = two_level(space.spec)  # cells may be visited again: no cap at the space's size
     fixed: dict[str, int] = {}
     while True:
         free = [a for a in archs if a not in fixed]
-        shares = _proportional(total - sum(fixed.values()), {a: sizes[a] for a in free},
-                               {a: min(batch, sizes[a]) for a in free},
-                               {a: float("inf") if cells else sizes[a] for a in free}
-                               ) if free else {}
+        shares = (
+            _proportional(
+                total - sum(fixed.values()),
+                {a: sizes[a] for a in free},
+                {a: min(batch, sizes[a]) for a in free},
+                {a: float("inf") if cells else sizes[a] for a in free},
+            )
+            if free
+            else {}
+        )
         over = {a: done[a] for a in free if done.get(a, 0) > shares[a]}
         if not over:
             return {a: {**fixed, **shares}[a] for a in archs}
@@ -690,20 +796,22 @@ def split_trials(space: Space, total: int, done: dict | None = None) -> dict[str
 def finished_counts(studies: dict) -> dict[str, int]:
     from optuna.trial import TrialState
 
-    return {a: len(s.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.PRUNED)))
-            for a, s in studies.items()}
+    return {
+        a: len(s.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.PRUNED)))
+        for a, s in studies.items()
+    }
 
 
 @dataclass(frozen=True)
 class Progress:
     """A snapshot of a running search, for a progress display."""
 
-    done: int                 # finished trials (all architectures)
+    done: int  # finished trials (all architectures)
     total: int
-    feasible: int             # of them, feasible
-    best: float | None        # best first objective among the feasible
+    feasible: int  # of them, feasible
+    best: float | None  # best first objective among the feasible
     evaluations_per_s: float  # trials finished by this run per second of wall time
-    designs: int = 0          # designs evaluated by the finished trials (a cell visit: many)
+    designs: int = 0  # designs evaluated by the finished trials (a cell visit: many)
 
 
 def snapshot(studies: dict, total: int, start_done: int, elapsed: float) -> Progress:
@@ -730,15 +838,19 @@ def snapshot(studies: dict, total: int, start_done: int, elapsed: float) -> Prog
 PEER_STALL_S = 30.0
 
 
-def _wait_for_peers(studies: dict, total: int, start: int, t0: float, poll_s: float,
-                    progress) -> None:
+def _wait_for_peers(
+    studies: dict, total: int, start: int, t0: float, poll_s: float, progress
+) -> None:
     from optuna.trial import TrialState
 
     last, since = -1, time.perf_counter()
     while time.perf_counter() - since < PEER_STALL_S:
         snap = snapshot(studies, total, start, time.perf_counter() - t0)
-        running = sum(st.may_be_running(t) for s in studies.values()
-                      for t in s.get_trials(deepcopy=False, states=(TrialState.RUNNING,)))
+        running = sum(
+            st.may_be_running(t)
+            for s in studies.values()
+            for t in s.get_trials(deepcopy=False, states=(TrialState.RUNNING,))
+        )
         if snap.done >= total or not running:
             return
         if snap.done > last:
@@ -748,10 +860,18 @@ def _wait_for_peers(studies: dict, total: int, start: int, t0: float, poll_s: fl
         time.sleep(poll_s)
 
 
-def run_search(spec: StudySpec, storage_url: str, *, trials: int | None = None,
-               workers: int | None = None, backend: str | None = None,
-               scheduler: str | None = None, progress=None, poll_s: float = 0.5,
-               rescore_changed: bool = False) -> dict:
+def run_search(
+    spec: StudySpec,
+    storage_url: str,
+    *,
+    trials: int | None = None,
+    workers: int | None = None,
+    backend: str | None = None,
+    scheduler: str | None = None,
+    progress=None,
+    poll_s: float = 0.5,
+    rescore_changed: bool = False,
+) -> dict:
     """Run (or resume) a study until it holds ``trials`` finished trials.
 
     A store scored on inputs whose contents have changed since is refused
@@ -783,35 +903,56 @@ def run_search(spec: StudySpec, storage_url: str, *, trials: int | None = None,
     scheduler = scheduler or spec.search.scheduler
     st.check_workers(storage_url, workers)
     space = build_space(spec)
-    studies, repairs, notices, rescored = _open_studies(spec, storage_url, space,
-                                                        rescore_changed)
+    studies, repairs, notices, rescored = _open_studies(spec, storage_url, space, rescore_changed)
     t0 = time.perf_counter()
     start = sum(finished_counts(studies).values())
     start_designs = snapshot(studies, total, start, 0.0).designs
     # the shares first: trials a killed run left open count only within them (a resume with
     # a smaller total does not finish a whole batch beyond it)
     targets = split_trials(space, total, finished_counts(studies))
-    stale = finish_stale(spec, space, studies, room={
-        a: targets[a] - n for a, n in finished_counts(studies).items()})
+    stale = finish_stale(
+        spec, space, studies, room={a: targets[a] - n for a, n in finished_counts(studies).items()}
+    )
     # A journal (or SQLite) file serves one host, whose parent splits the work: no salt, so a
     # seeded study repeats. A shared storage may be filled by several hosts (or several runs on
     # one host): host and process join the seeds so that they never draw the same numbers.
     salt = "" if st.is_journal(storage_url) or st.is_sqlite(storage_url) else st.worker_mark()
     errors: list[BaseException] = []
-    n_tasks = _run_rounds(spec, storage_url, studies, targets, workers, salt, backend, scheduler,
-                          errors, progress, poll_s, (total, start, t0))
+    n_tasks = _run_rounds(
+        spec,
+        storage_url,
+        studies,
+        targets,
+        workers,
+        salt,
+        backend,
+        scheduler,
+        errors,
+        progress,
+        poll_s,
+        (total, start, t0),
+    )
     seconds = time.perf_counter() - t0
     final = snapshot(studies, total, start, seconds)
     if progress is not None:
         progress(final)
     if errors:
         raise errors[0]
-    return {"trials": final.done, "finished_now": final.done - start, "stale_finished": stale,
-            "seconds": seconds, "workers": n_tasks, "backend": backend,
-            "evaluations_per_s": final.evaluations_per_s, "repaired": repairs,
-            "notices": notices, "rescored": rescored,
-            "designs": final.designs, "designs_now": final.designs - start_designs,
-            "designs_per_s": (final.designs - start_designs) / seconds if seconds > 0 else 0.0}
+    return {
+        "trials": final.done,
+        "finished_now": final.done - start,
+        "stale_finished": stale,
+        "seconds": seconds,
+        "workers": n_tasks,
+        "backend": backend,
+        "evaluations_per_s": final.evaluations_per_s,
+        "repaired": repairs,
+        "notices": notices,
+        "rescored": rescored,
+        "designs": final.designs,
+        "designs_now": final.designs - start_designs,
+        "designs_per_s": (final.designs - start_designs) / seconds if seconds > 0 else 0.0,
+    }
 
 
 def _open_studies(spec: StudySpec, storage_url: str, space, rescore_changed: bool):
@@ -822,8 +963,9 @@ def _open_studies(spec: StudySpec, storage_url: str, space, rescore_changed: boo
     storage = st.open_storage(storage_url, repairs=repairs)
     notices: list[str] = []
     inputs = input_digests(spec, space.catalog)
-    studies = st.create_studies(spec, storage, inputs=inputs, notices=notices,
-                                rescore=rescore_changed)
+    studies = st.create_studies(
+        spec, storage, inputs=inputs, notices=notices, rescore=rescore_changed
+    )
     rescored = 0
     if rescore_changed:
         done = rescore(spec, storage, studies, inputs)
@@ -831,9 +973,20 @@ def _open_studies(spec: StudySpec, storage_url: str, space, rescore_changed: boo
     return studies, repairs, notices, rescored
 
 
-def _run_rounds(spec: StudySpec, storage_url: str, studies, targets: dict, workers: int,
-                salt: str, backend, scheduler, errors: list, progress, poll_s: float,
-                clock: tuple) -> int:
+def _run_rounds(
+    spec: StudySpec,
+    storage_url: str,
+    studies,
+    targets: dict,
+    workers: int,
+    salt: str,
+    backend,
+    scheduler,
+    errors: list,
+    progress,
+    poll_s: float,
+    clock: tuple,
+) -> int:
     """The workers run on what is missing of ``targets`` (:func:`_plan`); on a shared storage
     (a ``salt``) again while other hosts' trials leave some missing and this host makes
     progress. ``clock``: the total asked, the trials finished at the start and the start
@@ -849,18 +1002,26 @@ def _run_rounds(spec: StudySpec, storage_url: str, studies, targets: dict, worke
         if not tasks:
             break
         before = sum(done.values())
-        _run_workers(tasks, backend, scheduler, errors, progress,
-                     lambda: snapshot(studies, total, start, time.perf_counter() - t0), poll_s)
+        _run_workers(
+            tasks,
+            backend,
+            scheduler,
+            errors,
+            progress,
+            lambda: snapshot(studies, total, start, time.perf_counter() - t0),
+            poll_s,
+        )
         if not salt or errors:
             break
         _wait_for_peers(studies, total, start, t0, poll_s, progress)
         if sum(finished_counts(studies).values()) <= before:
-            break                                      # no progress: trials of a dead host
+            break  # no progress: trials of a dead host
     return n_tasks
 
 
-def _plan(spec: StudySpec, storage_url: str, targets: dict, done: dict, workers: int,
-          salt: str) -> list[WorkerTask]:
+def _plan(
+    spec: StudySpec, storage_url: str, targets: dict, done: dict, workers: int, salt: str
+) -> list[WorkerTask]:
     """The workers' tasks: what is missing of each architecture's target, split into quotas."""
     remaining = sum(max(q - done.get(a, 0), 0) for a, q in targets.items())
     n_workers = max(min(workers, -(-remaining // spec.search.batch)), 0)
@@ -870,13 +1031,23 @@ def _plan(spec: StudySpec, storage_url: str, targets: dict, done: dict, workers:
         for a, target in targets.items():
             missing = max(target - done.get(a, 0), 0)
             plan.append((a, target, missing // n_workers + (1 if w < missing % n_workers else 0)))
-        tasks.append(WorkerTask(spec.text, str(spec.path), storage_url, tuple(plan), w, salt,
-                                None if spec.catalog is None else str(spec.catalog)))
+        tasks.append(
+            WorkerTask(
+                spec.text,
+                str(spec.path),
+                storage_url,
+                tuple(plan),
+                w,
+                salt,
+                None if spec.catalog is None else str(spec.catalog),
+            )
+        )
     return tasks
 
 
-def _run_workers(tasks: list, backend: str, scheduler, errors: list, progress, snap,
-                 poll_s: float) -> None:
+def _run_workers(
+    tasks: list, backend: str, scheduler, errors: list, progress, snap, poll_s: float
+) -> None:
     """Run the tasks (in this process for one, else loky processes or Dask tasks) while
     reporting progress; an exception of a worker is appended to ``errors``."""
     import joblib
@@ -886,15 +1057,18 @@ def _run_workers(tasks: list, backend: str, scheduler, errors: list, progress, s
             if backend == "dask":
                 from distributed import Client
 
-                with Client(scheduler) if scheduler else Client(processes=False), \
-                        joblib.parallel_config(backend="dask"):
+                with (
+                    Client(scheduler) if scheduler else Client(processes=False),
+                    joblib.parallel_config(backend="dask"),
+                ):
                     joblib.Parallel(n_jobs=len(tasks))(joblib.delayed(run_worker)(t) for t in tasks)
             elif len(tasks) <= 1:
                 for t in tasks:
                     run_worker(t)
             else:
                 joblib.Parallel(n_jobs=len(tasks), backend="loky")(
-                    joblib.delayed(run_worker)(t) for t in tasks)
+                    joblib.delayed(run_worker)(t) for t in tasks
+                )
         except BaseException as exc:  # reported in the calling thread
             errors.append(exc)
 
@@ -906,8 +1080,7 @@ def _run_workers(tasks: list, backend: str, scheduler, errors: list, progress, s
             progress(snap())
 
 
-def trials_frame(spec: StudySpec, storage_url: str, *, repairs: list | None = None
-                 ) -> pd.DataFrame:
+def trials_frame(spec: StudySpec, storage_url: str, *, repairs: list | None = None) -> pd.DataFrame:
     """Every finished trial of a study (all architectures) as a table, by trial number.
 
     A journal is repaired first; what was repaired is appended to ``repairs``, one line each
@@ -924,14 +1097,22 @@ def trials_frame(spec: StudySpec, storage_url: str, *, repairs: list | None = No
             design = t.user_attrs.get("design")
             if design is None:
                 continue
-            rows.append({"trial": t.number, "study": study.study_name,
-                         "finished_s": t.datetime_complete.timestamp() if t.datetime_complete
-                         else np.nan, **design})
+            rows.append(
+                {
+                    "trial": t.number,
+                    "study": study.study_name,
+                    "finished_s": t.datetime_complete.timestamp()
+                    if t.datetime_complete
+                    else np.nan,
+                    **design,
+                }
+            )
     frame = pd.DataFrame(rows)
     if len(frame):
         # in the stored order; a store written before the optional columns lacks them (NaN)
-        order = ["trial", "study", "finished_s"] + [c for c in STORED_COLUMNS
-                                                    if c in frame or c in OPTIONAL_COLUMNS]
+        order = ["trial", "study", "finished_s"] + [
+            c for c in STORED_COLUMNS if c in frame or c in OPTIONAL_COLUMNS
+        ]
         frame = frame.reindex(columns=order + [c for c in frame if c not in order])
         frame = frame.sort_values(["finished_s", "study", "trial"]).reset_index(drop=True)
     return frame
@@ -972,10 +1153,19 @@ def designs_frame(spec: StudySpec, storage_url: str) -> pd.DataFrame:
             # second planetary's teeth in a store written before they were: those of its
             # stored i_o); the cell's labels from one design decoded again; an older store:
             # every design decoded again
-            m = 1 if all(inner.DESIGN_PREFIX + c in pop for c in inner.POPULATION_DESIGN
-                         if c not in OPTIONAL_COLUMNS) and n else n
-            coords = inner._coords(space, arch, np.zeros(m, int), [by_label[t.params[CELL_PARAM]]],
-                                   positions[:m])
+            m = (
+                1
+                if all(
+                    inner.DESIGN_PREFIX + c in pop
+                    for c in inner.POPULATION_DESIGN
+                    if c not in OPTIONAL_COLUMNS
+                )
+                and n
+                else n
+            )
+            coords = inner._coords(
+                space, arch, np.zeros(m, int), [by_label[t.params[CELL_PARAM]]], positions[:m]
+            )
             frame = decode(space, arch, coords)[list(DESIGN_COLUMNS)]
             if m < n:
                 frame = frame.iloc[np.zeros(n, int)].reset_index(drop=True)
@@ -983,9 +1173,12 @@ def designs_frame(spec: StudySpec, storage_url: str) -> pd.DataFrame:
                     if inner.DESIGN_PREFIX + c in pop:
                         frame[c] = pop[inner.DESIGN_PREFIX + c]
                 if any(inner.DESIGN_PREFIX + c not in pop for c in OPTIONAL_COLUMNS):
-                    for c, v in teeth_of_ratio(space.teeth, frame["topology"],
-                                               frame["planetary_ratio_2"],
-                                               "planetary_ratio_2").items():
+                    for c, v in teeth_of_ratio(
+                        space.teeth,
+                        frame["topology"],
+                        frame["planetary_ratio_2"],
+                        "planetary_ratio_2",
+                    ).items():
                         frame[c] = v
             frame.insert(0, "trial", t.number)
             frame.insert(0, "study", study.study_name)

@@ -11,6 +11,7 @@ variable as a position ``u`` in [0, 1] inside its feasible interval; :func:`deco
 coordinates into designs. :func:`grid_axes` and :func:`grid_size` give the exhaustive grid's
 values per coordinate. Scoring decoded designs is :mod:`pstopt.studies.scoring`.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields, replace
@@ -32,12 +33,13 @@ from pstopt.studies.study import StudySpec, Variable, check_references
 #: it had before architectures were data ("pst"), so its studies draw the same trials.
 SEED_LABEL = {PAPER_PST: "pst"}
 
+
 @dataclass(frozen=True)
 class Param:
     """One search coordinate: a choice among ``choices`` or a position in [0, 1]."""
 
     name: str
-    kind: str                    # "choice" or "position"
+    kind: str  # "choice" or "position"
     choices: tuple = ()
 
 
@@ -55,26 +57,27 @@ class Space:
     vehicle: Vehicle
     engine: Engine
     unit_ids: tuple[str, ...]
-    unit_data: pd.DataFrame             # the catalogue rows of the study's units
-    displacement: np.ndarray            # [m^3/rad] per unit
-    max_speed: np.ndarray               # [rad/s] per unit
-    inertia: np.ndarray                 # rotating group [kg m^2] per unit
-    loss: np.ndarray                    # Wilson coefficients per unit, shape (units, 7)
-    poly: np.ndarray | None             # Eq. (19) coefficients per unit (zeros for Wilson ones),
-                                        # shape (units, terms, 2); None when none is polynomial
-    poly_degree: int                    # degree of those polynomials [-]
-    torques: object                     # GearTorques: M_III, M_I [N m]
+    unit_data: pd.DataFrame  # the catalogue rows of the study's units
+    displacement: np.ndarray  # [m^3/rad] per unit
+    max_speed: np.ndarray  # [rad/s] per unit
+    inertia: np.ndarray  # rotating group [kg m^2] per unit
+    loss: np.ndarray  # Wilson coefficients per unit, shape (units, 7)
+    poly: np.ndarray | None  # Eq. (19) coefficients per unit (zeros for Wilson ones),
+    # shape (units, terms, 2); None when none is polynomial
+    poly_degree: int  # degree of those polynomials [-]
+    torques: object  # GearTorques: M_III, M_I [N m]
     teeth: dict[str, ToothTable]
-    ratio_tolerance: float              # relative tolerance on i_o (planetary rules) [-]
-    scenarios: tuple                    # (cycle name, weight, Scenario)
+    ratio_tolerance: float  # relative tolerance on i_o (planetary rules) [-]
+    scenarios: tuple  # (cycle name, weight, Scenario)
     choices: dict
     ruled_out: dict
-    archs: dict = None                  # name -> Architecture (filled as used)
-    shaft_tables: "ShaftTables" = field(default_factory=lambda: ShaftTables(), repr=False,
-                                        compare=False)   # the general decoder's, filled as used
+    archs: dict = None  # name -> Architecture (filled as used)
+    shaft_tables: ShaftTables = field(
+        default_factory=lambda: ShaftTables(), repr=False, compare=False
+    )  # the general decoder's, filled as used
 
     @classmethod
-    def build(cls, spec: StudySpec, catalog=None) -> "Space":
+    def build(cls, spec: StudySpec, catalog=None) -> Space:
         from pstopt.catalog import load_catalog
         from pstopt.simulate.quasistatic import Scenario
 
@@ -82,35 +85,60 @@ class Space:
         check_references(spec, catalog)
         vehicle = catalog.vehicle(spec.locate(spec.vehicle, ".toml"))
         engine = catalog.engine(spec.locate(spec.engine, ".toml"))
-        ids = spec.units or tuple(catalog.units.index)      # known: check_references
-        scenarios = tuple((name, weight,
-                           Scenario.build(catalog.cycle(spec.locate(name, ".csv")), vehicle, engine))
-                          for name, weight in spec.cycles)
+        ids = spec.units or tuple(catalog.units.index)  # known: check_references
+        scenarios = tuple(
+            (
+                name,
+                weight,
+                Scenario.build(catalog.cycle(spec.locate(name, ".csv")), vehicle, engine),
+            )
+            for name, weight in spec.cycles
+        )
         gears = {int(g) for _, _, s in scenarios for g in np.unique(s.load.gear_index)}
         if max(gears) > 1:
-            raise InputError(Problem(str(spec.path), None, "cycles",
-                                     "a cycle uses more than two gears; the norms are for a "
-                                     "two-stage gearbox", sorted(g + 1 for g in gears)))
+            raise InputError(
+                Problem(
+                    str(spec.path),
+                    None,
+                    "cycles",
+                    "a cycle uses more than two gears; the norms are for a two-stage gearbox",
+                    sorted(g + 1 for g in gears),
+                )
+            )
         rules = {**catalog.planetary_rules, **spec.planetary_rules}
         space = cls(
-            spec=spec, catalog=catalog, vehicle=vehicle, engine=engine,
-            **_unit_arrays(catalog, ids), torques=gear_torques(load_scenarios(vehicle)),
+            spec=spec,
+            catalog=catalog,
+            vehicle=vehicle,
+            engine=engine,
+            **_unit_arrays(catalog, ids),
+            torques=gear_torques(load_scenarios(vehicle)),
             teeth={t: tooth_table(rules, t) for t in spec.topologies},
             ratio_tolerance=float(rules.get("ratio_tolerance", DEFAULT_RATIO_TOLERANCE)),
-            scenarios=scenarios, choices={}, ruled_out={},
-            archs={a: catalog.architecture(a) for a in spec.architectures})
+            scenarios=scenarios,
+            choices={},
+            ruled_out={},
+            archs={a: catalog.architecture(a) for a in spec.architectures},
+        )
         for arch in spec.architectures:
             space.choices[arch], space.ruled_out[arch] = _unit_choices(space, arch)
             if not space.choices[arch]["unit1"] or not space.choices[arch]["unit2"]:
                 roles = [r for r in ("unit1", "unit2") if not space.choices[arch][r]]
-                reasons = "; ".join(f"{u}: {why}" for r in roles
-                                    for u, why in space.ruled_out[arch][r].items())
-                raise InputError(Problem(str(spec.path), None, "units",
-                                         f"no {' or '.join(roles)} of {arch} meets "
-                                         f"the sizing norms within the study's bounds ({reasons})"))
+                reasons = "; ".join(
+                    f"{u}: {why}" for r in roles for u, why in space.ruled_out[arch][r].items()
+                )
+                raise InputError(
+                    Problem(
+                        str(spec.path),
+                        None,
+                        "units",
+                        f"no {' or '.join(roles)} of {arch} meets "
+                        f"the sizing norms within the study's bounds ({reasons})",
+                    )
+                )
         return space
 
-    def with_units(self, ids) -> "Space":
+    def with_units(self, ids) -> Space:
         """This space with the catalogue data of units ``ids`` too, to score designs that use
         units outside the study's list (the choices stay the study's)."""
         extra = tuple(u for u in ids if u not in self.unit_ids)
@@ -123,8 +151,10 @@ class Space:
         """The study's bounds of a continuous variable (vehicle values when not set)."""
         if name in self.spec.variables:
             return self.spec.variables[name]
-        value = {"axle_ratio": self.vehicle.axle_ratio,
-                 "engine_speed_rpm": self.vehicle.rated_speed_rpm}[name]
+        value = {
+            "axle_ratio": self.vehicle.axle_ratio,
+            "engine_speed_rpm": self.vehicle.rated_speed_rpm,
+        }[name]
         return Variable(name, value, value)
 
     def architecture(self, arch: str):
@@ -163,8 +193,10 @@ def grid_axes(space: Space, arch: str) -> dict[str, np.ndarray]:
 
 def grid_size(space: Space) -> dict[str, int]:
     """Grid points per architecture (before the norms' rejections)."""
-    return {a: int(np.prod([len(v) for v in grid_axes(space, a).values()]))
-            for a in space.spec.architectures}
+    return {
+        a: int(np.prod([len(v) for v in grid_axes(space, a).values()]))
+        for a in space.spec.architectures
+    }
 
 
 def _unit_arrays(catalog, ids) -> dict:
@@ -183,17 +215,25 @@ def _unit_choices(space: Space, arch: str):
     paper = arch in (PAPER_HST, PAPER_PST)
     # the general decoder looks ahead over the whole gear range: one probe point tells
     probe = [np.linspace(0.0, 1.0, 5) if paper else np.array([0.5])] * 4
-    grids = np.meshgrid(np.arange(n_units), np.arange(n_units), *probe,
-                        np.arange(max(len(topologies), 1)), indexing="ij")
+    grids = np.meshgrid(
+        np.arange(n_units),
+        np.arange(n_units),
+        *probe,
+        np.arange(max(len(topologies), 1)),
+        indexing="ij",
+    )
     flat = [g.ravel() for g in grids]
     coords = {"unit1": flat[0], "unit2": flat[1], "topology": flat[6]}
     for k, name in enumerate(("axle_ratio", "engine_speed_rpm", "gear_ratio_1", "gear_ratio_2")):
         coords[f"x_{name}"] = flat[2 + k]
     for name in RATIO_VARIABLES:
         coords[f"x_{name}"] = np.full(flat[0].shape, 0.5)
-    decoded = decode(space, arch, coords, choices={"unit1": space.unit_ids,
-                                                   "unit2": space.unit_ids,
-                                                   "topology": tuple(topologies)})
+    decoded = decode(
+        space,
+        arch,
+        coords,
+        choices={"unit1": space.unit_ids, "unit2": space.unit_ids, "topology": tuple(topologies)},
+    )
     ok = decoded["norm_violation"].to_numpy() <= 0
     violation = decoded["norm_violation"].to_numpy()
     reasons = decoded["norm_reason"].to_numpy()
@@ -204,7 +244,7 @@ def _unit_choices(space: Space, arch: str):
         partner = roles["unit2" if role == "unit1" else "unit1"]
         partner_ok = np.isin(partner, kept["unit2" if role == "unit1" else "unit1"])
         why = {}
-        for k, uid in enumerate(space.unit_ids):   # a few units: building the lists
+        for k, uid in enumerate(space.unit_ids):  # a few units: building the lists
             if k in kept[role]:
                 continue
             mine = (index == k) & (partner_ok if partner_ok.any() else True)

@@ -46,7 +46,7 @@ def is_journal(url: str) -> bool:
 
 
 def journal_path(url: str) -> Path:
-    return Path(url[len("journal:"):] if url.startswith("journal:") else url)
+    return Path(url[len("journal:") :] if url.startswith("journal:") else url)
 
 
 def repair_journal(path: Path, *, full: bool = True) -> list[str]:
@@ -79,7 +79,7 @@ def repair_journal(path: Path, *, full: bool = True) -> list[str]:
         from optuna.storages.journal import JournalFileOpenLock
 
         lock = JournalFileOpenLock(str(path), grace_period=LOCK_GRACE_S)
-        lock.acquire()             # optuna appends under this lock: no line is being written
+        lock.acquire()  # optuna appends under this lock: no line is being written
         try:
             if _ends_cut_short(path):
                 with open(path, "rb+") as fh:
@@ -109,13 +109,20 @@ def _ends_cut_short(path: Path) -> bool:
 _CREATE_STUDY, _CREATE_TRIAL, _SET_STATE = 0, 4, 6
 _STUDY_OPS, _TRIAL_OPS = (1, 2, 3), (5, 6, 7, 8, 9)
 _OP_CODES = range(0, 11)
-_FINISHED = (1, 2, 3)            # TrialState COMPLETE, PRUNED, FAIL
+_FINISHED = (1, 2, 3)  # TrialState COMPLETE, PRUNED, FAIL
 _OP_START = b'{"op_code"'
 #: Fields optuna's replay reads from each kind of record without a default.
-_REQUIRED = {0: ("study_name", "directions"), 2: ("user_attr",), 3: ("system_attr",),
-             4: ("datetime_start",), 5: ("param_name", "param_value_internal", "distribution"),
-             6: ("state", "values"), 7: ("step", "intermediate_value"), 8: ("user_attr",),
-             9: ("system_attr",)}
+_REQUIRED = {
+    0: ("study_name", "directions"),
+    2: ("user_attr",),
+    3: ("system_attr",),
+    4: ("datetime_start",),
+    5: ("param_name", "param_value_internal", "distribution"),
+    6: ("state", "values"),
+    7: ("step", "intermediate_value"),
+    8: ("user_attr",),
+    9: ("system_attr",),
+}
 
 
 def _record(raw: bytes):
@@ -124,12 +131,17 @@ def _record(raw: bytes):
         op = json.loads(raw)
     except (ValueError, UnicodeDecodeError):
         return None
-    if (not isinstance(op, dict) or not isinstance(op.get("op_code"), int)
-            or op["op_code"] not in _OP_CODES or "worker_id" not in op):
+    if (
+        not isinstance(op, dict)
+        or not isinstance(op.get("op_code"), int)
+        or op["op_code"] not in _OP_CODES
+        or "worker_id" not in op
+    ):
         return None
     code = op["op_code"]
     if (code in (_CREATE_TRIAL, *_STUDY_OPS) and not isinstance(op.get("study_id"), int)) or (
-            code in _TRIAL_OPS and not isinstance(op.get("trial_id"), int)):
+        code in _TRIAL_OPS and not isinstance(op.get("trial_id"), int)
+    ):
         return None
     if not all(key in op for key in _REQUIRED.get(code, ())):
         return None
@@ -161,7 +173,7 @@ def _repair_damaged_lines(path: Path) -> str | None:
     if all(_record(raw) is not None for raw in path.read_bytes().split(b"\n")[:-1]):
         return None
     lock = JournalFileOpenLock(str(path), grace_period=LOCK_GRACE_S)
-    lock.acquire()                 # no other process appends while the file is rewritten
+    lock.acquire()  # no other process appends while the file is rewritten
     try:
         return _rewrite_damaged(path)
     finally:
@@ -176,18 +188,35 @@ def _rewrite_damaged(path: Path) -> str | None:
     trial_study, keys, finishing, state, suspects = _replay(path, items, damaged[0])
     reopen = _lost_a_record(suspects, keys, trial_study, state)
     drop = {finishing[t] for t in reopen}
-    out = [json.dumps(op, separators=(",", ":")).encode() if raw is None else raw
-           for index, (_, raw, op) in enumerate(items) if op is not None and index not in drop]
-    for tid in reopen:       # marked as repaired: stale for the next run, whatever its worker
-        out.append(json.dumps({"op_code": 8, "worker_id": "pstopt-repair", "trial_id": tid,
-                               "user_attr": {"worker": REPAIRED_MARK}},
-                              separators=(",", ":")).encode())
+    out = [
+        json.dumps(op, separators=(",", ":")).encode() if raw is None else raw
+        for index, (_, raw, op) in enumerate(items)
+        if op is not None and index not in drop
+    ]
+    for tid in reopen:  # marked as repaired: stale for the next run, whatever its worker
+        out.append(
+            json.dumps(
+                {
+                    "op_code": 8,
+                    "worker_id": "pstopt-repair",
+                    "trial_id": tid,
+                    "user_attr": {"worker": REPAIRED_MARK},
+                },
+                separators=(",", ":"),
+            ).encode()
+        )
     backup = _replace_journal(path, out)
     lines = ", ".join(map(str, damaged[:5])) + (" ..." if len(damaged) > 5 else "")
-    again = (f"; {len(reopen)} finished trial(s) they belonged to lost a record and will be "
-             "evaluated again" if reopen else "; no finished trial lost")
-    return (f"{path}: dropped {len(damaged)} damaged line(s) (line {lines}){again}; "
-            f"the original is kept as {backup.name}")
+    again = (
+        f"; {len(reopen)} finished trial(s) they belonged to lost a record and will be "
+        "evaluated again"
+        if reopen
+        else "; no finished trial lost"
+    )
+    return (
+        f"{path}: dropped {len(damaged)} damaged line(s) (line {lines}){again}; "
+        f"the original is kept as {backup.name}"
+    )
 
 
 def _replay(path: Path, items: list, first_bad: int):
@@ -202,7 +231,7 @@ def _replay(path: Path, items: list, first_bad: int):
     running: set[int] = set()
     suspects: set[int] = set()
     keys: dict[int, set] = {}
-    finishing: dict[int, int] = {}          # trial id -> index of its finishing record
+    finishing: dict[int, int] = {}  # trial id -> index of its finishing record
     state: dict[int, int] = {}
     first_index = next(i for i, (_, _, op) in enumerate(items) if op is None)
     for index, (number, _, op) in enumerate(items):
@@ -221,9 +250,11 @@ def _replay(path: Path, items: list, first_bad: int):
                 tid, n_trials = n_trials, n_trials + 1
                 trial_study[tid] = op["study_id"]
                 state[tid] = op.get("state", 0)
-                keys[tid] = ({f"p:{k}" for k in op.get("params", {})}
-                             | {f"u:{k}" for k in op.get("user_attrs", {})}
-                             | {f"s:{k}" for k in op.get("system_attrs", {})})
+                keys[tid] = (
+                    {f"p:{k}" for k in op.get("params", {})}
+                    | {f"u:{k}" for k in op.get("user_attrs", {})}
+                    | {f"s:{k}" for k in op.get("system_attrs", {})}
+                )
                 if state[tid] == 0:
                     running.add(tid)
         elif code in _TRIAL_OPS:
@@ -243,17 +274,29 @@ def _replay(path: Path, items: list, first_bad: int):
         if bad_ref:
             from pstopt.errors import InputError, Problem
 
-            kept = sum(1 for t, v in state.items() if v in (1, 2)
-                       and finishing.get(t, first_index) < first_index)
-            raise InputError(Problem(
-                str(path), first_bad, None,
-                f"damaged line, not a journal record; line {number} refers to a study or trial "
-                "it must have created, so the journal cannot be repaired without giving later "
-                "records to the wrong trials. Nothing was changed. "
-                + (f"To go on from the {kept} trials finished before it, keep lines "
-                   f"1-{first_bad - 1} only (head -n {first_bad - 1} {path} > {path}.cut && mv "
-                   f"{path}.cut {path}; keep a copy first), or start again with a new --out "
-                   "folder" if first_bad > 1 else "Start again with a new --out folder")))
+            kept = sum(
+                1
+                for t, v in state.items()
+                if v in (1, 2) and finishing.get(t, first_index) < first_index
+            )
+            raise InputError(
+                Problem(
+                    str(path),
+                    first_bad,
+                    None,
+                    f"damaged line, not a journal record; line {number} refers to a study or trial "
+                    "it must have created, so the journal cannot be repaired without giving later "
+                    "records to the wrong trials. Nothing was changed. "
+                    + (
+                        f"To go on from the {kept} trials finished before it, keep lines "
+                        f"1-{first_bad - 1} only (head -n {first_bad - 1} {path} > {path}.cut && mv "
+                        f"{path}.cut {path}; keep a copy first), or start again with a new --out "
+                        "folder"
+                        if first_bad > 1
+                        else "Start again with a new --out folder"
+                    ),
+                )
+            )
     return trial_study, keys, finishing, state, suspects
 
 
@@ -265,8 +308,13 @@ def _lost_a_record(suspects: set, keys: dict, trial_study: dict, state: dict) ->
     for tid in sorted(suspects):
         if state.get(tid) not in (1, 2):
             continue
-        peers = [keys[t] for t in keys if t not in suspects and trial_study[t] == trial_study[tid]
-                 and state.get(t) == state[tid]]
+        peers = [
+            keys[t]
+            for t in keys
+            if t not in suspects
+            and trial_study[t] == trial_study[tid]
+            and state.get(t) == state[tid]
+        ]
         if peers and not set.intersection(*peers) <= keys[tid]:
             reopen.append(tid)
     return reopen
@@ -376,28 +424,36 @@ def open_rdb(url: str):
         except ImportError as e:
             cause = getattr(e.__cause__, "name", None) or str(e.__cause__ or e)
             if url.startswith(("postgresql://", "postgresql+psycopg://")):
-                extra = ("pip install 'pstopt[postgres]' (psycopg 3, which a plain "
-                         "postgresql:// URL needs with SQLAlchemy 2.1)")
+                extra = (
+                    "pip install 'pstopt[postgres]' (psycopg 3, which a plain "
+                    "postgresql:// URL needs with SQLAlchemy 2.1)"
+                )
             elif url.startswith("postgresql"):
-                extra = ("install that driver, or use postgresql:// with "
-                         "pip install 'pstopt[postgres]' (psycopg 3)")
+                extra = (
+                    "install that driver, or use postgresql:// with "
+                    "pip install 'pstopt[postgres]' (psycopg 3)"
+                )
             else:
                 extra = "install the database driver SQLAlchemy names for this URL"
-            raise InputError(Problem("--storage", None, None,
-                                     f"no database driver for {redact(url)!r} (missing {cause}): "
-                                     + extra)) from None
+            raise InputError(
+                Problem(
+                    "--storage",
+                    None,
+                    None,
+                    f"no database driver for {redact(url)!r} (missing {cause}): " + extra,
+                )
+            ) from None
 
     def unreachable(e):
         first = str(getattr(e, "orig", None) or e).strip().splitlines()[0]
-        return InputError(Problem("--storage", None, None,
-                                  f"cannot open {redact(url)!r}: {first}"))
+        return InputError(Problem("--storage", None, None, f"cannot open {redact(url)!r}: {first}"))
 
     if url.startswith("postgresql"):
         try:
             engine = sqlalchemy.create_engine(url, poolclass=sqlalchemy.pool.NullPool)
             conn = engine.connect()
         except ImportError:
-            return build()                      # says which driver is missing
+            return build()  # says which driver is missing
         except sa_exc.OperationalError as e:
             raise unreachable(e) from None
         try:
@@ -405,8 +461,9 @@ def open_rdb(url: str):
             return build()
         finally:
             try:
-                conn.execute(sqlalchemy.text("SELECT pg_advisory_unlock(:k)"),
-                             {"k": SETUP_LOCK_KEY})
+                conn.execute(
+                    sqlalchemy.text("SELECT pg_advisory_unlock(:k)"), {"k": SETUP_LOCK_KEY}
+                )
             finally:
                 conn.close()
                 engine.dispose()
@@ -427,8 +484,8 @@ def absolute(url: str) -> str:
     SQLite file made absolute; a server URL as it is."""
     if is_journal(url):
         return str(journal_path(url).resolve())
-    if is_sqlite(url) and not url[len("sqlite:///"):].startswith("/"):
-        return "sqlite:///" + str(Path(url[len("sqlite:///"):]).resolve())
+    if is_sqlite(url) and not url[len("sqlite:///") :].startswith("/"):
+        return "sqlite:///" + str(Path(url[len("sqlite:///") :]).resolve())
     return url
 
 
@@ -449,10 +506,17 @@ def check_workers(url: str, workers: int) -> None:
     from pstopt.errors import InputError, Problem
 
     if is_sqlite(url) and workers > 1:
-        raise InputError(Problem("--workers", None, None,
-                                 "SQLite storage takes one writer: use --workers 1, or the "
-                                 "journal file (the default, DIR/study.journal) or PostgreSQL "
-                                 "for several workers", workers))
+        raise InputError(
+            Problem(
+                "--workers",
+                None,
+                None,
+                "SQLite storage takes one writer: use --workers 1, or the "
+                "journal file (the default, DIR/study.journal) or PostgreSQL "
+                "for several workers",
+                workers,
+            )
+        )
 
 
 def study_name(spec, arch: str) -> str:
@@ -470,12 +534,17 @@ def space_digest(spec, *, catalog_path: bool = False) -> str:
 
     s = spec.search
     data = {
-        "vehicle": spec.vehicle, "engine": spec.engine,
+        "vehicle": spec.vehicle,
+        "engine": spec.engine,
         "catalog": str(spec.catalog or "") if catalog_path else "",
-        "architectures": spec.architectures, "units": spec.units, "cycles": spec.cycles,
-        "objectives": spec.objectives, "constraints": spec.constraints,
+        "architectures": spec.architectures,
+        "units": spec.units,
+        "cycles": spec.cycles,
+        "objectives": spec.objectives,
+        "constraints": spec.constraints,
         "variables": {k: [v.low, v.high, v.step] for k, v in sorted(spec.variables.items())},
-        "topologies": spec.topologies, "rules": spec.planetary_rules,
+        "topologies": spec.topologies,
+        "rules": spec.planetary_rules,
         "sampler": [s.sampler, s.seed, s.batch]
         + ([s.inner, s.inner_generations] if s.inner != "none" else []),
         # how coordinates decode (2: the PST's gears and i_o look ahead so that no later
@@ -495,8 +564,9 @@ def changed_inputs(stored: dict, now: dict) -> list[str]:
     return sorted(k for k in set(stored) | set(now) if stored.get(k) != now.get(k))
 
 
-def create_studies(spec, storage, *, inputs: dict | None = None, notices: list | None = None,
-                   rescore: bool = False) -> dict:
+def create_studies(
+    spec, storage, *, inputs: dict | None = None, notices: list | None = None, rescore: bool = False
+) -> dict:
     """Create (or load) the optuna study of each architecture; the parent does this once.
 
     ``inputs``: the digest of each input's contents (:func:`study.input_digests`), recorded
@@ -513,9 +583,12 @@ def create_studies(spec, storage, *, inputs: dict | None = None, notices: list |
     studies = {}
     changed: set[str] = set()
     for arch in spec.architectures:
-        study = optuna.create_study(study_name=study_name(spec, arch), storage=storage,
-                                    directions=["minimize"] * len(spec.objectives),
-                                    load_if_exists=True)
+        study = optuna.create_study(
+            study_name=study_name(spec, arch),
+            storage=storage,
+            directions=["minimize"] * len(spec.objectives),
+            load_if_exists=True,
+        )
         stored = study.user_attrs.get("space_digest")
         if stored is None:
             study.set_user_attr("space_digest", digest)
@@ -523,26 +596,41 @@ def create_studies(spec, storage, *, inputs: dict | None = None, notices: list |
             study.set_user_attr("architecture", arch)
             study.set_user_attr("study_file", spec.text)
         elif stored not in (digest, space_digest(spec, catalog_path=True)):
-            raise InputError(Problem(str(spec.path), None, None,
-                                     f"the storage already holds study {study.study_name!r} with "
-                                     "a different design space, objectives or sampler; use a new "
-                                     "--out folder or --storage"))
+            raise InputError(
+                Problem(
+                    str(spec.path),
+                    None,
+                    None,
+                    f"the storage already holds study {study.study_name!r} with "
+                    "a different design space, objectives or sampler; use a new "
+                    "--out folder or --storage",
+                )
+            )
         if inputs is not None:
             held = study.user_attrs.get(INPUTS_ATTR)
             if held is None:
                 if stored is not None and notices is not None and not notices:
-                    notices.append("the store was written before it recorded its inputs' "
-                                   "digests: resumed as it is, its inputs recorded from now on")
+                    notices.append(
+                        "the store was written before it recorded its inputs' "
+                        "digests: resumed as it is, its inputs recorded from now on"
+                    )
                 study.set_user_attr(INPUTS_ATTR, inputs)
             elif held != inputs:
                 changed |= set(changed_inputs(held, inputs))
         studies[arch] = study
     if changed and not rescore:
-        raise InputError(Problem(str(spec.path), None, None,
-                                 "the store's trials were scored on other contents of: "
-                                 + ", ".join(sorted(changed)) + "; to go on, run into a new "
-                                 "results folder (--out DIR), or re-score the finished trials "
-                                 "on the new inputs (--rescore)"))
+        raise InputError(
+            Problem(
+                str(spec.path),
+                None,
+                None,
+                "the store's trials were scored on other contents of: "
+                + ", ".join(sorted(changed))
+                + "; to go on, run into a new "
+                "results folder (--out DIR), or re-score the finished trials "
+                "on the new inputs (--rescore)",
+            )
+        )
     return studies
 
 
@@ -576,7 +664,7 @@ def retry_transient(write, *args, **kwargs):
 def _operational(cause) -> bool:
     try:
         from sqlalchemy.exc import OperationalError
-    except ImportError:           # no RDB storage in this process
+    except ImportError:  # no RDB storage in this process
         return False
     return isinstance(cause, OperationalError)
 

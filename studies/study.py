@@ -30,12 +30,32 @@ from pathlib import Path
 
 from pstopt.catalog import DEFAULT_ENGINE, DEFAULT_VEHICLE, PAPER_VEHICLE
 from pstopt.catalog.loader import resolve
-from pstopt.catalog.schemas import (CONTROLS, FAMILIES, PLANETARY, PLANETARY_RULE_KEYS,
-                                    TOPOLOGIES, Key,
-                                    TomlSpec, at_least, below, distinct, each, get, non_empty,
-                                    one_of, positive)
-from pstopt.catalog.validate import (SINGULAR, SUFFIX, check_toml, key_lines, line_of,
-                                     read_text, unknown_name)
+from pstopt.catalog.schemas import (
+    CONTROLS,
+    FAMILIES,
+    PLANETARY,
+    PLANETARY_RULE_KEYS,
+    TOPOLOGIES,
+    Key,
+    TomlSpec,
+    at_least,
+    below,
+    distinct,
+    each,
+    get,
+    non_empty,
+    one_of,
+    positive,
+)
+from pstopt.catalog.validate import (
+    SINGULAR,
+    SUFFIX,
+    check_toml,
+    key_lines,
+    line_of,
+    read_text,
+    unknown_name,
+)
 from pstopt.errors import InputError, Problem
 from pstopt.sizing.decode import PAPER_HST, PAPER_PST
 
@@ -74,10 +94,15 @@ VARIABLES = {
     "axle_ratio": ("axle ratio i_axle [-]", None),
     "engine_speed_rpm": ("constant engine speed [rpm]", None),
     "planetary_ratio": ("planetary ratio i_o of Eq. (6) [-]", (0.2, 5.0)),
-    "planetary_ratio_2": ("second planetary's i_o (compound layouts; default: planetary_ratio's "
-                          "bounds) [-]", None),
-    "split_ratio_1": ("split gear 1 ratio: n_shaft / n_1 or n_1 / n_shaft as the architecture "
-                      "file says (paper's PST: i1 = |n_R/n_1|) [-]", (0.3, 5.0)),
+    "planetary_ratio_2": (
+        "second planetary's i_o (compound layouts; default: planetary_ratio's bounds) [-]",
+        None,
+    ),
+    "split_ratio_1": (
+        "split gear 1 ratio: n_shaft / n_1 or n_1 / n_shaft as the architecture "
+        "file says (paper's PST: i1 = |n_R/n_1|) [-]",
+        (0.3, 5.0),
+    ),
     "split_ratio_2": ("split gear 2 ratio (paper's PST: i2 = |n_2/n_S|) [-]", (0.3, 5.0)),
 }
 
@@ -112,13 +137,13 @@ class SearchSpec:
     trials: int = 1000
     workers: int = 1
     batch: int = 64
-    storage: str | None = None      # optuna storage URL; None: a journal file in the results
-    backend: str = "loky"           # joblib backend of the workers: "loky" or "dask"
-    scheduler: str | None = None    # Dask scheduler address
-    inner: str = "none"             # "de": one trial per discrete cell, its ratios by a vectorised
-                                    # differential evolution (pstopt.studies.search); "none": one
-                                    # trial per design
-    inner_generations: int = 24     # generations of that inner search per cell visit [-]
+    storage: str | None = None  # optuna storage URL; None: a journal file in the results
+    backend: str = "loky"  # joblib backend of the workers: "loky" or "dask"
+    scheduler: str | None = None  # Dask scheduler address
+    inner: str = "none"  # "de": one trial per discrete cell, its ratios by a vectorised
+    # differential evolution (pstopt.studies.search); "none": one
+    # trial per design
+    inner_generations: int = 24  # generations of that inner search per cell visit [-]
 
 
 @dataclass(frozen=True)
@@ -142,7 +167,7 @@ class StudySpec:
     planetary_rules: dict = field(default_factory=dict)
     search: SearchSpec = field(default_factory=SearchSpec)
     grid_points: int = DEFAULT_GRID_POINTS
-    base: Path = Path(".")          # the folder relative paths in the file are taken from
+    base: Path = Path(".")  # the folder relative paths in the file are taken from
     #: the engine-speed control every design is scored under (:mod:`pstopt.simulate.control`):
     #: ``best-speed`` optimises hardware and control together
     control: str = "paper"
@@ -170,6 +195,7 @@ class StudySpec:
 
 # --- validation ----------------------------------------------------------------------------------
 
+
 def _folder_name(value: str) -> str | None:
     ok = all(c.isalnum() or c in "-_." for c in value)
     return None if ok else "must use letters, digits, '-', '_' or '.' only (it names a folder)"
@@ -188,28 +214,42 @@ def _step_fits(bounds: dict) -> str | None:
 
 def _gears_in_order(data: dict):
     """Rule: the high gear's range allows values at or below the low gear's (defaults count)."""
-    g1, g2 = (get(data, f"variables.{name}") or dict(zip(("min", "max"), VARIABLES[name][1]))
-              for name in ("gear_ratio_1", "gear_ratio_2"))
+    g1, g2 = (
+        get(data, f"variables.{name}") or dict(zip(("min", "max"), VARIABLES[name][1]))
+        for name in ("gear_ratio_1", "gear_ratio_2")
+    )
     if g2["min"] > g1["max"]:
-        yield ("variables.gear_ratio_2", "must allow values <= gear_ratio_1 (low gear first)",
-               [g2["min"], g2["max"]])
+        yield (
+            "variables.gear_ratio_2",
+            "must allow values <= gear_ratio_1 (low gear first)",
+            [g2["min"], g2["max"]],
+        )
 
 
 def _mechanical_point_with_norms(data: dict):
     """Rule: Eq. (7) bounds i_o inside the norms' intervals, so ``mechanical_point`` needs
     ``norms`` (without them it would be ignored)."""
     constraints = data.get("constraints")
-    if isinstance(constraints, (list, tuple)) and "mechanical_point" in constraints \
-            and "norms" not in constraints:
-        yield ("constraints", "mechanical_point (Eq. 7) is applied with the sizing norms: add "
-               "\"norms\"", constraints)
+    if (
+        isinstance(constraints, (list, tuple))
+        and "mechanical_point" in constraints
+        and "norms" not in constraints
+    ):
+        yield (
+            "constraints",
+            'mechanical_point (Eq. 7) is applied with the sizing norms: add "norms"',
+            constraints,
+        )
 
 
 def _choices(description: str, choices, default) -> Key:
     """An optional non-empty list of distinct items out of ``choices``."""
-    return Key("strings", f"{description}: any of {', '.join(choices)} (default: "
-                          f"{', '.join(default)})", required=False,
-               checks=(non_empty, each(one_of(*choices)), distinct))
+    return Key(
+        "strings",
+        f"{description}: any of {', '.join(choices)} (default: {', '.join(default)})",
+        required=False,
+        checks=(non_empty, each(one_of(*choices)), distinct),
+    )
 
 
 def _text(description: str) -> Key:
@@ -219,88 +259,181 @@ def _text(description: str) -> Key:
 BOUNDS_KEYS = {
     "min": Key("number", "lower bound"),
     "max": Key("number", "upper bound"),
-    "step": Key("number", "step: the variable takes multiples of it", required=False,
-                checks=(positive,)),
-    "grid": Key("integer", "points of this variable in the grid [-]", required=False,
-                checks=(at_least(1),)),
+    "step": Key(
+        "number", "step: the variable takes multiples of it", required=False, checks=(positive,)
+    ),
+    "grid": Key(
+        "integer", "points of this variable in the grid [-]", required=False, checks=(at_least(1),)
+    ),
 }
 
 SEARCH_DEFAULTS = SearchSpec()
 #: Values of the optional top-level keys a study file leaves out.
-DEFAULTS = {"description": "", "vehicle": DEFAULT_VEHICLE, "engine": DEFAULT_ENGINE,
-            "architectures": ARCHITECTURES, "objectives": ("engine_energy",),
-            "constraints": CONSTRAINTS}
+DEFAULTS = {
+    "description": "",
+    "vehicle": DEFAULT_VEHICLE,
+    "engine": DEFAULT_ENGINE,
+    "architectures": ARCHITECTURES,
+    "objectives": ("engine_energy",),
+    "constraints": CONSTRAINTS,
+}
 
 #: The keys of a study file (defaults: :class:`StudySpec`, :class:`SearchSpec`, :data:`VARIABLES`).
 STUDY = TomlSpec(
     keys={
-        "name": Key("string", "name of the study (names its results folder)",
-                    checks=(non_empty, _folder_name)),
+        "name": Key(
+            "string",
+            "name of the study (names its results folder)",
+            checks=(non_empty, _folder_name),
+        ),
         "description": _text("one-line description"),
-        "catalog": _text("catalogue folder or workspace, relative to the study file (default: "
-                         "--catalog, else the current folder when it is a workspace, else the "
-                         "embedded catalogue)"),
-        "vehicle": _text(f"catalogue vehicle or a vehicle TOML file (default: {DEFAULTS['vehicle']})"),
+        "catalog": _text(
+            "catalogue folder or workspace, relative to the study file (default: "
+            "--catalog, else the current folder when it is a workspace, else the "
+            "embedded catalogue)"
+        ),
+        "vehicle": _text(
+            f"catalogue vehicle or a vehicle TOML file (default: {DEFAULTS['vehicle']})"
+        ),
         "engine": _text(f"catalogue engine or an engine TOML file (default: {DEFAULTS['engine']})"),
-        "architectures": Key("strings", "architectures: catalogue architecture names "
-                             "(catalog/data/architectures) or families (" + ", ".join(FAMILIES)
-                             + f"; default: {', '.join(ARCHITECTURES)})", required=False,
-                             checks=(non_empty, distinct)),
-        "units": Key("strings", "catalogue subset by unit id (default: every unit)",
-                     required=False, checks=(non_empty, distinct)),
-        "cycles": Key("table", "drive cycles, one 'name = weight' line each (name: catalogue "
-                               "cycle or CSV path; weight [-])",
-                      checks=(non_empty,), values=Key("number", "weight [-]", checks=(positive,))),
+        "architectures": Key(
+            "strings",
+            "architectures: catalogue architecture names "
+            "(catalog/data/architectures) or families ("
+            + ", ".join(FAMILIES)
+            + f"; default: {', '.join(ARCHITECTURES)})",
+            required=False,
+            checks=(non_empty, distinct),
+        ),
+        "units": Key(
+            "strings",
+            "catalogue subset by unit id (default: every unit)",
+            required=False,
+            checks=(non_empty, distinct),
+        ),
+        "cycles": Key(
+            "table",
+            "drive cycles, one 'name = weight' line each (name: catalogue "
+            "cycle or CSV path; weight [-])",
+            checks=(non_empty,),
+            values=Key("number", "weight [-]", checks=(positive,)),
+        ),
         "objectives": _choices("objectives, minimised", OBJECTIVES, DEFAULTS["objectives"]),
         "constraints": _choices("constraint groups", CONSTRAINTS, DEFAULTS["constraints"]),
-        "baselines": Key("strings", "catalogue designs the report, the fuel table and every "
-                                    "saving measure against, e.g. the machine of today "
-                                    "(default: " + ", ".join(PAPER_BASELINES) + " for the "
-                                    "paper's vehicle paper-10t, none for another)",
-                         required=False, checks=(distinct,)),
-        "control": Key("string", "engine-speed control the designs are scored under: paper "
-                                 "(constant engine_speed_rpm), best-speed or dp (default paper)",
-                       required=False, checks=(one_of(*CONTROLS),)),
-        "variables": Key("table", "design variables: a number fixes one; [min, max] or "
-                                  "{min, max, step, grid} frees it", required=False, keys={
-            name: Key("bounds", description, required=False, keys=BOUNDS_KEYS,
-                      checks=(_positive_bounds, _step_fits))
-            for name, (description, _) in VARIABLES.items()}),
-        "planetary": Key("table", "planetary topologies and tooth-count rules (default: the "
-                                  "catalogue's planetary.toml)", required=False, keys={
-            "topologies": _choices("planetary arrangements", TOPOLOGIES, TOPOLOGIES),
-            **{key: replace(PLANETARY.keys[key], required=False) for key in PLANETARY_RULE_KEYS}}),
-        "search": Key("table", "how to search", required=False, keys={
-            "sampler": Key("string", f"optuna sampler (default {SEARCH_DEFAULTS.sampler})",
-                           required=False, checks=(one_of(*SAMPLERS),)),
-            "seed": Key("integer", "random seed [-]", required=False),
-            **{key: Key("integer", f"{what} [-]", required=False, checks=(at_least(1),))
-               for key, what in (("trials", "total finished trials"),
-                                 ("workers", "worker processes"),
-                                 ("batch", "trials scored in one vectorised batch"))},
-            "storage": _text("optuna storage URL (default: a journal file in the results)"),
-            "backend": Key("string", "joblib backend of the workers", required=False,
-                           checks=(one_of("loky", "dask"),)),
-            "scheduler": _text("Dask scheduler address"),
-            "inner": Key("string", "inner search over each discrete cell's ratios (de) or none",
-                         required=False, checks=(one_of("none", "de"),)),
-            "inner_generations": Key("integer", "generations of the inner search [-]",
-                                     required=False, checks=(at_least(1),)),
-        }),
-        "grid": Key("table", "the exhaustive grid", required=False, keys={
-            "points": Key("integer", "points per free continuous variable [-] (default "
-                                     f"{DEFAULT_GRID_POINTS})", required=False,
-                          checks=(at_least(1),)),
-        }),
+        "baselines": Key(
+            "strings",
+            "catalogue designs the report, the fuel table and every "
+            "saving measure against, e.g. the machine of today "
+            "(default: " + ", ".join(PAPER_BASELINES) + " for the "
+            "paper's vehicle paper-10t, none for another)",
+            required=False,
+            checks=(distinct,),
+        ),
+        "control": Key(
+            "string",
+            "engine-speed control the designs are scored under: paper "
+            "(constant engine_speed_rpm), best-speed or dp (default paper)",
+            required=False,
+            checks=(one_of(*CONTROLS),),
+        ),
+        "variables": Key(
+            "table",
+            "design variables: a number fixes one; [min, max] or {min, max, step, grid} frees it",
+            required=False,
+            keys={
+                name: Key(
+                    "bounds",
+                    description,
+                    required=False,
+                    keys=BOUNDS_KEYS,
+                    checks=(_positive_bounds, _step_fits),
+                )
+                for name, (description, _) in VARIABLES.items()
+            },
+        ),
+        "planetary": Key(
+            "table",
+            "planetary topologies and tooth-count rules (default: the catalogue's planetary.toml)",
+            required=False,
+            keys={
+                "topologies": _choices("planetary arrangements", TOPOLOGIES, TOPOLOGIES),
+                **{
+                    key: replace(PLANETARY.keys[key], required=False) for key in PLANETARY_RULE_KEYS
+                },
+            },
+        ),
+        "search": Key(
+            "table",
+            "how to search",
+            required=False,
+            keys={
+                "sampler": Key(
+                    "string",
+                    f"optuna sampler (default {SEARCH_DEFAULTS.sampler})",
+                    required=False,
+                    checks=(one_of(*SAMPLERS),),
+                ),
+                "seed": Key("integer", "random seed [-]", required=False),
+                **{
+                    key: Key("integer", f"{what} [-]", required=False, checks=(at_least(1),))
+                    for key, what in (
+                        ("trials", "total finished trials"),
+                        ("workers", "worker processes"),
+                        ("batch", "trials scored in one vectorised batch"),
+                    )
+                },
+                "storage": _text("optuna storage URL (default: a journal file in the results)"),
+                "backend": Key(
+                    "string",
+                    "joblib backend of the workers",
+                    required=False,
+                    checks=(one_of("loky", "dask"),),
+                ),
+                "scheduler": _text("Dask scheduler address"),
+                "inner": Key(
+                    "string",
+                    "inner search over each discrete cell's ratios (de) or none",
+                    required=False,
+                    checks=(one_of("none", "de"),),
+                ),
+                "inner_generations": Key(
+                    "integer",
+                    "generations of the inner search [-]",
+                    required=False,
+                    checks=(at_least(1),),
+                ),
+            },
+        ),
+        "grid": Key(
+            "table",
+            "the exhaustive grid",
+            required=False,
+            keys={
+                "points": Key(
+                    "integer",
+                    f"points per free continuous variable [-] (default {DEFAULT_GRID_POINTS})",
+                    required=False,
+                    checks=(at_least(1),),
+                ),
+            },
+        ),
     },
-    rules=(_gears_in_order, _mechanical_point_with_norms,
-           below("planetary.min_ratio", "planetary.max_ratio"),
-           below("planetary.min_teeth", "planetary.max_ring_teeth")),
+    rules=(
+        _gears_in_order,
+        _mechanical_point_with_norms,
+        below("planetary.min_ratio", "planetary.max_ratio"),
+        below("planetary.min_teeth", "planetary.max_ring_teeth"),
+    ),
 )
 
 
-def parse_study(text: str, where: str = "<study>", base: Path | None = None,
-                path: Path | None = None, catalog: Path | None = None) -> StudySpec:
+def parse_study(
+    text: str,
+    where: str = "<study>",
+    base: Path | None = None,
+    path: Path | None = None,
+    catalog: Path | None = None,
+) -> StudySpec:
     """Validate the text of a study file; raise :class:`InputError` with every problem.
 
     ``base`` is the folder that relative paths (catalogue, cycle files) are taken from;
@@ -314,8 +447,9 @@ def parse_study(text: str, where: str = "<study>", base: Path | None = None,
     for name, (_, default) in VARIABLES.items():
         bounds = get(data, f"variables.{name}")
         if bounds is not None:
-            variables[name] = Variable(name, bounds["min"], bounds["max"], bounds["step"],
-                                       bounds["grid"])
+            variables[name] = Variable(
+                name, bounds["min"], bounds["max"], bounds["step"], bounds["grid"]
+            )
         elif name == "planetary_ratio_2":
             variables[name] = replace(variables["planetary_ratio"], name=name)
         elif default is not None:
@@ -325,22 +459,32 @@ def parse_study(text: str, where: str = "<study>", base: Path | None = None,
         catalog = base / data["catalog"]
     data = {**DEFAULTS, **data}
     return StudySpec(
-        name=data["name"], path=path or Path(where), text=text, description=data["description"],
+        name=data["name"],
+        path=path or Path(where),
+        text=text,
+        description=data["description"],
         catalog=catalog,
-        vehicle=data["vehicle"], engine=data["engine"],
+        vehicle=data["vehicle"],
+        engine=data["engine"],
         architectures=architecture_names(data["architectures"], text, where, catalog),
-        units=data.get("units"), cycles=tuple(data["cycles"].items()),
-        objectives=data["objectives"], constraints=data["constraints"], variables=variables,
+        units=data.get("units"),
+        cycles=tuple(data["cycles"].items()),
+        objectives=data["objectives"],
+        constraints=data["constraints"],
+        variables=variables,
         control=data.get("control", "paper"),
         baselines=None if data.get("baselines") is None else tuple(data["baselines"]),
         topologies=tuple(t for t in TOPOLOGIES if t in planetary.get("topologies", TOPOLOGIES)),
         planetary_rules={k: planetary[k] for k in PLANETARY_RULE_KEYS if k in planetary},
         search=SearchSpec(**data.get("search", {})),
-        grid_points=get(data, "grid.points") or DEFAULT_GRID_POINTS, base=base)
+        grid_points=get(data, "grid.points") or DEFAULT_GRID_POINTS,
+        base=base,
+    )
 
 
-def architecture_names(requested, text: str, where: str, root: Path | None = None
-                       ) -> tuple[str, ...]:
+def architecture_names(
+    requested, text: str, where: str, root: Path | None = None
+) -> tuple[str, ...]:
     """The catalogue architectures a study names, each family expanded to its members (in
     the catalogue's order), in the file's order without repeats; an unknown name raises
     :class:`InputError` at the file's line. ``root``: the study's catalogue folder."""
@@ -355,17 +499,30 @@ def architecture_names(requested, text: str, where: str, root: Path | None = Non
     for item in requested:
         members = [item] if item in family else [n for n in names if family[n] == item]
         if item in every and item not in family or not members and item in FAMILIES:
-            problems.append(Problem(where, line_of(key_lines(text), "architectures"),
-                                    "architectures", "no hydraulic units to size: not a "
-                                    "design space of a study (score it with pstopt simulate)",
-                                    item))
+            problems.append(
+                Problem(
+                    where,
+                    line_of(key_lines(text), "architectures"),
+                    "architectures",
+                    "no hydraulic units to size: not a "
+                    "design space of a study (score it with pstopt simulate)",
+                    item,
+                )
+            )
             continue
         if not members:
             hint = " (the paper's PST is pst-oc-paper)" if item == "pst" else ""
-            problems.append(Problem(where, line_of(key_lines(text), "architectures"),
-                                    "architectures", f"unknown architecture or family{hint}; "
-                                    f"architectures: {', '.join(names)}; families: "
-                                    f"{', '.join(FAMILIES)}", item))
+            problems.append(
+                Problem(
+                    where,
+                    line_of(key_lines(text), "architectures"),
+                    "architectures",
+                    f"unknown architecture or family{hint}; "
+                    f"architectures: {', '.join(names)}; families: "
+                    f"{', '.join(FAMILIES)}",
+                    item,
+                )
+            )
         out += [m for m in members if m not in out]
     if problems:
         raise InputError(problems)
@@ -380,8 +537,9 @@ def check_references(spec: StudySpec, catalog) -> None:
 
     def named(kind: str, key: str, name: str) -> None:
         try:
-            resolve(spec.locate(name, SUFFIX[kind]), catalog.paths(kind), SINGULAR[kind],
-                    SUFFIX[kind])
+            resolve(
+                spec.locate(name, SUFFIX[kind]), catalog.paths(kind), SINGULAR[kind], SUFFIX[kind]
+            )
         except InputError as exc:
             problems.append(Problem(where, line_of(lines, key), key, exc.problems[0].message, name))
 
@@ -391,13 +549,27 @@ def check_references(spec: StudySpec, catalog) -> None:
         named("cycles", f"cycles.{name}", name)
     for unit in spec.units or ():
         if unit not in catalog.units.index:
-            problems.append(Problem(where, line_of(lines, "units"), "units",
-                                    unknown_name("units", catalog.units.index), unit))
+            problems.append(
+                Problem(
+                    where,
+                    line_of(lines, "units"),
+                    "units",
+                    unknown_name("units", catalog.units.index),
+                    unit,
+                )
+            )
     designs = catalog.names("designs")
     for design in spec.baselines or ():
         if design not in designs:
-            problems.append(Problem(where, line_of(lines, "baselines"), "baselines",
-                                    unknown_name("designs", designs), design))
+            problems.append(
+                Problem(
+                    where,
+                    line_of(lines, "baselines"),
+                    "baselines",
+                    unknown_name("designs", designs),
+                    design,
+                )
+            )
     if problems:
         raise InputError(problems)
 
@@ -431,17 +603,31 @@ def load_study(name_or_path: str | Path, catalog: str | Path | None = None) -> S
     if text is None:
         raise InputError(problems)
     if catalog is not None and not Path(catalog).is_dir():
-        raise InputError(Problem("--catalog", None, None, "catalogue folder not found",
-                                 str(catalog)))
-    spec = parse_study(text, str(path), base=path.parent, path=path,
-                       catalog=None if catalog is None else Path(catalog))
+        raise InputError(
+            Problem("--catalog", None, None, "catalogue folder not found", str(catalog))
+        )
+    spec = parse_study(
+        text,
+        str(path),
+        base=path.parent,
+        path=path,
+        catalog=None if catalog is None else Path(catalog),
+    )
     if catalog is None and spec.catalog is not None and not spec.catalog.is_dir():
-        raise InputError(Problem(str(path), line_of(key_lines(text), "catalog"), "catalog",
-                                 "catalogue folder not found", str(spec.catalog)))
+        raise InputError(
+            Problem(
+                str(path),
+                line_of(key_lines(text), "catalog"),
+                "catalog",
+                "catalogue folder not found",
+                str(spec.catalog),
+            )
+        )
     return spec
 
 
 # --- what a study reads: the digest of each input's contents -------------------------------------
+
 
 def _file_digest(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()[:16]
@@ -455,7 +641,7 @@ def _referenced_files(path: Path) -> list[Path]:
 
     found = []
     if path.suffix == ".csv":
-        segments = path.with_name(path.name[:-len(".csv")] + ".segments.toml")
+        segments = path.with_name(path.name[: -len(".csv")] + ".segments.toml")
         return [segments] if segments.is_file() else []
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8-sig"))
@@ -469,8 +655,12 @@ def _referenced_files(path: Path) -> list[Path]:
         elif isinstance(value, list):
             for v in value:
                 walk(v)
-        elif isinstance(value, str) and value.endswith((".csv", ".toml")) \
-                and "/" not in value and (path.parent / value).is_file():
+        elif (
+            isinstance(value, str)
+            and value.endswith((".csv", ".toml"))
+            and "/" not in value
+            and (path.parent / value).is_file()
+        ):
             found.append(path.parent / value)
 
     walk(data)
@@ -490,14 +680,18 @@ def input_files(spec: StudySpec, catalog) -> dict[str, Path]:
     archs = list(spec.architectures)
     for arch in list(archs):
         archs += [m for m in catalog.architecture(arch).modes if m not in archs]
-    wanted = [("vehicles", spec.vehicle), ("engines", spec.engine),
-              *(("cycles", name) for name, _ in spec.cycles),
-              *(("architectures", a) for a in archs),
-              *(("loss_models", m) for m in sorted(set(catalog.units.loc[list(ids), "loss_model"])))]
+    wanted = [
+        ("vehicles", spec.vehicle),
+        ("engines", spec.engine),
+        *(("cycles", name) for name, _ in spec.cycles),
+        *(("architectures", a) for a in archs),
+        *(("loss_models", m) for m in sorted(set(catalog.units.loc[list(ids), "loss_model"]))),
+    ]
     files = {"study file": Path(spec.path)}
     for kind, name in wanted:
-        path = resolve(spec.locate(name, SUFFIX[kind]), catalog.paths(kind), SINGULAR[kind],
-                       SUFFIX[kind])
+        path = resolve(
+            spec.locate(name, SUFFIX[kind]), catalog.paths(kind), SINGULAR[kind], SUFFIX[kind]
+        )
         label = f"{SINGULAR[kind]} {name}"
         files[label] = path
         for extra in _referenced_files(path):
@@ -506,7 +700,7 @@ def input_files(spec: StudySpec, catalog) -> dict[str, Path]:
     control = root / "control.toml"
     files["control.toml"] = control if control.is_file() else DEFAULT_CATALOG_DIR / "control.toml"
     overlay = getattr(catalog, "overlay", None)
-    for name in ("planetary.toml", "control.toml"):    # a workspace's settings over them
+    for name in ("planetary.toml", "control.toml"):  # a workspace's settings over them
         if overlay is not None and (overlay / name).is_file():
             files[f"workspace {name}"] = overlay / name
     return files
@@ -525,5 +719,6 @@ def input_digests(spec: StudySpec, catalog=None) -> dict[str, str]:
         out[label] = _file_digest(data)
     ids = list(spec.units or catalog.units.index)
     out["units.csv rows"] = _file_digest(
-        catalog.units.loc[ids].to_csv(index=False, float_format="%.17g").encode())
+        catalog.units.loc[ids].to_csv(index=False, float_format="%.17g").encode()
+    )
     return out

@@ -53,10 +53,15 @@ def jittered(payload: dict, n: int, seed: int = 0) -> dict:
         if col in ("engine_energy_kj", "fuel_kg", "cost", "displacement_cc", "mass_kg"):
             arr = arr * (1 + 0.01 * rng.standard_normal(n))
         values[col] = [None if not np.isfinite(x) else float(f"{x:.8g}") for x in arr]
-    cats = {c: {"labels": d["labels"], "codes": np.asarray(d["codes"])[pick].tolist()}
-            for c, d in pts["categories"].items()}
-    return {**payload, "points": {"n": n, "categories": cats, "values": values},
-            "drawn": f"{n} designs (the study's feasible designs resampled, 1 % jitter)"}
+    cats = {
+        c: {"labels": d["labels"], "codes": np.asarray(d["codes"])[pick].tolist()}
+        for c, d in pts["categories"].items()
+    }
+    return {
+        **payload,
+        "points": {"n": n, "categories": cats, "values": values},
+        "drawn": f"{n} designs (the study's feasible designs resampled, 1 % jitter)",
+    }
 
 
 def measure(path: Path) -> dict:
@@ -68,8 +73,7 @@ def measure(path: Path) -> dict:
         page = browser.new_page(viewport={"width": 1300, "height": 1000})
         t0 = time.perf_counter()
         page.goto(path.resolve().as_uri(), wait_until="commit")
-        page.wait_for_function("window.pstoptRendered !== undefined", timeout=600_000,
-                               polling=100)
+        page.wait_for_function("window.pstoptRendered !== undefined", timeout=600_000, polling=100)
         load_s = time.perf_counter() - t0
         render_ms = page.evaluate("window.pstoptRendered")
         n = page.evaluate("pstopt.payload.front.n")
@@ -86,12 +90,18 @@ def measure(path: Path) -> dict:
             r = gd._fullLayout.xaxis.range, t = performance.now();
             await Plotly.relayout(gd, {'xaxis.range': [r[0], (r[0] + r[1]) / 2]});
             return performance.now() - t; })()""")
-        out = {"page": path.name, "browser": f"Chromium {browser.version}", "mb": round(path.stat().st_size / 1e6, 2),
-               "points": page.evaluate("pstopt.cloudCount()"), "front": n,
-               "load_to_front_drawn_s": round(load_s, 2), "front_render_ms": round(render_ms),
-               "click_to_detail_s": round(click_s, 3),
-               "click_page_ms": round(page.evaluate("window.pstoptClickMs")),
-               "zoom_redraw_ms": round(zoom_ms)}
+        out = {
+            "page": path.name,
+            "browser": f"Chromium {browser.version}",
+            "mb": round(path.stat().st_size / 1e6, 2),
+            "points": page.evaluate("pstopt.cloudCount()"),
+            "front": n,
+            "load_to_front_drawn_s": round(load_s, 2),
+            "front_render_ms": round(render_ms),
+            "click_to_detail_s": round(click_s, 3),
+            "click_page_ms": round(page.evaluate("window.pstoptClickMs")),
+            "zoom_redraw_ms": round(zoom_ms),
+        }
         browser.close()
     return out
 
@@ -106,7 +116,7 @@ def detail_cost(results) -> dict:
     rows = list(ctx.pareto.iterrows())
     designs = [interactive.row_design(ctx, r, f"front-{k + 1}") for k, (_, r) in enumerate(rows)]
     per = len(designs) * len(ctx.spec.cycles)
-    interactive.control_fuels(ctx, designs[:1])          # warm: numba's cache, the files read
+    interactive.control_fuels(ctx, designs[:1])  # warm: numba's cache, the files read
     scored = interactive.score_designs(ctx, designs)
     score_s = one_thread_cpu_seconds(lambda: interactive.score_designs(ctx, designs), 2)
     controls_s = one_thread_cpu_seconds(lambda: interactive.control_fuels(ctx, designs), 2)
@@ -114,22 +124,34 @@ def detail_cost(results) -> dict:
     out = {}
 
     def details():
-        out["d"] = [interactive.design_detail(ctx, r, d.name, scored=s, controls=c)
-                    for (_, r), d, s, c in zip(rows, designs, scored, controls)]
+        out["d"] = [
+            interactive.design_detail(ctx, r, d.name, scored=s, controls=c)
+            for (_, r), d, s, c in zip(rows, designs, scored, controls)
+        ]
+
     rest_s = one_thread_cpu_seconds(details, 2)
     mb = len(json.dumps(out["d"], allow_nan=False)) / 1e6
-    return {"detail_cost": {"front": len(designs), "cycles": len(ctx.spec.cycles),
-                            "score_traces_cpu_s": round(score_s / per, 3),
-                            "controls_cpu_s": round(controls_s / per, 3),
-                            "rest_cpu_s": round(rest_s / per, 3),
-                            "total_cpu_s": round((score_s + controls_s + rest_s) / per, 3),
-                            "mb": round(mb / per, 3),
-                            "detailed_front": interactive.DETAILED_FRONT,
-                            "detailed_front_cpu_s": round(interactive.DETAILED_FRONT
-                                                          * len(ctx.spec.cycles)
-                                                          * (score_s + controls_s + rest_s) / per),
-                            "detailed_front_mb": round(interactive.DETAILED_FRONT
-                                                       * len(ctx.spec.cycles) * mb / per, 1)}}
+    return {
+        "detail_cost": {
+            "front": len(designs),
+            "cycles": len(ctx.spec.cycles),
+            "score_traces_cpu_s": round(score_s / per, 3),
+            "controls_cpu_s": round(controls_s / per, 3),
+            "rest_cpu_s": round(rest_s / per, 3),
+            "total_cpu_s": round((score_s + controls_s + rest_s) / per, 3),
+            "mb": round(mb / per, 3),
+            "detailed_front": interactive.DETAILED_FRONT,
+            "detailed_front_cpu_s": round(
+                interactive.DETAILED_FRONT
+                * len(ctx.spec.cycles)
+                * (score_s + controls_s + rest_s)
+                / per
+            ),
+            "detailed_front_mb": round(
+                interactive.DETAILED_FRONT * len(ctx.spec.cycles) * mb / per, 1
+            ),
+        }
+    }
 
 
 def live(results) -> dict:
@@ -139,16 +161,17 @@ def live(results) -> dict:
     from playwright.sync_api import sync_playwright
 
     t0 = time.perf_counter()
-    proc = subprocess.Popen([sys.executable, "-m", "pstopt.cli", "explore", str(results),
-                             "--port", "0"], stdout=subprocess.PIPE,
-                            stderr=subprocess.DEVNULL, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "pstopt.cli", "explore", str(results), "--port", "0"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+    )
     try:
         url = re.search(r"http://\S+/", proc.stdout.readline()).group(0)
-        out = {"server_up_s": round(time.perf_counter() - t0, 1), "whatif_s": [],
-               "dynamic_s": []}
+        out = {"server_up_s": round(time.perf_counter() - t0, 1), "whatif_s": [], "dynamic_s": []}
         with sync_playwright() as p:
-            browser = p.chromium.launch(executable_path="/usr/bin/chromium",
-                                        args=["--no-sandbox"])
+            browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=["--no-sandbox"])
             page = browser.new_page(viewport={"width": 1300, "height": 1000})
             page.goto(url, wait_until="commit")
             page.wait_for_selector("#wi-gear_ratio_2", timeout=600_000)
@@ -157,17 +180,20 @@ def live(results) -> dict:
                 iv = page.evaluate("pstopt.state.selected.intervals.gear_ratio_2")
                 page.evaluate(status.format("whatif-status") + " = ''")
                 t = time.perf_counter()
-                page.fill("#wi-gear_ratio_2", str(round(iv["low"] + share * (iv["high"]
-                                                                             - iv["low"]), 3)))
-                page.wait_for_function(status.format("whatif-status") + ".startsWith('scored')",
-                                       timeout=120_000)
+                page.fill(
+                    "#wi-gear_ratio_2", str(round(iv["low"] + share * (iv["high"] - iv["low"]), 3))
+                )
+                page.wait_for_function(
+                    status.format("whatif-status") + ".startsWith('scored')", timeout=120_000
+                )
                 out["whatif_s"].append(round(time.perf_counter() - t, 2))
             for _ in range(2):
                 page.evaluate(status.format("dynamic-status") + " = ''")
                 t = time.perf_counter()
                 page.click("#dynamic-run")
-                page.wait_for_function(status.format("dynamic-status") + ".startsWith('ran')",
-                                       timeout=300_000)
+                page.wait_for_function(
+                    status.format("dynamic-status") + ".startsWith('ran')", timeout=300_000
+                )
                 out["dynamic_s"].append(round(time.perf_counter() - t, 2))
             browser.close()
     finally:
@@ -194,16 +220,25 @@ def measure_study(results, points: int | None, out: Path, with_live: bool) -> di
     page = out / "explore.html"
     page.write_text(interactive.render_page(payload), encoding="utf-8")
     run = json.loads((Path(results) / "run.json").read_text())
-    figures = {"study": payload["study"]["name"], "designs": run.get("designs"),
-               "feasible": payload["feasible_count"], "front": payload["front"]["n"],
-               "cycles": len(payload["study"]["cycles"]), "pages": []}
+    figures = {
+        "study": payload["study"]["name"],
+        "designs": run.get("designs"),
+        "feasible": payload["feasible_count"],
+        "front": payload["front"]["n"],
+        "cycles": len(payload["study"]["cycles"]),
+        "pages": [],
+    }
     figures["pages"].append({"build_s": round(build_s, 1), **measure(page)})
     print(json.dumps(figures["pages"][-1]), flush=True)
     if points:
         big = out / f"explore-{points}.html"
         big.write_text(interactive.render_page(jittered(payload, points)), encoding="utf-8")
-        figures["pages"].append({"drawn": f"{points} designs (the study's feasible designs "
-                                          "resampled, 1 % jitter)", **measure(big)})
+        figures["pages"].append(
+            {
+                "drawn": f"{points} designs (the study's feasible designs resampled, 1 % jitter)",
+                **measure(big),
+            }
+        )
         print(json.dumps(figures["pages"][-1]), flush=True)
     for part in (detail_cost(results), live(results) if with_live else {}):
         figures.update(part)
@@ -216,15 +251,30 @@ def time_tests() -> dict:
     """``pytest tests/test_interactive_report.py``: wall seconds, tests passed and failed."""
     load = load_average()
     t0 = time.perf_counter()
-    done = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
-                           str(Path(__file__).with_name("test_interactive_report.py"))],
-                          capture_output=True, text=True, cwd=Path(__file__).parent.parent)
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pytest",
+            "-q",
+            "-p",
+            "no:cacheprovider",
+            str(Path(__file__).with_name("test_interactive_report.py")),
+        ],
+        capture_output=True,
+        text=True,
+        cwd=Path(__file__).parent.parent,
+    )
     wall = time.perf_counter() - t0
-    counts = {k: int(n) for n, k in re.findall(r"(\d+) (passed|failed|skipped|error)",
-                                                done.stdout)}
-    return {"file": "tests/test_interactive_report.py", "wall_s": round(wall),
-            "passed": counts.get("passed", 0), "failed": counts.get("failed", 0),
-            "skipped": counts.get("skipped", 0), "loadavg_start": load}
+    counts = {k: int(n) for n, k in re.findall(r"(\d+) (passed|failed|skipped|error)", done.stdout)}
+    return {
+        "file": "tests/test_interactive_report.py",
+        "wall_s": round(wall),
+        "passed": counts.get("passed", 0),
+        "failed": counts.get("failed", 0),
+        "skipped": counts.get("skipped", 0),
+        "loadavg_start": load,
+    }
 
 
 #: What ``--regenerate`` runs: the study, the size of the second page, whether ``--live``.
@@ -237,43 +287,61 @@ def regenerate(json_out: Path, scratch: Path, reuse: Path | None = None) -> dict
     whose results folder ``reuse/NAME`` exists (run and reported) is measured from it."""
     from pstopt.studies.bench import machine_record
 
-    record = {"command": "python tests/measure_explore.py --regenerate " + str(json_out)
-              + (f" --reuse {reuse}" if reuse else ""),
-              "machine": machine_record(), "niceness": os.nice(0),
-              "loadavg_start": load_average(), "studies": {}}
+    record = {
+        "command": "python tests/measure_explore.py --regenerate "
+        + str(json_out)
+        + (f" --reuse {reuse}" if reuse else ""),
+        "machine": machine_record(),
+        "niceness": os.nice(0),
+        "loadavg_start": load_average(),
+        "studies": {},
+    }
     cli = [sys.executable, "-m", "pstopt.cli"]
     for name, points, with_live in REGENERATE:
         if reuse and (reuse / name / "report" / "explore.html").exists():
             results = reuse / name
             record.setdefault("reused", []).append(name)
-            record["studies"][name] = measure_study(results, points, scratch / f"{name}-pages",
-                                                    with_live)
+            record["studies"][name] = measure_study(
+                results, points, scratch / f"{name}-pages", with_live
+            )
             continue
         results = scratch / name
-        subprocess.run(cli + ["study", "run", name, "--out", str(results), "--workers", "1",
-                              "--no-progress"], check=True, stdout=subprocess.DEVNULL)
+        subprocess.run(
+            cli + ["study", "run", name, "--out", str(results), "--workers", "1", "--no-progress"],
+            check=True,
+            stdout=subprocess.DEVNULL,
+        )
         subprocess.run(cli + ["report", str(results)], check=True, stdout=subprocess.DEVNULL)
-        record["studies"][name] = measure_study(results, points, scratch / f"{name}-pages",
-                                                with_live)
+        record["studies"][name] = measure_study(
+            results, points, scratch / f"{name}-pages", with_live
+        )
     record["tests"] = time_tests()
     record["loadavg_end"] = load_average()
     return record
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("results", nargs="?")
     parser.add_argument("--points", type=int)
     parser.add_argument("--out", default="/tmp/explore-measure")
     parser.add_argument("--live", action="store_true", help="also time pstopt explore")
     parser.add_argument("--json-out", type=Path, help="write every figure to this JSON file")
-    parser.add_argument("--regenerate", type=Path, metavar="FILE",
-                        help="run the studies, measure them and write FILE "
-                             "(docs/data/explore.json)")
-    parser.add_argument("--reuse", type=Path, metavar="DIR",
-                        help="with --regenerate: measure DIR/NAME where it holds a study's "
-                             "results and report instead of running the study again")
+    parser.add_argument(
+        "--regenerate",
+        type=Path,
+        metavar="FILE",
+        help="run the studies, measure them and write FILE (docs/data/explore.json)",
+    )
+    parser.add_argument(
+        "--reuse",
+        type=Path,
+        metavar="DIR",
+        help="with --regenerate: measure DIR/NAME where it holds a study's "
+        "results and report instead of running the study again",
+    )
     args = parser.parse_args(argv)
     if args.regenerate:
         with tempfile.TemporaryDirectory(prefix="measure-explore-") as scratch:
@@ -282,9 +350,12 @@ def main(argv=None) -> int:
     elif args.results:
         from pstopt.studies.bench import machine_record
 
-        record = {"command": " ".join(["python", "tests/measure_explore.py", *sys.argv[1:]]),
-                  "machine": machine_record(), "niceness": os.nice(0),
-                  "loadavg_start": load_average()}
+        record = {
+            "command": " ".join(["python", "tests/measure_explore.py", *sys.argv[1:]]),
+            "machine": machine_record(),
+            "niceness": os.nice(0),
+            "loadavg_start": load_average(),
+        }
         figures = measure_study(args.results, args.points, Path(args.out), args.live)
         record["studies"] = {figures["study"]: figures}
         record["loadavg_end"] = load_average()

@@ -49,8 +49,10 @@ def test_plot_unit_on_the_polynomial_loss_model(catalog_copy, tmp_path, capsys):
     use_loss_model(catalog_copy, "S90-075", POLY)
     poly_cat = load_catalog(catalog_copy)
     out = tmp_path / "poly.png"
-    assert main(["catalog", "plot-unit", "S90-075", "--catalog", str(catalog_copy),
-                 "--out", str(out)]) == 0
+    assert (
+        main(["catalog", "plot-unit", "S90-075", "--catalog", str(catalog_copy), "--out", str(out)])
+        == 0
+    )
     assert out.stat().st_size > 10_000 and f"wrote {out}" in capsys.readouterr().out
     for pump in (True, False):
         _, _, poly = efficiency_grid(poly_cat, "S90-075", pump=pump, max_dp_bar=380.0)
@@ -63,14 +65,20 @@ def test_plot_unit_on_the_polynomial_loss_model(catalog_copy, tmp_path, capsys):
 
 def test_plot_unit_leaves_the_backend_alone(tmp_path):
     """No ``matplotlib.use`` at import and no pyplot state: a user's backend stays as it was."""
-    code = ("import sys, matplotlib\n"
-            "from pstopt.catalog import load_catalog\n"
-            "from pstopt.reports.unit_map import plot_unit_map\n"
-            f"plot_unit_map(load_catalog(), 'S90-042', {str(tmp_path / 'm.png')!r})\n"
-            "assert matplotlib.rcParams['backend'] == 'svg', matplotlib.rcParams['backend']\n"
-            "assert 'matplotlib.pyplot' not in sys.modules\n")
-    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         env={**os.environ, "MPLBACKEND": "svg"})
+    code = (
+        "import sys, matplotlib\n"
+        "from pstopt.catalog import load_catalog\n"
+        "from pstopt.reports.unit_map import plot_unit_map\n"
+        f"plot_unit_map(load_catalog(), 'S90-042', {str(tmp_path / 'm.png')!r})\n"
+        "assert matplotlib.rcParams['backend'] == 'svg', matplotlib.rcParams['backend']\n"
+        "assert 'matplotlib.pyplot' not in sys.modules\n"
+    )
+    run = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "MPLBACKEND": "svg"},
+    )
     assert run.returncode == 0, run.stderr
     assert (tmp_path / "m.png").read_bytes()[:4] == b"\x89PNG"
 
@@ -78,8 +86,22 @@ def test_plot_unit_leaves_the_backend_alone(tmp_path):
 def test_fit_loss_writes_a_model_the_catalogue_loads(catalog_copy, capsys):
     measured = catalog_copy / "loss_models" / "measurements" / "s90-075-synthetic.csv"
     folder = catalog_copy / "loss_models"
-    assert main(["catalog", "fit-loss", str(measured), "--name", "refit", "--displacement-cc", "75",
-                 "--out", str(folder)]) == 0
+    assert (
+        main(
+            [
+                "catalog",
+                "fit-loss",
+                str(measured),
+                "--name",
+                "refit",
+                "--displacement-cc",
+                "75",
+                "--out",
+                str(folder),
+            ]
+        )
+        == 0
+    )
     out = capsys.readouterr().out
     assert out.startswith("fitted 56 terms to ") and "refit.toml" in out
     use_loss_model(catalog_copy, "S90-075", "refit")
@@ -100,17 +122,24 @@ def test_plot_unit_unknown_id_is_one_line(capsys):
 MEASURED = load_catalog().root / "loss_models" / "measurements" / "s90-075-synthetic.csv"
 
 
-@pytest.mark.parametrize("edit, args, says", [
-    (("300.0,75.0,0.25,", "inf,75.0,0.25,"), (), "m.csv:11: speed_rpm: must be a number (found 'inf')"),
-    (("300.0,75.0,0.25,", "300.0,75.0,1.25,"), (), "m.csv:11: beta: "),
-    (("300.0,75.0,0.25,", "300.0,75.0,"), (), "m.csv:11: "),
-    (("torque_loss_nm,", "torque_nm,"), (), "torque_loss_nm: "),
-    (None, ("--degree", "0"), "--degree: must be a whole number >= 1"),
-    (None, ("--displacement-cc", "-75"), "--displacement-cc: must be a number > 0"),
-    (None, ("--displacement-cc", "nan"), "--displacement-cc: must be a number > 0"),
-    (None, ("--name", 'a"b'), "--name: must be a plain name"),
-    (None, ("--name", "../up"), "--name: must be a plain name"),
-])
+@pytest.mark.parametrize(
+    "edit, args, says",
+    [
+        (
+            ("300.0,75.0,0.25,", "inf,75.0,0.25,"),
+            (),
+            "m.csv:11: speed_rpm: must be a number (found 'inf')",
+        ),
+        (("300.0,75.0,0.25,", "300.0,75.0,1.25,"), (), "m.csv:11: beta: "),
+        (("300.0,75.0,0.25,", "300.0,75.0,"), (), "m.csv:11: "),
+        (("torque_loss_nm,", "torque_nm,"), (), "torque_loss_nm: "),
+        (None, ("--degree", "0"), "--degree: must be a whole number >= 1"),
+        (None, ("--displacement-cc", "-75"), "--displacement-cc: must be a number > 0"),
+        (None, ("--displacement-cc", "nan"), "--displacement-cc: must be a number > 0"),
+        (None, ("--name", 'a"b'), "--name: must be a plain name"),
+        (None, ("--name", "../up"), "--name: must be a plain name"),
+    ],
+)
 def test_fit_loss_bad_input_is_one_line_and_nothing_written(edit, args, says, tmp_path, capsys):
     """The measurement file goes through the catalogue's validation (file:line: column); the
     arguments are checked; nothing is written for bad input (comment lines keep line numbers)."""

@@ -23,18 +23,27 @@ def other_catalog(catalog_copy: Path, tmp_path: Path):
     them."""
     vehicles, engines = catalog_copy / "vehicles", catalog_copy / "engines"
     (vehicles / "heavy-14t.toml").write_text(
-        (vehicles / "paper-10t.toml").read_text().replace('name = "paper-10t"', 'name = "heavy-14t"')
-        .replace("mass_kg = 10000.0", "mass_kg = 14000.0"))
+        (vehicles / "paper-10t.toml")
+        .read_text()
+        .replace('name = "paper-10t"', 'name = "heavy-14t"')
+        .replace("mass_kg = 10000.0", "mass_kg = 14000.0")
+    )
     (engines / "thirsty.toml").write_text(
-        (engines / "jd-4045-90kw.toml").read_text().replace('name = "jd-4045-90kw"', 'name = "thirsty"')
+        (engines / "jd-4045-90kw.toml")
+        .read_text()
+        .replace('name = "jd-4045-90kw"', 'name = "thirsty"')
         .replace("willans_efficiency = 0.45", "willans_efficiency = 0.36")
         .replace("friction_torque_per_rpm = 0.0348", "friction_torque_per_rpm = 0.05")
-        .replace('fuel_map = "', '# fuel_map = "'))
+        .replace('fuel_map = "', '# fuel_map = "')
+    )
     design = tmp_path / "heavy-pst.toml"
-    design.write_text((catalog_copy / "designs" / "paper-pst.toml").read_text()
-                      .replace('name = "paper-pst"', 'name = "heavy-pst"')
-                      .replace('vehicle = "paper-10t"', 'vehicle = "heavy-14t"')
-                      .replace('engine = "jd-4045-90kw"', 'engine = "thirsty"'))
+    design.write_text(
+        (catalog_copy / "designs" / "paper-pst.toml")
+        .read_text()
+        .replace('name = "paper-pst"', 'name = "heavy-pst"')
+        .replace('vehicle = "paper-10t"', 'vehicle = "heavy-14t"')
+        .replace('engine = "jd-4045-90kw"', 'engine = "thirsty"')
+    )
     return load_catalog(catalog_copy), design
 
 
@@ -46,13 +55,25 @@ def run_json(capsys, *args):
 def test_each_design_runs_with_its_own_vehicle_and_engine(other_catalog, capsys):
     catalog, path = other_catalog
     heavy = catalog.design(path)
-    table = designs_table([catalog.design("paper-pst"), heavy, catalog.design("paper-hst")],
-                          catalog)
+    table = designs_table(
+        [catalog.design("paper-pst"), heavy, catalog.design("paper-hst")], catalog
+    )
     assert design_groups(table) == {
-        ("paper-10t", "jd-4045-90kw"): [0, 2], ("heavy-14t", "thirsty"): [1]}
-    rows = run_json(capsys, "--catalog", str(catalog.root), "--design", "paper-pst",
-                    "--design", str(path), "--design", "paper-hst")
-    assert [r["name"] for r in rows] == ["paper-pst", "heavy-pst", "paper-hst"]   # the user's order
+        ("paper-10t", "jd-4045-90kw"): [0, 2],
+        ("heavy-14t", "thirsty"): [1],
+    }
+    rows = run_json(
+        capsys,
+        "--catalog",
+        str(catalog.root),
+        "--design",
+        "paper-pst",
+        "--design",
+        str(path),
+        "--design",
+        "paper-hst",
+    )
+    assert [r["name"] for r in rows] == ["paper-pst", "heavy-pst", "paper-hst"]  # the user's order
 
     cycle = catalog.cycle("paper-120s")
 
@@ -61,10 +82,10 @@ def test_each_design_runs_with_its_own_vehicle_and_engine(other_catalog, capsys)
         return simulate_batch(batch_from_designs([design], catalog), scenario).iloc[0]
 
     own = score(heavy, "heavy-14t", "thirsty")
-    first = score(heavy, "paper-10t", "jd-4045-90kw")            # what the first design's gave
+    first = score(heavy, "paper-10t", "jd-4045-90kw")  # what the first design's gave
     for key in NUMBERS:
         assert_allclose(rows[1][key], own[key], rtol=1e-9)
-    assert rows[1]["wheel_energy_kj"] > 1.1 * first["wheel_energy_kj"]   # 40 % more mass
+    assert rows[1]["wheel_energy_kj"] > 1.1 * first["wheel_energy_kj"]  # 40 % more mass
     assert rows[1]["fuel_kg"] > 1.2 * first["fuel_kg"]
     for row, name in ((rows[0], "paper-pst"), (rows[2], "paper-hst")):  # the others unchanged
         alone = score(catalog.design(name), "paper-10t", "jd-4045-90kw")
@@ -74,19 +95,40 @@ def test_each_design_runs_with_its_own_vehicle_and_engine(other_catalog, capsys)
 
 def test_vehicle_option_overrides_every_design(other_catalog, capsys):
     catalog, path = other_catalog
-    rows = run_json(capsys, "--catalog", str(catalog.root), "--design", "paper-pst",
-                    "--design", str(path), "--vehicle", "heavy-14t")
-    alone = run_json(capsys, "--catalog", str(catalog.root), "--design", "paper-pst",
-                     "--vehicle", "heavy-14t")
+    rows = run_json(
+        capsys,
+        "--catalog",
+        str(catalog.root),
+        "--design",
+        "paper-pst",
+        "--design",
+        str(path),
+        "--vehicle",
+        "heavy-14t",
+    )
+    alone = run_json(
+        capsys, "--catalog", str(catalog.root), "--design", "paper-pst", "--vehicle", "heavy-14t"
+    )
     assert rows[0]["wheel_energy_kj"] == pytest.approx(alone["wheel_energy_kj"], rel=1e-12)
     assert rows[1]["wheel_energy_kj"] == pytest.approx(alone["wheel_energy_kj"], rel=1e-12)
-    assert rows[1]["fuel_kg"] > alone["fuel_kg"]                    # still its own engine
+    assert rows[1]["fuel_kg"] > alone["fuel_kg"]  # still its own engine
 
 
 def test_dynamic_model_groups_designs_too(other_catalog, capsys):
     catalog, path = other_catalog
-    rows = run_json(capsys, "--catalog", str(catalog.root), "--model", "dynamic",
-                    "--cycle", "short-loading-40s", "--design", str(path), "--design", "paper-pst")
+    rows = run_json(
+        capsys,
+        "--catalog",
+        str(catalog.root),
+        "--model",
+        "dynamic",
+        "--cycle",
+        "short-loading-40s",
+        "--design",
+        str(path),
+        "--design",
+        "paper-pst",
+    )
     assert [r["name"] for r in rows] == ["heavy-pst", "paper-pst"]
     assert rows[0]["wheel_energy_kj"] > 1.1 * rows[1]["wheel_energy_kj"]
 
@@ -94,19 +136,43 @@ def test_dynamic_model_groups_designs_too(other_catalog, capsys):
 def test_a_design_whose_vehicle_is_unknown_is_one_line(other_catalog, tmp_path, capsys):
     catalog, path = other_catalog
     bad = tmp_path / "lost.toml"
-    bad.write_text(path.read_text().replace('name = "heavy-pst"', 'name = "lost"')
-                   .replace('vehicle = "heavy-14t"', 'vehicle = "no-such-loader"'))
-    assert main(["simulate", "--catalog", str(catalog.root), "--design", "paper-pst",
-                 "--design", str(bad)]) == 1
+    bad.write_text(
+        path.read_text()
+        .replace('name = "heavy-pst"', 'name = "lost"')
+        .replace('vehicle = "heavy-14t"', 'vehicle = "no-such-loader"')
+    )
+    assert (
+        main(
+            [
+                "simulate",
+                "--catalog",
+                str(catalog.root),
+                "--design",
+                "paper-pst",
+                "--design",
+                str(bad),
+            ]
+        )
+        == 1
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no-such-loader" in err[0] and "Traceback" not in err[0], err
 
 
-@pytest.mark.parametrize("dt, says", [
-    ("abc", "must be a number"), ("0", "> 0"), ("-0.001", "> 0"), ("nan", "> 0"), ("inf", "> 0"),
-    ("0.003", "must divide every sample interval"), ("1", "must divide every sample interval"),
-    ("0.05", "too large for the dynamic model"), ("1e-9", "too small"),
-])
+@pytest.mark.parametrize(
+    "dt, says",
+    [
+        ("abc", "must be a number"),
+        ("0", "> 0"),
+        ("-0.001", "> 0"),
+        ("nan", "> 0"),
+        ("inf", "> 0"),
+        ("0.003", "must divide every sample interval"),
+        ("1", "must divide every sample interval"),
+        ("0.05", "too large for the dynamic model"),
+        ("1e-9", "too small"),
+    ],
+)
 def test_bad_time_step_is_one_line_and_exit_1(dt, says, capsys):
     assert main(["simulate", "--model", "dynamic", "--design", "paper-pst", "--dt", dt]) == 1
     captured = capsys.readouterr()
@@ -121,26 +187,60 @@ def test_time_step_only_with_the_dynamic_model(capsys):
 
 
 def test_a_good_time_step_is_used(capsys):
-    row = run_json(capsys, "--model", "dynamic", "--cycle", "short-loading-40s",
-                   "--design", "paper-pst", "--dt", "0.002")
+    row = run_json(
+        capsys,
+        "--model",
+        "dynamic",
+        "--cycle",
+        "short-loading-40s",
+        "--design",
+        "paper-pst",
+        "--dt",
+        "0.002",
+    )
     assert row["dt_s"] == 0.002 and row["completed"]
 
 
-@pytest.mark.parametrize("option, value, says", [
-    ("--params", "slow", "--params: applies to --model dynamic only"),
-    ("--trace", "t.txt", "--trace: must end in .csv"),
-    ("--plot", "p.xyz", "--plot: must end in .eps or"),
-])
+@pytest.mark.parametrize(
+    "option, value, says",
+    [
+        ("--params", "slow", "--params: applies to --model dynamic only"),
+        ("--trace", "t.txt", "--trace: must end in .csv"),
+        ("--plot", "p.xyz", "--plot: must end in .eps or"),
+    ],
+)
 def test_bad_options_are_one_line_before_any_work(option, value, says, capsys, tmp_path):
-    assert main(["simulate", "--design", "paper-pst", option, str(tmp_path / value)
-                 if option != "--params" else value]) == 1
+    assert (
+        main(
+            [
+                "simulate",
+                "--design",
+                "paper-pst",
+                option,
+                str(tmp_path / value) if option != "--params" else value,
+            ]
+        )
+        == 1
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and says in err[0], err
-    assert not list(tmp_path.iterdir())                 # nothing written
+    assert not list(tmp_path.iterdir())  # nothing written
 
 
 def test_output_folders_are_made(capsys, tmp_path):
     trace = tmp_path / "new" / "deeper" / "t.csv"
-    assert main(["simulate", "--design", "paper-pst", "--cycle", "short-loading-40s",
-                 "--trace", str(trace)]) == 0
+    assert (
+        main(
+            [
+                "simulate",
+                "--design",
+                "paper-pst",
+                "--cycle",
+                "short-loading-40s",
+                "--trace",
+                str(trace),
+            ]
+        )
+        == 0
+    )
     assert trace.read_text().startswith("time_s")

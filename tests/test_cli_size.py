@@ -12,23 +12,45 @@ from pstopt.cli import main
 
 def run_cli(*args):
     """The CLI in a fresh process, so that HiGHS's once-per-process banner would show."""
-    return subprocess.run([sys.executable, "-m", "pstopt.cli", "size", *args],
-                          capture_output=True, text=True, check=False)
+    return subprocess.run(
+        [sys.executable, "-m", "pstopt.cli", "size", *args],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
 
 
 @pytest.fixture(scope="module")
 def summary():
     result = run_cli("--vehicle", "paper-10t", "--json")
     assert result.returncode == 0, result.stderr
-    return json.loads(result.stdout)          # stdout is one JSON object, nothing else
+    return json.loads(result.stdout)  # stdout is one JSON object, nothing else
 
 
 def test_json_keys(summary):
-    assert set(summary) >= {"vehicle", "load_scenarios", "gear_torques_nm", "hst", "pst",
-                            "paper_check", "paper_remarks", "paper_table7_planetary"}
-    assert {"wheel_torque_nm", "acceleration_mps2", "pull_force_n"} <= set(summary["load_scenarios"][0])
-    assert {"displacement_cc", "max_speed_rpm", "i_low_min", "i_low_max", "i_high_min",
-            "i_high_max", "feasible", "reason"} <= set(summary["hst"]["unit2"][0])
+    assert set(summary) >= {
+        "vehicle",
+        "load_scenarios",
+        "gear_torques_nm",
+        "hst",
+        "pst",
+        "paper_check",
+        "paper_remarks",
+        "paper_table7_planetary",
+    }
+    assert {"wheel_torque_nm", "acceleration_mps2", "pull_force_n"} <= set(
+        summary["load_scenarios"][0]
+    )
+    assert {
+        "displacement_cc",
+        "max_speed_rpm",
+        "i_low_min",
+        "i_low_max",
+        "i_high_min",
+        "i_high_max",
+        "feasible",
+        "reason",
+    } <= set(summary["hst"]["unit2"][0])
     assert {"required_displacement_cc", "required_speed_rpm"} <= set(summary["hst"]["unit1"][0])
     assert {"i2_min", "i2_max"} <= set(summary["pst"]["unit2"][0])
     assert {"i1_min", "i1_max"} <= set(summary["pst"]["unit1"][0])
@@ -44,8 +66,14 @@ def test_json_selections(summary):
     assert abs(pst["planetary_ratio"] - 0.661) < 1e-3
     arrangements = pst["planetary"]["arrangements"]
     assert [a["buildable"] for a in arrangements] == [False, True]
-    assert {"sun_teeth", "planet_teeth", "ring_teeth", "planets", "planetary_ratio", "error"} <= \
-        set(arrangements[1]["nearest_tooth_sets"][0])
+    assert {
+        "sun_teeth",
+        "planet_teeth",
+        "ring_teeth",
+        "planets",
+        "planetary_ratio",
+        "error",
+    } <= set(arrangements[1]["nearest_tooth_sets"][0])
 
 
 def test_rich_output(tmp_path):
@@ -53,9 +81,21 @@ def test_rich_output(tmp_path):
     assert result.returncode == 0, result.stderr
     out = result.stdout
     assert "HiGHS" not in out and result.stderr == ""
-    for text in ("Load scenarios", "Table 3", "Table 5", "Table 6", "HST selection",
-                 "PST selection", "S90-075", "i_I = 20, i_II = 4", "Paper check", "NO",
-                 "350 bar", "Table 7", "swapped"):
+    for text in (
+        "Load scenarios",
+        "Table 3",
+        "Table 5",
+        "Table 6",
+        "HST selection",
+        "PST selection",
+        "S90-075",
+        "i_I = 20, i_II = 4",
+        "Paper check",
+        "NO",
+        "350 bar",
+        "Table 7",
+        "swapped",
+    ):
         assert text in out, text
 
 
@@ -75,9 +115,11 @@ def test_unknown_vehicle_is_a_clear_error(capsys):
 def test_paper_check_only_for_the_paper_vehicle(tmp_path, capsys):
     text = (DEFAULT_CATALOG_DIR / "vehicles" / "paper-10t.toml").read_text()
     path = tmp_path / "loader25t.toml"
-    path.write_text(text.replace('name = "paper-10t"', 'name = "loader25t"')
-                    .replace("mass_kg = 10000.0", "mass_kg = 25000.0")
-                    .replace("max_cargo_kg = 3000.0", "max_cargo_kg = 7500.0"))
+    path.write_text(
+        text.replace('name = "paper-10t"', 'name = "loader25t"')
+        .replace("mass_kg = 10000.0", "mass_kg = 25000.0")
+        .replace("max_cargo_kg = 3000.0", "max_cargo_kg = 7500.0")
+    )
     assert main(["size", "--vehicle", str(path)]) == 0
     out = capsys.readouterr().out
     assert "Paper check" not in out and "Table 7: can" not in out

@@ -23,7 +23,7 @@ from pstopt.units import RPM_TO_RADPS
 CAT = load_catalog()
 VEHICLE = CAT.vehicle("paper-10t")
 ENGINE = CAT.engine("jd-4045-90kw")
-PAPER_SPEED = (2200.0, 2200.0)       # the paper designs' constant engine speed [rpm]
+PAPER_SPEED = (2200.0, 2200.0)  # the paper designs' constant engine speed [rpm]
 
 
 def test_peak_power_against_a_dense_sampling_of_the_curve():
@@ -42,8 +42,9 @@ def test_peak_power_against_a_dense_sampling_of_the_curve():
 
 def first_overload_s(reasons) -> float | None:
     for text in reasons:
-        found = re.search(r"engine torque above its full-load curve \(first at t = ([\d.]+) s\)",
-                          text)
+        found = re.search(
+            r"engine torque above its full-load curve \(first at t = ([\d.]+) s\)", text
+        )
         if found:
             return float(found.group(1))
     return None
@@ -51,8 +52,10 @@ def first_overload_s(reasons) -> float | None:
 
 CASES = {
     "heavy 16 t": (replace(VEHICLE, mass_kg=16000.0), ENGINE),
-    "weak engine": (VEHICLE, replace(ENGINE, curve_torque_nm=tuple(
-        0.6 * t for t in ENGINE.curve_torque_nm))),
+    "weak engine": (
+        VEHICLE,
+        replace(ENGINE, curve_torque_nm=tuple(0.6 * t for t in ENGINE.curve_torque_nm)),
+    ),
 }
 
 
@@ -65,8 +68,9 @@ def test_no_design_overloads_later_than_the_bound_says(case, cycle):
     k = bound.first_infeasible
     assert k is not None and bound.shortfall_w[k] > 0
     assert (bound.shortfall_w[:k] == 0).all()
-    results = simulate_batch(batch_from_designs([CAT.design("paper-hst"),
-                                                 CAT.design("paper-pst")], CAT), scenario)
+    results = simulate_batch(
+        batch_from_designs([CAT.design("paper-hst"), CAT.design("paper-pst")], CAT), scenario
+    )
     for name, reasons in zip(results["name"], results["reasons"]):
         first = first_overload_s(reasons)
         assert first is not None, (name, reasons)
@@ -85,16 +89,18 @@ def test_need_adds_wheel_and_work_power():
     load = scenario.load
     assert load.work_power_w.max() > 0
     bound = cycle_power_bound(load, ENGINE)
-    assert_allclose(bound.need_w, load.wheel_torque_nm * load.wheel_speed_radps
-                    + load.work_power_w)
+    assert_allclose(bound.need_w, load.wheel_torque_nm * load.wheel_speed_radps + load.work_power_w)
 
 
 def test_study_check_names_the_instant_and_the_shortfall(tmp_path, capsys):
     text = (DEFAULT_CATALOG_DIR / "vehicles" / "paper-10t.toml").read_text()
-    (tmp_path / "heavy.toml").write_text(text.replace('name = "paper-10t"', 'name = "heavy"')
-                                         .replace("mass_kg = 10000.0", "mass_kg = 16000.0"))
+    (tmp_path / "heavy.toml").write_text(
+        text.replace('name = "paper-10t"', 'name = "heavy"').replace(
+            "mass_kg = 10000.0", "mass_kg = 16000.0"
+        )
+    )
     study = load_study("paper-wheel-loader").text
-    study = re.sub(r'(?m)^vehicle = .*$', 'vehicle = "heavy.toml"', study)
+    study = re.sub(r"(?m)^vehicle = .*$", 'vehicle = "heavy.toml"', study)
     (tmp_path / "heavy-study.toml").write_text(study)
     assert main(["study", "check", str(tmp_path / "heavy-study.toml")]) == 0
     out = " ".join(capsys.readouterr().out.split())

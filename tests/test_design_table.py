@@ -13,8 +13,7 @@ from pstopt.domain import Design
 from pstopt.errors import InputError
 from pstopt.simulate.batch import batch_from_designs, batch_from_table, table_units
 from pstopt.simulate.torque_converter import tc_batch, tc_batch_from_table
-from pstopt.sizing.design_table import (DESIGN_COLUMNS, designs_table, gear_ratios,
-                                        table_designs)
+from pstopt.sizing.design_table import DESIGN_COLUMNS, designs_table, gear_ratios, table_designs
 
 CAT = load_catalog()
 
@@ -62,23 +61,40 @@ def _designs(draw):
     for k in range(n):
         pst = draw(st.booleans())
         gears = tuple(sorted(draw(st.lists(_ratio, min_size=1, max_size=5)), reverse=True))
-        teeth = {c: draw(st.one_of(st.none(), _teeth)) for c in
-                 ("sun_teeth", "planet_teeth", "ring_teeth", "sun_teeth_2", "planet_teeth_2",
-                  "ring_teeth_2")}
-        out.append(Design(
-            name=f"d{k}", architecture="pst-oc-paper" if pst else "hst",
-            unit1=draw(st.sampled_from(["S90-042", "S90-075"])), unit2="S90-075",
-            gearbox_ratios=gears, axle_ratio=draw(_ratio), engine="jd-4045-90kw",
-            engine_speed_rpm=draw(st.floats(800.0, 2500.0)),
-            planetary_ratio=draw(_ratio) if pst else None,
-            split_ratio_1=draw(_ratio) if pst else None,
-            split_ratio_2=draw(_ratio) if pst else None,
-            vehicle=draw(st.sampled_from([None, "paper-10t"])),
-            control=draw(st.sampled_from([None, "paper", "best-speed", "dp"])),
-            description=draw(st.text(max_size=8)), source=draw(st.text(max_size=8)),
-            shift_speeds_kmh=tuple(sorted(draw(st.lists(st.floats(1.0, 40.0), max_size=3)))),
-            torque_converter=draw(st.sampled_from([None, "vecto-serial-90kw"])),
-            topology=draw(st.sampled_from(["", "sun-on-s", "ring-on-s"])), **teeth))
+        teeth = {
+            c: draw(st.one_of(st.none(), _teeth))
+            for c in (
+                "sun_teeth",
+                "planet_teeth",
+                "ring_teeth",
+                "sun_teeth_2",
+                "planet_teeth_2",
+                "ring_teeth_2",
+            )
+        }
+        out.append(
+            Design(
+                name=f"d{k}",
+                architecture="pst-oc-paper" if pst else "hst",
+                unit1=draw(st.sampled_from(["S90-042", "S90-075"])),
+                unit2="S90-075",
+                gearbox_ratios=gears,
+                axle_ratio=draw(_ratio),
+                engine="jd-4045-90kw",
+                engine_speed_rpm=draw(st.floats(800.0, 2500.0)),
+                planetary_ratio=draw(_ratio) if pst else None,
+                split_ratio_1=draw(_ratio) if pst else None,
+                split_ratio_2=draw(_ratio) if pst else None,
+                vehicle=draw(st.sampled_from([None, "paper-10t"])),
+                control=draw(st.sampled_from([None, "paper", "best-speed", "dp"])),
+                description=draw(st.text(max_size=8)),
+                source=draw(st.text(max_size=8)),
+                shift_speeds_kmh=tuple(sorted(draw(st.lists(st.floats(1.0, 40.0), max_size=3)))),
+                torque_converter=draw(st.sampled_from([None, "vecto-serial-90kw"])),
+                topology=draw(st.sampled_from(["", "sun-on-s", "ring-on-s"])),
+                **teeth,
+            )
+        )
     return out
 
 
@@ -92,8 +108,11 @@ def test_designs_round_trip_through_the_table(designs):
 def test_one_batch_builder_for_designs_and_tables():
     """batch_from_designs is the table builder on the designs' table: every array equal, the
     shorter gearbox repeating its last ratio, unused ratio variables NaN."""
-    designs = [CAT.design("paper-hst"), CAT.design("paper-pst"),
-               replace(CAT.design("paper-pst"), name="three", gearbox_ratios=(30.0, 12.0, 4.0))]
+    designs = [
+        CAT.design("paper-hst"),
+        CAT.design("paper-pst"),
+        replace(CAT.design("paper-pst"), name="three", gearbox_ratios=(30.0, 12.0, 4.0)),
+    ]
     table = designs_table(designs, CAT)
     a = batch_from_designs(designs, CAT)
     b = batch_from_table(table, table_units(table, CAT), CAT.architecture)
@@ -103,15 +122,21 @@ def test_one_batch_builder_for_designs_and_tables():
             np.testing.assert_array_equal(x, y)
         else:
             assert x == y
-    np.testing.assert_array_equal(a.gear_ratios, [[20.0, 4.0, 4.0], [20.0, 4.0, 4.0],
-                                                  [30.0, 12.0, 4.0]])
+    np.testing.assert_array_equal(
+        a.gear_ratios, [[20.0, 4.0, 4.0], [20.0, 4.0, 4.0], [30.0, 12.0, 4.0]]
+    )
     assert np.isnan(a.planetary_ratio[0]) and a.planetary_ratio[1] == 0.66
     assert a.names == ("paper-hst", "paper-pst", "three")
 
 
 def test_gear_ratios_pad_with_the_last_ratio():
-    table = pd.DataFrame({"gear_ratio_1": [20.0, 9.0], "gear_ratio_2": [4.0, np.nan],
-                          "gear_ratio_3": [np.nan, np.nan]})
+    table = pd.DataFrame(
+        {
+            "gear_ratio_1": [20.0, 9.0],
+            "gear_ratio_2": [4.0, np.nan],
+            "gear_ratio_3": [np.nan, np.nan],
+        }
+    )
     np.testing.assert_array_equal(gear_ratios(table), [[20.0, 4.0], [9.0, 9.0]])
 
 
@@ -135,7 +160,8 @@ def test_an_unknown_unit_names_the_design():
 def test_a_decoded_table_converts_to_designs():
     """A decoded row (no optional columns, a plain index) becomes a Design with the defaults."""
     table = designs_table([CAT.design("paper-pst")], CAT)[list(DESIGN_COLUMNS)].reset_index(
-        drop=True)
+        drop=True
+    )
     (d,) = table_designs(table)
     assert d.name == "0" and d.vehicle is None and d.control is None and d.engine is None
     assert d.planetary_ratio == 0.66 and d.gearbox_ratios == (20.0, 4.0)
@@ -162,8 +188,9 @@ def test_the_entry_point_takes_a_table_and_a_prebuilt_scenario():
 
     designs = [CAT.design("paper-hst"), CAT.design("paper-pst")]
     by_cycle, _ = simulate_designs(designs, CAT, "paper-120s")
-    scenario = Scenario.build(CAT.cycle("paper-120s"), CAT.vehicle("paper-10t"),
-                              CAT.engine("jd-4045-90kw"))
+    scenario = Scenario.build(
+        CAT.cycle("paper-120s"), CAT.vehicle("paper-10t"), CAT.engine("jd-4045-90kw")
+    )
     table = designs_table(designs, CAT)
     on_scenario, _ = simulate_designs(table, CAT, scenario=scenario)
     pd.testing.assert_frame_equal(by_cycle, on_scenario, check_exact=True)

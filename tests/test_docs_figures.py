@@ -27,7 +27,7 @@ def _citations() -> Counter:
         for m in VALUE_MARKER.finditer(page.read_text()):
             where, _, _style = m.group("arg").partition("|")
             path, _, key = where.rpartition(":")
-            default = f"data/{m.group('kind')}.json"        # bench-value, explore-value
+            default = f"data/{m.group('kind')}.json"  # bench-value, explore-value
             found[(m.group("kind"), path or default, key)] += 1
     return found
 
@@ -52,7 +52,7 @@ def test_each_figure_is_cited_once():
     for kind, path, key in cited:
         assert (DOCS / path).is_file(), path
         if kind == "bench":
-            hooks.bench_value(key, path)      # raises where the key is not in the file
+            hooks.bench_value(key, path)  # raises where the key is not in the file
         else:
             hooks.explore_value(key)
 
@@ -65,13 +65,16 @@ def test_no_figure_is_copied_by_hand(source):
     renderings = {}
     for key, value in _leaves(data):
         if value == round(value) or abs(value) < 1e-3:
-            continue                    # whole numbers and tiny shares: too common to tell
+            continue  # whole numbers and tiny shares: too common to tell
         for text in {hooks._num(value), hooks._styled(value, "sci")}:
             if len(text.replace(".", "").replace("-", "")) >= 4:
                 renderings[text] = key
     for page in PAGES:
         text = VALUE_MARKER.sub("", page.read_text())
         text = re.sub(r"<!-- pstopt:[^>]*-->", "", text)
-        copied = {r: k for r, k in renderings.items()
-                  if re.search(rf"(?<![\d.]){re.escape(r)}(?![\d])", text)}
+        copied = {
+            r: k
+            for r, k in renderings.items()
+            if re.search(rf"(?<![\d.]){re.escape(r)}(?![\d])", text)
+        }
         assert not copied, f"{page.relative_to(ROOT)} copies {source} by hand: {copied}"

@@ -46,32 +46,105 @@ VEHICLE = CAT.vehicle("paper-10t")
 ENGINE = CAT.engine("jd-4045-90kw")
 PARAMS = CAT.dynamic("default")
 BASE = CAT.design("paper-pst")
-ARCHITECTURES = ("hst", "pst-oc-paper", "pst-oc-carrier-out", "pst-oc-carrier-unit",
-                 "pst-ic-carrier-engine", "pst-ic-carrier-out", "pst-ic-carrier-unit", "mm-hst-oc",
-                 "cpd-two-ring")
+ARCHITECTURES = (
+    "hst",
+    "pst-oc-paper",
+    "pst-oc-carrier-out",
+    "pst-oc-carrier-unit",
+    "pst-ic-carrier-engine",
+    "pst-ic-carrier-out",
+    "pst-ic-carrier-unit",
+    "mm-hst-oc",
+    "cpd-two-ring",
+)
 
 
 def design(name, architecture, unit1, unit2, gears, rpm, **ratios):
     """A catalogue-style design on the paper's vehicle, engine and axle."""
-    unused = dict.fromkeys(("planetary_ratio", "split_ratio_1", "split_ratio_2", "planetary_ratio_2"))
-    return replace(BASE, name=name, architecture=architecture, unit1=unit1, unit2=unit2,
-                   gearbox_ratios=gears, engine_speed_rpm=rpm, **(unused | ratios))
+    unused = dict.fromkeys(
+        ("planetary_ratio", "split_ratio_1", "split_ratio_2", "planetary_ratio_2")
+    )
+    return replace(
+        BASE,
+        name=name,
+        architecture=architecture,
+        unit1=unit1,
+        unit2=unit2,
+        gearbox_ratios=gears,
+        engine_speed_rpm=rpm,
+        **(unused | ratios),
+    )
 
 
 GOOD = [
     design("good-hst", "hst", "S90-075", "S90-100", (15.6, 2.59), 2230.0),
-    design("good-oc-paper", "pst-oc-paper", "S90-130", "S90-130", (30.0, 5.05), 1910.0,
-           planetary_ratio=0.505, split_ratio_1=3.7, split_ratio_2=0.343),
-    design("good-oc-carrier-out", "pst-oc-carrier-out", "S90-250", "S90-100", (15.6, 2.65), 1920.0,
-           planetary_ratio=0.416, split_ratio_1=3.63, split_ratio_2=0.689),
-    design("good-ic-carrier-engine", "pst-ic-carrier-engine", "S90-130", "S90-100", (34.6, 4.49),
-           2090.0, planetary_ratio=0.475, split_ratio_1=2.58, split_ratio_2=0.382),
-    design("good-ic-carrier-out", "pst-ic-carrier-out", "S90-130", "S90-130", (22.2, 3.27), 2290.0,
-           planetary_ratio=0.505, split_ratio_1=3.77, split_ratio_2=0.44),
-    design("good-mm", "mm-hst-oc", "S90-075", "S90-075", (20.9, 7.93), 2100.0,
-           planetary_ratio=1.43, split_ratio_1=1.22, split_ratio_2=0.595),
-    design("good-cpd", "cpd-two-ring", "S90-100", "S90-130", (20.5, 3.68), 2060.0,
-           planetary_ratio=0.519, planetary_ratio_2=1.54, split_ratio_1=3.16, split_ratio_2=0.343),
+    design(
+        "good-oc-paper",
+        "pst-oc-paper",
+        "S90-130",
+        "S90-130",
+        (30.0, 5.05),
+        1910.0,
+        planetary_ratio=0.505,
+        split_ratio_1=3.7,
+        split_ratio_2=0.343,
+    ),
+    design(
+        "good-oc-carrier-out",
+        "pst-oc-carrier-out",
+        "S90-250",
+        "S90-100",
+        (15.6, 2.65),
+        1920.0,
+        planetary_ratio=0.416,
+        split_ratio_1=3.63,
+        split_ratio_2=0.689,
+    ),
+    design(
+        "good-ic-carrier-engine",
+        "pst-ic-carrier-engine",
+        "S90-130",
+        "S90-100",
+        (34.6, 4.49),
+        2090.0,
+        planetary_ratio=0.475,
+        split_ratio_1=2.58,
+        split_ratio_2=0.382,
+    ),
+    design(
+        "good-ic-carrier-out",
+        "pst-ic-carrier-out",
+        "S90-130",
+        "S90-130",
+        (22.2, 3.27),
+        2290.0,
+        planetary_ratio=0.505,
+        split_ratio_1=3.77,
+        split_ratio_2=0.44,
+    ),
+    design(
+        "good-mm",
+        "mm-hst-oc",
+        "S90-075",
+        "S90-075",
+        (20.9, 7.93),
+        2100.0,
+        planetary_ratio=1.43,
+        split_ratio_1=1.22,
+        split_ratio_2=0.595,
+    ),
+    design(
+        "good-cpd",
+        "cpd-two-ring",
+        "S90-100",
+        "S90-130",
+        (20.5, 3.68),
+        2060.0,
+        planetary_ratio=0.519,
+        planetary_ratio_2=1.54,
+        split_ratio_1=3.16,
+        split_ratio_2=0.343,
+    ),
 ]
 
 
@@ -84,9 +157,17 @@ def random_designs(seed, per_architecture=2):
         used = CAT.architecture(arch).ratio_variables
         for k in range(per_architecture):
             ratios = {v: float(rng.uniform(0.4, 3.0)) for v in used}
-            out.append(design(f"{arch}-{k}", arch, str(rng.choice(units)), str(rng.choice(units)),
-                              (float(rng.uniform(12, 40)), float(rng.uniform(3, 8))),
-                              float(rng.uniform(1800, 2300)), **ratios))
+            out.append(
+                design(
+                    f"{arch}-{k}",
+                    arch,
+                    str(rng.choice(units)),
+                    str(rng.choice(units)),
+                    (float(rng.uniform(12, 40)), float(rng.uniform(3, 8))),
+                    float(rng.uniform(1800, 2300)),
+                    **ratios,
+                )
+            )
     return out
 
 
@@ -109,6 +190,7 @@ def good(scenario):
 
 
 # --- agreement with the quasi-static engine ---------------------------------------------------
+
 
 def test_a_good_design_of_each_family_agrees_with_the_quasi_static_engine(good):
     """The brief's check: engine energy within 1.5 % of the quasi-static engine's, tracking RMS
@@ -134,16 +216,21 @@ def test_stop_and_go_agrees_once_the_rotating_parts_are_counted():
     shaft, J_EO at the engine, :meth:`DesignBatch.reflected_inertias`) and agrees with the
     dynamic model within 1.5 % (measured -1.2 ... -0.3 %); without it, it is 2.4-7.1 % low."""
     designs = [d for d in GOOD if d.name in STOP_AND_GO]
-    sc = DynamicScenario.build(CAT.cycle("short-loading-40s"), VEHICLE, ENGINE,
-                               name="short-loading-40s")
+    sc = DynamicScenario.build(
+        CAT.cycle("short-loading-40s"), VEHICLE, ENGINE, name="short-loading-40s"
+    )
     batch = batch_from_designs(designs, CAT)
     run = run_dynamic(batch, sc, PARAMS).results
     quasi = simulate_batch(batch, sc.quasistatic)
     zero = np.zeros(len(designs))
-    no_shafts = replace(sc.quasistatic.driveline, inertias=replace(
-        VEHICLE.inertias, planetary_member_kgm2=0.0, output_shaft_kgm2=0.0))
-    bare = simulate_batch(replace(batch, inertia1_kgm2=zero, inertia2_kgm2=zero),
-                          replace(sc.quasistatic, driveline=no_shafts))
+    no_shafts = replace(
+        sc.quasistatic.driveline,
+        inertias=replace(VEHICLE.inertias, planetary_member_kgm2=0.0, output_shaft_kgm2=0.0),
+    )
+    bare = simulate_batch(
+        replace(batch, inertia1_kgm2=zero, inertia2_kgm2=zero),
+        replace(sc.quasistatic, driveline=no_shafts),
+    )
     assert run["feasible"].all() and quasi["feasible"].all()
     ratio = run["engine_energy_kj"].to_numpy() / quasi["engine_energy_kj"].to_numpy()
     assert np.all(np.abs(ratio - 1.0) < 0.015), dict(zip(run["name"], ratio))
@@ -152,8 +239,12 @@ def test_stop_and_go_agrees_once_the_rotating_parts_are_counted():
 
 
 # (value in the shipped vehicle file, in the copy) per [inertias] key [kg m^2]
-EDITED_INERTIAS = {"input_shaft_kgm2": ("0.05", "0.11"), "planetary_member_kgm2": ("0.04", "0.13"),
-                   "output_shaft_kgm2": ("0.03", "0.07"), "wheels_kgm2": ("0.0", "250.0")}
+EDITED_INERTIAS = {
+    "input_shaft_kgm2": ("0.05", "0.11"),
+    "planetary_member_kgm2": ("0.04", "0.13"),
+    "output_shaft_kgm2": ("0.03", "0.07"),
+    "wheels_kgm2": ("0.0", "250.0"),
+}
 
 
 def test_both_models_spin_the_inertias_of_one_file(tmp_path):
@@ -169,8 +260,12 @@ def test_both_models_spin_the_inertias_of_one_file(tmp_path):
     from pstopt.catalog import DEFAULT_CATALOG_DIR
     from pstopt.simulate.quasistatic import spin_inertias
 
-    shutil.copytree(DEFAULT_CATALOG_DIR, tmp_path, dirs_exist_ok=True,
-                    ignore=shutil.ignore_patterns("*.py", "__pycache__"))
+    shutil.copytree(
+        DEFAULT_CATALOG_DIR,
+        tmp_path,
+        dirs_exist_ok=True,
+        ignore=shutil.ignore_patterns("*.py", "__pycache__"),
+    )
     vehicle_file = tmp_path / "vehicles" / "paper-10t.toml"
     text = vehicle_file.read_text()
     for key, (old, new) in EDITED_INERTIAS.items():
@@ -178,12 +273,13 @@ def test_both_models_spin_the_inertias_of_one_file(tmp_path):
         text = text.replace(f"{key} = {old} ", f"{key} = {new} ")
     vehicle_file.write_text(text)
     units = tmp_path / "units.csv"
-    assert units.read_text().count(",0.0096,49,") == 1     # S90-075's rotating group
+    assert units.read_text().count(",0.0096,49,") == 1  # S90-075's rotating group
     units.write_text(units.read_text().replace(",0.0096,49,", ",0.0201,49,"))
     copy = load_catalog(tmp_path)
     vehicle = copy.vehicle("paper-10t")
     assert {k: getattr(vehicle.inertias, k) for k in EDITED_INERTIAS} == {
-        k: float(new) for k, (_, new) in EDITED_INERTIAS.items()}
+        k: float(new) for k, (_, new) in EDITED_INERTIAS.items()
+    }
     designs = GOOD + random_designs(7)
     cycle = copy.cycle("short-loading-40s")
     models = {}
@@ -193,36 +289,47 @@ def test_both_models_spin_the_inertias_of_one_file(tmp_path):
         oo, eo = batch.reflected_inertias(sc.quasistatic.driveline.inertias)
         d, GR, KIN = design_constants(batch, sc.driveline)
         p = shared_parameters(PARAMS, sc, PARAMS.time_step_s)
-        M = np.stack([mass_matrix_np(d.T, KIN[:, g].T, p, 1.0, 1.0, 1.0, 1.0)
-                      for g in range(KIN.shape[1])], axis=-1)        # (4, n, G)
+        M = np.stack(
+            [mass_matrix_np(d.T, KIN[:, g].T, p, 1.0, 1.0, 1.0, 1.0) for g in range(KIN.shape[1])],
+            axis=-1,
+        )  # (4, n, G)
         models[name] = dict(oo=oo, eo=eo, M=M, p=p, sc=sc, batch=batch, d=d, KIN=KIN)
         # the two models' inertias are one: J_OO = M22, J_EO = M21 = M12
         assert_allclose(M[3], oo, rtol=1e-12)
         assert_allclose(M[2], eo, rtol=1e-12, atol=1e-15)
         assert_allclose(M[1], eo, rtol=1e-12, atol=1e-15)
         total = batch.gear_ratios * batch.axle_ratio[:, None]
-        spin = spin_inertias(batch, sc.quasistatic.driveline)    # what the scorer adds
+        spin = spin_inertias(batch, sc.quasistatic.driveline)  # what the scorer adds
         assert_allclose(spin["inertia_shaft"], oo * total, rtol=1e-12)
-        assert (p[P.JIN], p[P.JS], p[P.JW]) == (veh.inertias.input_shaft_kgm2,
-                                               veh.inertias.output_shaft_kgm2,
-                                               veh.inertias.wheels_kgm2)
+        assert (p[P.JIN], p[P.JS], p[P.JW]) == (
+            veh.inertias.input_shaft_kgm2,
+            veh.inertias.output_shaft_kgm2,
+            veh.inertias.wheels_kgm2,
+        )
     shipped, edited = models["shipped"], models["copy"]
-    assert np.all(edited["oo"] > shipped["oo"])         # every J_OO moved, in both models
+    assert np.all(edited["oo"] > shipped["oo"])  # every J_OO moved, in both models
     assert np.any(edited["M"][0] != shipped["M"][0])
     used = [k for k, d in enumerate(designs) if "S90-075" in (d.unit1, d.unit2)]
-    assert used and np.all(edited["batch"].inertia1_kgm2[used] + edited["batch"].inertia2_kgm2[used]
-                           > shipped["batch"].inertia1_kgm2[used] + shipped["batch"].inertia2_kgm2[used])
+    assert used and np.all(
+        edited["batch"].inertia1_kgm2[used] + edited["batch"].inertia2_kgm2[used]
+        > shipped["batch"].inertia1_kgm2[used] + shipped["batch"].inertia2_kgm2[used]
+    )
     # the wheels: the quasi-static wheel torque gains J_W dw/dt; the dynamic mass J_W / r^2
     load0, load1 = shipped["sc"].quasistatic.load, edited["sc"].quasistatic.load
     j_w = vehicle.inertias.wheels_kgm2
     assert np.abs(load0.wheel_accel_radps2).max() > 0
-    assert_allclose(load1.wheel_torque_nm - load0.wheel_torque_nm, j_w * load1.wheel_accel_radps2,
-                    rtol=1e-9, atol=1e-6)
+    assert_allclose(
+        load1.wheel_torque_nm - load0.wheel_torque_nm,
+        j_w * load1.wheel_accel_radps2,
+        rtol=1e-9,
+        atol=1e-6,
+    )
     r, v, n = VEHICLE.rolling_radius_m, 3.0, len(designs)
     for m, expected in ((shipped, 0.0), (edited, 0.5 * j_w / r**2 * v**2)):
         # engine and output shaft at rest (G = 0), no vehicle mass: the wheels' energy alone
-        wheels = kinetic_np(m["d"].T, m["KIN"][:, 0].T, m["p"], np.zeros(n), np.full(n, v), 0.0,
-                            0.0, np.zeros(n))
+        wheels = kinetic_np(
+            m["d"].T, m["KIN"][:, 0].T, m["p"], np.zeros(n), np.full(n, v), 0.0, 0.0, np.zeros(n)
+        )
         assert_allclose(wheels, expected, rtol=1e-12)
 
 
@@ -237,12 +344,21 @@ def test_steady_states_settle_on_the_quasi_static_operating_point(scenario, good
         for lo, hi in ((80, 84), (110, 114)):
             sel = (qs["time_s"] > lo) & (qs["time_s"] < hi)
             for col, tol in (("beta1", 0.02), ("beta2", 0.02)):
-                assert dyn[col][sel].mean() == pytest.approx(qs[col][sel].mean(), abs=tol), (d.name, col, lo)
+                assert dyn[col][sel].mean() == pytest.approx(qs[col][sel].mean(), abs=tol), (
+                    d.name,
+                    col,
+                    lo,
+                )
             for col in ("dp_bar", "engine_power_kw"):
-                assert dyn[col][sel].mean() == pytest.approx(qs[col][sel].mean(), rel=0.02), (d.name, col, lo)
+                assert dyn[col][sel].mean() == pytest.approx(qs[col][sel].mean(), rel=0.02), (
+                    d.name,
+                    col,
+                    lo,
+                )
 
 
 # --- energy balance ---------------------------------------------------------------------------
+
 
 def test_energy_balance_per_architecture(good):
     """Engine = road + brakes + losses + valve losses - charge supply + shift + stored, for each
@@ -250,16 +366,27 @@ def test_energy_balance_per_architecture(good):
     (measured about 1e-5 of the engine energy)."""
     r = good[1].results
     assert (r["balance_residual"].abs() < 1e-4).all()
-    assert_allclose(r["balance_residual"] * r["engine_energy_kj"], -r["numerical_mismatch_kj"],
-                    rtol=1e-6, atol=1e-9)
+    assert_allclose(
+        r["balance_residual"] * r["engine_energy_kj"],
+        -r["numerical_mismatch_kj"],
+        rtol=1e-6,
+        atol=1e-9,
+    )
     assert_allclose(r["wheel_energy_kj"], r["road_energy_kj"], rtol=2e-3)
-    losses = r[[f"loss_{n}_kj" for n in LOSS_NAMES] + ["loss_relief_kj", "loss_charge_kj", "loss_shift_kj"]]
+    losses = r[
+        [f"loss_{n}_kj" for n in LOSS_NAMES] + ["loss_relief_kj", "loss_charge_kj", "loss_shift_kj"]
+    ]
     assert (losses >= 0).all().all()
     by = r.set_index("architecture")
     # where the losses go: no split gear or planetary loss without the gear or the planetary
-    assert by.loc["hst", ["loss_split_gear_1_kj", "loss_split_gear_2_kj", "loss_planetary_kj"]].max() == 0.0
+    assert (
+        by.loc["hst", ["loss_split_gear_1_kj", "loss_split_gear_2_kj", "loss_planetary_kj"]].max()
+        == 0.0
+    )
     for arch in ("pst-oc-paper", "pst-ic-carrier-out", "cpd-two-ring", "mm-hst-oc"):
-        assert by.loc[arch, "loss_planetary_kj"] > 1.0 and by.loc[arch, "loss_split_gear_1_kj"] > 1.0
+        assert (
+            by.loc[arch, "loss_planetary_kj"] > 1.0 and by.loc[arch, "loss_split_gear_1_kj"] > 1.0
+        )
 
 
 def test_balance_on_random_designs_of_every_architecture():
@@ -271,25 +398,34 @@ def test_balance_on_random_designs_of_every_architecture():
     r = simulate_dynamic(batch_from_designs(designs, CAT), sc, PARAMS)
     assert r["completed"].any()
     assert (r["balance_residual"].abs() < 1e-3).all()
-    assert_allclose(r["balance_residual"] * r["engine_energy_kj"], -r["numerical_mismatch_kj"],
-                    rtol=1e-6, atol=1e-9)
+    assert_allclose(
+        r["balance_residual"] * r["engine_energy_kj"],
+        -r["numerical_mismatch_kj"],
+        rtol=1e-6,
+        atol=1e-9,
+    )
 
 
 def test_numba_kernel_matches_numpy_reference_on_every_architecture():
     designs = GOOD + random_designs(5, per_architecture=1)
     batch = batch_from_designs(designs, CAT)
-    short = DynamicScenario.build(cycle_until(8.0), VEHICLE, ENGINE)   # through the shift
+    short = DynamicScenario.build(cycle_until(8.0), VEHICLE, ENGINE)  # through the shift
     mm = [d.name for d in designs].index("good-mm")
     ref = run_dynamic(batch, short, PARAMS, backend="numpy", trace=(mm,))
     fast = run_dynamic(batch, short, PARAMS, backend="numba", trace=(mm,))
     num = ref.results.select_dtypes("number").columns
     assert_allclose(fast.results[num].to_numpy(), ref.results[num].to_numpy(), rtol=1e-9, atol=1e-9)
     assert (fast.results["reasons"] == ref.results["reasons"]).all()
-    assert_allclose(fast.traces["good-mm"].to_numpy(float), ref.traces["good-mm"].to_numpy(float),
-                    rtol=1e-9, atol=1e-9)
+    assert_allclose(
+        fast.traces["good-mm"].to_numpy(float),
+        ref.traces["good-mm"].to_numpy(float),
+        rtol=1e-9,
+        atol=1e-9,
+    )
 
 
 # --- the general description against hand calculations ---------------------------------------
+
 
 def _arrays(designs, scenario):
     batch = batch_from_designs(designs, CAT)
@@ -327,22 +463,41 @@ def test_paper_layout_mass_matrix_is_the_papers(scenario):
     _, d, _, KIN, p = _arrays(paper, scenario)
     pst = paper[0]
     io, i1, i2 = pst.planetary_ratio, pst.split_ratio_1, pst.split_ratio_2
-    J = CAT.units["inertia_kgm2"]                       # units.csv
+    J = CAT.units["inertia_kgm2"]  # units.csv
     J1, J2 = J[pst.unit1], J[pst.unit2]
-    eta1, eta2, etao = (scenario.driveline.split_gear_1, scenario.driveline.split_gear_2,
-                        scenario.driveline.planetary)
+    eta1, eta2, etao = (
+        scenario.driveline.split_gear_1,
+        scenario.driveline.split_gear_2,
+        scenario.driveline.planetary,
+    )
     shafts = VEHICLE.inertias
-    JE, JIN, JS, JR = (ENGINE.inertia_kgm2, shafts.input_shaft_kgm2, shafts.output_shaft_kgm2,
-                       shafts.planetary_member_kgm2)
+    JE, JIN, JS, JR = (
+        ENGINE.inertia_kgm2,
+        shafts.input_shaft_kgm2,
+        shafts.output_shaft_kgm2,
+        shafts.planetary_member_kgm2,
+    )
     c = (1 + io) / io
     for f1, f2, g in ((1 / eta1, eta2, 1 / etao), (eta1, 1 / eta2, etao)):
         M = mass_matrix_np(d[0], KIN[0, 0], p, f1, f2, g, 1.0)
         Jrr = JR + J1 * f1 / i1**2
-        assert_allclose(M, (JE + JIN + g * c * c * Jrr, -g * c * Jrr / io, -c * Jrr / io,
-                            JS + Jrr / io**2 + i2**2 * f2 * J2), rtol=1e-12)
+        assert_allclose(
+            M,
+            (
+                JE + JIN + g * c * c * Jrr,
+                -g * c * Jrr / io,
+                -c * Jrr / io,
+                JS + Jrr / io**2 + i2**2 * f2 * J2,
+            ),
+            rtol=1e-12,
+        )
     J1h, J2h = J[paper[1].unit1], J[paper[1].unit2]
-    assert_allclose(mass_matrix_np(d[1], KIN[1, 0], p, 1.0, 1.0, 1.0, 1.0),
-                    (JE + JIN + J1h, 0.0, 0.0, JS + J2h), rtol=1e-12, atol=1e-15)
+    assert_allclose(
+        mass_matrix_np(d[1], KIN[1, 0], p, 1.0, 1.0, 1.0, 1.0),
+        (JE + JIN + J1h, 0.0, 0.0, JS + J2h),
+        rtol=1e-12,
+        atol=1e-15,
+    )
 
 
 def test_command_holds_one_unit_full_and_the_ratio(scenario):
@@ -374,18 +529,31 @@ def test_command_holds_one_unit_full_and_the_ratio(scenario):
 
 # --- the multi-mode shift ----------------------------------------------------------------------
 
+
 def test_multi_mode_runs_as_its_hst_until_the_shift():
     """mm-hst-oc's first range is the HST layout: up to the shift the multi-mode design and the
     HST with the same units and ratios are the same machine (to rounding)."""
     mm = GOOD[5]
-    hst = replace(mm, name="same-hst", architecture="hst", planetary_ratio=None,
-                  split_ratio_1=None, split_ratio_2=None)
-    sc = DynamicScenario.build(cycle_until(6.0), VEHICLE, ENGINE)     # before the shift (6.2 s)
+    hst = replace(
+        mm,
+        name="same-hst",
+        architecture="hst",
+        planetary_ratio=None,
+        split_ratio_1=None,
+        split_ratio_2=None,
+    )
+    sc = DynamicScenario.build(cycle_until(6.0), VEHICLE, ENGINE)  # before the shift (6.2 s)
     designs = [mm, hst]
     run = run_dynamic(batch_from_designs(designs, CAT), sc, PARAMS, trace=(0, 1))
-    assert_allclose(run.traces[mm.name].to_numpy(float), run.traces[hst.name].to_numpy(float),
-                    rtol=1e-9, atol=1e-9)
-    assert_allclose(run.results.loc[0, "engine_energy_kj"], run.results.loc[1, "engine_energy_kj"], rtol=1e-12)
+    assert_allclose(
+        run.traces[mm.name].to_numpy(float),
+        run.traces[hst.name].to_numpy(float),
+        rtol=1e-9,
+        atol=1e-9,
+    )
+    assert_allclose(
+        run.results.loc[0, "engine_energy_kj"], run.results.loc[1, "engine_energy_kj"], rtol=1e-12
+    )
 
 
 def test_mode_change_is_a_plastic_impulse(scenario):
@@ -402,7 +570,7 @@ def test_mode_change_is_a_plastic_impulse(scenario):
     s = pack(S, {"WE": wE, "V": v, "SLIP": slip, "ALIVE": 1.0}, rows=2, fill=0.0).T.copy()
     a = np.zeros((len(A), 2))
     Gold, Gnew = GR[0, 0], GR[0, 1]
-    engage = np.array([False, True])           # shift time > 0: open; 0: closed in the same jump
+    engage = np.array([False, True])  # shift time > 0: open; 0: closed in the same jump
     jump_np(s, d.T, k0, k1, p, a, Gold, Gnew, 9000.0, 9000.0, engage, False)
     r = VEHICLE.rolling_radius_m
     wO = Gold * v / r
@@ -411,11 +579,15 @@ def test_mode_change_is_a_plastic_impulse(scenario):
     M11, M12, M21, M22 = (m[0] for m in mass_matrix_np(d.T, k1, p, 1.0, 1.0, 1.0, 1.0))
     wE1, wO1 = s[S.WE][0], Gnew * s[S.V][0] / r + s[S.SLIP][0]
     shafts = VEHICLE.inertias
-    h1 = (ENGINE.inertia_kgm2 + shafts.input_shaft_kgm2) * wE + J1 * n1 * k1[K.KA1][0] + J2 * n2 * k1[K.KA2][0]
+    h1 = (
+        (ENGINE.inertia_kgm2 + shafts.input_shaft_kgm2) * wE
+        + J1 * n1 * k1[K.KA1][0]
+        + J2 * n2 * k1[K.KA2][0]
+    )
     h2 = shafts.output_shaft_kgm2 * wO + J1 * n1 * k1[K.KB1][0] + J2 * n2 * k1[K.KB2][0]
     assert_allclose([M11 * wE1 + M12 * wO1, M21 * wE1 + M22 * wO1], [h1, h2], rtol=1e-12)
-    assert s[S.V][0] == v                                   # open gearbox: the vehicle coasts
-    assert s[S.SLIP][1] == 0.0 and s[S.V][1] != v           # closed: the clutch's impulse
+    assert s[S.V][0] == v  # open gearbox: the vehicle coasts
+    assert s[S.SLIP][1] == 0.0 and s[S.V][1] != v  # closed: the clutch's impulse
     assert np.all(a[A.SHIFT] > 0.0)
     before = kinetic_np(d.T, k0, p, np.full(2, wE), np.full(2, v), Gold, 9000.0, 0.0)
     after = kinetic_np(d.T, k1, p, s[S.WE], s[S.V], Gnew, 9000.0, s[S.SLIP])
@@ -426,9 +598,23 @@ def test_mode_change_is_a_plastic_impulse(scenario):
     pst = [replace(mm, architecture="pst-oc-paper")]
     _, d, GR, KIN, p = _arrays(pst, scenario)
     s = pack(S, {"WE": wE, "V": v, "SLIP": slip, "ALIVE": 1.0}, rows=1, fill=0.0).T.copy()
-    jump_np(s, d.T, KIN[:, 0].T, KIN[:, 1].T, p, np.zeros((len(A), 1)), GR[0, 0], GR[0, 1],
-            9000.0, 9000.0, np.array([False]), False)
-    assert s[S.WE][0] == wE and GR[0, 1] * s[S.V][0] / r + s[S.SLIP][0] == pytest.approx(wO, rel=1e-15)
+    jump_np(
+        s,
+        d.T,
+        KIN[:, 0].T,
+        KIN[:, 1].T,
+        p,
+        np.zeros((len(A), 1)),
+        GR[0, 0],
+        GR[0, 1],
+        9000.0,
+        9000.0,
+        np.array([False]),
+        False,
+    )
+    assert s[S.WE][0] == wE and GR[0, 1] * s[S.V][0] / r + s[S.SLIP][0] == pytest.approx(
+        wO, rel=1e-15
+    )
 
 
 def test_multi_mode_shift_over_the_cycle(good):

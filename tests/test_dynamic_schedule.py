@@ -35,8 +35,12 @@ DESIGNS = [CAT.design("paper-hst"), CAT.design("paper-pst")]
 def _scenario(cycle="paper-120s", end_s=6.0):
     table = CAT.cycle(cycle)
     table = table[table["time_s"] <= end_s + 1e-9].reset_index(drop=True)
-    return DynamicScenario.build(table, CAT.vehicle("paper-10t"), CAT.engine(DESIGNS[0].engine),
-                                 name=f"{cycle}[0-{end_s:g} s]")
+    return DynamicScenario.build(
+        table,
+        CAT.vehicle("paper-10t"),
+        CAT.engine(DESIGNS[0].engine),
+        name=f"{cycle}[0-{end_s:g} s]",
+    )
 
 
 @pytest.fixture(scope="module")
@@ -47,9 +51,12 @@ def slice_runs():
     batch = batch_from_designs(designs, CAT)
     sc = _scenario()
     qs = {c: run_control(batch, sc.quasistatic, c) for c in ("paper", "dp")}
-    dyn = {"paper": run_dynamic(batch, sc, PARAMS, trace=(0,)),
-           "dp": run_dynamic(batch, sc, PARAMS, trace=(0,),
-                             engine_speed_schedule=qs["dp"].engine_speed_radps)}
+    dyn = {
+        "paper": run_dynamic(batch, sc, PARAMS, trace=(0,)),
+        "dp": run_dynamic(
+            batch, sc, PARAMS, trace=(0,), engine_speed_schedule=qs["dp"].engine_speed_radps
+        ),
+    }
     return batch, sc, qs, dyn
 
 
@@ -61,17 +68,30 @@ def test_a_constant_schedule_is_the_constant_speed():
     base = run_dynamic(batch, sc, PARAMS, trace=(0, 1))
     full = np.repeat(batch.engine_speed_radps[:, None], len(sc.time_s) - 1, 1)
     for schedule, mapping in ((full, "hold"), (full, "linear"), (batch.engine_speed_radps, "hold")):
-        run = run_dynamic(batch, sc, PARAMS, trace=(0, 1),
-                          engine_speed_schedule=schedule, schedule_mapping=mapping)
+        run = run_dynamic(
+            batch,
+            sc,
+            PARAMS,
+            trace=(0, 1),
+            engine_speed_schedule=schedule,
+            schedule_mapping=mapping,
+        )
         numeric = [c for c in base.results.columns if base.results[c].dtype.kind in "fi"]
-        np.testing.assert_allclose(run.results[numeric].to_numpy(float),
-                                   base.results[numeric].to_numpy(float), rtol=1e-12, atol=0.0)
+        np.testing.assert_allclose(
+            run.results[numeric].to_numpy(float),
+            base.results[numeric].to_numpy(float),
+            rtol=1e-12,
+            atol=0.0,
+        )
         assert list(run.results["reasons"]) == list(base.results["reasons"])
         for name, tr in base.traces.items():
-            np.testing.assert_allclose(run.traces[name].to_numpy(float), tr.to_numpy(float),
-                                       rtol=1e-12, atol=0.0)
+            np.testing.assert_allclose(
+                run.traces[name].to_numpy(float), tr.to_numpy(float), rtol=1e-12, atol=0.0
+            )
     # the set speed in the trace is the design's speed
-    assert np.allclose(base.traces["paper-pst"]["engine_speed_set_rpm"], DESIGNS[1].engine_speed_rpm)
+    assert np.allclose(
+        base.traces["paper-pst"]["engine_speed_set_rpm"], DESIGNS[1].engine_speed_rpm
+    )
 
 
 def test_the_engine_follows_the_dp_schedule(slice_runs):
@@ -83,10 +103,10 @@ def test_the_engine_follows_the_dp_schedule(slice_runs):
     tr = dyn["dp"].traces["paper-hst"]
     assert dyn["dp"].results["completed"].iloc[0]
     np.testing.assert_allclose(tr["engine_speed_set_rpm"], schedule, rtol=1e-12)
-    assert schedule.max() - schedule.min() > 20.0          # a schedule that moves
-    assert schedule.mean() < 1000.0                        # far below the paper's 2200 rpm
+    assert schedule.max() - schedule.min() > 20.0  # a schedule that moves
+    assert schedule.mean() < 1000.0  # far below the paper's 2200 rpm
     err = tr["engine_speed_rpm"].to_numpy() - schedule
-    assert np.sqrt(np.mean(err ** 2)) < 30.0
+    assert np.sqrt(np.mean(err**2)) < 30.0
     assert np.abs(err).max() < 100.0
     const = dyn["paper"].traces["paper-hst"]["engine_speed_rpm"].to_numpy() - schedule
     assert np.abs(const).min() > 1000.0
@@ -100,8 +120,8 @@ def test_the_fuel_moves_with_the_schedule(slice_runs):
     _, _, qs, dyn = slice_runs
     fuel = {k: float(v.results["fuel_kg"].iloc[0]) for k, v in dyn.items()}
     q = {k: float(v.results["fuel_kg"].iloc[0]) for k, v in qs.items()}
-    assert q["dp"] < 0.8 * q["paper"]                      # the schedule saves fuel ...
-    assert abs(fuel["dp"] / q["dp"] - 1.0) < 0.10          # ... and the dynamic model sees it
+    assert q["dp"] < 0.8 * q["paper"]  # the schedule saves fuel ...
+    assert abs(fuel["dp"] / q["dp"] - 1.0) < 0.10  # ... and the dynamic model sees it
     assert abs(fuel["dp"] - q["dp"]) < 0.25 * abs(fuel["dp"] - q["paper"])
     assert abs(fuel["paper"] / q["paper"] - 1.0) < 0.03
 
@@ -128,8 +148,11 @@ def test_schedule_steps_hold_and_linear():
 def test_a_bad_schedule_is_bad_input():
     batch = batch_from_designs(DESIGNS, CAT)
     sc = _scenario("paper-120s", 1.0)
-    for bad in (np.full((2, 3), 200.0), np.full((2, len(sc.time_s) - 1), np.nan),
-                np.full((2, len(sc.time_s) - 1), -1.0)):
+    for bad in (
+        np.full((2, 3), 200.0),
+        np.full((2, len(sc.time_s) - 1), np.nan),
+        np.full((2, len(sc.time_s) - 1), -1.0),
+    ):
         with pytest.raises(InputError, match="engine_speed_schedule"):
             run_dynamic(batch, sc, PARAMS, engine_speed_schedule=bad)
 
@@ -139,18 +162,41 @@ def test_cli_dynamic_with_a_control(capsys):
     with the quasi-static fuel under dp beside them."""
     from pstopt.cli import main
 
-    assert main(["simulate", "--design", "paper-pst", "--cycle", "v-loading-27s", "--model",
-                 "dynamic", "--control", "dp", "--json"]) == 0
+    assert (
+        main(
+            [
+                "simulate",
+                "--design",
+                "paper-pst",
+                "--cycle",
+                "v-loading-27s",
+                "--model",
+                "dynamic",
+                "--control",
+                "dp",
+                "--json",
+            ]
+        )
+        == 0
+    )
     out = json.loads(capsys.readouterr().out)
     assert out["control"] == "dp"
-    qs = run_control(batch_from_designs([DESIGNS[1]], CAT),
-                     _scenario("v-loading-27s", 27.0).quasistatic, "dp")
+    qs = run_control(
+        batch_from_designs([DESIGNS[1]], CAT), _scenario("v-loading-27s", 27.0).quasistatic, "dp"
+    )
     # the quasi-static fuel along the same schedule with the flywheel both ways
-    assert out["fuel_kg_quasistatic"] == pytest.approx(float(qs.results["fuel_kg_flywheel"].iloc[0]))
+    assert out["fuel_kg_quasistatic"] == pytest.approx(
+        float(qs.results["fuel_kg_flywheel"].iloc[0])
+    )
     if out["completed"]:
-        assert out["fuel_vs_quasistatic"] == pytest.approx(out["fuel_kg"] / out["fuel_kg_quasistatic"] - 1)
-    else:                                     # ended early: no comparison
-        assert out["fuel_vs_quasistatic"] is None or out["fuel_vs_quasistatic"] != out["fuel_vs_quasistatic"]
+        assert out["fuel_vs_quasistatic"] == pytest.approx(
+            out["fuel_kg"] / out["fuel_kg_quasistatic"] - 1
+        )
+    else:  # ended early: no comparison
+        assert (
+            out["fuel_vs_quasistatic"] is None
+            or out["fuel_vs_quasistatic"] != out["fuel_vs_quasistatic"]
+        )
 
 
 #: The limiter out of the way: it would only act below low idle (not reached in these runs).
@@ -162,15 +208,19 @@ def whole_cycle():
     """paper-hst and paper-pst on the whole of paper-120s: the paper's constant speed (default
     parameters and the limiter out of the way), and paper-pst at its dp schedule."""
     batch = batch_from_designs(DESIGNS, CAT)
-    sc = DynamicScenario.build(CAT.cycle("paper-120s"), CAT.vehicle("paper-10t"),
-                               CAT.engine(DESIGNS[0].engine), name="paper-120s")
-    const = {"limiter": run_dynamic(batch, sc, PARAMS),
-             "none": run_dynamic(batch, sc, NO_LIMITER)}
+    sc = DynamicScenario.build(
+        CAT.cycle("paper-120s"),
+        CAT.vehicle("paper-10t"),
+        CAT.engine(DESIGNS[0].engine),
+        name="paper-120s",
+    )
+    const = {"limiter": run_dynamic(batch, sc, PARAMS), "none": run_dynamic(batch, sc, NO_LIMITER)}
     pst = batch_from_designs(DESIGNS[1:], CAT)
     qs = run_control(pst, sc.quasistatic, "dp")
-    dp = {name: run_dynamic(pst, sc, params, trace=(0,),
-                            engine_speed_schedule=qs.engine_speed_radps)
-          for name, params in (("limiter", PARAMS), ("none", NO_LIMITER))}
+    dp = {
+        name: run_dynamic(pst, sc, params, trace=(0,), engine_speed_schedule=qs.engine_speed_radps)
+        for name, params in (("limiter", PARAMS), ("none", NO_LIMITER))
+    }
     return const, qs, dp
 
 
@@ -182,8 +232,9 @@ def test_the_limiter_never_acts_at_the_paper_speed(whole_cycle):
     assert (a["anti_stall_s"] == 0.0).all() and (a["anti_stall_min"] == 1.0).all()
     assert (a["min_engine_speed_rpm"] > (1 - PARAMS.anti_stall_start) * 2200.0).all()
     numeric = [c for c in a.columns if a[c].dtype.kind in "fi"]
-    np.testing.assert_allclose(a[numeric].to_numpy(float), b[numeric].to_numpy(float),
-                               rtol=1e-12, atol=0.0)
+    np.testing.assert_allclose(
+        a[numeric].to_numpy(float), b[numeric].to_numpy(float), rtol=1e-12, atol=0.0
+    )
     assert a["completed"].all() and a["feasible"].all()
 
 
@@ -203,11 +254,18 @@ def test_the_dp_schedule_over_a_whole_cycle_agrees_within_3_percent(whole_cycle)
     assert r["completed"] and r["end_time_s"] == pytest.approx(120.0)
     assert r["feasible"], r["reasons"]
     assert 0.0 < r["lugging_s"] < PARAMS.overload_time_s
-    sc = DynamicScenario.build(CAT.cycle("paper-120s"), CAT.vehicle("paper-10t"),
-                               CAT.engine(DESIGNS[0].engine), name="paper-120s")
-    eager = run_dynamic(batch_from_designs(DESIGNS[1:], CAT), sc,
-                        replace(PARAMS, overload_time_s=1e-6),
-                        engine_speed_schedule=qs.engine_speed_radps).results.iloc[0]
+    sc = DynamicScenario.build(
+        CAT.cycle("paper-120s"),
+        CAT.vehicle("paper-10t"),
+        CAT.engine(DESIGNS[0].engine),
+        name="paper-120s",
+    )
+    eager = run_dynamic(
+        batch_from_designs(DESIGNS[1:], CAT),
+        sc,
+        replace(PARAMS, overload_time_s=1e-6),
+        engine_speed_schedule=qs.engine_speed_radps,
+    ).results.iloc[0]
     assert eager["completed"] and not eager["feasible"]
     assert [x for x in eager["reasons"] if x.startswith("engine overloaded")]
     q = float(qs.results["fuel_kg"].iloc[0])
@@ -215,8 +273,8 @@ def test_the_dp_schedule_over_a_whole_cycle_agrees_within_3_percent(whole_cycle)
     assert abs(r["fuel_kg"] / float(qs.results["fuel_kg_flywheel"].iloc[0]) - 1.0) < 0.005
     schedule = qs.engine_speed_radps[0] / RPM_TO_RADPS
     err = run.traces["paper-pst"]["engine_speed_rpm"].to_numpy() - schedule
-    assert np.sqrt(np.mean(err ** 2)) < 40.0
-    assert r["anti_stall_s"] > 1.0                    # the limiter did act
+    assert np.sqrt(np.mean(err**2)) < 40.0
+    assert r["anti_stall_s"] > 1.0  # the limiter did act
     assert not any("stalled" in reason for reason in r["reasons"])
 
 
@@ -230,9 +288,12 @@ def test_without_the_limiter_the_schedule_stalls_the_engine(whole_cycle):
     none, lim = dp["none"].results.iloc[0], dp["limiter"].results.iloc[0]
     assert not none["completed"] and none["end_time_s"] < 20.0
     assert any("stalled" in reason for reason in none["reasons"])
-    assert none["anti_stall_s"] < 0.5                 # only below low idle, as it stalls
+    assert none["anti_stall_s"] < 0.5  # only below low idle, as it stalls
     assert lim["completed"]
-    assert lim["min_engine_speed_rpm"] > (1 - PARAMS.engine_droop) * CAT.engine(DESIGNS[1].engine).low_idle_rpm
+    assert (
+        lim["min_engine_speed_rpm"]
+        > (1 - PARAMS.engine_droop) * CAT.engine(DESIGNS[1].engine).low_idle_rpm
+    )
 
 
 @pytest.fixture(scope="module")
@@ -244,15 +305,21 @@ def load_carry():
 
     designs = DESIGNS + [d for d in GOOD if d.name == "good-oc-paper"]
     batch = batch_from_designs(designs, CAT)
-    sc = DynamicScenario.build(CAT.cycle("load-carry-90m"), CAT.vehicle("paper-10t"),
-                               CAT.engine(DESIGNS[0].engine), name="load-carry-90m")
+    sc = DynamicScenario.build(
+        CAT.cycle("load-carry-90m"),
+        CAT.vehicle("paper-10t"),
+        CAT.engine(DESIGNS[0].engine),
+        name="load-carry-90m",
+    )
     base = ControlSettings.of(CAT)
     runs = {}
-    for name, settings in (("default", base), ("no lead", replace(base, work_lead_s=0.0)),
-                           ("no droop", replace(base, reserve_droop=0.0))):
+    for name, settings in (
+        ("default", base),
+        ("no lead", replace(base, work_lead_s=0.0)),
+        ("no droop", replace(base, reserve_droop=0.0)),
+    ):
         qs = run_control(batch, sc.quasistatic, "dp", settings=settings)
-        dyn = run_dynamic(batch, sc, PARAMS,
-                          engine_speed_schedule=qs.engine_speed_radps)
+        dyn = run_dynamic(batch, sc, PARAMS, engine_speed_schedule=qs.engine_speed_radps)
         runs[name] = (qs.results, dyn.results)
     return designs, runs
 
@@ -294,12 +361,17 @@ def test_under_a_schedule_the_verdict_does_not_hang_on_the_designs_own_speed():
     good = [d for d in GOOD if d.name == "good-oc-paper"][0]
     designs = [good, replace(good, name="good-oc-paper-1200", engine_speed_rpm=1200.0)]
     batch = batch_from_designs(designs, CAT)
-    sc = DynamicScenario.build(CAT.cycle("load-carry-90m"), CAT.vehicle("paper-10t"),
-                               CAT.engine(good.engine), name="load-carry-90m")
+    sc = DynamicScenario.build(
+        CAT.cycle("load-carry-90m"),
+        CAT.vehicle("paper-10t"),
+        CAT.engine(good.engine),
+        name="load-carry-90m",
+    )
     qs = run_control(batch, sc.quasistatic, "dp")
     np.testing.assert_array_equal(qs.engine_speed_radps[0], qs.engine_speed_radps[1])
     dyn = run_dynamic(batch, sc, PARAMS, engine_speed_schedule=qs.engine_speed_radps).results
     assert dyn["completed"].all() and dyn["feasible"].all()
     numeric = [c for c in dyn.columns if dyn[c].dtype.kind == "f" and c != "engine_speed_rpm"]
-    np.testing.assert_allclose(dyn[numeric].iloc[0].to_numpy(float),
-                               dyn[numeric].iloc[1].to_numpy(float), rtol=1e-12)
+    np.testing.assert_allclose(
+        dyn[numeric].iloc[0].to_numpy(float), dyn[numeric].iloc[1].to_numpy(float), rtol=1e-12
+    )

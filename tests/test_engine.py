@@ -52,7 +52,7 @@ def test_map_at_a_grid_node_is_the_files_value():
     fm = ENGINE.fuel_map
     n, t = np.meshgrid(fm.speed_rpm, fm.torque_nm, indexing="ij")
     w = n * RPM_TO_RADPS
-    file_rate = np.asarray(fm.fuel_g_per_h, float) / 3.6e6          # [kg/s]
+    file_rate = np.asarray(fm.fuel_g_per_h, float) / 3.6e6  # [kg/s]
     assert_allclose(em.fuel_rate(TABLE, w, t), file_rate, rtol=1e-12)
 
 
@@ -60,10 +60,10 @@ def test_choice_map_where_the_engine_has_one_else_willans():
     w = np.array([1000.0, 1500.0, 2200.0]) * RPM_TO_RADPS
     t = np.array([50.0, 250.0, 380.0])
     assert_allclose(em.engine_fuel_rate(ENGINE, w, t), em.fuel_rate(TABLE, w, t), rtol=1e-15)
-    assert_allclose(em.engine_fuel_rate(WILLANS, w, t), em.willans_rate(WILLANS, w, t),
-                    rtol=1e-15)
-    assert np.all(np.abs(em.engine_fuel_rate(ENGINE, w, t) / em.engine_fuel_rate(WILLANS, w, t)
-                         - 1.0) > 1e-3)
+    assert_allclose(em.engine_fuel_rate(WILLANS, w, t), em.willans_rate(WILLANS, w, t), rtol=1e-15)
+    assert np.all(
+        np.abs(em.engine_fuel_rate(ENGINE, w, t) / em.engine_fuel_rate(WILLANS, w, t) - 1.0) > 1e-3
+    )
 
 
 @pytest.mark.parametrize("engine", [ENGINE, WILLANS], ids=["map", "willans"])
@@ -94,7 +94,8 @@ def test_numpy_and_compiled_builds_agree(engine):
         got["friction"].append(fi)
         got["willans"].append(c.willans_fuel_rate(per_joule, fi, wi, ti))
         got["mapped"].append(c.mapped_fuel_rate(*table_arrays(TABLE), wi, ti))
-        got["choice"].append(c.fuel_rate_at(has_map, *arrays[1:], c.speed_cell(arrays[0], wi),
-                                            per_joule, fi, wi, ti))
+        got["choice"].append(
+            c.fuel_rate_at(has_map, *arrays[1:], c.speed_cell(arrays[0], wi), per_joule, fi, wi, ti)
+        )
     for k in expected:
         assert_allclose(got[k], expected[k], rtol=1e-12, atol=1e-15, err_msg=k)

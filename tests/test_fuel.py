@@ -20,7 +20,7 @@ from pstopt.units import RPM_TO_RADPS
 
 CAT = load_catalog()
 ENGINE = CAT.engine("jd-4045-90kw")
-WILLANS = dataclasses.replace(ENGINE, fuel_map=None)   # the same engine without its map
+WILLANS = dataclasses.replace(ENGINE, fuel_map=None)  # the same engine without its map
 VEHICLE = CAT.vehicle("paper-10t")
 TABLE = engine_fuel_table(ENGINE)
 MAP_CSV = DEFAULT_CATALOG_DIR / "engines" / "heywood-fc-ci119-scaled-90kw.csv"
@@ -38,8 +38,8 @@ SOURCE_BSFC = [
     [270, 264, 256, 245, 238, 235, 236, 236, 236],
     [280, 275, 270, 263, 255, 249, 247, 246, 246],
 ]
-SPEED_SCALE = 2200 / 3200                 # rated 3200 -> 2200 rpm
-TORQUE_SCALE = (90 / 119) / SPEED_SCALE   # 119 -> 90 kW
+SPEED_SCALE = 2200 / 3200  # rated 3200 -> 2200 rpm
+TORQUE_SCALE = (90 / 119) / SPEED_SCALE  # 119 -> 90 kW
 
 
 def bsfc(speed_radps, torque_nm):
@@ -58,15 +58,17 @@ def test_map_reproduces_the_source_table_at_its_grid_points():
 def test_map_padding_is_marked_where_the_source_pads():
     table = pd.read_csv(MAP_CSV, comment="#")
     full_load = dict(zip(SOURCE_RPM, [310, 380, 400, 392, 368, 330]))
-    above = (table["torque_nm"] / TORQUE_SCALE
-             > table["speed_rpm"].div(SPEED_SCALE).round().map(full_load) + 1e-3)
+    above = (
+        table["torque_nm"] / TORQUE_SCALE
+        > table["speed_rpm"].div(SPEED_SCALE).round().map(full_load) + 1e-3
+    )
     assert (table["source"].str.contains("padding") == above).all()
     assert above.sum() == 11
 
 
 def test_bilinear_inside_a_cell_by_hand():
-    n0, n1 = ENGINE.fuel_map.speed_rpm[3:5]      # 1718.75, 2062.5 rpm
-    t0, t1 = ENGINE.fuel_map.torque_nm[2:4]      # 198.014, 242.017 N m
+    n0, n1 = ENGINE.fuel_map.speed_rpm[3:5]  # 1718.75, 2062.5 rpm
+    t0, t1 = ENGINE.fuel_map.torque_nm[2:4]  # 198.014, 242.017 N m
     corner = lambda n, t, b: b * (n * RPM_TO_RADPS * t) / 3.6e9  # noqa: E731  [kg/s]
     r00, r01 = corner(n0, t0, 241), corner(n0, t1, 234)
     r10, r11 = corner(n1, t0, 256), corner(n1, t1, 245)
@@ -83,7 +85,7 @@ def test_willans_line_below_the_map_by_hand():
     for i, w in enumerate(speed):
         power = torque * w
         rate = np.asarray(SOURCE_BSFC[i][:WILLANS_FIT_POINTS]) * power / 3.6e9
-        slope, intercept = np.polyfit(power, rate, 1)      # m_f = a + b P
+        slope, intercept = np.polyfit(power, rate, 1)  # m_f = a + b P
         assert_allclose(TABLE.willans_a_kgps[i], intercept, rtol=1e-9)
         assert_allclose(TABLE.willans_c_kgps_per_nm[i], slope * w, rtol=1e-9)
         t = np.array([0.0, 50.0, 100.0])
@@ -109,7 +111,7 @@ def test_motored_engine_burns_what_its_friction_needs_then_nothing():
     assert idle > 0 and np.all(np.diff(rate) <= 0)
     assert rate[-2] == rate[-1] == 0.0
     # where the line reaches zero: T = -a/c at that speed's interpolated line
-    a = (idle - 0.0)
+    a = idle - 0.0
     c = (fuel_rate(TABLE, w, 10.0) - idle) / 10.0
     assert fuel_rate(TABLE, w, -a / c * 0.999) > 0 and fuel_rate(TABLE, w, -a / c * 1.001) == 0
 
@@ -129,6 +131,7 @@ def test_compiled_scalar_fuel_rate_equals_the_numpy_form():
     and beyond the map (speeds 300-3000 rpm, torques -100 to 600 N m)."""
     from pstopt.simulate.fuel import table_arrays
     from pstopt.simulate.point import ENGINE
+
     _fuel_rate = ENGINE.mapped_fuel_rate
     rng = np.random.default_rng(3)
     w = rng.uniform(300, 3000, 2000) * RPM_TO_RADPS
@@ -140,9 +143,17 @@ def test_compiled_scalar_fuel_rate_equals_the_numpy_form():
 
 def constant_cycle(speed_kmh=20.0, seconds=60, gear=2, slope=0.06):
     times = np.arange(seconds + 1, dtype=float)
-    return pd.DataFrame({"time_s": times, "speed_kmh": speed_kmh, "gear": gear,
-                         "rolling_resistance": 0.015, "slope": slope, "pull_n": 0.0,
-                         "cargo_kg": 0.0})
+    return pd.DataFrame(
+        {
+            "time_s": times,
+            "speed_kmh": speed_kmh,
+            "gear": gear,
+            "rolling_resistance": 0.015,
+            "slope": slope,
+            "pull_n": 0.0,
+            "cargo_kg": 0.0,
+        }
+    )
 
 
 def test_fuel_of_a_constant_power_cycle_by_hand():
@@ -151,7 +162,9 @@ def test_fuel_of_a_constant_power_cycle_by_hand():
     design = CAT.design("paper-pst")
     batch = batch_from_designs([design], CAT)
     scenario = Scenario.build(constant_cycle(), VEHICLE, ENGINE)
-    torque = evaluate_points(design_arrays(batch, scenario), scenario, slice(0, 1))["engine_torque_nm"]
+    torque = evaluate_points(design_arrays(batch, scenario), scenario, slice(0, 1))[
+        "engine_torque_nm"
+    ]
     assert np.ptp(torque) < 1e-9 * abs(torque[0, 0])
     torque = float(torque[0, 0])
     n = design.engine_speed_rpm
@@ -164,11 +177,12 @@ def test_fuel_of_a_constant_power_cycle_by_hand():
         for b in (0, 1):
             row = csv[(csv["speed_rpm"] == speeds[i + a]) & (csv["torque_nm"] == torques[k + b])]
             p_kw = speeds[i + a] * RPM_TO_RADPS * torques[k + b] / 1e3
-            cell[a, b] = float(row["bsfc_g_per_kwh"].iloc[0]) * p_kw / 3.6e6   # [kg/s]
+            cell[a, b] = float(row["bsfc_g_per_kwh"].iloc[0]) * p_kw / 3.6e6  # [kg/s]
     u = (n - speeds[i]) / (speeds[i + 1] - speeds[i])
     v = (torque - torques[k]) / (torques[k + 1] - torques[k])
-    rate = ((1 - u) * ((1 - v) * cell[0, 0] + v * cell[0, 1])
-            + u * ((1 - v) * cell[1, 0] + v * cell[1, 1]))
+    rate = (1 - u) * ((1 - v) * cell[0, 0] + v * cell[0, 1]) + u * (
+        (1 - v) * cell[1, 0] + v * cell[1, 1]
+    )
     for backend in ("numpy", "numba"):
         res = simulate_batch(batch, scenario, backend=backend).iloc[0]
         assert_allclose(res["fuel_kg"], rate * 60.0, rtol=1e-12)
@@ -202,13 +216,19 @@ def random_designs(n, seed):
     out = []
     for k in range(n):
         d = base["pst" if k % 2 else "hst"]
-        kw = dict(name=f"r{k}", unit1=str(rng.choice(ids)), unit2=str(rng.choice(ids)),
-                  gearbox_ratios=(rng.uniform(14, 26), rng.uniform(3, 6)),
-                  engine_speed_rpm=float(rng.uniform(600, 2600)))   # beyond the map's speeds too
+        kw = dict(
+            name=f"r{k}",
+            unit1=str(rng.choice(ids)),
+            unit2=str(rng.choice(ids)),
+            gearbox_ratios=(rng.uniform(14, 26), rng.uniform(3, 6)),
+            engine_speed_rpm=float(rng.uniform(600, 2600)),
+        )  # beyond the map's speeds too
         if d.architecture == "pst-oc-paper":
-            kw.update(planetary_ratio=float(rng.uniform(0.6, 1.5)),
-                      split_ratio_1=float(rng.uniform(1.0, 2.0)),
-                      split_ratio_2=float(rng.uniform(0.6, 1.6)))
+            kw.update(
+                planetary_ratio=float(rng.uniform(0.6, 1.5)),
+                split_ratio_1=float(rng.uniform(1.0, 2.0)),
+                split_ratio_2=float(rng.uniform(0.6, 1.6)),
+            )
         out.append(dataclasses.replace(d, **kw))
     return out
 
@@ -222,12 +242,14 @@ def test_kernel_matches_numpy_reference_with_the_map(cycle):
     for col in ("fuel_kg", "fuel_l", "fuel_l_per_h", "engine_energy_kj"):
         assert_allclose(fast[col], ref[col], rtol=1e-9, atol=1e-12)
     # the map matters: the fuel differs from the Willans line's
-    willans = simulate_batch(batch, Scenario.build(CAT.cycle(cycle), VEHICLE, WILLANS),
-                             backend="numpy")
+    willans = simulate_batch(
+        batch, Scenario.build(CAT.cycle(cycle), VEHICLE, WILLANS), backend="numpy"
+    )
     assert np.abs(willans["fuel_kg"] / ref["fuel_kg"] - 1).max() > 0.01
 
 
 # --- bad map files -----------------------------------------------------------------------------
+
 
 def check_lines(root, capsys):
     assert main(["catalog", "check", str(root)]) == 1
@@ -245,31 +267,46 @@ def edit_map(root, old, new, count):
 
 MAP = f"engines/{MAP_CSV.name}"
 BAD_MAPS = {
-    "missing point": ([(r"^1375,242.017,228,.*\n", "", 1)],
-                      f"{MAP}:13: missing grid point 1375 rpm, 242.017 N m: the map must be a full "
-                      "grid of its 6 speeds x 9 torques"),
-    "duplicate point": ([(r"^1375,242.017,", "1375,198.014,", 1)],
-                        f"{MAP}:35: torque_nm: the point (1375 rpm, 198.014 N m) appears more than "
-                        "once (first at line 34) (found 198.014)"),
-    "unknown column": ([("bsfc_g_per_kwh,source", "bsfc,source", 1)],
-                       f"{MAP}:13: bsfc: unknown column"),
-    "no value column": ([("bsfc_g_per_kwh,source", "source", 1),
-                         (r"^([\d.]+,[\d.]+),[\d.]+,", r"\1,", 0)],    # every row
-                        f"{MAP}:13: needs exactly one of the columns bsfc_g_per_kwh or fuel_g_per_h"),
-    "both value columns": ([("bsfc_g_per_kwh,source", "bsfc_g_per_kwh,fuel_g_per_h,source", 1),
-                            (",FC_CI119", ",1000,FC_CI119", 0)],
-                           f"{MAP}:13: needs exactly one of the columns bsfc_g_per_kwh or "
-                           "fuel_g_per_h (found 'bsfc_g_per_kwh, fuel_g_per_h')"),
-    "BSFC at zero power": ([(r"^687.5,132.009,", "687.5,0,", 1)],
-                           f"{MAP}:14: torque_nm: must be > 0 where the map gives BSFC (zero power) "
-                           "(found '0')"),
+    "missing point": (
+        [(r"^1375,242.017,228,.*\n", "", 1)],
+        f"{MAP}:13: missing grid point 1375 rpm, 242.017 N m: the map must be a full "
+        "grid of its 6 speeds x 9 torques",
+    ),
+    "duplicate point": (
+        [(r"^1375,242.017,", "1375,198.014,", 1)],
+        f"{MAP}:35: torque_nm: the point (1375 rpm, 198.014 N m) appears more than "
+        "once (first at line 34) (found 198.014)",
+    ),
+    "unknown column": (
+        [("bsfc_g_per_kwh,source", "bsfc,source", 1)],
+        f"{MAP}:13: bsfc: unknown column",
+    ),
+    "no value column": (
+        [
+            ("bsfc_g_per_kwh,source", "source", 1),
+            (r"^([\d.]+,[\d.]+),[\d.]+,", r"\1,", 0),
+        ],  # every row
+        f"{MAP}:13: needs exactly one of the columns bsfc_g_per_kwh or fuel_g_per_h",
+    ),
+    "both value columns": (
+        [
+            ("bsfc_g_per_kwh,source", "bsfc_g_per_kwh,fuel_g_per_h,source", 1),
+            (",FC_CI119", ",1000,FC_CI119", 0),
+        ],
+        f"{MAP}:13: needs exactly one of the columns bsfc_g_per_kwh or "
+        "fuel_g_per_h (found 'bsfc_g_per_kwh, fuel_g_per_h')",
+    ),
+    "BSFC at zero power": (
+        [(r"^687.5,132.009,", "687.5,0,", 1)],
+        f"{MAP}:14: torque_nm: must be > 0 where the map gives BSFC (zero power) (found '0')",
+    ),
 }
 
 
 @pytest.mark.parametrize("case", list(BAD_MAPS))
 def test_bad_fuel_map_is_named_by_file_line_and_column(case, catalog_copy, capsys):
     edits, expected = BAD_MAPS[case]
-    for old, new, count in edits:   # count 0: every match
+    for old, new, count in edits:  # count 0: every match
         edit_map(catalog_copy, old, new, count)
     assert expected in check_lines(catalog_copy, capsys)
 
@@ -278,20 +315,25 @@ def test_fuel_map_file_must_exist(catalog_copy, capsys):
     toml = catalog_copy / "engines" / "jd-4045-90kw.toml"
     toml.write_text(toml.read_text().replace(MAP_CSV.name, "nope.csv"))
     assert check_lines(catalog_copy, capsys) == [
-        "engines/jd-4045-90kw.toml:16: fuel_map: file not found beside this file (found 'nope.csv')"]
+        "engines/jd-4045-90kw.toml:16: fuel_map: file not found beside this file (found 'nope.csv')"
+    ]
 
 
 # --- pstopt catalog plot-engine ----------------------------------------------------------------
+
 
 def test_plot_engine_with_operating_points_leaves_the_backend_alone(tmp_path):
     """Drawn on matplotlib.figure.Figure: no pyplot, the user's backend untouched."""
     import subprocess
     import sys
+
     out = tmp_path / "map.png"
-    code = ("import matplotlib, sys; matplotlib.use('svg'); from pstopt.cli import main; "
-            f"assert main(['catalog', 'plot-engine', 'jd-4045-90kw', '--out', {str(out)!r}, "
-            "'--design', 'paper-hst', '--design', 'paper-pst', '--cycle', 'short-loading-40s']) == 0; "
-            "assert 'matplotlib.pyplot' not in sys.modules; assert matplotlib.get_backend() == 'svg'")
+    code = (
+        "import matplotlib, sys; matplotlib.use('svg'); from pstopt.cli import main; "
+        f"assert main(['catalog', 'plot-engine', 'jd-4045-90kw', '--out', {str(out)!r}, "
+        "'--design', 'paper-hst', '--design', 'paper-pst', '--cycle', 'short-loading-40s']) == 0; "
+        "assert 'matplotlib.pyplot' not in sys.modules; assert matplotlib.get_backend() == 'svg'"
+    )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
     assert r.returncode == 0, r.stderr
     assert out.stat().st_size > 20_000
@@ -299,16 +341,32 @@ def test_plot_engine_with_operating_points_leaves_the_backend_alone(tmp_path):
 
 def test_plot_engine_without_a_map_and_bad_use(catalog_copy, tmp_path, capsys):
     from pstopt.reports.engine_map import bsfc_grid
+
     toml = catalog_copy / "engines" / "jd-4045-90kw.toml"
     toml.write_text(toml.read_text().replace('fuel_map = "', '# fuel_map = "'))
     out = tmp_path / "willans.png"
-    assert main(["catalog", "plot-engine", "jd-4045-90kw", "--catalog", str(catalog_copy),
-                 "--out", str(out)]) == 0 and out.stat().st_size > 20_000
+    assert (
+        main(
+            [
+                "catalog",
+                "plot-engine",
+                "jd-4045-90kw",
+                "--catalog",
+                str(catalog_copy),
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+        and out.stat().st_size > 20_000
+    )
     # the Willans line's BSFC by hand at one grid point: (P + T_f w) / (eta H_u P)
     n, t, grid = bsfc_grid(WILLANS)
     hand = (t[0, 0] + 0.0348 * n[0, 0]) / t[0, 0] / (0.45 * 42.8e6) * 3.6e9
     assert_allclose(grid[0, 0], hand, rtol=1e-12)
     capsys.readouterr()
-    assert main(["catalog", "plot-engine", "jd-4045-90kw", "--out", str(out),
-                 "--cycle", "paper-120s"]) == 1
+    assert (
+        main(["catalog", "plot-engine", "jd-4045-90kw", "--out", str(out), "--cycle", "paper-120s"])
+        == 1
+    )
     assert "--cycle: applies with --design only" in capsys.readouterr().err

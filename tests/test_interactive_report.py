@@ -66,8 +66,12 @@ def study(tmp_path_factory):
     spec = load_study(SMALL)
     storage = str(root / "res" / "study.journal")
     summary = search.run_search(spec, storage, trials=64)
-    results.write_results(root / "res", spec, search.trials_frame(spec, storage),
-                          {"mode": "search", "sampler": "tpe", "seed": 3, "batch": 32, **summary})
+    results.write_results(
+        root / "res",
+        spec,
+        search.trials_frame(spec, storage),
+        {"mode": "search", "sampler": "tpe", "seed": 3, "batch": 32, **summary},
+    )
     ctx = interactive.load_context(root / "res")
     page = interactive.write_interactive(root / "res", root / "explore.html", ctx=ctx)
     return root, ctx, page
@@ -80,8 +84,9 @@ def _open(browser, url: str):
     page.on("request", lambda r: requests.append(r.url))
     page.on("pageerror", lambda e: errors.append(str(e)))
     page.goto(url, wait_until="commit")
-    page.wait_for_function("window.pstoptRendered !== undefined", timeout=LOAD_TIMEOUT_MS,
-                           polling=250)
+    page.wait_for_function(
+        "window.pstoptRendered !== undefined", timeout=LOAD_TIMEOUT_MS, polling=250
+    )
     return page, requests, errors
 
 
@@ -92,9 +97,11 @@ def _click_front(page, k: int):
         return [F.values[x][{k}], F.values[y][{k}]]; }})()""")
     where = page.evaluate(f"pstopt.pagePosition({x}, {y})")
     page.mouse.click(where["x"], where["y"])
-    page.wait_for_function(f"document.getElementById('detail-title') && document.getElementById("
-                           f"'detail-title').textContent.startsWith('front-{k + 1}:')",
-                           timeout=30_000)
+    page.wait_for_function(
+        f"document.getElementById('detail-title') && document.getElementById("
+        f"'detail-title').textContent.startsWith('front-{k + 1}:')",
+        timeout=30_000,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -127,8 +134,11 @@ def test_a_click_names_the_designs_units_and_ratios_and_pin_compares(report_page
     text = page.inner_text("#detail")
     assert f"Unit 1 {row['unit1']}, Unit 2 {row['unit2']}" in text
     ratios = page.inner_text("#detail-ratios")
-    for label, col in (("i_II", "gear_ratio_2"), ("i_o", "planetary_ratio"),
-                       ("i2", "split_ratio_2")):
+    for label, col in (
+        ("i_II", "gear_ratio_2"),
+        ("i_o", "planetary_ratio"),
+        ("i2", "split_ratio_2"),
+    ):
         shown = re.search(rf"^{label}\s+(\S+)$", ratios, re.M)
         assert shown and float(shown.group(1)) == pytest.approx(row[col], rel=1e-5)
     # Every norm listed with its margin; the binding one at ~0 %.
@@ -138,8 +148,9 @@ def test_a_click_names_the_designs_units_and_ratios_and_pin_compares(report_page
     compare = page.inner_text("#compare")
     assert f"front-{last + 1} (pinned) and front-1" in compare
     i2 = re.search(r"^i_II\t(\S+)\t(\S+)\t(\S+)$", compare, re.M)
-    assert float(i2.group(3)) == pytest.approx(front.iloc[0]["gear_ratio_2"]
-                                               - row["gear_ratio_2"], rel=1e-3, abs=1e-6)
+    assert float(i2.group(3)) == pytest.approx(
+        front.iloc[0]["gear_ratio_2"] - row["gear_ratio_2"], rel=1e-3, abs=1e-6
+    )
     if SCREENSHOTS:
         Path(SCREENSHOTS).mkdir(parents=True, exist_ok=True)
         page.screenshot(path=str(Path(SCREENSHOTS) / "explore-report.png"))
@@ -157,8 +168,13 @@ def test_filters_take_designs_away(report_page, study):
     family = feasible["family"].iloc[0]
     page.uncheck(f"input[data-filter='family'][value='{family}']")
     assert page.evaluate("pstopt.cloudCount()") == int((feasible["family"] != family).sum())
-    assert page.evaluate("document.getElementById('front').data.find(t => t.meta && "
-                         "t.meta.kind === 'front').x.length") == 0
+    assert (
+        page.evaluate(
+            "document.getElementById('front').data.find(t => t.meta && "
+            "t.meta.kind === 'front').x.length"
+        )
+        == 0
+    )
     page.check(f"input[data-filter='family'][value='{family}']")
     assert page.evaluate("pstopt.cloudCount()") == len(feasible)
 
@@ -175,17 +191,27 @@ def test_the_knee_is_the_point_nearest_the_utopia_point():
 def test_the_page_marks_the_knee_of_a_front_built_for_the_test(report_page):
     """The front of the page replaced by one built here: the knee marker on its second point."""
     page, _, errors, _ = report_page
-    front = pd.DataFrame({"architecture": "pst-oc-paper", "family": "output-coupled",
-                          "unit1": "S90-055", "unit2": "S90-075",
-                          "engine_energy_kj": [5000.0, 4400.0, 4350.0, 4300.0],
-                          "cost": [1.0, 2.0, 3.0, 6.0], "gear_ratio_2": [4.0, 4.5, 5.0, 5.5]})
-    built = {**interactive.points_payload(front, ["engine_energy_kj", "cost"]),
-             "knee": interactive.knee_index(front[["engine_energy_kj", "cost"]].to_numpy()),
-             "knee_rule": interactive.KNEE_RULE}
+    front = pd.DataFrame(
+        {
+            "architecture": "pst-oc-paper",
+            "family": "output-coupled",
+            "unit1": "S90-055",
+            "unit2": "S90-075",
+            "engine_energy_kj": [5000.0, 4400.0, 4350.0, 4300.0],
+            "cost": [1.0, 2.0, 3.0, 6.0],
+            "gear_ratio_2": [4.0, 4.5, 5.0, 5.5],
+        }
+    )
+    built = {
+        **interactive.points_payload(front, ["engine_energy_kj", "cost"]),
+        "knee": interactive.knee_index(front[["engine_energy_kj", "cost"]].to_numpy()),
+        "knee_rule": interactive.KNEE_RULE,
+    }
     old = page.evaluate("pstopt.payload.front")
     page.evaluate("(f) => { pstopt.payload.front = f; return pstopt.redraw(); }", built)
-    knee = page.evaluate("document.getElementById('front').data.find(t => t.meta && "
-                         "t.meta.kind === 'knee')")
+    knee = page.evaluate(
+        "document.getElementById('front').data.find(t => t.meta && t.meta.kind === 'knee')"
+    )
     assert (knee["x"], knee["y"]) == ([2.0], [4400.0])
     assert "nearest the utopia point" in knee["hovertext"][0] and not errors
     page.evaluate("(f) => { pstopt.payload.front = f; return pstopt.redraw(); }", old)
@@ -196,8 +222,12 @@ def explorer(study, tmp_path):
     """``pstopt explore RES --port 0`` running (its request log in a file); its address."""
     root, _, _ = study
     log = open(tmp_path / "explore.log", "w")
-    proc = subprocess.Popen([sys.executable, "-m", "pstopt.cli", "explore", str(root / "res"),
-                             "--port", "0"], stdout=subprocess.PIPE, stderr=log, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "pstopt.cli", "explore", str(root / "res"), "--port", "0"],
+        stdout=subprocess.PIPE,
+        stderr=log,
+        text=True,
+    )
     try:
         line = proc.stdout.readline()
         match = re.search(r"http://127\.0\.0\.1:\d+/", line)
@@ -219,16 +249,18 @@ def _simulate(design: Path, cycle: str, *options: str) -> dict:
 
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
-        assert main(["simulate", "--design", str(design), "--cycle", cycle, "--json",
-                     *options]) == 0
+        assert (
+            main(["simulate", "--design", str(design), "--cycle", cycle, "--json", *options]) == 0
+        )
     return json.loads(out.getvalue())
 
 
 def _front_design_file(ctx, k: int, path: Path) -> Path:
     """Front design ``k`` of the study as the design file the explorer saves."""
     row = ctx.pareto.iloc[k]
-    change = {c: (None if pd.isna(v) else v) for c, v in row.items()
-              if c in interactive.CHANGE_KEYS}
+    change = {
+        c: (None if pd.isna(v) else v) for c, v in row.items() if c in interactive.CHANGE_KEYS
+    }
     return interactive.save_design(ctx, change, path)
 
 
@@ -239,9 +271,12 @@ def test_the_panel_shows_the_fuel_under_each_control_as_simulate_does(report_pag
     page, _, errors, ctx = report_page
     last = len(ctx.pareto) - 1
     _click_front(page, last)
-    shown = {(e.get_attribute("data-fuel-control"), e.get_attribute("data-cycle")):
-             float(e.get_attribute("data-value"))
-             for e in page.locator("#detail [data-fuel-control]").all()}
+    shown = {
+        (e.get_attribute("data-fuel-control"), e.get_attribute("data-cycle")): float(
+            e.get_attribute("data-value")
+        )
+        for e in page.locator("#detail [data-fuel-control]").all()
+    }
     cycles = [c for c, _ in ctx.spec.cycles]
     assert set(shown) == {(k, c) for k in interactive.CONTROLS for c in cycles}
     design = _front_design_file(ctx, last, tmp_path / f"front-{last + 1}.toml")
@@ -263,9 +298,11 @@ def test_the_traces_draw_the_unit_speeds_against_their_limits(report_page):
     page, _, errors, ctx = report_page
     _click_front(page, 0)
     row = ctx.pareto.iloc[0]
-    drawn = page.evaluate("document.getElementById('traces').data.filter(t => t.meta && "
-                          "t.meta.kind && t.meta.kind.startsWith('unit-'))"
-                          ".map(t => ({kind: t.meta.kind, unit: t.meta.unit, y: t.y}))")
+    drawn = page.evaluate(
+        "document.getElementById('traces').data.filter(t => t.meta && "
+        "t.meta.kind && t.meta.kind.startsWith('unit-'))"
+        ".map(t => ({kind: t.meta.kind, unit: t.meta.unit, y: t.y}))"
+    )
     units = ctx.space.unit_data
     for unit in (1, 2):
         speed = next(t["y"] for t in drawn if t["kind"] == "unit-speed" and t["unit"] == unit)
@@ -273,11 +310,10 @@ def test_the_traces_draw_the_unit_speeds_against_their_limits(report_page):
         max_rpm = float(units.loc[row[f"unit{unit}"], "max_speed_rpm"])
         assert [v for v in limit if v is not None] == [max_rpm, max_rpm, -max_rpm, -max_rpm]
         speed = np.array(speed, float)
-        assert 0.3 * max_rpm < np.abs(speed).max() <= max_rpm   # the cycle turns it fast
+        assert 0.3 * max_rpm < np.abs(speed).max() <= max_rpm  # the cycle turns it fast
     assert not errors
     if SCREENSHOTS:
         page.locator("#traces").screenshot(path=str(Path(SCREENSHOTS) / "explore-traces.png"))
-
 
 
 def test_explore_what_if_scores_as_simulate_and_the_study(browser, study, explorer, tmp_path):
@@ -293,23 +329,27 @@ def test_explore_what_if_scores_as_simulate_and_the_study(browser, study, explor
     interval = page.evaluate("pstopt.state.selected.intervals.gear_ratio_2")
     moved = round(0.5 * (interval["low"] + interval["high"]), 3)
     page.fill("#wi-gear_ratio_2", str(moved))
-    page.wait_for_function("document.getElementById('whatif-status').textContent"
-                           ".startsWith('scored')", timeout=60_000)
+    page.wait_for_function(
+        "document.getElementById('whatif-status').textContent.startsWith('scored')", timeout=60_000
+    )
     result = page.locator("#whatif-result")
-    per_cycle = {el.get_attribute("data-cycle"): float(el.get_attribute("data-value"))
-                 for el in result.locator("[data-col='engine_energy_kj']").all()}
+    per_cycle = {
+        el.get_attribute("data-cycle"): float(el.get_attribute("data-value"))
+        for el in result.locator("[data-col='engine_energy_kj']").all()
+    }
     weighted = float(result.locator("[data-col='weighted-energy']").get_attribute("data-value"))
     target = tmp_path / "what-if.toml"
     page.fill("#wi-path", str(target))
     page.click("#wi-save")
-    page.wait_for_function("document.getElementById('wi-saved').textContent.startsWith('wrote')",
-                           timeout=30_000)
+    page.wait_for_function(
+        "document.getElementById('wi-saved').textContent.startsWith('wrote')", timeout=30_000
+    )
     if SCREENSHOTS:
         page.locator("#panels").scroll_into_view_if_needed()
         page.screenshot(path=str(Path(SCREENSHOTS) / "explore-whatif.png"), full_page=False)
     saved = target.read_text()
     assert f"gearbox_ratios = [20.0, {moved!r}]" in saved
-    assert 'topology = "' in saved and "sun_teeth = " in saved    # its tooth set, as keys
+    assert 'topology = "' in saved and "sun_teeth = " in saved  # its tooth set, as keys
     assert set(per_cycle) == {c for c, _ in ctx.spec.cycles}
     total = 0.0
     for cycle, weight in ctx.spec.cycles:
@@ -320,7 +360,8 @@ def test_explore_what_if_scores_as_simulate_and_the_study(browser, study, explor
     # The study's own scoring of the saved design: its objective is the weighted sum shown.
     design = ctx.catalog.design(target)
     table = designs_table([design], ctx.catalog)[list(DESIGN_COLUMNS)].assign(
-        norm_violation=0.0, norm_reason="", binds="")     # not decoded: simulated as given
+        norm_violation=0.0, norm_reason="", binds=""
+    )  # not decoded: simulated as given
     study_row = evaluate(ctx.space.with_units([design.unit1, design.unit2]), table)
     assert weighted == pytest.approx(float(study_row["engine_energy_kj"].iloc[0]), rel=1e-9)
     assert not errors
@@ -328,8 +369,7 @@ def test_explore_what_if_scores_as_simulate_and_the_study(browser, study, explor
     page.close()
 
 
-def test_explore_reruns_the_dynamic_model_and_shows_its_verdict(browser, study, explorer,
-                                                                tmp_path):
+def test_explore_reruns_the_dynamic_model_and_shows_its_verdict(browser, study, explorer, tmp_path):
     """The button runs the dynamic model on the selected design: the verdict appears, and
     its engine energy on each cycle is ``pstopt simulate --model dynamic`` of the design's
     file, to 1e-9, beside the quasi-static score the panel shows."""
@@ -339,15 +379,17 @@ def test_explore_reruns_the_dynamic_model_and_shows_its_verdict(browser, study, 
     k = int(page.evaluate("pstopt.state.selected.name").removeprefix("front-")) - 1
     assert page.inner_text("#dynamic-verdict").startswith("not re-run")
     page.click("#dynamic-run")
-    page.wait_for_function("document.getElementById('dynamic-status').textContent"
-                           ".startsWith('ran')", timeout=180_000)
+    page.wait_for_function(
+        "document.getElementById('dynamic-status').textContent.startsWith('ran')", timeout=180_000
+    )
     verdict = page.inner_text("#dynamic-verdict")
     assert "feasible" in verdict and "quasi-static E_CE" in verdict
     design = _front_design_file(ctx, k, tmp_path / f"front-{k + 1}.toml")
     feasible = True
     for cycle, _ in ctx.spec.cycles:
-        shown = float(page.get_attribute(f"#dynamic-verdict [data-dynamic-energy='{cycle}']",
-                                         "data-value"))
+        shown = float(
+            page.get_attribute(f"#dynamic-verdict [data-dynamic-energy='{cycle}']", "data-value")
+        )
         dynamic = _simulate(design, cycle, "--model", "dynamic")
         assert shown == pytest.approx(dynamic["engine_energy_kj"], rel=1e-9)
         qs = _simulate(design, cycle)["engine_energy_kj"]
@@ -369,11 +411,19 @@ def test_the_report_shows_the_dynamic_verdict_its_study_report_holds(study):
     order = ctx.pareto.reset_index(drop=True).sort_values(first).index
     r = ctx.pareto.iloc[order[0]]
     label = f"front #1 ({r['architecture'].upper()} {r['unit1']}/{r['unit2']})"
-    numbers = {"dynamic": [
-        {"design": "paper-pst", "dynamic verdict": "feasible"},
-        {"design": label, "quasi-static E_CE [kJ]": "4300.0", "dynamic E_CE [kJ]": "4310.0",
-         "difference": "+0.23 %", "dynamic verdict": "infeasible: Unit 1 over its max speed"},
-        {"design": "front #2 (HST X/Y)", "dynamic verdict": "feasible"}]}
+    numbers = {
+        "dynamic": [
+            {"design": "paper-pst", "dynamic verdict": "feasible"},
+            {
+                "design": label,
+                "quasi-static E_CE [kJ]": "4300.0",
+                "dynamic E_CE [kJ]": "4310.0",
+                "difference": "+0.23 %",
+                "dynamic verdict": "infeasible: Unit 1 over its max speed",
+            },
+            {"design": "front #2 (HST X/Y)", "dynamic verdict": "feasible"},
+        ]
+    }
     verdicts = interactive.report_verdicts(ctx, numbers)
     assert list(verdicts) == [int(order[0])]
     v = verdicts[int(order[0])]
@@ -391,8 +441,10 @@ def test_explore_refuses_to_save_into_the_results_folder(study):
     with pytest.raises(InputError, match="inside the results folder"):
         save_target(str(root / "res" / "x.toml"), root / "res", None, False)
     assert save_target(str(root / "res" / "x.toml"), root / "res", None, True).name == "x.toml"
-    assert save_target("x.toml", root / "res", str(root / "ws"), False) == (
-        root / "ws" / "designs" / "x.toml").resolve()
+    assert (
+        save_target("x.toml", root / "res", str(root / "ws"), False)
+        == (root / "ws" / "designs" / "x.toml").resolve()
+    )
     with pytest.raises(InputError, match="ends in .toml"):
         save_target("x.txt", root / "res", None, False)
 
@@ -450,7 +502,8 @@ def test_the_tractive_diagram_meets_the_table_2_load_where_the_torque_norm_binds
     scenarios = {s["name"]: s["force_kn"] for s in diagram["scenarios"]}
     force = diagram["gears"][0]["force_kn"][0]
     assert abs(low) < BIND_RTOL and force == pytest.approx(
-        max(scenarios["II"], scenarios["III"]) / (1 - low), rel=1e-4)
+        max(scenarios["II"], scenarios["III"]) / (1 - low), rel=1e-4
+    )
     v = ctx.space.vehicle
     power_kw = v.rated_power_kw * v.efficiency.gearbox * v.efficiency.axle
     top = diagram["gears"][-1]
@@ -468,13 +521,17 @@ def test_a_front_beyond_the_detail_limit_says_so_and_details_the_first(study, mo
     assert len(payload["details"]) == 1 and payload["detail_limit"] == 1
     d = payload["details"][0]
     assert d["name"] == "front-1" and d["controls"]["rows"] and d["traces"]
-    assert any(f"first 1 of the front's {len(ctx.pareto)} designs" in n and "best-speed and dp" in n
-               for n in payload["notes"])
+    assert any(
+        f"first 1 of the front's {len(ctx.pareto)} designs" in n and "best-speed and dp" in n
+        for n in payload["notes"]
+    )
     row = ctx.pareto.iloc[1]
-    change = {c: (None if pd.isna(v) else v) for c, v in row.items()
-              if c in interactive.CHANGE_KEYS}
+    change = {
+        c: (None if pd.isna(v) else v) for c, v in row.items() if c in interactive.CHANGE_KEYS
+    }
     scored = interactive.whatif(ctx, {**change, "name": "front-2"})
     assert {r["control"] for r in scored["controls"]["rows"]} == set(interactive.CONTROLS)
     assert scored["weighted"]["engine_energy_kj"] == pytest.approx(
-        float(row["engine_energy_kj"]), rel=1e-9)
+        float(row["engine_energy_kj"]), rel=1e-9
+    )
     assert interactive.whatif(ctx, {**change, "controls": False})["controls"] is None

@@ -22,8 +22,9 @@ def test_point_evaluator_equals_the_numpy_reference_at_every_step():
     """paper-hst and paper-pst on v-loading-27s (work hydraulics, braking, shifts): engine
     torque, fuel rate, dp, unit speeds, losses and the five limit flags at each step."""
     batch = batch_from_designs([CAT.design("paper-hst"), CAT.design("paper-pst")], CAT)
-    scenario = Scenario.build(CAT.cycle("v-loading-27s"), CAT.vehicle("paper-10t"),
-                              CAT.engine("jd-4045-90kw"))
+    scenario = Scenario.build(
+        CAT.cycle("v-loading-27s"), CAT.vehicle("paper-10t"), CAT.engine("jd-4045-90kw")
+    )
     arrays = design_arrays(batch, scenario)
     ref = evaluate_points(arrays, scenario, slice(0, 2))
     steps = np.arange(scenario.load.steps)
@@ -34,13 +35,14 @@ def test_point_evaluator_equals_the_numpy_reference_at_every_step():
         w = float(batch.engine_speed_radps[j])
         cell = point.ENGINE.speed_cell(speeds, w)
         t1, t2 = point.unit_terms(args[0][2], j), point.unit_terms(args[0][3], j)
-        got = [point.evaluate_point(*args, j, k, w, float(arrays["max_torque"][j]), cell, t1, t2)
-               for k in steps]
+        got = [
+            point.evaluate_point(*args, j, k, w, float(arrays["max_torque"][j]), cell, t1, t2)
+            for k in steps
+        ]
         out = [g[0] for g in got]
         assert_allclose([g[1] for g in got], ref["engine_torque_nm"][j], rtol=1e-9, atol=1e-9)
         assert_allclose([g[5] for g in got], ref["fuel_rate_kgps"][j], rtol=1e-9, atol=1e-15)
         assert_allclose([o[0] for o in out], ref["dp_pa"][j], rtol=1e-9, atol=1e-3)
         assert_allclose([o[3] for o in out], ref["speed1_radps"][j], rtol=1e-9, atol=1e-9)
-        assert_allclose(np.array([o[9:18] for o in out]), ref["losses_w"][j], rtol=1e-9,
-                        atol=1e-6)
+        assert_allclose(np.array([o[9:18] for o in out]), ref["losses_w"][j], rtol=1e-9, atol=1e-6)
         assert (np.array([g[6] for g in got]) == ref["flags"][j]).all()

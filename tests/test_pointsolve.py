@@ -30,8 +30,8 @@ def test_unit_torque_is_displacement_torque_plus_the_loss_along_the_speed():
     Q_L = q0 + qp dp + qx |x| + qxp |x| dp. A motoring unit (x = -0.5) turning backwards."""
     p, x, d = 2e7, -0.5, 1e-5
     t1, t2, tl1, tl2, ql1, ql2 = R.unit_torques(p, 1.0, x, d, d, 1.0, -1.0, LOSS, LOSS)
-    assert tl2 == approx(2.0 + 2.0 + 0.5 + 0.5, rel=1e-12)               # 5 N m
-    assert t2 == approx(-0.5 * 1e-5 * 2e7 - 5.0, rel=1e-12)                # -105 N m
+    assert tl2 == approx(2.0 + 2.0 + 0.5 + 0.5, rel=1e-12)  # 5 N m
+    assert t2 == approx(-0.5 * 1e-5 * 2e7 - 5.0, rel=1e-12)  # -105 N m
     assert ql2 == approx(1e-5 + 2e-5 + 1e-5 + 5e-6, rel=1e-12)
     assert t1 == approx(1e-5 * 2e7 + (2.0 + 2.0 + 1.0 + 1.0), rel=1e-12)  # full pump: 206 N m
 
@@ -46,9 +46,10 @@ def test_solved_setting_holds_flow_continuity_and_the_torque_balance():
     o1a, o1d, o2a, o2d = c[:4]
     assert (o2a, o2d) == approx((1.0 / 0.98, 0.98), rel=1e-12)
     p, x1, x2, absorb1, absorb2, found = R.solve_balance(
-        o1a, o1d, o2a, o2d, np.array([-200.0]), d, d, w1, w2, 1.0, 1.0, LOSS, LOSS)
+        o1a, o1d, o2a, o2d, np.array([-200.0]), d, d, w1, w2, 1.0, 1.0, LOSS, LOSS
+    )
     assert found[0] and not absorb2[0] and absorb1[0]
-    assert 1.5e7 < p[0] < 3e7                                  # about 200 N m / D
+    assert 1.5e7 < p[0] < 3e7  # about 200 N m / D
     assert x2[0] == approx(-1.0) and 0.5 < x1[0] < 0.6  # Unit 2 full motoring, Unit 1 strokes
     t1, t2, _, _, q1, q2 = R.unit_torques(p, x1, x2, d, d, 1.0, 1.0, LOSS, LOSS)
     flow = x1 * d * w1 - q1 + x2 * d * w2 - q2
@@ -61,8 +62,9 @@ def test_engine_load_through_the_split_gears():
     eta where it delivers (no planetary), and each split gear's loss P_i (1/eta - 1) or
     -P_i (1 - eta) [W]."""
     t1, t2, w1, w2 = 100.0, -50.0, 150.0, 300.0
-    engine, split1, split2, planet = R.mesh_losses(t1, t2, w1, w2, 1.5, 0.5, True, False,
-                                                   0.98, 0.96, 1.0, 1.0, 200.0)
+    engine, split1, split2, planet = R.mesh_losses(
+        t1, t2, w1, w2, 1.5, 0.5, True, False, 0.98, 0.96, 1.0, 1.0, 200.0
+    )
     assert engine == approx(1.5 * 100.0 / 0.98 + 0.5 * 0.96 * -50.0, rel=1e-12)
     assert split1 == approx(100.0 * 150.0 * (1.0 / 0.98 - 1.0), rel=1e-12)
     assert split2 == approx(50.0 * 300.0 * (1.0 - 0.96), rel=1e-12)

@@ -33,7 +33,7 @@ def test_local_form_is_exact_in_value_and_first_derivatives_at_the_point():
         coef[np.flatnonzero((exps == (i, j, k)).all(1))[0], 0] = c
     w, p, x = 1.3, 0.7, 0.4
     t0, tp, tx, txp, *_ = polynomial.local_coefficients(coef, 5, w, p, x)
-    value = lambda p_, x_: 2 + 3 * w * p_ ** 2 * x_ + 0.5 * x_ ** 2 * p_  # noqa: E731
+    value = lambda p_, x_: 2 + 3 * w * p_**2 * x_ + 0.5 * x_**2 * p_  # noqa: E731
     assert_allclose(t0 + tp * p + tx * x + txp * x * p, value(p, x))
     h = 1e-6
     assert_allclose(tp + txp * x, (value(p + h, x) - value(p - h, x)) / (2 * h), rtol=1e-6)
@@ -62,8 +62,22 @@ def test_fit_rejects_bad_measurements_by_line_and_column(tmp_path, capsys):
     bad.loc[4, "dp_bar"] = "high"
     path = tmp_path / "bad.csv"
     bad.to_csv(path, index=False)
-    assert main(["catalog", "fit-loss", str(path), "--name", "x", "--displacement-cc", "75",
-                 "--out", str(tmp_path)]) == 1
+    assert (
+        main(
+            [
+                "catalog",
+                "fit-loss",
+                str(path),
+                "--name",
+                "x",
+                "--displacement-cc",
+                "75",
+                "--out",
+                str(tmp_path),
+            ]
+        )
+        == 1
+    )
     err = capsys.readouterr().err
     assert f"{path}:6: dp_bar: must be a number (found 'high')" in err
 
@@ -81,13 +95,21 @@ def poly_catalog(tmp_path_factory):
 
 def test_iterative_solver_with_polynomial_matches_closed_form_wilson(poly_catalog):
     """paper-hst has two 75 cc units: with the fitted polynomial it must score as with Wilson."""
-    scenario = Scenario.build(CAT.cycle("paper-120s"), CAT.vehicle("paper-10t"), CAT.engine("jd-4045-90kw"))
+    scenario = Scenario.build(
+        CAT.cycle("paper-120s"), CAT.vehicle("paper-10t"), CAT.engine("jd-4045-90kw")
+    )
     designs = [CAT.design("paper-hst")]
     wilson = simulate_batch(batch_from_designs(designs, CAT), scenario).iloc[0]
     batch = batch_from_designs(designs, poly_catalog)
     assert batch.poly1 is not None
     poly = simulate_batch(batch, scenario).iloc[0]
-    for key in ("engine_energy_kj", "efficiency", "loss_unit1_torque_kj", "loss_unit2_flow_kj", "max_dp_bar"):
+    for key in (
+        "engine_energy_kj",
+        "efficiency",
+        "loss_unit1_torque_kj",
+        "loss_unit2_flow_kj",
+        "max_dp_bar",
+    ):
         assert_allclose(poly[key], wilson[key], rtol=2e-3)
     assert poly["reasons"] == wilson["reasons"]
     with pytest.raises(ValueError, match="polynomial"):
@@ -104,5 +126,7 @@ def test_catalog_check_names_a_bad_coefficient_table(tmp_path, capsys):
     before = table.read_bytes()
     assert main(["catalog", "check", str(root)]) == 1
     out = capsys.readouterr().out
-    assert "loss_models/poly-s90-075-synthetic.csv:4: i: i + j + k above the model's degree 5" in out
+    assert (
+        "loss_models/poly-s90-075-synthetic.csv:4: i: i + j + k above the model's degree 5" in out
+    )
     assert table.read_bytes() == before

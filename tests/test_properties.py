@@ -24,8 +24,13 @@ from pstopt.catalog import load_catalog
 from pstopt.simulate.batch import batch_from_designs
 from pstopt.simulate.cycles import RoadLoad, wheel_energy_kj
 from pstopt.simulate.losses import wilson_losses
-from pstopt.simulate.quasistatic import (LOSS_NAMES, Scenario, design_arrays, evaluate_points,
-                                         simulate_batch)
+from pstopt.simulate.quasistatic import (
+    LOSS_NAMES,
+    Scenario,
+    design_arrays,
+    evaluate_points,
+    simulate_batch,
+)
 from pstopt.sizing import norms
 from pstopt.sizing.decode import decode
 from pstopt.sizing.loads import gear_torques, load_scenarios
@@ -36,8 +41,9 @@ from pstopt.units import KMH_TO_MPS, RPM_TO_RADPS, cc_per_rev_to_m3_per_rad
 
 # The solver evaluates every control mode at every point and selects; at the extreme random
 # points some modes have no root and their guarded divisions overflow (the point is flagged).
-pytestmark = pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning",
-                                        "ignore:invalid value encountered:RuntimeWarning")
+pytestmark = pytest.mark.filterwarnings(
+    "ignore:overflow encountered:RuntimeWarning", "ignore:invalid value encountered:RuntimeWarning"
+)
 
 CAT = load_catalog()
 VEHICLE = CAT.vehicle("paper-10t")
@@ -53,10 +59,16 @@ POINT_RTOL = 1e-9
 ratio = lambda lo, hi: st.floats(lo, hi, allow_nan=False, allow_infinity=False)  # noqa: E731
 
 
-ARCHITECTURES = tuple(n for n in CAT.names("architectures") if CAT.architecture(n).layouts)  # with units
+ARCHITECTURES = tuple(
+    n for n in CAT.names("architectures") if CAT.architecture(n).layouts
+)  # with units
 #: Ratio variables' (wide) bounds for random designs. [-]
-RATIO_BOUNDS = {"planetary_ratio": (0.2, 4.0), "planetary_ratio_2": (0.2, 4.0),
-                "split_ratio_1": (0.3, 5.0), "split_ratio_2": (0.3, 3.0)}
+RATIO_BOUNDS = {
+    "planetary_ratio": (0.2, 4.0),
+    "planetary_ratio_2": (0.2, 4.0),
+    "split_ratio_1": (0.3, 5.0),
+    "split_ratio_2": (0.3, 3.0),
+}
 
 
 @st.composite
@@ -66,12 +78,21 @@ def designs(draw, max_size=6):
     out = []
     for k in range(draw(st.integers(1, max_size))):
         arch = CAT.architecture(draw(st.sampled_from(ARCHITECTURES)))
-        kw = dict(name=f"d{k}", architecture=arch.name, unit1=draw(st.sampled_from(UNIT_IDS)),
-                  unit2=draw(st.sampled_from(UNIT_IDS)),
-                  gearbox_ratios=(draw(ratio(8.0, 60.0)), draw(ratio(1.5, 15.0))),
-                  axle_ratio=draw(ratio(3.0, 6.0)), engine_speed_rpm=draw(ratio(1300.0, 2400.0)))
-        kw.update({v: (draw(ratio(*RATIO_BOUNDS[v])) if v in arch.ratio_variables else None)
-                   for v in RATIO_BOUNDS})
+        kw = dict(
+            name=f"d{k}",
+            architecture=arch.name,
+            unit1=draw(st.sampled_from(UNIT_IDS)),
+            unit2=draw(st.sampled_from(UNIT_IDS)),
+            gearbox_ratios=(draw(ratio(8.0, 60.0)), draw(ratio(1.5, 15.0))),
+            axle_ratio=draw(ratio(3.0, 6.0)),
+            engine_speed_rpm=draw(ratio(1300.0, 2400.0)),
+        )
+        kw.update(
+            {
+                v: (draw(ratio(*RATIO_BOUNDS[v])) if v in arch.ratio_variables else None)
+                for v in RATIO_BOUNDS
+            }
+        )
         out.append(replace(CAT.design("paper-pst"), **kw))
     return out
 
@@ -83,8 +104,9 @@ def unit_cube_points(draw, space, arch, max_size=25):
     coords = {}
     for p in space.params(arch):
         if p.kind == "choice":
-            coords[p.name] = np.array(draw(st.lists(st.integers(0, len(p.choices) - 1),
-                                                    min_size=n, max_size=n)))
+            coords[p.name] = np.array(
+                draw(st.lists(st.integers(0, len(p.choices) - 1), min_size=n, max_size=n))
+            )
         else:
             coords[p.name] = np.array(draw(st.lists(st.floats(0.0, 1.0), min_size=n, max_size=n)))
     return coords
@@ -106,14 +128,25 @@ def study_designs(draw, max_size=6):
     assume(len(decoded) > 0)
     out = []
     for k, row in enumerate(decoded.itertuples()):
-        kw = dict(name=f"s{k}", unit1=row.unit1, unit2=row.unit2,
-                  gearbox_ratios=(row.gear_ratio_1, row.gear_ratio_2), axle_ratio=row.axle_ratio,
-                  engine_speed_rpm=row.engine_speed_rpm)
+        kw = dict(
+            name=f"s{k}",
+            unit1=row.unit1,
+            unit2=row.unit2,
+            gearbox_ratios=(row.gear_ratio_1, row.gear_ratio_2),
+            axle_ratio=row.axle_ratio,
+            engine_speed_rpm=row.engine_speed_rpm,
+        )
         if arch != "hst":
-            kw.update(planetary_ratio=row.planetary_ratio, split_ratio_1=row.split_ratio_1,
-                      split_ratio_2=row.split_ratio_2)
-        out.append(replace(CAT.design("paper-hst" if arch == "hst" else "paper-pst"),
-                           architecture=arch, **kw))
+            kw.update(
+                planetary_ratio=row.planetary_ratio,
+                split_ratio_1=row.split_ratio_1,
+                split_ratio_2=row.split_ratio_2,
+            )
+        out.append(
+            replace(
+                CAT.design("paper-hst" if arch == "hst" else "paper-pst"), architecture=arch, **kw
+            )
+        )
     return out
 
 
@@ -125,17 +158,23 @@ any_designs = lambda max_size: st.one_of(designs(max_size), study_designs(max_si
 operating_point = st.tuples(
     ratio(0.05, 45.0),
     st.one_of(ratio(-35000.0, 35000.0), st.just(0.0), ratio(-500.0, 500.0)),
-    st.integers(0, 1))
+    st.integers(0, 1),
+)
 
 
 def point_scenario(points):
     """A scenario whose 'cycle' is the given operating points (1 s each, all moving)."""
     speed_kmh, torque, gear = (np.array(c, dtype=float) for c in zip(*points))
     n = len(points)
-    load = RoadLoad(time_s=np.arange(n) + 0.5, dt_s=np.ones(n), speed_cmd_kmh=speed_kmh,
-                    wheel_speed_radps=speed_kmh * KMH_TO_MPS / VEHICLE.rolling_radius_m,
-                    wheel_torque_nm=torque, gear_index=gear.astype(np.int64),
-                    moving=np.ones(n, bool))
+    load = RoadLoad(
+        time_s=np.arange(n) + 0.5,
+        dt_s=np.ones(n),
+        speed_cmd_kmh=speed_kmh,
+        wheel_speed_radps=speed_kmh * KMH_TO_MPS / VEHICLE.rolling_radius_m,
+        wheel_torque_nm=torque,
+        gear_index=gear.astype(np.int64),
+        moving=np.ones(n, bool),
+    )
     return replace(BASE_SCENARIO, load=load)
 
 
@@ -151,15 +190,20 @@ def short_cycles(draw):
     speed = np.interp(t, time, speeds)
     seg = np.clip(np.searchsorted(time, t, side="right") - 1, 0, n - 2)
     pick = lambda values: np.asarray(values)[seg]  # noqa: E731
-    cycle = pd.DataFrame({
-        "time_s": t, "speed_kmh": speed,
-        "gear": np.where(speed > 10.0, 2, 1),
-        "rolling_resistance": pick([draw(ratio(0.01, 0.1)) for _ in range(n - 1)]),
-        "slope": pick([draw(ratio(-0.3, 0.3)) for _ in range(n - 1)]),
-        "pull_n": pick([draw(st.sampled_from([0.0, 10000.0, 25000.0])) for _ in range(n - 1)]),
-        "cargo_kg": pick([draw(st.sampled_from([0.0, 3000.0])) for _ in range(n - 1)]),
-        "work_power_kw": pick([draw(st.sampled_from([0.0, 0.0, 8.0, 30.0])) for _ in range(n - 1)]),
-    })
+    cycle = pd.DataFrame(
+        {
+            "time_s": t,
+            "speed_kmh": speed,
+            "gear": np.where(speed > 10.0, 2, 1),
+            "rolling_resistance": pick([draw(ratio(0.01, 0.1)) for _ in range(n - 1)]),
+            "slope": pick([draw(ratio(-0.3, 0.3)) for _ in range(n - 1)]),
+            "pull_n": pick([draw(st.sampled_from([0.0, 10000.0, 25000.0])) for _ in range(n - 1)]),
+            "cargo_kg": pick([draw(st.sampled_from([0.0, 3000.0])) for _ in range(n - 1)]),
+            "work_power_kw": pick(
+                [draw(st.sampled_from([0.0, 0.0, 8.0, 30.0])) for _ in range(n - 1)]
+            ),
+        }
+    )
     return Scenario.build(cycle, VEHICLE, ENGINE, cycle_name="random")
 
 
@@ -212,8 +256,9 @@ def test_kinematics_and_willis_at_every_point(design_list, points):
                 if link.shaft in ("engine", "output"):
                     r = 1.0 if link.ratio is None else getattr(d, link.ratio)
                     expected = speed[link.shaft]
-                    assert abs(w - (expected * r if link.multiply else expected / r)) <= \
-                        POINT_RTOL * (abs(w) + 1e-9)
+                    assert abs(
+                        w - (expected * r if link.multiply else expected / r)
+                    ) <= POINT_RTOL * (abs(w) + 1e-9)
     pst = np.broadcast_to(_is(batch, "pst-oc-paper"), w1.shape)
     hst = np.broadcast_to(_is(batch, "hst"), w1.shape)
     io, i1, i2 = col(batch.planetary_ratio), col(batch.split_ratio_1), col(batch.split_ratio_2)
@@ -243,20 +288,28 @@ def test_flow_continuity_and_unit_torques_with_the_loss_model(design_list, point
     d1, d2 = col(batch.displacement1_m3rad), col(batch.displacement2_m3rad)
     tl1, ql1 = wilson_losses(d1, batch.loss1[:, None, :], w1, p, b1)
     tl2, ql2 = wilson_losses(d2, batch.loss2[:, None, :], w2, p, b2)
-    assert np.all(p[valid] >= 0) and np.all(np.abs(b1[valid]) <= 1) and np.all(np.abs(b2[valid]) <= 1)
+    assert (
+        np.all(p[valid] >= 0) and np.all(np.abs(b1[valid]) <= 1) and np.all(np.abs(b2[valid]) <= 1)
+    )
     ideal1, ideal2 = b1 * d1 * w1, b2 * d2 * w2
     flow_scale = np.abs(ideal1) + np.abs(ideal2) + ql1 + ql2 + 1e-12
     assert np.all(np.abs(ideal1 + ideal2 - ql1 - ql2)[valid] <= POINT_RTOL * flow_scale[valid])
-    torque_in1 = b1 * d1 * p + np.sign(w1) * tl1     # T1: the torque into Unit 1
-    torque_in2 = b2 * d2 * p + np.sign(w2) * tl2     # T2 is the torque out of Unit 2
+    torque_in1 = b1 * d1 * p + np.sign(w1) * tl1  # T1: the torque into Unit 1
+    torque_in2 = b2 * d2 * p + np.sign(w2) * tl2  # T2 is the torque out of Unit 2
     torque_scale1 = np.abs(b1 * d1 * p) + tl1 + 1e-9
     torque_scale2 = np.abs(b2 * d2 * p) + tl2 + 1e-9
-    assert np.all(np.abs(pts["unit1_torque_nm"] - torque_in1)[valid] <= POINT_RTOL * torque_scale1[valid])
-    assert np.all(np.abs(pts["unit2_torque_nm"] + torque_in2)[valid] <= POINT_RTOL * torque_scale2[valid])
+    assert np.all(
+        np.abs(pts["unit1_torque_nm"] - torque_in1)[valid] <= POINT_RTOL * torque_scale1[valid]
+    )
+    assert np.all(
+        np.abs(pts["unit2_torque_nm"] + torque_in2)[valid] <= POINT_RTOL * torque_scale2[valid]
+    )
     losses = pts["losses_w"]
     for k, expected in ((0, tl1 * np.abs(w1)), (1, ql1 * p), (2, tl2 * np.abs(w2)), (3, ql2 * p)):
         got = losses[..., k]
-        assert np.all(np.abs(got - expected)[valid] <= POINT_RTOL * (np.abs(expected[valid]) + 1e-6)), LOSS_NAMES[k]
+        assert np.all(
+            np.abs(got - expected)[valid] <= POINT_RTOL * (np.abs(expected[valid]) + 1e-6)
+        ), LOSS_NAMES[k]
 
 
 def _through(torque, power, efficiency, ratio_):
@@ -282,13 +335,16 @@ def test_planetary_torques_and_the_power_balance(design_list, points):
     ratio_ = batch.gear_ratios[:, load.gear_index] * col(batch.axle_ratio)
     wheel_torque = pts["wheel_power_w"] / load.wheel_speed_radps
     # S shaft (gearbox input) torque: the wheels take power when the delivered torque is > 0
-    shaft = np.where(wheel_torque >= 0, wheel_torque / (ratio_ * eta_g * eta_a),
-                     wheel_torque * eta_g * eta_a / ratio_)
+    shaft = np.where(
+        wheel_torque >= 0,
+        wheel_torque / (ratio_ * eta_g * eta_a),
+        wheel_torque * eta_g * eta_a / ratio_,
+    )
     t1, t2 = pts["unit1_torque_nm"], pts["unit2_torque_nm"]
     w1, w2 = pts["speed1_radps"], pts["speed2_radps"]
     i1, i2, io = col(batch.split_ratio_1), col(batch.split_ratio_2), col(batch.planetary_ratio)
-    sun = shaft - _through(t2, t2 * w2, eta_2, i2)           # Unit 2's share enters via gear 2
-    ring = np.where(t1 * w1 >= 0, t1 / (i1 * eta_1), t1 * eta_1 / i1)   # ring drives Unit 1 or not
+    sun = shaft - _through(t2, t2 * w2, eta_2, i2)  # Unit 2's share enters via gear 2
+    ring = np.where(t1 * w1 >= 0, t1 / (i1 * eta_1), t1 * eta_1 / i1)  # ring drives Unit 1 or not
     carrier = pts["engine_torque_nm"]
     expected_carrier = np.where(carrier >= 0, (sun + ring) / eta_o, (sun + ring) * eta_o)
     pst = _is(batch, "pst-oc-paper") & valid
@@ -297,7 +353,9 @@ def test_planetary_torques_and_the_power_balance(design_list, points):
     assert np.all(np.abs(carrier - expected_carrier)[pst] <= POINT_RTOL * scale[pst])
     losses = pts["losses_w"]
     balance = pts["engine_power_w"] - pts["wheel_power_w"] - losses.sum(-1)
-    power_scale = np.abs(pts["engine_power_w"]) + np.abs(pts["wheel_power_w"]) + losses.sum(-1) + 1e-6
+    power_scale = (
+        np.abs(pts["engine_power_w"]) + np.abs(pts["wheel_power_w"]) + losses.sum(-1) + 1e-6
+    )
     assert np.all(np.abs(balance)[valid] <= POINT_RTOL * power_scale[valid])
     for k, name in enumerate(LOSS_NAMES):
         assert np.all(losses[..., k][valid] >= -POINT_RTOL * power_scale[valid]), name
@@ -326,6 +384,7 @@ def test_delivered_wheel_torque_and_brakes(design_list, points):
 
 # --- over a cycle --------------------------------------------------------------------------------
 
+
 @settings(max_examples=40, deadline=None)
 @given(any_designs(8), short_cycles())
 def test_energy_balance_over_a_short_cycle(design_list, scenario):
@@ -338,10 +397,22 @@ def test_energy_balance_over_a_short_cycle(design_list, scenario):
     supplied = res["engine_energy_kj"] - res["engine_absorbed_kj"]
     losses = res[[f"loss_{n}_kj" for n in LOSS_NAMES]].sum(axis=1)
     demanded = wheel_energy_kj(scenario.load)
-    consumed = (demanded + losses + res["brake_energy_kj"] + res["work_energy_kj"]
-                + res["rotating_energy_kj"])
-    scale = (res["engine_energy_kj"] + res["engine_absorbed_kj"] + losses + res["brake_energy_kj"]
-             + abs(demanded) + res["work_energy_kj"] + res["rotating_energy_kj"].abs())
+    consumed = (
+        demanded
+        + losses
+        + res["brake_energy_kj"]
+        + res["work_energy_kj"]
+        + res["rotating_energy_kj"]
+    )
+    scale = (
+        res["engine_energy_kj"]
+        + res["engine_absorbed_kj"]
+        + losses
+        + res["brake_energy_kj"]
+        + abs(demanded)
+        + res["work_energy_kj"]
+        + res["rotating_energy_kj"].abs()
+    )
     assert np.all((np.abs(supplied - consumed) <= 1e-9 * scale + 1e-9)[follows])
     assert np.all((res["brake_energy_kj"] >= -1e-9)[follows])
 
@@ -378,8 +449,10 @@ def check_norms(space, d: pd.DataFrame):
     for name, var in spec.variables.items():
         if name in d and d[name].notna().all():
             tol = io_tol if name == "planetary_ratio" and var.fixed else 1e-9
-            assert np.all(d[name] >= var.low * (1 - tol)) and np.all(d[name] <= var.high * (1 + tol)), name
-    assert np.all(d["gear_ratio_2"] <= d["gear_ratio_1"] * (1 + 1e-9))   # low gear first
+            assert np.all(d[name] >= var.low * (1 - tol)) and np.all(
+                d[name] <= var.high * (1 + tol)
+            ), name
+    assert np.all(d["gear_ratio_2"] <= d["gear_ratio_1"] * (1 + 1e-9))  # low gear first
     x = _norm_inputs(v, d)
     if (d["architecture"] == "hst").all():
         _check_hst_norms(v, x)
@@ -391,8 +464,9 @@ def check_norms(space, d: pd.DataFrame):
     teeth = d[["sun_teeth", "planet_teeth", "ring_teeth"]].to_numpy(int)
     assert all(tuple(t) in allowed for t in teeth)
     sun_on_s = d["topology"].to_numpy() == "sun-on-s"
-    assert_allclose(x.i_o, np.where(sun_on_s, teeth[:, 2] / teeth[:, 0], teeth[:, 0] / teeth[:, 2]),
-                    rtol=1e-12)
+    assert_allclose(
+        x.i_o, np.where(sun_on_s, teeth[:, 2] / teeth[:, 0], teeth[:, 0] / teeth[:, 2]), rtol=1e-12
+    )
 
 
 def _norm_inputs(v, d: pd.DataFrame):
@@ -402,8 +476,10 @@ def _norm_inputs(v, d: pd.DataFrame):
 
     units = CAT.units
     axle = d["axle_ratio"].to_numpy(float)
-    ratio = {c: d[c].to_numpy(float) if c in d else None
-             for c in ("planetary_ratio", "split_ratio_1", "split_ratio_2")}
+    ratio = {
+        c: d[c].to_numpy(float) if c in d else None
+        for c in ("planetary_ratio", "split_ratio_1", "split_ratio_2")
+    }
     return SimpleNamespace(
         d1=cc_per_rev_to_m3_per_rad(d["unit1"].map(units["displacement_cc"]).to_numpy(float)),
         d2=cc_per_rev_to_m3_per_rad(d["unit2"].map(units["displacement_cc"]).to_numpy(float)),
@@ -413,19 +489,33 @@ def _norm_inputs(v, d: pd.DataFrame):
         high=norms.overall_ratio(d["gear_ratio_2"].to_numpy(float), axle),
         n_e=d["engine_speed_rpm"].to_numpy(float) * RPM_TO_RADPS,
         m=gear_torques(load_scenarios(v)),
-        i_o=ratio["planetary_ratio"], i1=ratio["split_ratio_1"], i2=ratio["split_ratio_2"])
+        i_o=ratio["planetary_ratio"],
+        i1=ratio["split_ratio_1"],
+        i2=ratio["split_ratio_2"],
+    )
 
 
 def _check_hst_norms(v, x):
     """The HST's Eqs. (3)-(5) and Unit 1 on the engine shaft."""
     eff, r, dp, up = v.efficiency, v.rolling_radius_m, v.max_dp_pa, 1 + 1e-9
     eta = eff.unit2_torque * eff.gearbox * eff.axle
-    for ratio_, torque, speed in ((x.low, x.m.low, v.shift_speed_mps), (x.high, x.m.high, v.max_speed_mps)):
-        assert np.all(ratio_ * up >= norms.torque_norm_min_ratio(torque, x.d2, max_dp=dp, efficiency=eta))  # Eq. (4)
-        assert np.all(ratio_ <= up * norms.speed_norm_max_ratio(speed, x.n2, rolling_radius=r))  # Eq. (3)
-    assert np.all(x.d1 * up >= norms.unit1_min_displacement(
-        v.rated_power_w, v.rated_speed_radps, max_dp=dp, torque_efficiency=eff.unit1_torque))  # Eq. (5)
-    assert np.all(x.n_e <= x.n1 * up)                                # Unit 1 on the engine shaft
+    for ratio_, torque, speed in (
+        (x.low, x.m.low, v.shift_speed_mps),
+        (x.high, x.m.high, v.max_speed_mps),
+    ):
+        assert np.all(
+            ratio_ * up >= norms.torque_norm_min_ratio(torque, x.d2, max_dp=dp, efficiency=eta)
+        )  # Eq. (4)
+        assert np.all(
+            ratio_ <= up * norms.speed_norm_max_ratio(speed, x.n2, rolling_radius=r)
+        )  # Eq. (3)
+    assert np.all(
+        x.d1 * up
+        >= norms.unit1_min_displacement(
+            v.rated_power_w, v.rated_speed_radps, max_dp=dp, torque_efficiency=eff.unit1_torque
+        )
+    )  # Eq. (5)
+    assert np.all(x.n_e <= x.n1 * up)  # Unit 1 on the engine shaft
 
 
 def _check_pst_norms(v, x, mechanical_point: bool, io_tol: float):
@@ -435,23 +525,66 @@ def _check_pst_norms(v, x, mechanical_point: bool, io_tol: float):
     i_o, i1, i2, low, high, n_e, m = x.i_o, x.i1, x.i2, x.low, x.high, x.n_e, x.m
     d1, d2, n1, n2 = x.d1, x.d2, x.n1, x.n2
     eta2 = eff.unit2_torque * eff.split_gear_2 * eff.gearbox * eff.axle
-    assert np.all(i2 * up >= norms.split_ratio_2_min(d2, low, high, low_gear_torque=m.low,
-                                                     high_gear_torque=m.high, max_dp=dp,
-                                                     efficiency=eta2))              # Eq. (9)
-    assert np.all(i2 <= up * norms.split_ratio_2_max(n2, low, high, shift_speed=v.shift_speed_mps,
-                                                     max_speed=v.max_speed_mps,
-                                                     rolling_radius=r))             # Eq. (8)
-    assert np.all(i1 * up >= norms.split_ratio_1_min(n1, i_o, engine_speed=n_e))   # Eq. (10)
-    assert np.all(i1 * up >= norms.split_ratio_1_min_reversed(
-        n1, i_o, low, high, shift_speed=v.shift_speed_mps, max_speed=v.max_speed_mps,
-        engine_speed=n_e, rolling_radius=r))                                        # Eq. (10), reversed
-    assert np.all(i1 <= up * norms.split_ratio_1_max(
-        d1, i_o, engine_speed=v.rated_speed_radps, engine_power=v.rated_power_w, max_dp=dp,
-        efficiency=eff.split_gear_1 * eff.planetary * eff.unit1_torque))           # Eq. (11)
+    assert np.all(
+        i2 * up
+        >= norms.split_ratio_2_min(
+            d2,
+            low,
+            high,
+            low_gear_torque=m.low,
+            high_gear_torque=m.high,
+            max_dp=dp,
+            efficiency=eta2,
+        )
+    )  # Eq. (9)
+    assert np.all(
+        i2
+        <= up
+        * norms.split_ratio_2_max(
+            n2,
+            low,
+            high,
+            shift_speed=v.shift_speed_mps,
+            max_speed=v.max_speed_mps,
+            rolling_radius=r,
+        )
+    )  # Eq. (8)
+    assert np.all(i1 * up >= norms.split_ratio_1_min(n1, i_o, engine_speed=n_e))  # Eq. (10)
+    assert np.all(
+        i1 * up
+        >= norms.split_ratio_1_min_reversed(
+            n1,
+            i_o,
+            low,
+            high,
+            shift_speed=v.shift_speed_mps,
+            max_speed=v.max_speed_mps,
+            engine_speed=n_e,
+            rolling_radius=r,
+        )
+    )  # Eq. (10), reversed
+    assert np.all(
+        i1
+        <= up
+        * norms.split_ratio_1_max(
+            d1,
+            i_o,
+            engine_speed=v.rated_speed_radps,
+            engine_power=v.rated_power_w,
+            max_dp=dp,
+            efficiency=eff.split_gear_1 * eff.planetary * eff.unit1_torque,
+        )
+    )  # Eq. (11)
     if mechanical_point:
-        eq7 = norms.planetary_ratio(low, high, shift_speed=v.shift_speed_mps, max_speed=v.max_speed_mps,
-                                    engine_speed=n_e, rolling_radius=r)
-        assert np.all(i_o >= eq7 * (1 - io_tol) * down)                            # Eq. (7)
+        eq7 = norms.planetary_ratio(
+            low,
+            high,
+            shift_speed=v.shift_speed_mps,
+            max_speed=v.max_speed_mps,
+            engine_speed=n_e,
+            rolling_radius=r,
+        )
+        assert np.all(i_o >= eq7 * (1 - io_tol) * down)  # Eq. (7)
 
 
 @pytest.mark.parametrize("study", STUDIES)
@@ -462,7 +595,7 @@ def test_every_decoded_design_meets_every_sizing_norm(spaces, study, data):
     arch = data.draw(st.sampled_from(space.spec.architectures))
     decoded = decode(space, arch, data.draw(unit_cube_points(space, arch)))
     ok = decoded["norm_violation"].to_numpy() <= 0
-    assert all(decoded.loc[~ok, "norm_reason"].str.len() > 0)    # a rejection says why
+    assert all(decoded.loc[~ok, "norm_reason"].str.len() > 0)  # a rejection says why
     if ok.any():
         check_norms(space, decoded[ok])
 
@@ -484,11 +617,13 @@ def test_reflected_inertias_are_the_kinetic_energy_rate(design_list):
     carried = batch.member_carries
 
     def energy(wo):
-        return 0.5 * (col(batch.inertia1_kgm2) * (a1 * w_e + b1 * wo) ** 2
-                      + col(batch.inertia2_kgm2) * (a2 * w_e + b2 * wo) ** 2
-                      + shafts.planetary_member_kgm2 * carried[..., 0] * (c1 * w_e + e1 * wo) ** 2
-                      + shafts.planetary_member_kgm2 * carried[..., 1] * (c2 * w_e + e2 * wo) ** 2
-                      + shafts.output_shaft_kgm2 * wo ** 2)
+        return 0.5 * (
+            col(batch.inertia1_kgm2) * (a1 * w_e + b1 * wo) ** 2
+            + col(batch.inertia2_kgm2) * (a2 * w_e + b2 * wo) ** 2
+            + shafts.planetary_member_kgm2 * carried[..., 0] * (c1 * w_e + e1 * wo) ** 2
+            + shafts.planetary_member_kgm2 * carried[..., 1] * (c2 * w_e + e2 * wo) ** 2
+            + shafts.output_shaft_kgm2 * wo**2
+        )
 
     rate = (energy(w_o + h) - energy(w_o - h)) / (2 * h)
     assert_allclose(rate, oo * w_o + eo * w_e, rtol=1e-7, atol=1e-9)

@@ -14,8 +14,13 @@ from pstopt.simulate.batch import batch_from_designs
 from pstopt.catalog.validate import sample_segments
 from pstopt.simulate.cycles import wheel_energy_kj
 from pstopt.simulate.losses import unit_efficiency, wilson_losses
-from pstopt.simulate.quasistatic import (LOSS_NAMES, Scenario, design_arrays, evaluate_points,
-                                         simulate_batch)
+from pstopt.simulate.quasistatic import (
+    LOSS_NAMES,
+    Scenario,
+    design_arrays,
+    evaluate_points,
+    simulate_batch,
+)
 
 CAT = load_catalog()
 VEHICLE = CAT.vehicle("paper-10t")
@@ -44,16 +49,25 @@ def random_designs(n, seed=1):
         arch = "pst" if k % 2 else "hst"
         d = base[arch]
         low, high = rng.uniform(14, 26), rng.uniform(3, 6)
-        kw = dict(name=f"r{k}", unit1=str(rng.choice(ids)), unit2=str(rng.choice(ids)),
-                  gearbox_ratios=(low, high), engine_speed_rpm=float(rng.uniform(1800, 2400)))
+        kw = dict(
+            name=f"r{k}",
+            unit1=str(rng.choice(ids)),
+            unit2=str(rng.choice(ids)),
+            gearbox_ratios=(low, high),
+            engine_speed_rpm=float(rng.uniform(1800, 2400)),
+        )
         if arch == "pst":
-            kw.update(planetary_ratio=float(rng.uniform(0.6, 1.5)), split_ratio_1=float(rng.uniform(1.0, 2.0)),
-                      split_ratio_2=float(rng.uniform(0.6, 1.6)))
+            kw.update(
+                planetary_ratio=float(rng.uniform(0.6, 1.5)),
+                split_ratio_1=float(rng.uniform(1.0, 2.0)),
+                split_ratio_2=float(rng.uniform(0.6, 1.6)),
+            )
         out.append(replace(d, **kw))
     return out
 
 
 # --- loss model --------------------------------------------------------------------------------
+
 
 def test_wilson_model_matches_published_efficiencies():
     """Wilson form with the coefficients of Pourmovahed, Beachley & Fronczak, ASME J. Dyn. Syst.
@@ -61,7 +75,12 @@ def test_wilson_model_matches_published_efficiencies():
     to a 100 cc pump at 2200 rpm, 300 bar, full stroke: volumetric 0.96, mechanical 0.92, and the
     total-efficiency bands below, as recorded when the model was chosen."""
     lm = CAT.loss_model("pourmovahed-1992")
-    c = np.array([lm.params[k] for k in ("Cs", "Cv", "Cf", "Ch", "viscosity_pas", "bulk_modulus_pa", "density_kgm3")])
+    c = np.array(
+        [
+            lm.params[k]
+            for k in ("Cs", "Cv", "Cf", "Ch", "viscosity_pas", "bulk_modulus_pa", "density_kgm3")
+        ]
+    )
     d = 100e-6 / (2 * math.pi)
     w = 2200 * math.pi / 30
     torque_loss, flow_loss = wilson_losses(d, c, w, 300e5, 1.0)
@@ -76,6 +95,7 @@ def test_wilson_model_matches_published_efficiencies():
 
 # --- cycles and road load ---------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("name", CYCLES)
 def test_shipped_cycle_is_its_segment_table_sampled(name):
     folder = Path(CAT.root) / "cycles"
@@ -89,11 +109,15 @@ def test_paper_cycle_wheel_energy_by_hand(scenarios):
     """Net wheel energy = work against rolling resistance, pull and grade (kinetic energy nets out)."""
     g, m, m2 = VEHICLE.gravity_mps2, VEHICLE.mass_kg, VEHICLE.mass_kg + 3000
     accel_dist = lambda v_kmh, t: 0.5 * v_kmh / 3.6 * t  # noqa: E731
-    phase1 = (m * g * 0.015 * (accel_dist(40, 25) + 40 / 3.6 * 10) + m * g * 0.08 * accel_dist(40, 25))
+    phase1 = m * g * 0.015 * (accel_dist(40, 25) + 40 / 3.6 * 10) + m * g * 0.08 * accel_dist(
+        40, 25
+    )
     d2 = accel_dist(5, 10) + 5 / 3.6 * 10 + accel_dist(5, 5)
     theta = math.atan(0.3)
     phase2 = (m2 * g * 0.08 + 25000) * d2 + m2 * g * (0.08 * math.cos(theta) + math.sin(theta)) * d2
-    assert_allclose(wheel_energy_kj(scenarios["paper-120s"].load), (phase1 + phase2) / 1e3, rtol=1e-6)
+    assert_allclose(
+        wheel_energy_kj(scenarios["paper-120s"].load), (phase1 + phase2) / 1e3, rtol=1e-6
+    )
 
 
 def test_road_load_cruise_and_slope_by_hand(scenarios):
@@ -103,12 +127,18 @@ def test_road_load_cruise_and_slope_by_hand(scenarios):
     assert_allclose(load.wheel_torque_nm[cruise], VEHICLE.mass_kg * 9.81 * 0.015 * r)
     climb = (load.time_s > 106) & (load.time_s < 114)
     theta = math.atan(0.3)
-    assert_allclose(load.wheel_torque_nm[climb], 13000 * 9.81 * (0.08 * math.cos(theta) + math.sin(theta)) * r)
+    assert_allclose(
+        load.wheel_torque_nm[climb], 13000 * 9.81 * (0.08 * math.cos(theta) + math.sin(theta)) * r
+    )
     # Table 2 scenario III reappears as the peak demand (with a = 5 km/h in 10 s)
-    assert_allclose(load.wheel_torque_nm.max(), 13000 * (9.81 * (0.08 * math.cos(theta) + math.sin(theta)) + 5 / 36) * r)
+    assert_allclose(
+        load.wheel_torque_nm.max(),
+        13000 * (9.81 * (0.08 * math.cos(theta) + math.sin(theta)) + 5 / 36) * r,
+    )
 
 
 # --- solver identities ------------------------------------------------------------------------
+
 
 def test_rotating_parts_spin_up_by_hand():
     """paper-hst from rest to 10 km/h in 5 s in gear 1, then 2 s at speed. Unit 1 turns with the
@@ -117,21 +147,35 @@ def test_rotating_parts_spin_up_by_hand():
     gives that on top of the road's energy, less what the losses on it take."""
     hst = CAT.design("paper-hst")
     t = np.round(np.arange(0.0, 7.01, 0.1), 10)
-    cycle = pd.DataFrame({"time_s": t, "speed_kmh": np.minimum(t / 5.0, 1.0) * 10.0, "gear": 1,
-                          "rolling_resistance": 0.015, "slope": 0.0, "pull_n": 0.0, "cargo_kg": 0.0})
+    cycle = pd.DataFrame(
+        {
+            "time_s": t,
+            "speed_kmh": np.minimum(t / 5.0, 1.0) * 10.0,
+            "gear": 1,
+            "rolling_resistance": 0.015,
+            "slope": 0.0,
+            "pull_n": 0.0,
+            "cargo_kg": 0.0,
+        }
+    )
     scenario = Scenario.build(cycle, VEHICLE, ENGINE)
     batch = batch_from_designs([hst], CAT)
     res = simulate_batch(batch, scenario, backend="numpy")
     j_out = VEHICLE.inertias.output_shaft_kgm2
     j_2 = float(CAT.units.loc[hst.unit2, "inertia_kgm2"])
     n_o = hst.gearbox_ratios[0] * hst.axle_ratio * (10.0 / 3.6) / VEHICLE.rolling_radius_m
-    assert_allclose(res["rotating_energy_kj"], 0.5 * (j_out + j_2) * n_o ** 2 / 1e3, rtol=1e-9)
-    no_shaft = replace(scenario.driveline, inertias=replace(VEHICLE.inertias, output_shaft_kgm2=0.0))
-    bare = simulate_batch(replace(batch, inertia2_kgm2=np.zeros(1)),
-                          replace(scenario, driveline=no_shaft), backend="numpy")
+    assert_allclose(res["rotating_energy_kj"], 0.5 * (j_out + j_2) * n_o**2 / 1e3, rtol=1e-9)
+    no_shaft = replace(
+        scenario.driveline, inertias=replace(VEHICLE.inertias, output_shaft_kgm2=0.0)
+    )
+    bare = simulate_batch(
+        replace(batch, inertia2_kgm2=np.zeros(1)),
+        replace(scenario, driveline=no_shaft),
+        backend="numpy",
+    )
     extra = float(res["engine_energy_kj"].iloc[0] - bare["engine_energy_kj"].iloc[0])
     spun = float(res["rotating_energy_kj"].iloc[0])
-    assert spun < extra < spun / 0.7      # through the units at a part-load efficiency
+    assert spun < extra < spun / 0.7  # through the units at a part-load efficiency
     assert_allclose(res["wheel_energy_kj"], bare["wheel_energy_kj"], rtol=1e-12)
 
 
@@ -155,9 +199,18 @@ def test_operating_points_satisfy_flow_torque_and_willis(scenarios, cycle):
     """Re-check every solved point with the loss model evaluated directly (not the solver's terms)."""
     sc = scenarios[cycle]
     # ... and a PST whose full mechanical point lies below the top speed (its ring reverses)
-    recirculating = replace(CAT.design("paper-pst"), name="recirculating", planetary_ratio=0.5,
-                            gearbox_ratios=(20.0, 5.0), split_ratio_1=1.8)
-    designs = random_designs(12, seed=3) + [CAT.design("paper-hst"), CAT.design("paper-pst"), recirculating]
+    recirculating = replace(
+        CAT.design("paper-pst"),
+        name="recirculating",
+        planetary_ratio=0.5,
+        gearbox_ratios=(20.0, 5.0),
+        split_ratio_1=1.8,
+    )
+    designs = random_designs(12, seed=3) + [
+        CAT.design("paper-hst"),
+        CAT.design("paper-pst"),
+        recirculating,
+    ]
     batch = batch_from_designs(designs, CAT)
     arrays = design_arrays(batch, sc)
     pts = evaluate_points(arrays, sc, slice(0, len(designs)))
@@ -185,7 +238,11 @@ def test_operating_points_satisfy_flow_torque_and_willis(scenarios, cycle):
     ratio = batch.gear_ratios[:, load.gear_index] * col(batch.axle_ratio)
     n_s = ratio * load.wheel_speed_radps[None, :]
     n_r = w1 * col(batch.split_ratio_1)
-    resid = n_s + col(batch.planetary_ratio) * n_r - (1 + col(batch.planetary_ratio)) * col(batch.engine_speed_radps)
+    resid = (
+        n_s
+        + col(batch.planetary_ratio) * n_r
+        - (1 + col(batch.planetary_ratio)) * col(batch.engine_speed_radps)
+    )
     ok = valid & pst[:, None]
     assert np.abs(resid[ok]).max() < 1e-9 * col(batch.engine_speed_radps).max()
 
@@ -214,23 +271,29 @@ def test_infeasible_design_is_a_result_with_reasons(scenarios):
 #: sizing tables: the value computed today (to the digits the README shows; a change that moves
 #: it must update this record and the README, with why), the gap it makes and its likely cause.
 #: Printed values: sizing/paper_printed.toml.
-E_CW_CAUSE = ("the paper does not publish its phase II timing: our reading of Figs. 8-9 demands "
-              "3441.7 kJ net at the wheels (rolling resistance, pull, grade; checked by hand in "
-              "test_paper_cycle_wheel_energy_by_hand) and the quasi-static model follows the command "
-              "exactly, so HST and PST do the same wheel work; the paper's dynamic runs differ (3100, 3019)")
-E_CE_CAUSE = ("mostly the larger wheel work: (1 + E_CW gap) x paper efficiency / our efficiency - 1; "
-              "scaled to the paper's E_CW ours would be 4305 kJ (HST) and 3843 kJ (PST)")
-ETA_CAUSE = ("the unit losses: the paper's are a fifth-order polynomial (Eq. 19) fitted to test data "
-             "it does not publish, ours the Wilson model with Pourmovahed et al. (1992) coefficients; "
-             "the paper's runs are dynamic (engine and speed-control transients; our dynamic verifier "
-             "is within 0.4 % of the quasi-static engine energy)")
+E_CW_CAUSE = (
+    "the paper does not publish its phase II timing: our reading of Figs. 8-9 demands "
+    "3441.7 kJ net at the wheels (rolling resistance, pull, grade; checked by hand in "
+    "test_paper_cycle_wheel_energy_by_hand) and the quasi-static model follows the command "
+    "exactly, so HST and PST do the same wheel work; the paper's dynamic runs differ (3100, 3019)"
+)
+E_CE_CAUSE = (
+    "mostly the larger wheel work: (1 + E_CW gap) x paper efficiency / our efficiency - 1; "
+    "scaled to the paper's E_CW ours would be 4305 kJ (HST) and 3843 kJ (PST)"
+)
+ETA_CAUSE = (
+    "the unit losses: the paper's are a fifth-order polynomial (Eq. 19) fitted to test data "
+    "it does not publish, ours the Wilson model with Pourmovahed et al. (1992) coefficients; "
+    "the paper's runs are dynamic (engine and speed-control transients; our dynamic verifier "
+    "is within 0.4 % of the quasi-static engine energy)"
+)
 TABLE8_GAPS = (  # (architecture, quantity, computed today, its gap to the paper, cause)
     ("hst", "wheel_energy_kj", 3441.7, +0.110, E_CW_CAUSE),
     ("hst", "engine_energy_kj", 4783.1, +0.095, E_CE_CAUSE),
-    ("hst", "efficiency", 0.7196, +0.015, ETA_CAUSE),            # 72.0 against 70.9 %
+    ("hst", "efficiency", 0.7196, +0.015, ETA_CAUSE),  # 72.0 against 70.9 %
     ("pst", "wheel_energy_kj", 3441.7, +0.140, E_CW_CAUSE),
     ("pst", "engine_energy_kj", 4380.6, +0.112, E_CE_CAUSE),
-    ("pst", "efficiency", 0.7857, +0.026, ETA_CAUSE),            # 78.6 against 76.6 %
+    ("pst", "efficiency", 0.7857, +0.026, ETA_CAUSE),  # 78.6 against 76.6 %
 )
 
 
@@ -238,20 +301,32 @@ def _table8_printed():
     from pstopt.sizing.paper_check import load_printed
 
     table = load_printed()["table8"]
-    return {arch: {"design": row["design"], "wheel_energy_kj": float(row["wheel_energy_kj"]),
-                   "engine_energy_kj": float(row["engine_energy_kj"]),
-                   "efficiency": float(row["efficiency_pct"]) / 100} for arch, row in
-            ((a, table[a]) for a in ("hst", "pst"))}, table["cycle"]
+    return {
+        arch: {
+            "design": row["design"],
+            "wheel_energy_kj": float(row["wheel_energy_kj"]),
+            "engine_energy_kj": float(row["engine_energy_kj"]),
+            "efficiency": float(row["efficiency_pct"]) / 100,
+        }
+        for arch, row in ((a, table[a]) for a in ("hst", "pst"))
+    }, table["cycle"]
 
 
-@pytest.mark.parametrize("arch, quantity, recorded, gap, cause", TABLE8_GAPS,
-                         ids=[f"{a}-{q}" for a, q, *_ in TABLE8_GAPS])
+@pytest.mark.parametrize(
+    "arch, quantity, recorded, gap, cause",
+    TABLE8_GAPS,
+    ids=[f"{a}-{q}" for a, q, *_ in TABLE8_GAPS],
+)
 def test_table8_gap_stays_as_recorded(paper_results, arch, quantity, recorded, gap, cause):
     printed, cycle = _table8_printed()
     assert cycle == "paper-120s" and cause
     computed = paper_results.loc[printed[arch]["design"], quantity]
-    assert_allclose(computed, recorded, rtol=1e-4,
-                    err_msg=f"{arch} {quantity} moved: update TABLE8_GAPS and the README, with why")
+    assert_allclose(
+        computed,
+        recorded,
+        rtol=1e-4,
+        err_msg=f"{arch} {quantity} moved: update TABLE8_GAPS and the README, with why",
+    )
     assert_allclose(computed / printed[arch][quantity] - 1, gap, atol=5e-4)
 
 
@@ -280,7 +355,9 @@ def test_displacements_as_section_5_2(scenarios):
     assert np.all((pts["beta2"][1, cruise] <= -0.05) & (pts["beta2"][1, cruise] >= -0.30))
     phase2_steady = ((t > 76) & (t < 84)) | ((t > 106) & (t < 114))
     assert_allclose(pts["beta1"][1, phase2_steady], 1.0)
-    assert np.all((pts["beta2"][1, phase2_steady] <= -0.45) & (pts["beta2"][1, phase2_steady] >= -0.85))
+    assert np.all(
+        (pts["beta2"][1, phase2_steady] <= -0.45) & (pts["beta2"][1, phase2_steady] >= -0.85)
+    )
     assert_allclose(pts["beta2"][0, phase2_steady], -1.0)
     # sequential control: Unit 1 strokes first (Unit 2 at full), then Unit 2 de-strokes
     start = (t > 0) & (t < 6)
@@ -291,27 +368,63 @@ def test_displacements_as_section_5_2(scenarios):
 
 # --- command line -----------------------------------------------------------------------------
 
+
 def test_simulate_cli_json_trace_and_plot(tmp_path, capsys):
     import json
 
     from pstopt.cli import main
 
     trace_csv, plot_png = tmp_path / "t.csv", tmp_path / "f.png"
-    assert main(["simulate", "--design", "paper-pst", "--json", "--trace", str(trace_csv),
-                 "--plot", str(plot_png)]) == 0
+    assert (
+        main(
+            [
+                "simulate",
+                "--design",
+                "paper-pst",
+                "--json",
+                "--trace",
+                str(trace_csv),
+                "--plot",
+                str(plot_png),
+            ]
+        )
+        == 0
+    )
     out = json.loads(capsys.readouterr().out)
-    for key in ("engine_energy_kj", "wheel_energy_kj", "efficiency", "feasible", "reasons", "max_dp_bar"):
+    for key in (
+        "engine_energy_kj",
+        "wheel_energy_kj",
+        "efficiency",
+        "feasible",
+        "reasons",
+        "max_dp_bar",
+    ):
         assert key in out
     tr = pd.read_csv(trace_csv)
-    assert list(tr.columns) == ["time_s", "speed_cmd_kmh", "speed_kmh", "gear", "beta1", "beta2", "dp_bar",
-                                "engine_speed_rpm", "engine_power_kw", "wheel_power_kw", "unit2_torque_nm",
-                                "efficiency", "engine_torque_nm", "fuel_rate_g_per_h",
-                                "unit1_speed_rpm", "unit2_speed_rpm"]
+    assert list(tr.columns) == [
+        "time_s",
+        "speed_cmd_kmh",
+        "speed_kmh",
+        "gear",
+        "beta1",
+        "beta2",
+        "dp_bar",
+        "engine_speed_rpm",
+        "engine_power_kw",
+        "wheel_power_kw",
+        "unit2_torque_nm",
+        "efficiency",
+        "engine_torque_nm",
+        "fuel_rate_g_per_h",
+        "unit1_speed_rpm",
+        "unit2_speed_rpm",
+    ]
     assert len(tr) == 1200 and plot_png.stat().st_size > 10_000
     # the trace integrates to the reported energies and fuel (the engine energy is the
     # positive part: where the braking transmission drives the engine it does not count)
-    assert_allclose((tr["engine_power_kw"].clip(lower=0.0) * 0.1).sum(), out["engine_energy_kj"],
-                    rtol=1e-6)
+    assert_allclose(
+        (tr["engine_power_kw"].clip(lower=0.0) * 0.1).sum(), out["engine_energy_kj"], rtol=1e-6
+    )
     assert_allclose((tr["fuel_rate_g_per_h"] * 0.1 / 3.6e6).sum(), out["fuel_kg"], rtol=1e-6)
 
 
@@ -342,8 +455,8 @@ def test_recirculation_beyond_the_full_mechanical_point(scenarios):
     pumps over centre (power recirculates), the cycle is still followed and costs more energy
     than the same design with its mechanical point at the top speed."""
     base = replace(CAT.design("paper-pst"), planetary_ratio=0.5, split_ratio_1=1.8)
-    at_top = replace(base, name="at-top", gearbox_ratios=(20.0, 4.5))     # ring just stops at 40 km/h
-    beyond = replace(base, name="beyond", gearbox_ratios=(20.0, 5.0))     # ring reverses from ~36 km/h
+    at_top = replace(base, name="at-top", gearbox_ratios=(20.0, 4.5))  # ring just stops at 40 km/h
+    beyond = replace(base, name="beyond", gearbox_ratios=(20.0, 5.0))  # ring reverses from ~36 km/h
     sc = scenarios["paper-120s"]
     batch = batch_from_designs([at_top, beyond], CAT)
     r = simulate_batch(batch, sc).set_index("name")
@@ -352,9 +465,9 @@ def test_recirculation_beyond_the_full_mechanical_point(scenarios):
     assert r.loc["beyond", "engine_energy_kj"] > r.loc["at-top", "engine_energy_kj"]
     pts = evaluate_points(design_arrays(batch, sc), sc, slice(1, 2))
     cruise = (sc.load.time_s > 26) & (sc.load.time_s < 34)
-    assert np.all(pts["speed1_radps"][0, cruise] < 0)          # Unit 1 runs backwards ...
-    assert np.all(pts["unit1_torque_nm"][0, cruise] > 0)       # ... still holding the ring: it motors
-    assert np.all(pts["beta2"][0, cruise] > 0)                 # Unit 2 over centre: it pumps (+)
+    assert np.all(pts["speed1_radps"][0, cruise] < 0)  # Unit 1 runs backwards ...
+    assert np.all(pts["unit1_torque_nm"][0, cruise] > 0)  # ... still holding the ring: it motors
+    assert np.all(pts["beta2"][0, cruise] > 0)  # Unit 2 over centre: it pumps (+)
     # Unit 1's hydraulic power is negative (it takes flow), Unit 2's positive.
     assert np.all(pts["speed1_radps"][0, cruise] * pts["unit1_torque_nm"][0, cruise] < 0)
 
@@ -367,13 +480,14 @@ def test_kernel_solves_each_distinct_operating_point_once(scenarios):
 
     load = scenarios["paper-120s"].load
     first, weight, spread = distinct_steps(load)
-    groups = {}                       # dicts keep insertion order: first occurrence
-    for k, key in enumerate(zip(load.wheel_torque_nm, load.wheel_speed_radps, load.gear_index,
-                                load.moving)):
+    groups = {}  # dicts keep insertion order: first occurrence
+    for k, key in enumerate(
+        zip(load.wheel_torque_nm, load.wheel_speed_radps, load.gear_index, load.moving)
+    ):
         groups.setdefault(key, [k, 0.0])[1] += load.dt_s[k]
     assert list(first) == [g[0] for g in groups.values()]
     assert_allclose(weight, [g[1] for g in groups.values()], rtol=1e-12)
-    assert len(first) == 804          # of 1200 steps (README)
+    assert len(first) == 804  # of 1200 steps (README)
 
 
 def _at_points(design, points):
@@ -382,9 +496,15 @@ def _at_points(design, points):
 
     speed, torque, gear = (np.array(c, float) for c in zip(*points))
     n = len(points)
-    load = RoadLoad(time_s=np.arange(n) + 0.5, dt_s=np.ones(n), speed_cmd_kmh=speed,
-                    wheel_speed_radps=speed / 3.6 / VEHICLE.rolling_radius_m, wheel_torque_nm=torque,
-                    gear_index=gear.astype(np.int64), moving=np.ones(n, bool))
+    load = RoadLoad(
+        time_s=np.arange(n) + 0.5,
+        dt_s=np.ones(n),
+        speed_cmd_kmh=speed,
+        wheel_speed_radps=speed / 3.6 / VEHICLE.rolling_radius_m,
+        wheel_torque_nm=torque,
+        gear_index=gear.astype(np.int64),
+        moving=np.ones(n, bool),
+    )
     sc = replace(Scenario.build(CAT.cycle("short-loading-40s"), VEHICLE, ENGINE), load=load)
     batch = batch_from_designs([design], CAT)
     return evaluate_points(design_arrays(batch, sc), sc, slice(0, 1)), batch
@@ -398,10 +518,20 @@ def test_mesh_losses_follow_the_power_flow_where_a_units_drag_exceeds_its_torque
     way; their losses were negative (a mesh that made energy). By hand at the first point:
     Unit 2's output torque T2 < 0 enters the S shaft as T2 i2 / eta_g2, so the sun carries
     -T2 i2 / eta_g2 and the ring i_o times that (Eq. 22)."""
-    pst = replace(CAT.design("paper-pst"), unit1="S90-042", unit2="S90-042", gearbox_ratios=(8.0, 2.0),
-                  axle_ratio=3.0, engine_speed_rpm=1300.0, planetary_ratio=1.0, split_ratio_1=1.0)
-    for design, point in ((replace(pst, split_ratio_2=3.0), (3.0, 0.0, 0)),
-                          (replace(pst, split_ratio_2=1.0), (1.0, -1.0, 0))):
+    pst = replace(
+        CAT.design("paper-pst"),
+        unit1="S90-042",
+        unit2="S90-042",
+        gearbox_ratios=(8.0, 2.0),
+        axle_ratio=3.0,
+        engine_speed_rpm=1300.0,
+        planetary_ratio=1.0,
+        split_ratio_1=1.0,
+    )
+    for design, point in (
+        (replace(pst, split_ratio_2=3.0), (3.0, 0.0, 0)),
+        (replace(pst, split_ratio_2=1.0), (1.0, -1.0, 0)),
+    ):
         pts, batch = _at_points(design, [point])
         assert not pts["flags"][0, 0, 4]
         losses = pts["losses_w"][0, 0]
@@ -410,7 +540,7 @@ def test_mesh_losses_follow_the_power_flow_where_a_units_drag_exceeds_its_torque
         assert abs(balance[0, 0]) < 1e-9 * losses.sum()
     pts, batch = _at_points(replace(pst, split_ratio_2=3.0), [(3.0, 0.0, 0)])
     t1, t2 = pts["unit1_torque_nm"][0, 0], pts["unit2_torque_nm"][0, 0]
-    assert t2 < 0 and pts["beta2"][0, 0] < 0          # motoring side, driven by the sun
+    assert t2 < 0 and pts["beta2"][0, 0] < 0  # motoring side, driven by the sun
     eta = VEHICLE.efficiency.split_gear_2
     sun = -t2 * 3.0 / eta
     assert_allclose(t1 / (1.0 * VEHICLE.efficiency.split_gear_1), 1.0 * sun, rtol=1e-9)
@@ -420,9 +550,17 @@ def test_a_point_without_a_consistent_steady_state_is_flagged():
     """Regression: with Unit 2 far over its speed at no demand, neither form of mode B (Unit 2
     driving or driven) nor mode C has a root where Unit 2's torque has the sign the form
     assumes; the point was returned as solved with a negative mesh loss, it is now flagged."""
-    design = replace(CAT.design("paper-pst"), unit1="S90-075", unit2="S90-180", gearbox_ratios=(8.0, 4.0),
-                     axle_ratio=5.75, engine_speed_rpm=1709.0, planetary_ratio=3.5,
-                     split_ratio_1=2.15625, split_ratio_2=2.59375)
+    design = replace(
+        CAT.design("paper-pst"),
+        unit1="S90-075",
+        unit2="S90-180",
+        gearbox_ratios=(8.0, 4.0),
+        axle_ratio=5.75,
+        engine_speed_rpm=1709.0,
+        planetary_ratio=3.5,
+        split_ratio_1=2.15625,
+        split_ratio_2=2.59375,
+    )
     pts, _ = _at_points(design, [(19.25, 0.0, 1)])
     assert pts["flags"][0, 0, 4]
 
@@ -434,9 +572,11 @@ def test_compiled_kernels_are_cached_by_the_sources_they_compile_in():
     from pstopt.simulate import control, engine, fuel, kernel, losses, point, pointsolve
     from pstopt.simulate.compiled import source_hash
 
-    for dispatcher, modules in ((kernel._kernel, (pointsolve, losses, fuel, engine, point)),
-                                (control._candidate_kernel, (pointsolve, losses, fuel, engine, point)),
-                                (control._dp_kernel, (fuel, engine))):
+    for dispatcher, modules in (
+        (kernel._kernel, (pointsolve, losses, fuel, engine, point)),
+        (control._candidate_kernel, (pointsolve, losses, fuel, engine, point)),
+        (control._dp_kernel, (fuel, engine)),
+    ):
         cells = [c.cell_contents for c in dispatcher.py_func.__closure__]
         assert source_hash(*modules) in cells
         assert type(dispatcher._cache).__name__ != "NullCache"
@@ -448,7 +588,9 @@ def test_bench_mode_breakdown_solves_every_interval_of_each_mode():
     (else the kernel's de-duplication would flatter it) and the set-up cycle one point."""
     from pstopt.studies.bench import MODE_INTERVALS, measure_modes
 
-    out = measure_modes(batch_from_designs([CAT.design("paper-pst"), CAT.design("paper-hst")], CAT), CAT)
+    out = measure_modes(
+        batch_from_designs([CAT.design("paper-pst"), CAT.design("paper-hst")], CAT), CAT
+    )
     points = {name: v["points"] for name, v in out.items()}
     assert points.pop("set-up per design (one standstill point)") == 1
     assert set(points.values()) == {MODE_INTERVALS}
@@ -460,7 +602,9 @@ def test_bench_loss_terms_zero_each_wilson_term(scenarios):
     one variant per term of wilson_terms, plus every term and none."""
     from pstopt.studies.bench import LOSS_TERMS, measure_loss_terms
 
-    out = measure_loss_terms(batch_from_designs([CAT.design("paper-pst")], CAT), scenarios["paper-120s"])
+    out = measure_loss_terms(
+        batch_from_designs([CAT.design("paper-pst")], CAT), scenarios["paper-120s"]
+    )
     from pstopt.simulate.losses import wilson_terms
 
     batch = batch_from_designs([CAT.design("paper-pst")], CAT)
@@ -480,7 +624,10 @@ def test_bench_profile_times_every_piece_with_the_pruning_fixed(scenarios):
     scenario = scenarios["paper-120s"]
     arrays = design_arrays(batch_from_designs([CAT.design("paper-pst")], CAT), scenario)
     table = profile_table(arrays, scenario, repeats=1)
-    assert sum(candidate_label(c) in row for row in table for c in range(N_CANDIDATES)) == 2 * N_CANDIDATES
+    assert (
+        sum(candidate_label(c) in row for row in table for c in range(N_CANDIDATES))
+        == 2 * N_CANDIDATES
+    )
     assert all(np.isfinite(v) for v in table.values())
     first, *_, last = table.values()
     assert last > first > 0
@@ -506,8 +653,9 @@ def test_bench_times_fastsim_example_when_installed():
     pytest.importorskip("fastsim")
     from pstopt.studies.bench import measure_fastsim
 
-    out = measure_fastsim({"one_thread_design_steps_per_s": 1e6, "design_steps_per_s": 2e6},
-                          repeats=1)
+    out = measure_fastsim(
+        {"one_thread_design_steps_per_s": 1e6, "design_steps_per_s": 2e6}, repeats=1
+    )
     assert out["steps"] == 1370 and out["steps_per_s"] > 0
     assert out["ratio_wall"] == pytest.approx(2 * out["ratio_one_thread"])
 

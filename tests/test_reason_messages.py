@@ -8,15 +8,25 @@ from pstopt.sizing.decode import STUDY_BOUND, _Placed
 
 def placed(lo, hi, ok):
     by = np.array([STUDY_BOUND], dtype=object)
-    return _Placed("gear_ratio_1", "gear_ratio_1 (with a gear_ratio_2)", np.array([lo]),
-                   np.array([ok]), np.array([lo]), np.array(["torque norm Eq. (4)"]),
-                   np.array([hi]), by, np.array([""], dtype=object))
+    return _Placed(
+        "gear_ratio_1",
+        "gear_ratio_1 (with a gear_ratio_2)",
+        np.array([lo]),
+        np.array([ok]),
+        np.array([lo]),
+        np.array(["torque norm Eq. (4)"]),
+        np.array([hi]),
+        by,
+        np.array([""], dtype=object),
+    )
 
 
 def test_crossing_bounds_are_named_with_their_numbers():
     text = placed(31.89, 25.18, False).reason(0)
-    assert text == ("gear_ratio_1 (with a gear_ratio_2): needs >= 31.89 (torque norm Eq. (4)) "
-                    "but <= 25.18 (study bound)")
+    assert text == (
+        "gear_ratio_1 (with a gear_ratio_2): needs >= 31.89 (torque norm Eq. (4)) "
+        "but <= 25.18 (study bound)"
+    )
 
 
 def test_a_non_empty_interval_is_not_given_as_the_reason():
@@ -37,10 +47,16 @@ def _unit_reasons(study: str, arch: str, unit_key: str, unit: str) -> str:
 
     spec = load_study(study)
     space = Space.build(spec, load_catalog(spec.catalog))
-    choices = {**space.choices[arch], "unit1": ("S90-250",), "unit2": ("S90-250",),
-               unit_key: (unit,)}
-    coords = {p.name: np.zeros(1, int) if p.kind == "choice" else np.full(1, 0.5)
-              for p in space.params(arch)}
+    choices = {
+        **space.choices[arch],
+        "unit1": ("S90-250",),
+        "unit2": ("S90-250",),
+        unit_key: (unit,),
+    }
+    coords = {
+        p.name: np.zeros(1, int) if p.kind == "choice" else np.full(1, 0.5)
+        for p in space.params(arch)
+    }
     designs = decode(space, arch, coords, choices=choices)
     return designs["norm_reason"].iloc[0], space
 
@@ -59,12 +75,18 @@ def test_a_pst_unit2_that_no_i2_fits_names_the_crossing_bounds():
 
     reason, space = _unit_reasons("paper-wheel-loader", "pst-oc-paper", "unit2", "S90-042")
     k = list(space.unit_ids).index("S90-042")
-    b = intervals.unit2_gear_bounds(space.vehicle, space.torques, space.displacement[k],
-                                    space.max_speed[k],
-                                    efficiency=intervals.pst_unit2_efficiency(space.vehicle.efficiency))
-    assert b.low_min > b.low_max            # the low gear's Eqs. (8)-(9) cross
-    assert (f"Unit 2, ratio to the wheel in the low gear (i2 i_low): needs >= {b.low_min:.4g} "
-            f"(torque norm Eq. (9)) but <= {b.low_max:.4g} (speed norm Eq. (8))") in reason
+    b = intervals.unit2_gear_bounds(
+        space.vehicle,
+        space.torques,
+        space.displacement[k],
+        space.max_speed[k],
+        efficiency=intervals.pst_unit2_efficiency(space.vehicle.efficiency),
+    )
+    assert b.low_min > b.low_max  # the low gear's Eqs. (8)-(9) cross
+    assert (
+        f"Unit 2, ratio to the wheel in the low gear (i2 i_low): needs >= {b.low_min:.4g} "
+        f"(torque norm Eq. (9)) but <= {b.low_max:.4g} (speed norm Eq. (8))"
+    ) in reason
 
 
 def test_the_general_decoders_look_ahead_names_the_failing_split_ratio_bound():
@@ -82,30 +104,45 @@ def test_the_general_decoders_look_ahead_names_the_failing_split_ratio_bound():
     from pstopt.units import RPM_TO_RADPS
 
     arch = "pst-oc-carrier-out"
-    spec = dataclasses.replace(load_study("architectures"), architectures=(arch,),
-                               units=("S90-042", "S90-250"), cycles=(("paper-120s", 1.0),))
+    spec = dataclasses.replace(
+        load_study("architectures"),
+        architectures=(arch,),
+        units=("S90-042", "S90-250"),
+        cycles=(("paper-120s", 1.0),),
+    )
     space = Space.build(spec, load_catalog(spec.catalog))
     choices = {**space.choices[arch], "unit1": ("S90-042",), "unit2": ("S90-042",)}
-    coords = {p.name: np.zeros(1, int) if p.kind == "choice" else np.full(1, 0.5)
-              for p in space.params(arch)}
+    coords = {
+        p.name: np.zeros(1, int) if p.kind == "choice" else np.full(1, 0.5)
+        for p in space.params(arch)
+    }
     for backend in ("numba", "numpy"):
         reason = decode(space, arch, coords, choices=choices, backend=backend)["norm_reason"][0]
         assert reason.startswith("gear_ratio_1 (with a gear_ratio_2"), reason
         assert "though that interval is not empty; nearest at gear_ratio_1 = " in reason
-        found = re.search(r"nearest at gear_ratio_1 = (\S+), gear_ratio_2 = (\S+), "
-                          r"planetary_ratio = (\S+): (split_ratio_\d) needs >= (\S+) \((.+)\) "
-                          r"but <= (\S+) \((.+)\)$", reason)
+        found = re.search(
+            r"nearest at gear_ratio_1 = (\S+), gear_ratio_2 = (\S+), "
+            r"planetary_ratio = (\S+): (split_ratio_\d) needs >= (\S+) \((.+)\) "
+            r"but <= (\S+) \((.+)\)$",
+            reason,
+        )
         assert found, reason
         g1, g2, io, ratio, low, low_by, high, high_by = found.groups()
         g1, g2, io, low, high = map(float, (g1, g2, io, low, high))
-        assert 8.0 <= g1 <= 60.0 and g2 <= g1 and low > high     # the bounds named do cross
+        assert 8.0 <= g1 <= 60.0 and g2 <= g1 and low > high  # the bounds named do cross
         # the same numbers from the norms at that point (rounded as printed)
         k = list(space.unit_ids).index("S90-042")
         disp, nmax = (space.displacement[[k]],) * 2, (space.max_speed[[k]],) * 2
         bounds = general.split_ratio_bounds(
-            space.architecture(arch), space.vehicle, space.torques, {"planetary_ratio": io},
+            space.architecture(arch),
+            space.vehicle,
+            space.torques,
+            {"planetary_ratio": io},
             (g1 * space.vehicle.axle_ratio, g2 * space.vehicle.axle_ratio),
-            space.variable("engine_speed_rpm").low * RPM_TO_RADPS, disp, nmax)[ratio]
+            space.variable("engine_speed_rpm").low * RPM_TO_RADPS,
+            disp,
+            nmax,
+        )[ratio]
         var = space.variable(ratio)
         lows = [(float(np.ravel(v)[0]), rule) for v, rule in bounds[0]] + [(var.low, STUDY_BOUND)]
         highs = [(float(np.ravel(v)[0]), rule) for v, rule in bounds[1]] + [(var.high, STUDY_BOUND)]

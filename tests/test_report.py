@@ -37,8 +37,12 @@ def report(tmp_path_factory):
     spec = load_study(SMALL)
     storage = str(root / "res" / "study.journal")
     summary = search.run_search(spec, storage, trials=96)
-    results.write_results(root / "res", spec, search.trials_frame(spec, storage),
-                          {"mode": "search", "sampler": "tpe", "seed": 3, "batch": 32, **summary})
+    results.write_results(
+        root / "res",
+        spec,
+        search.trials_frame(spec, storage),
+        {"mode": "search", "sampler": "tpe", "seed": 3, "batch": 32, **summary},
+    )
     small = load_study(SMALL)
     text = small.text.replace("points = 10", "points = 4")
     grid_spec = type(small)(**{**small.__dict__, "text": text, "grid_points": 4})
@@ -52,9 +56,15 @@ def test_report_files_and_numbers(report):
     out, numbers = report
     page = (out / "index.html").read_text()
     md = (out / "report.md").read_text()
-    for title in ("Summary", "Pareto front", "Why: the best PST against paper-pst",
-                  "Time traces of the best designs", "Convergence",
-                  "Units the sizing norms rule out", "Data sources and models"):
+    for title in (
+        "Summary",
+        "Pareto front",
+        "Why: the best PST against paper-pst",
+        "Time traces of the best designs",
+        "Convergence",
+        "Units the sizing norms rule out",
+        "Data sources and models",
+    ):
         assert f"<h2>{title}</h2>" in page and f"## {title}" in md
     assert "paper-pst" in md and "paper-hst" in md and "saving vs paper-pst" in md
     assert "pourmovahed-1992" in md and "torque norm Eq. (9)" in md
@@ -70,14 +80,19 @@ def test_report_files_and_numbers(report):
     pst = trials["feasible"] & (trials["architecture"] == "pst-oc-paper")
     best = trials.loc[pst, "engine_energy_kj"].min()
     assert numbers["best_pst_energy_kj"] == pytest.approx(best, rel=1e-12)
-    assert numbers["best_pst_saving"] == pytest.approx(1 - best / numbers["paper_pst_energy_kj"],
-                                                       rel=1e-12)
+    assert numbers["best_pst_saving"] == pytest.approx(
+        1 - best / numbers["paper_pst_energy_kj"], rel=1e-12
+    )
     summary = md.split("## Summary")[1].split("## ")[0]
     saved = numbers["paper_pst_energy_kj"] - best
-    assert (f"{saved:.1f} kJ ({100 * numbers['best_pst_saving']:.2f} %) less than paper-pst "
-            f"({numbers['paper_pst_energy_kj']:.1f} kJ)") in summary
+    assert (
+        f"{saved:.1f} kJ ({100 * numbers['best_pst_saving']:.2f} %) less than paper-pst "
+        f"({numbers['paper_pst_energy_kj']:.1f} kJ)"
+    ) in summary
     assert "less than paper-hst" in summary and "target" not in md
-    assert numbers["grid"]["evaluation_share"] == pytest.approx(96 / numbers["grid"]["grid_evaluations"])
+    assert numbers["grid"]["evaluation_share"] == pytest.approx(
+        96 / numbers["grid"]["grid_evaluations"]
+    )
     assert json.loads((out / "numbers.json").read_text())["rows"] == 96
 
 
@@ -87,75 +102,110 @@ def test_paper_designs_are_scored_by_the_study_scorer(report):
     does (tests/test_quasistatic.py: efficiency and PST saving within 3 points)."""
     _, numbers = report
     cat = load_catalog()
-    scenario = Scenario.build(cat.cycle("paper-120s"), cat.vehicle("paper-10t"),
-                              cat.engine("jd-4045-90kw"))
-    direct = simulate_batch(batch_from_designs([cat.design("paper-hst"), cat.design("paper-pst")],
-                                               cat), scenario).set_index("name")
+    scenario = Scenario.build(
+        cat.cycle("paper-120s"), cat.vehicle("paper-10t"), cat.engine("jd-4045-90kw")
+    )
+    direct = simulate_batch(
+        batch_from_designs([cat.design("paper-hst"), cat.design("paper-pst")], cat), scenario
+    ).set_index("name")
     for name in ("paper-pst", "paper-hst"):
         assert numbers[name.replace("-", "_") + "_energy_kj"] == pytest.approx(
-            direct.loc[name, "engine_energy_kj"], rel=1e-12)
+            direct.loc[name, "engine_energy_kj"], rel=1e-12
+        )
     saving = 1 - numbers["paper_pst_energy_kj"] / numbers["paper_hst_energy_kj"]
-    assert abs(saving - (1 - 3941 / 4367)) <= 0.03                          # Table 8: 9.8 %
-    assert abs(direct.loc["paper-pst", "efficiency"] - 0.766) <= 0.03       # Table 8: 76.6 %
+    assert abs(saving - (1 - 3941 / 4367)) <= 0.03  # Table 8: 9.8 %
+    assert abs(direct.loc["paper-pst", "efficiency"] - 0.766) <= 0.03  # Table 8: 76.6 %
 
 
 def test_dynamic_model_reruns_the_best_designs(report):
     out, numbers = report
     assert (out / "traces-dynamic.png").exists() and (out / "traces-quasistatic.png").exists()
     rows = numbers["dynamic"]
-    assert len(rows) == 1 + min(3, numbers["pareto_rows"])      # paper-pst and the front's best
+    assert len(rows) == 1 + min(3, numbers["pareto_rows"])  # paper-pst and the front's best
     first = rows[0]
     assert first["design"] == "paper-pst"
     assert first["quasi-static E_CE [kJ]"] == f"{numbers['paper_pst_energy_kj']:.1f}"
     qs, dyn = float(first["quasi-static E_CE [kJ]"]), float(first["dynamic E_CE [kJ]"])
     assert abs(dyn / qs - 1) < 0.03
-    assert all(r["dynamic verdict"] == "feasible" or r["dynamic verdict"].startswith("infeasible: ")
-               for r in rows)
+    assert all(
+        r["dynamic verdict"] == "feasible" or r["dynamic verdict"].startswith("infeasible: ")
+        for r in rows
+    )
 
 
 def test_an_infeasible_dynamic_run_is_a_result_with_its_reasons():
     """The dynamic table reports a design the dynamic model rules out, with the limit it breaks."""
-    results = pd.DataFrame({"engine_energy_kj": [4400.0, 4100.0], "efficiency": [0.78, 0.8],
-                            "feasible": [True, False],
-                            "reasons": [[], ["unit 1 above its max speed (first at t = 3.0 s)"]]})
-    data = SimpleNamespace(dynamic=SimpleNamespace(results=results),
-                           traced=pd.DataFrame({"engine_energy_kj": [4380.0, 4090.0]}),
-                           labels=["paper-pst", "front #1"], reference="paper-pst",
-                           scoring=SimpleNamespace(scenarios=[("paper-120s", 1.0, None)]))
+    results = pd.DataFrame(
+        {
+            "engine_energy_kj": [4400.0, 4100.0],
+            "efficiency": [0.78, 0.8],
+            "feasible": [True, False],
+            "reasons": [[], ["unit 1 above its max speed (first at t = 3.0 s)"]],
+        }
+    )
+    data = SimpleNamespace(
+        dynamic=SimpleNamespace(results=results),
+        traced=pd.DataFrame({"engine_energy_kj": [4380.0, 4090.0]}),
+        labels=["paper-pst", "front #1"],
+        reference="paper-pst",
+        scoring=SimpleNamespace(scenarios=[("paper-120s", 1.0, None)]),
+    )
     table = dynamic_table(data)
     assert table["dynamic verdict"].tolist() == [
-        "feasible", "infeasible: unit 1 above its max speed (first at t = 3.0 s)"]
+        "feasible",
+        "infeasible: unit 1 above its max speed (first at t = 3.0 s)",
+    ]
     assert table["dynamic saving vs paper-pst"].tolist() == ["+0.00 %", "+6.82 %"]
 
 
 def test_a_dynamic_run_that_ended_early_shows_no_saving():
     """A run the dynamic model ended (here: the relief valve held open) has no cycle energy:
     its energy is marked, its difference and saving are not computed (they would be ~96 %)."""
-    results = pd.DataFrame({"engine_energy_kj": [4396.5, 176.6], "efficiency": [0.78, 0.5],
-                            "feasible": [True, False], "completed": [True, False],
-                            "reasons": [[], ["relief valve open for more than 1 s"]]})
-    data = SimpleNamespace(dynamic=SimpleNamespace(results=results),
-                           traced=pd.DataFrame({"engine_energy_kj": [4380.6, 4066.1]}),
-                           labels=["paper-pst", "front #2"], reference="paper-pst",
-                           scoring=SimpleNamespace(scenarios=[("paper-120s", 1.0, None)]))
+    results = pd.DataFrame(
+        {
+            "engine_energy_kj": [4396.5, 176.6],
+            "efficiency": [0.78, 0.5],
+            "feasible": [True, False],
+            "completed": [True, False],
+            "reasons": [[], ["relief valve open for more than 1 s"]],
+        }
+    )
+    data = SimpleNamespace(
+        dynamic=SimpleNamespace(results=results),
+        traced=pd.DataFrame({"engine_energy_kj": [4380.6, 4066.1]}),
+        labels=["paper-pst", "front #2"],
+        reference="paper-pst",
+        scoring=SimpleNamespace(scenarios=[("paper-120s", 1.0, None)]),
+    )
     table = dynamic_table(data)
     assert table["dynamic E_CE [kJ]"].tolist() == ["4396.5", "176.6 (run ended)"]
     assert table["difference"].tolist()[1] == "-"
     assert table["dynamic saving vs paper-pst"].tolist() == ["+0.00 %", "-"]
 
 
-@pytest.mark.parametrize("scenarios, traced", [
-    ([("paper-120s", 2.0, None)], {"engine_energy_kj": [8800.0]}),
-    ([("paper-120s", 0.5, None), ("short-loading-40s", 0.5, None)],
-     {"engine_energy_kj": [2800.0], "engine_energy_kj@paper-120s": [4400.0]})])
+@pytest.mark.parametrize(
+    "scenarios, traced",
+    [
+        ([("paper-120s", 2.0, None)], {"engine_energy_kj": [8800.0]}),
+        (
+            [("paper-120s", 0.5, None), ("short-loading-40s", 0.5, None)],
+            {"engine_energy_kj": [2800.0], "engine_energy_kj@paper-120s": [4400.0]},
+        ),
+    ],
+)
 def test_the_dynamic_table_compares_one_cycle_with_the_same_cycle(scenarios, traced):
     """The dynamic model runs the study's first cycle once; its energy is compared with the
     quasi-static energy of that cycle, not with the study's weighted sum over its cycles."""
-    results = pd.DataFrame({"engine_energy_kj": [4444.0], "efficiency": [0.78],
-                            "feasible": [True], "reasons": [[]]})
-    data = SimpleNamespace(dynamic=SimpleNamespace(results=results),
-                           traced=pd.DataFrame(traced), labels=["front #1"],
-                           reference="paper-pst", scoring=SimpleNamespace(scenarios=scenarios))
+    results = pd.DataFrame(
+        {"engine_energy_kj": [4444.0], "efficiency": [0.78], "feasible": [True], "reasons": [[]]}
+    )
+    data = SimpleNamespace(
+        dynamic=SimpleNamespace(results=results),
+        traced=pd.DataFrame(traced),
+        labels=["front #1"],
+        reference="paper-pst",
+        scoring=SimpleNamespace(scenarios=scenarios),
+    )
     table = dynamic_table(data)
     assert table["quasi-static E_CE [kJ]"].tolist() == ["4400.0"]
     assert table["difference"].tolist() == ["+1.00 %"]
@@ -164,14 +214,16 @@ def test_the_dynamic_table_compares_one_cycle_with_the_same_cycle(scenarios, tra
 def test_reports_leave_the_matplotlib_backend_alone(tmp_path):
     """Figures are built on matplotlib.figure.Figure: importing the report and drawing a figure
     neither imports pyplot nor switches the user's backend."""
-    code = ("import matplotlib, sys; matplotlib.use('svg'); "
-            "import pstopt.reports.report, pstopt.reports.figures as f; "
-            "import pandas as pd; "
-            "tr = pd.DataFrame({c: [0.0, 1.0] for c in ('time_s', 'speed_kmh', 'speed_cmd_kmh', "
-            "'beta1', 'beta2', 'unit2_torque_nm', 'engine_power_kw', 'efficiency')}); "
-            f"f.plot_traces({{'x': tr}}, {str(tmp_path / 't.png')!r}); "
-            "assert 'matplotlib.pyplot' not in sys.modules, 'pyplot imported'; "
-            "assert matplotlib.get_backend() == 'svg', matplotlib.get_backend()")
+    code = (
+        "import matplotlib, sys; matplotlib.use('svg'); "
+        "import pstopt.reports.report, pstopt.reports.figures as f; "
+        "import pandas as pd; "
+        "tr = pd.DataFrame({c: [0.0, 1.0] for c in ('time_s', 'speed_kmh', 'speed_cmd_kmh', "
+        "'beta1', 'beta2', 'unit2_torque_nm', 'engine_power_kw', 'efficiency')}); "
+        f"f.plot_traces({{'x': tr}}, {str(tmp_path / 't.png')!r}); "
+        "assert 'matplotlib.pyplot' not in sys.modules, 'pyplot imported'; "
+        "assert matplotlib.get_backend() == 'svg', matplotlib.get_backend()"
+    )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "t.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -180,12 +232,20 @@ def test_reports_leave_the_matplotlib_backend_alone(tmp_path):
 def test_cli_prints_where_the_report_is(report, tmp_path):
     out, _ = report
     res = out.parent / "res"
-    r = subprocess.run([sys.executable, "-m", "pstopt.cli", "report", str(res), "--out",
-                        str(tmp_path / "rep")], capture_output=True, text=True, check=False)
+    r = subprocess.run(
+        [sys.executable, "-m", "pstopt.cli", "report", str(res), "--out", str(tmp_path / "rep")],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip().splitlines()[-1] == f"report: {tmp_path / 'rep' / 'index.html'}"
-    r = subprocess.run([sys.executable, "-m", "pstopt.cli", "report", str(tmp_path)],
-                       capture_output=True, text=True, check=False)
+    r = subprocess.run(
+        [sys.executable, "-m", "pstopt.cli", "report", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
     assert r.returncode == 1 and "not a results folder" in r.stderr
 
 
@@ -196,16 +256,30 @@ def test_report_renders_in_headless_chromium(report, tmp_path):
     shot = tmp_path / "page.png"
     profile = tempfile.mkdtemp()
     try:
-        subprocess.run([str(CHROMIUM), "--headless", "--no-sandbox", "--disable-gpu",
-                        "--disable-background-networking", "--disable-component-update",
-                        "--disable-sync", "--no-first-run", f"--user-data-dir={profile}",
-                        "--window-size=1200,3000", f"--screenshot={shot}",
-                        (out / "index.html").resolve().as_uri()],
-                       capture_output=True, timeout=120, check=False)
+        subprocess.run(
+            [
+                str(CHROMIUM),
+                "--headless",
+                "--no-sandbox",
+                "--disable-gpu",
+                "--disable-background-networking",
+                "--disable-component-update",
+                "--disable-sync",
+                "--no-first-run",
+                f"--user-data-dir={profile}",
+                "--window-size=1200,3000",
+                f"--screenshot={shot}",
+                (out / "index.html").resolve().as_uri(),
+            ],
+            capture_output=True,
+            timeout=120,
+            check=False,
+        )
     finally:
         shutil.rmtree(profile, ignore_errors=True)
     assert shot.exists() and shot.stat().st_size > 20_000
     import matplotlib.image as mpimg
+
     img = mpimg.imread(shot)
     assert img.shape[0] >= 3000 and img.shape[1] >= 1200
     # Not blank: the page shows text, a table and figures (many distinct colours, dark pixels).
@@ -254,8 +328,8 @@ def test_a_results_folder_without_the_second_planetary_teeth_reports(report, tmp
     pq.write_table(table.drop(TEETH_2), old / "trials.parquet")
     for name in ("trials.csv", "pareto.csv"):
         pd.read_csv(old / name).drop(columns=TEETH_2).to_csv(old / name, index=False)
-    _, trials, _, meta = results.read_results(old)     # read as it is, not rebuilt from the
-    assert "rebuilt" not in meta and trials[TEETH_2].isna().all().all()      # journal beside
+    _, trials, _, meta = results.read_results(old)  # read as it is, not rebuilt from the
+    assert "rebuilt" not in meta and trials[TEETH_2].isna().all().all()  # journal beside
     build_report(old, tmp_path / "out", grid_dir=out.parent / "grid")
     assert (tmp_path / "out" / "report.md").read_text() == (out / "report.md").read_text()
 
@@ -266,22 +340,43 @@ def test_the_design_table_shows_the_second_planetary_when_a_row_has_one():
     today's columns."""
     from pstopt.reports.report import design_table
 
-    base = {"architecture": ["cpd-two-ring", "pst-oc-paper"], "unit1": ["S90-100"] * 2,
-            "unit2": ["S90-130"] * 2, "gear_ratio_1": [20.0, 20.0], "gear_ratio_2": [4.0, 4.0],
-            "topology": ["ring-on-s", "ring-on-s"], "sun_teeth": [58.0, 97.0],
-            "planet_teeth": [22.0, 25.0], "ring_teeth": [102.0, 147.0],
-            "planetary_ratio": [58 / 102, 97 / 147], "split_ratio_1": [1.2, 1.4],
-            "split_ratio_2": [0.9, 1.0], "engine_energy_kj": [4000.0, 4100.0],
-            "efficiency": [0.8, 0.79], "cost": [2.6, 2.44], "binds": ["", ""]}
-    rows = pd.DataFrame({**base, "sun_teeth_2": [25.0, np.nan], "planet_teeth_2": [19.0, np.nan],
-                         "ring_teeth_2": [63.0, np.nan], "planetary_ratio_2": [25 / 63, np.nan]})
+    base = {
+        "architecture": ["cpd-two-ring", "pst-oc-paper"],
+        "unit1": ["S90-100"] * 2,
+        "unit2": ["S90-130"] * 2,
+        "gear_ratio_1": [20.0, 20.0],
+        "gear_ratio_2": [4.0, 4.0],
+        "topology": ["ring-on-s", "ring-on-s"],
+        "sun_teeth": [58.0, 97.0],
+        "planet_teeth": [22.0, 25.0],
+        "ring_teeth": [102.0, 147.0],
+        "planetary_ratio": [58 / 102, 97 / 147],
+        "split_ratio_1": [1.2, 1.4],
+        "split_ratio_2": [0.9, 1.0],
+        "engine_energy_kj": [4000.0, 4100.0],
+        "efficiency": [0.8, 0.79],
+        "cost": [2.6, 2.44],
+        "binds": ["", ""],
+    }
+    rows = pd.DataFrame(
+        {
+            **base,
+            "sun_teeth_2": [25.0, np.nan],
+            "planet_teeth_2": [19.0, np.nan],
+            "ring_teeth_2": [63.0, np.nan],
+            "planetary_ratio_2": [25 / 63, np.nan],
+        }
+    )
     refs = pd.DataFrame()
     table = design_table(rows, refs)
     cols = list(table.columns)
-    assert cols[cols.index("i_o") + 1:cols.index("i_o") + 3] == ["teeth 2 S/P/R", "i_o 2"]
+    assert cols[cols.index("i_o") + 1 : cols.index("i_o") + 3] == ["teeth 2 S/P/R", "i_o 2"]
     assert table["teeth S/P/R"].tolist() == ["58/22/102", "97/25/147"]
     assert table["teeth 2 S/P/R"].tolist() == ["25/19/63", ""]
     assert table["i_o 2"].tolist() == ["0.3968", ""]
-    for single in (rows.iloc[1:], pd.DataFrame({**base, "planetary_ratio_2": np.nan}),
-                   pd.DataFrame(base)):
+    for single in (
+        rows.iloc[1:],
+        pd.DataFrame({**base, "planetary_ratio_2": np.nan}),
+        pd.DataFrame(base),
+    ):
         assert "teeth 2 S/P/R" not in design_table(single, refs)

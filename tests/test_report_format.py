@@ -14,9 +14,12 @@ def test_a_small_spread_gets_the_digits_it_needs():
 
 def test_a_wide_spread_keeps_the_minimum_decimals():
     # engine energy [kJ] as the table showed it: one decimal, not fewer
-    assert spread_format([4380.52, 4329.18, 4512.0], min_decimals=1) == \
-        ["4380.5", "4329.2", "4512.0"]
-    assert spread_decimals([4380.5, 4329.2]) == 0       # spread 51 kJ: two digits in units
+    assert spread_format([4380.52, 4329.18, 4512.0], min_decimals=1) == [
+        "4380.5",
+        "4329.2",
+        "4512.0",
+    ]
+    assert spread_decimals([4380.5, 4329.2]) == 0  # spread 51 kJ: two digits in units
 
 
 def test_one_value_missing_values_and_zeros():

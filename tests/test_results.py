@@ -10,11 +10,15 @@ from numpy.testing import assert_allclose
 from pstopt.catalog import load_catalog
 from pstopt.simulate.cycles import road_load, work_energy_kj
 from pstopt.simulate.designs import simulate_designs
-from pstopt.simulate.results import (CONVERTER_COLUMNS, DYNAMIC_COLUMNS, RESULT_COLUMNS,
-                                     result_columns)
+from pstopt.simulate.results import (
+    CONVERTER_COLUMNS,
+    DYNAMIC_COLUMNS,
+    RESULT_COLUMNS,
+    result_columns,
+)
 
 CAT = load_catalog()
-CYCLE = "v-loading-27s"   # work power: 252 kJ of lifting
+CYCLE = "v-loading-27s"  # work power: 252 kJ of lifting
 VEHICLE = CAT.vehicle("paper-10t")
 
 
@@ -53,8 +57,11 @@ def test_each_models_frame_has_the_documented_columns_in_order(frames, model):
 def test_efficiency_leaves_the_work_hydraulics_out_in_every_model(frames, model):
     r = frames[model]
     assert (r["work_energy_kj"] > 200.0).all()
-    assert_allclose(r["efficiency"],
-                    r["wheel_energy_kj"] / (r["engine_energy_kj"] - r["work_energy_kj"]), rtol=1e-12)
+    assert_allclose(
+        r["efficiency"],
+        r["wheel_energy_kj"] / (r["engine_energy_kj"] - r["work_energy_kj"]),
+        rtol=1e-12,
+    )
 
 
 @pytest.mark.parametrize("model", ["quasistatic", "torque_converter", "dynamic"])
@@ -76,8 +83,9 @@ def test_paper_tc_efficiency_is_comparable_with_the_others(frames):
     """The converter machine kept the work hydraulics in its engine energy before (0.3602 on
     v-loading-27s, a087ea5); without them its efficiency is 0.545."""
     r = frames["torque_converter"].iloc[0]
-    assert r["efficiency"] == pytest.approx(r["wheel_energy_kj"]
-                                            / (r["engine_energy_kj"] - 252.0), rel=1e-9)
+    assert r["efficiency"] == pytest.approx(
+        r["wheel_energy_kj"] / (r["engine_energy_kj"] - 252.0), rel=1e-9
+    )
     assert r["efficiency"] == pytest.approx(0.5450, abs=5e-4)
 
 
@@ -91,11 +99,15 @@ def test_paper_pst_dynamic_and_quasistatic_work_energy_agree(frames):
     assert dyn["work_energy_kj"] == pytest.approx(qs["work_energy_kj"], rel=1e-3)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "issue 17's 1 % criterion is not met: the dynamic model holds 57-183 bar at the stops and "
-    "the slow bucket fill, where the quasi-static circuit has 0-80 bar; Unit 1's torque and the "
-    "leakage losses there take about 8 kJ more of the engine (measured 2026-12-22: efficiency "
-    "0.6862 dynamic against 0.7022 quasi-static, 2.3 %; on paper-120s 0.5 %)"))
+@pytest.mark.xfail(
+    strict=True,
+    reason=(
+        "issue 17's 1 % criterion is not met: the dynamic model holds 57-183 bar at the stops and "
+        "the slow bucket fill, where the quasi-static circuit has 0-80 bar; Unit 1's torque and the "
+        "leakage losses there take about 8 kJ more of the engine (measured 2026-12-22: efficiency "
+        "0.6862 dynamic against 0.7022 quasi-static, 2.3 %; on paper-120s 0.5 %)"
+    ),
+)
 def test_paper_pst_dynamic_and_quasistatic_efficiency_agree_to_one_percent(frames):
     qs, dyn = _pst(frames, "quasistatic"), _pst(frames, "dynamic")
     assert dyn["efficiency"] == pytest.approx(qs["efficiency"], rel=1e-2)

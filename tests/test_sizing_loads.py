@@ -52,14 +52,17 @@ def test_table2_ii_iii_reproduced_with_acceleration_over_radius(scenarios, name)
     # The printed II and III follow when a = v / (t r) (the wheel's angular acceleration taken
     # as linear) with theta = atan(0.30): 23525.4 and 30445.2 N m.
     s = scenarios[name]
-    assert_allclose(replace(s, acceleration=s.acceleration / s.rolling_radius).wheel_torque,
-                    TABLE2[name], atol=1.0)
+    assert_allclose(
+        replace(s, acceleration=s.acceleration / s.rolling_radius).wheel_torque,
+        TABLE2[name],
+        atol=1.0,
+    )
 
 
 def test_table2_iii_slope_in_radians_comes_close_but_does_not_reproduce(scenarios):
     s = scenarios["III"]
     torque = replace(s, slope_angle=s.grade).wheel_torque
-    assert_allclose(torque, 30381.1, atol=0.1)             # -0.2 % from the printed 30446
+    assert_allclose(torque, 30381.1, atol=0.1)  # -0.2 % from the printed 30446
     assert abs(torque - TABLE2["III"]) > 50
 
 
@@ -84,8 +87,13 @@ def test_wheel_torque_scalar_and_array():
     array = wheel_torque(masses, 0.1, slope_angle=angles, pull_force=1000.0, **kw)
     assert array.shape == (3,)
     assert_allclose(array[1], scalar)
-    assert_allclose(array, [wheel_torque(m, 0.1, slope_angle=a, pull_force=1000.0, **kw)
-                            for m, a in zip(masses, angles)])
+    assert_allclose(
+        array,
+        [
+            wheel_torque(m, 0.1, slope_angle=a, pull_force=1000.0, **kw)
+            for m, a in zip(masses, angles)
+        ],
+    )
     # flat, no pull: (m (g R + a)) r
     assert_allclose(wheel_torque(1000.0, 1.0, **kw), 1000 * (9.81 * 0.08 + 1.0) * 0.617)
 

@@ -16,12 +16,17 @@ from numpy.testing import assert_allclose
 from pstopt.catalog import load_catalog
 from pstopt.sizing import intervals, norms
 from pstopt.sizing.loads import GearTorques
-from pstopt.sizing.tables import (display_value, hst_unit1_table, hst_unit2_table,
-                                  pst_unit1_table, pst_unit2_table)
+from pstopt.sizing.tables import (
+    display_value,
+    hst_unit1_table,
+    hst_unit2_table,
+    pst_unit1_table,
+    pst_unit2_table,
+)
 from pstopt.units import RPM_TO_RADPS, cc_per_rev_to_m3_per_rad
 
-PRINTED_TORQUES = GearTorques(low=30446.0, high=4732.0)   # Table 2: M_III, M_I
-I_LOW, I_HIGH, I_O = 85.0, 17.0, 0.66                     # Section 3.2.1; Eq. (7) / Table 7
+PRINTED_TORQUES = GearTorques(low=30446.0, high=4732.0)  # Table 2: M_III, M_I
+I_LOW, I_HIGH, I_O = 85.0, 17.0, 0.66  # Section 3.2.1; Eq. (7) / Table 7
 
 
 @pytest.fixture(scope="module")
@@ -32,9 +37,10 @@ def vehicle():
 @pytest.fixture(scope="module")
 def paper_units():
     """The four units of Tables 3, 5, 6 (displacement and max speed as printed)."""
-    return pd.DataFrame({"displacement_cc": [42, 55, 75, 100],
-                         "max_speed_rpm": [4600, 4250, 3950, 3650]},
-                        index=["42", "55", "75", "100"])
+    return pd.DataFrame(
+        {"displacement_cc": [42, 55, 75, 100], "max_speed_rpm": [4600, 4250, 3950, 3650]},
+        index=["42", "55", "75", "100"],
+    )
 
 
 # --- Table 3: HST Unit 2 and gearbox ----------------------------------------------------------
@@ -66,15 +72,16 @@ def test_paper_hst_ratios_lie_inside_75cc_intervals(vehicle, paper_units):
 def test_eq5_disagrees_computed_58_13_not_63_11(vehicle, paper_units):
     t = hst_unit1_table(vehicle, paper_units)
     d_min_cc = display_value("displacement", t.limit("displacement").lower)
-    assert_allclose(d_min_cc, 58.134, atol=1e-3)          # at 380 bar (Table 1)
+    assert_allclose(d_min_cc, 58.134, atol=1e-3)  # at 380 bar (Table 1)
     assert abs(d_min_cc[0] - 63.11) > 4
-    assert t.feasible.tolist() == [False, False, True, True]   # 75 cc "should be sufficient"
+    assert t.feasible.tolist() == [False, False, True, True]  # 75 cc "should be sufficient"
 
 
 def test_eq5_printed_63_11_is_the_formula_at_350_bar(vehicle, paper_units):
     t = hst_unit1_table(replace(vehicle, max_dp_bar=350.0), paper_units)
-    assert_allclose(display_value("displacement", t.limit("displacement").lower[0]), 63.11,
-                    atol=0.01)
+    assert_allclose(
+        display_value("displacement", t.limit("displacement").lower[0]), 63.11, atol=0.01
+    )
 
 
 def test_unit1_must_turn_at_engine_speed(vehicle):
@@ -86,11 +93,15 @@ def test_unit1_must_turn_at_engine_speed(vehicle):
 
 # --- Eq. (7): planetary ratio -----------------------------------------------------------------
 def test_eq7(vehicle):
-    i_o = norms.planetary_ratio(I_LOW, I_HIGH, shift_speed=vehicle.shift_speed_mps,
-                                max_speed=vehicle.max_speed_mps,
-                                engine_speed=vehicle.rated_speed_radps,
-                                rolling_radius=vehicle.rolling_radius_m)
-    assert_allclose(i_o, 0.66, atol=0.01)                 # printed 0.66
+    i_o = norms.planetary_ratio(
+        I_LOW,
+        I_HIGH,
+        shift_speed=vehicle.shift_speed_mps,
+        max_speed=vehicle.max_speed_mps,
+        engine_speed=vehicle.rated_speed_radps,
+        rolling_radius=vehicle.rolling_radius_m,
+    )
+    assert_allclose(i_o, 0.66, atol=0.01)  # printed 0.66
     assert_allclose(i_o, 0.6610, atol=1e-4)
 
 
@@ -101,7 +112,7 @@ def test_table5(vehicle, paper_units):
     assert_allclose(i2.lower, [1.66, 1.27, 0.93, 0.70], atol=0.01)
     assert_allclose(i2.upper, [1.26, 1.16, 1.08, 1.00], atol=0.01)
     lo, hi = t.interval("i2", "75")
-    assert lo < 1.0 < hi                                  # "selects 1 ... (0.93 < i2 < 1.08)"
+    assert lo < 1.0 < hi  # "selects 1 ... (0.93 < i2 < 1.08)"
 
 
 def test_table5_not_with_the_printed_eq9_pairing(vehicle, paper_units):
@@ -121,18 +132,21 @@ def test_table5_100cc_is_feasible_at_the_edge(vehicle, paper_units):
 def test_table6_speed_norm(vehicle, paper_units):
     t = pst_unit1_table(vehicle, paper_units, planetary_ratio=I_O)
     assert_allclose(t.limit("i1").lower, [1.20, 1.30, 1.40, 1.52], atol=0.01)
-    assert t.feasible.all()                               # "all satisfies design requirements"
+    assert t.feasible.all()  # "all satisfies design requirements"
 
 
 def test_table6_torque_norm_42cc_agrees_others_are_at_350_bar(vehicle, paper_units):
     upper = pst_unit1_table(vehicle, paper_units, planetary_ratio=I_O).limit("i1").upper
-    assert_allclose(upper[0], 1.89, atol=0.01)            # 42 cc agrees at 380 bar
+    assert_allclose(upper[0], 1.89, atol=0.01)  # 42 cc agrees at 380 bar
     assert_allclose(upper, [1.892, 2.478, 3.379, 4.505], atol=1e-3)
     assert np.all(np.abs(upper[1:] - [2.28, 3.11, 4.15]) > 0.15)
-    at_350 = pst_unit1_table(replace(vehicle, max_dp_bar=350.0), paper_units,
-                             planetary_ratio=I_O).limit("i1").upper
-    assert_allclose(at_350[1:], [2.28, 3.11, 4.15], atol=0.01)   # printed 55, 75, 100 cc
-    assert_allclose(at_350[0], 1.74, atol=0.01)           # the text's "1.2 < i2 < 1.74"
+    at_350 = (
+        pst_unit1_table(replace(vehicle, max_dp_bar=350.0), paper_units, planetary_ratio=I_O)
+        .limit("i1")
+        .upper
+    )
+    assert_allclose(at_350[1:], [2.28, 3.11, 4.15], atol=0.01)  # printed 55, 75, 100 cc
+    assert_allclose(at_350[0], 1.74, atol=0.01)  # the text's "1.2 < i2 < 1.74"
 
 
 def test_paper_pst_ratios_lie_inside_intervals(vehicle, paper_units):
@@ -146,31 +160,62 @@ D = cc_per_rev_to_m3_per_rad(np.array([42.0, 75.0, 100.0]))
 N = np.array([4600.0, 3950.0, 3650.0]) * RPM_TO_RADPS
 CALLS = {
     "overall_ratio": (norms.overall_ratio, lambda x: (x, 4.25), {}),
-    "speed_norm_max_ratio": (norms.speed_norm_max_ratio, lambda x: (2.7, x),
-                             {"rolling_radius": 0.617}),
-    "torque_norm_min_ratio": (norms.torque_norm_min_ratio, lambda x: (30000.0, x),
-                              {"max_dp": 380e5, "efficiency": 0.86}),
-    "unit1_min_displacement": (norms.unit1_min_displacement, lambda x: (90e3, x),
-                               {"max_dp": 380e5, "torque_efficiency": 0.9}),
-    "planetary_ratio": (norms.planetary_ratio, lambda x: (x, 17.0),
-                        {"shift_speed": 2.78, "max_speed": 11.1, "engine_speed": 230.0,
-                         "rolling_radius": 0.617}),
-    "split_ratio_2_max": (norms.split_ratio_2_max, lambda x: (x, 85.0, 17.0),
-                          {"shift_speed": 2.78, "max_speed": 11.1, "rolling_radius": 0.617}),
-    "split_ratio_2_min": (norms.split_ratio_2_min, lambda x: (x, 85.0, 17.0),
-                          {"low_gear_torque": 30446.0, "high_gear_torque": 4732.0,
-                           "max_dp": 380e5, "efficiency": 0.847}),
+    "speed_norm_max_ratio": (
+        norms.speed_norm_max_ratio,
+        lambda x: (2.7, x),
+        {"rolling_radius": 0.617},
+    ),
+    "torque_norm_min_ratio": (
+        norms.torque_norm_min_ratio,
+        lambda x: (30000.0, x),
+        {"max_dp": 380e5, "efficiency": 0.86},
+    ),
+    "unit1_min_displacement": (
+        norms.unit1_min_displacement,
+        lambda x: (90e3, x),
+        {"max_dp": 380e5, "torque_efficiency": 0.9},
+    ),
+    "planetary_ratio": (
+        norms.planetary_ratio,
+        lambda x: (x, 17.0),
+        {"shift_speed": 2.78, "max_speed": 11.1, "engine_speed": 230.0, "rolling_radius": 0.617},
+    ),
+    "split_ratio_2_max": (
+        norms.split_ratio_2_max,
+        lambda x: (x, 85.0, 17.0),
+        {"shift_speed": 2.78, "max_speed": 11.1, "rolling_radius": 0.617},
+    ),
+    "split_ratio_2_min": (
+        norms.split_ratio_2_min,
+        lambda x: (x, 85.0, 17.0),
+        {
+            "low_gear_torque": 30446.0,
+            "high_gear_torque": 4732.0,
+            "max_dp": 380e5,
+            "efficiency": 0.847,
+        },
+    ),
     "split_ratio_1_min": (norms.split_ratio_1_min, lambda x: (x, 0.66), {"engine_speed": 230.0}),
-    "split_ratio_1_max": (norms.split_ratio_1_max, lambda x: (x, 0.66),
-                          {"engine_speed": 230.0, "engine_power": 90e3, "max_dp": 380e5,
-                           "efficiency": 0.864}),
-    "mechanical_point_max_ratio": (norms.mechanical_point_max_ratio, lambda x: (x, 2.78),
-                                   {"engine_speed": 230.0, "rolling_radius": 0.617,
-                                    "axle_ratio": 4.25}),
+    "split_ratio_1_max": (
+        norms.split_ratio_1_max,
+        lambda x: (x, 0.66),
+        {"engine_speed": 230.0, "engine_power": 90e3, "max_dp": 380e5, "efficiency": 0.864},
+    ),
+    "mechanical_point_max_ratio": (
+        norms.mechanical_point_max_ratio,
+        lambda x: (x, 2.78),
+        {"engine_speed": 230.0, "rolling_radius": 0.617, "axle_ratio": 4.25},
+    ),
 }
-ARRAYS = {"overall_ratio": np.array([20.0, 4.0, 1.0]), "planetary_ratio": np.array([85.0, 60.0, 40.0]),
-          "unit1_min_displacement": N, "speed_norm_max_ratio": N, "split_ratio_2_max": N,
-          "split_ratio_1_min": N, "mechanical_point_max_ratio": np.array([0.5, 0.66, 1.3])}
+ARRAYS = {
+    "overall_ratio": np.array([20.0, 4.0, 1.0]),
+    "planetary_ratio": np.array([85.0, 60.0, 40.0]),
+    "unit1_min_displacement": N,
+    "speed_norm_max_ratio": N,
+    "split_ratio_2_max": N,
+    "split_ratio_1_min": N,
+    "mechanical_point_max_ratio": np.array([0.5, 0.66, 1.3]),
+}
 
 
 @pytest.mark.parametrize("name", CALLS)
@@ -187,14 +232,32 @@ def test_norm_scalar_and_array(name):
 def test_split_ratio_1_for_a_reversed_ring_by_hand():
     """Beyond the full mechanical point: |n_R| = (n_S - (1 + i_o) n_E) / i_o at the top speed."""
     r, v_max, v_shift = 0.5, 10.0, 2.0
-    high, low = 400.0 * r / v_max, 100.0 * r / v_shift       # sun at 400 and 100 rad/s
-    got = norms.split_ratio_1_min_reversed(100.0, 0.5, low, high, shift_speed=v_shift,
-                                           max_speed=v_max, engine_speed=230.0, rolling_radius=r)
-    assert got == pytest.approx((400.0 - 1.5 * 230.0) / 0.5 / 100.0)   # 1.1
+    high, low = 400.0 * r / v_max, 100.0 * r / v_shift  # sun at 400 and 100 rad/s
+    got = norms.split_ratio_1_min_reversed(
+        100.0,
+        0.5,
+        low,
+        high,
+        shift_speed=v_shift,
+        max_speed=v_max,
+        engine_speed=230.0,
+        rolling_radius=r,
+    )
+    assert got == pytest.approx((400.0 - 1.5 * 230.0) / 0.5 / 100.0)  # 1.1
     # No reversal below the mechanical point: no bound.
-    assert norms.split_ratio_1_min_reversed(100.0, 1.0, low, high, shift_speed=v_shift,
-                                            max_speed=v_max, engine_speed=230.0,
-                                            rolling_radius=r) == 0.0
+    assert (
+        norms.split_ratio_1_min_reversed(
+            100.0,
+            1.0,
+            low,
+            high,
+            shift_speed=v_shift,
+            max_speed=v_max,
+            engine_speed=230.0,
+            rolling_radius=r,
+        )
+        == 0.0
+    )
 
 
 # --- the norms bound to a vehicle (sizing/intervals.py, shared with the study space) ---------
@@ -203,12 +266,13 @@ def test_mechanical_point_max_gear_ratios_invert_eq7(vehicle):
     i_o = np.array([0.5, 0.66, 1.3])
     max1, max2 = intervals.mechanical_point_max_gear_ratios(vehicle, i_o, 4.25)
     assert np.shape(max1) == np.shape(max2) == (3,)
+
     def eq7(low, high):
         return intervals.mechanical_point_planetary_ratio(vehicle, low, high)
 
-    assert_allclose(eq7(max1 * 4.25, 1e-3), i_o, rtol=1e-12)        # low gear sets Eq. (7)
-    assert_allclose(eq7(1e-3, max2 * 4.25), i_o, rtol=1e-12)        # high gear sets it
-    assert_allclose(eq7(I_LOW, I_HIGH), 0.6610, atol=1e-4)          # the paper's 0.66
+    assert_allclose(eq7(max1 * 4.25, 1e-3), i_o, rtol=1e-12)  # low gear sets Eq. (7)
+    assert_allclose(eq7(1e-3, max2 * 4.25), i_o, rtol=1e-12)  # high gear sets it
+    assert_allclose(eq7(I_LOW, I_HIGH), 0.6610, atol=1e-4)  # the paper's 0.66
 
 
 def test_gear_step_range_is_where_eqs_8_9_leave_an_i2(vehicle, paper_units):
@@ -224,8 +288,9 @@ def test_gear_step_range_is_where_eqs_8_9_leave_an_i2(vehicle, paper_units):
         seen = set()
         for low in (40.0, 85.0, 200.0):
             for step in np.linspace(0.01, 1.5, 300):
-                lo, hi = intervals.pst_split_ratio_2_interval(vehicle, torques, disp, speed, low,
-                                                              low * step)
+                lo, hi = intervals.pst_split_ratio_2_interval(
+                    vehicle, torques, disp, speed, low, low * step
+                )
                 clear = (np.abs(step - step_lo) > 1e-9) & (np.abs(step - step_hi) > 1e-9)
                 expect = in_order & (step_lo <= step) & (step <= step_hi)
                 assert np.array_equal((lo <= hi)[clear], expect[clear]), (torques, low, step)
@@ -242,6 +307,7 @@ def test_pst_max_engine_speed_is_where_eqs_10_11_meet(vehicle, paper_units):
     for i_o in (0.4, 0.66, 2.0):
         lo, hi = intervals.pst_split_ratio_1_interval(vehicle, disp, speed, i_o, engine_speed=cap)
         assert_allclose(lo, hi, rtol=1e-12)
-        lo, hi = intervals.pst_split_ratio_1_interval(vehicle, disp, speed, i_o,
-                                                      engine_speed=0.9 * cap)
+        lo, hi = intervals.pst_split_ratio_1_interval(
+            vehicle, disp, speed, i_o, engine_speed=0.9 * cap
+        )
         assert np.all(lo < hi)

@@ -3,7 +3,13 @@
 import pytest
 from numpy.testing import assert_allclose
 
-from pstopt.sizing.paper_check import load_printed, match, paper_check, paper_remarks, within_last_digit
+from pstopt.sizing.paper_check import (
+    load_printed,
+    match,
+    paper_check,
+    paper_remarks,
+    within_last_digit,
+)
 
 
 @pytest.fixture(scope="module")
@@ -18,11 +24,25 @@ def by_item(entries):
 
 def test_one_entry_per_printed_value(entries):
     printed = load_printed()
-    expected = (len(printed["table2"]["wheel_torque_nm"]) + 16 + 1 + 1 + 8 + 8
-                + len(printed["text_3_3_3"]["max_i1"]))
+    expected = (
+        len(printed["table2"]["wheel_torque_nm"])
+        + 16
+        + 1
+        + 1
+        + 8
+        + 8
+        + len(printed["text_3_3_3"]["max_i1"])
+    )
     assert len(entries) == expected == 38
-    assert {e["reference"] for e in entries} == {"Table 2", "Table 3", "Eq. (5)", "Eq. (7)",
-                                                "Table 5", "Table 6", "Section 3.3.3 text"}
+    assert {e["reference"] for e in entries} == {
+        "Table 2",
+        "Table 3",
+        "Eq. (5)",
+        "Eq. (7)",
+        "Table 5",
+        "Table 6",
+        "Section 3.3.3 text",
+    }
     for e in entries:
         assert set(e) >= {"item", "printed", "computed", "agrees", "note"}
         assert isinstance(e["agrees"], bool) and e["note"]

@@ -16,25 +16,36 @@ def rules():
 
 
 def _meets_rules(sun, planet, ring, n, rules):
-    return (min(sun, planet) >= rules["min_teeth"] and ring == sun + 2 * planet
-            and ring <= rules["max_ring_teeth"] and (sun + ring) % n == 0
-            and (sun + planet) * np.sin(np.pi / n) > planet + rules["tip_clearance_teeth"]
-            and rules["min_ratio"] <= ring / sun <= rules["max_ratio"])
+    return (
+        min(sun, planet) >= rules["min_teeth"]
+        and ring == sun + 2 * planet
+        and ring <= rules["max_ring_teeth"]
+        and (sun + ring) % n == 0
+        and (sun + planet) * np.sin(np.pi / n) > planet + rules["tip_clearance_teeth"]
+        and rules["min_ratio"] <= ring / sun <= rules["max_ratio"]
+    )
 
 
 def test_enumerated_sets_meet_every_rule(rules):
     sets = tooth_sets(rules)
     assert sets.sun.size > 100
-    assert all(_meets_rules(s, p, r, n, rules)
-               for s, p, r, n in zip(sets.sun, sets.planet, sets.ring, sets.planets))
+    assert all(
+        _meets_rules(s, p, r, n, rules)
+        for s, p, r, n in zip(sets.sun, sets.planet, sets.ring, sets.planets)
+    )
     assert np.all(sets.ring_over_sun > 1.0)
 
 
 def test_enumeration_is_complete_for_small_sets(rules):
     found = tooth_sets(rules)
     sets = {(int(s), int(p), int(n)) for s, p, n in zip(found.sun, found.planet, found.planets)}
-    brute = {(s, p, n) for s in range(17, 60) for p in range(17, 60) for n in rules["planet_counts"]
-             if _meets_rules(s, p, s + 2 * p, n, rules)}
+    brute = {
+        (s, p, n)
+        for s in range(17, 60)
+        for p in range(17, 60)
+        for n in rules["planet_counts"]
+        if _meets_rules(s, p, s + 2 * p, n, rules)
+    }
     assert brute <= sets
 
 
@@ -45,7 +56,7 @@ def test_ratio_2_is_buildable_with_sun_on_s(rules):
     best = direct.nearest[0]
     assert (best.sun, best.planet, best.ring) == (34, 17, 68) and best.planets == (3,)
     assert best.error == 0.0 and best.planetary_ratio == 2.0
-    assert any(t.planets == (3, 4, 5) for t in direct.nearest)          # 40/20/80
+    assert any(t.planets == (3, 4, 5) for t in direct.nearest)  # 40/20/80
 
 
 def test_ratio_below_one_impossible_unswapped(rules):
@@ -61,11 +72,13 @@ def test_table7_io_buildable_only_with_sun_and_ring_swapped(rules):
     direct, swapped = check.arrangements
     assert not direct.buildable and swapped.buildable and swapped.swapped
     assert_allclose(swapped.required_ring_over_sun, 1 / 0.66)
-    assert all(_meets_rules(t.sun, t.planet, t.ring, n, rules)
-               for t in swapped.nearest for n in t.planets)
+    assert all(
+        _meets_rules(t.sun, t.planet, t.ring, n, rules) for t in swapped.nearest for n in t.planets
+    )
     assert all(abs(t.relative_error) < 0.002 for t in swapped.nearest)
-    assert_allclose([t.sun / t.ring for t in swapped.nearest],
-                    [t.planetary_ratio for t in swapped.nearest])
+    assert_allclose(
+        [t.sun / t.ring for t in swapped.nearest], [t.planetary_ratio for t in swapped.nearest]
+    )
     assert (70, 18, 106) in {(t.sun, t.planet, t.ring) for t in swapped.nearest}
     errors = [abs(t.error) for t in swapped.nearest]
     assert errors == sorted(errors)

@@ -14,7 +14,7 @@ from pstopt.sizing.procedure import size_hst, size_pst, size_transmissions
 from pstopt.sizing.select import OBJECTIVES, objective_weights, propose_gear_ratios, select_units
 from pstopt.sizing.tables import hst_unit1_table, hst_unit2_table, pst_unit1_table, pst_unit2_table
 
-PRINTED_TORQUES = GearTorques(low=30446.0, high=4732.0)     # Table 2: M_III, M_I
+PRINTED_TORQUES = GearTorques(low=30446.0, high=4732.0)  # Table 2: M_III, M_I
 
 
 @pytest.fixture(scope="module")
@@ -38,10 +38,10 @@ def test_hst_picks_what_the_paper_picked(vehicle, units):
     hst = size_hst(vehicle, units, PRINTED_TORQUES, objective="displacement")
     sel = hst.selection
     assert sel.feasible and sel.status == "optimal"
-    assert (sel.unit1, sel.unit2) == ("S90-075", "S90-075")            # Table 4
-    assert_allclose(sel.intervals["i_low"], [77.6, 91.8], atol=0.1)    # Table 3, 75 cc
+    assert (sel.unit1, sel.unit2) == ("S90-075", "S90-075")  # Table 4
+    assert_allclose(sel.intervals["i_low"], [77.6, 91.8], atol=0.1)  # Table 3, 75 cc
     assert_allclose(sel.intervals["i_high"], [12.1, 23.0], atol=0.1)
-    assert hst.gear_ratios == (20, 4)                                   # Section 3.2.1
+    assert hst.gear_ratios == (20, 4)  # Section 3.2.1
     assert (hst.low_ratio, hst.high_ratio) == (85.0, 17.0)
     for name, value in (("i_low", 85.0), ("i_high", 17.0)):
         lo, hi = sel.intervals[name]
@@ -53,23 +53,33 @@ def test_hst_picks_what_the_paper_picked(vehicle, units):
 
 
 def test_pst_picks_what_the_paper_picked(vehicle, units, catalog):
-    pst = size_pst(vehicle, units, PRINTED_TORQUES, catalog.planetary_rules, low_ratio=85.0,
-                   high_ratio=17.0, objective="displacement")
+    pst = size_pst(
+        vehicle,
+        units,
+        PRINTED_TORQUES,
+        catalog.planetary_rules,
+        low_ratio=85.0,
+        high_ratio=17.0,
+        objective="displacement",
+    )
     sel = pst.selection
     assert_allclose(pst.planetary_ratio, 0.661, atol=1e-3)
-    assert (sel.unit1, sel.unit2) == ("S90-042", "S90-075")            # Table 7
-    assert_allclose(sel.intervals["i2"], [0.93, 1.08], atol=0.01)      # Table 5, 75 cc
-    assert_allclose(sel.intervals["i1"], [1.20, 1.89], atol=0.01)      # Table 6, 42 cc
-    assert sel.intervals["i2"][0] <= 1.0 <= sel.intervals["i2"][1]     # paper's i2 = 1
-    assert sel.intervals["i1"][0] <= 1.4 <= sel.intervals["i1"][1]     # paper's i1 = 1.4
+    assert (sel.unit1, sel.unit2) == ("S90-042", "S90-075")  # Table 7
+    assert_allclose(sel.intervals["i2"], [0.93, 1.08], atol=0.01)  # Table 5, 75 cc
+    assert_allclose(sel.intervals["i1"], [1.20, 1.89], atol=0.01)  # Table 6, 42 cc
+    assert sel.intervals["i2"][0] <= 1.0 <= sel.intervals["i2"][1]  # paper's i2 = 1
+    assert sel.intervals["i1"][0] <= 1.4 <= sel.intervals["i1"][1]  # paper's i1 = 1.4
     assert not pst.planetary.arrangements[0].buildable and pst.planetary.buildable
 
 
 def test_vehicle_file_inputs_give_the_same_picks(vehicle, units, catalog):
     # With the torques computed from Eq. (1) (M_III = 29754, not the printed 30446).
     hst, pst = size_transmissions(vehicle, units, catalog.planetary_rules)
-    assert (hst.selection.unit1, hst.selection.unit2, hst.gear_ratios) == \
-        ("S90-075", "S90-075", (20, 4))
+    assert (hst.selection.unit1, hst.selection.unit2, hst.gear_ratios) == (
+        "S90-075",
+        "S90-075",
+        (20, 4),
+    )
     assert (pst.selection.unit1, pst.selection.unit2) == ("S90-042", "S90-075")
     assert_allclose(hst.selection.intervals["i_low"][0], 75.89, atol=0.01)
 
@@ -104,8 +114,11 @@ def brute_force(t1, t2, units, objective):
     w1, w2 = (objective_weights(units, t.unit_ids, objective) for t in (t1, t2))
     ok1 = [all(lim.lower[k] <= lim.upper[k] for lim in t1.limits) for k in range(len(w1))]
     ok2 = [all(lim.lower[k] <= lim.upper[k] for lim in t2.limits) for k in range(len(w2))]
-    costs = [w1[a] + w2[b] for a, b in itertools.product(range(len(w1)), range(len(w2)))
-             if ok1[a] and ok2[b]]
+    costs = [
+        w1[a] + w2[b]
+        for a, b in itertools.product(range(len(w1)), range(len(w2)))
+        if ok1[a] and ok2[b]
+    ]
     return min(costs) if costs else None
 
 
@@ -127,8 +140,10 @@ def check_against_brute_force(t1, t2, units, objective):
 def tables(vehicle, units, rules=None):
     torques = gear_torques(load_scenarios(vehicle))
     hst = (hst_unit1_table(vehicle, units), hst_unit2_table(vehicle, units, torques))
-    pst = (pst_unit1_table(vehicle, units, planetary_ratio=0.66),
-           pst_unit2_table(vehicle, units, torques, low_ratio=85.0, high_ratio=17.0))
+    pst = (
+        pst_unit1_table(vehicle, units, planetary_ratio=0.66),
+        pst_unit2_table(vehicle, units, torques, low_ratio=85.0, high_ratio=17.0),
+    )
     return hst, pst
 
 
@@ -143,14 +158,21 @@ def perturbed(catalog, vehicle, seed):
     rng = np.random.default_rng(seed)
     base = catalog.units
     n = len(base)
-    units = pd.DataFrame({
-        "displacement_cc": base["displacement_cc"].to_numpy() * rng.uniform(0.6, 1.4, n),
-        "max_speed_rpm": base["max_speed_rpm"].to_numpy() * rng.uniform(0.7, 1.3, n),
-        "mass_kg": rng.uniform(20, 200, n), "cost": rng.uniform(0.5, 5, n)},
-        index=[f"U{k}" for k in range(n)])
-    return units, replace(vehicle, mass_kg=vehicle.mass_kg * rng.uniform(0.6, 4.0),
-                          max_dp_bar=rng.uniform(250, 450),
-                          rated_power_kw=vehicle.rated_power_kw * rng.uniform(0.6, 1.6))
+    units = pd.DataFrame(
+        {
+            "displacement_cc": base["displacement_cc"].to_numpy() * rng.uniform(0.6, 1.4, n),
+            "max_speed_rpm": base["max_speed_rpm"].to_numpy() * rng.uniform(0.7, 1.3, n),
+            "mass_kg": rng.uniform(20, 200, n),
+            "cost": rng.uniform(0.5, 5, n),
+        },
+        index=[f"U{k}" for k in range(n)],
+    )
+    return units, replace(
+        vehicle,
+        mass_kg=vehicle.mass_kg * rng.uniform(0.6, 4.0),
+        max_dp_bar=rng.uniform(250, 450),
+        rated_power_kw=vehicle.rated_power_kw * rng.uniform(0.6, 1.6),
+    )
 
 
 SEEDS = range(10)
@@ -174,7 +196,7 @@ def test_perturbed_catalogues_cover_feasible_and_infeasible(catalog, vehicle):
 
 
 def test_infeasible_is_a_result_naming_the_norm(catalog, vehicle):
-    heavy = replace(vehicle, mass_kg=200000.0)          # no unit can push 200 t up 30 %
+    heavy = replace(vehicle, mass_kg=200000.0)  # no unit can push 200 t up 30 %
     units = catalog.units
     hst = size_hst(heavy, units, gear_torques(load_scenarios(heavy)))
     sel = hst.selection

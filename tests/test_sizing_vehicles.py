@@ -37,10 +37,16 @@ VEHICLES = {
 def vehicle_file(folder, name, mass, payload, power, speed, radius, top, pull, step=None):
     """The paper's vehicle file with these values, written to ``folder``."""
     text = PAPER_FILE.read_text()
-    for key, value in (("name", f'"{name}"'), ("mass_kg", mass), ("max_cargo_kg", payload),
-                       ("rated_power_kw", power), ("rated_speed_rpm", speed),
-                       ("rolling_radius_m", radius), ("max_speed_kmh", top),
-                       ("max_pull_n", pull)):
+    for key, value in (
+        ("name", f'"{name}"'),
+        ("mass_kg", mass),
+        ("max_cargo_kg", payload),
+        ("rated_power_kw", power),
+        ("rated_speed_rpm", speed),
+        ("rolling_radius_m", radius),
+        ("max_speed_kmh", top),
+        ("max_pull_n", pull),
+    ):
         text, count = re.subn(rf"(?m)^{key} = \S+", f"{key} = {value}", text)
         assert count == 1, key
     if step is not None:
@@ -58,9 +64,14 @@ def catalog():
 @pytest.fixture(scope="module")
 def sized(catalog, tmp_path_factory):
     folder = tmp_path_factory.mktemp("vehicles")
-    return {name: size_transmissions(catalog.vehicle(vehicle_file(folder, name, *values)),
-                                     catalog.units, catalog.planetary_rules)
-            for name, values in VEHICLES.items()}
+    return {
+        name: size_transmissions(
+            catalog.vehicle(vehicle_file(folder, name, *values)),
+            catalog.units,
+            catalog.planetary_rules,
+        )
+        for name, values in VEHICLES.items()
+    }
 
 
 @pytest.mark.parametrize("name", VEHICLES)
@@ -73,7 +84,7 @@ def test_every_proposal_lies_in_its_interval(sized, name):
         lo, hi = hst.selection.intervals[proposal.quantity]
         assert lo <= value <= hi, (proposal.quantity, value, lo, hi)
         assert proposal.inside and proposal.overall_ratio == value
-        if not proposal.integer_fits:       # the integer lies outside: none fits
+        if not proposal.integer_fits:  # the integer lies outside: none fits
             assert not proposal.nearest_integer_inside
             assert float(proposal.gearbox_ratio).is_integer() is False
             assert round(proposal.gearbox_ratio / proposal.step, 6).is_integer()
@@ -88,11 +99,17 @@ def test_every_proposal_lies_in_its_interval(sized, name):
 
 
 def test_the_suite_covers_what_it_should(sized):
-    feasible = [n for n, (hst, pst) in sized.items()
-                if hst.selection.feasible and pst is not None and pst.selection.feasible]
+    feasible = [
+        n
+        for n, (hst, pst) in sized.items()
+        if hst.selection.feasible and pst is not None and pst.selection.feasible
+    ]
     assert len(feasible) >= 4, feasible
-    no_integer = [n for n, (hst, _) in sized.items() if hst.gear_proposals
-                  and not all(p.integer_fits for p in hst.gear_proposals)]
+    no_integer = [
+        n
+        for n, (hst, _) in sized.items()
+        if hst.gear_proposals and not all(p.integer_fits for p in hst.gear_proposals)
+    ]
     assert no_integer, "no vehicle exercises a non-integer proposal"
 
 
@@ -128,7 +145,11 @@ def test_bad_gear_ratio_step_names_file_line_and_field(tmp_path, step, problem):
         load_catalog(folder)
     message = str(error.value)
     assert "paper-10t.toml" in message and "gear_ratio_step" in message and problem in message
-    line = next(k for k, text in enumerate((folder / "vehicles" / "paper-10t.toml")
-                                           .read_text().splitlines(), 1)
-                if text.startswith("gear_ratio_step"))
+    line = next(
+        k
+        for k, text in enumerate(
+            (folder / "vehicles" / "paper-10t.toml").read_text().splitlines(), 1
+        )
+        if text.startswith("gear_ratio_step")
+    )
     assert f":{line}" in message

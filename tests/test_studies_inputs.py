@@ -25,12 +25,17 @@ def _study_with_own_vehicle(folder, mass_kg=10000.0):
     """The small study (8 trials, batch 4) on a copy of the paper's vehicle beside it."""
     vehicle = (DEFAULT_CATALOG_DIR / "vehicles" / "paper-10t.toml").read_text()
     assert "mass_kg = 10000.0" in vehicle
-    (folder / "my-loader.toml").write_text(vehicle.replace("mass_kg = 10000.0",
-                                                           f"mass_kg = {mass_kg}"))
+    (folder / "my-loader.toml").write_text(
+        vehicle.replace("mass_kg = 10000.0", f"mass_kg = {mass_kg}")
+    )
     path = folder / "small-own.toml"
-    path.write_text(SMALL.read_text().replace('name = "small-pst"', 'name = "small-own"')
-                    .replace('vehicle = "paper-10t"', 'vehicle = "my-loader.toml"')
-                    .replace("trials = 400", "trials = 8").replace("batch = 32", "batch = 4"))
+    path.write_text(
+        SMALL.read_text()
+        .replace('name = "small-pst"', 'name = "small-own"')
+        .replace('vehicle = "paper-10t"', 'vehicle = "my-loader.toml"')
+        .replace("trials = 400", "trials = 8")
+        .replace("batch = 32", "batch = 4")
+    )
     return path
 
 
@@ -45,11 +50,17 @@ def test_the_inputs_are_every_file_the_study_reads():
 
     files = input_files(spec, load_catalog())
     names = {label: path.name for label, path in files.items()}
-    assert names["engine jd-4045-90kw: jd-4045-90kw.csv"] == "jd-4045-90kw.csv"       # its curve
-    assert "engine jd-4045-90kw: heywood-fc-ci119-scaled-90kw.csv" in names            # fuel map
+    assert names["engine jd-4045-90kw: jd-4045-90kw.csv"] == "jd-4045-90kw.csv"  # its curve
+    assert "engine jd-4045-90kw: heywood-fc-ci119-scaled-90kw.csv" in names  # fuel map
     assert names["cycle paper-120s: paper-120s.segments.toml"] == "paper-120s.segments.toml"
-    assert {"vehicle paper-10t", "architecture hst", "architecture pst-oc-paper",
-            "loss model pourmovahed-1992", "planetary.toml", "control.toml"} <= set(names)
+    assert {
+        "vehicle paper-10t",
+        "architecture hst",
+        "architecture pst-oc-paper",
+        "loss model pourmovahed-1992",
+        "planetary.toml",
+        "control.toml",
+    } <= set(names)
     digests = input_digests(spec)
     assert set(digests) == set(files) | {"units.csv rows"}
 
@@ -65,10 +76,21 @@ def test_a_changed_vehicle_is_refused_naming_it_and_rescore_goes_on(tmp_path):
     search._SPACES.clear()
     with pytest.raises(InputError, match=r"vehicle my-loader.toml.*--out DIR.*--rescore"):
         search.run_search(spec, journal, trials=8)
-    assert len(search.trials_frame(spec, journal)) == 4          # nothing was added
+    assert len(search.trials_frame(spec, journal)) == 4  # nothing was added
     # the command line: exit 1, one line naming the file and both ways on
-    cmd = [sys.executable, "-m", "pstopt.cli", "study", "run", str(study), "--out",
-           str(tmp_path / "out"), "--no-progress", "--trials", "8"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "pstopt.cli",
+        "study",
+        "run",
+        str(study),
+        "--out",
+        str(tmp_path / "out"),
+        "--no-progress",
+        "--trials",
+        "8",
+    ]
     r = subprocess.run(cmd, capture_output=True, text=True)
     assert r.returncode == 1 and "my-loader.toml" in r.stderr and "--rescore" in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1, r.stderr
@@ -78,22 +100,33 @@ def test_a_changed_vehicle_is_refused_naming_it_and_rescore_goes_on(tmp_path):
     after = search.trials_frame(spec, journal)
     before = before.sort_values("trial").reset_index(drop=True)
     first = after.set_index("trial").loc[before["trial"]]
-    for col in ("unit1", "unit2", "topology"):              # the same cells: the ratios are
-        assert list(first[col]) == list(before[col])         # placed in the new norm intervals
+    for col in ("unit1", "unit2", "topology"):  # the same cells: the ratios are
+        assert list(first[col]) == list(before[col])  # placed in the new norm intervals
     simulated = before["simulated"].to_numpy()
     heavier = first["wheel_energy_kj"].to_numpy()[simulated]
     assert (heavier > before["wheel_energy_kj"].to_numpy()[simulated] * 1.01).all()
     # each rescored trial as a fresh run on the heavier vehicle scores it
-    fresh = search.score(search.build_space(spec), "pst-oc-paper",
-                         [t.params for t in sorted(optuna.load_study(
-                             study_name="small-own:pst-oc-paper",
-                             storage=st.open_storage(journal)).get_trials(
-                             states=(TrialState.COMPLETE, TrialState.PRUNED)),
-                             key=lambda t: t.number)[:4]])
+    fresh = search.score(
+        search.build_space(spec),
+        "pst-oc-paper",
+        [
+            t.params
+            for t in sorted(
+                optuna.load_study(
+                    study_name="small-own:pst-oc-paper", storage=st.open_storage(journal)
+                ).get_trials(states=(TrialState.COMPLETE, TrialState.PRUNED)),
+                key=lambda t: t.number,
+            )[:4]
+        ],
+    )
     for col in ("split_ratio_2", "planetary_ratio", "engine_energy_kj", "feasible"):
-        pd.testing.assert_series_equal(fresh[col].reset_index(drop=True),
-                                       first[col].reset_index(drop=True), check_names=False,
-                                       check_dtype=False, rtol=1e-12)
+        pd.testing.assert_series_equal(
+            fresh[col].reset_index(drop=True),
+            first[col].reset_index(drop=True),
+            check_names=False,
+            check_dtype=False,
+            rtol=1e-12,
+        )
     # the new digests are recorded: the same inputs resume without a word
     again = search.run_search(spec, journal, trials=8)
     assert again["finished_now"] == 0 and again["notices"] == []
@@ -105,12 +138,13 @@ def test_a_store_without_digests_resumes_with_a_notice_and_records_them(tmp_path
     journal = str(tmp_path / "study.journal")
     search.run_search(spec, journal, trials=4)
     storage = st.open_storage(journal)
-    for s in optuna.get_all_study_summaries(storage):    # as a store written before digests
+    for s in optuna.get_all_study_summaries(storage):  # as a store written before digests
         storage.set_study_user_attr(s._study_id, st.INPUTS_ATTR, None)
     out = search.run_search(spec, journal, trials=4)
     assert len(out["notices"]) == 1 and "before it recorded" in out["notices"][0]
-    assert optuna.load_study(study_name="small-own:pst-oc-paper", storage=st.open_storage(
-        journal)).user_attrs[st.INPUTS_ATTR] == input_digests(spec)
+    assert optuna.load_study(
+        study_name="small-own:pst-oc-paper", storage=st.open_storage(journal)
+    ).user_attrs[st.INPUTS_ATTR] == input_digests(spec)
     _set_mass(tmp_path, 11000.0)
     search._SPACES.clear()
     with pytest.raises(InputError, match="vehicle my-loader.toml"):
@@ -164,7 +198,9 @@ def test_a_sigkill_after_any_file_operation_leaves_the_old_run_or_the_new(two_ru
 
     study, (old, new) = two_runs
     base = tmp_path / "old"
-    results.write_results(base, load_study(study), old[0], old[1], extra={"designs.parquet": old[2]})
+    results.write_results(
+        base, load_study(study), old[0], old[1], extra={"designs.parquet": old[2]}
+    )
     payload = tmp_path / "new.pickle"
     payload.write_bytes(pickle.dumps(new))
     expect = {}
@@ -172,8 +208,11 @@ def test_a_sigkill_after_any_file_operation_leaves_the_old_run_or_the_new(two_ru
         folder = tmp_path / f"whole-{name}"
         shutil.copytree(base, folder)
         if name == "new":
-            r = subprocess.run([sys.executable, "-c", WRITER, str(study), str(folder), str(payload)],
-                               capture_output=True, text=True)
+            r = subprocess.run(
+                [sys.executable, "-c", WRITER, str(study), str(folder), str(payload)],
+                capture_output=True,
+                text=True,
+            )
             assert r.returncode == 0, r.stderr
         expect[name] = _tables(folder)
     assert len(expect["old"][0]) == 4 and len(expect["new"][0]) == 8
@@ -181,10 +220,13 @@ def test_a_sigkill_after_any_file_operation_leaves_the_old_run_or_the_new(two_ru
     for k in range(1, 30):
         folder = tmp_path / f"killed-{k}"
         shutil.copytree(base, folder)
-        r = subprocess.run([sys.executable, "-c", WRITER, str(study), str(folder), str(payload)],
-                           capture_output=True, text=True, env={**os.environ,
-                                                               results.KILL_AFTER_ENV: str(k)})
-        if r.returncode == 0:             # k is beyond the writer's last file operation
+        r = subprocess.run(
+            [sys.executable, "-c", WRITER, str(study), str(folder), str(payload)],
+            capture_output=True,
+            text=True,
+            env={**os.environ, results.KILL_AFTER_ENV: str(k)},
+        )
+        if r.returncode == 0:  # k is beyond the writer's last file operation
             break
         assert r.returncode == -9, r.stderr
         trials, pareto, run_id, designs = _tables(folder)

@@ -25,10 +25,15 @@ SMALL = STUDIES_DIR / "small-pst.toml"
 
 
 def snapshot(journal):
-    study = optuna.load_study(study_name="small-pst:pst-oc-paper", storage=st.open_storage(str(journal)))
+    study = optuna.load_study(
+        study_name="small-pst:pst-oc-paper", storage=st.open_storage(str(journal))
+    )
     trials = study.get_trials(deepcopy=True)
-    finished = {t.number: (t.state, t.params, t.values, t.user_attrs.get("design"))
-                for t in trials if t.state in (TrialState.COMPLETE, TrialState.PRUNED)}
+    finished = {
+        t.number: (t.state, t.params, t.values, t.user_attrs.get("design"))
+        for t in trials
+        if t.state in (TrialState.COMPLETE, TrialState.PRUNED)
+    }
     running = [t.number for t in trials if t.state == TrialState.RUNNING]
     return finished, running
 
@@ -43,15 +48,26 @@ def finished_count(journal):
 
 
 def run_cmd(out, trials=400):
-    return [sys.executable, "-m", "pstopt.cli", "study", "run", str(SMALL), "--trials", str(trials),
-            "--out", str(out), "--no-progress"]
+    return [
+        sys.executable,
+        "-m",
+        "pstopt.cli",
+        "study",
+        "run",
+        str(SMALL),
+        "--trials",
+        str(trials),
+        "--out",
+        str(out),
+        "--no-progress",
+    ]
 
 
 def test_sigkill_and_resume_loses_and_repeats_nothing(tmp_path):
     out = tmp_path / "res"
     journal = out / "study.journal"
     kept, opened = {}, 0
-    for threshold in (40, 150):        # kill twice, at different points of the run
+    for threshold in (40, 150):  # kill twice, at different points of the run
         proc = subprocess.Popen(run_cmd(out), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
         deadline = time.time() + 120
         while finished_count(journal) < threshold and time.time() < deadline:
@@ -62,10 +78,10 @@ def test_sigkill_and_resume_loses_and_repeats_nothing(tmp_path):
         finished, running = snapshot(journal)
         opened += len(running)
         assert len(finished) >= threshold and len(finished) < 400
-        for number, record in kept.items():           # finished before: unchanged
+        for number, record in kept.items():  # finished before: unchanged
             assert finished[number] == record
         kept = finished
-    assert opened > 0          # the kills left asked-but-not-told trials behind
+    assert opened > 0  # the kills left asked-but-not-told trials behind
     r = subprocess.run(run_cmd(out), capture_output=True, text=True, check=False)
     assert r.returncode == 0, r.stderr
     finished, running = snapshot(journal)
@@ -73,7 +89,7 @@ def test_sigkill_and_resume_loses_and_repeats_nothing(tmp_path):
     for number, record in kept.items():
         assert finished[number] == record
     params = [tuple(sorted(p.items())) for _, p, _, _ in finished.values()]
-    assert len(set(params)) == len(params)                # no design told twice
+    assert len(set(params)) == len(params)  # no design told twice
     trials = pd.read_csv(out / "trials.csv")
     assert len(trials) == 400 and trials["trial"].is_unique
     # Trials left open by the kills were evaluated and told by the next run, not lost (only a
@@ -86,7 +102,7 @@ def test_a_cut_short_journal_line_is_repaired(tmp_path):
     journal = tmp_path / "study.journal"
     search.run_search(spec, str(journal), trials=32)
     with open(journal, "ab") as fh:
-        fh.write(b'{"op_code": 5, "worker_id": "x", "trial_id": 3')   # no newline: cut short
+        fh.write(b'{"op_code": 5, "worker_id": "x", "trial_id": 3')  # no newline: cut short
     (tmp_path / "study.journal.lock").write_text("")
     os.utime(tmp_path / "study.journal.lock", (time.time() - 60, time.time() - 60))
     assert search.run_search(spec, str(journal), trials=48)["finished_now"] == 16
@@ -98,16 +114,24 @@ def test_dask_backend_on_a_local_cluster(tmp_path):
     distributed = pytest.importorskip("distributed")
     spec = load_study(SMALL)
     journal = tmp_path / "study.journal"
-    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
-                                  dashboard_address=None) as cluster:
-        out = search.run_search(spec, str(journal), trials=64, workers=2, backend="dask",
-                                scheduler=cluster.scheduler_address)
+    with distributed.LocalCluster(
+        n_workers=1, threads_per_worker=2, processes=False, dashboard_address=None
+    ) as cluster:
+        out = search.run_search(
+            spec,
+            str(journal),
+            trials=64,
+            workers=2,
+            backend="dask",
+            scheduler=cluster.scheduler_address,
+        )
     frame = search.trials_frame(spec, str(journal))
     assert out["backend"] == "dask" and out["workers"] == 2
     assert len(frame) == 64 and frame["trial"].is_unique and frame["feasible"].any()
 
 
 # --- a damaged journal ----------------------------------------------------------------------------
+
 
 @pytest.fixture(scope="module")
 def journal_64(tmp_path_factory):
@@ -129,8 +153,12 @@ def _finished(journal):
 
 def _line_of(lines, op_code, predicate=lambda op: True, after=0):
     import json
-    return next(k for k, raw in enumerate(lines) if k >= after
-                and json.loads(raw)["op_code"] == op_code and predicate(json.loads(raw)))
+
+    return next(
+        k
+        for k, raw in enumerate(lines)
+        if k >= after and json.loads(raw)["op_code"] == op_code and predicate(json.loads(raw))
+    )
 
 
 def test_a_garbage_line_in_the_middle_is_dropped_and_reported(journal_64, tmp_path):
@@ -148,7 +176,7 @@ def test_a_garbage_line_in_the_middle_is_dropped_and_reported(journal_64, tmp_pa
     assert f"line {middle + 1}" in line and "dropped 1 damaged line" in line
     assert "no finished trial lost" in line
     backups = list(tmp_path.glob("study.journal.damaged-*"))
-    assert len(backups) == 1 and backups[0].read_bytes() == damaged     # the original, kept
+    assert len(backups) == 1 and backups[0].read_bytes() == damaged  # the original, kept
     after = _finished(path)
     assert len(after) == 96 and all(after[n] == rec for n, rec in before.items())
 
@@ -161,6 +189,7 @@ def test_a_damaged_record_of_a_finished_trial_is_evaluated_again(journal_64, tmp
     lines = path.read_bytes().split(b"\n")[:-1]
     k = _line_of(lines, 8, lambda op: "design" in op["user_attr"], after=len(lines) // 2)
     import json
+
     victim = json.loads(lines[k])["trial_id"]
     lines[k] = lines[k][: len(lines[k]) // 2] + b"#garbage"
     path.write_bytes(b"\n".join(lines) + b"\n")
@@ -192,9 +221,23 @@ def test_a_damaged_trial_creation_is_refused_with_what_to_do(journal_64, tmp_pat
     path.write_bytes(b"\n".join(lines) + b"\n")
     damaged = path.read_bytes()
     out = tmp_path
-    r = subprocess.run([sys.executable, "-m", "pstopt.cli", "study", "run", str(SMALL),
-                        "--trials", "96", "--out", str(out), "--no-progress"],
-                       capture_output=True, text=True)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pstopt.cli",
+            "study",
+            "run",
+            str(SMALL),
+            "--trials",
+            "96",
+            "--out",
+            str(out),
+            "--no-progress",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 1, r.stderr
     err = r.stderr.strip().splitlines()
     assert len(err) == 1 and "Traceback" not in r.stderr
@@ -204,13 +247,27 @@ def test_a_damaged_trial_creation_is_refused_with_what_to_do(journal_64, tmp_pat
 
 def test_the_command_line_reports_a_repaired_journal(journal_64, tmp_path):
     path = _copy(journal_64, tmp_path)
-    with open(path, "ab") as fh:       # a write cut short, then another run's records after it
+    with open(path, "ab") as fh:  # a write cut short, then another run's records after it
         fh.write(b'{"op_code":8,"worker_id":"x","trial_')
     with open(path, "ab") as fh:
-        fh.write(journal_64.read_bytes().split(b"\n")[1] + b"\n")   # a study attribute again
-    r = subprocess.run([sys.executable, "-m", "pstopt.cli", "study", "run", str(SMALL),
-                        "--trials", "64", "--out", str(tmp_path), "--no-progress"],
-                       capture_output=True, text=True)
+        fh.write(journal_64.read_bytes().split(b"\n")[1] + b"\n")  # a study attribute again
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pstopt.cli",
+            "study",
+            "run",
+            str(SMALL),
+            "--trials",
+            "64",
+            "--out",
+            str(tmp_path),
+            "--no-progress",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 0, r.stderr
     assert "repaired:" in r.stderr and "dropped 1 damaged line" in r.stderr
     assert len(pd.read_csv(tmp_path / "trials.csv")) == 64
@@ -222,22 +279,40 @@ def test_sqlite_refuses_several_workers(tmp_path):
     url = f"sqlite:///{tmp_path / 'study.db'}"
     with pytest.raises(InputError, match="SQLite storage takes one writer.*journal.*PostgreSQL"):
         search.run_search(load_study(SMALL), url, trials=64, workers=2)
-    r = subprocess.run([sys.executable, "-m", "pstopt.cli", "study", "run", str(SMALL),
-                        "--workers", "2", "--storage", url, "--out", str(tmp_path),
-                        "--no-progress"], capture_output=True, text=True)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pstopt.cli",
+            "study",
+            "run",
+            str(SMALL),
+            "--workers",
+            "2",
+            "--storage",
+            url,
+            "--out",
+            str(tmp_path),
+            "--no-progress",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 1 and len(r.stderr.strip().splitlines()) == 1, r.stderr
-    assert not (tmp_path / "study.db").exists()            # refused before anything was created
+    assert not (tmp_path / "study.db").exists()  # refused before anything was created
 
 
 # --- property: killed at any instant, resumed, the same trials ------------------------------------
 
-RESUME_TOTAL = 96          # three batches of 32
+RESUME_TOTAL = 96  # three batches of 32
 
 
 def _trial_sequence(journal):
     """The finished trials in the order they were numbered: (state, params, values)."""
-    return [(state, params, values) for _, (state, params, values, _) in
-            sorted(snapshot(journal)[0].items())]
+    return [
+        (state, params, values)
+        for _, (state, params, values, _) in sorted(snapshot(journal)[0].items())
+    ]
 
 
 @pytest.fixture(scope="module")
@@ -259,15 +334,21 @@ def test_a_study_killed_at_a_random_instant_resumes_to_the_same_trials(uninterru
     reference, size = uninterrupted
     assert len(reference) == RESUME_TOTAL
 
-    @settings(max_examples=4, deadline=None, database=None,   # no shrinking: a run is seconds
-              phases=[Phase.explicit, Phase.generate], suppress_health_check=[HealthCheck.too_slow])
+    @settings(
+        max_examples=4,
+        deadline=None,
+        database=None,  # no shrinking: a run is seconds
+        phases=[Phase.explicit, Phase.generate],
+        suppress_health_check=[HealthCheck.too_slow],
+    )
     @given(at=hs.integers(min_value=1, max_value=size))
     def killed_and_resumed(at):
         with tempfile.TemporaryDirectory() as tmp:
             out = Path(tmp)
             journal = out / "study.journal"
-            proc = subprocess.Popen(run_cmd(out, RESUME_TOTAL), stdout=subprocess.DEVNULL,
-                                    stderr=subprocess.DEVNULL)
+            proc = subprocess.Popen(
+                run_cmd(out, RESUME_TOTAL), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+            )
             while proc.poll() is None and (not journal.exists() or journal.stat().st_size < at):
                 time.sleep(0.0005)
             os.kill(proc.pid, signal.SIGKILL)
@@ -286,6 +367,7 @@ def test_a_study_killed_at_a_random_instant_resumes_to_the_same_trials(uninterru
 
 
 # --- a damaged results table ----------------------------------------------------------------------
+
 
 @pytest.fixture(scope="module")
 def results_64(tmp_path_factory):
@@ -326,7 +408,7 @@ def _text_in_a_number(text):
     lines = text.split("\n")
     k = lines[0].split(",").index("cost")
     row = lines[7].split(",")
-    row[k] = "3,1"                    # one field too many
+    row[k] = "3,1"  # one field too many
     lines[7] = ",".join(row)
     return "\n".join(lines)
 
@@ -350,8 +432,9 @@ def test_a_damaged_trials_table_is_refused_with_its_line(results_64, tmp_path, d
     for name in ("study.toml", "run.json", "pareto.csv"):
         (tmp_path / name).write_bytes((src / name).read_bytes())
     import json
+
     meta = json.loads((tmp_path / "run.json").read_text())
-    meta["storage"] = str(tmp_path / "elsewhere" / "study.journal")     # no store to read
+    meta["storage"] = str(tmp_path / "elsewhere" / "study.journal")  # no store to read
     (tmp_path / "run.json").write_text(json.dumps(meta))
     (tmp_path / "trials.csv").write_text(cut((src / "trials.csv").read_text()))
     with pytest.raises(InputError) as e:
@@ -398,13 +481,17 @@ def test_pstopt_report_on_a_cut_table_exits_1_naming_file_and_line(results_64, t
     for name in ("study.toml", "run.json"):
         (tmp_path / name).write_bytes((src / name).read_bytes())
     import json
+
     meta = json.loads((tmp_path / "run.json").read_text())
     meta["storage"] = str(tmp_path / "gone.journal")
     (tmp_path / "run.json").write_text(json.dumps(meta))
     text = _cut_mid_row((src / "trials.csv").read_text())
     (tmp_path / "trials.csv").write_text(text)
-    r = subprocess.run([sys.executable, "-m", "pstopt.cli", "report", str(tmp_path)],
-                       capture_output=True, text=True)
+    r = subprocess.run(
+        [sys.executable, "-m", "pstopt.cli", "report", str(tmp_path)],
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr
     assert r.stderr.startswith(f"error: {tmp_path / 'trials.csv'}:{text.count(chr(10)) + 1}: ")
     assert not (tmp_path / "report" / "index.html").exists()
@@ -412,21 +499,25 @@ def test_pstopt_report_on_a_cut_table_exits_1_naming_file_and_line(results_64, t
 
 # --- trials.parquet: the table read first, damaged ones rebuilt or refused ------------------------
 
+
 def _folder_with(src, tmp_path, names, *, store=True):
     for name in names:
         (tmp_path / name).write_bytes((src / name).read_bytes())
     if not store:
         import json
+
         meta = json.loads((tmp_path / "run.json").read_text())
-        meta["storage"] = str(tmp_path / "elsewhere" / "study.journal")     # no store to read
+        meta["storage"] = str(tmp_path / "elsewhere" / "study.journal")  # no store to read
         (tmp_path / "run.json").write_text(json.dumps(meta))
 
 
 def _rewrite_parquet(path, change):
     import pyarrow.parquet as pq
+
     frame = pq.read_table(path).to_pandas()
     frame = change(frame)
     import pyarrow as pa
+
     pq.write_table(pa.Table.from_pandas(frame, preserve_index=False), path)
 
 
@@ -435,20 +526,33 @@ def _nan_objective_frame(frame):
     return frame
 
 
-PARQUET_DAMAGE = {   # damage -> (how, what the first problem says)
-    "cut short": (lambda p: p.write_bytes(p.read_bytes()[: len(p.read_bytes()) // 2]),
-                  "not a readable Parquet file"),
-    "overwritten": (lambda p: p.write_bytes(b"\0" * 200 + p.read_bytes()[200:-100] + b"\0" * 100),
-                    "not a readable Parquet file"),
-    "missing column": (lambda p: _rewrite_parquet(p, lambda f: f.drop(columns=["cost"])),
-                       "missing column(s) cost"),
-    "rows dropped": (lambda p: _rewrite_parquet(p, lambda f: f.iloc[:30]),
-                     "30 rows, run.json says 64"),
-    "NaN objective": (lambda p: _rewrite_parquet(p, _nan_objective_frame),
-                      "engine_energy_kj: row 6: empty or NaN in a simulated"),
-    "repeated trial": (lambda p: _rewrite_parquet(
-        p, lambda f: pd.concat([f.iloc[:63], f.iloc[:1]], ignore_index=True)),
-        "trial: row 64: repeated"),
+PARQUET_DAMAGE = {  # damage -> (how, what the first problem says)
+    "cut short": (
+        lambda p: p.write_bytes(p.read_bytes()[: len(p.read_bytes()) // 2]),
+        "not a readable Parquet file",
+    ),
+    "overwritten": (
+        lambda p: p.write_bytes(b"\0" * 200 + p.read_bytes()[200:-100] + b"\0" * 100),
+        "not a readable Parquet file",
+    ),
+    "missing column": (
+        lambda p: _rewrite_parquet(p, lambda f: f.drop(columns=["cost"])),
+        "missing column(s) cost",
+    ),
+    "rows dropped": (
+        lambda p: _rewrite_parquet(p, lambda f: f.iloc[:30]),
+        "30 rows, run.json says 64",
+    ),
+    "NaN objective": (
+        lambda p: _rewrite_parquet(p, _nan_objective_frame),
+        "engine_energy_kj: row 6: empty or NaN in a simulated",
+    ),
+    "repeated trial": (
+        lambda p: _rewrite_parquet(
+            p, lambda f: pd.concat([f.iloc[:63], f.iloc[:1]], ignore_index=True)
+        ),
+        "trial: row 64: repeated",
+    ),
 }
 
 
@@ -458,10 +562,11 @@ def test_the_parquet_table_is_written_and_read_first(results_64):
     src, trials, _ = results_64
     assert (src / "trials.parquet").exists() and (src / "trials.csv").exists()
     import json
-    assert json.loads((src / "run.json").read_text())["tables"] == ["trials.parquet",
-                                                                  "trials.csv"]
+
+    assert json.loads((src / "run.json").read_text())["tables"] == ["trials.parquet", "trials.csv"]
     # the CSV reads to the very same frame (shortest round-trip numbers, the stored types)
     import shutil
+
     only_csv = src.parent / "only-csv"
     shutil.copytree(src, only_csv)
     (only_csv / "trials.parquet").unlink()
@@ -476,8 +581,9 @@ def test_a_damaged_parquet_table_is_refused_naming_the_file(results_64, tmp_path
     from pstopt.studies.results import read_results
 
     src, _, _ = results_64
-    _folder_with(src, tmp_path, ("study.toml", "run.json", "pareto.csv", "trials.parquet"),
-                 store=False)
+    _folder_with(
+        src, tmp_path, ("study.toml", "run.json", "pareto.csv", "trials.parquet"), store=False
+    )
     how, what = PARQUET_DAMAGE[damage]
     how(tmp_path / "trials.parquet")
     with pytest.raises(InputError) as e:
@@ -489,12 +595,14 @@ def test_a_damaged_parquet_table_is_refused_naming_the_file(results_64, tmp_path
 
 @pytest.mark.parametrize("damage", ["cut short", "NaN objective", "missing"])
 def test_a_damaged_parquet_table_is_rebuilt_from_the_store_or_read_from_the_csv(
-        results_64, tmp_path, damage):
+    results_64, tmp_path, damage
+):
     from pstopt.studies.results import read_results
 
     src, trials, pareto = results_64
-    _folder_with(src, tmp_path, ("study.toml", "run.json", "pareto.csv", "study.journal",
-                                 "trials.parquet"))
+    _folder_with(
+        src, tmp_path, ("study.toml", "run.json", "pareto.csv", "study.journal", "trials.parquet")
+    )
     if damage == "missing":
         (tmp_path / "trials.parquet").unlink()
     else:
@@ -508,7 +616,7 @@ def test_a_damaged_parquet_table_is_rebuilt_from_the_store_or_read_from_the_csv(
     (tmp_path / "study.journal").unlink()
     _folder_with(src, tmp_path, ("trials.csv", "run.json"), store=False)
     if damage == "missing":
-        return                     # trials.csv alone: an ordinary folder, nothing to say
+        return  # trials.csv alone: an ordinary folder, nothing to say
     _, from_csv, _, meta = read_results(tmp_path)
     assert f"read {tmp_path / 'trials.csv'} instead (64 rows" in meta["rebuilt"][0]
     pd.testing.assert_frame_equal(from_csv, trials, check_exact=True)
@@ -518,21 +626,24 @@ def test_pstopt_report_on_a_cut_parquet_table_exits_1_in_one_line(results_64, tm
     src, _, _ = results_64
     _folder_with(src, tmp_path, ("study.toml", "run.json", "trials.parquet"), store=False)
     PARQUET_DAMAGE["cut short"][0](tmp_path / "trials.parquet")
-    r = subprocess.run([sys.executable, "-m", "pstopt.cli", "report", str(tmp_path)],
-                       capture_output=True, text=True)
+    r = subprocess.run(
+        [sys.executable, "-m", "pstopt.cli", "report", str(tmp_path)],
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith(f"error: {tmp_path / 'trials.parquet'}: ")
     assert "no study store here" in lines[0]
 
 
-OLD_COLUMNS = ["sun_teeth_2", "planet_teeth_2", "ring_teeth_2"]   # not in tables before them
+OLD_COLUMNS = ["sun_teeth_2", "planet_teeth_2", "ring_teeth_2"]  # not in tables before them
 
 
-@pytest.mark.parametrize("tables", [("trials.parquet", "trials.csv"), ("trials.csv",),
-                                    ("trials.parquet",)])
-def test_a_results_folder_without_the_second_planetary_teeth_reads(results_64, tmp_path,
-                                                                   tables):
+@pytest.mark.parametrize(
+    "tables", [("trials.parquet", "trials.csv"), ("trials.csv",), ("trials.parquet",)]
+)
+def test_a_results_folder_without_the_second_planetary_teeth_reads(results_64, tmp_path, tables):
     """A results folder written before the second planetary's teeth were stored (its tables
     without sun_teeth_2, planet_teeth_2, ring_teeth_2) reads without a problem or a rebuild,
     to the same frame as today's (the columns NaN, in their place: the small study has no
@@ -594,8 +705,7 @@ def test_the_grid_is_written_by_chunk_with_the_front_of_the_whole(tmp_path, monk
     spec = load_study(SMALL)
     space = Space.build(spec)
     whole, counts = run_grid(space, backend="numpy")
-    paths, streamed, front = write_grid(space, tmp_path / "g", chunk=700, backend="numpy",
-                                        csv=True)
+    paths, streamed, front = write_grid(space, tmp_path / "g", chunk=700, backend="numpy", csv=True)
     table = results.frame_as_stored(whole[["grid_point", *STORED_COLUMNS]])
     assert pq.ParquetFile(paths["trials"]).num_row_groups == -(-8000 // 700)
     _, read, pareto, meta = results.read_results(tmp_path / "g")
@@ -613,13 +723,16 @@ def test_the_grid_is_written_by_chunk_with_the_front_of_the_whole(tmp_path, monk
     assert not (tmp_path / "g2" / "trials.csv").exists()
 
 
-@pytest.mark.parametrize("meta, says", [
-    ("[1, 2]", "run.json:1: must be a JSON object (found 'list')"),
-    ('{"study_dir": 5}', "run.json: study_dir: must be text (found 5)"),
-    ('{"rows": "64"}', "run.json: rows: must be a whole number (found '64')"),
-    ('{"rows": 64', "run.json:1: not valid JSON"),
-    (b"\xff\xfe{}", "run.json: not UTF-8 text"),
-])
+@pytest.mark.parametrize(
+    "meta, says",
+    [
+        ("[1, 2]", "run.json:1: must be a JSON object (found 'list')"),
+        ('{"study_dir": 5}', "run.json: study_dir: must be text (found 5)"),
+        ('{"rows": "64"}', "run.json: rows: must be a whole number (found '64')"),
+        ('{"rows": 64', "run.json:1: not valid JSON"),
+        (b"\xff\xfe{}", "run.json: not UTF-8 text"),
+    ],
+)
 def test_a_damaged_run_json_is_one_line(results_64, tmp_path, meta, says):
     """run.json is read before anything is reported from a results folder: not an object, a
     field of the wrong type, not JSON, not text: one problem naming the file, no traceback."""
@@ -649,22 +762,35 @@ def test_run_json_names_the_store_from_any_folder(results_64):
 
 # --- the two-level search: killed at any instant, resumed, the same cell visits -------------------
 
+
 def _two_level_study(folder):
     path = folder / "small-de.toml"
-    path.write_text(SMALL.read_text().replace('name = "small-pst"', 'name = "small-de"')
-                    .replace('sampler = "tpe"', 'sampler = "tpe"\ninner = "de"\n'
-                                                'inner_generations = 6')
-                    .replace("trials = 400", "trials = 12").replace("batch = 32", "batch = 4"))
+    path.write_text(
+        SMALL.read_text()
+        .replace('name = "small-pst"', 'name = "small-de"')
+        .replace('sampler = "tpe"', 'sampler = "tpe"\ninner = "de"\ninner_generations = 6')
+        .replace("trials = 400", "trials = 12")
+        .replace("batch = 32", "batch = 4")
+    )
     return path
 
 
 def _visits(journal):
     """The finished cell visits in trial order: (state, params, values, inner seed, designs)."""
-    study = optuna.load_study(study_name="small-de:pst-oc-paper", storage=st.open_storage(str(journal)))
-    return [(t.state, t.params, t.values, t.user_attrs.get(search.SEED_ATTR),
-             search.decode_population(t.user_attrs[search.POPULATION_ATTR]))
-            for t in sorted(study.get_trials(deepcopy=True), key=lambda t: t.number)
-            if t.state in (TrialState.COMPLETE, TrialState.PRUNED)]
+    study = optuna.load_study(
+        study_name="small-de:pst-oc-paper", storage=st.open_storage(str(journal))
+    )
+    return [
+        (
+            t.state,
+            t.params,
+            t.values,
+            t.user_attrs.get(search.SEED_ATTR),
+            search.decode_population(t.user_attrs[search.POPULATION_ATTR]),
+        )
+        for t in sorted(study.get_trials(deepcopy=True), key=lambda t: t.number)
+        if t.state in (TrialState.COMPLETE, TrialState.PRUNED)
+    ]
 
 
 def test_a_two_level_study_killed_anywhere_resumes_to_the_same_visits(tmp_path):
@@ -677,8 +803,17 @@ def test_a_two_level_study_killed_anywhere_resumes_to_the_same_visits(tmp_path):
     ref_out = tmp_path / "ref"
 
     def cmd(out):
-        return [sys.executable, "-m", "pstopt.cli", "study", "run", str(study), "--out", str(out),
-                "--no-progress"]
+        return [
+            sys.executable,
+            "-m",
+            "pstopt.cli",
+            "study",
+            "run",
+            str(study),
+            "--out",
+            str(out),
+            "--no-progress",
+        ]
 
     r = subprocess.run(cmd(ref_out), capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
@@ -691,7 +826,9 @@ def test_a_two_level_study_killed_anywhere_resumes_to_the_same_visits(tmp_path):
         out = tmp_path / f"killed-{k}"
         journal = out / "study.journal"
         proc = subprocess.Popen(cmd(out), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        while proc.poll() is None and (not journal.exists() or journal.stat().st_size < share * size):
+        while proc.poll() is None and (
+            not journal.exists() or journal.stat().st_size < share * size
+        ):
             time.sleep(0.0005)
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait()
@@ -699,7 +836,9 @@ def test_a_two_level_study_killed_anywhere_resumes_to_the_same_visits(tmp_path):
         assert r.returncode == 0, r.stderr
         resumed = _visits(journal)
         assert len(resumed) == len(reference)
-        for (state, params, values, seed, pop), (s0, p0, v0, seed0, pop0) in zip(resumed, reference):
+        for (state, params, values, seed, pop), (s0, p0, v0, seed0, pop0) in zip(
+            resumed, reference
+        ):
             assert (state, params, seed) == (s0, p0, seed0)
             assert values == (v0 if v0 is None else pytest.approx(v0, rel=1e-12))
             assert pop.keys() == pop0.keys()

@@ -32,7 +32,7 @@ def test_the_first_batch_visits_every_architecture(tmp_path, monkeypatch):
         tell(study, space, trials, results)
         told.append((study.study_name.split(":")[1], len(trials)))
         if sum(n for _, n in told) >= 95:
-            raise _Stop                       # stopped once the first batch is told
+            raise _Stop  # stopped once the first batch is told
 
     monkeypatch.setattr(search, "tell_results", tell_then_stop)
     with pytest.raises(_Stop):
@@ -40,21 +40,26 @@ def test_the_first_batch_visits_every_architecture(tmp_path, monkeypatch):
     assert told == [("hst", 25), ("pst-oc-paper", 70)]
     frame = search.trials_frame(spec, str(tmp_path / "study.journal"))
     cells = frame.groupby("architecture")[["unit1", "unit2", "topology"]].apply(
-        lambda g: len(g.drop_duplicates()))
-    assert cells.to_dict() == {"hst": 25, "pst-oc-paper": 70}      # every cell once
+        lambda g: len(g.drop_duplicates())
+    )
+    assert cells.to_dict() == {"hst": 25, "pst-oc-paper": 70}  # every cell once
 
 
 def test_turn_sizes_are_shares_of_the_batch():
     inf = float("inf")
     # in proportion to the targets
-    assert search.turn_sizes(32, {"a": 32, "b": 64}, {"a": 32, "b": 64},
-                             {"a": inf, "b": inf}) == {"a": 11, "b": 21}
+    assert search.turn_sizes(32, {"a": 32, "b": 64}, {"a": 32, "b": 64}, {"a": inf, "b": inf}) == {
+        "a": 11,
+        "b": 21,
+    }
     # fewer cells left than a turn: the others take the rest of the batch
-    assert search.turn_sizes(128, {"a": 25_000, "b": 75_000}, {"a": 25_000, "b": 75_000},
-                             {"a": 25, "b": 200}) == {"a": 25, "b": 103}
+    assert search.turn_sizes(
+        128, {"a": 25_000, "b": 75_000}, {"a": 25_000, "b": 75_000}, {"a": 25, "b": 200}
+    ) == {"a": 25, "b": 103}
     # at least one, at most what may still be asked
-    assert search.turn_sizes(32, {"a": 10, "b": 100_000}, {"a": 3, "b": 100_000},
-                             {"a": inf, "b": inf}) == {"a": 1, "b": 32}
+    assert search.turn_sizes(
+        32, {"a": 10, "b": 100_000}, {"a": 3, "b": 100_000}, {"a": inf, "b": inf}
+    ) == {"a": 1, "b": 32}
 
 
 KILLER = textwrap.dedent("""
@@ -81,20 +86,23 @@ def test_trials_is_the_total_after_a_resume_of_a_killed_run(tmp_path):
     resumed with --trials a little above what it holds: it ends at exactly that total (on
     a087ea5 the open batch was finished whole, beyond it)."""
     study = tmp_path / "small-both.toml"
-    study.write_text(SMALL.read_text()
-                     .replace('architectures = ["pst-oc-paper"]',
-                              'architectures = ["hst", "pst-oc-paper"]')
-                     .replace('name = "small-pst"', 'name = "small-both"')
-                     .replace("gear_ratio_1 = 20.0", "gear_ratio_1 = [8.0, 40.0]")
-                     .replace("points = 10", "points = 4").replace("batch = 32", "batch = 16"))
+    study.write_text(
+        SMALL.read_text()
+        .replace('architectures = ["pst-oc-paper"]', 'architectures = ["hst", "pst-oc-paper"]')
+        .replace('name = "small-pst"', 'name = "small-both"')
+        .replace("gear_ratio_1 = 20.0", "gear_ratio_1 = [8.0, 40.0]")
+        .replace("points = 10", "points = 4")
+        .replace("batch = 32", "batch = 16")
+    )
     journal = str(tmp_path / "study.journal")
-    r = subprocess.run([sys.executable, "-c", KILLER, str(study), journal, "4"],
-                       capture_output=True, text=True)
+    r = subprocess.run(
+        [sys.executable, "-c", KILLER, str(study), journal, "4"], capture_output=True, text=True
+    )
     assert r.returncode == -9, r.stderr
     spec = load_study(study)
     held = len(search.trials_frame(spec, journal))
     assert 0 < held <= 48
-    total = held + 5                     # fewer than the batch left open
+    total = held + 5  # fewer than the batch left open
     out = search.run_search(spec, journal, trials=total)
     assert out["trials"] == len(search.trials_frame(spec, journal)) == total
     again = search.run_search(spec, journal, trials=total + 20)

@@ -16,7 +16,9 @@ SMALL = STUDIES_DIR / "small-pst.toml"
 def test_relative_paths_are_taken_from_the_study_folder(tmp_path, monkeypatch):
     folder = tmp_path / "project" / "studies"
     (folder / "data").mkdir(parents=True)
-    shutil.copy(DEFAULT_CATALOG_DIR / "cycles" / "short-loading-40s.csv", folder / "data" / "mine.csv")
+    shutil.copy(
+        DEFAULT_CATALOG_DIR / "cycles" / "short-loading-40s.csv", folder / "data" / "mine.csv"
+    )
     shutil.copy(DEFAULT_CATALOG_DIR / "vehicles" / "paper-10t.toml", folder / "data" / "truck.toml")
     text = SMALL.read_text().replace("paper-120s = 1.0", '"data/mine.csv" = 1.0')
     text = text.replace('vehicle = "paper-10t"', 'vehicle = "data/truck.toml"')
@@ -27,10 +29,15 @@ def test_relative_paths_are_taken_from_the_study_folder(tmp_path, monkeypatch):
     monkeypatch.chdir(elsewhere)
     space = Space.build(load_study(folder / "s.toml"))
     assert space.scenarios[0][0] == "data/mine.csv"
-    assert space.scenarios[0][2].load.time_s[-1] < 41      # short-loading-40s, not paper-120s
-    r = subprocess.run([sys.executable, "-m", "pstopt.cli", "study", "check",
-                        str(folder / "s.toml")], capture_output=True, text=True, check=False,
-                       cwd=elsewhere, env={**os.environ, "COLUMNS": "200"})
+    assert space.scenarios[0][2].load.time_s[-1] < 41  # short-loading-40s, not paper-120s
+    r = subprocess.run(
+        [sys.executable, "-m", "pstopt.cli", "study", "check", str(folder / "s.toml")],
+        capture_output=True,
+        text=True,
+        check=False,
+        cwd=elsewhere,
+        env={**os.environ, "COLUMNS": "200"},
+    )
     assert r.returncode == 0, r.stderr
 
 
@@ -38,8 +45,12 @@ def test_a_missing_relative_file_is_named_at_its_line(tmp_path):
     text = SMALL.read_text().replace("paper-120s = 1.0", '"data/none.csv" = 1.0')
     (tmp_path / "s.toml").write_text(text)
     line = next(i for i, t in enumerate(text.splitlines(), 1) if "data/none.csv" in t)
-    r = subprocess.run([sys.executable, "-m", "pstopt.cli", "study", "check",
-                        str(tmp_path / "s.toml")], capture_output=True, text=True, check=False)
+    r = subprocess.run(
+        [sys.executable, "-m", "pstopt.cli", "study", "check", str(tmp_path / "s.toml")],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
     assert r.returncode == 1 and "Traceback" not in r.stderr
     assert f"s.toml:{line}: cycles.data/none.csv: file not found" in r.stderr, r.stderr
 
@@ -52,11 +63,13 @@ def test_mechanical_point_without_the_norms_is_refused_at_its_line(tmp_path):
     objectives = 'objectives = ["engine_energy", "cost"]'
     text = SMALL.read_text()
     assert objectives in text
-    text = text.replace(objectives,
-                        objectives + '\nconstraints = ["mechanical_point", "simulation"]')
+    text = text.replace(
+        objectives, objectives + '\nconstraints = ["mechanical_point", "simulation"]'
+    )
     (tmp_path / "s.toml").write_text(text)
     with pytest.raises(InputError) as e:
         load_study(tmp_path / "s.toml")
     line = next(i for i, t in enumerate(text.splitlines(), 1) if t.startswith("constraints"))
-    assert str(e.value.problems[0]).startswith(f"{tmp_path / 's.toml'}:{line}: constraints: "
-                                               "mechanical_point (Eq. 7) is applied with")
+    assert str(e.value.problems[0]).startswith(
+        f"{tmp_path / 's.toml'}:{line}: constraints: mechanical_point (Eq. 7) is applied with"
+    )

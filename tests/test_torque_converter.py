@@ -16,13 +16,19 @@ from pstopt.simulate.cycles import road_load
 from pstopt.simulate.designs import simulate_designs
 from pstopt.simulate.engine import fuel_rate
 from pstopt.simulate.quasistatic import Scenario
-from pstopt.simulate.torque_converter import (ConverterCurves, TcBatch, evaluate_points,
-                                              gear_index, simulate_tc, tc_batch)
+from pstopt.simulate.torque_converter import (
+    ConverterCurves,
+    TcBatch,
+    evaluate_points,
+    gear_index,
+    simulate_tc,
+    tc_batch,
+)
 from pstopt.units import KMH_TO_MPS, RPM_TO_RADPS
 
 RPM = RPM_TO_RADPS
-SCALE = 0.2709          # capacity_scale of vecto-serial-90kw.toml
-W_REF = 1000.0 * RPM    # its reference speed
+SCALE = 0.2709  # capacity_scale of vecto-serial-90kw.toml
+W_REF = 1000.0 * RPM  # its reference speed
 
 
 @pytest.fixture(scope="module")
@@ -47,11 +53,11 @@ def scenario_on(catalog, cycle):
 
 # --- the converter against its data table ----------------------------------------------------
 
+
 def test_table_is_vectos_as_published(converter):
     """A few rows of VECTO's generic TorqueConverter.vtcc (speed ratio, torque ratio, MP1000)."""
     rows = set(zip(converter.speed_ratio, converter.torque_ratio, converter.input_torque_nm))
-    assert {(0.0, 1.80, 377.80), (0.5, 1.33, 314.84), (0.9, 0.95, 188.90),
-            (1.0, 0.95, 0.0)} <= rows
+    assert {(0.0, 1.80, 377.80), (0.5, 1.33, 314.84), (0.9, 0.95, 188.90), (1.0, 0.95, 0.0)} <= rows
     assert converter.reference_speed_rpm == 1000.0 and converter.capacity_scale == SCALE
 
 
@@ -108,10 +114,19 @@ def test_shift_rule():
 
 # --- one operating point by hand -------------------------------------------------------------
 
+
 def one_point_cycle(speed_kmh, pull_n, rolling=0.08):
-    return pd.DataFrame({"time_s": [0.0, 1.0], "speed_kmh": [speed_kmh] * 2, "gear": [1, 1],
-                         "rolling_resistance": [rolling] * 2, "slope": [0.0] * 2,
-                         "pull_n": [pull_n] * 2, "cargo_kg": [0.0] * 2})
+    return pd.DataFrame(
+        {
+            "time_s": [0.0, 1.0],
+            "speed_kmh": [speed_kmh] * 2,
+            "gear": [1, 1],
+            "rolling_resistance": [rolling] * 2,
+            "slope": [0.0] * 2,
+            "pull_n": [pull_n] * 2,
+            "cargo_kg": [0.0] * 2,
+        }
+    )
 
 
 def test_hand_calculation_of_one_point(catalog):
@@ -122,8 +137,10 @@ def test_hand_calculation_of_one_point(catalog):
     found here by brentq, independent of the model's grid), then n_E = n_T / nu."""
     design = catalog.design("paper-tc")
     scenario = scenario_on(catalog, one_point_cycle(5.0, 10_000.0))
-    pts = {k: v[0, 0] for k, v in evaluate_points(tc_batch([design], catalog), scenario,
-                                                   slice(0, 1)).items()}
+    pts = {
+        k: v[0, 0]
+        for k, v in evaluate_points(tc_batch([design], catalog), scenario, slice(0, 1)).items()
+    }
     force = 10_000.0 * 9.81 * 0.08 + 10_000.0
     t_w, i = force * 0.617, 16.8 * 4.25
     t_t, w_t = t_w / (i * 0.98 * 0.98), 5.0 * KMH_TO_MPS / 0.617 * i
@@ -160,9 +177,15 @@ def test_standstill_in_gear_stalls_at_low_idle(catalog):
 
 # --- lock-up ---------------------------------------------------------------------------------
 
+
 def locking(converter, efficiency):
-    return dataclasses.replace(converter, name="locked", lockup_speed_ratio=0.0,
-                               lockup_efficiency=efficiency, lockup_min_gear=1)
+    return dataclasses.replace(
+        converter,
+        name="locked",
+        lockup_speed_ratio=0.0,
+        lockup_efficiency=efficiency,
+        lockup_min_gear=1,
+    )
 
 
 @pytest.mark.parametrize("efficiency", [1.0, 0.97])
@@ -170,22 +193,30 @@ def test_lockup_is_a_rigid_coupling(catalog, converter, efficiency):
     """Locked (here wherever the turbine turns at least at low idle and the wheels want torque):
     engine speed = turbine speed = i w_W and engine torque = T_W / (i eta_g eta_a eta_lockup)."""
     base = tc_batch([catalog.design("paper-tc")], catalog)
-    batch = dataclasses.replace(base, converters=(ConverterCurves.of(locking(converter,
-                                                                             efficiency)),))
+    batch = dataclasses.replace(
+        base, converters=(ConverterCurves.of(locking(converter, efficiency)),)
+    )
     scenario = scenario_on(catalog, "paper-120s")
     pts = {k: v[0] for k, v in evaluate_points(batch, scenario, slice(0, 1)).items()}
     locked = pts["locked"]
     assert locked.sum() > 100
     load = scenario.load
     i = np.array([16.8, 9.15, 5.0, 2.73])[pts["gear"]] * 4.25
-    np.testing.assert_allclose(pts["engine_speed_radps"][locked],
-                               (i * load.wheel_speed_radps)[locked], rtol=1e-12)
-    np.testing.assert_allclose(pts["engine_torque_nm"][locked],
-                               (load.wheel_torque_nm / (i * 0.98 * 0.98 * efficiency))[locked],
-                               rtol=1e-12)
-    assert np.all(pts["losses_w"][locked, 0] == 0.0)        # no converter slip loss
-    np.testing.assert_allclose(pts["losses_w"][locked, 1], (pts["engine_power_w"] * (
-        1.0 - efficiency))[locked], rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(
+        pts["engine_speed_radps"][locked], (i * load.wheel_speed_radps)[locked], rtol=1e-12
+    )
+    np.testing.assert_allclose(
+        pts["engine_torque_nm"][locked],
+        (load.wheel_torque_nm / (i * 0.98 * 0.98 * efficiency))[locked],
+        rtol=1e-12,
+    )
+    assert np.all(pts["losses_w"][locked, 0] == 0.0)  # no converter slip loss
+    np.testing.assert_allclose(
+        pts["losses_w"][locked, 1],
+        (pts["engine_power_w"] * (1.0 - efficiency))[locked],
+        rtol=1e-9,
+        atol=1e-9,
+    )
     assert np.all(pts["engine_speed_radps"] >= 850 * RPM - 1e-9)
 
 
@@ -199,6 +230,7 @@ def test_lockup_saves_energy_on_the_paper_cycle(catalog):
 
 
 # --- energy balance, work hydraulics, results ------------------------------------------------
+
 
 def test_engine_is_raised_for_the_work_hydraulics(catalog):
     """load-carry-90m at 45.7-47 s: slowing to the dump while lifting at 26 kW. At low idle the
@@ -221,12 +253,14 @@ def test_engine_is_raised_for_the_work_hydraulics(catalog):
     # the lowest such speed, to the grid's spacing: 1 % slower is over the curve
     slower = 0.99 * w
     nu_s = np.minimum(pts["turbine_speed_radps"][at] / slower, tc.nu_0)
-    over = (tc.pump_torque(nu_s, slower) + scenario.load.work_power_w[at] / slower
-            > scenario.max_engine_torque(slower))
+    over = tc.pump_torque(nu_s, slower) + scenario.load.work_power_w[
+        at
+    ] / slower > scenario.max_engine_torque(slower)
     assert over.all()
     assert (pts["brake_power_w"][at] > 0.0).all()
     r = simulate_tc(batch, scenario)
     assert bool(r["feasible"][0]) and r["max_engine_load"][0] <= 1.0
+
 
 @pytest.mark.parametrize("cycle", ["paper-120s", "short-loading-40s"])
 @pytest.mark.parametrize("tc_name", ["vecto-serial-90kw", "vecto-serial-90kw-lockup"])
@@ -244,8 +278,7 @@ def test_energy_balance_per_point(catalog, cycle, tc_name, work_kw):
     balance = pe - pts["wheel_power_w"] - pts["losses_w"].sum(-1) - work
     assert np.abs(balance).max() <= 1e-9 * np.abs(pe).max()
     demand = load.wheel_torque_nm * load.wheel_speed_radps
-    np.testing.assert_allclose(pts["wheel_power_w"] - pts["brake_power_w"], demand[None],
-                               atol=1e-6)
+    np.testing.assert_allclose(pts["wheel_power_w"] - pts["brake_power_w"], demand[None], atol=1e-6)
     assert (pts["brake_power_w"] >= -1e-9).all() and (pts["losses_w"] >= -1e-9).all()
     assert (pts["engine_speed_radps"] >= 850 * RPM - 1e-9).all()
 
@@ -266,8 +299,9 @@ def test_results_have_the_hst_pst_columns_in_order(catalog):
     # Sums are the sums of the points.
     scenario = scenario_on(catalog, "paper-120s")
     pts = evaluate_points(tc_batch([designs[1]], catalog), scenario, slice(0, 1))
-    assert tc["fuel_kg"] == pytest.approx(float((pts["fuel_rate_kgps"][0] * scenario.load.dt_s)
-                                                .sum()), rel=1e-12)
+    assert tc["fuel_kg"] == pytest.approx(
+        float((pts["fuel_rate_kgps"][0] * scenario.load.dt_s).sum()), rel=1e-12
+    )
     assert {"engine_speed_rpm", "engine_torque_nm", "speed_ratio"} <= set(traces["paper-tc"])
 
 
@@ -303,60 +337,113 @@ def edit(root, name, old, new):
     text = path.read_text()
     assert text.count(old) == 1
     path.write_text(text.replace(old, new))
-    return text[:text.index(old)].count("\n") + 1
+    return text[: text.index(old)].count("\n") + 1
 
 
-@pytest.mark.parametrize("name, old, new, expected", [
-    (CSV, "0.0,1.80,377.80", "0.05,1.80,377.80",
-     "{f}:{line}: speed_ratio: must start at 0 (stall) (found 0.05)"),
-    (CSV, "0.5,1.33,314.84", "0.5,1.33,344.84",
-     "{f}:{line}: input_torque_nm: must not increase with the speed ratio up to the no-load "
-     "point (found 344.84)"),
-    (CSV, "0.6,1.23,302.24", "0.6,1.43,302.24",
-     "{f}:{line}: torque_ratio: must not increase with the speed ratio up to the no-load "
-     "point (found 1.43)"),
-    (CSV, "0.3,1.52,340.02", "0.3,-1.52,340.02", "{f}:{line}: torque_ratio: must be > 0 "
-     "(found '-1.52')"),
-    (CSV, "0.4,1.42,327.43", "0.2,1.42,327.43", "{f}:{line}: speed_ratio: must increase strictly "
-     "(found '0.2')"),
-    (TOML, "capacity_scale = 0.2709\n", "capacity_scale = -1\n",
-     "{f}:{line}: capacity_scale: must be > 0 (found -1)"),
-    (LOCKUP, "efficiency = 0.99 ", "efficiency = 1.5 ",
-     "{f}:{line}: lockup.efficiency: must be in (0, 1] (found 1.5)"),
-    (DESIGN, "shift_speeds_kmh = [6.0, 11.0, 20.0]", "shift_speeds_kmh = [6.0, 11.0]",
-     "{f}:{line}: shift_speeds_kmh: needs 3 speeds, one per upshift of the 4 gearbox_ratios "
-     "(found 2)"),
-    (DESIGN, "shift_speeds_kmh = [6.0, 11.0, 20.0]", "shift_speeds_kmh = [6.0, 21.0, 20.0]",
-     "{f}:{line}: shift_speeds_kmh: must increase strictly (found [6.0, 21.0, 20.0])"),
-    (DESIGN, 'torque_converter = "vecto-serial-90kw"', 'torque_converter = "vecto-serial"',
-     "{f}:{line}: torque_converter: unknown torque converter; known: vecto-serial-90kw, "
-     "vecto-serial-90kw-lockup (found 'vecto-serial')"),
-    (DESIGN, 'gearbox_ratios = [16.8, 9.15, 5.0, 2.73]', 'gearbox_ratios = [2.73, 16.8]',
-     "{f}:{line}: gearbox_ratios: must not increase (low gear, i.e. the largest ratio, first) "
-     "(found [2.73, 16.8])"),
-])
+@pytest.mark.parametrize(
+    "name, old, new, expected",
+    [
+        (
+            CSV,
+            "0.0,1.80,377.80",
+            "0.05,1.80,377.80",
+            "{f}:{line}: speed_ratio: must start at 0 (stall) (found 0.05)",
+        ),
+        (
+            CSV,
+            "0.5,1.33,314.84",
+            "0.5,1.33,344.84",
+            "{f}:{line}: input_torque_nm: must not increase with the speed ratio up to the no-load "
+            "point (found 344.84)",
+        ),
+        (
+            CSV,
+            "0.6,1.23,302.24",
+            "0.6,1.43,302.24",
+            "{f}:{line}: torque_ratio: must not increase with the speed ratio up to the no-load "
+            "point (found 1.43)",
+        ),
+        (
+            CSV,
+            "0.3,1.52,340.02",
+            "0.3,-1.52,340.02",
+            "{f}:{line}: torque_ratio: must be > 0 (found '-1.52')",
+        ),
+        (
+            CSV,
+            "0.4,1.42,327.43",
+            "0.2,1.42,327.43",
+            "{f}:{line}: speed_ratio: must increase strictly (found '0.2')",
+        ),
+        (
+            TOML,
+            "capacity_scale = 0.2709\n",
+            "capacity_scale = -1\n",
+            "{f}:{line}: capacity_scale: must be > 0 (found -1)",
+        ),
+        (
+            LOCKUP,
+            "efficiency = 0.99 ",
+            "efficiency = 1.5 ",
+            "{f}:{line}: lockup.efficiency: must be in (0, 1] (found 1.5)",
+        ),
+        (
+            DESIGN,
+            "shift_speeds_kmh = [6.0, 11.0, 20.0]",
+            "shift_speeds_kmh = [6.0, 11.0]",
+            "{f}:{line}: shift_speeds_kmh: needs 3 speeds, one per upshift of the 4 gearbox_ratios "
+            "(found 2)",
+        ),
+        (
+            DESIGN,
+            "shift_speeds_kmh = [6.0, 11.0, 20.0]",
+            "shift_speeds_kmh = [6.0, 21.0, 20.0]",
+            "{f}:{line}: shift_speeds_kmh: must increase strictly (found [6.0, 21.0, 20.0])",
+        ),
+        (
+            DESIGN,
+            'torque_converter = "vecto-serial-90kw"',
+            'torque_converter = "vecto-serial"',
+            "{f}:{line}: torque_converter: unknown torque converter; known: vecto-serial-90kw, "
+            "vecto-serial-90kw-lockup (found 'vecto-serial')",
+        ),
+        (
+            DESIGN,
+            "gearbox_ratios = [16.8, 9.15, 5.0, 2.73]",
+            "gearbox_ratios = [2.73, 16.8]",
+            "{f}:{line}: gearbox_ratios: must not increase (low gear, i.e. the largest ratio, first) "
+            "(found [2.73, 16.8])",
+        ),
+    ],
+)
 def test_bad_files_are_answered_in_one_line(catalog_copy, name, old, new, expected):
     line = edit(catalog_copy, name, old, new)
     assert problems(catalog_copy) == {expected.format(f=name, line=line)}
 
 
 def test_missing_characteristics_file(catalog_copy):
-    line = edit(catalog_copy, TOML, 'characteristics = "vecto-serial-90kw.csv"',
-                'characteristics = "nope.csv"')
+    line = edit(
+        catalog_copy,
+        TOML,
+        'characteristics = "vecto-serial-90kw.csv"',
+        'characteristics = "nope.csv"',
+    )
     assert problems(catalog_copy) == {
-        f"{TOML}:{line}: characteristics: file not found beside this file (found 'nope.csv')"}
+        f"{TOML}:{line}: characteristics: file not found beside this file (found 'nope.csv')"
+    }
 
 
 def test_tc_keys_are_not_hst_keys(catalog_copy):
     """A tc-powershift design has no hydraulic units; an HST none of the converter keys."""
-    (catalog_copy / DESIGN).write_text((catalog_copy / DESIGN).read_text()
-                                       + 'unit1 = "S90-075"\n')
+    (catalog_copy / DESIGN).write_text((catalog_copy / DESIGN).read_text() + 'unit1 = "S90-075"\n')
     found = problems(catalog_copy)
     assert len(found) == 1 and found.pop().startswith(f"{DESIGN}:")
     path = catalog_copy / "designs" / "paper-hst.toml"
     path.write_text(path.read_text() + 'torque_converter = "vecto-serial-90kw"\n')
-    assert any(p.startswith("designs/paper-hst.toml:") and "torque_converter: unknown key" in p
-               for p in problems(catalog_copy))
+    assert any(
+        p.startswith("designs/paper-hst.toml:") and "torque_converter: unknown key" in p
+        for p in problems(catalog_copy)
+    )
 
 
 def test_no_load_point_is_required(catalog_copy):
@@ -368,7 +455,8 @@ def test_no_load_point_is_required(catalog_copy):
     last = len(keep)
     assert problems(catalog_copy) == {
         f"{CSV}:{last}: input_torque_nm: never reaches 0: the table needs its no-load point "
-        "(input torque 0) (found 188.9)"}
+        "(input torque 0) (found 188.9)"
+    }
 
 
 def test_user_design_file_outside_the_catalogue(catalog, tmp_path):

@@ -79,14 +79,29 @@ def test_tutorial_runs_as_written(tmp_path):
     assert any(cmd.startswith("pstopt study run") for cmd, _ in steps)
     for path in (DOCS / "tutorial").iterdir():
         shutil.copy(path, tmp_path / path.name)
-    env = dict(os.environ, COLUMNS="80", NO_COLOR="1", TERM="dumb", PYTHONUNBUFFERED="1",
-               PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}")
+    env = dict(
+        os.environ,
+        COLUMNS="80",
+        NO_COLOR="1",
+        TERM="dumb",
+        PYTHONUNBUFFERED="1",
+        PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}",
+    )
     for command, shown in steps:
-        done = subprocess.run(["bash", "-c", command], cwd=tmp_path, env=env, text=True,
-                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, timeout=600)
+        done = subprocess.run(
+            ["bash", "-c", command],
+            cwd=tmp_path,
+            env=env,
+            text=True,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            timeout=600,
+        )
         output = done.stdout  # with the errors, in the order printed
         assert done.returncode == 0, f"$ {command}\nexit {done.returncode}\n{output[-3000:]}"
         missing = shown_lines_in_order(shown, output)
         if missing is not None:
-            pytest.fail(f"$ {command}\nthe tutorial shows {missing!r}, the command printed:\n"
-                        f"{output[-4000:]}")
+            pytest.fail(
+                f"$ {command}\nthe tutorial shows {missing!r}, the command printed:\n"
+                f"{output[-4000:]}"
+            )

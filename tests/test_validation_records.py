@@ -103,16 +103,20 @@ DYNAMIC_DP = (
 #: DP_BEYOND_AGREEMENT (the dynamic model storing braking energy in the flywheel, the page
 #: says), which stay within DP_AGREEMENT_BEYOND and burn less, not more.
 DP_AGREEMENT = 0.03
-DP_BEYOND_AGREEMENT = (("short-loading-40s", "good-oc-carrier-out"),
-                       ("short-loading-40s", "good-cpd"))
+DP_BEYOND_AGREEMENT = (
+    ("short-loading-40s", "good-oc-carrier-out"),
+    ("short-loading-40s", "good-cpd"),
+)
 DP_AGREEMENT_BEYOND = 0.04
 
 #: What dp's torque reserve does (``catalog/data/control.toml``; each part switched off in turn,
 #: the catalogue's settings otherwise): dp planned with (a name the page shows) -> the change.
-DP_VARIANTS = {"no reserve": {"full_load_reserve": 0.0},
-               "10 % instead of 15 %": {"full_load_reserve": 0.10},
-               "no drooped curve": {"reserve_droop": 0.0},
-               "no work lead": {"work_lead_s": 0.0}}
+DP_VARIANTS = {
+    "no reserve": {"full_load_reserve": 0.0},
+    "10 % instead of 15 %": {"full_load_reserve": 0.10},
+    "no drooped curve": {"reserve_droop": 0.0},
+    "no work lead": {"work_lead_s": 0.0},
+}
 #: The cycle of DP_ABLATION: every kind of stall of 2026-12-20's hand-made table (all four
 #: cycles) happens on it (the pile at 3.2-3.6 s, the 21 s shift, the 26 kW lift at 41 s; on
 #: v-loading-27s the same pile at the same instants); the other cycles are left out to keep
@@ -128,7 +132,13 @@ def _stall(t_s: float) -> str:
 #: schedule); the quasi-static run's reasons are those of DYNAMIC_DP (the reserve changes no
 #: design's feasibility).
 DP_ABLATION = (
-    ("no reserve", "load-carry-90m", "paper-hst", 82.4002, (_stall(21.15), "Unit 2 over its max_speed_rpm (first at t = 19.64 s)")),
+    (
+        "no reserve",
+        "load-carry-90m",
+        "paper-hst",
+        82.4002,
+        (_stall(21.15), "Unit 2 over its max_speed_rpm (first at t = 19.64 s)"),
+    ),
     ("no reserve", "load-carry-90m", "paper-pst", 79.4295, (_stall(3.55),)),
     ("no reserve", "load-carry-90m", "good-oc-paper", 83.7957, (_stall(3.17),)),
     ("no reserve", "load-carry-90m", "good-oc-carrier-out", 84.4711, (_stall(3.63),)),
@@ -175,8 +185,9 @@ def dp_runs(request):
     dp run, the five designs in one call each, as ``pstopt simulate`` makes them."""
     cycle = request.param
     designs = _designs()
-    dynamic, traces = simulate_designs(designs, CAT, cycle, model="dynamic", control="dp",
-                                       traces=True)
+    dynamic, traces = simulate_designs(
+        designs, CAT, cycle, model="dynamic", control="dp", traces=True
+    )
     quasi, _ = simulate_designs(designs, CAT, cycle, control="dp")
     return cycle, dynamic.set_index("name"), traces, quasi.set_index("name")
 
@@ -194,14 +205,15 @@ def test_the_paper_designs_dynamic_figures_stay_as_recorded(paper_runs):
         assert row["completed"] and row["feasible"], name
         assert_allclose(row["tracking_rms_kmh"], rms, atol=5e-5, err_msg=name)
         assert_allclose(row["engine_energy_kj"], energy, rtol=FUEL_RTOL, err_msg=name)
-        assert_allclose(quasi.loc[name, "engine_energy_kj"], quasi_energy, rtol=FUEL_RTOL,
-                        err_msg=name)
+        assert_allclose(
+            quasi.loc[name, "engine_energy_kj"], quasi_energy, rtol=FUEL_RTOL, err_msg=name
+        )
         assert_allclose(row["balance_residual"], residual, rtol=RESIDUAL_RTOL, err_msg=name)
 
 
 def test_the_dp_table_stays_as_recorded(dp_runs):
     cycle, dynamic, traces, quasi = dp_runs
-    for (c, name, flywheel, own, fuel, rms, dyn_reasons, qs_reasons) in DYNAMIC_DP:
+    for c, name, flywheel, own, fuel, rms, dyn_reasons, qs_reasons in DYNAMIC_DP:
         if c != cycle:
             continue
         row = dynamic.loc[name]
@@ -217,7 +229,7 @@ def test_the_dp_table_stays_as_recorded(dp_runs):
             assert np.isnan(row["fuel_vs_quasistatic"])
         trace = traces[name]
         error = trace["engine_speed_rpm"].to_numpy() - trace["engine_speed_set_rpm"].to_numpy()
-        assert_allclose(np.sqrt(np.nanmean(error ** 2)), rms, atol=RMS_ATOL_RPM, err_msg=name)
+        assert_allclose(np.sqrt(np.nanmean(error**2)), rms, atol=RMS_ATOL_RPM, err_msg=name)
         assert tuple(row["reasons"]) == dyn_reasons, name
         assert tuple(quasi.loc[name, "reasons"]) == qs_reasons, name
         assert bool(quasi.loc[name, "feasible"]) == (not qs_reasons)
@@ -254,7 +266,8 @@ def ablation_runs(request):
 
 def test_the_ablation_record_has_its_shape():
     assert [(v, c, d) for v, c, d, *_ in DP_ABLATION] == [
-        (v, c, d) for v in DP_VARIANTS for c in DP_ABLATION_CYCLES for d in DP_DESIGNS]
+        (v, c, d) for v in DP_VARIANTS for c in DP_ABLATION_CYCLES for d in DP_DESIGNS
+    ]
 
 
 def test_what_each_part_of_the_reserve_does_stays_as_recorded(ablation_runs):
@@ -266,8 +279,12 @@ def test_what_each_part_of_the_reserve_does_stays_as_recorded(ablation_runs):
         if v != variant:
             continue
         quasi, dynamic = runs[cycle]
-        assert_allclose(quasi.loc[name, "fuel_kg"] * 1e3, fuel, rtol=FUEL_RTOL,
-                        err_msg=f"{variant} {cycle} {name}")
+        assert_allclose(
+            quasi.loc[name, "fuel_kg"] * 1e3,
+            fuel,
+            rtol=FUEL_RTOL,
+            err_msg=f"{variant} {cycle} {name}",
+        )
         assert tuple(quasi.loc[name, "reasons"]) == default[cycle, name], (variant, cycle, name)
         assert tuple(dynamic.loc[name, "reasons"]) == reasons, (variant, cycle, name)
         assert bool(dynamic.loc[name, "completed"]) == (not any("stalled" in r for r in reasons))

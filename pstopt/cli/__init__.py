@@ -49,8 +49,11 @@ def _workspace_defaults(args: argparse.Namespace) -> None:
     if here is None:
         return
     for option in ("catalog", "dir"):
-        if option in vars(args) and getattr(args, option) is None \
-                and getattr(args, "handler", None) is not init.run:
+        if (
+            option in vars(args)
+            and getattr(args, option) is None
+            and getattr(args, "handler", None) is not init.run
+        ):
             setattr(args, option, str(here))
 
 
@@ -107,10 +110,16 @@ def main(argv: list[str] | None = None) -> int:
         if args.debug:
             raise
         cause = exc.__cause__ or exc.__context__
-        because = ("" if cause is None else
-                   f"; caused by {type(cause).__name__}: {str(cause).splitlines()[0] if str(cause) else ''}")
-        print(f"internal error: {type(exc).__name__}: {exc}{because} (rerun with --debug for a "
-              "traceback)", file=sys.stderr)
+        because = (
+            ""
+            if cause is None
+            else f"; caused by {type(cause).__name__}: {str(cause).splitlines()[0] if str(cause) else ''}"
+        )
+        print(
+            f"internal error: {type(exc).__name__}: {exc}{because} (rerun with --debug for a "
+            "traceback)",
+            file=sys.stderr,
+        )
         return 2
     finally:
         logging.getLogger("pstopt.catalog").removeHandler(notices)

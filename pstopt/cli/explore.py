@@ -32,16 +32,25 @@ MAX_BODY = 1 << 20
 
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
-        "explore", help="serve a study's interactive report with a what-if panel (localhost)",
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+        "explore",
+        help="serve a study's interactive report with a what-if panel (localhost)",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument("results", metavar="RESULTS", help="results folder of a study")
-    parser.add_argument("--port", type=int, default=DEFAULT_PORT,
-                        help=f"port (default {DEFAULT_PORT}; 0: any free port)")
+    parser.add_argument(
+        "--port",
+        type=int,
+        default=DEFAULT_PORT,
+        help=f"port (default {DEFAULT_PORT}; 0: any free port)",
+    )
     parser.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
-    parser.add_argument("--workspace", metavar="DIR",
-                        help="user workspace: saved designs go to DIR/designs/")
-    parser.add_argument("--write-results", action="store_true",
-                        help="allow saving design files inside RESULTS")
+    parser.add_argument(
+        "--workspace", metavar="DIR", help="user workspace: saved designs go to DIR/designs/"
+    )
+    parser.add_argument(
+        "--write-results", action="store_true", help="allow saving design files inside RESULTS"
+    )
     parser.set_defaults(handler=run)
 
 
@@ -70,8 +79,15 @@ def save_target(path_text: str, results: Path, workspace: str | None, allow_resu
         path = Path(workspace) / "designs" / path
     path = path.resolve()
     if not allow_results and path.is_relative_to(results.resolve()):
-        raise InputError(Problem("save", None, "path", "inside the results folder (start "
-                                 "pstopt explore with --write-results to allow it)", str(path)))
+        raise InputError(
+            Problem(
+                "save",
+                None,
+                "path",
+                "inside the results folder (start pstopt explore with --write-results to allow it)",
+                str(path),
+            )
+        )
     return path
 
 
@@ -83,7 +99,7 @@ def make_handler(ctx, page: str, args):
     body = page.encode("utf-8")
 
     class Handler(BaseHTTPRequestHandler):
-        def log_message(self, fmt, *a):   # one line per request on stderr
+        def log_message(self, fmt, *a):  # one line per request on stderr
             sys.stderr.write("explore: " + fmt % a + "\n")
 
         def _send(self, code: int, data: bytes, kind: str) -> None:
@@ -114,10 +130,12 @@ def make_handler(ctx, page: str, args):
                 if self.path == "/api/dynamic":
                     return self._json(200, dynamic_verdict(ctx, request))
                 if self.path == "/api/save":
-                    target = save_target(str(request.get("path", "")), ctx.folder,
-                                         args.workspace, args.write_results)
-                    return self._json(200, {"path": str(save_design(ctx, request["design"],
-                                                                    target))})
+                    target = save_target(
+                        str(request.get("path", "")), ctx.folder, args.workspace, args.write_results
+                    )
+                    return self._json(
+                        200, {"path": str(save_design(ctx, request["design"], target))}
+                    )
                 return self._json(404, {"error": f"no such endpoint {self.path}"})
             except InputError as exc:
                 return self._json(400, {"error": "; ".join(str(p) for p in exc.problems)})
@@ -134,8 +152,10 @@ def run(args) -> int:
     page = render_page(build_payload(ctx=ctx), live=True)
     server = HTTPServer((args.host, args.port), make_handler(ctx, page, args))
     host, port = server.server_address[:2]
-    print(f"pstopt explore: serving {ctx.spec.name} at http://{host}:{port}/ (Ctrl-C stops)",
-          flush=True)
+    print(
+        f"pstopt explore: serving {ctx.spec.name} at http://{host}:{port}/ (Ctrl-C stops)",
+        flush=True,
+    )
     try:
         server.serve_forever()
     except KeyboardInterrupt:

@@ -13,8 +13,11 @@ import argparse
 
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
-        "init", help="write a new workspace: your own catalogue items and a study over them",
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+        "init",
+        help="write a new workspace: your own catalogue items and a study over them",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument("dir", metavar="DIR", help="folder to write (new or empty)")
     parser.set_defaults(handler=run)
 
@@ -25,6 +28,8 @@ def run(args) -> int:
     written = init_workspace(args.dir)
     for path in written:
         print(f"wrote {args.dir}/{path}")
-    print(f"workspace {args.dir}: cd {args.dir} and run e.g. `pstopt catalog list` or "
-          "`pstopt study check studies/my-study.toml` (README.md says what each file is)")
+    print(
+        f"workspace {args.dir}: cd {args.dir} and run e.g. `pstopt catalog list` or "
+        "`pstopt study check studies/my-study.toml` (README.md says what each file is)"
+    )
     return 0

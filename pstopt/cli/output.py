@@ -12,15 +12,15 @@ def output_file(value: str, option: str, suffixes: tuple[str, ...]) -> Path:
     """``value`` as a file to write, its folder created; its suffix one of ``suffixes``."""
     path = Path(value)
     if path.suffix.lower() not in suffixes:
-        raise InputError(Problem(option, None, None,
-                                 f"must end in {' or '.join(suffixes)}", value))
+        raise InputError(Problem(option, None, None, f"must end in {' or '.join(suffixes)}", value))
     if path.is_dir():
         raise InputError(Problem(option, None, None, "is a folder, not a file", value))
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise InputError(Problem(option, None, None,
-                                 f"cannot create its folder: {exc.strerror}", value)) from None
+        raise InputError(
+            Problem(option, None, None, f"cannot create its folder: {exc.strerror}", value)
+        ) from None
     return path
 
 
@@ -33,5 +33,7 @@ def figure_file(value: str, option: str) -> Path:
 
 
 #: The help of every ``--catalog`` option.
-CATALOG_HELP = ("catalogue folder or workspace (default: the current folder when it is a "
-                "workspace, else the embedded one)")
+CATALOG_HELP = (
+    "catalogue folder or workspace (default: the current folder when it is a "
+    "workspace, else the embedded one)"
+)

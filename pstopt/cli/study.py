@@ -34,51 +34,89 @@ from pathlib import Path
 
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
-        "study", help="optimisation studies: search (optuna) and exhaustive grid",
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+        "study",
+        help="optimisation studies: search (optuna) and exhaustive grid",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     sub = parser.add_subparsers(dest="study_command", metavar="ACTION", required=True)
 
-    run = sub.add_parser("run", help="search the design space with optuna (resumable)",
-                         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    run = sub.add_parser(
+        "run",
+        help="search the design space with optuna (resumable)",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     run.add_argument("study", metavar="STUDY", help="study file or bundled study name")
-    run.add_argument("--trials", type=int, metavar="N",
-                     help="total finished trials to reach, earlier runs included")
+    run.add_argument(
+        "--trials",
+        type=int,
+        metavar="N",
+        help="total finished trials to reach, earlier runs included",
+    )
     run.add_argument("--workers", type=int, metavar="K", help="worker processes")
-    run.add_argument("--storage", metavar="URL",
-                     help="optuna storage: a *.journal file, sqlite:///FILE or "
-                          "postgresql://USER:PASSWORD@HOST/DB (default: DIR/study.journal)")
+    run.add_argument(
+        "--storage",
+        metavar="URL",
+        help="optuna storage: a *.journal file, sqlite:///FILE or "
+        "postgresql://USER:PASSWORD@HOST/DB (default: DIR/study.journal)",
+    )
     run.add_argument("--out", metavar="DIR", help="results folder (default results/<study name>/)")
-    run.add_argument("--backend", choices=["loky", "dask"],
-                     help="where the workers run: local processes (loky) or a Dask cluster")
-    run.add_argument("--scheduler", metavar="ADDRESS",
-                     help="Dask scheduler address, e.g. tcp://10.0.0.5:8786 (with --backend dask)")
+    run.add_argument(
+        "--backend",
+        choices=["loky", "dask"],
+        help="where the workers run: local processes (loky) or a Dask cluster",
+    )
+    run.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="Dask scheduler address, e.g. tcp://10.0.0.5:8786 (with --backend dask)",
+    )
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
-    run.add_argument("--rescore", action="store_true",
-                     help="re-score the store's finished trials on the present inputs (after "
-                          "a change of the vehicle, engine, cycles, units, ...), then go on")
-    run.add_argument("--csv", action=argparse.BooleanOptionalAction, default=None,
-                     help="also write trials.csv (default: when it has at most 200000 rows; "
-                          "trials.parquet is always written)")
+    run.add_argument(
+        "--rescore",
+        action="store_true",
+        help="re-score the store's finished trials on the present inputs (after "
+        "a change of the vehicle, engine, cycles, units, ...), then go on",
+    )
+    run.add_argument(
+        "--csv",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="also write trials.csv (default: when it has at most 200000 rows; "
+        "trials.parquet is always written)",
+    )
     run.set_defaults(handler=run_cmd)
 
-    grid = sub.add_parser("grid", help="evaluate the exhaustive grid of the same space",
-                          description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    grid = sub.add_parser(
+        "grid",
+        help="evaluate the exhaustive grid of the same space",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     grid.add_argument("study", metavar="STUDY", help="study file or bundled study name")
     grid.add_argument("--out", metavar="DIR", help="results folder (default results/<name>-grid/)")
     grid.add_argument("--no-progress", action="store_true", help="no progress bar")
-    grid.add_argument("--csv", action=argparse.BooleanOptionalAction, default=None,
-                      help="also write trials.csv (default: when it has at most 200000 rows; "
-                           "trials.parquet is always written)")
+    grid.add_argument(
+        "--csv",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="also write trials.csv (default: when it has at most 200000 rows; "
+        "trials.parquet is always written)",
+    )
     grid.set_defaults(handler=grid_cmd)
 
     check = sub.add_parser("check", help="validate a study file and describe its design space")
     check.add_argument("study", metavar="STUDY", help="study file or bundled study name")
     check.set_defaults(handler=check_cmd)
     for parser in (run, grid, check):
-        parser.add_argument("--catalog", metavar="DIR",
-                            help="catalogue folder or workspace, in place of the study file's "
-                                 "(default: the file's catalog, else the current folder when "
-                                 "it is a workspace, else the shipped one)")
+        parser.add_argument(
+            "--catalog",
+            metavar="DIR",
+            help="catalogue folder or workspace, in place of the study file's "
+            "(default: the file's catalog, else the current folder when "
+            "it is a workspace, else the shipped one)",
+        )
 
 
 def _load_study(args):
@@ -89,11 +127,15 @@ def _load_study(args):
 
     study, given = args.study, args.catalog if getattr(args, "catalog_given", False) else None
     workspace = None if given or not args.catalog else Path(args.catalog)
-    if workspace is not None and not study.endswith(".toml") and len(Path(study).parts) == 1 \
-            and (workspace / "studies" / f"{study}.toml").is_file():
+    if (
+        workspace is not None
+        and not study.endswith(".toml")
+        and len(Path(study).parts) == 1
+        and (workspace / "studies" / f"{study}.toml").is_file()
+    ):
         study = str(workspace / "studies" / f"{study}.toml")
     spec = load_study(study, catalog=given)
-    if spec.catalog is None and workspace is not None:    # the current workspace's catalogue
+    if spec.catalog is None and workspace is not None:  # the current workspace's catalogue
         spec = load_study(study, catalog=workspace)
     return spec
 
@@ -103,8 +145,13 @@ def _versions() -> dict:
     import optuna
 
     import pstopt
-    return {"pstopt": pstopt.__version__, "optuna": optuna.__version__, "numpy": numpy.__version__,
-            "python": platform.python_version()}
+
+    return {
+        "pstopt": pstopt.__version__,
+        "optuna": optuna.__version__,
+        "numpy": numpy.__version__,
+        "python": platform.python_version(),
+    }
 
 
 def run_cmd(args) -> int:
@@ -129,27 +176,43 @@ def run_cmd(args) -> int:
     show = not args.no_progress
 
     with _progress_bar(console, show, f"{spec.name}", total) as update:
-        summary = search.run_search(spec, storage, trials=args.trials, workers=args.workers,
-                                    backend=backend, scheduler=args.scheduler, progress=update,
-                                    rescore_changed=args.rescore)
-    for line in summary.get("repaired", []):      # the journal's damage, one line each
+        summary = search.run_search(
+            spec,
+            storage,
+            trials=args.trials,
+            workers=args.workers,
+            backend=backend,
+            scheduler=args.scheduler,
+            progress=update,
+            rescore_changed=args.rescore,
+        )
+    for line in summary.get("repaired", []):  # the journal's damage, one line each
         console.print(f"repaired: {line}", highlight=False, markup=False, soft_wrap=True)
     for line in summary.get("notices", []):
         console.print(f"note: {line}", highlight=False, markup=False, soft_wrap=True)
     if args.rescore:
-        console.print(f"re-scored {summary['rescored']} finished trials on the present inputs",
-                      highlight=False, markup=False)
+        console.print(
+            f"re-scored {summary['rescored']} finished trials on the present inputs",
+            highlight=False,
+            markup=False,
+        )
     frame = search.trials_frame(spec, storage)
     s = spec.search
-    meta = {"mode": "search", "sampler": s.sampler, "seed": s.seed, "batch": s.batch,
-            "storage": st.redact(st.absolute(storage)), **summary,
-            "evaluations": int(frame["simulated"].sum()) if len(frame) else 0,
-            "versions": _versions()}
+    meta = {
+        "mode": "search",
+        "sampler": s.sampler,
+        "seed": s.seed,
+        "batch": s.batch,
+        "storage": st.redact(st.absolute(storage)),
+        **summary,
+        "evaluations": int(frame["simulated"].sum()) if len(frame) else 0,
+        "versions": _versions(),
+    }
     extra = {}
-    if search.two_level(spec):                # every design of every cell visit, beside
+    if search.two_level(spec):  # every design of every cell visit, beside
         extra[results.DESIGNS_PARQUET] = search.designs_frame(spec, storage)
         meta["designs_table"] = results.DESIGNS_PARQUET
-        meta["evaluations"] = int(summary["designs"])      # designs simulated, not visits
+        meta["evaluations"] = int(summary["designs"])  # designs simulated, not visits
     paths = results.write_results(out, spec, frame, meta, csv=args.csv, extra=extra)
     _summarise(console, spec, frame, paths, summary)
     return 0
@@ -166,11 +229,16 @@ def grid_cmd(args) -> int:
     space = Space.build(spec)
     console = Console(stderr=True)
     total = sum(grid_size(space).values())
-    with _progress_bar(console, not args.no_progress, f"{spec.name} grid", total,
-                       grid=True) as update:
-        paths, counts, front = write_grid(space, out, csv=args.csv,
-                                          progress=lambda done, _: update(done),
-                                          meta={"versions": _versions()})
+    with _progress_bar(
+        console, not args.no_progress, f"{spec.name} grid", total, grid=True
+    ) as update:
+        paths, counts, front = write_grid(
+            space,
+            out,
+            csv=args.csv,
+            progress=lambda done, _: update(done),
+            meta={"versions": _versions()},
+        )
     _summarise_grid(console, spec, counts.pop("best"), front, counts)
     for path in paths.values():
         print(f"wrote {path}")
@@ -187,31 +255,46 @@ def _print_cycle_bounds(console, space) -> None:
     from pstopt.simulate.bounds import cycle_power_bound
 
     speeds = space.variable("engine_speed_rpm")
-    paper_control = space.spec.control == "paper"   # constant engine speed within the bounds
+    paper_control = space.spec.control == "paper"  # constant engine speed within the bounds
     speed_range = (speeds.low, speeds.high) if paper_control else None
-    where = (("the study's engine speed" if speeds.low == speeds.high else
-              f"within the study's engine speeds, {speeds.low:g} to {speeds.high:g} rpm")
-             if paper_control else "anywhere on its full-load curve")
+    where = (
+        (
+            "the study's engine speed"
+            if speeds.low == speeds.high
+            else f"within the study's engine speeds, {speeds.low:g} to {speeds.high:g} rpm"
+        )
+        if paper_control
+        else "anywhere on its full-load curve"
+    )
     for name, _, scenario in space.scenarios:
         bound = cycle_power_bound(scenario.load, space.engine, speed_range)
         k = bound.first_infeasible
-        head = (f"cycle {name} through a lossless transmission: the engine gives at most "
-                f"{bound.available_w / 1e3:.1f} kW (at {bound.available_speed_rpm:g} rpm, {where})")
+        head = (
+            f"cycle {name} through a lossless transmission: the engine gives at most "
+            f"{bound.available_w / 1e3:.1f} kW (at {bound.available_speed_rpm:g} rpm, {where})"
+        )
         if k is None:
             peak = int(bound.need_w.argmax())
-            console.print(escape(f"{head}; the cycle needs at most {bound.need_w[peak] / 1e3:.1f} "
-                                 f"kW (t = {bound.time_s[peak]:.2f} s): not ruled out"))
+            console.print(
+                escape(
+                    f"{head}; the cycle needs at most {bound.need_w[peak] / 1e3:.1f} "
+                    f"kW (t = {bound.time_s[peak]:.2f} s): not ruled out"
+                )
+            )
             continue
         worst = int(bound.shortfall_w.argmax())
-        console.print(Text.assemble(
-            f"{head}; ", (f"no design can meet the cycle from t = {bound.time_s[k]:.2f} s",
-                          "bold red"),
-            f": it needs {bound.need_w[k] / 1e3:.1f} kW there (wheels "
-            f"{bound.wheel_power_w[k] / 1e3:.1f} kW at {bound.wheel_torque_nm[k]:,.0f} N m, "
-            f"work hydraulics {bound.work_power_w[k] / 1e3:.1f} kW), "
-            f"{bound.shortfall_w[k] / 1e3:.2f} kW short; at most "
-            f"{bound.shortfall_w[worst] / 1e3:.1f} kW short (t = {bound.time_s[worst]:.2f} s); "
-            f"{int((bound.shortfall_w > 0).sum())} of {len(bound.need_w)} intervals short"))
+        console.print(
+            Text.assemble(
+                f"{head}; ",
+                (f"no design can meet the cycle from t = {bound.time_s[k]:.2f} s", "bold red"),
+                f": it needs {bound.need_w[k] / 1e3:.1f} kW there (wheels "
+                f"{bound.wheel_power_w[k] / 1e3:.1f} kW at {bound.wheel_torque_nm[k]:,.0f} N m, "
+                f"work hydraulics {bound.work_power_w[k] / 1e3:.1f} kW), "
+                f"{bound.shortfall_w[k] / 1e3:.2f} kW short; at most "
+                f"{bound.shortfall_w[worst] / 1e3:.1f} kW short (t = {bound.time_s[worst]:.2f} s); "
+                f"{int((bound.shortfall_w > 0).sum())} of {len(bound.need_w)} intervals short",
+            )
+        )
 
 
 def check_cmd(args) -> int:
@@ -228,11 +311,15 @@ def check_cmd(args) -> int:
     console = Console(highlight=False)
     esc = escape
     console.print(f"[bold]{esc(spec.name)}[/bold]: {esc(spec.description)}")
-    console.print(esc("objectives (minimised): "
-                      + ", ".join(OBJECTIVES[o][1] for o in spec.objectives)))
+    console.print(
+        esc("objectives (minimised): " + ", ".join(OBJECTIVES[o][1] for o in spec.objectives))
+    )
     console.print(esc("cycles: " + ", ".join(f"{c} (weight {w:g})" for c, w in spec.cycles)))
-    eq7 = ("on: i_o >= Eq. (7), no recirculation within a gear" if "mechanical_point" in spec.constraints
-           else "off: i_o free, recirculation beyond the full mechanical point is simulated")
+    eq7 = (
+        "on: i_o >= Eq. (7), no recirculation within a gear"
+        if "mechanical_point" in spec.constraints
+        else "off: i_o free, recirculation beyond the full mechanical point is simulated"
+    )
     console.print(esc(f"constraints: {', '.join(spec.constraints)} (mechanical_point {eq7})"))
     _print_cycle_bounds(console, space)
     sizes = grid_size(space)
@@ -244,7 +331,9 @@ def check_cmd(args) -> int:
             else:
                 v = space.variable(p.name[2:])
                 step = f" step {v.step:g}" if v.step else ""
-                console.print(esc(f"  {p.name[2:]}: [{v.low:g}, {v.high:g}]{step} within the norms"))
+                console.print(
+                    esc(f"  {p.name[2:]}: [{v.low:g}, {v.high:g}]{step} within the norms")
+                )
         for role, out in space.ruled_out[arch].items():
             for unit, why in out.items():
                 console.print(esc(f"  ruled out as {role}: {unit} ({why})"))
@@ -259,17 +348,34 @@ class _progress_bar:
     """A rich progress bar (on stderr) fed with :class:`search.Progress` or counts."""
 
     def __init__(self, console, show: bool, label: str, total: int, grid: bool = False):
-        self.console, self.show, self.label, self.total, self.grid = console, show, label, total, grid
+        self.console, self.show, self.label, self.total, self.grid = (
+            console,
+            show,
+            label,
+            total,
+            grid,
+        )
 
     def __enter__(self):
         if not self.show:
             return lambda *_: None
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, \
-            TimeElapsedColumn
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+        )
 
-        self.bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                            TextColumn("{task.fields[info]}"), TimeElapsedColumn(),
-                            console=self.console, transient=False)
+        self.bar = Progress(
+            TextColumn("{task.description}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TextColumn("{task.fields[info]}"),
+            TimeElapsedColumn(),
+            console=self.console,
+            transient=False,
+        )
         self.bar.start()
         self.task = self.bar.add_task(self.label, total=self.total, info="")
 
@@ -279,9 +385,13 @@ class _progress_bar:
                 return
             best = "-" if p.best is None else f"{p.best:.6g}"
             share = p.feasible / p.done if p.done else 0.0
-            self.bar.update(self.task, completed=min(p.done, p.total), total=p.total,
-                            info=f"feasible {share:.0%}  best {best}  "
-                                 f"{p.evaluations_per_s:.0f} eval/s")
+            self.bar.update(
+                self.task,
+                completed=min(p.done, p.total),
+                total=p.total,
+                info=f"feasible {share:.0%}  best {best}  {p.evaluations_per_s:.0f} eval/s",
+            )
+
         return update
 
     def __exit__(self, *exc):
@@ -296,11 +406,15 @@ def _summarise_grid(console, spec, writer_best, front, counts) -> None:
 
     first = OBJECTIVES[spec.objectives[0]][0]
     for arch, best in sorted(writer_best.items()):
-        console.print(f"best feasible {arch.upper()}: {first} = {best[first]:.6g} "
-                      f"({best['unit1']} / {best['unit2']})")
-    console.print(f"{counts['points']} grid points, {counts['evaluations']} designs simulated, "
-                  f"{counts['feasible']} feasible, {len(front)} on the Pareto front, "
-                  f"{counts['seconds']:.1f} s")
+        console.print(
+            f"best feasible {arch.upper()}: {first} = {best[first]:.6g} "
+            f"({best['unit1']} / {best['unit2']})"
+        )
+    console.print(
+        f"{counts['points']} grid points, {counts['evaluations']} designs simulated, "
+        f"{counts['feasible']} feasible, {len(front)} on the Pareto front, "
+        f"{counts['seconds']:.1f} s"
+    )
 
 
 def _summarise(console, spec, frame, paths, summary) -> None:
@@ -313,17 +427,23 @@ def _summarise(console, spec, frame, paths, summary) -> None:
         first = OBJECTIVES[spec.objectives[0]][0]
         for arch, group in feasible.groupby("architecture"):
             best = group.sort_values(first).iloc[0]
-            console.print(f"best feasible {arch.upper()}: {first} = {best[first]:.6g} "
-                          f"({best['unit1']} / {best['unit2']})")
+            console.print(
+                f"best feasible {arch.upper()}: {first} = {best[first]:.6g} "
+                f"({best['unit1']} / {best['unit2']})"
+            )
         front = pareto_front(frame, spec.objective_columns)
         if search.two_level(spec):
-            console.print(f"{len(frame)} cell visits ({summary['designs']} designs, "
-                          f"{summary['designs_per_s']:.0f} designs/s this run), "
-                          f"{len(feasible)} feasible, {len(front)} on the Pareto front, "
-                          f"{summary['seconds']:.1f} s")
+            console.print(
+                f"{len(frame)} cell visits ({summary['designs']} designs, "
+                f"{summary['designs_per_s']:.0f} designs/s this run), "
+                f"{len(feasible)} feasible, {len(front)} on the Pareto front, "
+                f"{summary['seconds']:.1f} s"
+            )
         else:
-            console.print(f"{len(frame)} designs, {len(feasible)} feasible, {len(front)} on the "
-                          f"Pareto front, {summary['seconds']:.1f} s")
+            console.print(
+                f"{len(frame)} designs, {len(feasible)} feasible, {len(front)} on the "
+                f"Pareto front, {summary['seconds']:.1f} s"
+            )
     for path in paths.values():
         print(f"wrote {path}")
     sys.stdout.flush()

@@ -12,8 +12,13 @@ of the quasi-static scores.
 """
 
 from pstopt.domain import DynamicParams
-from pstopt.simulate.dynamic.inputs import (MAX_DYNAMIC_STEPS, DynamicScenario, StepInputs,
-                                            step_inputs, time_step_problem)
+from pstopt.simulate.dynamic.inputs import (
+    MAX_DYNAMIC_STEPS,
+    DynamicScenario,
+    StepInputs,
+    step_inputs,
+    time_step_problem,
+)
 from pstopt.simulate.dynamic.layout import REASONS
 from pstopt.simulate.dynamic.loops import PEAK_EFFICIENCY_MIN_POWER_W
 from pstopt.simulate.dynamic.results import TRACE_EFFICIENCY_MIN_POWER_W, DynamicRun
@@ -21,8 +26,16 @@ from pstopt.simulate.dynamic.run import WHERE_INERTIAS, run_dynamic, simulate_dy
 
 # (also importable from here, as before the split: REASONS, StepInputs, step_inputs and the
 # two efficiency thresholds)
-__all__ = ["DynamicScenario", "run_dynamic", "simulate_dynamic",
-           "trace_dynamic", "DynamicRun", "DynamicParams", "time_step_problem", "MAX_DYNAMIC_STEPS"]
+__all__ = [
+    "DynamicScenario",
+    "run_dynamic",
+    "simulate_dynamic",
+    "trace_dynamic",
+    "DynamicRun",
+    "DynamicParams",
+    "time_step_problem",
+    "MAX_DYNAMIC_STEPS",
+]
 
 
 def __getattr__(name):

@@ -26,7 +26,7 @@ from pstopt.simulate.engine import NUMPY as ENGINE, friction_per_radps, willans_
 from pstopt.simulate.quasistatic import Driveline, Scenario
 from pstopt.units import KMH_TO_MPS, RPM_TO_RADPS
 
-_command = make_model(np.where)[3]   # the controller's displacement commands (numpy)
+_command = make_model(np.where)[3]  # the controller's displacement commands (numpy)
 
 
 @dataclass(frozen=True)
@@ -62,18 +62,27 @@ class DynamicScenario:
             object.__setattr__(self, "work_power_w", np.zeros(len(self.time_s)))
 
     @classmethod
-    def build(cls, cycle: pd.DataFrame, vehicle: Vehicle, engine: Engine,
-              name: str = "cycle") -> "DynamicScenario":
+    def build(
+        cls, cycle: pd.DataFrame, vehicle: Vehicle, engine: Engine, name: str = "cycle"
+    ) -> DynamicScenario:
         speed = cycle["speed_kmh"].to_numpy(float) * KMH_TO_MPS
-        return cls(time_s=cycle["time_s"].to_numpy(float), speed_mps=speed,
-                   gear_index=sample_gears(cycle, vehicle) - 1,
-                   work_power_w=sample_work_power_w(cycle, name),
-                   rolling_resistance=cycle["rolling_resistance"].to_numpy(float),
-                   slope=cycle["slope"].to_numpy(float), pull_n=cycle["pull_n"].to_numpy(float),
-                   cargo_kg=cycle["cargo_kg"].to_numpy(float),
-                   vehicle_mass_kg=vehicle.mass_kg, rolling_radius_m=vehicle.rolling_radius_m,
-                   gravity_mps2=vehicle.gravity_mps2, engine=engine, driveline=Driveline.of(vehicle),
-                   quasistatic=Scenario.build(cycle, vehicle, engine), name=name)
+        return cls(
+            time_s=cycle["time_s"].to_numpy(float),
+            speed_mps=speed,
+            gear_index=sample_gears(cycle, vehicle) - 1,
+            work_power_w=sample_work_power_w(cycle, name),
+            rolling_resistance=cycle["rolling_resistance"].to_numpy(float),
+            slope=cycle["slope"].to_numpy(float),
+            pull_n=cycle["pull_n"].to_numpy(float),
+            cargo_kg=cycle["cargo_kg"].to_numpy(float),
+            vehicle_mass_kg=vehicle.mass_kg,
+            rolling_radius_m=vehicle.rolling_radius_m,
+            gravity_mps2=vehicle.gravity_mps2,
+            engine=engine,
+            driveline=Driveline.of(vehicle),
+            quasistatic=Scenario.build(cycle, vehicle, engine),
+            name=name,
+        )
 
     @property
     def duration_s(self) -> float:
@@ -86,12 +95,12 @@ class StepInputs:
     :data:`.layout.U`)."""
 
     U: np.ndarray
-    gear: np.ndarray           # 0-based gear per step
-    event: np.ndarray          # a shift, load change or shuttle change before the step (bool)
-    flip: np.ndarray           # the shuttle changes the direction of travel before the step (bool)
+    gear: np.ndarray  # 0-based gear per step
+    event: np.ndarray  # a shift, load change or shuttle change before the step (bool)
+    flip: np.ndarray  # the shuttle changes the direction of travel before the step (bool)
     step_interval: np.ndarray  # cycle interval of each step
-    interval_len: np.ndarray   # duration of each interval [s]
-    t0: np.ndarray             # time at the start of each step [s]
+    interval_len: np.ndarray  # duration of each interval [s]
+    t0: np.ndarray  # time at the start of each step [s]
     dt: float
 
 
@@ -100,8 +109,9 @@ class StepInputs:
 MAX_DYNAMIC_STEPS = 2_000_000
 
 
-def time_step_problem(dt, time_s: np.ndarray, params: DynamicParams, where: str = "dt"
-                      ) -> Problem | None:
+def time_step_problem(
+    dt, time_s: np.ndarray, params: DynamicParams, where: str = "dt"
+) -> Problem | None:
     """What is wrong with ``dt`` [s] as the dynamic model's step on a cycle sampled at ``time_s``
     [s], or None.
 
@@ -123,26 +133,46 @@ def time_step_problem(dt, time_s: np.ndarray, params: DynamicParams, where: str 
     lengths = np.diff(times)
     steps = (times[-1] - times[0]) / value
     if steps > MAX_DYNAMIC_STEPS:
-        return Problem(where, None, None, f"too small: {steps:.3g} steps over the cycle, at most "
-                       f"{MAX_DYNAMIC_STEPS:.0e}", value)
+        return Problem(
+            where,
+            None,
+            None,
+            f"too small: {steps:.3g} steps over the cycle, at most {MAX_DYNAMIC_STEPS:.0e}",
+            value,
+        )
     sub = np.rint(lengths / value)
     if np.any(sub < 1) or np.any(np.abs(sub * value - lengths) > 1e-9 * np.maximum(lengths, 1.0)):
-        return Problem(where, None, None, "must divide every sample interval of the cycle "
-                       f"({lengths.min():g} to {lengths.max():g} s)", value)
-    limits = {"engine derivative filter": params.engine_derivative_filter_s,
-              "throttle lag": params.throttle_time_constant_s,
-              "anti-windup": params.engine_anti_windup_s,
-              "Unit 1 swash lag": params.unit1_time_constant_s,
-              "Unit 2 swash lag": params.unit2_time_constant_s}
+        return Problem(
+            where,
+            None,
+            None,
+            "must divide every sample interval of the cycle "
+            f"({lengths.min():g} to {lengths.max():g} s)",
+            value,
+        )
+    limits = {
+        "engine derivative filter": params.engine_derivative_filter_s,
+        "throttle lag": params.throttle_time_constant_s,
+        "anti-windup": params.engine_anti_windup_s,
+        "Unit 1 swash lag": params.unit1_time_constant_s,
+        "Unit 2 swash lag": params.unit2_time_constant_s,
+    }
     name, limit = min(limits.items(), key=lambda item: item[1])
     if value > limit * (1 + 1e-9):
-        return Problem(where, None, None, f"too large for the dynamic model: at most the shortest "
-                       f"time constant of parameter set {params.name!r} ({name}, {limit:g} s)", value)
+        return Problem(
+            where,
+            None,
+            None,
+            f"too large for the dynamic model: at most the shortest "
+            f"time constant of parameter set {params.name!r} ({name}, {limit:g} s)",
+            value,
+        )
     return None
 
 
-def step_inputs(scenario: DynamicScenario, dt: float, lead_s: float = 0.0,
-                shift_time_s: float = 0.0) -> StepInputs:
+def step_inputs(
+    scenario: DynamicScenario, dt: float, lead_s: float = 0.0, shift_time_s: float = 0.0
+) -> StepInputs:
     """Per-step commands and conditions; ``dt`` must divide every sample interval of the cycle.
 
     The gearbox is open for ``shift_time_s`` from each gear change (``U.FREE``). Cached on the
@@ -154,7 +184,9 @@ def step_inputs(scenario: DynamicScenario, dt: float, lead_s: float = 0.0,
     return scenario._inputs[key]
 
 
-def _step_inputs(scenario: DynamicScenario, dt: float, lead_s: float, shift_time_s: float) -> StepInputs:
+def _step_inputs(
+    scenario: DynamicScenario, dt: float, lead_s: float, shift_time_s: float
+) -> StepInputs:
     t = scenario.time_s
     lengths = np.diff(t)
     sub = np.rint(lengths / dt).astype(np.int64)
@@ -188,18 +220,40 @@ def _step_inputs(scenario: DynamicScenario, dt: float, lead_s: float, shift_time
     free = np.zeros(len(k), bool)
     for tc in changes:  # a few shifts per cycle, not time steps
         free |= (t0 >= tc - 1e-9) & (t0 < tc + shift_time_s - 1e-9)
-    table = pack(U, {"VC": vc, "VLEAD": vlead, "SIN": grade, "COS": np.cos(theta),
-                      "R": scenario.rolling_resistance[k], "PULL": scenario.pull_n[k], "MASS": mass,
-                      "STILL": still, "FREE": free, "DIR": dirk,
-                      "PWORK": scenario.work_power_w[k]}, rows=len(k))
+    table = pack(
+        U,
+        {
+            "VC": vc,
+            "VLEAD": vlead,
+            "SIN": grade,
+            "COS": np.cos(theta),
+            "R": scenario.rolling_resistance[k],
+            "PULL": scenario.pull_n[k],
+            "MASS": mass,
+            "STILL": still,
+            "FREE": free,
+            "DIR": dirk,
+            "PWORK": scenario.work_power_w[k],
+        },
+        rows=len(k),
+    )
     event, flip = np.zeros(len(k), bool), np.zeros(len(k), bool)
     flip[1:] = dirk[1:] != dirk[:-1]
-    event[1:] = ((gear[1:] != gear[:-1]) | (mass[1:] != mass[:-1]) | (free[1:] != free[:-1])
-                 | flip[1:])
+    event[1:] = (
+        (gear[1:] != gear[:-1]) | (mass[1:] != mass[:-1]) | (free[1:] != free[:-1]) | flip[1:]
+    )
     for array in (table, gear, event, flip, k, lengths, t0):
         array.flags.writeable = False
-    return StepInputs(U=table, gear=gear, event=event, flip=flip, step_interval=k,
-                      interval_len=lengths, t0=t0, dt=dt)
+    return StepInputs(
+        U=table,
+        gear=gear,
+        event=event,
+        flip=flip,
+        step_interval=k,
+        interval_len=lengths,
+        t0=t0,
+        dt=dt,
+    )
 
 
 #: How an engine-speed schedule given per cycle interval becomes a set speed per time step.
@@ -220,8 +274,9 @@ class ScheduleSteps:
     mapping: str
 
 
-def schedule_per_interval(batch: DesignBatch, scenario: DynamicScenario,
-                          schedule=None) -> np.ndarray:
+def schedule_per_interval(
+    batch: DesignBatch, scenario: DynamicScenario, schedule=None
+) -> np.ndarray:
     """The engine-speed schedule per design and cycle interval, (n, intervals) [rad/s]:
     ``schedule`` as given (a quasi-static control strategy's,
     :attr:`pstopt.simulate.control.ControlRun.engine_speed_radps`), one speed per design (n,)
@@ -233,19 +288,33 @@ def schedule_per_interval(batch: DesignBatch, scenario: DynamicScenario,
     if w.ndim == 1 and len(w) == n:
         w = w[:, None]
     if w.ndim != 2 or w.shape[0] != n or w.shape[1] not in (1, intervals):
-        raise InputError(Problem("engine_speed_schedule", None, None,
-                                 f"must have shape ({n}, {intervals}): a speed per design and "
-                                 f"interval of {scenario.name} [rad/s], or ({n},)",
-                                 str(w.shape)))
+        raise InputError(
+            Problem(
+                "engine_speed_schedule",
+                None,
+                None,
+                f"must have shape ({n}, {intervals}): a speed per design and "
+                f"interval of {scenario.name} [rad/s], or ({n},)",
+                str(w.shape),
+            )
+        )
     if not np.all(np.isfinite(w)) or np.any(w <= 0.0):
         bad = np.flatnonzero(~(np.isfinite(w) & (w > 0.0)).all(1))[0]
-        raise InputError(Problem("engine_speed_schedule", None, batch.names[bad],
-                                 "must be finite speeds > 0 [rad/s]", None))
+        raise InputError(
+            Problem(
+                "engine_speed_schedule",
+                None,
+                batch.names[bad],
+                "must be finite speeds > 0 [rad/s]",
+                None,
+            )
+        )
     return np.ascontiguousarray(np.broadcast_to(w, (n, intervals)))
 
 
-def schedule_steps(speed_radps: np.ndarray, inp: "StepInputs", time_s: np.ndarray,
-                   mapping: str = "hold") -> ScheduleSteps:
+def schedule_steps(
+    speed_radps: np.ndarray, inp: StepInputs, time_s: np.ndarray, mapping: str = "hold"
+) -> ScheduleSteps:
     """Map a schedule per design and cycle interval (n, intervals) [rad/s] to the time steps.
 
     ``hold``: each step of interval i gets the interval's speed w_i, as the quasi-static
@@ -255,8 +324,9 @@ def schedule_steps(speed_radps: np.ndarray, inp: "StepInputs", time_s: np.ndarra
     intervals' speeds), a ramp with the same mean that the PID follows more smoothly.
     """
     if mapping not in SCHEDULE_MAPPINGS:
-        raise ValueError(f"unknown schedule mapping {mapping!r}; use one of "
-                         f"{', '.join(SCHEDULE_MAPPINGS)}")
+        raise ValueError(
+            f"unknown schedule mapping {mapping!r}; use one of {', '.join(SCHEDULE_MAPPINGS)}"
+        )
     k = inp.step_interval
     if mapping == "hold":
         lo = hi = np.ascontiguousarray(k, np.int64)
@@ -275,29 +345,47 @@ def schedule_steps(speed_radps: np.ndarray, inp: "StepInputs", time_s: np.ndarra
     return ScheduleSteps(np.ascontiguousarray(speed_radps, float), lo, hi, frac, mapping)
 
 
-def design_constants(batch: DesignBatch, driveline: Driveline,
-                     brake_reference_radps: np.ndarray | None = None
-                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def design_constants(
+    batch: DesignBatch, driveline: Driveline, brake_reference_radps: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per-design constants (columns :data:`.layout.D`; the units' inertias the batch's),
     total gear ratios i_g i_axle, shape ``(n, gears)``, and each design's kinematics per gear
     (columns :data:`.layout.K`), shape ``(n, gears, len(K))``. ``brake_reference_radps`` (n,):
     the engine speed the service brakes' overspeed counts from, the highest set speed of each
     design's schedule (default: its own speed, the paper's control). [rad/s]"""
     if getattr(batch, "poly1", None) is not None or getattr(batch, "poly2", None) is not None:
-        raise InputError(Problem("loss_models", None, "form",
-                                 "the dynamic model has the Wilson loss model only", "polynomial"))
+        raise InputError(
+            Problem(
+                "loss_models",
+                None,
+                "form",
+                "the dynamic model has the Wilson loss model only",
+                "polynomial",
+            )
+        )
     terms = {}
-    for unit, d, loss in ((1, batch.displacement1_m3rad, batch.loss1),
-                          (2, batch.displacement2_m3rad, batch.loss2)):
+    for unit, d, loss in (
+        (1, batch.displacement1_m3rad, batch.loss1),
+        (2, batch.displacement2_m3rad, batch.loss2),
+    ):
         values = wilson_terms(d, loss)
         terms.update({f"{name}{unit}": values[:, k] for k, name in enumerate(WILSON_TERMS)})
-    design = pack(D, {
-        "D1": batch.displacement1_m3rad, "D2": batch.displacement2_m3rad, **terms,
-        "J1": batch.inertia1_kgm2, "J2": batch.inertia2_kgm2,
-        "WDES": (batch.engine_speed_radps if brake_reference_radps is None
-                 else brake_reference_radps),
-        "MAX1": batch.max_speed1_radps, "MAX2": batch.max_speed2_radps,
-    }, rows=len(batch))
+    design = pack(
+        D,
+        {
+            "D1": batch.displacement1_m3rad,
+            "D2": batch.displacement2_m3rad,
+            **terms,
+            "J1": batch.inertia1_kgm2,
+            "J2": batch.inertia2_kgm2,
+            "WDES": (
+                batch.engine_speed_radps if brake_reference_radps is None else brake_reference_radps
+            ),
+            "MAX1": batch.max_speed1_radps,
+            "MAX2": batch.max_speed2_radps,
+        },
+        rows=len(batch),
+    )
     GR = np.ascontiguousarray(batch.gear_ratios * np.asarray(batch.axle_ratio)[:, None])
     return design, GR, design_kinematics(batch, driveline)
 
@@ -316,12 +404,13 @@ def design_kinematics(batch: DesignBatch, driveline: Driveline) -> np.ndarray:
     coef = batch.speed_coefficients
     link = np.asarray(batch.link_gear, bool)
     eta_split = np.array([driveline.split_gear_1, driveline.split_gear_2])
-    member = batch.member_speed_coefficients          # MA1, MB1, MA2, MB2 (batch_kinematics)
+    member = batch.member_speed_coefficients  # MA1, MB1, MA2, MB2 (batch_kinematics)
     has = batch.member_carries.astype(float)
     mode = np.asarray(batch.layout_mode, float)
     ka1, kb1, ka2, kb2 = (coef[..., c] for c in range(4))
-    return _pack_kinematics(ka1, kb1, ka2, kb2, member, has, link, eta_split, driveline,
-                            batch, mode)
+    return _pack_kinematics(
+        ka1, kb1, ka2, kb2, member, has, link, eta_split, driveline, batch, mode
+    )
 
 
 def _pack_kinematics(ka1, kb1, ka2, kb2, member, has, link, eta_split, driveline, batch, mode):
@@ -329,10 +418,18 @@ def _pack_kinematics(ka1, kb1, ka2, kb2, member, has, link, eta_split, driveline
     kin = np.zeros((n, G, len(K)))
     j_member = driveline.inertias.planetary_member_kgm2
     cols = {
-        "KA1": ka1, "KB1": kb1, "KA2": ka2, "KB2": kb2,
-        "MA1": member[..., 0], "MB1": member[..., 1], "MA2": member[..., 2], "MB2": member[..., 3],
-        "JM1": has[..., 0] * j_member, "JM2": has[..., 1] * j_member,
-        "ETL1": np.where(link[..., 0], eta_split[0], 1.0), "ETL2": np.where(link[..., 1], eta_split[1], 1.0),
+        "KA1": ka1,
+        "KB1": kb1,
+        "KA2": ka2,
+        "KB2": kb2,
+        "MA1": member[..., 0],
+        "MB1": member[..., 1],
+        "MA2": member[..., 2],
+        "MB2": member[..., 3],
+        "JM1": has[..., 0] * j_member,
+        "JM2": has[..., 1] * j_member,
+        "ETL1": np.where(link[..., 0], eta_split[0], 1.0),
+        "ETL2": np.where(link[..., 1], eta_split[1], 1.0),
         "ETP1": driveline.planetary ** np.asarray(batch.planetaries)[..., 0].astype(float),
         "ETP2": driveline.planetary ** np.asarray(batch.planetaries)[..., 1].astype(float),
         "MODE": mode,
@@ -342,7 +439,9 @@ def _pack_kinematics(ka1, kb1, ka2, kb2, member, has, link, eta_split, driveline
     # Unit 2's command at standstill (omega_O = 0), by the controller's own rule.
     kin[..., K.X2SIDE] = -1.0
     one = np.ones(n)
-    d = pack(D, {"D1": batch.displacement1_m3rad, "D2": batch.displacement2_m3rad}, rows=n, fill=0.0)
+    d = pack(
+        D, {"D1": batch.displacement1_m3rad, "D2": batch.displacement2_m3rad}, rows=n, fill=0.0
+    )
     shared = pack(P, {"B2MAX": 1.0}, fill=0.0)
     for g in range(G):
         _, x2, _ = _command(kin[:, g, :].T, d.T, shared, one, 0.0 * one)
@@ -355,44 +454,65 @@ def shared_parameters(params: DynamicParams, scenario: DynamicScenario, dt: floa
     the engine's and the driveline's (the vehicle file's ``[inertias]``)."""
     e, dl = scenario.engine, scenario.driveline
     j = dl.inertias
-    return pack(P, {
-        "JE": e.inertia_kgm2, "JIN": j.input_shaft_kgm2, "JS": j.output_shaft_kgm2,
-        "JW": j.wheels_kgm2,
-        "R": scenario.rolling_radius_m, "G": scenario.gravity_mps2,
-        "KF": friction_per_radps(e),  # Eq. (14) per rad/s [N m s/rad]
-        "CURVE_BRAKE": float(params.curve_is_brake),
-        "EKP": params.engine_kp, "EKI": params.engine_ki, "EKD": params.engine_kd,
-        "ETD": params.engine_derivative_filter_s, "EAW": params.engine_anti_windup_s,
-        "SKP": params.speed_kp, "SKI": params.speed_ki, "B2MAX": params.max_unit2_pumping,
-        "AS0": params.anti_stall_start, "AS1": params.anti_stall_full,
-        "AS2": params.anti_stall_floor,
-        "HOLD": params.brake_hold_fraction, "BMAX": params.brake_max_fraction,
-        "BFB": params.brake_feedback_per_s, "BDB": params.brake_deadband_mps,
-        "VSTOP": params.standstill_speed_mps,
-        "CA": params.volume_a_m3 / params.bulk_modulus_pa,
-        "CB": params.volume_b_m3 / params.bulk_modulus_pa,
-        "PR": params.relief_pressure_pa, "KR": params.relief_coefficient,
-        "PC": params.charge_pressure_pa, "KC": params.charge_coefficient,
-        "WEPS": params.friction_sign_speed_radps,
-        "EOS0": params.engine_overspeed_start, "EOS1": params.engine_overspeed_full,
-        "RELMAX": params.relief_max_time_s,
-        "TRKERR": params.tracking_error_mps, "TRKTIME": params.tracking_time_s,
-        "DROOP": params.engine_droop, "OVLTIME": params.overload_time_s,
-        "ETA_G": dl.gearbox, "ETA_A": dl.axle,
-        "IDLE": e.low_idle_rpm * RPM_TO_RADPS,
-        "DT": dt,
-        "FUEL": willans_per_joule(e),
-        "MAP": 0.0 if e.fuel_map is None else 1.0,
-        # exact first-order lags over one step: x += (target - x) (1 - exp(-dt / tau))
-        "F1": np.exp(-dt / params.unit1_time_constant_s),
-        "F2": np.exp(-dt / params.unit2_time_constant_s),
-        "FTD": np.exp(-dt / params.engine_derivative_filter_s),
-        "FTE": np.exp(-dt / params.throttle_time_constant_s),
-    })
+    return pack(
+        P,
+        {
+            "JE": e.inertia_kgm2,
+            "JIN": j.input_shaft_kgm2,
+            "JS": j.output_shaft_kgm2,
+            "JW": j.wheels_kgm2,
+            "R": scenario.rolling_radius_m,
+            "G": scenario.gravity_mps2,
+            "KF": friction_per_radps(e),  # Eq. (14) per rad/s [N m s/rad]
+            "CURVE_BRAKE": float(params.curve_is_brake),
+            "EKP": params.engine_kp,
+            "EKI": params.engine_ki,
+            "EKD": params.engine_kd,
+            "ETD": params.engine_derivative_filter_s,
+            "EAW": params.engine_anti_windup_s,
+            "SKP": params.speed_kp,
+            "SKI": params.speed_ki,
+            "B2MAX": params.max_unit2_pumping,
+            "AS0": params.anti_stall_start,
+            "AS1": params.anti_stall_full,
+            "AS2": params.anti_stall_floor,
+            "HOLD": params.brake_hold_fraction,
+            "BMAX": params.brake_max_fraction,
+            "BFB": params.brake_feedback_per_s,
+            "BDB": params.brake_deadband_mps,
+            "VSTOP": params.standstill_speed_mps,
+            "CA": params.volume_a_m3 / params.bulk_modulus_pa,
+            "CB": params.volume_b_m3 / params.bulk_modulus_pa,
+            "PR": params.relief_pressure_pa,
+            "KR": params.relief_coefficient,
+            "PC": params.charge_pressure_pa,
+            "KC": params.charge_coefficient,
+            "WEPS": params.friction_sign_speed_radps,
+            "EOS0": params.engine_overspeed_start,
+            "EOS1": params.engine_overspeed_full,
+            "RELMAX": params.relief_max_time_s,
+            "TRKERR": params.tracking_error_mps,
+            "TRKTIME": params.tracking_time_s,
+            "DROOP": params.engine_droop,
+            "OVLTIME": params.overload_time_s,
+            "ETA_G": dl.gearbox,
+            "ETA_A": dl.axle,
+            "IDLE": e.low_idle_rpm * RPM_TO_RADPS,
+            "DT": dt,
+            "FUEL": willans_per_joule(e),
+            "MAP": 0.0 if e.fuel_map is None else 1.0,
+            # exact first-order lags over one step: x += (target - x) (1 - exp(-dt / tau))
+            "F1": np.exp(-dt / params.unit1_time_constant_s),
+            "F2": np.exp(-dt / params.unit2_time_constant_s),
+            "FTD": np.exp(-dt / params.engine_derivative_filter_s),
+            "FTE": np.exp(-dt / params.throttle_time_constant_s),
+        },
+    )
 
 
-def initial_state(design: np.ndarray, kin0: np.ndarray, shared: np.ndarray, xp, fp,
-                  w_start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def initial_state(
+    design: np.ndarray, kin0: np.ndarray, shared: np.ndarray, xp, fp, w_start: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """States (:data:`.layout.S`) and accumulators (:data:`.layout.A`) at the start: the
     vehicle at rest, the engine at its set speed of the first step ``w_start`` (n,) [rad/s]
     with the throttle that holds it there unloaded
@@ -407,13 +527,33 @@ def initial_state(design: np.ndarray, kin0: np.ndarray, shared: np.ndarray, xp, 
     full = ENGINE.full_load_torque(xp, fp, w) + (friction if shared[P.CURVE_BRAKE] > 0.5 else 0.0)
     thr = np.clip(friction / np.maximum(full, 1.0), 0.0, 1.0)
     b1, b2, _ = _command(kin0.T, design.T, shared, w, 0.0 * w)
-    state = pack(S, {
-        "WE": w, "V": 0.0, "PA": shared[P.PC], "PB": shared[P.PC], "B1": b1, "B2": b2,
-        "THR": thr, "IE": thr, "WF": w, "XI": 0.0,
-        "ABS1": 1.0, "ABS2": 0.0, "SUP1": 1.0, "SUP2": 1.0,
-        "EG": shared[P.ETA_G] * shared[P.ETA_A],
-        "TREL": 0.0, "TTRK": 0.0, "TOVL": 0.0, "ALIVE": 1.0, "FDRIVE": 0.0, "SLIP": 0.0,
-    }, rows=n)
+    state = pack(
+        S,
+        {
+            "WE": w,
+            "V": 0.0,
+            "PA": shared[P.PC],
+            "PB": shared[P.PC],
+            "B1": b1,
+            "B2": b2,
+            "THR": thr,
+            "IE": thr,
+            "WF": w,
+            "XI": 0.0,
+            "ABS1": 1.0,
+            "ABS2": 0.0,
+            "SUP1": 1.0,
+            "SUP2": 1.0,
+            "EG": shared[P.ETA_G] * shared[P.ETA_A],
+            "TREL": 0.0,
+            "TTRK": 0.0,
+            "TOVL": 0.0,
+            "ALIVE": 1.0,
+            "FDRIVE": 0.0,
+            "SLIP": 0.0,
+        },
+        rows=n,
+    )
     first_times = {name: -1.0 for name in A._fields[A_FIRST:]}
     acc = pack(A, {"MINWE": np.inf, "MINP": np.inf, "ASMIN": 1.0, **first_times}, rows=n, fill=0.0)
     return state, acc

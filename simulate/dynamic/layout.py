@@ -43,8 +43,9 @@ def columns(kind: str, table: str):
     return cls(*range(len(names)))
 
 
-def pack(layout, values: Mapping, *, rows: int | None = None,
-         fill: float | None = None) -> np.ndarray:
+def pack(
+    layout, values: Mapping, *, rows: int | None = None, fill: float | None = None
+) -> np.ndarray:
     """A float array whose last axis follows ``layout``, from values given by column name.
 
     Each value is a scalar or one entry per row (``rows`` rows; none: a 1-D array). Every
@@ -68,7 +69,9 @@ def pack(layout, values: Mapping, *, rows: int | None = None,
 #: [m^3/(s Pa)] and compressibility [m^3/(rad Pa)] leakage.
 WILSON_TERMS = ("CV", "CF", "CH", "CS", "CB")
 
-D = columns("Design", """
+D = columns(
+    "Design",
+    """
     D1     Unit 1 displacement d_1 [m^3/rad]
     D2     Unit 2 displacement d_2 [m^3/rad]
     CV1, CF1, CH1, CS1, CB1  Unit 1's Wilson loss terms (WILSON_TERMS)
@@ -78,9 +81,12 @@ D = columns("Design", """
     WDES   highest set speed of the design's schedule (paper: its own speed), the service brakes' overspeed reference [rad/s]
     MAX1   Unit 1 maximum speed [rad/s]
     MAX2   Unit 2 maximum speed [rad/s]
-""")
+""",
+)
 
-K = columns("Kinematics", """
+K = columns(
+    "Kinematics",
+    """
     KA1, KB1  Unit 1 speed n_1 = KA1 n_E + KB1 n_O (pstopt.kinematics) [-]
     KA2, KB2  Unit 2 speed n_2 = KA2 n_E + KB2 n_O [-]
     MA1, MB1  speed of the planetary member Unit 1 hangs on (0 if none) [-]
@@ -93,9 +99,12 @@ K = columns("Kinematics", """
     ETP2   ... Unit 2's [-]
     X2SIDE  sign of Unit 2's displacement command at standstill (its over-centre side is the other) [-]
     MODE   the layout's index within the design's architecture (a change is a mode change) [-]
-""")
+""",
+)
 
-P = columns("Shared", """
+P = columns(
+    "Shared",
+    """
     JE     engine inertia (engine file), before its output torque T_L [kg m^2]
     JIN    engine shaft: input shaft, the planetary members tied to it [kg m^2]
     JS     output shaft: gearbox input, the planetary members tied to it [kg m^2]
@@ -144,9 +153,12 @@ P = columns("Shared", """
     F2     exp(-dt / t_2), Unit 2 swash plate lag [-]
     FTD    exp(-dt / derivative filter time constant) [-]
     FTE    exp(-dt / t_E), throttle lag [-]
-""")
+""",
+)
 
-U = columns("Inputs", """
+U = columns(
+    "Inputs",
+    """
     VC     commanded speed along the direction of travel [m/s]
     VLEAD  commanded speed lead_s ahead, not below zero [m/s]
     SIN    sine of the slope along the direction of travel [-]
@@ -158,9 +170,12 @@ U = columns("Inputs", """
     FREE   1 while the gearbox is open for a shift
     DIR    direction of travel, +1 forward, -1 reverse
     PWORK  power the engine delivers to the work hydraulics [W]
-""")
+""",
+)
 
-S = columns("State", """
+S = columns(
+    "State",
+    """
     WE     engine speed omega_E [rad/s]
     V      vehicle speed along the direction of travel [m/s]
     PA     line A pressure [Pa]
@@ -182,14 +197,23 @@ S = columns("State", """
     ALIVE  1 while the design runs, 0 once it has ended
     FDRIVE  last step's wheel force T_W / r [N]
     SLIP   gearbox input speed above G v / r (during a shift) [rad/s]
-""")
+""",
+)
 
 #: Reasons a design is infeasible, in the order of the accumulators' first-time columns.
 #: The first three end a design's simulation (its state freezes; ``completed`` is False).
-REASONS = ("engine_stalled", "relief_valve_open", "cannot_follow_cycle", "unit1_overspeed",
-           "unit2_overspeed", "engine_overloaded")
+REASONS = (
+    "engine_stalled",
+    "relief_valve_open",
+    "cannot_follow_cycle",
+    "unit1_overspeed",
+    "unit2_overspeed",
+    "engine_overloaded",
+)
 
-A = columns("Accumulators", """
+A = columns(
+    "Accumulators",
+    """
     EPOS   engine output work (transmission and work hydraulics), positive part [J]
     ENEG   engine output work, negative part (absorbed) [J]
     WORK   work delivered to the work hydraulics [J]
@@ -227,16 +251,24 @@ A = columns("Accumulators", """
     MINP   smallest line pressure [Pa]
     RINGREV  time beyond a mechanical point (a unit on a planetary reversed, as pointsolve) [s]
     F_STALL, F_RELIEF, F_TRACK, F_OVS1, F_OVS2, F_DROOP  first time of each of REASONS [s], -1 never
-""")
+""",
+)
 #: The first of the reasons' first-time columns (``A_FIRST + k`` is ``REASONS[k]``'s).
 A_FIRST = A.F_STALL
 assert len(A) - A_FIRST == len(REASONS)
 
 #: The accumulator of each loss of :data:`pstopt.simulate.pointsolve.LOSS_NAMES`.
-LOSS_COLUMNS = dict(zip(LOSS_NAMES, (A.L_U1T, A.L_U1F, A.L_U2T, A.L_U2F, A.L_GB, A.L_AX, A.L_S1,
-                                     A.L_S2, A.L_PL), strict=True))
+LOSS_COLUMNS = dict(
+    zip(
+        LOSS_NAMES,
+        (A.L_U1T, A.L_U1F, A.L_U2T, A.L_U2F, A.L_GB, A.L_AX, A.L_S1, A.L_S2, A.L_PL),
+        strict=True,
+    )
+)
 
-O = columns("Outputs", """
+O = columns(
+    "Outputs",
+    """
     V      vehicle speed, signed as the cycle's [m/s]
     B1     Unit 1 displacement fraction [-]
     B2     Unit 2 displacement fraction [-]
@@ -254,4 +286,5 @@ O = columns("Outputs", """
     FUEL   fuel rate [kg/s]
     PWORK  power to the work hydraulics [W]
     WSET   engine set speed (the PID's setpoint) [rad/s]
-""")
+""",
+)

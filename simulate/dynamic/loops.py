@@ -51,18 +51,33 @@ def _interp_scalar(x, xp, fp):
 # Not inlined: numba's inline="always" on the step costs ~15 s of compile time for nothing.
 _jit = numba.njit(error_model="numpy")
 # The step's relations inlined into it (as plain njit functions LLVM leaves four of them called).
-_step_nb, _jump_nb, _kinetic_nb, _command_nb, _mass_matrix_nb = make_model(_where_scalar, _interp_scalar, jit=_jit,
-                                             search=_jit(fuel_module.search_right_scalar),
-                                             inline=numba.njit(inline="always", error_model="numpy"))
+_step_nb, _jump_nb, _kinetic_nb, _command_nb, _mass_matrix_nb = make_model(
+    _where_scalar,
+    _interp_scalar,
+    jit=_jit,
+    search=_jit(fuel_module.search_right_scalar),
+    inline=numba.njit(inline="always", error_model="numpy"),
+)
 
 
 @numba.njit(error_model="numpy", inline="always")
 def _event_nb(s, d, KIN, GR, shared, a, inputs, gear, flip, j, k):
     """The events between steps ``k - 1`` and ``k`` of design ``j`` (``jump``: a shift, a load
     change, the shuttle), as :func:`run_numpy` applies them; inlined into the kernel."""
-    _jump_nb(s, d, KIN[j, gear[k - 1]], KIN[j, gear[k]], shared, a, GR[j, gear[k - 1]],
-             GR[j, gear[k]], inputs[k - 1, U.MASS], inputs[k, U.MASS], inputs[k, U.FREE] < 0.5,
-             flip[k])
+    _jump_nb(
+        s,
+        d,
+        KIN[j, gear[k - 1]],
+        KIN[j, gear[k]],
+        shared,
+        a,
+        GR[j, gear[k - 1]],
+        GR[j, gear[k]],
+        inputs[k - 1, U.MASS],
+        inputs[k, U.MASS],
+        inputs[k, U.FREE] < 0.5,
+        flip[k],
+    )
 
 
 def _compile_kernel(sources: str):
@@ -71,8 +86,31 @@ def _compile_kernel(sources: str):
     those files) its cache key changes with them, so an edit there recompiles it."""
 
     @numba.njit(parallel=True, error_model="numpy", cache=True)
-    def kernel(state, acc, design, GR, KIN, shared, xp, fp, fuel, inputs, gear, event, flip,
-               step_interval, interval_len, t0, trace_row, TR, peak, wset, lo, hi, frac):
+    def kernel(
+        state,
+        acc,
+        design,
+        GR,
+        KIN,
+        shared,
+        xp,
+        fp,
+        fuel,
+        inputs,
+        gear,
+        event,
+        flip,
+        step_interval,
+        interval_len,
+        t0,
+        trace_row,
+        TR,
+        peak,
+        wset,
+        lo,
+        hi,
+        frac,
+    ):
         """Parallel over designs, sequential over steps (the same physics as :func:`run_numpy`).
 
         The engine set speed of design j at step k is ``wset[j, lo[k]] + frac[k] (wset[j, hi[k]]
@@ -102,8 +140,21 @@ def _compile_kernel(sources: str):
                     if event[k]:
                         _event_nb(s, d, KIN, GR, shared, a, inputs, gear, flip, j, k)
                     w0 = wset[j, lo[k]]
-                    _step_nb(s, d, kin, shared, xp, fp, fuel, G, inputs[k], a, o, t0[k],
-                             w0 + frac[k] * (wset[j, hi[k]] - w0))
+                    _step_nb(
+                        s,
+                        d,
+                        kin,
+                        shared,
+                        xp,
+                        fp,
+                        fuel,
+                        G,
+                        inputs[k],
+                        a,
+                        o,
+                        t0[k],
+                        w0 + frac[k] * (wset[j, hi[k]] - w0),
+                    )
                     ipe += o[O.PE] * dt
                     ipw += o[O.PW] * dt
                     if tr >= 0:
@@ -123,8 +174,31 @@ def _compile_kernel(sources: str):
 kernel = _compile_kernel(source_hash(layout, model, fuel_module, engine_module))
 
 
-def run_numpy(state, acc, design, GR, KIN, shared, xp, fp, fuel, inputs, gear, event, flip,
-              step_interval, interval_len, t0, trace_row, TR, peak, wset, lo, hi, frac):
+def run_numpy(
+    state,
+    acc,
+    design,
+    GR,
+    KIN,
+    shared,
+    xp,
+    fp,
+    fuel,
+    inputs,
+    gear,
+    event,
+    flip,
+    step_interval,
+    interval_len,
+    t0,
+    trace_row,
+    TR,
+    peak,
+    wset,
+    lo,
+    hi,
+    frac,
+):
     """The numpy reference: vectorised over designs, a Python loop over time steps (the
     arguments of :func:`kernel`)."""
     s, a, d = state.T, acc.T, design.T
@@ -143,11 +217,36 @@ def run_numpy(state, acc, design, GR, KIN, shared, xp, fp, fuel, inputs, gear, e
             G = GR[:, gear[k]]
             kin = kins[gear[k]]
             if event[k]:
-                jump_np(s, d, kins[gear[k - 1]], kin, shared, a, GR[:, gear[k - 1]], G,
-                        inputs[k - 1, U.MASS], inputs[k, U.MASS], inputs[k, U.FREE] < 0.5, flip[k])
+                jump_np(
+                    s,
+                    d,
+                    kins[gear[k - 1]],
+                    kin,
+                    shared,
+                    a,
+                    GR[:, gear[k - 1]],
+                    G,
+                    inputs[k - 1, U.MASS],
+                    inputs[k, U.MASS],
+                    inputs[k, U.FREE] < 0.5,
+                    flip[k],
+                )
             w0 = wset[:, lo[k]]
-            step_np(s, d, kin, shared, xp, fp, fuel, G, inputs[k], a, o, t0[k],
-                    w0 + frac[k] * (wset[:, hi[k]] - w0))
+            step_np(
+                s,
+                d,
+                kin,
+                shared,
+                xp,
+                fp,
+                fuel,
+                G,
+                inputs[k],
+                a,
+                o,
+                t0[k],
+                w0 + frac[k] * (wset[:, hi[k]] - w0),
+            )
             ipe += np.where(alive, o[O.PE] * dt, 0.0)
             ipw += np.where(alive, o[O.PW] * dt, 0.0)
             if len(traced):

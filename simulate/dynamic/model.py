@@ -119,11 +119,19 @@ def make_model(where, interp=np.interp, jit=lambda f: f, search=search_right, in
     command = _make_command(where, jit)
     jump = _make_jump(where, jit, kinematics, kinetic, mass_matrix)
     rel = jit if inline is None else inline
-    step = _make_step(where, jit, kinematics, _make_forces(where, rel, engine),
-                      _make_road(where, rel), _make_drivetrain(where, rel, kinematics, mass_matrix),
-                      _make_powers(where, rel), _make_lines(where, rel),
-                      _make_control(where, rel, command), _make_records(where, rel, engine),
-                      _make_state(where, rel))
+    step = _make_step(
+        where,
+        jit,
+        kinematics,
+        _make_forces(where, rel, engine),
+        _make_road(where, rel),
+        _make_drivetrain(where, rel, kinematics, mass_matrix),
+        _make_powers(where, rel),
+        _make_lines(where, rel),
+        _make_control(where, rel, command),
+        _make_records(where, rel, engine),
+        _make_state(where, rel),
+    )
     return step, jump, kinetic, command, mass_matrix
 
 
@@ -150,9 +158,15 @@ def _make_mechanics(where, jit):
         """Kinetic energy of the transmission after the engine's flywheel and the vehicle. [J]"""
         r = p[P.R]
         wO, w1, w2, m1, m2 = kinematics(k, wE, v, G, r, slip)
-        return 0.5 * (p[P.JIN] * wE * wE + k[K.JM1] * m1 * m1 + d[D.J1] * w1 * w1
-                      + p[P.JS] * wO * wO + k[K.JM2] * m2 * m2 + d[D.J2] * w2 * w2
-                      + (mass + p[P.JW] / (r * r)) * v * v)
+        return 0.5 * (
+            p[P.JIN] * wE * wE
+            + k[K.JM1] * m1 * m1
+            + d[D.J1] * w1 * w1
+            + p[P.JS] * wO * wO
+            + k[K.JM2] * m2 * m2
+            + d[D.J2] * w2 * w2
+            + (mass + p[P.JW] / (r * r)) * v * v
+        )
 
     @jit
     def mass_matrix(d, k, p, f1, f2, g1, g2):
@@ -166,7 +180,12 @@ def _make_mechanics(where, jit):
         j1, j2 = k[K.JM1], k[K.JM2]
         u1 = f1 * d[D.J1]
         u2 = f2 * d[D.J2]
-        M11 = p[P.JE] + p[P.JIN] + g1 * (a1 * a1 * u1 + c1 * c1 * j1) + g2 * (a2 * a2 * u2 + c2 * c2 * j2)
+        M11 = (
+            p[P.JE]
+            + p[P.JIN]
+            + g1 * (a1 * a1 * u1 + c1 * c1 * j1)
+            + g2 * (a2 * a2 * u2 + c2 * c2 * j2)
+        )
         M12 = g1 * (a1 * b1 * u1 + c1 * e1 * j1) + g2 * (a2 * b2 * u2 + c2 * e2 * j2)
         M21 = a1 * b1 * u1 + c1 * e1 * j1 + a2 * b2 * u2 + c2 * e2 * j2
         M22 = p[P.JS] + b1 * b1 * u1 + e1 * e1 * j1 + b2 * b2 * u2 + e2 * e2 * j2
@@ -189,7 +208,7 @@ def _make_command(where, jit):
         (dp > 0) drives the output forward. Returns x1, x2 and whether Unit 2's command was
         limited on its over-centre side (``max_unit2_pumping``)."""
         a1, b1, a2, b2 = k[K.KA1], k[K.KB1], k[K.KA2], k[K.KB2]
-        q1 = d[D.D1] * (a1 * wE + b1 * wO)     # flow each unit passes at full displacement
+        q1 = d[D.D1] * (a1 * wE + b1 * wO)  # flow each unit passes at full displacement
         q2 = d[D.D2] * (a2 * wE + b2 * wO)
         det = a1 * b2 - b1 * a2
         full2 = ab(q2) <= ab(q1)
@@ -236,15 +255,25 @@ def _make_jump(where, jit, kinematics, kinetic, mass_matrix):
         before = kinetic(d, k0, p, wE, v, G_old, m_old, slip)
         wO, w1, w2, m1, m2 = kinematics(k0, wE, v, G_old, r, slip)
         v = where(flip, -v, v)
-        slip = where(flip, slip + 2.0 * G_old * (-v) / r, slip)   # the gearbox input keeps its speed
+        slip = where(flip, slip + 2.0 * G_old * (-v) / r, slip)  # the gearbox input keeps its speed
         slip = slip + (G_old - G_new) * v / r
         # Mode change: the new layout's generalised momenta (unit efficiency).
         M11, M12, M21, M22 = mass_matrix(d, k1, p, 1.0, 1.0, 1.0, 1.0)
         J1, J2 = d[D.J1], d[D.J2]
-        h1 = ((p[P.JE] + p[P.JIN]) * wE + J1 * w1 * k1[K.KA1] + J2 * w2 * k1[K.KA2]
-              + k0[K.JM1] * m1 * k1[K.MA1] + k0[K.JM2] * m2 * k1[K.MA2])
-        h2 = (p[P.JS] * wO + J1 * w1 * k1[K.KB1] + J2 * w2 * k1[K.KB2]
-              + k0[K.JM1] * m1 * k1[K.MB1] + k0[K.JM2] * m2 * k1[K.MB2])
+        h1 = (
+            (p[P.JE] + p[P.JIN]) * wE
+            + J1 * w1 * k1[K.KA1]
+            + J2 * w2 * k1[K.KA2]
+            + k0[K.JM1] * m1 * k1[K.MA1]
+            + k0[K.JM2] * m2 * k1[K.MA2]
+        )
+        h2 = (
+            p[P.JS] * wO
+            + J1 * w1 * k1[K.KB1]
+            + J2 * w2 * k1[K.KB2]
+            + k0[K.JM1] * m1 * k1[K.MB1]
+            + k0[K.JM2] * m2 * k1[K.MB2]
+        )
         det = M11 * M22 - M12 * M21
         changed = k0[K.MODE] != k1[K.MODE]
         wEc = where(changed, (h1 * M22 - M12 * h2) / det, wE)
@@ -256,7 +285,7 @@ def _make_jump(where, jit, kinematics, kinetic, mass_matrix):
         slip1 = where(engage, 0.0, slip)
         after = kinetic(d, k1, p, wE1, v1, G_new, m_new, slip1)
         flywheel = 0.5 * p[P.JE] * (wE1 * wE1 - wE * wE)
-        work = -flywheel                                  # engine output work in the impulse
+        work = -flywheel  # engine output work in the impulse
         a[A.SHIFT] += live * (before - after - flywheel)
         a[A.EPOS] += live * mx(work, 0.0)
         a[A.ENEG] += live * mn(work, 0.0)
@@ -292,8 +321,12 @@ def _make_forces(where, jit, engine):
         shaft along its rotation [N m]."""
         aw1, aw2, adp, x1, x2 = ab(w1), ab(w2), ab(dp), ab(b1), ab(b2)
         weps = p[P.WEPS]
-        Ts1 = (d[D.CV1] * aw1 + d[D.CF1] * adp + x1 * d[D.CH1] * w1 * w1) * mx(mn(w1 / weps, 1.0), -1.0)
-        Ts2 = (d[D.CV2] * aw2 + d[D.CF2] * adp + x2 * d[D.CH2] * w2 * w2) * mx(mn(w2 / weps, 1.0), -1.0)
+        Ts1 = (d[D.CV1] * aw1 + d[D.CF1] * adp + x1 * d[D.CH1] * w1 * w1) * mx(
+            mn(w1 / weps, 1.0), -1.0
+        )
+        Ts2 = (d[D.CV2] * aw2 + d[D.CF2] * adp + x2 * d[D.CH2] * w2 * w2) * mx(
+            mn(w2 / weps, 1.0), -1.0
+        )
         L1 = d[D.CS1] + x1 * d[D.CB1] * aw1
         L2 = d[D.CS2] + x2 * d[D.CB2] * aw2
         # Fluid torque on each unit shaft along its rotation, Eq. (15).
@@ -346,7 +379,9 @@ def _make_road(where, jit):
         vc = u[U.VC]
         still = u[U.STILL] > 0.5
         slow = ab(v) < p[P.VSTOP]
-        hold = slow & (still | (s[S.FDRIVE] < Fgrade))  # at rest: hold, also until the drive holds the grade
+        hold = slow & (
+            still | (s[S.FDRIVE] < Fgrade)
+        )  # at rest: hold, also until the drive holds the grade
         err = vc - v
         reset = hold & still
         vsync = v - p[P.SKP] * slip * r / G
@@ -384,8 +419,29 @@ def _make_drivetrain(where, jit, kinematics, mass_matrix):
     mn, mx, ab = np.minimum, np.maximum, np.abs
 
     @jit
-    def drivetrain(d, k, p, f1, f2, g1, g2, free, G, eG, meff, Tcomb, Tf, Twork, Tfl1, Tfl2,
-                   Fgrade, Ffmax, wE, v, slip):
+    def drivetrain(
+        d,
+        k,
+        p,
+        f1,
+        f2,
+        g1,
+        g2,
+        free,
+        G,
+        eG,
+        meff,
+        Tcomb,
+        Tf,
+        Twork,
+        Tfl1,
+        Tfl2,
+        Fgrade,
+        Ffmax,
+        wE,
+        v,
+        slip,
+    ):
         """Drivetrain, Eqs. (20)-(24) generalised: two degrees of freedom (engine speed, gearbox
         input speed), the vehicle locked to the gearbox input except during a shift. The units'
         shaft torques T_i = J_i dn_i/dt - Tfl_i load the engine with sum g_i (a_i f_i T_i +
@@ -405,11 +461,11 @@ def _make_drivetrain(where, jit, kinematics, mass_matrix):
         det = M11 * M22 - M12 * M21
         aE0 = (r1 * M22 - M12 * r2) / det
         aS0 = (M11 * r2 - M21 * r1) / det
-        sE = M12 * fr / det                       # response to a unit friction force [1/(N s^2)]
+        sE = M12 * fr / det  # response to a unit friction force [1/(N s^2)]
         sS = -M11 * fr / det
         sv = where(free, -1.0 / meff, r * sS / G)
         av0 = where(free, -Fgrade / meff, r * aS0 / G)
-        Fneed = -(v + dt * av0) / (dt * sv)      # friction that stops the vehicle in this step
+        Fneed = -(v + dt * av0) / (dt * sv)  # friction that stops the vehicle in this step
         stuck = ab(Fneed) <= Ffmax
         Ffr = mx(mn(Fneed, Ffmax), -Ffmax)
         aE = aE0 + sE * Ffr
@@ -421,8 +477,9 @@ def _make_drivetrain(where, jit, kinematics, mass_matrix):
         return fr, kv, aE, aS, Ffr, wE1, v1, slip1
 
     @jit
-    def internal_torques(d, k, p, f1, f2, g1, g2, Tfl1, Tfl2, aE, aS, free, kv, fr, Fgrade, Ffr,
-                         G, eG):
+    def internal_torques(
+        d, k, p, f1, f2, g1, g2, Tfl1, Tfl2, aE, aS, free, kv, fr, Fgrade, Ffr, G, eG
+    ):
         """Internal torques with the efficiencies used, Eqs. (20)-(23): T1 driving Unit 1's
         shaft, T2s driving Unit 2's, T2 that Unit 2 delivers to its gear, the units' engine
         shares sh1, sh2 before the planetary (the paper PST's ring torque times c, Eq. 22; the
@@ -433,16 +490,16 @@ def _make_drivetrain(where, jit, kinematics, mass_matrix):
         jm1, jm2 = k[K.JM1], k[K.JM2]
         a1 = ka1 * aE + kb1 * aS
         a2 = ka2 * aE + kb2 * aS
-        T1 = d[D.J1] * a1 - Tfl1                   # torque driving Unit 1's shaft
-        T2s = d[D.J2] * a2 - Tfl2                  # torque driving Unit 2's shaft
-        T2 = -T2s                                  # torque Unit 2 delivers to its gear
+        T1 = d[D.J1] * a1 - Tfl1  # torque driving Unit 1's shaft
+        T2s = d[D.J2] * a2 - Tfl2  # torque driving Unit 2's shaft
+        T2 = -T2s  # torque Unit 2 delivers to its gear
         sh1 = ka1 * f1 * T1 + ma1 * jm1 * (ma1 * aE + mb1 * aS)
         sh2 = ka2 * f2 * T2s + ma2 * jm2 * (ma2 * aE + mb2 * aS)
         # Torque into the gearbox: the load the input shaft's equation of motion carries (kv and
         # fr hold the efficiency already), so that the wheel torque is r (m a + F).
         Tg = where(free, 0.0, kv * aS + (Fgrade + Ffr) * fr)
-        TW = G * eG * Tg                           # wheel torque, Eqs. (20), (22)
-        TL = p[P.JIN] * aE + g1 * sh1 + g2 * sh2    # engine output torque
+        TW = G * eG * Tg  # wheel torque, Eqs. (20), (22)
+        TL = p[P.JIN] * aE + g1 * sh1 + g2 * sh2  # engine output torque
         return T1, T2s, T2, sh1, sh2, Tg, TW, TL
 
     return drivetrain, internal_torques, _make_directions(where, jit)
@@ -473,8 +530,9 @@ def _make_powers(where, jit):
     ``h`` (live x dt) (``where`` and ``jit`` as :func:`make_model`'s)."""
 
     @jit
-    def mechanical_losses(a, h, p, Tg, TW, T1, T2s, Ts1, Ts2, sh1, sh2, f1, f2, g1, g2, eG,
-                          wEm, wSm, vm, w1m, w2m):
+    def mechanical_losses(
+        a, h, p, Tg, TW, T1, T2s, Ts1, Ts2, sh1, sh2, f1, f2, g1, g2, eG, wEm, wSm, vm, w1m, w2m
+    ):
         """Losses of the gearbox and axle (eta_G, eta_A), the units' fixed gears and the
         planetary (Eqs. 20-23) and the units' torque losses (Eq. 15) at the mid-step speeds,
         integrated into ``a``. [W] x [s]"""
@@ -599,7 +657,7 @@ def _make_control(where, jit, command):
         sat_lo = vstar < 0.0
         block = (sat_hi & (err > 0.0)) | (sat_lo & (err < 0.0)) | free
         xi1 = where(reset, 0.0, s[S.XI] + where(block, 0.0, p[P.SKI] * err * dt))
-        lag1, lag2 = p[P.F1], p[P.F2]        # exp(-dt / t_1), exp(-dt / t_2)
+        lag1, lag2 = p[P.F1], p[P.F2]  # exp(-dt / t_1), exp(-dt / t_2)
         b1n = b1c + (b1 - b1c) * lag1
         b2n = b2c + (b2 - b2c) * lag2
         return fas, cut, xi1, b1n, b2n
@@ -637,8 +695,14 @@ def _make_control(where, jit, command):
         ended = stall | (trel > p[P.RELMAX]) | (ttrk > p[P.TRKTIME])
         droop = (thr >= 0.999) & (wE < (1.0 - p[P.DROOP]) * wref)
         tovl = where(droop, s[S.TOVL] + dt, 0.0)
-        conds = (stall, trel > p[P.RELMAX], ttrk > p[P.TRKTIME], aw1 > d[D.MAX1], aw2 > d[D.MAX2],
-                 tovl > p[P.OVLTIME])  # in the order of layout.REASONS
+        conds = (
+            stall,
+            trel > p[P.RELMAX],
+            ttrk > p[P.TRKTIME],
+            aw1 > d[D.MAX1],
+            aw2 > d[D.MAX2],
+            tovl > p[P.OVLTIME],
+        )  # in the order of layout.REASONS
         for c in range(len(conds)):
             a[A_FIRST + c] = where(on & conds[c] & (a[A_FIRST + c] < 0.0), t_end, a[A_FIRST + c])
         return trel, ttrk, tovl, droop, ended
@@ -664,9 +728,18 @@ def _make_records(where, jit, engine):
         a[A.WPOS] += h * mx(Pwnet, 0.0)
         a[A.WNEG] += h * mn(Pwnet, 0.0)
         a[A.BRAKE] += h * Pbrake
-        fuel_rate = engine.fuel_rate_at(p[P.MAP] > 0.5, fuel[1], fuel[2], fuel[3], fuel[4],
-                                        engine.speed_cell(fuel[0], wEm), p[P.FUEL], Tf, wEm,
-                                        Tcomb - Tf)
+        fuel_rate = engine.fuel_rate_at(
+            p[P.MAP] > 0.5,
+            fuel[1],
+            fuel[2],
+            fuel[3],
+            fuel[4],
+            engine.speed_cell(fuel[0], wEm),
+            p[P.FUEL],
+            Tf,
+            wEm,
+            Tcomb - Tf,
+        )
         a[A.FUEL] += h * fuel_rate
         a[A.ROAD] += h * Proad
         a[A.TRK2] += h * err * err
@@ -674,8 +747,9 @@ def _make_records(where, jit, engine):
         return fuel_rate
 
     @jit
-    def extremes(a, h, k, on, err, adp, aw1, aw2, load, wE1, nA, nB, relief_open, cut, droop,
-                 fas, w1, w2):
+    def extremes(
+        a, h, k, on, err, adp, aw1, aw2, load, wE1, nA, nB, relief_open, cut, droop, fas, w1, w2
+    ):
         """Record the maxima of the tracking error [m/s], dp [Pa], the units' speeds [rad/s]
         and the engine load [-], the minima of the engine speed [rad/s], the line pressures
         [Pa] and the anti-stall factor [-], and the times [s] with the relief open, the
@@ -703,14 +777,15 @@ def _make_state(where, jit):
     :func:`make_model`'s)."""
 
     @jit
-    def write_outputs(o, v, b1, b2, dp, wE, PE, Pwnet, T2, thr, Pbrake, pA, pB, T1, TE, fuel_rate,
-                      Pwork, wref):
+    def write_outputs(
+        o, v, b1, b2, dp, wE, PE, Pwnet, T2, thr, Pbrake, pA, pB, T1, TE, fuel_rate, Pwork, wref
+    ):
         """The step's outputs (:data:`.layout.O`): the signed vehicle speed [m/s], the swash
         plates [-], dp [Pa], the engine speed [rad/s], the powers into the transmission and at
         the wheels [W], Unit 2's torque [N m], the throttle [-], the brakes' power [W], the line
         pressures [Pa], Unit 1's and the engine's torque [N m], the fuel rate [kg/s], the work
         hydraulics' power [W] and the engine set speed [rad/s]."""
-        o[O.V] = v          # signed, as the cycle's speed
+        o[O.V] = v  # signed, as the cycle's speed
         o[O.B1] = b1
         o[O.B2] = b2
         o[O.DP] = dp
@@ -729,8 +804,31 @@ def _make_state(where, jit):
         o[O.WSET] = wref
 
     @jit
-    def new_state(s, on, ended, wE1, v1, nA, nB, b1n, b2n, thr1, ie1, wf1, xi1, abs1n, abs2n,
-                  sup1n, sup2n, eGn, trel, tovl, ttrk, Fdrive, slip1):
+    def new_state(
+        s,
+        on,
+        ended,
+        wE1,
+        v1,
+        nA,
+        nB,
+        b1n,
+        b2n,
+        thr1,
+        ie1,
+        wf1,
+        xi1,
+        abs1n,
+        abs2n,
+        sup1n,
+        sup2n,
+        eGn,
+        trel,
+        tovl,
+        ttrk,
+        Fdrive,
+        slip1,
+    ):
         """The new state (a design that has ended keeps its last state; ``Fdrive`` the wheels'
         force [N])."""
         s[S.WE] = where(on, wE1, s[S.WE])
@@ -758,6 +856,9 @@ def _make_state(where, jit):
     return write_outputs, new_state
 
 
+# A compiled kernel's flat scalar argument lists, kept packed by hand: one argument a line
+# would take it past 130 lines, and a split is 2-6 times slower in numba (measured).
+# fmt: off
 def _make_step(where, jit, kinematics, forces, road, drive, powers, lines, control, records,
                state):
     """The step of :func:`make_model`, composed of the relations the other factories make
@@ -840,3 +941,4 @@ def _make_step(where, jit, kinematics, forces, road, drive, powers, lines, contr
                   sup1n, sup2n, eGn, trel, tovl, ttrk, TW / r, slip1)
 
     return step
+# fmt: on
