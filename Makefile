@@ -46,6 +46,7 @@ docs: $(STAMP)
 # ruff (configured in pyproject.toml) and mypy on the public API (through tools/pkgtree.py's tree).
 lint: $(STAMP)
 	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
 	$(BIN)/python tools/pkgtree.py build/pkgtree >/dev/null
 	$(BIN)/mypy
 

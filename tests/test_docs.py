@@ -34,13 +34,24 @@ def _tool(name: str) -> str:
 
 
 def _run(command: list[str], timeout: float = 600) -> subprocess.CompletedProcess:
-    return subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=timeout,
-                          env=dict(os.environ, NO_MKDOCS_2_WARNING="1"))
+    return subprocess.run(
+        command,
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=dict(os.environ, NO_MKDOCS_2_WARNING="1"),
+    )
 
 
 def test_ruff_passes():
     done = _run([_tool("ruff"), "check", "."])
     assert done.returncode == 0, done.stdout + done.stderr
+
+
+def test_ruff_format_leaves_every_file_as_it_is():
+    done = _run([_tool("ruff"), "format", "--check", "."])
+    assert done.returncode == 0, "run `ruff format .`:\n" + done.stdout + done.stderr
 
 
 def test_mypy_passes_on_the_public_api():
@@ -71,9 +82,15 @@ def test_pkgtree_links_every_package():
 
 #: Modules whose docstring examples run as doctests (cheap ones; a module with a slow example
 #: marks it ``# doctest: +SKIP``).
-DOCTEST_MODULES = ("pstopt.units", "pstopt.catalog", "pstopt.sizing.norms",
-                   "pstopt.sizing.paper_check", "pstopt.sizing.procedure", "pstopt.studies.study",
-                   "pstopt.reports.report")
+DOCTEST_MODULES = (
+    "pstopt.units",
+    "pstopt.catalog",
+    "pstopt.sizing.norms",
+    "pstopt.sizing.paper_check",
+    "pstopt.sizing.procedure",
+    "pstopt.studies.study",
+    "pstopt.reports.report",
+)
 
 
 @pytest.mark.parametrize("name", DOCTEST_MODULES)
