@@ -82,9 +82,13 @@ def measure(n_designs: int = 10_000, seed: int = 0, profile_designs: int = 256) 
     simulate_batch(batch_from_designs(designs[:2], catalog), scenario, backend="numba")
     compile_s = time.perf_counter() - t0
 
-    t0 = time.perf_counter()
-    results = simulate_batch(batch, scenario, backend="numba")
-    seconds = time.perf_counter() - t0
+    # best of 3 by the wall, as the entry point's: a first call also starts the thread pool
+    # and faults the output pages in
+    seconds = np.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        results = simulate_batch(batch, scenario, backend="numba")
+        seconds = min(seconds, time.perf_counter() - t0)
     cpu_s = one_thread_cpu_seconds(lambda: simulate_batch(batch, scenario, backend="numba"))
     entry = measure_entry_point(designs[:n_designs], catalog, scenario)
 
