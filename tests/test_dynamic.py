@@ -376,6 +376,10 @@ def test_results_and_traces_have_the_quasistatic_columns(
     assert energy == pytest.approx(paper_run.results.loc[1, "engine_energy_kj"], rel=0.01)
     single = trace_dynamic(paper_batch, scenario, PARAMS, index=1)
     assert_allclose(single.to_numpy(float), tr.to_numpy(float))
+    # the units' speeds: interval means of the steps' own, so within the largest step's
+    for unit in ("1", "2"):
+        top = paper_run.results.loc[1, f"max_speed{unit}_rpm"]
+        assert 0.95 * top <= tr[f"unit{unit}_speed_rpm"].abs().max() <= top * (1 + 1e-9)
 
 
 def test_loading_cycle_with_reverse_and_braking():

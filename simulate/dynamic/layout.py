@@ -286,5 +286,7 @@ O = columns(
     FUEL   fuel rate [kg/s]
     PWORK  power to the work hydraulics [W]
     WSET   engine set speed (the PID's setpoint) [rad/s]
+    W1     Unit 1 speed, signed [rad/s]
+    W2     Unit 2 speed, signed [rad/s]
 """,
 )

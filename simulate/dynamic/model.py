@@ -937,6 +937,8 @@ def _make_step(where, jit, kinematics, forces, road, drive, powers, lines, contr
                  w1, w2)
         write_outputs(o, v1 * u[U.DIR], b1, b2, dpn, wE1, PE, Pwnet, T2, thr, Pbrake, nA, nB, T1,
                       Tcomb - Tf, fuel_rate, Pwork, wref)
+        o[O.W1] = w1m   # the units' signed speeds at the step's middle
+        o[O.W2] = w2m
         new_state(s, on, ended, wE1, v1, nA, nB, b1n, b2n, thr1, ie1, wf1, xi1, abs1n, abs2n,
                   sup1n, sup2n, eGn, trel, tovl, ttrk, TW / r, slip1)
 

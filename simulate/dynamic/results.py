@@ -174,6 +174,8 @@ def trace_frame(
             "efficiency": instant_efficiency(pw, pe),
             "engine_torque_nm": mean[:, O.TE],
             "fuel_rate_g_per_h": mean[:, O.FUEL] * 3.6e6,
+            "unit1_speed_rpm": mean[:, O.W1] / RPM_TO_RADPS,
+            "unit2_speed_rpm": mean[:, O.W2] / RPM_TO_RADPS,
             "throttle": mean[:, O.THR],
             "brake_power_kw": mean[:, O.PBRAKE] / 1e3,
             "p_a_bar": mean[:, O.PA] / BAR_TO_PA,
