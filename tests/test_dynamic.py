@@ -4,11 +4,10 @@ energy by hand, on random designs), step-size convergence, the paper's Section 5
 displacement sequence, numpy against numba, each reason of infeasibility in a case built for
 it, the array layout, the parameter file, the CLI.
 
-Measured with the default parameter set (dt = 1 ms), for the record:
-paper-hst tracking RMS 0.23 km/h, engine energy 4772 kJ (quasi-static 4780, -0.2 %);
-paper-pst 0.17 km/h, 4397 kJ (quasi-static 4381, +0.4 %); balance residual about 1e-5, all
-of it the explicit-torque/implicit-flow mismatch; halving the step changes the engine energy by
-less than 0.02 %."""
+The paper designs' figures with the default parameter set (dt = 1 ms: tracking RMS, engine
+energy against the quasi-static, the balance residual) are recorded and checked in
+tests/test_validation_records.py (``PAPER_DYNAMIC``) and shown on the Validation page; this
+file holds the bounds (halving the step moves the engine energy by less than 0.05 %)."""
 
 import json
 import re
