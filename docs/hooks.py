@@ -418,9 +418,9 @@ def _styled(value: object, style: str) -> str:
     if style == "x":
         return f"{value:.3g}×"
     if style == "s":
-        return f"{value:.3g} s"
+        return _seconds(value)
     if style == "int":
-        return f"{round(value):,}".replace(",", "\u202f")
+        return _int(round(value))
     return _num(value) if isinstance(value, float) else str(value)
 
 

@@ -140,6 +140,16 @@ INPUTS = (
 
 
 @jit_inline
+def solve_inputs(i, t1, t2):
+    """``solve_point`` on :func:`point_inputs`' tuple ``i`` with the units' Wilson terms ``t1``,
+    ``t2`` (:func:`unit_terms`; the three guesses 0: exact for the Wilson model)."""
+    # fmt: off
+    return solve_point(i[0], i[1], i[2], i[3], i[4], i[5], i[6], i[7], i[8], i[9], t1, t2,
+                       i[10], i[11], i[12], i[13], i[14], i[15], i[16], i[17], 0.0, 0.0, 0.0)
+    # fmt: on
+
+
+@jit_inline
 def evaluate_point(design, drive, engine, load, j, k, w, max_torque, cell, t1, t2):
     """Design ``j`` at step ``k`` of ``load`` with the engine at ``w`` [rad/s], its full-load
     torque there ``max_torque`` [N m] and the fuel map's speed cell there ``cell``
@@ -151,31 +161,7 @@ def evaluate_point(design, drive, engine, load, j, k, w, max_torque, cell, t1, t
     the spin torque at the engine shaft [N m], the spin torques at the output and engine
     shafts [N m], i_g i_axle [-], the fuel rate [kg/s] and the :data:`N_LIMITS` limit flags."""
     i = point_inputs(design, drive, engine, load, j, k, w)
-    out = solve_point(
-        i[0],
-        i[1],
-        i[2],
-        i[3],
-        i[4],
-        i[5],
-        i[6],
-        i[7],
-        i[8],
-        i[9],
-        t1,
-        t2,
-        i[10],
-        i[11],
-        i[12],
-        i[13],
-        i[14],
-        i[15],
-        i[16],
-        i[17],
-        0.0,
-        0.0,
-        0.0,
-    )
+    out = solve_inputs(i, t1, t2)
     p, w1, w2, valid = out[0], out[3], out[4], out[18]
     engine_torque = out[7] + i[19]
     rate = _fuel_rate_at(

@@ -29,6 +29,7 @@ from pstopt.simulate.point import (
     evaluate_point,
     kernel_arguments,
     point_inputs,
+    solve_inputs,
     unit_terms,
 )
 from pstopt.simulate.pointsolve import CANDIDATES, N_CANDIDATES
@@ -55,7 +56,6 @@ STAGES = (
     _unit_may_hold,
     _solve_balance,
     _setting_for_demand,
-    _solve_point,
 ) = (
     RELATIONS.candidate,
     RELATIONS.torque,
@@ -65,7 +65,6 @@ STAGES = (
     RELATIONS.unit_may_hold,
     RELATIONS.solve_balance,
     RELATIONS.setting_for_demand,
-    RELATIONS.solve_point,
 )
 _speed_cell = point.ENGINE.speed_cell
 
@@ -175,31 +174,7 @@ def _stage(stage, index, i, t1, t2):
     elif stage == 9:
         acc += _unit_may_hold(index == 1, 3e7, d1, d2, w1, w2, s1, s2, l1, l2)
     elif stage == 7:
-        acc += _solve_point(
-            i[0],
-            i[1],
-            i[2],
-            i[3],
-            i[4],
-            i[5],
-            i[6],
-            i[7],
-            i[8],
-            i[9],
-            t1,
-            t2,
-            i[10],
-            i[11],
-            i[12],
-            i[13],
-            i[14],
-            i[15],
-            i[16],
-            i[17],
-            0.0,
-            0.0,
-            0.0,
-        )[7]
+        acc += solve_inputs(i, t1, t2)[7]
     return acc
 
 
