@@ -12,6 +12,12 @@ the kernel solves it (predicted candidate first, the others screened), the whole
 (braking too), ``solve_point`` and ``evaluate_point``. A piece's
 cost is its prefix's time less the set-up's. Every result is summed into the output so that
 the compiler keeps it. The relations are the kernel's own (:data:`pstopt.simulate.point.RELATIONS`).
+
+:func:`lane_points` times the same candidate arithmetic with the designs in the innermost loop
+(a block of designs at each point, their states in contiguous rows): the loop numba (LLVM)
+compiles to SIMD instructions, which the kernel's one-design-at-a-time loop cannot use. It
+measures what a kernel vectorised over designs would gain on the closed form, not a kernel
+pstopt has.
 """
 
 from __future__ import annotations
@@ -67,6 +73,7 @@ STAGES = (
     RELATIONS.setting_for_demand,
 )
 _speed_cell = point.ENGINE.speed_cell
+_predicted = RELATIONS.predicted
 
 
 @point.jit_inline
@@ -210,6 +217,116 @@ def _compile(sources: str):
 
 
 _profile = _compile(source_hash(pointsolve, losses, fuel, engine, point))
+
+
+#: What :func:`lane_points` times after the states (the set-up) of a block of designs.
+LANE_STAGES = (
+    "set-up, into a block's rows",
+    "the predicted candidate, pass 1",
+    "all six candidates, pass 1",
+)
+#: Rows of a block's state (:func:`_lane_state`): the balance's right-hand side, its four
+#: coefficients, D1, D2, w1, w2, s1, s2, the two units' eight local loss coefficients, and
+#: the predicted candidate's roles (unit 2 full 1/0, the full unit's role, the free unit's
+#: side).
+_LANE_ROWS = 30
+
+
+@point.jit_fast
+def _lane_state(i, t1, t2, rows, b):
+    """Writes the candidates' inputs at the point of :func:`point_inputs`' tuple ``i`` into
+    column ``b`` of ``rows`` (:data:`_LANE_ROWS`); returns 0."""
+    st = _point_state(i[0], i[1], i[2], i[3], i[4], i[5], i[6], i[7], t1, t2, i[10], i[11],
+                      i[12], i[13], i[14], i[15], i[17], 0.0, 0.0, 0.0)  # fmt: skip
+    co, l1, l2 = st[11], st[9], st[10]
+    rhs = -st[1]
+    rows[0, b], rows[1, b], rows[2, b], rows[3, b], rows[4, b] = rhs, co[0], co[1], co[2], co[3]
+    rows[5, b], rows[6, b], rows[7, b], rows[8, b] = i[8], i[9], st[4], st[5]
+    rows[9, b], rows[10, b] = st[6], st[7]
+    for q in range(8):
+        rows[11 + q, b] = l1[q]
+        rows[19 + q, b] = l2[q]
+    full2, role, side = CANDIDATES[_predicted(co[0], co[2], rhs, i[8], i[9], st[4], st[5],
+                                              st[6], st[7])]  # fmt: skip
+    rows[27, b], rows[28, b], rows[29, b] = 1.0 if full2 else 0.0, role, side
+    return 0
+
+
+@point.jit_inline
+def _lane_candidate(r, b, full2, role, side):
+    """Candidate (``full2``, ``role``, ``side``), pass 1, of the state in column ``b`` of
+    ``r``: its dp, x1, x2 and unit torques summed where its root is admissible (the sum of
+    :func:`_candidate_sum`)."""
+    l1 = (r[11, b], r[12, b], r[13, b], r[14, b], r[15, b], r[16, b], r[17, b], r[18, b])
+    l2 = (r[19, b], r[20, b], r[21, b], r[22, b], r[23, b], r[24, b], r[25, b], r[26, b])
+    absorb1 = (side > 0.0) if full2 else (role > 0.0)
+    absorb2 = (role > 0.0) if full2 else (side > 0.0)
+    p, x1, x2, ok = _candidate(full2, role, side, absorb1, absorb2, r[1, b], r[2, b], r[3, b],
+                               r[4, b], r[0, b], r[5, b], r[6, b], r[7, b], r[8, b], r[9, b],
+                               r[10, b], l1, l2)  # fmt: skip
+    t1 = _torque(x1, r[5, b], p, r[9, b], l1)
+    t2 = _torque(x2, r[6, b], p, r[10, b], l2)
+    return (p + x1 + x2 + t1 + t2) if ok else 0.0
+
+
+@point.jit_fast
+def _lane_pass(stage, rows):
+    """:data:`LANE_STAGES`' ``stage`` over one block's ``rows``, summed: a loop over the
+    designs alone (no call, no tuple of arrays), which numba vectorises."""
+    total = 0.0
+    block = rows.shape[1]
+    if stage == 0:
+        for b in range(block):
+            total += rows[0, b]
+    elif stage == 1:
+        for b in range(block):
+            total += _lane_candidate(rows, b, rows[27, b] > 0.5, rows[28, b], rows[29, b])
+    else:
+        for c in range(N_CANDIDATES):  # each candidate's loop with its roles constant
+            full2, role, side = CANDIDATES[c]
+            for b in range(block):
+                total += _lane_candidate(rows, b, full2, role, side)
+    return total
+
+
+def _compile_lanes(sources: str):
+    """The vectorised-over-designs loop of :func:`lane_points`, cached on disk, keyed by
+    ``sources``."""
+
+    @numba.njit(parallel=True, error_model="numpy", fastmath=FASTMATH, cache=True)
+    def _lanes(stage, block, design, drive, engine_args, load, w_e):
+        sources  # noqa: B018 -- in the closure: keys the on-disk cache (simulate/compiled.py)
+        total = 0.0
+        for first in numba.prange(w_e.shape[0] // block):
+            rows = np.empty((_LANE_ROWS, block))
+            for k in range(load[0].shape[0]):
+                for b in range(block):
+                    j = first * block + b
+                    i = point_inputs(design, drive, engine_args, load, j, k, w_e[j, 0])
+                    total += _lane_state(i, unit_terms(design[2], j), unit_terms(design[3], j),
+                                         rows, b)  # fmt: skip
+                total += _lane_pass(stage, rows)
+        return total
+
+    return _lanes
+
+
+_lanes = _compile_lanes(source_hash(pointsolve, losses, fuel, engine, point))
+
+
+def lane_points(arrays: dict, scenario, stage: int, block: int = 64, repeats: int = 3) -> float:
+    """CPU time of one thread per design and distinct point of ``scenario`` of
+    :data:`LANE_STAGES`' ``stage`` with the designs in blocks of ``block`` (the designs past
+    the last whole block left out), best of ``repeats``. [ns]"""
+    steps = point.distinct_steps(scenario.load)[0]
+    args = kernel_arguments(arrays, scenario, steps)
+    w_e = np.ascontiguousarray(np.asarray(arrays["w_e"], float).reshape(len(arrays["d1"]), -1))
+    blocks = len(w_e) // block
+    if blocks == 0:
+        raise ValueError(f"lane_points: {len(w_e)} designs, fewer than a block of {block}")
+    _lanes(stage, block, *args, w_e[:block])  # compile or load
+    best = one_thread_cpu_seconds(lambda: _lanes(stage, block, *args, w_e), repeats)
+    return 1e9 * best / (blocks * block * len(steps))
 
 
 def profile_points(arrays: dict, scenario, stage: int, index: int = 0, repeats: int = 3) -> float:

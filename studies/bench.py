@@ -394,7 +394,8 @@ def measure_profile(batch, catalog, scenario, seed: int = 1) -> dict:
     """:func:`profile_table` on each one-mode cycle (:func:`mode_scenarios`) and on the bench's
     cycle, the scoring kernel's own cost per point alongside (one thread, CPU time); and the
     six candidates' pass 1 without pruning on the bench's cycle with each Wilson loss term
-    set to zero in turn (the same work whatever the data: what a term costs)."""
+    set to zero in turn (the same work whatever the data: what a term costs); and the same
+    candidates with the designs innermost (:func:`vectorised_candidates`)."""
     from pstopt.simulate.kernel import distinct_steps
     from pstopt.simulate.pointsolve import N_CANDIDATES
     from pstopt.simulate.profile import profile_points
@@ -425,7 +426,30 @@ def measure_profile(batch, catalog, scenario, seed: int = 1) -> dict:
         "candidates": N_CANDIDATES,
         "modes": modes,
         "six_candidates_by_loss_term": terms,
+        "vectorised_over_designs": vectorised_candidates(base, scenario),
     }
+
+
+def vectorised_candidates(arrays: dict, scenario, block: int = 64, repeats: int = 5) -> dict:
+    """The candidates' pass 1 with the designs innermost, in blocks of ``block``
+    (:func:`pstopt.simulate.profile.lane_points`: numba's SIMD over contiguous designs), each
+    less the set-up into the block's rows, beside the same arithmetic one design at a time
+    (:func:`pstopt.simulate.profile.profile_points`, stages 2 and 3 less 0), on ``scenario``
+    (one thread's CPU time per design and distinct point; a smaller batch is one block). [ns]"""
+    from pstopt.simulate.profile import LANE_STAGES, lane_points, profile_points
+
+    block = min(block, len(arrays["d1"]))
+    lanes = [lane_points(arrays, scenario, stage, block, repeats) for stage in range(3)]
+    scalar = [profile_points(arrays, scenario, stage, 0, repeats) for stage in (0, 2, 3)]
+    out: dict = {"block": block}
+    for stage in (1, 2):
+        out[LANE_STAGES[stage]] = {
+            "vectorised": lanes[stage] - lanes[0],
+            "one design at a time": scalar[stage] - scalar[0],
+            "speed_up": (scalar[stage] - scalar[0]) / (lanes[stage] - lanes[0]),
+        }
+    out[LANE_STAGES[0]] = lanes[0]
+    return out
 
 
 def loss_term_variants() -> dict:

@@ -633,6 +633,63 @@ def test_bench_profile_times_every_piece_with_the_pruning_fixed(scenarios):
     assert last > first > 0
 
 
+def test_vectorised_candidates_solve_what_one_design_at_a_time_solves(scenarios):
+    """The profile's designs-innermost loop (``lane_points``, the bench's vectorised figures)
+    sums the same roots and torques as each design's candidates solved one at a time: the
+    block's rows hold the kernel's state, the predicted candidate is the kernel's first."""
+    from pstopt.simulate import profile
+    from pstopt.simulate.point import RELATIONS, distinct_steps, kernel_arguments, point_inputs
+    from pstopt.simulate.point import unit_terms
+    from pstopt.simulate.quasistatic import design_arrays
+    from pstopt.studies.bench import feasible_pst_designs, vectorised_candidates
+
+    scenario = scenarios["paper-120s"]
+    arrays = design_arrays(batch_from_designs(feasible_pst_designs(CAT, 8, 0), CAT), scenario)
+    steps = distinct_steps(scenario.load)[0][::10]
+    args = kernel_arguments(arrays, scenario, steps)
+    w_e = np.ascontiguousarray(np.asarray(arrays["w_e"], float).reshape(8, 1))
+    rhs = predicted = six = 0.0
+    for j in range(8):
+        for k in range(len(steps)):
+            i = point_inputs(*args, j, k, w_e[j, 0])
+            st = RELATIONS.point_state(*i[:8], unit_terms(args[0][2], j), unit_terms(args[0][3], j),
+                                       *i[10:16], i[17], 0.0, 0.0, 0.0)  # fmt: skip
+            state = (-st[1], st[11], i[8], i[9], st[4], st[5], st[6], st[7], st[9], st[10])
+            first = RELATIONS.predicted(st[11][0], st[11][2], *state[0:1], *state[2:8])
+            rhs += state[0]
+            predicted += profile._candidate_sum(first, *state)
+            six += sum(profile._candidate_sum(c, *state) for c in range(6))
+    totals = [profile._lanes(stage, 4, *args, w_e) for stage in range(3)]
+    assert totals[0] == pytest.approx(rhs, rel=1e-12)
+    assert totals[1] == pytest.approx(predicted, rel=1e-9)
+    assert totals[2] == pytest.approx(six, rel=1e-9)
+    with pytest.raises(ValueError, match="fewer than a block of 64"):
+        profile.lane_points(arrays, scenario, 1, block=64)
+    out = vectorised_candidates(arrays, scenario, block=4, repeats=1)
+    assert out["block"] == 4 and all(v["vectorised"] == v["vectorised"] for v in
+                                     (out[name] for name in profile.LANE_STAGES[1:]))  # fmt: skip
+
+
+def test_cli_bench_profile_prints_every_piece_and_the_vectorised_candidates(capsys):
+    """``pstopt bench --profile`` on a small batch: the table's rows per cycle, the loss terms
+    and the vectorised candidates in text; the same figures, with the machine, in JSON."""
+    import json
+
+    from pstopt.cli import main
+    from pstopt.simulate.profile import LANE_STAGES
+
+    assert main(["bench", "--profile", "--profile-designs", "16", "--json"]) == 0
+    figures = json.loads(capsys.readouterr().out)
+    lanes = figures["vectorised_over_designs"]
+    assert figures["designs"] == 16 and figures["machine"]["cpu_model"]
+    assert lanes["block"] == 16  # a batch smaller than a block is one block
+    assert all(np.isfinite(lanes[s]["vectorised"]) for s in LANE_STAGES[1:])
+    assert main(["bench", "--profile", "--profile-designs", "16"]) == 0
+    text = capsys.readouterr().out
+    assert "where the evaluator's time goes" in text and "by loss term" in text
+    assert "with the designs innermost (blocks of 16" in text
+
+
 def test_bench_records_the_machine_beside_every_figure():
     """``pstopt bench --json``: each section carries the CPU model, thread count, numba's
     version and the date."""

@@ -156,6 +156,18 @@ def print_profile(f: dict) -> None:
         "  six candidates' pass 1 (no pruning) on the bench's cycle, by loss term: "
         + "; ".join(f"{k} {v:.1f}" for k, v in terms.items())
     )
+    lanes = f.get("vectorised_over_designs")
+    if lanes:
+        print(
+            f"  with the designs innermost (blocks of {lanes['block']}, numba's SIMD; "
+            "not the kernel's loop), per design and point:"
+        )
+        for name, v in lanes.items():
+            if isinstance(v, dict):
+                print(
+                    f"    {name}: {v['vectorised']:.1f} ns vectorised, "
+                    f"{v['one design at a time']:.1f} one design at a time ({v['speed_up']:.1f}x)"
+                )
 
 
 def run(args) -> int:
