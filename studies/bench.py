@@ -441,14 +441,14 @@ def vectorised_candidates(arrays: dict, scenario, block: int = 64, repeats: int 
     block = min(block, len(arrays["d1"]))
     lanes = [lane_points(arrays, scenario, stage, block, repeats) for stage in range(3)]
     scalar = [profile_points(arrays, scenario, stage, 0, repeats) for stage in (0, 2, 3)]
-    out: dict = {"block": block}
-    for stage in (1, 2):
-        out[LANE_STAGES[stage]] = {
+    out: dict = {"block": block, "set_up_into_rows": lanes[0]}
+    for stage, key in ((1, "predicted_candidate"), (2, "six_candidates")):
+        out[key] = {
+            "label": LANE_STAGES[stage],
             "vectorised": lanes[stage] - lanes[0],
-            "one design at a time": scalar[stage] - scalar[0],
+            "one_design_at_a_time": scalar[stage] - scalar[0],
             "speed_up": (scalar[stage] - scalar[0]) / (lanes[stage] - lanes[0]),
         }
-    out[LANE_STAGES[0]] = lanes[0]
     return out
 
 

@@ -666,8 +666,7 @@ def test_vectorised_candidates_solve_what_one_design_at_a_time_solves(scenarios)
     with pytest.raises(ValueError, match="fewer than a block of 64"):
         profile.lane_points(arrays, scenario, 1, block=64)
     out = vectorised_candidates(arrays, scenario, block=4, repeats=1)
-    assert out["block"] == 4 and all(v["vectorised"] == v["vectorised"] for v in
-                                     (out[name] for name in profile.LANE_STAGES[1:]))  # fmt: skip
+    assert out["block"] == 4 and np.isfinite(out["six_candidates"]["speed_up"])
 
 
 def test_cli_bench_profile_prints_every_piece_and_the_vectorised_candidates(capsys):
@@ -683,7 +682,9 @@ def test_cli_bench_profile_prints_every_piece_and_the_vectorised_candidates(caps
     lanes = figures["vectorised_over_designs"]
     assert figures["designs"] == 16 and figures["machine"]["cpu_model"]
     assert lanes["block"] == 16  # a batch smaller than a block is one block
-    assert all(np.isfinite(lanes[s]["vectorised"]) for s in LANE_STAGES[1:])
+    rows = (lanes["predicted_candidate"], lanes["six_candidates"])
+    assert [v["label"] for v in rows] == list(LANE_STAGES[1:])
+    assert all(np.isfinite(v["vectorised"]) for v in rows)
     assert main(["bench", "--profile", "--profile-designs", "16"]) == 0
     text = capsys.readouterr().out
     assert "where the evaluator's time goes" in text and "by loss term" in text

@@ -162,12 +162,11 @@ def print_profile(f: dict) -> None:
             f"  with the designs innermost (blocks of {lanes['block']}, numba's SIMD; "
             "not the kernel's loop), per design and point:"
         )
-        for name, v in lanes.items():
-            if isinstance(v, dict):
-                print(
-                    f"    {name}: {v['vectorised']:.1f} ns vectorised, "
-                    f"{v['one design at a time']:.1f} one design at a time ({v['speed_up']:.1f}x)"
-                )
+        for v in (lanes["predicted_candidate"], lanes["six_candidates"]):
+            print(
+                f"    {v['label']}: {v['vectorised']:.1f} ns vectorised, "
+                f"{v['one_design_at_a_time']:.1f} one design at a time ({v['speed_up']:.1f}x)"
+            )
 
 
 def run(args) -> int:
