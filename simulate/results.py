@@ -86,7 +86,7 @@ RESULT_COLUMNS = (
         "-",
         "highest instantaneous efficiency (quasi-static, Eq. 25: wheel "
         "power over the engine's less the work hydraulics and the rotating "
-        "parts' take) or interval efficiency (dynamic)",
+        "parts' take) or the same over each interval (dynamic)",
     ),
     ("max_engine_load", "-", "highest engine torque over its full-load torque"),
     # feasibility

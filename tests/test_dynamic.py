@@ -404,6 +404,24 @@ def test_loading_cycle_with_reverse_and_braking():
     assert qs.loc["paper-hst", "max_dp_bar"] > 370
 
 
+@pytest.mark.parametrize("cycle", ["paper-120s", "short-loading-40s"])
+def test_peak_efficiency_counts_the_rotating_parts_as_the_quasistatic_model_does(cycle):
+    """The interval efficiency divides the wheels' work by what the engine gave the drive, less
+    what spun the transmission's rotating parts up (their energy given back counts as given), as
+    the quasi-static model does: the two models' peaks agree within 8 %, and the trace's
+    efficiency peaks at the results' peak. Counting the engine's work alone, paper-pst's
+    dynamic peak was 0.995 on short-loading-40s against the quasi-static 0.811."""
+    sc = DynamicScenario.build(CAT.cycle(cycle), VEHICLE, ENGINE, name=cycle)
+    batch = batch_from_designs(PAPER, CAT)
+    run = run_dynamic(batch, sc, PARAMS, trace=(0, 1))
+    qs = simulate_batch(batch, sc.quasistatic)
+    for k, name in enumerate(batch.names):
+        peak = run.results.loc[k, "peak_efficiency"]
+        assert 0.5 < peak < 1.0
+        assert peak == pytest.approx(qs.loc[k, "peak_efficiency"], rel=0.08), name
+        assert np.nanmax(run.traces[name]["efficiency"]) == pytest.approx(peak, rel=1e-9)
+
+
 # --- numerics: numpy reference against the compiled kernel ---------------------------------
 
 

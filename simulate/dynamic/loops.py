@@ -6,8 +6,10 @@ tests check one against the other.
 
 Per step both loops apply the events between steps (``jump``: a shift, a load change, the
 shuttle) where :class:`.inputs.StepInputs` marks one, advance the model one step and integrate
-the outputs: per interval of the cycle, the trace rows asked for and the engine and wheel work
-whose ratio gives ``peak_efficiency``.
+the outputs: per interval of the cycle, the trace rows asked for, the engine and wheel work and
+the change of the rotating parts' kinetic energy, which give ``peak_efficiency`` (the wheels'
+work over what the engine gave the drive, as
+:func:`pstopt.simulate.results.instant_efficiency`).
 """
 
 from __future__ import annotations
@@ -23,9 +25,9 @@ import pstopt.simulate.dynamic.model as model
 from pstopt.simulate.dynamic.layout import O, P, S, U
 from pstopt.simulate.dynamic.model import make_model
 
-#: Intervals with less mean engine power are left out of ``peak_efficiency``: below it the
-#: kinetic energy of the rotating parts (a PST's ring spins fastest at rest) can exceed the
-#: engine's and the ratio says nothing about the drive. [W]
+#: Intervals where the engine gives the drive less mean power (its power into the
+#: transmission less what spins up the rotating parts) are left out of ``peak_efficiency``, as
+#: in the quasi-static model: the ratio says nothing about the drive there. [W]
 PEAK_EFFICIENCY_MIN_POWER_W = 10.0e3
 
 step_np, jump_np, kinetic_np, command_np, mass_matrix_np = make_model(np.where)
@@ -80,6 +82,13 @@ def _event_nb(s, d, KIN, GR, shared, a, inputs, gear, flip, j, k):
     )
 
 
+@numba.njit(error_model="numpy", inline="always")
+def _rotating_nb(s, d, kin, shared, G):
+    """The kinetic energy of the transmission's rotating parts (the vehicle's mass left out, as
+    the results' ``rotating_energy_kj``) of design state ``s`` in the gear of ``kin``, ``G``. [J]"""
+    return _kinetic_nb(d, kin, shared, s[S.WE], s[S.V], G, 0.0, s[S.SLIP])
+
+
 def _compile_kernel(sources: str):
     """The compiled loop, cached on disk. numba's cache checks only the kernel's own file, not
     the model, layout and fuel map it compiles in; as a closure over ``sources`` (a hash of
@@ -132,6 +141,7 @@ def _compile_kernel(sources: str):
             ipw = 0.0
             best = 0.0
             tr = trace_row[j]
+            spun = _rotating_nb(s, d, KIN[j, gear[0]], shared, GR[j, gear[0]])
             for k in range(T):
                 iv = step_interval[k]
                 if s[S.ALIVE] > 0.5:
@@ -161,8 +171,13 @@ def _compile_kernel(sources: str):
                         for c in range(len(O)):
                             TR[tr, iv, c] += o[c] * dt
                 if k == T - 1 or step_interval[k + 1] != iv:
-                    if ipe > PEAK_EFFICIENCY_MIN_POWER_W * interval_len[iv]:
-                        best = max(best, ipw / ipe)
+                    now = _rotating_nb(s, d, KIN[j, gear[k]], shared, GR[j, gear[k]])
+                    given = ipe - (now - spun)  # less what spun the rotating parts up
+                    if given > PEAK_EFFICIENCY_MIN_POWER_W * interval_len[iv]:
+                        best = max(best, ipw / given)
+                    if tr >= 0:
+                        TR[tr, iv, O.SPIN] += now - spun
+                    spun = now
                     ipe = 0.0
                     ipw = 0.0
             peak[j] = best
@@ -210,7 +225,12 @@ def run_numpy(
     traced = np.flatnonzero(trace_row >= 0)
     rows = trace_row[traced]
     T = inputs.shape[0]
+
+    def rotating(g):  # the rotating parts' kinetic energy in gear g (as _rotating_nb) [J]
+        return kinetic_np(d, kins[g], shared, s[S.WE], s[S.V], GR[:, g], 0.0, s[S.SLIP])
+
     with np.errstate(divide="ignore", invalid="ignore"):
+        spun = rotating(gear[0])
         for k in range(T):
             iv = step_interval[k]
             alive = state[:, S.ALIVE] > 0.5
@@ -252,8 +272,13 @@ def run_numpy(
             if len(traced):
                 TR[rows, iv, :] += np.where(alive[traced], o[:, traced] * dt, 0.0).T
             if k == T - 1 or step_interval[k + 1] != iv:
-                ok = ipe > PEAK_EFFICIENCY_MIN_POWER_W * interval_len[iv]
-                best = np.where(ok, np.maximum(best, ipw / np.where(ok, ipe, 1.0)), best)
+                now = rotating(gear[k])
+                given = ipe - (now - spun)
+                ok = given > PEAK_EFFICIENCY_MIN_POWER_W * interval_len[iv]
+                best = np.where(ok, np.maximum(best, ipw / np.where(ok, given, 1.0)), best)
+                if len(traced):
+                    TR[rows, iv, O.SPIN] += (now - spun)[traced]
+                spun = now
                 ipe[:] = 0.0
                 ipw[:] = 0.0
     peak[:] = best

@@ -20,8 +20,10 @@ from pstopt.simulate.results import (
 from pstopt.simulate.results import results_frame as build_results
 from pstopt.units import BAR_TO_PA, KMH_TO_MPS, RPM_TO_RADPS
 
-#: The trace's instantaneous efficiency (Eq. 25) is left out below this engine power, as in the
-#: quasi-static trace; it may exceed 1 while stored energy is released (paper Section 5.4). [W]
+#: The trace's instantaneous efficiency (Eq. 25: the wheels' power over what the engine gives the
+#: drive, less the power into the rotating parts) is left out where that is below this, as in
+#: the quasi-static trace. It may still exceed 1 while the lines' pressure energy is released
+#: (paper Section 5.4). [W]
 TRACE_EFFICIENCY_MIN_POWER_W = PEAK_EFFICIENCY_MIN_POWER_W
 
 
@@ -171,7 +173,7 @@ def trace_frame(
             "engine_power_kw": (pe + pwork) / 1e3,
             "wheel_power_kw": pw / 1e3,
             "unit2_torque_nm": mean[:, O.T2],
-            "efficiency": instant_efficiency(pw, pe),
+            "efficiency": instant_efficiency(pw, pe, mean[:, O.SPIN]),
             "engine_torque_nm": mean[:, O.TE],
             "fuel_rate_g_per_h": mean[:, O.FUEL] * 3.6e6,
             "unit1_speed_rpm": mean[:, O.W1] / RPM_TO_RADPS,
