@@ -433,6 +433,22 @@ def gen_bench_value(args: str) -> str:
     return _styled(value, style)
 
 
+def gen_demo_fuel(args: str) -> str:
+    """``demo-fuel KEY...``: the fuel of the default study's designs ``KEY`` (``front-1``, ...)
+    under each engine-speed control, per run and as the mean rate, from ``data/demo.json``
+    (``tools/demo_numbers.py``, of the report ``make demo`` writes)."""
+    fuel = bench_value("fuel", "data/demo.json")
+    rows = []
+    for key in args.split():
+        entry = fuel[key]
+        cells = [
+            f"{_num(entry[c]['fuel_l'])} L, {_num(entry[c]['fuel_l_per_h'])} L/h"
+            for c in ("paper", "best-speed", "dp")
+        ]
+        rows.append([entry["label"], *cells, "yes" if entry["paper"]["feasible"] else "no"])
+    return _table(["design", "paper control", "best-speed", "dp", "feasible"], rows)
+
+
 def gen_import_log_shift(_args: str) -> str:
     """``import-log-shift``: what the import filter moves on the paper's designs, from the
     numbers tests/test_import_cycle.py records (and checks)."""
@@ -628,6 +644,7 @@ GENERATORS = {
     "file": gen_file,
     "import-log-shift": gen_import_log_shift,
     "control-fuel": gen_control_fuel,
+    "demo-fuel": gen_demo_fuel,
     "explore-machine": gen_explore_machine,
     "explore-table": gen_explore_table,
     "explore-detail": gen_explore_detail,

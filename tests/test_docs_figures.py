@@ -78,3 +78,42 @@ def test_no_figure_is_copied_by_hand(source):
             if re.search(rf"(?<![\d.]){re.escape(r)}(?![\d])", text)
         }
         assert not copied, f"{page.relative_to(ROOT)} copies {source} by hand: {copied}"
+
+
+def test_demo_numbers_keep_the_front_and_compute_the_savings():
+    """``tools/demo_numbers.py`` (the Validation page's ``docs/data/demo.json``, of the report
+    ``make demo`` writes): the front's fuel by name, the paper designs' left to their pages,
+    the best design's fuel saving against paper-tc and the dynamic agreement computed; the
+    committed file has the keys the tool writes now."""
+    sys.path.insert(0, str(ROOT / "tools"))
+    import demo_numbers
+
+    def fuel(design, control, litres):
+        return {"design": design, "control": control, "fuel_l": litres, "fuel_l_per_h": 30 * litres,
+                "feasible": True}  # fmt: skip
+
+    def dynamic(design, difference, saving):
+        return {"design": design, "quasi-static E_CE [kJ]": "4000.0",
+                "dynamic E_CE [kJ]": "4010.0", "difference": difference,
+                "dynamic saving vs paper-pst": saving, "dynamic verdict": "feasible"}  # fmt: skip
+
+    numbers = {key: 1.0 for key in demo_numbers.KEPT} | {
+        "fuel": [fuel("paper-tc", "converter", 0.4), fuel("paper-pst", "paper", 0.38)]
+        + [
+            fuel("front 1 (pst-oc-paper S90-130/S90-130)", c, v)
+            for c, v in (("paper", 0.36), ("best-speed", 0.32), ("dp", 0.3))
+        ],  # fmt: skip
+        "dynamic": [
+            dynamic("paper-pst", "+0.29 %", "+0.00 %"),
+            dynamic("front #1 (PST-OC-PAPER S90-130/S90-130)", "-0.30 %", "+6.95 %"),
+        ],  # fmt: skip
+    }
+    out = demo_numbers.demo_numbers(numbers)
+    assert list(out["fuel"]) == ["front-1"]
+    assert out["fuel"]["front-1"]["label"] == "front 1 (pst-oc-paper S90-130/S90-130)"
+    saving = out["best_pst_fuel_saving_vs_paper_tc"]
+    assert saving["paper"] == pytest.approx(0.1) and saving["dp"] == pytest.approx(0.25)
+    assert out["dynamic"]["front-1"]["saving_vs_paper_pst"] == pytest.approx(0.0695)
+    assert out["dynamic_front_largest_difference"] == pytest.approx(0.003)
+    committed = json.loads((DOCS / "data" / "demo.json").read_text())
+    assert committed.keys() == out.keys()
