@@ -240,9 +240,9 @@ def target_budget(quasistatic: dict, scenario, rate: float) -> dict:
 FASTSIM_EXAMPLE = ("2012_Ford_Fusion.yaml", "udds.csv")
 
 
-def measure_fastsim(quasistatic: dict | None = None, repeats: int = 5) -> dict | None:
+def measure_fastsim(quasistatic: dict | None = None, repeats: int = 20) -> dict | None:
     """FASTSim's steps/s on its own example (:data:`FASTSIM_EXAMPLE`, one thread's CPU time,
-    best of ``repeats``) and pstopt's design-steps/s over it (1 thread, and on the
+    best of ``repeats``: one run takes some 10 ms) and pstopt's design-steps/s over it (1 thread, and on the
     kernel's threads by the wall), where FASTSim is installed (``pip install
     pstopt[fastsim]``); else None."""
     try:
