@@ -39,6 +39,8 @@ def test_init_writes_a_workspace_and_refuses_a_folder_that_is_not_empty(workspac
         "catalog/units.csv",
         "studies/my-study.toml",
         "catalog/vehicles/my-loader-11t.toml",
+        "catalog/engines/my-diesel-90kw.toml",
+        "catalog/engines/my-diesel-90kw.csv",
         "catalog/cycles/my-loading-20s.csv",
         "catalog/designs/my-hst.toml",
     } <= written
@@ -69,6 +71,10 @@ def test_commands_run_on_the_workspace_items(workspace, tmp_path, capsys, monkey
     assert main(["simulate", "--design", "my-hst", "--cycle", "my-loading-20s", "--json"]) == 0
     row = json.loads(capsys.readouterr().out)
     assert row["name"] == "my-hst" and row["feasible"]
+    mine = load_catalog(workspace)  # the design runs on the workspace's engine, no fuel map
+    assert mine.design("my-hst").engine == "my-diesel-90kw"
+    assert mine.origin("engines", "my-diesel-90kw")[0] == "user"
+    assert mine.engine("my-diesel-90kw").fuel_map is None
     # the workspace cycle's work power: 25 kW ramps over 8-8.5 s and 11-11.5 s, 5 kW after
     assert row["work_energy_kj"] == pytest.approx(6.25 + 62.5 + 7.5 + 42.5, rel=5e-3)
 

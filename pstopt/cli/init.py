@@ -1,6 +1,6 @@
 """``pstopt init DIR``: write a new workspace, a project folder whose catalogue overlays the
 shipped one (:mod:`pstopt.catalog.workspace`): ``pstopt.toml`` (the marker), ``catalog/`` with an
-example vehicle, units, cycle and design, ``studies/my-study.toml`` that uses them, and a
+example vehicle, engine, units, cycle and design, ``studies/my-study.toml`` that uses them, and a
 README of what each file is. Refuses a folder that is not empty.
 
 Every command run in a workspace folder uses its catalogue (or give ``--catalog DIR``).
