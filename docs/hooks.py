@@ -26,7 +26,11 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 DOCS = ROOT / "docs"
-MARKER = re.compile(r"^<!-- pstopt:(?P<name>[a-z0-9-]+)(?P<args>[^>]*?)\s*-->\s*$", re.M)
+#: A block marker on a line of its own; indented (inside a list item), its block is indented
+#: as much.
+MARKER = re.compile(
+    r"^(?P<indent>[ \t]*)<!-- pstopt:(?P<name>[a-z0-9-]+)(?P<args>[^>]*?)\s*-->\s*$", re.M
+)
 
 
 # --- helpers --------------------------------------------------------------------------------
@@ -433,6 +437,21 @@ def gen_bench_value(args: str) -> str:
     return _styled(value, style)
 
 
+def gen_bench_decode(_args: str) -> str:
+    """``bench-decode``: the decoders' speed per architecture of ``data/bench-decode.json``
+    (``pstopt bench --decode STUDY --json``). [designs/s]"""
+    rows = [
+        [
+            f"`{name}`",
+            _int(round(c["reference_designs_per_s"])),
+            _int(round(c["cold_designs_per_s"])),
+            _int(round(c["warm_designs_per_s"])),
+        ]
+        for name, c in bench_value("architectures", "data/bench-decode.json").items()
+    ]
+    return _table(["architecture", "numpy reference", "compiled, cold", "compiled, warm"], rows)
+
+
 def gen_demo_fuel(args: str) -> str:
     """``demo-fuel KEY...``: the fuel of the default study's designs ``KEY`` (``front-1``, ...)
     under each engine-speed control, per run and as the mean rate, from ``data/demo.json``
@@ -645,6 +664,7 @@ GENERATORS = {
     "import-log-shift": gen_import_log_shift,
     "control-fuel": gen_control_fuel,
     "demo-fuel": gen_demo_fuel,
+    "bench-decode": gen_bench_decode,
     "explore-machine": gen_explore_machine,
     "explore-table": gen_explore_table,
     "explore-detail": gen_explore_detail,
@@ -837,7 +857,9 @@ def expand(markdown: str) -> str:
         name = match.group("name")
         if name not in GENERATORS:
             raise ValueError(f"unknown generated block <!-- pstopt:{name} -->")
-        return GENERATORS[name](match.group("args").strip())
+        text = GENERATORS[name](match.group("args").strip())
+        indent = match.group("indent")
+        return "\n".join(indent + line if line else line for line in text.split("\n"))
 
     markdown = INLINE.sub(
         lambda m: (gen_bench_value if m.group("kind") == "bench" else explore_value)(

@@ -699,7 +699,7 @@ def measure_decode(study: str, n: int = 2000, seed: int = 0, repeats: int = 3) -
             "warm_designs_per_s": round(n / min(warm), 1),
             "reference_designs_per_s": round(m / ref, 1),
         }
-    return out
+    return dict(out, machine=machine_record())
 
 
 def warm_up(spec) -> float:

@@ -759,6 +759,7 @@ def test_bench_decode_line_runs():
     f = measure_decode("small-pst", n=16, repeats=1)
     assert list(f["architectures"]) == ["pst-oc-paper"]
     assert all(v > 0 for v in f["architectures"]["pst-oc-paper"].values())
+    assert f["machine"]["cpu_model"] and f["machine"]["date_utc"]  # beside the figures
     space = Space.build(load_study("small-pst"), CAT)
     coords = {
         p.name: np.zeros(2, int) if p.kind == "choice" else np.full(2, 0.5)
