@@ -1349,22 +1349,28 @@ def _nearest_failure(ctx: _General, groups: _Groups, k: int, axle, gear1, gear2)
     planetary = {name: np.tile(v, len(gear1)) for name, v in cand.items()}
     one = ctx.rows(np.full(len(g1), k))
     gears = (g1 * axle, g2 * axle)
-    worst, texts = np.zeros(len(g1)), [""] * len(g1)
-    for ratio, (lows, highs) in one.split_bounds(planetary, gears).items():
+    # per point, the split ratio whose bounds cross the most so far (the first of equals), its
+    # crossing bounds and which rule holds each; the text is written for the nearest point only
+    worst = np.zeros(len(g1))
+    which = np.zeros(len(g1), np.int64)
+    lo_at, hi_at = np.zeros(len(g1)), np.zeros(len(g1))
+    lo_rule, hi_rule = np.zeros(len(g1), np.int64), np.zeros(len(g1), np.int64)
+    named = []  # per split ratio: its name and the rules of its lower and upper bounds
+    for r, (ratio, (lows, highs)) in enumerate(one.split_bounds(planetary, gears).items()):
         var = sp.variable(ratio)
         lows = [*lows, (var.low, STUDY_BOUND)]
         highs = [*highs, (var.high, STUDY_BOUND)]
+        named.append((ratio, [rule for _, rule in lows], [rule for _, rule in highs]))
         lo_all = np.array(np.broadcast_arrays(*[np.broadcast_to(v, g1.shape) for v, _ in lows]))
         hi_all = np.array(np.broadcast_arrays(*[np.broadcast_to(v, g1.shape) for v, _ in highs]))
         lo, hi = np.nanmax(lo_all, 0), np.nanmin(hi_all, 0)
-        lo_k, hi_k = np.nanargmax(lo_all, 0), np.nanargmin(hi_all, 0)
         gap = np.where(lo <= hi * (1 + 1e-12), 0.0, _gap(lo, hi))
-        for j in np.flatnonzero(gap > worst):
-            worst[j] = gap[j]
-            texts[j] = (
-                f"{ratio} needs >= {lo[j]:.4g} ({lows[lo_k[j]][1]}) but <= "
-                f"{hi[j]:.4g} ({highs[hi_k[j]][1]})"
-            )
+        worse = gap > worst
+        worst = np.where(worse, gap, worst)
+        which = np.where(worse, r, which)
+        lo_at, hi_at = np.where(worse, lo, lo_at), np.where(worse, hi, hi_at)
+        lo_rule = np.where(worse, np.nanargmax(lo_all, 0), lo_rule)
+        hi_rule = np.where(worse, np.nanargmin(hi_all, 0), hi_rule)
     mech = np.zeros(len(g1), bool)
     if "mechanical_point" in sp.spec.constraints:
         mech = ~one.no_mechanical_point(planetary, gears)
@@ -1379,7 +1385,11 @@ def _nearest_failure(ctx: _General, groups: _Groups, k: int, axle, gear1, gear2)
         ]
     )
     if worst[best]:
-        return f"nearest at {at}: {texts[best]}"
+        ratio, lows_by, highs_by = named[which[best]]
+        return (
+            f"nearest at {at}: {ratio} needs >= {lo_at[best]:.4g} ({lows_by[lo_rule[best]]}) "
+            f"but <= {hi_at[best]:.4g} ({highs_by[hi_rule[best]]})"
+        )
     return (
         f"nearest at {at}, every split ratio has an interval but a unit on a planetary "
         "stops within its gear (Eq. (7) generalised)"
