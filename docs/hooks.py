@@ -368,6 +368,51 @@ def gen_control_fuel(args: str) -> str:
     )
 
 
+def gen_converter_cycles(args: str) -> str:
+    """``converter-cycles CYCLE...``: paper-tc beside paper-pst on each cycle (the paper's
+    control; on the first cycle paper-pst under best-speed too), from ``simulate_designs`` (as
+    ``pstopt simulate``) at build time."""
+    from pstopt.catalog import load_catalog
+    from pstopt.simulate.designs import simulate_designs
+
+    catalog = load_catalog()
+    designs = [catalog.design(n) for n in ("paper-tc", "paper-pst")]
+    cycles = args.split()
+    rows = []
+
+    def row(cycle, label, r, converter_fuel):
+        saving = "" if label == "paper-tc" else _pct(r["fuel_l"] / converter_fuel - 1.0, 1)
+        reasons = "; ".join(r["reasons"])
+        return [
+            f"`{cycle}`",
+            label,
+            f"{r['engine_energy_kj']:.0f}",
+            f"{100 * r['efficiency']:.1f} %",
+            f"{r['fuel_kg']:.4f}",
+            f"{r['fuel_l']:.4f}",
+            f"{r['fuel_l_per_h']:.2f}",
+            saving,
+            f"{r['work_energy_kj']:.0f}",
+            "yes" if r["feasible"] else f"no: {reasons}",
+        ]
+
+    for k, cycle in enumerate(cycles):
+        results = simulate_designs(designs, catalog, cycle)[0].set_index("name")
+        converter = results.loc["paper-tc", "fuel_l"]
+        rows.append(row(cycle, "paper-tc", results.loc["paper-tc"], converter))
+        rows.append(row(cycle, "paper-pst", results.loc["paper-pst"], converter))
+        if k == 0:
+            best = simulate_designs(designs[1:], catalog, cycle, control="best-speed")[0]
+            rows.append(row(cycle, "paper-pst, best-speed", best.iloc[0], converter))
+    header = ["cycle", "machine", "engine energy [kJ]", "efficiency", "fuel [kg]", "fuel [L]",
+              "[L/h]", "fuel against paper-tc", "work hydraulics [kJ]", "feasible"]  # fmt: skip
+    return (
+        "Quasi-static, the engine's fuel map, the paper's control (constant 2200 rpm for the "
+        "PST) but where named; computed when this page was built (`pstopt simulate --design "
+        "paper-tc --design paper-pst --cycle C`).\n\n" + _table(header, rows)
+    )
+
+
 # --- performance ------------------------------------------------------------------------------
 
 
@@ -663,6 +708,7 @@ GENERATORS = {
     "file": gen_file,
     "import-log-shift": gen_import_log_shift,
     "control-fuel": gen_control_fuel,
+    "converter-cycles": gen_converter_cycles,
     "demo-fuel": gen_demo_fuel,
     "bench-decode": gen_bench_decode,
     "explore-machine": gen_explore_machine,
