@@ -510,7 +510,7 @@ def gen_demo_fuel(args: str) -> str:
             for c in ("paper", "best-speed", "dp")
         ]
         rows.append([entry["label"], *cells, "yes" if entry["paper"]["feasible"] else "no"])
-    return _table(["design", "paper control", "best-speed", "dp", "feasible"], rows)
+    return _table(["design", "paper control", "best-speed", "dp", "feasible (paper control)"], rows)
 
 
 def gen_import_log_shift(_args: str) -> str:

@@ -52,6 +52,7 @@ STAGES = (
     "solve_point (setting and losses)",
     "evaluate_point (solve_point, fuel, limits)",
     "screening of one unit's three candidates at once (unit_may_hold)",
+    "the predicted candidate, pass 1",
 )
 (
     _candidate,
@@ -180,6 +181,9 @@ def _stage(stage, index, i, t1, t2):
         )[0]
     elif stage == 9:
         acc += _unit_may_hold(index == 1, 3e7, d1, d2, w1, w2, s1, s2, l1, l2)
+    elif stage == 10:
+        first = _predicted(co[0], co[2], -demand, d1, d2, w1, w2, s1, s2)
+        acc += _candidate_sum(first, -demand, co, d1, d2, w1, w2, s1, s2, l1, l2)
     elif stage == 7:
         acc += solve_inputs(i, t1, t2)[7]
     return acc

@@ -1352,7 +1352,7 @@ def _nearest_failure(ctx: _General, groups: _Groups, k: int, axle, gear1, gear2)
     # per point, the split ratio whose bounds cross the most so far (the first of equals), its
     # crossing bounds and which rule holds each; the text is written for the nearest point only
     worst = np.zeros(len(g1))
-    which = np.zeros(len(g1), np.int64)
+    worst_ratio = np.zeros(len(g1), np.int64)  # meaningful where worst > 0 only, as the rest
     lo_at, hi_at = np.zeros(len(g1)), np.zeros(len(g1))
     lo_rule, hi_rule = np.zeros(len(g1), np.int64), np.zeros(len(g1), np.int64)
     named = []  # per split ratio: its name and the rules of its lower and upper bounds
@@ -1367,7 +1367,7 @@ def _nearest_failure(ctx: _General, groups: _Groups, k: int, axle, gear1, gear2)
         gap = np.where(lo <= hi * (1 + 1e-12), 0.0, _gap(lo, hi))
         worse = gap > worst
         worst = np.where(worse, gap, worst)
-        which = np.where(worse, r, which)
+        worst_ratio = np.where(worse, r, worst_ratio)
         lo_at, hi_at = np.where(worse, lo, lo_at), np.where(worse, hi, hi_at)
         lo_rule = np.where(worse, np.nanargmax(lo_all, 0), lo_rule)
         hi_rule = np.where(worse, np.nanargmin(hi_all, 0), hi_rule)
@@ -1385,7 +1385,7 @@ def _nearest_failure(ctx: _General, groups: _Groups, k: int, axle, gear1, gear2)
         ]
     )
     if worst[best]:
-        ratio, lows_by, highs_by = named[which[best]]
+        ratio, lows_by, highs_by = named[worst_ratio[best]]
         return (
             f"nearest at {at}: {ratio} needs >= {lo_at[best]:.4g} ({lows_by[lo_rule[best]]}) "
             f"but <= {hi_at[best]:.4g} ({highs_by[hi_rule[best]]})"

@@ -434,20 +434,23 @@ def vectorised_candidates(arrays: dict, scenario, block: int = 64, repeats: int 
     """The candidates' pass 1 with the designs innermost, in blocks of ``block``
     (:func:`pstopt.simulate.profile.lane_points`: numba's SIMD over contiguous designs), each
     less the set-up into the block's rows, beside the same arithmetic one design at a time
-    (:func:`pstopt.simulate.profile.profile_points`, stages 2 and 3 less 0), on ``scenario``
-    (one thread's CPU time per design and distinct point; a smaller batch is one block). [ns]"""
+    (:func:`pstopt.simulate.profile.profile_points`: the predicted candidate, stage 10, and all
+    six, stage 3, each less stage 0), on ``scenario`` (one thread's CPU time per design and
+    distinct point; a smaller batch is one block; the speed-up NaN where a difference is not
+    positive, as on a loaded machine). [ns]"""
     from pstopt.simulate.profile import LANE_STAGES, lane_points, profile_points
 
     block = min(block, len(arrays["d1"]))
     lanes = [lane_points(arrays, scenario, stage, block, repeats) for stage in range(3)]
-    scalar = [profile_points(arrays, scenario, stage, 0, repeats) for stage in (0, 2, 3)]
+    scalar = [profile_points(arrays, scenario, stage, 0, repeats) for stage in (0, 10, 3)]
     out: dict = {"block": block, "set_up_into_rows": lanes[0]}
     for stage, key in ((1, "predicted_candidate"), (2, "six_candidates")):
+        vectorised, one = lanes[stage] - lanes[0], scalar[stage] - scalar[0]
         out[key] = {
             "label": LANE_STAGES[stage],
-            "vectorised": lanes[stage] - lanes[0],
-            "one_design_at_a_time": scalar[stage] - scalar[0],
-            "speed_up": (scalar[stage] - scalar[0]) / (lanes[stage] - lanes[0]),
+            "vectorised": vectorised,
+            "one_design_at_a_time": one,
+            "speed_up": one / vectorised if vectorised > 0 and one > 0 else float("nan"),
         }
     return out
 

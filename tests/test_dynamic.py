@@ -404,15 +404,23 @@ def test_loading_cycle_with_reverse_and_braking():
     assert qs.loc["paper-hst", "max_dp_bar"] > 370
 
 
-@pytest.mark.parametrize("cycle", ["paper-120s", "short-loading-40s"])
-def test_peak_efficiency_counts_the_rotating_parts_as_the_quasistatic_model_does(cycle):
+@pytest.mark.parametrize(
+    "cycle, wheels_kgm2",
+    [("paper-120s", 0.0), ("short-loading-40s", 0.0), ("short-loading-40s", 250.0)],
+)
+def test_peak_efficiency_counts_the_rotating_parts_as_the_quasistatic_model_does(
+    cycle, wheels_kgm2
+):
     """The interval efficiency divides the wheels' work by what the engine gave the drive, less
-    what spun the transmission's rotating parts up (their energy given back counts as given), as
-    the quasi-static model does: the two models' peaks agree within 8 %, and the trace's
-    efficiency peaks at the results' peak. Counting the engine's work alone, paper-pst's
-    dynamic peak was 0.995 on short-loading-40s against the quasi-static 0.811."""
-    sc = DynamicScenario.build(CAT.cycle(cycle), VEHICLE, ENGINE, name=cycle)
-    batch = batch_from_designs(PAPER, CAT)
+    what spun the transmission's rotating parts up (their energy given back counts as given; the
+    wheels' spin-up is in the wheels' work, as in the quasi-static road load), as the
+    quasi-static model does: the two models' peaks agree within 8 %, with heavy wheels too, and
+    the trace's efficiency peaks at the results' peak. Counting the engine's work alone,
+    paper-pst's dynamic peak was 0.995 on short-loading-40s against the quasi-static 0.811;
+    counting the wheels as rotating parts, 0.899 with 250 kg m^2 of wheels."""
+    vehicle = replace(VEHICLE, inertias=replace(VEHICLE.inertias, wheels_kgm2=wheels_kgm2))
+    sc = DynamicScenario.build(CAT.cycle(cycle), vehicle, ENGINE, name=cycle)
+    batch = batch_from_designs(PAPER, CAT)  # the wheels are the scenario vehicle's
     run = run_dynamic(batch, sc, PARAMS, trace=(0, 1))
     qs = simulate_batch(batch, sc.quasistatic)
     for k, name in enumerate(batch.names):

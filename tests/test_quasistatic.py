@@ -666,7 +666,16 @@ def test_vectorised_candidates_solve_what_one_design_at_a_time_solves(scenarios)
     with pytest.raises(ValueError, match="fewer than a block of 64"):
         profile.lane_points(arrays, scenario, 1, block=64)
     out = vectorised_candidates(arrays, scenario, block=4, repeats=1)
-    assert out["block"] == 4 and np.isfinite(out["six_candidates"]["speed_up"])
+    assert out["block"] == 4
+    assert out["six_candidates"].keys() == {
+        "label",
+        "vectorised",
+        "one_design_at_a_time",
+        "speed_up",
+    }
+    # the scalar side of the comparison: the profile's stage 10 solves the same predicted ones
+    scalar = [profile._profile(stage, 0, *args, w_e) for stage in (0, 10)]
+    assert scalar[1] - scalar[0] == pytest.approx(predicted, rel=1e-9)
 
 
 def test_cli_bench_profile_prints_every_piece_and_the_vectorised_candidates(capsys):

@@ -4,7 +4,7 @@
 and of the front under each engine-speed control, the dynamic verdicts); this keeps the
 figures the page states: the front's fuel by name (``front-1`` for "front 1 (...)"), the best
 design's fuel saving against the torque-converter machine and the dynamic agreement computed
-from them, the savings, and the date and commit:
+from them, the savings, and when the report was written:
 
     make demo && python tools/demo_numbers.py > docs/data/demo.json
 
@@ -45,8 +45,9 @@ def _percent(text: str) -> float:
     return float(text.replace("%", "").strip()) / 100.0
 
 
-def demo_numbers(numbers: dict) -> dict:
-    """The figures the Validation page cites, from a report's ``numbers.json``."""
+def demo_numbers(numbers: dict, written_utc: str = "") -> dict:
+    """The figures the Validation page cites, from a report's ``numbers.json`` (written at
+    ``written_utc``, ISO 8601)."""
     fuel: dict = {}
     for row in numbers["fuel"]:
         entry = fuel.setdefault(design_key(row["design"]), {"label": row["design"]})
@@ -72,7 +73,8 @@ def demo_numbers(numbers: dict) -> dict:
     fronts = [v for k, v in dynamic.items() if k.startswith("front-")]
     return {
         "command": "make demo && python tools/demo_numbers.py > docs/data/demo.json",
-        "date_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+        "report_written_utc": written_utc,
+        # the checkout's commit when extracted: the report's own where `make demo` ran on it
         "commit": subprocess.run(
             ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=ROOT
         ).stdout.strip(),
@@ -83,6 +85,7 @@ def demo_numbers(numbers: dict) -> dict:
             for control in ("paper", "best-speed", "dp")
         },
         "dynamic": dynamic,
+        "dynamic_front_designs": len(fronts),
         "dynamic_front_largest_difference": max(abs(v["difference"]) for v in fronts),
     }
 
@@ -91,4 +94,6 @@ if __name__ == "__main__":
     path = Path(sys.argv[1]) if len(sys.argv) > 1 else NUMBERS
     if not path.is_file():
         sys.exit(f"error: {path}: no report numbers (run `make demo` first)")
-    print(json.dumps(demo_numbers(json.loads(path.read_text())), indent=1))
+    written = datetime.datetime.fromtimestamp(path.stat().st_mtime, datetime.UTC)
+    numbers = json.loads(path.read_text())
+    print(json.dumps(demo_numbers(numbers, written.isoformat(timespec="seconds")), indent=1))

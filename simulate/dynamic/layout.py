@@ -288,6 +288,6 @@ O = columns(
     WSET   engine set speed (the PID's setpoint) [rad/s]
     W1     Unit 1 speed, signed [rad/s]
     W2     Unit 2 speed, signed [rad/s]
-    SPIN   power into the transmission's rotating parts (the loops, per interval: the change of their kinetic energy) [W]
+    SPIN   power into the transmission's rotating parts, the wheels left out (the loops write its integral per interval into the trace, the change of their kinetic energy [J], as the other columns' integrals) [W]
 """,
 )

@@ -9,7 +9,8 @@ shuttle) where :class:`.inputs.StepInputs` marks one, advance the model one step
 the outputs: per interval of the cycle, the trace rows asked for, the engine and wheel work and
 the change of the rotating parts' kinetic energy, which give ``peak_efficiency`` (the wheels'
 work over what the engine gave the drive, as
-:func:`pstopt.simulate.results.instant_efficiency`).
+:func:`pstopt.simulate.results.instant_efficiency`; an interval with an event is left out:
+the impulse's work is in neither power).
 """
 
 from __future__ import annotations
@@ -84,9 +85,12 @@ def _event_nb(s, d, KIN, GR, shared, a, inputs, gear, flip, j, k):
 
 @numba.njit(error_model="numpy", inline="always")
 def _rotating_nb(s, d, kin, shared, G):
-    """The kinetic energy of the transmission's rotating parts (the vehicle's mass left out, as
-    the results' ``rotating_energy_kj``) of design state ``s`` in the gear of ``kin``, ``G``. [J]"""
-    return _kinetic_nb(d, kin, shared, s[S.WE], s[S.V], G, 0.0, s[S.SLIP])
+    """The kinetic energy of the transmission's rotating parts of design state ``s`` in the gear
+    of ``kin``, ``G``: the vehicle's mass and the wheels left out (the wheel power counts their
+    spin-up, as the quasi-static road load does), as the results' ``rotating_energy_kj``. [J]"""
+    v = s[S.V]
+    wheels = 0.5 * shared[P.JW] / (shared[P.R] * shared[P.R]) * v * v
+    return _kinetic_nb(d, kin, shared, s[S.WE], v, G, 0.0, s[S.SLIP]) - wheels
 
 
 def _compile_kernel(sources: str):
@@ -142,6 +146,7 @@ def _compile_kernel(sources: str):
             best = 0.0
             tr = trace_row[j]
             spun = _rotating_nb(s, d, KIN[j, gear[0]], shared, GR[j, gear[0]])
+            jumped = False  # an event in the interval: its impulse's work is in no power
             for k in range(T):
                 iv = step_interval[k]
                 if s[S.ALIVE] > 0.5:
@@ -149,6 +154,7 @@ def _compile_kernel(sources: str):
                     kin = KIN[j, gear[k]]
                     if event[k]:
                         _event_nb(s, d, KIN, GR, shared, a, inputs, gear, flip, j, k)
+                        jumped = True
                     w0 = wset[j, lo[k]]
                     _step_nb(
                         s,
@@ -173,8 +179,9 @@ def _compile_kernel(sources: str):
                 if k == T - 1 or step_interval[k + 1] != iv:
                     now = _rotating_nb(s, d, KIN[j, gear[k]], shared, GR[j, gear[k]])
                     given = ipe - (now - spun)  # less what spun the rotating parts up
-                    if given > PEAK_EFFICIENCY_MIN_POWER_W * interval_len[iv]:
+                    if not jumped and given > PEAK_EFFICIENCY_MIN_POWER_W * interval_len[iv]:
                         best = max(best, ipw / given)
+                    jumped = False
                     if tr >= 0:
                         TR[tr, iv, O.SPIN] += now - spun
                     spun = now
@@ -227,16 +234,19 @@ def run_numpy(
     T = inputs.shape[0]
 
     def rotating(g):  # the rotating parts' kinetic energy in gear g (as _rotating_nb) [J]
-        return kinetic_np(d, kins[g], shared, s[S.WE], s[S.V], GR[:, g], 0.0, s[S.SLIP])
+        wheels = 0.5 * shared[P.JW] / (shared[P.R] * shared[P.R]) * s[S.V] * s[S.V]
+        return kinetic_np(d, kins[g], shared, s[S.WE], s[S.V], GR[:, g], 0.0, s[S.SLIP]) - wheels
 
     with np.errstate(divide="ignore", invalid="ignore"):
         spun = rotating(gear[0])
+        jumped = np.zeros(n, bool)  # as the kernel's
         for k in range(T):
             iv = step_interval[k]
             alive = state[:, S.ALIVE] > 0.5
             G = GR[:, gear[k]]
             kin = kins[gear[k]]
             if event[k]:
+                jumped |= alive
                 jump_np(
                     s,
                     d,
@@ -274,7 +284,8 @@ def run_numpy(
             if k == T - 1 or step_interval[k + 1] != iv:
                 now = rotating(gear[k])
                 given = ipe - (now - spun)
-                ok = given > PEAK_EFFICIENCY_MIN_POWER_W * interval_len[iv]
+                ok = ~jumped & (given > PEAK_EFFICIENCY_MIN_POWER_W * interval_len[iv])
+                jumped[:] = False
                 best = np.where(ok, np.maximum(best, ipw / np.where(ok, given, 1.0)), best)
                 if len(traced):
                     TR[rows, iv, O.SPIN] += (now - spun)[traced]

@@ -74,14 +74,16 @@ def _stored_energy_changes(design, GR, KIN, shared, inp, state0, state, acc, dt)
         GR[rows, inp.gear[last]],
         inp.U[last, U.MASS],
     )
-    # the transmission's rotating parts alone (no vehicle mass): the quasi-static column
+    # the transmission's rotating parts alone (no vehicle mass, no wheels: the quasi-static road
+    # load counts the wheels' spin-up): the quasi-static column
     spin0, _ = _stored_energies(
         design, KIN[:, inp.gear[0]], shared, state0, GR[:, inp.gear[0]], 0.0
     )
     spin1, _ = _stored_energies(
         design, KIN[rows, inp.gear[last]], shared, state, GR[rows, inp.gear[last]], 0.0
     )
-    return kin1 - kin0 + pres1 - pres0, spin1 - spin0
+    wheels = 0.5 * shared[P.JW] / shared[P.R] ** 2 * (state[:, S.V] ** 2 - state0[:, S.V] ** 2)
+    return kin1 - kin0 + pres1 - pres0, spin1 - spin0 - wheels
 
 
 def run_dynamic(
