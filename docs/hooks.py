@@ -368,6 +368,32 @@ def gen_control_fuel(args: str) -> str:
     )
 
 
+def gen_control_grid_cost(args: str) -> str:
+    """``control-grid-cost DESIGN CYCLE FINE COARSE``: what a coarser engine-speed grid
+    (``speed_step_rpm`` of ``control.toml``, [rpm]) costs in fuel under best-speed and dp,
+    from ``simulate_designs(control=...)`` on the catalogue with each step, at build time."""
+    from dataclasses import replace
+
+    from pstopt.catalog import load_catalog
+    from pstopt.simulate.designs import simulate_designs
+
+    name, cycle, fine, coarse = args.split()
+    catalog = load_catalog()
+    design = catalog.design(name)
+
+    def fuel(step: str, control: str) -> float:
+        settings = {**catalog.control_settings, "speed_step_rpm": float(step)}
+        at = replace(catalog, control_settings=settings)
+        return float(simulate_designs([design], at, cycle, control=control)[0]["fuel_kg"].iloc[0])
+
+    cost = {c: fuel(coarse, c) / fuel(fine, c) - 1.0 for c in ("best-speed", "dp")}
+    return (
+        f"The speed grid's cost (`{name}` on `{cycle}`, computed when this page was built): "
+        f"{coarse} rpm against {fine} rpm is {_pct(cost['best-speed'])} fuel for best-speed, "
+        f"{_pct(cost['dp'])} for dp."
+    )
+
+
 def gen_converter_cycles(args: str) -> str:
     """``converter-cycles CYCLE...``: paper-tc beside paper-pst on each cycle (the paper's
     control; on the first cycle paper-pst under best-speed too), from ``simulate_designs`` (as
@@ -709,6 +735,7 @@ GENERATORS = {
     "import-log-shift": gen_import_log_shift,
     "control-fuel": gen_control_fuel,
     "converter-cycles": gen_converter_cycles,
+    "control-grid-cost": gen_control_grid_cost,
     "demo-fuel": gen_demo_fuel,
     "bench-decode": gen_bench_decode,
     "explore-machine": gen_explore_machine,
