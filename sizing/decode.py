@@ -1275,11 +1275,16 @@ def _general_gears(
         keys = (lo2, hi2, axle.value, ctx.w_e, *ctx.displacement, *ctx.max_speed)
         return _by_topology(groups.rows, feasible_g1_rows, g1, keys=keys)
 
+    told: dict = {}  # the text by all it depends on: refused designs of a cell repeat it
+
     def explain_g1(k):  # gear 1's grid x gear 2's below it x the i_o
-        g1 = np.linspace(b1[0][k], b1[2][k], LOOKAHEAD_GEAR_POINTS)[None, :]
-        g2, inside = _gear2_grid(lo2[k : k + 1], hi2[k : k + 1], g1)
-        g1 = np.broadcast_to(g1[..., None], g2.shape)
-        return _nearest_failure(ctx, groups, k, axle.value[k], g1[inside], g2[inside])
+        key = (b1[0][k], b1[2][k], lo2[k], hi2[k], *_row_key(ctx, groups, axle, k))
+        if key not in told:
+            g1 = np.linspace(b1[0][k], b1[2][k], LOOKAHEAD_GEAR_POINTS)[None, :]
+            g2, inside = _gear2_grid(lo2[k : k + 1], hi2[k : k + 1], g1)
+            g1 = np.broadcast_to(g1[..., None], g2.shape)
+            told[key] = _nearest_failure(ctx, groups, k, axle.value[k], g1[inside], g2[inside])
+        return told[key]
 
     var1 = space.variable("gear_ratio_1")
     value1, ok1 = _place_lookahead(
@@ -1308,8 +1313,12 @@ def _general_gears(
         )
 
     def explain_g2(k):  # gear 2's grid x the i_o, at gear 1's value
-        g2 = np.linspace(b2[0][k], b2[2][k], LOOKAHEAD_GEAR_POINTS)
-        return _nearest_failure(ctx, groups, k, axle.value[k], np.full(g2.shape, value1[k]), g2)
+        key = ("g2", b2[0][k], b2[2][k], value1[k], *_row_key(ctx, groups, axle, k))
+        if key not in told:
+            g2 = np.linspace(b2[0][k], b2[2][k], LOOKAHEAD_GEAR_POINTS)
+            g1 = np.full(g2.shape, value1[k])
+            told[key] = _nearest_failure(ctx, groups, k, axle.value[k], g1, g2)
+        return told[key]
 
     var2 = space.variable("gear_ratio_2")
     value2, ok2 = _place_lookahead(
@@ -1329,6 +1338,14 @@ def _general_gears(
         explain=explain_g2 if use_norms else None,
     )
     return gear1, gear2
+
+
+def _row_key(ctx: _General, groups: _Groups, axle: _Placed, k: int) -> tuple:
+    """What :func:`_nearest_failure` reads of design ``k`` besides its gear grid: its topology,
+    axle ratio, engine speed and units' displacements and speed limits."""
+    t = next(t for t, rows in groups.rows if k in rows)
+    per_unit = (v[k] for v in (*ctx.displacement, *ctx.max_speed))
+    return (t, axle.value[k], ctx.w_e[k], *per_unit)
 
 
 def _nearest_failure(ctx: _General, groups: _Groups, k: int, axle, gear1, gear2) -> str:
