@@ -29,7 +29,7 @@ DOCS = ROOT / "docs"
 #: A block marker on a line of its own; indented (inside a list item), its block is indented
 #: as much.
 MARKER = re.compile(
-    r"^(?P<indent>[ \t]*)<!-- pstopt:(?P<name>[a-z0-9-]+)(?P<args>[^>]*?)\s*-->\s*$", re.M
+    r"^(?P<indent>[ \t]*)<!-- pstopt:(?P<name>[a-z0-9-]+)(?P<args>[^>]*?)\s*-->[ \t]*$", re.M
 )
 
 
@@ -394,6 +394,26 @@ def gen_control_grid_cost(args: str) -> str:
     )
 
 
+def gen_paper_energy_sum(args: str) -> str:
+    """``paper-energy-sum CYCLE...``: the paper's designs' engine energy summed over the cycles
+    (the quasi-static model, the paper's control), from ``simulate_designs`` at build time."""
+    from pstopt.catalog import load_catalog
+    from pstopt.simulate.designs import simulate_designs
+
+    catalog = load_catalog()
+    designs = [catalog.design(n) for n in ("paper-pst", "paper-hst")]
+    cycles = args.split()
+    total = sum(
+        simulate_designs(designs, catalog, c)[0].set_index("name")["engine_energy_kj"]
+        for c in cycles
+    )
+    each = ", ".join(f"{d.name} {total[d.name]:.1f} kJ" for d in designs)
+    return (
+        f"Energies are summed over {' and '.join(f'`{c}`' for c in cycles)}: {each} "
+        "(computed when this page was built)."
+    )
+
+
 def gen_converter_cycles(args: str) -> str:
     """``converter-cycles CYCLE...``: paper-tc beside paper-pst on each cycle (the paper's
     control; on the first cycle paper-pst under best-speed too), from ``simulate_designs`` (as
@@ -736,6 +756,7 @@ GENERATORS = {
     "control-fuel": gen_control_fuel,
     "converter-cycles": gen_converter_cycles,
     "control-grid-cost": gen_control_grid_cost,
+    "paper-energy-sum": gen_paper_energy_sum,
     "demo-fuel": gen_demo_fuel,
     "bench-decode": gen_bench_decode,
     "explore-machine": gen_explore_machine,
