@@ -78,35 +78,26 @@ _predicted = RELATIONS.predicted
 
 
 @point.jit_inline
-def _candidate_sum(index, rhs, co, d1, d2, w1, w2, s1, s2, l1, l2):
-    """One candidate's pass-1 root (:data:`CANDIDATES`' ``index``, the roles' power
-    directions) and its unit torques, summed."""
-    full2, role, side = CANDIDATES[index]
+def _roles_sum(full2, role, side, rhs, co, d1, d2, w1, w2, s1, s2, l1, l2):
+    """The pass-1 root of the candidate with unit 2 (``full2``), else unit 1, at full in
+    ``role``, the other on ``side`` (the roles' power directions) and its unit torques,
+    summed; 0 where the root is not admissible. ``co``: the balance's four coefficients."""
     absorb1 = (side > 0.0) if full2 else (role > 0.0)
     absorb2 = (role > 0.0) if full2 else (side > 0.0)
-    p, x1, x2, ok = _candidate(
-        full2,
-        role,
-        side,
-        absorb1,
-        absorb2,
-        co[0],
-        co[1],
-        co[2],
-        co[3],
-        rhs,
-        d1,
-        d2,
-        w1,
-        w2,
-        s1,
-        s2,
-        l1,
-        l2,
-    )
+    # fmt: off
+    p, x1, x2, ok = _candidate(full2, role, side, absorb1, absorb2, co[0], co[1], co[2], co[3],
+                               rhs, d1, d2, w1, w2, s1, s2, l1, l2)
+    # fmt: on
     t1 = _torque(x1, d1, p, s1, l1)
     t2 = _torque(x2, d2, p, s2, l2)
     return (p + x1 + x2 + t1 + t2) if ok else 0.0
+
+
+@point.jit_inline
+def _candidate_sum(index, rhs, co, d1, d2, w1, w2, s1, s2, l1, l2):
+    """:func:`_roles_sum` of :data:`CANDIDATES`' ``index``."""
+    full2, role, side = CANDIDATES[index]
+    return _roles_sum(full2, role, side, rhs, co, d1, d2, w1, w2, s1, s2, l1, l2)
 
 
 @point.jit_fast
@@ -258,19 +249,16 @@ def _lane_state(i, t1, t2, rows, b):
 
 @point.jit_inline
 def _lane_candidate(r, b, full2, role, side):
-    """Candidate (``full2``, ``role``, ``side``), pass 1, of the state in column ``b`` of
-    ``r``: its dp, x1, x2 and unit torques summed where its root is admissible (the sum of
-    :func:`_candidate_sum`)."""
+    """:func:`_roles_sum` of the state in column ``b`` of ``r`` (the candidate's roles given as
+    values: indexing :data:`CANDIDATES` with a design's own index would stop the loop being
+    vectorised)."""
     l1 = (r[11, b], r[12, b], r[13, b], r[14, b], r[15, b], r[16, b], r[17, b], r[18, b])
     l2 = (r[19, b], r[20, b], r[21, b], r[22, b], r[23, b], r[24, b], r[25, b], r[26, b])
-    absorb1 = (side > 0.0) if full2 else (role > 0.0)
-    absorb2 = (role > 0.0) if full2 else (side > 0.0)
-    p, x1, x2, ok = _candidate(full2, role, side, absorb1, absorb2, r[1, b], r[2, b], r[3, b],
-                               r[4, b], r[0, b], r[5, b], r[6, b], r[7, b], r[8, b], r[9, b],
-                               r[10, b], l1, l2)  # fmt: skip
-    t1 = _torque(x1, r[5, b], p, r[9, b], l1)
-    t2 = _torque(x2, r[6, b], p, r[10, b], l2)
-    return (p + x1 + x2 + t1 + t2) if ok else 0.0
+    co = (r[1, b], r[2, b], r[3, b], r[4, b])
+    # fmt: off
+    return _roles_sum(full2, role, side, r[0, b], co, r[5, b], r[6, b], r[7, b], r[8, b],
+                      r[9, b], r[10, b], l1, l2)
+    # fmt: on
 
 
 @point.jit_fast

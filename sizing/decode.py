@@ -1343,9 +1343,13 @@ def _general_gears(
 def _row_key(ctx: _General, groups: _Groups, axle: _Placed, k: int) -> tuple:
     """What :func:`_nearest_failure` reads of design ``k`` besides its gear grid: its topology,
     axle ratio, engine speed and units' displacements and speed limits."""
-    t = next(t for t, rows in groups.rows if k in rows)
     per_unit = (v[k] for v in (*ctx.displacement, *ctx.max_speed))
-    return (t, axle.value[k], ctx.w_e[k], *per_unit)
+    return (_topology_of(groups, k), axle.value[k], ctx.w_e[k], *per_unit)
+
+
+def _topology_of(groups: _Groups, k: int):
+    """The topology of design ``k`` (its group in ``groups.rows``)."""
+    return next(t for t, rows in groups.rows if k in rows)
 
 
 def _nearest_failure(ctx: _General, groups: _Groups, k: int, axle, gear1, gear2) -> str:
@@ -1357,7 +1361,7 @@ def _nearest_failure(ctx: _General, groups: _Groups, k: int, axle, gear1, gear2)
     point (Eq. 7 generalised) that a unit on a planetary reaches within its gear. "" where
     every point fits (nothing to name)."""
     sp = ctx.space
-    t = next(t for t, rows in groups.rows if k in rows)
+    t = _topology_of(groups, k)
     cand = groups.candidates(t) if groups.look else {}
     if cand and not len(next(iter(cand.values()))):
         return "no tooth set of the design's topology within the study's bounds of i_o"
