@@ -559,6 +559,42 @@ def gen_demo_fuel(args: str) -> str:
     return _table(["design", "paper control", "best-speed", "dp", "feasible (paper control)"], rows)
 
 
+def gen_architecture_families(args: str) -> str:
+    """``architecture-families [FILE]``: each architecture family's best design of the
+    architectures study and its dynamic check per cycle, from ``data/architectures.json``
+    (``tools/demo_numbers.py architectures``, of the report ``make demo-architectures`` writes)."""
+    path = args.strip() or "data/architectures.json"
+    families = list(bench_value("architecture_study.families", path).values())
+    cycles = list(families[0]["dynamic"])
+    reference = next(k for k in families[0] if k.startswith("vs_"))
+
+    def dynamic(check: dict) -> str:
+        if not check["completed"]:
+            return "run ended: " + "; ".join(check["reasons"])
+        text = f"{100 * check['difference']:+.2f} % (RMS {check['tracking_rms_kmh']:.2f} km/h)"
+        return text if check["feasible"] else text + ", infeasible: " + "; ".join(check["reasons"])
+
+    rows = [
+        [
+            f["family"],
+            f"`{f['architecture']}`",
+            f["units"],
+            f"{f['engine_energy_kj']:.1f}",
+            f"{100 * f[reference]:+.1f} %",
+            *(dynamic(f["dynamic"][c]) for c in cycles),
+        ]
+        for f in families
+    ]
+    header = ["family", "best architecture", "units", "engine energy [kJ]"]
+    header += [reference.replace("_", " "), *(f"dynamic on {c}" for c in cycles)]
+    made = bench_value("report_written_utc", path)[:10]
+    commit = bench_value("commit", path)
+    return (
+        _table(header, rows)
+        + f"\n\n(`{bench_value('command', path)}`, the report written {made} at {commit}.)"
+    )
+
+
 def gen_import_log_shift(_args: str) -> str:
     """``import-log-shift``: what the import filter moves on the paper's designs, from the
     numbers tests/test_import_cycle.py records (and checks)."""
@@ -754,6 +790,7 @@ GENERATORS = {
     "file": gen_file,
     "import-log-shift": gen_import_log_shift,
     "control-fuel": gen_control_fuel,
+    "architecture-families": gen_architecture_families,
     "converter-cycles": gen_converter_cycles,
     "control-grid-cost": gen_control_grid_cost,
     "paper-energy-sum": gen_paper_energy_sum,

@@ -719,15 +719,52 @@ def why_section(data: ReportData) -> Section | None:
     return s
 
 
+def cycle_energy_kj(scoring, rows: pd.DataFrame, cycle_name: str, weight: float) -> np.ndarray:
+    """The quasi-static engine energy of scored ``rows`` on one of the study's cycles (of
+    weight ``weight``; a study of one cycle stores its weighted sum only). [kJ]"""
+    if len(scoring.scenarios) > 1:
+        return rows[f"engine_energy_kj@{cycle_name}"].to_numpy(float)
+    return rows["engine_energy_kj"].to_numpy(float) / weight
+
+
+def dynamic_check(scoring, rows: pd.DataFrame, labels: list[str]) -> list[dict]:
+    """Scored ``rows`` through the dynamic model on each of the study's cycles, against their
+    quasi-static energy on the same cycle: per row, per cycle, the two energies [kJ], the
+    difference [-] (None where the run ended early), the RMS speed error [km/h], whether the run
+    completed and followed the cycle within every limit, and the reasons where it did not."""
+    checks: list[dict] = [{} for _ in range(len(rows))]
+    for cycle_name, weight, _ in scoring.scenarios:
+        dyn = dynamic_run(scoring, rows, labels, cycle_name).results
+        qs = cycle_energy_kj(scoring, rows, cycle_name, weight)
+        completed = (
+            dyn["completed"].to_numpy(bool) if "completed" in dyn else np.ones(len(qs), bool)
+        )
+        for k, (q, (_, r), whole) in enumerate(zip(qs, dyn.iterrows(), completed)):
+            checks[k][cycle_name] = {
+                "quasistatic_kj": float(q),
+                "dynamic_kj": float(r["engine_energy_kj"]),
+                "difference": float(r["engine_energy_kj"] / q - 1.0) if whole else None,
+                "tracking_rms_kmh": float(r["tracking_rms_kmh"]),
+                "completed": bool(whole),
+                "feasible": bool(r["feasible"]),
+                "reasons": list(r["reasons"]),
+            }
+    return checks
+
+
+def dynamic_words(check: dict) -> str:
+    """One cycle's :func:`dynamic_check` as a table cell: "-0.30 % (RMS 0.13 km/h)"."""
+    if not check["completed"]:
+        return f"run ended: {'; '.join(check['reasons'])}"
+    text = f"{100 * check['difference']:+.2f} % (RMS {check['tracking_rms_kmh']:.2f} km/h)"
+    return text if check["feasible"] else f"{text}, infeasible: {'; '.join(check['reasons'])}"
+
+
 def dynamic_table(data: ReportData) -> pd.DataFrame:
     """The traced designs, quasi-static against dynamic: energy, efficiency, verdict, saving."""
     dyn = data.dynamic.results
     cycle_name, weight, _ = data.scoring.scenarios[0]  # the cycle the dynamic model ran
-    qs = (
-        data.traced[f"engine_energy_kj@{cycle_name}"]
-        if len(data.scoring.scenarios) > 1
-        else data.traced["engine_energy_kj"] / weight
-    ).to_numpy(float)
+    qs = cycle_energy_kj(data.scoring, data.traced, cycle_name, weight)
     de = dyn["engine_energy_kj"].to_numpy(float)
     # A run the model ended early (a stall, the relief valve held open) has no cycle energy to
     # compare: its energy is shown, its difference and saving are not.
@@ -834,12 +871,16 @@ def family_fronts_figure(spec, fronts: dict, refs) -> bytes:
     return _png(fig)
 
 
-def architectures_section(data: ReportData) -> Section | None:
-    """Which layout: the best design of each architecture family, a front per family, where
-    each one's losses go and which norms bind (studies over more than one family)."""
+def architectures_section(data: ReportData) -> tuple[Section | None, dict]:
+    """Which layout: the best design of each architecture family, its dynamic check on each
+    cycle (:func:`dynamic_check`), a front per family, where each one's losses go and which
+    norms bind (studies over more than one family); and the figures for ``numbers.json``:
+    ``families`` (a record per family's best), ``architectures`` (each architecture's best
+    first objective, None where none is feasible, and its feasible designs) and
+    ``pareto_families``."""
     trials = data.trials
     if "family" not in trials or trials["family"].nunique() < 2:
-        return None
+        return None, {}
     first = data.first
     feasible = trials[trials["feasible"].astype(bool)]
     cols = list(data.spec.objective_columns)
@@ -854,7 +895,9 @@ def architectures_section(data: ReportData) -> Section | None:
     )
     ref = data.ref(data.reference) if data.reference else data.refs.iloc[0:0]
     rescored = rescore(data.space, best[[c for c in best.columns if c in DESIGN_COLUMNS]])
-    rows = []
+    labels = [f"{a} ({f})" for a, f in zip(best["architecture"], best["family"])]
+    checks = dynamic_check(data.space, rescored, labels)
+    rows, records = [], []
     shown = spread_format(best[first], min_decimals=1)  # (kJ as before: one decimal at least)
     for k, r in best.iterrows():
         row = {
@@ -870,16 +913,47 @@ def architectures_section(data: ReportData) -> Section | None:
                 f"{100 * (r[first] / float(ref[first].iloc[0]) - 1):+.2f} %"
             )
         row["feasible designs"] = int((feasible["family"] == r["family"]).sum())
+        for cycle_name, check in checks[k].items():
+            row[f"dynamic on {cycle_name}"] = dynamic_words(check)
         binds = binding_counts(fronts[r["family"]])
         row["binding on its front"] = "; ".join(binds.index[:3])
         rows.append(row)
+        records.append(
+            {
+                "family": r["family"],
+                "architecture": r["architecture"],
+                "units": row["units"],
+                first: float(r[first]),
+                f"vs_{data.reference}": (
+                    float(r[first] / float(ref[first].iloc[0]) - 1) if len(ref) else None
+                ),
+                "feasible_designs": row["feasible designs"],
+                "dynamic": checks[k],
+            }
+        )
+    per_architecture = {
+        name: {
+            first: float(g.loc[g["feasible"].astype(bool), first].min())
+            if g["feasible"].astype(bool).any()
+            else None,
+            "feasible_designs": int(g["feasible"].astype(bool).sum()),
+        }
+        for name, g in trials.groupby("architecture")
+    }
+    figures = {
+        "families": records,
+        "architectures": per_architecture,
+        "pareto_families": sorted(data.pareto["family"].unique()) if len(data.pareto) else [],
+    }
     s = Section("Architectures: which layout")
+    cycles = " and ".join(name for name, _, _ in data.space.scenarios)
     s.para(
         f"{trials['family'].nunique()} families, {trials['architecture'].nunique()} "
         "architectures (catalog/data/architectures/*.toml) searched in one study. The best feasible "
         "design of each family (first objective), its difference against "
-        f"{data.reference or 'a baseline (none named)'} scored the same way, and the rules "
-        "holding its family's front:"
+        f"{data.reference or 'a baseline (none named)'} scored the same way, the dynamic model "
+        f"against its quasi-static energy on {cycles} (the same cycle; RMS: its speed error), "
+        "and the rules holding its family's front:"
     )
     s.table(pd.DataFrame(rows))
     s.figure(
@@ -887,7 +961,6 @@ def architectures_section(data: ReportData) -> Section | None:
         family_fronts_figure(data.spec, fronts, data.refs),
         f"The feasible front of each architecture family; {data.words} (stars).",
     )
-    labels = [f"{a} ({f})" for a, f in zip(best["architecture"], best["family"])]
     s.figure(
         "family-losses.png",
         loss_figure(rescored, labels),
@@ -903,7 +976,7 @@ def architectures_section(data: ReportData) -> Section | None:
             for lab, u, m, (_, r) in zip(labels, units, meshes, rescored.iterrows())
         ]
     )
-    return s
+    return s, figures
 
 
 def _converter_text(space) -> str:
@@ -985,16 +1058,19 @@ def build_report(results_dir, out_dir=None, *, grid_dir=None) -> dict:
     -------
     dict
         Paths written (``html``, ``markdown``, figures) and the headline numbers: ``rows``,
-        ``pareto_rows``, :func:`savings`, ``dynamic`` (:func:`dynamic_table`), ``grid``.
+        ``pareto_rows``, :func:`savings`, ``dynamic`` (:func:`dynamic_table`),
+        ``architecture_study`` (:func:`architectures_section`, over more than one family),
+        ``grid``.
     """
     data = load_report_data(results_dir, grid_dir)
     out = Path(out_dir) if out_dir else Path(results_dir) / "report"
     out.mkdir(parents=True, exist_ok=True)
     fuel, fuel_rows = fuel_section(data)
+    architectures, architecture_figures = architectures_section(data)
     sections = [
         summary_section(data),
         front_section(data),
-        architectures_section(data),
+        architectures,
         why_section(data),
         fuel,
         traces_section(data),
@@ -1010,6 +1086,8 @@ def build_report(results_dir, out_dir=None, *, grid_dir=None) -> dict:
     }
     if data.dynamic is not None:
         numbers["dynamic"] = dynamic_table(data).to_dict(orient="records")
+    if architecture_figures:
+        numbers["architecture_study"] = architecture_figures
     if data.comparison is not None:
         numbers["grid"] = data.comparison
     numbers.update(write_report(out, data.spec, [s for s in sections if s is not None]))

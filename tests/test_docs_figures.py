@@ -117,3 +117,53 @@ def test_demo_numbers_keep_the_front_and_compute_the_savings():
     assert out["dynamic_front_largest_difference"] == pytest.approx(0.003)
     committed = json.loads((DOCS / "data" / "demo.json").read_text())
     assert committed.keys() == out.keys()
+
+
+def test_architecture_numbers_and_what_the_page_says_of_them():
+    """``tools/demo_numbers.py architectures`` (``docs/data/architectures.json``): the families
+    by name in the report's order, the largest dynamic difference and speed error over the
+    completed runs; and what the Validation page says in words of the committed file holds:
+    every family's best follows both cycles within every limit, the paper's PST assignment
+    comes behind the carrier-on-the-output sibling, the carrier-on-a-unit layouts have no
+    feasible design."""
+    sys.path.insert(0, str(ROOT / "tools"))
+    import demo_numbers
+
+    def check(difference, rms, completed=True, feasible=True):
+        return {"difference": difference, "tracking_rms_kmh": rms, "completed": completed,
+                "feasible": feasible}  # fmt: skip
+
+    study = {
+        "families": [
+            {
+                "family": "output-coupled",
+                "dynamic": {"a": check(-0.003, 0.1), "b": check(0.004, 0.3)},
+            },
+            {
+                "family": "hst",
+                "dynamic": {
+                    "a": check(None, 2.0, completed=False, feasible=False),
+                    "b": check(-0.006, 0.2),
+                },
+            },
+        ],  # fmt: skip
+        "architectures": {},
+        "pareto_families": ["input-coupled", "output-coupled"],
+    }
+    out = demo_numbers.architecture_numbers(study)
+    assert list(out["architecture_study"]["families"]) == ["output-coupled", "hst"]
+    assert out["architecture_study"]["pareto_families"] == "input-coupled and output-coupled"
+    assert out["architecture_dynamic_largest_difference"] == pytest.approx(0.006)
+    assert out["architecture_dynamic_largest_rms_kmh"] == pytest.approx(2.0)
+    assert out["architecture_dynamic_all_feasible"] is False
+
+    committed = json.loads((DOCS / "data" / "architectures.json").read_text())
+    assert {"architecture_study", "architecture_dynamic_largest_difference"} <= committed.keys()
+    page = (DOCS / "validation.md").read_text()
+    best = committed["architecture_study"]["architectures"]
+    assert "each within\nevery limit" in page and committed["architecture_dynamic_all_feasible"]
+    assert "pst-oc-paper, comes behind its" in page
+    assert best["pst-oc-paper"]["engine_energy_kj"] > best["pst-oc-carrier-out"]["engine_energy_kj"]
+    assert "had no design that\nfollows the cycle" in page
+    for name in ("pst-oc-carrier-unit", "pst-ic-carrier-unit"):
+        assert best[name]["feasible_designs"] == 0

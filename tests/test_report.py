@@ -20,6 +20,7 @@ from conftest import skip_or_fail
 
 from pstopt.catalog import load_catalog
 from pstopt.reports.report import build_report, dynamic_table
+from pstopt.sizing.design_table import DESIGN_COLUMNS
 from pstopt.simulate.batch import batch_from_designs
 from pstopt.simulate.quasistatic import Scenario, simulate_batch
 from pstopt.studies import results, search
@@ -380,3 +381,98 @@ def test_the_design_table_shows_the_second_planetary_when_a_row_has_one():
         pd.DataFrame(base),
     ):
         assert "teeth 2 S/P/R" not in design_table(single, refs)
+
+
+TWO_FAMILIES = """name = "two-families"
+description = "test study: the HST and the paper's PST on two cycles"
+vehicle = "paper-10t"
+engine = "jd-4045-90kw"
+architectures = ["hst", "pst-oc-paper"]
+units = ["S90-055", "S90-075", "S90-100", "S90-130"]
+objectives = ["engine_energy", "cost"]
+
+[cycles]
+paper-120s = 1.0
+short-loading-40s = 1.0
+
+[variables]
+gear_ratio_1 = [8.0, 60.0]
+gear_ratio_2 = [1.5, 15.0]
+planetary_ratio = [0.3, 0.8]
+split_ratio_1 = 1.6
+split_ratio_2 = [0.5, 1.5]
+
+[planetary]
+topologies = ["ring-on-s"]
+
+[search]
+sampler = "tpe"
+seed = 3
+trials = 96
+workers = 1
+batch = 32
+"""
+
+
+@pytest.fixture(scope="module")
+def two_families(tmp_path_factory):
+    root = tmp_path_factory.mktemp("two-families")
+    (root / "two-families.toml").write_text(TWO_FAMILIES)
+    spec = load_study(root / "two-families.toml")
+    storage = str(root / "res" / "study.journal")
+    summary = search.run_search(spec, storage, trials=96)
+    frame = search.trials_frame(spec, storage)
+    results.write_results(
+        root / "res", spec, frame, {"mode": "search", "sampler": "tpe", "seed": 3, **summary}
+    )
+    return root / "res", frame, build_report(root / "res", root / "out")
+
+
+def test_each_familys_best_is_checked_by_the_dynamic_model_on_each_cycle(two_families):
+    """Over more than one family: each family's best feasible design (the least first
+    objective of its trials), its quasi-static energy per cycle summing to its score (equal
+    weights), and its dynamic check per cycle what the one entry point gives that design on
+    that cycle, quasi-static and dynamic; the report's table says the same."""
+    from pstopt.simulate.designs import simulate_designs
+
+    res, trials, numbers = two_families
+    study = numbers["architecture_study"]
+    feasible = trials[trials["feasible"].astype(bool)]
+    best = feasible.loc[feasible.groupby("family")["engine_energy_kj"].idxmin()]
+    assert {f["family"] for f in study["families"]} == set(best["family"]) == {
+        "hst", "output-coupled"
+    }  # fmt: skip
+    energies = [f["engine_energy_kj"] for f in study["families"]]
+    assert energies == sorted(energies)
+    catalog = load_catalog()
+    md = (res.parent / "out" / "report.md").read_text()
+    for family in study["families"]:
+        row = best[best["family"] == family["family"]]
+        assert family["engine_energy_kj"] == pytest.approx(row["engine_energy_kj"].iloc[0])
+        assert family["architecture"] == row["architecture"].iloc[0]
+        checks = family["dynamic"]
+        assert list(checks) == ["paper-120s", "short-loading-40s"]
+        assert sum(c["quasistatic_kj"] for c in checks.values()) == pytest.approx(
+            family["engine_energy_kj"], rel=1e-9
+        )
+        table = row[[c for c in row.columns if c in DESIGN_COLUMNS]]
+        for cycle, check in checks.items():
+            qs, _ = simulate_designs(table, catalog, cycle)
+            dyn, _ = simulate_designs(table, catalog, cycle, model="dynamic")
+            assert check["quasistatic_kj"] == pytest.approx(
+                qs["engine_energy_kj"].iloc[0], rel=1e-9
+            )
+            assert check["dynamic_kj"] == pytest.approx(dyn["engine_energy_kj"].iloc[0], rel=1e-9)
+            assert check["difference"] == pytest.approx(
+                check["dynamic_kj"] / check["quasistatic_kj"] - 1
+            )
+            assert check["feasible"] == bool(dyn["feasible"].iloc[0])
+            words = f"{100 * check['difference']:+.2f} % (RMS {check['tracking_rms_kmh']:.2f} km/h)"
+            assert words in md
+    pareto = pd.read_csv(res / "pareto.csv")
+    assert study["pareto_families"] == sorted(pareto["family"].unique())
+    per_architecture = study["architectures"]
+    assert set(per_architecture) == {"hst", "pst-oc-paper"}
+    for name, entry in per_architecture.items():
+        mine = trials[trials["architecture"] == name]
+        assert entry["feasible_designs"] == int(mine["feasible"].astype(bool).sum())
