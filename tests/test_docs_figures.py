@@ -167,3 +167,20 @@ def test_architecture_numbers_and_what_the_page_says_of_them():
     assert "had no design that\nfollows the cycle" in page
     for name in ("pst-oc-carrier-unit", "pst-ic-carrier-unit"):
         assert best[name]["feasible_designs"] == 0
+
+
+def test_bench_ab_names_a_checkout_without_its_environment(tmp_path, capsys):
+    """``tools/bench_ab.py`` (the Performance page's back-to-back comparison): a checkout
+    without a virtual environment is one line naming it, not a traceback; bad counts too."""
+    sys.path.insert(0, str(ROOT / "tools"))
+    import bench_ab
+
+    with pytest.raises(SystemExit) as stop:
+        bench_ab.main([str(tmp_path)])
+    assert str(stop.value) == (
+        f"error: {tmp_path}/.venv/bin/python: no virtual environment (run `make setup` in "
+        f"{tmp_path})"
+    )
+    with pytest.raises(SystemExit):
+        bench_ab.main([str(tmp_path), "--repeats", "0"])
+    assert "--repeats and --threads must be at least 1" in capsys.readouterr().err
