@@ -394,6 +394,29 @@ def gen_control_grid_cost(args: str) -> str:
     )
 
 
+def gen_no_limiter_stall(args: str) -> str:
+    """``no-limiter-stall DESIGN CYCLE``: when the dynamic model's engine stalls with DESIGN at
+    its dp schedule on CYCLE, the anti-stall limiter out of the way (``NO_LIMITER`` of
+    tests/test_dynamic_schedule.py, which checks that it stalls), from
+    ``simulate_designs(model="dynamic", control="dp")`` at build time ("at 8.1 s"; "it does not"
+    where the run completes)."""
+    from pstopt.catalog import load_catalog
+    from pstopt.simulate.designs import simulate_designs
+
+    name, cycle = args.split()
+    catalog = load_catalog()
+    results, _ = simulate_designs(
+        [catalog.design(name)],
+        catalog,
+        cycle,
+        model="dynamic",
+        control="dp",
+        params=_tests_module("test_dynamic_schedule").NO_LIMITER,
+    )
+    row = results.iloc[0]
+    return "it does not" if row["completed"] else f"at {row['end_time_s']:.1f} s"
+
+
 def gen_paper_energy_sum(args: str) -> str:
     """``paper-energy-sum CYCLE...``: the paper's designs' engine energy summed over the cycles
     (the quasi-static model, the paper's control), from ``simulate_designs`` at build time."""
@@ -790,6 +813,7 @@ GENERATORS = {
     "file": gen_file,
     "import-log-shift": gen_import_log_shift,
     "control-fuel": gen_control_fuel,
+    "no-limiter-stall": gen_no_limiter_stall,
     "architecture-families": gen_architecture_families,
     "converter-cycles": gen_converter_cycles,
     "control-grid-cost": gen_control_grid_cost,
