@@ -586,17 +586,12 @@ def gen_architecture_families(args: str) -> str:
     """``architecture-families [FILE]``: each architecture family's best design of the
     architectures study and its dynamic check per cycle, from ``data/architectures.json``
     (``tools/demo_numbers.py architectures``, of the report ``make demo-architectures`` writes)."""
+    from pstopt.reports.report import dynamic_words
+
     path = args.strip() or "data/architectures.json"
     families = list(bench_value("architecture_study.families", path).values())
     cycles = list(families[0]["dynamic"])
     reference = next(k for k in families[0] if k.startswith("vs_"))
-
-    def dynamic(check: dict) -> str:
-        if not check["completed"]:
-            return "run ended: " + "; ".join(check["reasons"])
-        text = f"{100 * check['difference']:+.2f} % (RMS {check['tracking_rms_kmh']:.2f} km/h)"
-        return text if check["feasible"] else text + ", infeasible: " + "; ".join(check["reasons"])
-
     rows = [
         [
             f["family"],
@@ -604,7 +599,7 @@ def gen_architecture_families(args: str) -> str:
             f["units"],
             f"{f['engine_energy_kj']:.1f}",
             f"{100 * f[reference]:+.1f} %",
-            *(dynamic(f["dynamic"][c]) for c in cycles),
+            *(dynamic_words(f["dynamic"][c]) for c in cycles),
         ]
         for f in families
     ]
