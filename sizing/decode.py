@@ -215,7 +215,8 @@ def _place(u, lo, hi, var: VariableBounds):
     if var.fixed:
         value = np.full(lo.shape, var.low)
         return value, ok & (lo <= value * (1 + 1e-12)) & (value <= hi * (1 + 1e-12))
-    value = lo + np.clip(u, 0.0, 1.0) * (hi - lo)
+    with np.errstate(invalid="ignore"):  # an empty interval's infinite ends: not ``ok``
+        value = lo + np.clip(u, 0.0, 1.0) * (hi - lo)
     if var.step:
         value = lo + np.round((value - lo) / var.step) * var.step
     return value, ok
@@ -671,9 +672,16 @@ def _pst_split_ratios(
     i1_min, i1_max = intervals.pst_split_ratio_1_interval(
         v, units.displacement1, units.max_speed1, safe_io, engine_speed=w_e
     )
-    i1_reversed = intervals.pst_split_ratio_1_min_reversed(
-        v, units.max_speed1, safe_io, low_ratio, high_ratio, engine_speed=w_e
-    )
+    # A design whose gears were refused has gear ratios of 0: its norms divide by them, and its
+    # intervals come out infinite or empty, as they should (it stays refused, with the gears'
+    # reason); numpy's warning about it is not the user's business.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        i1_reversed = intervals.pst_split_ratio_1_min_reversed(
+            v, units.max_speed1, safe_io, low_ratio, high_ratio, engine_speed=w_e
+        )
+        i2_min, i2_max = intervals.pst_split_ratio_2_interval(
+            v, space.torques, units.displacement2, units.max_speed2, low_ratio, high_ratio
+        )
     split1 = _settle(
         space,
         "split_ratio_1",
@@ -682,9 +690,6 @@ def _pst_split_ratios(
         .low(i1_reversed, "speed norm Eq. (10), ring reversed")
         .high(i1_max, "torque norm Eq. (11)"),
         coords,
-    )
-    i2_min, i2_max = intervals.pst_split_ratio_2_interval(
-        v, space.torques, units.displacement2, units.max_speed2, low_ratio, high_ratio
     )
     split2 = _settle(
         space,

@@ -150,3 +150,41 @@ def test_the_general_decoders_look_ahead_names_the_failing_split_ratio_bound():
         assert low_by == top_low[1] and high_by == top_high[1]
         assert low == pytest.approx(top_low[0], rel=2e-3)
         assert high == pytest.approx(top_high[0], rel=2e-3)
+
+
+def test_designs_a_narrow_planetary_ratio_refuses_decode_without_numpy_warnings(tmp_path):
+    """With i_o in [0.5, 0.8] (the default study otherwise) about half of the random PST
+    positions have no design (the Search page computes the share); their norms divide by a
+    refused gear's zero ratio and meet empty intervals' infinite ends on the way, which numpy
+    must not report (``pstopt study run`` printed eight RuntimeWarnings): building the space
+    and decoding raise none, and every refused design keeps its reason."""
+    import re
+    import warnings
+
+    from pstopt.sizing.decode import decode
+    from pstopt.studies.space import Space
+    from pstopt.studies.study import load_study, study_path
+
+    text = re.sub(
+        r"^planetary_ratio\s*=.*$",
+        "planetary_ratio = [0.5, 0.8]",
+        study_path("paper-wheel-loader").read_text(),
+        count=1,
+        flags=re.M,
+    )
+    (tmp_path / "narrow.toml").write_text(text)
+    rng = np.random.default_rng(0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        space = Space.build(load_study(tmp_path / "narrow.toml"))
+        coords = {
+            p.name: rng.integers(len(p.choices), size=2000)
+            if p.kind == "choice"
+            else rng.random(2000)
+            for p in space.params("pst-oc-paper")
+        }
+        designs = decode(space, "pst-oc-paper", coords)
+    refused = designs["norm_violation"] > 0
+    assert 0.3 < refused.mean() < 0.7
+    assert designs.loc[refused, "norm_reason"].str.len().gt(0).all()
+    assert designs.loc[~refused, "norm_reason"].eq("").all()
