@@ -417,6 +417,41 @@ def gen_no_limiter_stall(args: str) -> str:
     return "it does not" if row["completed"] else f"at {row['end_time_s']:.1f} s"
 
 
+def gen_pruned_share(args: str) -> str:
+    """``pruned-share STUDY ARCH N KEY VALUE``: the share of N random positions (every choice and
+    position uniform, seed 0) of ARCH that decode to no design (told PRUNED) in the bundled
+    STUDY with its variable KEY set to VALUE (a number or ``[lo, hi]``), at build time."""
+    import tempfile
+
+    import numpy as np
+
+    from pstopt.sizing.decode import decode
+    from pstopt.studies.space import Space
+    from pstopt.studies.study import load_study, study_path
+
+    study, arch, n, key, value = args.split(maxsplit=4)
+    base = study_path(study).read_text()
+    text, found = re.subn(
+        rf"^{re.escape(key)}\s*=.*$", f"{key} = {value}", base, count=1, flags=re.M
+    )
+    if not found:
+        raise ValueError(f"pruned-share: {study} has no variable {key}")
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / f"{study}.toml"
+        path.write_text(text)
+        space = Space.build(load_study(path))
+    rng = np.random.default_rng(0)
+    coords = {
+        p.name: rng.integers(len(p.choices), size=int(n))
+        if p.kind == "choice"
+        else rng.random(int(n))
+        for p in space.params(arch)
+    }
+    designs = decode(space, arch, coords)
+    share = float((designs["norm_violation"] > 0).mean())
+    return f"{100 * share:.1f} % PRUNED with `{key} = {value}`"
+
+
 def gen_paper_energy_sum(args: str) -> str:
     """``paper-energy-sum CYCLE...``: the paper's designs' engine energy summed over the cycles
     (the quasi-static model, the paper's control), from ``simulate_designs`` at build time."""
@@ -808,6 +843,7 @@ GENERATORS = {
     "file": gen_file,
     "import-log-shift": gen_import_log_shift,
     "control-fuel": gen_control_fuel,
+    "pruned-share": gen_pruned_share,
     "no-limiter-stall": gen_no_limiter_stall,
     "architecture-families": gen_architecture_families,
     "converter-cycles": gen_converter_cycles,
