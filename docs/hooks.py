@@ -635,11 +635,16 @@ def gen_architecture_families(args: str) -> str:
             f"{f['engine_energy_kj']:.1f}",
             f"{100 * f[reference]:+.1f} %",
             *(dynamic_words(f["dynamic"][c]) for c in cycles),
+            "; ".join(
+                f"`{rule}` ({count} of {f['front_designs']})"
+                for rule, count in list(f["front_binding"].items())[:3]
+            ),
         ]
         for f in families
     ]
     header = ["family", "best architecture", "units", "engine energy [kJ]"]
     header += [reference.replace("_", " "), *(f"dynamic on {c}" for c in cycles)]
+    header += ["what holds its family's front (designs of the front)"]
     made = bench_value("report_written_utc", path)[:10]
     commit = bench_value("commit", path)
     return (

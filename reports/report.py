@@ -875,7 +875,8 @@ def architectures_section(data: ReportData) -> tuple[Section | None, dict]:
     """Which layout: the best design of each architecture family, its dynamic check on each
     cycle (:func:`dynamic_check`), a front per family, where each one's losses go and which
     norms bind (studies over more than one family); and the figures for ``numbers.json``:
-    ``families`` (a record per family's best), ``architectures`` (each architecture's best
+    ``families`` (a record per family's best, with how many designs of its family's front
+    each norm or bound holds), ``architectures`` (each architecture's best
     first objective, None where none is feasible, and its feasible designs) and
     ``pareto_families``."""
     trials = data.trials
@@ -929,6 +930,8 @@ def architectures_section(data: ReportData) -> tuple[Section | None, dict]:
                 ),
                 "feasible_designs": row["feasible designs"],
                 "dynamic": checks[k],
+                "front_designs": len(fronts[r["family"]]),
+                "front_binding": {rule: int(count) for rule, count in binds.items()},
             }
         )
     per_architecture = {

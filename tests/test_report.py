@@ -414,6 +414,11 @@ batch = 32
 """
 
 
+def spec_objectives(res):
+    """The objective columns of the study whose results folder is ``res``."""
+    return load_study(res / "study.toml").objective_columns
+
+
 @pytest.fixture(scope="module")
 def two_families(tmp_path_factory):
     root = tmp_path_factory.mktemp("two-families")
@@ -469,6 +474,13 @@ def test_each_familys_best_is_checked_by_the_dynamic_model_on_each_cycle(two_fam
             assert check["feasible"] == bool(dyn["feasible"].iloc[0])
             words = f"{100 * check['difference']:+.2f} % (RMS {check['tracking_rms_kmh']:.2f} km/h)"
             assert words in md
+        front = results.pareto_front(
+            feasible[feasible["family"] == family["family"]], list(spec_objectives(res))
+        )
+        assert family["front_designs"] == len(front)
+        rules = front["binds"].fillna("").str.split("; ").explode()
+        rules = rules[rules != ""].str.replace(r" \(.*", "", regex=True)
+        assert family["front_binding"] == rules.value_counts().to_dict()
     pareto = pd.read_csv(res / "pareto.csv")
     assert study["pareto_families"] == sorted(pareto["family"].unique())
     per_architecture = study["architectures"]
