@@ -31,7 +31,7 @@ from pstopt.simulate.dynamic.model import make_model
 #: in the quasi-static model: the ratio says nothing about the drive there. [W]
 PEAK_EFFICIENCY_MIN_POWER_W = 10.0e3
 
-step_np, jump_np, kinetic_np, command_np, mass_matrix_np = make_model(np.where)
+step_np, jump_np, kinetic_np, command_np, mass_matrix_np, rotating_np = make_model(np.where)
 
 
 @numba.njit(inline="always")
@@ -54,7 +54,7 @@ def _interp_scalar(x, xp, fp):
 # Not inlined: numba's inline="always" on the step costs ~15 s of compile time for nothing.
 _jit = numba.njit(error_model="numpy")
 # The step's relations inlined into it (as plain njit functions LLVM leaves four of them called).
-_step_nb, _jump_nb, _kinetic_nb, _command_nb, _mass_matrix_nb = make_model(
+_step_nb, _jump_nb, _kinetic_nb, _command_nb, _mass_matrix_nb, _rotating_nb = make_model(
     _where_scalar,
     _interp_scalar,
     jit=_jit,
@@ -81,16 +81,6 @@ def _event_nb(s, d, KIN, GR, shared, a, inputs, gear, flip, j, k):
         inputs[k, U.FREE] < 0.5,
         flip[k],
     )
-
-
-@numba.njit(error_model="numpy", inline="always")
-def _rotating_nb(s, d, kin, shared, G):
-    """The kinetic energy of the transmission's rotating parts of design state ``s`` in the gear
-    of ``kin``, ``G``: the vehicle's mass and the wheels left out (the wheel power counts their
-    spin-up, as the quasi-static road load does), as the results' ``rotating_energy_kj``. [J]"""
-    v = s[S.V]
-    wheels = 0.5 * shared[P.JW] / (shared[P.R] * shared[P.R]) * v * v
-    return _kinetic_nb(d, kin, shared, s[S.WE], v, G, 0.0, s[S.SLIP]) - wheels
 
 
 def _compile_kernel(sources: str):
@@ -145,7 +135,9 @@ def _compile_kernel(sources: str):
             ipw = 0.0
             best = 0.0
             tr = trace_row[j]
-            spun = _rotating_nb(s, d, KIN[j, gear[0]], shared, GR[j, gear[0]])
+            spun = _rotating_nb(
+                d, KIN[j, gear[0]], shared, s[S.WE], s[S.V], GR[j, gear[0]], s[S.SLIP]
+            )
             jumped = False  # an event in the interval: its impulse's work is in no power
             for k in range(T):
                 iv = step_interval[k]
@@ -177,7 +169,9 @@ def _compile_kernel(sources: str):
                         for c in range(len(O)):
                             TR[tr, iv, c] += o[c] * dt
                 if k == T - 1 or step_interval[k + 1] != iv:
-                    now = _rotating_nb(s, d, KIN[j, gear[k]], shared, GR[j, gear[k]])
+                    now = _rotating_nb(
+                        d, KIN[j, gear[k]], shared, s[S.WE], s[S.V], GR[j, gear[k]], s[S.SLIP]
+                    )
                     given = ipe - (now - spun)  # less what spun the rotating parts up
                     if not jumped and given > PEAK_EFFICIENCY_MIN_POWER_W * interval_len[iv]:
                         best = max(best, ipw / given)
@@ -233,9 +227,8 @@ def run_numpy(
     rows = trace_row[traced]
     T = inputs.shape[0]
 
-    def rotating(g):  # the rotating parts' kinetic energy in gear g (as _rotating_nb) [J]
-        wheels = 0.5 * shared[P.JW] / (shared[P.R] * shared[P.R]) * s[S.V] * s[S.V]
-        return kinetic_np(d, kins[g], shared, s[S.WE], s[S.V], GR[:, g], 0.0, s[S.SLIP]) - wheels
+    def rotating(g):  # the rotating parts' kinetic energy in gear g [J]
+        return rotating_np(d, kins[g], shared, s[S.WE], s[S.V], GR[:, g], s[S.SLIP])
 
     with np.errstate(divide="ignore", invalid="ignore"):
         spun = rotating(gear[0])

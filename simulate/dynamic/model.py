@@ -102,7 +102,7 @@ from pstopt.simulate.fuel import search_right
 
 
 def make_model(where, interp=np.interp, jit=lambda f: f, search=search_right, inline=None):
-    """Build ``step``, ``jump``, ``kinetic``, ``command`` and ``mass_matrix`` from an element-wise ``where(cond, a, b)`` and a
+    """Build ``step``, ``jump``, ``kinetic``, ``command``, ``mass_matrix`` and ``rotating`` from an element-wise ``where(cond, a, b)`` and a
     linear interpolation ``interp(x, xp, fp)`` clamped at the ends (as ``np.interp``), and
     ``search`` for the fuel map (the engine's relations: :func:`pstopt.simulate.engine.make_engine`).
 
@@ -115,7 +115,7 @@ def make_model(where, interp=np.interp, jit=lambda f: f, search=search_right, in
     ``njit`` LLVM leaves four of them called, each call passing arrays with reference counts).
     """
     engine = make_engine(where, search, interp, jit)
-    kinematics, kinetic, mass_matrix = _make_mechanics(where, jit)
+    kinematics, kinetic, mass_matrix, rotating = _make_mechanics(where, jit)
     command = _make_command(where, jit)
     jump = _make_jump(where, jit, kinematics, kinetic, mass_matrix)
     rel = jit if inline is None else inline
@@ -132,7 +132,7 @@ def make_model(where, interp=np.interp, jit=lambda f: f, search=search_right, in
         _make_records(where, rel, engine),
         _make_state(where, rel),
     )
-    return step, jump, kinetic, command, mass_matrix
+    return step, jump, kinetic, command, mass_matrix, rotating
 
 
 def _make_mechanics(where, jit):
@@ -154,8 +154,11 @@ def _make_mechanics(where, jit):
         return wO, w1, w2, m1, m2
 
     @jit
-    def kinetic(d, k, p, wE, v, G, mass, slip):
-        """Kinetic energy of the transmission after the engine's flywheel and the vehicle. [J]"""
+    def rotating(d, k, p, wE, v, G, slip):
+        """Kinetic energy of the transmission's rotating parts after the engine's flywheel: the
+        units, the shafts and the planetary members, not the vehicle nor its wheels (the wheel
+        power counts their spin-up, as the quasi-static road load does; the results'
+        ``rotating_energy_kj``). [J]"""
         r = p[P.R]
         wO, w1, w2, m1, m2 = kinematics(k, wE, v, G, r, slip)
         return 0.5 * (
@@ -165,8 +168,14 @@ def _make_mechanics(where, jit):
             + p[P.JS] * wO * wO
             + k[K.JM2] * m2 * m2
             + d[D.J2] * w2 * w2
-            + (mass + p[P.JW] / (r * r)) * v * v
         )
+
+    @jit
+    def kinetic(d, k, p, wE, v, G, mass, slip):
+        """Kinetic energy of the transmission after the engine's flywheel and the vehicle (its
+        ``mass`` and its wheels). [J]"""
+        r = p[P.R]
+        return rotating(d, k, p, wE, v, G, slip) + 0.5 * (mass + p[P.JW] / (r * r)) * v * v
 
     @jit
     def mass_matrix(d, k, p, f1, f2, g1, g2):
@@ -191,7 +200,7 @@ def _make_mechanics(where, jit):
         M22 = p[P.JS] + b1 * b1 * u1 + e1 * e1 * j1 + b2 * b2 * u2 + e2 * e2 * j2
         return M11, M12, M21, M22
 
-    return kinematics, kinetic, mass_matrix
+    return kinematics, kinetic, mass_matrix, rotating
 
 
 def _make_command(where, jit):

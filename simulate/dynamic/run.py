@@ -19,7 +19,7 @@ from pstopt.simulate.dynamic.inputs import (
     time_step_problem,
 )
 from pstopt.simulate.dynamic.layout import A, O, P, S, U
-from pstopt.simulate.dynamic.loops import kernel, kinetic_np, run_numpy
+from pstopt.simulate.dynamic.loops import kernel, kinetic_np, rotating_np, run_numpy
 from pstopt.simulate.dynamic.results import DynamicRun, results_frame, trace_frame
 from pstopt.simulate.engine import curve_radps
 from pstopt.simulate.fuel import engine_fuel_table, table_arrays
@@ -54,6 +54,15 @@ def _stored_energies(design, kinematics, shared, state, G, mass):
     return kin, pressure
 
 
+def _rotating_energies(design, kinematics, shared, state, G):
+    """Kinetic energy of the transmission's rotating parts of the states (``rotating`` of
+    :func:`.model.make_model`), each design in its layout ``kinematics``. [J]"""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return rotating_np(
+            design.T, kinematics.T, shared, state[:, S.WE], state[:, S.V], G, state[:, S.SLIP]
+        )
+
+
 def _stored_energy_changes(design, GR, KIN, shared, inp, state0, state, acc, dt):
     """The change of the stored energy over the run (kinetic and pressure, from the initial
     state ``state0`` to the final ``state``), and of the transmission's rotating parts alone (no
@@ -76,14 +85,11 @@ def _stored_energy_changes(design, GR, KIN, shared, inp, state0, state, acc, dt)
     )
     # the transmission's rotating parts alone (no vehicle mass, no wheels: the quasi-static road
     # load counts the wheels' spin-up): the quasi-static column
-    spin0, _ = _stored_energies(
-        design, KIN[:, inp.gear[0]], shared, state0, GR[:, inp.gear[0]], 0.0
+    spin0 = _rotating_energies(design, KIN[:, inp.gear[0]], shared, state0, GR[:, inp.gear[0]])
+    spin1 = _rotating_energies(
+        design, KIN[rows, inp.gear[last]], shared, state, GR[rows, inp.gear[last]]
     )
-    spin1, _ = _stored_energies(
-        design, KIN[rows, inp.gear[last]], shared, state, GR[rows, inp.gear[last]], 0.0
-    )
-    wheels = 0.5 * shared[P.JW] / shared[P.R] ** 2 * (state[:, S.V] ** 2 - state0[:, S.V] ** 2)
-    return kin1 - kin0 + pres1 - pres0, spin1 - spin0 - wheels
+    return kin1 - kin0 + pres1 - pres0, spin1 - spin0
 
 
 def run_dynamic(
