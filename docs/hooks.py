@@ -426,6 +426,7 @@ def gen_pruned_share(args: str) -> str:
     import numpy as np
 
     from pstopt.sizing.decode import decode
+    from pstopt.studies.bench import random_positions
     from pstopt.studies.space import Space
     from pstopt.studies.study import load_study, study_path
 
@@ -440,14 +441,7 @@ def gen_pruned_share(args: str) -> str:
         path = Path(folder) / f"{study}.toml"
         path.write_text(text)
         space = Space.build(load_study(path))
-    rng = np.random.default_rng(0)
-    coords = {
-        p.name: rng.integers(len(p.choices), size=int(n))
-        if p.kind == "choice"
-        else rng.random(int(n))
-        for p in space.params(arch)
-    }
-    designs = decode(space, arch, coords)
+    designs = decode(space, arch, random_positions(space, arch, int(n), np.random.default_rng(0)))
     share = float((designs["norm_violation"] > 0).mean())
     return f"{100 * share:.1f} % PRUNED with `{key} = {value}`"
 

@@ -26,15 +26,11 @@ def feasible_pst_designs(catalog, n: int, seed: int, study: str = "paper-wheel-l
 
     space = Space.build(load_study(study), catalog)
     rng = np.random.default_rng(seed)
-    params = space.params(PAPER_PST)
     kept, count = [], 0
     while count < n:  # a share of the random positions meets every norm: a round or two
-        m = 2 * (n - count) + 16
-        coords = {
-            p.name: rng.integers(len(p.choices), size=m) if p.kind == "choice" else rng.random(m)
-            for p in params
-        }
-        designs = decode(space, PAPER_PST, coords)
+        designs = decode(
+            space, PAPER_PST, random_positions(space, PAPER_PST, 2 * (n - count) + 16, rng)
+        )
         designs = designs[designs["norm_violation"] <= 0]
         kept.append(designs)
         count += len(designs)
@@ -655,6 +651,15 @@ def _compared(trials, grid_front, cols, grid_evaluations: int, designs: int) -> 
     return out
 
 
+def random_positions(space, arch: str, n: int, rng: np.random.Generator) -> dict:
+    """``n`` random coordinates of ``arch`` in ``space`` (every choice and every position in
+    [0, 1] uniform), as :func:`pstopt.sizing.decode.decode` takes them."""
+    return {
+        p.name: rng.integers(len(p.choices), size=n) if p.kind == "choice" else rng.random(n)
+        for p in space.params(arch)
+    }
+
+
 def measure_decode(study: str, n: int = 2000, seed: int = 0, repeats: int = 3) -> dict:
     """Decoding speed per architecture of a study: ``n`` random positions (every choice and
     position uniform) decoded on a fresh :class:`~pstopt.studies.space.Space` ("cold": its
@@ -671,16 +676,9 @@ def measure_decode(study: str, n: int = 2000, seed: int = 0, repeats: int = 3) -
     scratch = Space.build(spec, catalog)
     out = {"study": spec.name, "designs": n, "repeats": repeats, "architectures": {}}
     for arch in spec.architectures:
-        params = scratch.params(arch)
 
-        def coords(k, m=n, params=params):
-            rng = np.random.default_rng([seed, k])
-            return {
-                p.name: rng.integers(len(p.choices), size=m)
-                if p.kind == "choice"
-                else rng.random(m)
-                for p in params
-            }
+        def coords(k, m=n, arch=arch):
+            return random_positions(scratch, arch, m, np.random.default_rng([seed, k]))
 
         decode(scratch, arch, coords(0, 8))  # compiled (or cached) kernels
         cold, warm = [], []

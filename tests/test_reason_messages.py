@@ -162,6 +162,7 @@ def test_designs_a_narrow_planetary_ratio_refuses_decode_without_numpy_warnings(
     import warnings
 
     from pstopt.sizing.decode import decode
+    from pstopt.studies.bench import random_positions
     from pstopt.studies.space import Space
     from pstopt.studies.study import load_study, study_path
 
@@ -173,16 +174,10 @@ def test_designs_a_narrow_planetary_ratio_refuses_decode_without_numpy_warnings(
         flags=re.M,
     )
     (tmp_path / "narrow.toml").write_text(text)
-    rng = np.random.default_rng(0)
     with warnings.catch_warnings():
         warnings.simplefilter("error", RuntimeWarning)
         space = Space.build(load_study(tmp_path / "narrow.toml"))
-        coords = {
-            p.name: rng.integers(len(p.choices), size=2000)
-            if p.kind == "choice"
-            else rng.random(2000)
-            for p in space.params("pst-oc-paper")
-        }
+        coords = random_positions(space, "pst-oc-paper", 2000, np.random.default_rng(0))
         designs = decode(space, "pst-oc-paper", coords)
     refused = designs["norm_violation"] > 0
     assert 0.3 < refused.mean() < 0.7

@@ -24,6 +24,7 @@ from pstopt.sizing.tables import hst_unit1_table, hst_unit2_table, pst_unit1_tab
 from pstopt.simulate.batch import batch_from_designs
 from pstopt.simulate.quasistatic import Scenario, simulate_batch
 from pstopt.studies import results, search
+from pstopt.studies.bench import random_positions
 from pstopt.studies.grid import grid_size, run_grid
 from pstopt.studies.scoring import evaluate
 from pstopt.studies.space import Space
@@ -1007,12 +1008,8 @@ def test_any_candidate_is_the_full_broadcast(architectures_space, arch):
     from pstopt.sizing import decode as sp
 
     space = architectures_space
-    rng = np.random.default_rng(3)
-    m = 40
-    coords = {
-        p.name: rng.integers(len(p.choices), size=m) if p.kind == "choice" else rng.random(m)
-        for p in space.params(arch)
-    }
+    rng, m = np.random.default_rng(3), 40
+    coords = random_positions(space, arch, m, rng)
     d = decode(space, arch, coords)
     units = sp._chosen_units(space, space.choices[arch], coords)
     ctx = sp._General(
