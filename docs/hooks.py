@@ -620,14 +620,14 @@ def gen_architecture_families(args: str) -> str:
     path = args.strip() or "data/architectures.json"
     families = list(bench_value("architecture_study.families", path).values())
     cycles = list(families[0]["dynamic"])
-    reference = next(k for k in families[0] if k.startswith("vs_"))
+    reference = bench_value("architecture_study.reference", path)
     rows = [
         [
             f["family"],
             f"`{f['architecture']}`",
             f["units"],
             f"{f['engine_energy_kj']:.1f}",
-            f"{100 * f[reference]:+.1f} %",
+            f"{100 * f['vs_reference']:+.1f} %",
             *(dynamic_words(f["dynamic"][c]) for c in cycles),
             "; ".join(
                 f"`{rule}` ({count} of {f['front_designs']})"
@@ -637,7 +637,7 @@ def gen_architecture_families(args: str) -> str:
         for f in families
     ]
     header = ["family", "best architecture", "units", "engine energy [kJ]"]
-    header += [reference.replace("_", " "), *(f"dynamic on {c}" for c in cycles)]
+    header += [f"vs {reference}", *(f"dynamic on {c}" for c in cycles)]
     header += ["what holds its family's front (designs of the front)"]
     made = bench_value("report_written_utc", path)[:10]
     commit = bench_value("commit", path)

@@ -875,7 +875,8 @@ def architectures_section(data: ReportData) -> tuple[Section | None, dict]:
     """Which layout: the best design of each architecture family, its dynamic check on each
     cycle (:func:`dynamic_check`), a front per family, where each one's losses go and which
     norms bind (studies over more than one family); and the figures for ``numbers.json``:
-    ``families`` (a record per family's best, with how many designs of its family's front
+    ``reference`` (the baseline ``vs_reference`` compares with), ``families`` (a record per
+    family's best, with how many designs of its family's front
     each norm or bound holds), ``architectures`` (each architecture's best
     first objective, None where none is feasible, and its feasible designs) and
     ``pareto_families``."""
@@ -925,7 +926,7 @@ def architectures_section(data: ReportData) -> tuple[Section | None, dict]:
                 "architecture": r["architecture"],
                 "units": row["units"],
                 first: float(r[first]),
-                f"vs_{data.reference}": (
+                "vs_reference": (
                     float(r[first] / float(ref[first].iloc[0]) - 1) if len(ref) else None
                 ),
                 "feasible_designs": row["feasible designs"],
@@ -934,16 +935,17 @@ def architectures_section(data: ReportData) -> tuple[Section | None, dict]:
                 "front_binding": {rule: int(count) for rule, count in binds.items()},
             }
         )
+    least = feasible.groupby("architecture")[first].min()
+    counts = feasible["architecture"].value_counts()
     per_architecture = {
         name: {
-            first: float(g.loc[g["feasible"].astype(bool), first].min())
-            if g["feasible"].astype(bool).any()
-            else None,
-            "feasible_designs": int(g["feasible"].astype(bool).sum()),
+            first: float(least[name]) if name in least else None,
+            "feasible_designs": int(counts.get(name, 0)),
         }
-        for name, g in trials.groupby("architecture")
+        for name in sorted(trials["architecture"].unique())
     }
     figures = {
+        "reference": data.reference,
         "families": records,
         "architectures": per_architecture,
         "pareto_families": sorted(data.pareto["family"].unique()) if len(data.pareto) else [],
