@@ -19,7 +19,7 @@ import pytest
 from conftest import skip_or_fail
 
 from pstopt.catalog import load_catalog
-from pstopt.reports.report import build_report, dynamic_table
+from pstopt.reports.report import binding_counts, build_report, dynamic_table
 from pstopt.sizing.design_table import DESIGN_COLUMNS
 from pstopt.simulate.batch import batch_from_designs
 from pstopt.simulate.quasistatic import Scenario, simulate_batch
@@ -478,9 +478,7 @@ def test_each_familys_best_is_checked_by_the_dynamic_model_on_each_cycle(two_fam
             feasible[feasible["family"] == family["family"]], list(spec_objectives(res))
         )
         assert family["front_designs"] == len(front)
-        rules = front["binds"].fillna("").str.split("; ").explode()
-        rules = rules[rules != ""].str.replace(r" \(.*", "", regex=True)
-        assert family["front_binding"] == rules.value_counts().to_dict()
+        assert family["front_binding"] == binding_counts(front).to_dict()
     pareto = pd.read_csv(res / "pareto.csv")
     assert study["pareto_families"] == sorted(pareto["family"].unique())
     per_architecture = study["architectures"]
